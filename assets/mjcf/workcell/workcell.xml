@@ -1,0 +1,139 @@
+<mujoco model="workcell">
+  <!--
+    The static cell of the case study: floor, robot table, the fixtures of cell 1
+    (infeed, component stockpile, joining jig, glue dispenser, cure station), the
+    10-slot buffer and the manual station (cell 2) beyond it. Everything the code
+    uses is a named site; positions are the centre of a resting housing (or cap)
+    at that fixture. Table top z = 0.75 m, fixture plates end at z = 0.77 m.
+  -->
+  <compiler angle="radian" autolimits="true"/>
+
+  <option timestep="0.002" integrator="implicitfast">
+    <flag sleep="enable"/>
+  </option>
+
+  <visual>
+    <global offwidth="1280" offheight="720"/>
+    <quality shadowsize="2048" offsamples="4"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.35 0.35 0.35" specular="0 0 0"/>
+  </visual>
+
+  <default>
+    <default class="workcell">
+      <geom contype="1" conaffinity="1" friction="0.8 0.005 0.0001" condim="3" solref="0.004 1"/>
+      <site size="0.006" group="4" rgba="1 0.5 0 1"/>
+      <default class="decor">
+        <geom contype="0" conaffinity="0" group="2"/>
+      </default>
+    </default>
+  </default>
+
+  <asset>
+    <texture name="floor" type="2d" builtin="checker" rgb1="0.32 0.34 0.36" rgb2="0.28 0.3 0.32" width="256" height="256"/>
+    <material name="floor" texture="floor" texrepeat="6 6" reflectance="0"/>
+    <material name="table" rgba="0.55 0.5 0.44 1"/>
+    <material name="steel" rgba="0.6 0.62 0.64 1"/>
+    <material name="fixture" rgba="0.35 0.38 0.42 1"/>
+    <material name="belt" rgba="0.12 0.12 0.12 1"/>
+    <material name="uv" rgba="0.45 0.25 0.85 0.6"/>
+    <material name="slot" rgba="0.25 0.6 0.3 1"/>
+    <material name="skin" rgba="0.85 0.67 0.55 1"/>
+    <material name="overall" rgba="0.15 0.3 0.55 1"/>
+  </asset>
+
+  <worldbody>
+    <light name="key" pos="1.5 -1.5 3.5" dir="-0.4 0.4 -1" directional="true" castshadow="true" diffuse="0.6 0.6 0.6"/>
+    <light name="fill" pos="-1.5 1.5 3" dir="0.4 -0.4 -1" directional="true" castshadow="false" diffuse="0.3 0.3 0.3"/>
+    <geom name="floor" type="plane" size="4 4 0.1" material="floor" class="workcell"/>
+
+    <!-- Robot table (cell 1), top at z = 0.75. -->
+    <geom name="robot_table" type="box" size="0.8 0.75 0.02" pos="0.1 0 0.73" material="table" class="workcell"/>
+    <geom type="box" size="0.03 0.03 0.355" pos="0.85 0.7 0.355" material="steel" class="decor"/>
+    <geom type="box" size="0.03 0.03 0.355" pos="-0.65 0.7 0.355" material="steel" class="decor"/>
+    <geom type="box" size="0.03 0.03 0.355" pos="0.85 -0.7 0.355" material="steel" class="decor"/>
+    <geom type="box" size="0.03 0.03 0.355" pos="-0.65 -0.7 0.355" material="steel" class="decor"/>
+    <!-- Turned half a turn about z: DH frame 0 faces -x, so UR's Base frame (and its home pose) faces +x. -->
+    <site name="robot_mount" pos="0 0 0.75" quat="0 0 0 1"/>
+    <site name="home" pos="0.3 0 1.0"/>
+
+    <!-- Infeed: the end of the upstream conveyor. -->
+    <geom name="infeed_belt" type="box" size="0.32 0.045 0.01" pos="0.75 -0.22 0.76" material="belt" class="workcell"/>
+    <geom type="box" size="0.32 0.004 0.012" pos="0.75 -0.27 0.782" material="steel" class="decor"/>
+    <geom type="box" size="0.32 0.004 0.012" pos="0.75 -0.17 0.782" material="steel" class="decor"/>
+    <site name="infeed_seat" pos="0.45 -0.22 0.795"/>
+
+    <!-- Component stockpile: a tray of caps; the pick position is stockpile_seat. -->
+    <geom name="stockpile_tray" type="box" size="0.09 0.06 0.01" pos="0.33 0.40 0.76" material="fixture" class="workcell"/>
+    <geom type="box" size="0.015 0.015 0.01" pos="0.36 0.38 0.78" rgba="0.2 0.55 0.95 1" class="decor"/>
+    <geom type="box" size="0.015 0.015 0.01" pos="0.36 0.42 0.78" rgba="0.2 0.55 0.95 1" class="decor"/>
+    <geom type="box" size="0.015 0.015 0.01" pos="0.39 0.38 0.78" rgba="0.2 0.55 0.95 1" class="decor"/>
+    <geom type="box" size="0.015 0.015 0.01" pos="0.39 0.42 0.78" rgba="0.2 0.55 0.95 1" class="decor"/>
+    <site name="stockpile_seat" pos="0.28 0.40 0.78"/>
+
+    <!-- Joining jig: a plate with four locating walls, 4 mm clearance per side. -->
+    <geom name="jig_plate" type="box" size="0.06 0.06 0.01" pos="0.50 0.12 0.76" material="fixture" class="workcell"/>
+    <geom name="jig_wall_px" type="box" size="0.004 0.03 0.008" pos="0.533 0.12 0.778" material="steel" class="workcell"/>
+    <geom name="jig_wall_nx" type="box" size="0.004 0.03 0.008" pos="0.467 0.12 0.778" material="steel" class="workcell"/>
+    <geom name="jig_wall_py" type="box" size="0.03 0.004 0.008" pos="0.50 0.153 0.778" material="steel" class="workcell"/>
+    <geom name="jig_wall_ny" type="box" size="0.03 0.004 0.008" pos="0.50 0.087 0.778" material="steel" class="workcell"/>
+    <site name="jig_seat" pos="0.50 0.12 0.795"/>
+
+    <!-- Glue dispenser: the seam passes the nozzle along the bead path glue_start -> glue_end. -->
+    <geom type="box" size="0.03 0.03 0.09" pos="0.0 0.56 0.84" material="fixture" class="decor"/>
+    <geom type="cylinder" size="0.006 0.02" pos="0.0 0.51 0.925" quat="0.7071068 0.7071068 0 0" material="steel" class="decor"/>
+    <site name="glue_nozzle" pos="0.0 0.49 0.925"/>
+    <site name="glue_start" pos="0.09 0.46 0.90"/>
+    <site name="glue_end" pos="-0.09 0.46 0.90"/>
+
+    <!-- Cure station: a plate under a UV lamp. -->
+    <geom name="cure_plate" type="box" size="0.06 0.06 0.01" pos="-0.35 0.30 0.76" material="fixture" class="workcell"/>
+    <geom type="box" size="0.07 0.004 0.08" pos="-0.35 0.37 0.85" material="fixture" class="decor"/>
+    <geom type="box" size="0.07 0.03 0.006" pos="-0.35 0.34 0.93" material="uv" class="decor"/>
+    <site name="cure_seat" pos="-0.35 0.30 0.795"/>
+
+    <!-- Buffer between cell 1 and cell 2: two rows of five slots. -->
+    <geom name="buffer_tray" type="box" size="0.25 0.11 0.01" pos="-0.05 -0.50 0.76" material="fixture" class="workcell"/>
+    <site name="buffer_slot_0" pos="-0.23 -0.45 0.795"/>
+    <site name="buffer_slot_1" pos="-0.14 -0.45 0.795"/>
+    <site name="buffer_slot_2" pos="-0.05 -0.45 0.795"/>
+    <site name="buffer_slot_3" pos="0.04 -0.45 0.795"/>
+    <site name="buffer_slot_4" pos="0.13 -0.45 0.795"/>
+    <site name="buffer_slot_5" pos="-0.23 -0.55 0.795"/>
+    <site name="buffer_slot_6" pos="-0.14 -0.55 0.795"/>
+    <site name="buffer_slot_7" pos="-0.05 -0.55 0.795"/>
+    <site name="buffer_slot_8" pos="0.04 -0.55 0.795"/>
+    <site name="buffer_slot_9" pos="0.13 -0.55 0.795"/>
+    <geom type="box" size="0.035 0.035 0.001" pos="-0.23 -0.45 0.7705" material="slot" class="decor"/>
+    <geom type="box" size="0.035 0.035 0.001" pos="-0.14 -0.45 0.7705" material="slot" class="decor"/>
+    <geom type="box" size="0.035 0.035 0.001" pos="-0.05 -0.45 0.7705" material="slot" class="decor"/>
+    <geom type="box" size="0.035 0.035 0.001" pos="0.04 -0.45 0.7705" material="slot" class="decor"/>
+    <geom type="box" size="0.035 0.035 0.001" pos="0.13 -0.45 0.7705" material="slot" class="decor"/>
+    <geom type="box" size="0.035 0.035 0.001" pos="-0.23 -0.55 0.7705" material="slot" class="decor"/>
+    <geom type="box" size="0.035 0.035 0.001" pos="-0.14 -0.55 0.7705" material="slot" class="decor"/>
+    <geom type="box" size="0.035 0.035 0.001" pos="-0.05 -0.55 0.7705" material="slot" class="decor"/>
+    <geom type="box" size="0.035 0.035 0.001" pos="0.04 -0.55 0.7705" material="slot" class="decor"/>
+    <geom type="box" size="0.035 0.035 0.001" pos="0.13 -0.55 0.7705" material="slot" class="decor"/>
+
+    <!-- Cell 2: the manual assembly station and its operator, beyond the buffer. -->
+    <geom name="human_table" type="box" size="0.4 0.25 0.02" pos="-0.05 -1.05 0.73" material="table" class="workcell"/>
+    <geom type="box" size="0.03 0.03 0.355" pos="0.3 -0.85 0.355" material="steel" class="decor"/>
+    <geom type="box" size="0.03 0.03 0.355" pos="-0.4 -0.85 0.355" material="steel" class="decor"/>
+    <geom type="box" size="0.03 0.03 0.355" pos="0.3 -1.25 0.355" material="steel" class="decor"/>
+    <geom type="box" size="0.03 0.03 0.355" pos="-0.4 -1.25 0.355" material="steel" class="decor"/>
+    <site name="human_work" pos="-0.05 -1.0 0.795"/>
+    <body name="operator" pos="-0.05 -1.45 0">
+      <geom type="capsule" size="0.07" fromto="-0.1 0 0.05 -0.1 0 0.85" material="overall" class="decor"/>
+      <geom type="capsule" size="0.07" fromto="0.1 0 0.05 0.1 0 0.85" material="overall" class="decor"/>
+      <geom type="capsule" size="0.17" fromto="0 0 0.95 0 0 1.35" material="overall" class="decor"/>
+      <geom type="sphere" size="0.11" pos="0 0.02 1.65" material="skin" class="decor"/>
+      <geom name="operator_arm_l" type="capsule" size="0.045" fromto="-0.2 0 1.4 -0.12 0.38 1.0" material="overall" class="decor"/>
+      <geom name="operator_arm_r" type="capsule" size="0.045" fromto="0.2 0 1.4 0.12 0.38 1.0" material="overall" class="decor"/>
+    </body>
+
+    <!-- Cameras for renders. -->
+    <body name="overview_target" pos="0.0 -0.3 0.8"/>
+    <body name="closeup_target" pos="0.4 0.15 0.8"/>
+    <camera name="overview" pos="2.1 -2.0 2.1" mode="targetbody" target="overview_target" fovy="45"/>
+    <camera name="closeup" pos="1.05 -0.35 1.25" mode="targetbody" target="closeup_target" fovy="45"/>
+  </worldbody>
+</mujoco>

@@ -1,0 +1,94 @@
+"""Time scaling of joint paths by the speed factor.
+
+A joint path is a polyline of knots ``q[k]`` (K, 6) [rad], evenly spaced in a
+path parameter ``s`` in [0, 1]. It is timed with the minimum-jerk profile
+
+    s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5,   tau = t / T,
+
+whose peak rate is ``15/8 / T`` and peak acceleration ``10 / sqrt(3) / T^2``.
+The duration is the nominal duration divided by the speed factor, then
+stretched until no joint exceeds its velocity or acceleration limit:
+
+    T = max(T_nom / SF,  15/8 * max|dq/ds| / v_max,  sqrt(10/sqrt(3) * max|dq/ds| / a_max))
+
+so that the cycle time saturates at high SF instead of going to zero.
+(The acceleration bound neglects the polyline's kinks, which are small for the
+dense Cartesian segments and absent for two-knot joint moves.)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["JointPath", "duration", "sample"]
+
+PEAK_RATE = 15.0 / 8.0
+PEAK_ACCEL = 10.0 / np.sqrt(3.0)
+
+
+@dataclass(frozen=True)
+class JointPath:
+    """A timed joint-space move of the arm.
+
+    Attributes:
+        name: what the move does, e.g. ``"descend to housing"``.
+        knots: joint positions (K, 6) [rad], K >= 2, evenly spaced in s.
+        nominal_s: duration at SF = 1 [s], before the limits stretch it.
+        suction: suction command held during the move, 0 (off) to 1 (full).
+        scaled: whether the speed factor scales it; a vacuum dwell is not.
+    """
+
+    name: str
+    knots: np.ndarray
+    nominal_s: float
+    suction: float
+    scaled: bool = True
+
+    @property
+    def max_slope(self) -> float:
+        """max over joints and pieces of |dq/ds| [rad per unit s]."""
+        steps = np.abs(np.diff(self.knots, axis=0))
+        return float(steps.max() * (len(self.knots) - 1)) if steps.size else 0.0
+
+
+def duration(path: JointPath, speed_factor: float, v_max: float, a_max: float) -> float:
+    """Duration [s] of ``path`` at ``speed_factor``, with joint limits v_max [rad/s]
+    and a_max [rad/s^2]."""
+    if not path.scaled:
+        return path.nominal_s
+    slope = path.max_slope
+    return max(
+        path.nominal_s / speed_factor,
+        PEAK_RATE * slope / v_max,
+        float(np.sqrt(PEAK_ACCEL * slope / a_max)),
+    )
+
+
+def sample(path: JointPath, total_s: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Reference positions and velocities along ``path`` at t = dt, 2 dt, ... >= total_s.
+
+    Returns:
+        (q_ref (N, 6) [rad], qd_ref (N, 6) [rad/s]); the last row is the path's end
+        at rest.
+    """
+    n = max(1, int(np.ceil(total_s / dt - 1e-9)))
+    tau = np.minimum(np.arange(1, n + 1) * dt / total_s, 1.0)
+    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+    s_rate = 30.0 * tau**2 * (1.0 - tau) ** 2 / total_s
+    pieces = len(path.knots) - 1
+    x = s * pieces
+    i = np.minimum(x.astype(int), pieces - 1)
+    frac = (x - i)[:, None]
+    q0 = path.knots[i]
+    dq = path.knots[i + 1] - q0
+    q_ref = q0 + frac * dq
+    qd_ref = dq * (pieces * s_rate)[:, None]
+    return q_ref, qd_ref
+
+
+def as_knots(points: npt.ArrayLike) -> np.ndarray:
+    """Knots (K, 6) [rad] as a float array."""
+    return np.asarray(points, dtype=float).reshape(-1, 6)
