@@ -95,6 +95,10 @@ class PhysicsCell:
         self._seats = {k: self.routine.sites[names.buffer_slot_site(k)] for k in range(names.BUFFER_SLOTS)}
         self._human_site = self.data.site(names.HUMAN_WORK_SITE)
         self.physics_steps = 0
+        self.trace: list | None = None
+        """When a list, every stepped move is appended as (state, arm ctrl rows (N, 6),
+        suction, substeps per row),
+        so that ``twin bench`` can replay the same steps through raw ``mj_step``."""
         self.reset()
 
     # -- state ---------------------------------------------------------------
@@ -203,10 +207,22 @@ class PhysicsCell:
             q_ref, qd_ref = sample(path, duration(path, sf, p.v_max, p.a_max), p.control_dt)
             u = q_ref + self._feedforward * qd_ref
             ctrl[self._suction] = path.suction
+            if self.trace is not None:
+                self._record(u, path.suction)
             for row in u:
                 ctrl[:6] = row
                 mujoco.mj_step(m, d, nstep=self._substeps)
             self.physics_steps += len(u) * self._substeps
+
+    def _snapshot(self) -> np.ndarray:
+        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        state = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, state, spec)
+        return state
+
+    def _record(self, rows: np.ndarray, suction: float, state: np.ndarray | None = None) -> None:
+        state = self._snapshot() if state is None else state
+        self.trace.append((state, rows.copy(), float(suction), self._substeps))
 
     def _settle(self, goal: np.ndarray, pressing: bool = False) -> bool:
         """Step until the arm is within tolerance of ``goal`` and at rest. A press
@@ -214,15 +230,21 @@ class PhysicsCell:
         m, d, p = self.model, self.data, self.params
         d.ctrl[:6] = goal
         q_tol = np.inf if pressing else p.settle_q_tol
+        state = self._snapshot() if self.trace is not None else None
+        settled, chunks = False, 0
         for _ in range(int(p.settle_timeout_s / p.control_dt)):
             if (
                 np.abs(d.qpos[self._arm_q] - goal).max() < q_tol
                 and np.abs(d.qvel[self._arm_v]).max() < p.settle_qd_tol
             ):
-                return True
+                settled = True
+                break
             mujoco.mj_step(m, d, nstep=self._substeps)
-            self.physics_steps += self._substeps
-        return False
+            chunks += 1
+        self.physics_steps += chunks * self._substeps
+        if state is not None and chunks:
+            self._record(np.repeat(goal[None, :], chunks, axis=0), d.ctrl[self._suction], state)
+        return settled
 
     def _operation(
         self, name: str, paths: list[JointPath], sf: float, check, pressing: bool = False

@@ -1,0 +1,99 @@
+"""``twin bench``: how fast the physics twin runs on this machine.
+
+Three figures, each against raw ``mj_step`` measured in the same run:
+
+* ``raw_step_us``: median wall time of one raw ``mj_step`` of cell.xml [us],
+  replaying the very steps (same states, same controls) that the twin took
+  while the arm moved;
+* ``twin_step_us``: the twin's wall time per physics step while the arm moves
+  [us], everything included (IK for the jittered pick, trajectory sampling,
+  settling and part checks); ``overhead_pct`` is its excess over raw;
+* ``realtime_factor``: simulated cycle time / wall time of a full cycle; the
+  cure is a clock jump, not stepped.
+
+The machine is shared and noisy, so every figure is the median of ``repeats``
+runs, and ratios matter more than absolute times.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import mujoco
+import numpy as np
+
+from twin.robot.physics import PhysicsCell
+
+__all__ = ["run_bench"]
+
+
+def _replay(cell: PhysicsCell, trace: list) -> tuple[float, int]:
+    """Wall time [s] and step count of replaying ``trace`` through raw mj_step."""
+    m, d = cell.model, cell.data
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    ctrl = d.ctrl
+    wall, steps = 0.0, 0
+    for state, rows, suction, substeps in trace:
+        mujoco.mj_setState(m, d, state, spec)
+        ctrl[cell._suction] = suction
+        t0 = time.perf_counter()
+        for row in rows:
+            ctrl[:6] = row
+            mujoco.mj_step(m, d, nstep=substeps)
+        wall += time.perf_counter() - t0
+        steps += len(rows) * substeps
+    return wall, steps
+
+
+def run_bench(speed_factor: float = 1.0, cycles: int = 3, repeats: int = 5, seed: int = 0) -> dict:
+    """Run the benchmark; returns the figures as a dict (see the module docstring)."""
+    cell = PhysicsCell()
+    rng = np.random.default_rng(seed)
+    cell.run_cycle(speed_factor, rng, 0)  # warm the path caches
+    cell.clear_buffer()
+    twin_us, raw_us, rtf, moving_wall_per_sim, cycle_wall = [], [], [], [], []
+    for r in range(repeats):
+        cell.trace = []
+        steps0 = cell.physics_steps
+        sim, wall = 0.0, 0.0
+        for k in range(cycles):
+            t0 = time.perf_counter()
+            report = cell.run_cycle(speed_factor, rng, (r * cycles + k) % 10)
+            wall += time.perf_counter() - t0
+            sim += report.cycle_time_s
+            cell.clear_buffer()
+        trace, cell.trace = cell.trace, None
+        steps = cell.physics_steps - steps0
+        # The traced run pays for state snapshots; time an untraced run of the same
+        # cycles for the twin's own figure.
+        steps0 = cell.physics_steps
+        sim, wall = 0.0, 0.0
+        for k in range(cycles):
+            t0 = time.perf_counter()
+            report = cell.run_cycle(speed_factor, rng, (r * cycles + k) % 10)
+            wall += time.perf_counter() - t0
+            sim += report.cycle_time_s
+            cell.clear_buffer()
+        steps = cell.physics_steps - steps0
+        raw_wall, raw_steps = _replay(cell, trace)
+        cell.reset()
+        twin_us.append(wall / steps * 1e6)
+        raw_us.append(raw_wall / raw_steps * 1e6)
+        rtf.append(sim / wall)
+        cycle_wall.append(wall / cycles)
+        moving_sim = sim - cycles * cell.params.cure_s
+        moving_wall_per_sim.append(wall / moving_sim)
+    twin_med, raw_med = statistics.median(twin_us), statistics.median(raw_us)
+    return {
+        "speed_factor": speed_factor,
+        "cycles_per_repeat": cycles,
+        "repeats": repeats,
+        "timestep_s": cell.model.opt.timestep,
+        "raw_step_us": raw_med,
+        "twin_step_us": twin_med,
+        "overhead_pct": (twin_med / raw_med - 1.0) * 100.0,
+        "wall_s_per_moving_sim_s": statistics.median(moving_wall_per_sim),
+        "realtime_factor": statistics.median(rtf),
+        "cycle_wall_s": statistics.median(cycle_wall),
+    }

@@ -1,0 +1,146 @@
+"""The ``twin`` command.
+
+Sub-commands:
+  cycle       run N robot cycles in MuJoCo at a speed factor
+  bench       measure the physics twin's speed against raw mj_step
+  build-cell  recompose assets/mjcf/cell.xml from its component files
+
+A user's mistake (a bad speed factor, a missing MJCF) prints one line on stderr
+starting with ``twin: error:`` and exits with status 2; never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from twin.errors import TwinError
+
+__all__ = ["main"]
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _cmd_cycle(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from twin.cell.names import BUFFER_SLOTS
+    from twin.robot.physics import PhysicsCell, check_speed_factor
+    from twin.motion.routine import MotionParams
+
+    params = MotionParams()
+    sf = check_speed_factor(args.speed, params)
+    if args.cycles < 1:
+        raise TwinError(f"--cycles must be at least 1, got {args.cycles}")
+    cell = PhysicsCell(args.mjcf, params)
+    rng = np.random.default_rng(args.seed)
+    t0 = time.perf_counter()
+    reports = []
+    for k in range(args.cycles):
+        report = cell.run_cycle(sf, rng, k % BUFFER_SLOTS)
+        reports.append(report)
+        # No human in the loop: the buffer is emptied between cycles.
+        cell.clear_buffer()
+        if not args.json:
+            ops = ", ".join(f"{op.name} {op.duration_s:.2f}" for op in report.operations)
+            outcome = f"delivered to slot {report.slot}" if report.delivered else f"SCRAPPED ({report.fault})"
+            print(f"cycle {k + 1}: {report.cycle_time_s:.2f} s  [{ops}]  {outcome}")
+    wall = time.perf_counter() - t0
+    sim = cell.time_s
+    out = {
+        "speed_factor": sf,
+        "cycles": [r.to_json() for r in reports],
+        "mean_cycle_time_s": float(np.mean([r.cycle_time_s for r in reports])),
+        "sim_time_s": sim,
+        "physics_steps": cell.physics_steps,
+        "wall_s": wall,
+        "realtime_factor": sim / wall if wall > 0 else float("inf"),
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        delivered = sum(r.delivered for r in reports)
+        print(
+            f"{args.cycles} cycles at SF {sf}: mean cycle time {out['mean_cycle_time_s']:.2f} s, "
+            f"{delivered} delivered, {args.cycles - delivered} scrapped; "
+            f"{out['physics_steps']} physics steps, {sim:.1f} s simulated in {wall:.2f} s wall "
+            f"({out['realtime_factor']:.0f}x real time)"
+        )
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from twin.bench import run_bench
+
+    result = run_bench(cycles=args.cycles, repeats=args.repeats)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"raw mj_step of cell.xml (same steps, replayed): {result['raw_step_us']:.2f} us/step (median)")
+        print(f"twin while the arm moves:                       {result['twin_step_us']:.2f} us/step "
+              f"({result['overhead_pct']:+.1f}% over raw)")
+        print(f"twin wall time per simulated second of motion:  {result['wall_s_per_moving_sim_s'] * 1000:.2f} ms")
+        print(f"full cycle at SF 1: {result['cycle_wall_s']:.3f} s wall, "
+              f"{result['realtime_factor']:.0f}x real time")
+    return 0
+
+
+def _cmd_build_cell(args: argparse.Namespace) -> int:
+    from twin.cell.compose import CELL_XML, cell_xml_text
+
+    out = Path(args.out) if args.out else CELL_XML
+    _write_atomic(out, cell_xml_text())
+    print(f"wrote {out}")
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    from twin.cell.compose import CELL_XML
+
+    parser = argparse.ArgumentParser(prog="twin", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("cycle", help="run N robot cycles in MuJoCo")
+    p.add_argument("--speed", default=1.0, help="speed factor SF (0.5 to 3.0; default 1.0)")
+    p.add_argument("--cycles", type=int, default=1, help="number of cycles (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the infeed pose jitter (default 0)")
+    p.add_argument("--mjcf", default=str(CELL_XML), help="cell scene (default assets/mjcf/cell.xml)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=_cmd_cycle)
+
+    p = sub.add_parser("bench", help="measure speed against raw mj_step")
+    p.add_argument("--cycles", type=int, default=2, help="cycles per repeat (default 2)")
+    p.add_argument("--repeats", type=int, default=5, help="repeats; medians are reported (default 5)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("build-cell", help="recompose assets/mjcf/cell.xml")
+    p.add_argument("--out", default=None, help="output path (default assets/mjcf/cell.xml)")
+    p.set_defaults(func=_cmd_build_cell)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``twin`` console script."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except TwinError as exc:
+        print(f"twin: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("twin: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
