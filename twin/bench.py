@@ -46,44 +46,42 @@ def _replay(cell: PhysicsCell, trace: list) -> tuple[float, int]:
     return wall, steps
 
 
-def run_bench(speed_factor: float = 1.0, cycles: int = 3, repeats: int = 5, seed: int = 0) -> dict:
-    """Run the benchmark; returns the figures as a dict (see the module docstring)."""
-    cell = PhysicsCell()
+def _run_cycles(cell: PhysicsCell, speed_factor: float, cycles: int, seed: int) -> tuple[float, float, int]:
+    """(simulated s, wall s, physics steps) of ``cycles`` cycles from a fresh reset."""
+    cell.reset()
     rng = np.random.default_rng(seed)
-    cell.run_cycle(speed_factor, rng, 0)  # warm the path caches
-    cell.clear_buffer()
+    sim, wall = 0.0, 0.0
+    for k in range(cycles):
+        t0 = time.perf_counter()
+        report = cell.run_cycle(speed_factor, rng, k % 10)
+        wall += time.perf_counter() - t0
+        sim += report.cycle_time_s
+        cell.clear_buffer()
+    return sim, wall, cell.physics_steps
+
+
+def run_bench(speed_factor: float = 1.0, cycles: int = 2, repeats: int = 5, seed: int = 0) -> dict:
+    """Run the benchmark; returns the figures as a dict (see the module docstring).
+
+    Each repeat runs ``cycles`` cycles from a reset, timed; then runs them again
+    from the same reset and seed with the step trace on (the twin is
+    deterministic, so these are the very same steps) and replays that trace
+    through raw ``mj_step``.
+    """
+    cell = PhysicsCell()
     twin_us, raw_us, rtf, moving_wall_per_sim, cycle_wall = [], [], [], [], []
     for r in range(repeats):
+        sim, wall, steps = _run_cycles(cell, speed_factor, cycles, seed + r)
         cell.trace = []
-        steps0 = cell.physics_steps
-        sim, wall = 0.0, 0.0
-        for k in range(cycles):
-            t0 = time.perf_counter()
-            report = cell.run_cycle(speed_factor, rng, (r * cycles + k) % 10)
-            wall += time.perf_counter() - t0
-            sim += report.cycle_time_s
-            cell.clear_buffer()
+        _, _, traced_steps = _run_cycles(cell, speed_factor, cycles, seed + r)
         trace, cell.trace = cell.trace, None
-        steps = cell.physics_steps - steps0
-        # The traced run pays for state snapshots; time an untraced run of the same
-        # cycles for the twin's own figure.
-        steps0 = cell.physics_steps
-        sim, wall = 0.0, 0.0
-        for k in range(cycles):
-            t0 = time.perf_counter()
-            report = cell.run_cycle(speed_factor, rng, (r * cycles + k) % 10)
-            wall += time.perf_counter() - t0
-            sim += report.cycle_time_s
-            cell.clear_buffer()
-        steps = cell.physics_steps - steps0
         raw_wall, raw_steps = _replay(cell, trace)
-        cell.reset()
+        assert raw_steps == traced_steps == steps, "the twin must be deterministic"
         twin_us.append(wall / steps * 1e6)
         raw_us.append(raw_wall / raw_steps * 1e6)
         rtf.append(sim / wall)
         cycle_wall.append(wall / cycles)
-        moving_sim = sim - cycles * cell.params.cure_s
-        moving_wall_per_sim.append(wall / moving_sim)
+        moving_wall_per_sim.append(wall / (sim - cycles * cell.params.cure_s))
     twin_med, raw_med = statistics.median(twin_us), statistics.median(raw_us)
     return {
         "speed_factor": speed_factor,

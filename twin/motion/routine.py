@@ -125,6 +125,14 @@ class Routine:
         home = self.sites[names.HOME_SITE]
         self.home_q = ik.solve(home, ik.grip_yaw(home, 0.0), label="home")
         self._cached = lru_cache(maxsize=None)(self._build_fixed)
+        self._slot_travel = lru_cache(maxsize=None)(self._slot_travel_uncached)
+
+    def warm(self) -> None:
+        """Solve every cached path now (about 0.3 s), so no cycle pays for it later."""
+        for op in ("pick_upstream", "pick_component", "join", "glue"):
+            self._cached(op)
+        for slot in range(names.BUFFER_SLOTS):
+            self._cached("place", slot)
 
     # -- poses ---------------------------------------------------------------
     def _tcp_over_housing(self, seat: np.ndarray, press: float = 0.0) -> np.ndarray:
@@ -173,7 +181,8 @@ class Routine:
         q_above, yaw = self._solve_at(self._up(grip), housing_yaw, "above the infeed")
         descend = self._linear("descend to housing", q_above, self._up(grip), grip, yaw, 0.0)
         q_grip = descend.knots[-1]
-        lift = self._linear("lift housing", q_grip, grip, self._up(grip), yaw, 1.0)
+        # The lift retraces the descent, so its knots are the same IK solutions reversed.
+        lift = JointPath("lift housing", descend.knots[::-1].copy(), descend.nominal_s, 1.0)
         fixed = self._cached("pick_upstream")
         return [
             self._transit("home to infeed", self.home_q, q_above, 0.0),
@@ -204,9 +213,10 @@ class Routine:
             self._transit("return home", q, self.home_q, 0.0),
         ]
 
-    def _slot_travel(self, q_from: np.ndarray, yaw: float) -> tuple[float, float]:
-        """Largest joint travel [rad] from ``q_from`` to above any slot, and from
-        there to home."""
+    def _slot_travel_uncached(self) -> tuple[float, float]:
+        """Largest joint travel [rad] from above the cure plate to above any slot,
+        and from there to home."""
+        q_from = self._cached("place_start")[0].knots[-1]
         to_slot, to_home = 0.0, 0.0
         for k in range(names.BUFFER_SLOTS):
             above = self._up(self._tcp_over_product(self.sites[names.buffer_slot_site(k)]))
@@ -239,18 +249,18 @@ class Routine:
             q_over, yaw_over = self._solve_at(self._up(hover), 0.0, "above the housing")
             lower = self._linear("lower cap onto housing", q_over, self._up(hover), hover, yaw_over, 1.0)
             return [
-                self._transit("jig to stockpile", self._build_fixed("pick_upstream")[-1].knots[-1],
+                self._transit("jig to stockpile", self._cached("pick_upstream")[-1].knots[-1],
                               q_above_cap, 0.0),
                 down, self._dwell("suction on", q_cap, 1.0, p.vacuum_s), up,
                 self._transit("stockpile to jig", up.knots[-1], q_over, 1.0),
                 lower,
             ]
-        q_hover = self._build_fixed("pick_component")[-1].knots[-1]
+        q_hover = self._cached("pick_component")[-1].knots[-1]
         yaw_hover = self.ik.grip_yaw(hover, 0.0)
         if op == "join":
             press = self._linear("press cap", q_hover, hover, seated, yaw_hover, 1.0, speed=0.01)
             return [press, self._dwell("hold press", press.knots[-1], 1.0, p.press_hold_s)]
-        q_seated = self._build_fixed("join")[-1].knots[-1]
+        q_seated = self._cached("join")[-1].knots[-1]
         cure = s[names.CURE_SITE]
         release_cure = self._tcp_over_product(cure, press=0.0005)
         if op == "glue":
@@ -270,11 +280,14 @@ class Routine:
                 down,
                 self._dwell("suction off", down.knots[-1], 0.0, p.vacuum_s),
             ]
-        if op == "place":
-            q_cure = self._build_fixed("glue")[-1].knots[-1]
+        if op == "place_start":
+            q_cure = self._cached("glue")[-1].knots[-1]
             yaw_cure = self.ik.grip_yaw(release_cure, 0.0)
-            grip_cure = self._tcp_over_product(cure, press=0.0005)
-            lift = self._linear("lift from cure", q_cure, release_cure, self._up(grip_cure), yaw_cure, 1.0)
+            lift = self._linear("lift from cure", q_cure, release_cure, self._up(release_cure), yaw_cure, 1.0)
+            return [lift]
+        if op == "place":
+            q_cure = self._cached("glue")[-1].knots[-1]
+            lift = self._cached("place_start")[0]
             slot_seat = s[names.buffer_slot_site(slot)]
             release_slot = self._tcp_over_product(slot_seat)
             q_above_slot, yaw_slot = self._solve_at(self._up(release_slot), 0.0, f"above buffer slot {slot}")
@@ -284,7 +297,7 @@ class Routine:
             up = self._linear("leave slot", q_rel, release_slot, self._up(release_slot), yaw_slot, 0.0)
             # Every slot gets the nominal time of the farthest one, so that the cycle
             # time does not depend on which slot is free.
-            to_slot, to_home = self._slot_travel(lift.knots[-1], yaw_slot)
+            to_slot, to_home = self._slot_travel()
             return [
                 self._dwell("suction on", q_cure, 1.0, p.vacuum_s),
                 lift,

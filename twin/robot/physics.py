@@ -77,6 +77,7 @@ class PhysicsCell:
         self.model = load_cell_model(self.mjcf)
         self.data = mujoco.MjData(self.model)
         self.routine = Routine(self.model, self.params)
+        self.routine.warm()
         m = self.model
         self._arm_q = np.array([m.joint(j).qposadr[0] for j in names.ARM_JOINTS])
         self._arm_v = np.array([m.joint(j).dofadr[0] for j in names.ARM_JOINTS])

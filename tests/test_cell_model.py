@@ -1,0 +1,90 @@
+"""The composed scene: loads plainly, is current, and steps cleanly."""
+
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+from twin.cell import names
+from twin.cell.compose import CELL_XML, POOL_SIZE, cell_xml_text
+from twin.cell.load import load_cell_model
+from twin.errors import TwinError
+
+
+def test_cell_xml_loads_with_plain_mujoco_and_has_every_component():
+    model = mujoco.MjModel.from_xml_path(str(CELL_XML))
+    for site in ("infeed_seat", "stockpile_seat", "jig_seat", "glue_start", "cure_seat", "human_work"):
+        assert model.site(site).id >= 0
+    assert sum(model.site(i).name.startswith("buffer_slot_") for i in range(model.nsite)) == 10
+    for camera in names.CAMERAS:
+        assert model.camera(camera).id >= 0
+    assert model.nu == 7  # six servos + suction
+    assert model.neq == POOL_SIZE
+    free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+    assert len(free) == 2 * POOL_SIZE
+
+
+def test_committed_cell_xml_is_what_the_components_compose_to():
+    assert CELL_XML.read_text() == cell_xml_text(), "run `twin build-cell` and commit assets/mjcf/cell.xml"
+
+
+def test_the_gripper_holds_by_contact_not_by_a_weld():
+    model = load_cell_model()
+    for i in range(model.neq):
+        bodies = {model.body(model.eq_obj1id[i]).name, model.body(model.eq_obj2id[i]).name}
+        assert not any(b.startswith(names.GRIPPER_PREFIX) or b.startswith(names.ARM_PREFIX) for b in bodies)
+    assert model.actuator(names.SUCTION_ACTUATOR).trntype == mujoco.mjtTrn.mjTRN_BODY
+
+
+def test_scene_steps_10_s_of_noisy_control_without_warnings():
+    model = load_cell_model()
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    rng = np.random.default_rng(0)
+    home = model.key_qpos[0][:6].copy()
+    lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+    steps = int(10.0 / model.opt.timestep)
+    for k in range(steps):
+        if k % 10 == 0:
+            data.ctrl[:6] = home + rng.normal(0.0, 0.2, 6)
+            data.ctrl[6] = rng.uniform(0.0, 1.0)
+            data.ctrl[:] = np.clip(data.ctrl, lo, hi)
+        mujoco.mj_step(model, data)
+    assert all(w.number == 0 for w in data.warning), [
+        (mujoco.mjtWarning(i).name, w.number) for i, w in enumerate(data.warning) if w.number
+    ]
+    assert np.all(np.isfinite(data.qpos))
+
+
+@pytest.mark.parametrize(
+    "content, expected",
+    [
+        (None, "not found"),
+        ("<mujoco><worldbody><geom size='1'", "does not compile"),
+        ("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>", "has no site named"),
+    ],
+)
+def test_bad_mjcf_gives_a_clear_error(tmp_path, content, expected):
+    path = tmp_path / "cell.xml"
+    if content is not None:
+        path.write_text(content)
+    with pytest.raises(TwinError, match=expected):
+        load_cell_model(path)
+
+
+def test_cli_reports_user_mistakes_in_one_line_without_traceback(tmp_path):
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco>")
+    for argv, expected in [
+        (["cycle", "--speed", "7"], "speed factor 7 is out of range"),
+        (["cycle", "--speed", "fast"], "speed factor must be a number"),
+        (["cycle", "--mjcf", str(bad)], "does not compile"),
+        (["cycle", "--mjcf", str(tmp_path / "missing.xml")], "not found"),
+    ]:
+        proc = subprocess.run([sys.executable, "-m", "twin.cli", *argv], capture_output=True, text=True)
+        assert proc.returncode == 2
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("twin: error:") and expected in lines[0], proc.stderr
+        assert "Traceback" not in proc.stderr

@@ -1,0 +1,76 @@
+"""The MJCF arm against UR's DH table."""
+
+import mujoco
+import numpy as np
+
+from twin.cell import names
+from twin.cell.compose import ASSETS
+from twin.cell.dh import UR5E_COM, UR5E_MASSES, dh_forward
+from twin.cell.load import load_cell_model
+
+ARM_XML = ASSETS / "ur5e" / "ur5e.xml"
+
+
+def _frame(data, site):
+    return data.site(site).xpos.copy(), data.site(site).xmat.reshape(3, 3).copy()
+
+
+def test_flange_matches_dh_anywhere_in_the_joint_range():
+    model = mujoco.MjModel.from_xml_path(str(ARM_XML))
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(0)
+    lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
+    for _ in range(500):
+        q = rng.uniform(lo, hi)
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        base_p, base_r = _frame(data, "base")
+        flange_p, flange_r = _frame(data, "flange")
+        expected = dh_forward(q)
+        p = base_r.T @ (flange_p - base_p)
+        r = base_r.T @ flange_r
+        assert np.linalg.norm(p - expected[:3, 3]) < 1e-3
+        angle = np.arccos(np.clip((np.trace(r.T @ expected[:3, :3]) - 1) / 2, -1, 1))
+        assert np.degrees(angle) < 0.5
+
+
+def test_flange_matches_dh_in_the_composed_cell():
+    model = load_cell_model()
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(1)
+    qadr = [model.joint(j).qposadr[0] for j in names.ARM_JOINTS]
+    for _ in range(100):
+        q = rng.uniform(-np.pi, np.pi, 6)
+        data.qpos[qadr] = q
+        mujoco.mj_kinematics(model, data)
+        base_p, base_r = _frame(data, names.BASE_SITE)
+        flange_p, _ = _frame(data, names.FLANGE_SITE)
+        assert np.linalg.norm(base_r.T @ (flange_p - base_p) - dh_forward(q)[:3, 3]) < 1e-3
+
+
+def test_link_masses_and_centres_of_mass_follow_the_dh_table():
+    model = mujoco.MjModel.from_xml_path(str(ARM_XML))
+    data = mujoco.MjData(model)
+    q = np.array([0.3, -1.1, 0.7, -0.4, 1.2, 0.5])
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    links = ["shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link"]
+    base_p, base_r = _frame(data, "base")
+    for i, link in enumerate(links):
+        body = model.body(link)
+        assert np.isclose(body.mass[0], UR5E_MASSES[i])
+        frame_i = dh_forward(q, upto=i + 1)
+        expected = frame_i[:3, :3] @ UR5E_COM[i] + frame_i[:3, 3]
+        com = base_r.T @ (data.xipos[body.id] - base_p)
+        assert np.linalg.norm(com - expected) < 1e-6
+
+
+def test_joint_ranges_and_speed_limit_are_the_ur5e_datasheet_values():
+    from twin.motion.routine import MotionParams
+
+    model = mujoco.MjModel.from_xml_path(str(ARM_XML))
+    for joint in ("shoulder_pan", "shoulder_lift", "wrist_1", "wrist_2", "wrist_3"):
+        assert np.allclose(model.joint(joint).range, [-2 * np.pi, 2 * np.pi], atol=1e-5)
+    assert np.allclose(model.joint("elbow").range, [-np.pi, np.pi], atol=1e-5)
+    assert np.isclose(MotionParams().v_max, np.radians(180.0))
