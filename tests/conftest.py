@@ -23,3 +23,11 @@ def cell(shared_cell: PhysicsCell) -> PhysicsCell:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(7)
+
+
+@pytest.fixture(scope="session")
+def calibrated():
+    from twin.config import load_config
+    from twin.robot.backends import CalibratedBackend
+
+    return CalibratedBackend(load_config())

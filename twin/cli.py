@@ -2,6 +2,7 @@
 
 Sub-commands:
   cycle       run N robot cycles in MuJoCo at a speed factor
+  simulate    run the line (robot -> buffer -> human) over days of shifts
   bench       measure the physics twin's speed against raw mj_step
   build-cell  recompose assets/mjcf/cell.xml from its component files
 
@@ -77,6 +78,71 @@ def _cmd_cycle(args: argparse.Namespace) -> int:
     return 0
 
 
+def _resolve_controller(name: str, cfg, backend):
+    from twin.control import FeedbackController, StaticController
+
+    if name == "static":
+        return StaticController(1.0)
+    if name == "feedback":
+        return FeedbackController(cfg, backend.table)
+    if not Path(name).exists():
+        raise TwinError(f"policy {name!r} is neither static, feedback nor an existing policy path")
+    from twin.rl.policy import load_policy_controller
+
+    return load_policy_controller(Path(name), cfg)
+
+
+def _simulate_overrides(args: argparse.Namespace) -> dict:
+    line = {}
+    if args.start_weekday is not None:
+        line["start_weekday"] = args.start_weekday
+    if args.shift_order is not None:
+        line["shift_order"] = args.shift_order
+    if args.target_per_hour is not None:
+        line["target_per_hour"] = args.target_per_hour
+    return {"line": line} if line else {}
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from twin.config import load_config
+    from twin.line import Line, line_report, write_trace
+    from twin.robot.backends import make_backend
+
+    if args.days < 1:
+        raise TwinError(f"--days must be at least 1, got {args.days}")
+    cfg = load_config(args.config, _simulate_overrides(args))
+    progress = (lambda msg: print(f"twin: {msg}", file=sys.stderr))
+    backend = make_backend(args.backend, cfg, Path(args.mjcf), progress=progress)
+    controller = _resolve_controller(args.policy, cfg, backend)
+    line = Line(cfg, backend, np.random.default_rng(args.seed), days=args.days, trace=bool(args.trace))
+    t0 = time.perf_counter()
+    line.run(controller)
+    wall = time.perf_counter() - t0
+    report = line_report(line)
+    out = {"policy": args.policy, "backend": args.backend, **report, "wall_s": wall}
+    if args.trace:
+        write_trace(args.trace, line.trace)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"policy {args.policy}, backend {args.backend}, {args.days} day(s), seed {args.seed}")
+    print(f"{'day':>4} {'weekday':>7} {'order':>5} {'shift':>6} {'op':>2} {'products':>8} {'scrap':>5} "
+          f"{'robot idle s':>12} {'human idle s':>12} {'robot CT':>8} {'human CT':>8}")
+    for d, day in enumerate(out["days"], 1):
+        for s in day["shifts"]:
+            rct = f"{s['mean_robot_ct_s']:.2f}" if s["mean_robot_ct_s"] is not None else "-"
+            hct = f"{s['mean_human_ct_s']:.2f}" if s["mean_human_ct_s"] is not None else "-"
+            print(f"{d:>4} {day['weekday']:>7} {day['shift_order']:>5} {s['shift']:>6} {s['operator']:>2} "
+                  f"{s['products']:>8} {s['scrapped']:>5} {s['robot_idle_s']:>12.1f} {s['human_idle_s']:>12.1f} "
+                  f"{rct:>8} {hct:>8}")
+    t = out["totals"]
+    print(f"totals: {t['products']} products, {t['scrapped']} scrapped, robot idle {t['robot_idle_s']:.1f} s, "
+          f"human idle {t['human_idle_s']:.1f} s, idle {t['idle_s']:.1f} s; {wall:.3f} s wall")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from twin.bench import run_bench
 
@@ -115,6 +181,21 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--mjcf", default=str(CELL_XML), help="cell scene (default assets/mjcf/cell.xml)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_cycle)
+
+    p = sub.add_parser("simulate", help="run the line: robot -> buffer -> human")
+    p.add_argument("--policy", default="static", help="static, feedback, or the path of a trained policy")
+    p.add_argument("--backend", default="calibrated", choices=("physics", "calibrated"),
+                   help="robot backend (default calibrated)")
+    p.add_argument("--days", type=int, default=1, help="working days; day 6 is the next Monday (default 1)")
+    p.add_argument("--start-weekday", default=None, help="mon..fri (default from the config: mon)")
+    p.add_argument("--shift-order", default=None, help="operators of the AM, midday, PM shifts, e.g. 123")
+    p.add_argument("--target-per-hour", type=float, default=None, help="demand [products/h] (default 72)")
+    p.add_argument("--config", default=None, help="TOML config overlaying the defaults")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run (default 0)")
+    p.add_argument("--trace", default=None, help="write one CSV row per completed station cycle")
+    p.add_argument("--mjcf", default=str(CELL_XML), help="cell scene (default assets/mjcf/cell.xml)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("bench", help="measure speed against raw mj_step")
     p.add_argument("--cycles", type=int, default=2, help="cycles per repeat (default 2)")

@@ -1,0 +1,189 @@
+"""The line's event logic: whole traces, invariants, idle accounting, backends."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from twin.config import load_config
+from twin.control import FeedbackController, StaticController
+from twin.line import Line, line_report
+from twin.robot.backends import CalibratedBackend, PhysicsBackend
+
+
+class FixedBackend:
+    """A robot that always takes ``pre`` s to be ready and ``place`` s to place."""
+
+    name = "fixed"
+
+    def __init__(self, pre: float, place: float) -> None:
+        self.pre, self.place_s = pre, place
+
+    def reset(self):
+        pass
+
+    def begin(self, t, sf, rng):
+        return self.pre, False
+
+    def place(self, t, slot):
+        return self.place_s, False
+
+    def take(self, t, slot):
+        pass
+
+    def human_done(self, t):
+        pass
+
+    def expected_cycle_time(self, sf):
+        return self.pre + self.place_s
+
+
+def _hand_config(capacity=2, human_ct=100.0, shift_s=120.0):
+    operator = {"base_ct_s": human_ct, "fatigue_end": 1.0, "shift_modifiers": [1, 1, 1],
+                "weekday_modifiers": [1, 1, 1, 1, 1]}
+    return load_config(overrides={
+        "line": {"buffer_capacity": capacity, "shift_hours": shift_s / 3600.0},
+        "operators": [dict(operator, id=k) for k in (1, 2, 3)],
+    })
+
+
+def test_whole_event_trace_of_a_small_hand_checked_case():
+    """Robot 30 s + 10 s place, human 100 s, buffer of 2, a 360 s run."""
+    line = Line(_hand_config(), FixedBackend(30.0, 10.0), np.random.default_rng(0), events=True)
+    line.run(StaticController())
+    R, H = "robot", "human"
+    assert line.events == [
+        (0, R, "start"), (40, R, "deliver"), (40, H, "take"), (40, R, "start"),
+        (80, R, "deliver"), (80, R, "start"), (120, R, "deliver"), (120, R, "start"),
+        (140, H, "done"), (140, H, "take"), (160, R, "deliver"), (160, R, "start"),
+        (190, R, "blocked"), (240, H, "done"), (240, H, "take"), (250, R, "deliver"),
+        (250, R, "start"), (280, R, "blocked"), (340, H, "done"), (340, H, "take"),
+        (350, R, "deliver"), (350, R, "start"),
+    ]
+    robot = [(r[0], r[1], r[7], r[8], r[9], r[10]) for r in line.trace if r[2] == R]
+    human = [(r[0], r[1], r[7], r[8], r[9], r[10]) for r in line.trace if r[2] == H]
+    # (t_start, t_end, cycle_time, idle_before, buffer_after, product)
+    assert robot == [(0, 40, 40, 0, 1, 0), (40, 80, 40, 0, 1, 1), (80, 120, 40, 0, 2, 2),
+                     (120, 160, 40, 0, 2, 3), (160, 250, 40, 50, 2, 4), (250, 350, 40, 60, 2, 5)]
+    assert human == [(40, 140, 100, 40, 0, 0), (140, 240, 100, 0, 1, 1), (240, 340, 100, 0, 1, 2)]
+    totals = line_report(line)["totals"]
+    assert totals["robot_idle_s"] == 110 and totals["human_idle_s"] == 40 and totals["products"] == 3
+    # Shift attribution by start time: 120 s shifts.
+    shifts = [(r[4], r[2]) for r in line.trace]
+    assert ("am", R) in shifts and ("midday", R) in shifts and ("pm", R) in shifts
+
+
+def _check_invariants(line):
+    c, cap = line.counters, line.cfg.line.buffer_capacity
+    assert c.made == c.delivered + c.scrapped
+    assert c.delivered == len(line.buffer) + c.taken
+    assert c.taken == c.finished + (1 if line._h_busy else 0)
+    assert 0 <= len(line.buffer) <= cap
+    assert len(line.buffer) + len(line.free_slots) <= cap
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_conservation_and_buffer_bounds_at_every_event(seed, calibrated):
+    rng = np.random.default_rng(seed)
+    capacity = int(rng.integers(1, 11))
+    cfg = load_config(overrides={
+        "line": {"buffer_capacity": capacity, "shift_hours": 1.0},
+        "human": {"variability_cv": float(rng.uniform(0, 0.3))},
+        "operators": [{"id": k, "base_ct_s": float(rng.uniform(25, 90))} for k in (1, 2, 3)],
+    })
+    speeds = rng.uniform(0.5, 1.5, 10000)
+    line = Line(cfg, calibrated, np.random.default_rng(seed), on_event=_check_invariants)
+    k = 0
+    while not line.done:
+        line.step(float(speeds[k]))
+        k += 1
+        _check_invariants(line)
+        if not line.done:  # a product may be in the cup when the run ends
+            assert len(line.buffer) + len(line.free_slots) == capacity
+    # Idle happens only when blocked (buffer full) or starved (buffer empty).
+    for r in line.trace:
+        if r[2] == "robot" and r[8] > 0:
+            assert r[9] == capacity
+        if r[2] == "human" and r[8] > 0:
+            assert r[9] == 0
+
+
+def test_calibrated_line_is_deterministic_under_a_seed(calibrated):
+    cfg = load_config(overrides={"human": {"variability_cv": 0.1}})
+
+    def run(seed):
+        line = Line(cfg, calibrated, np.random.default_rng(seed))
+        line.run(FeedbackController(cfg, calibrated.table))
+        return line.trace
+
+    assert run(3) == run(3)
+    assert run(3) != run(4)
+
+
+def test_calibrated_agrees_with_physics_over_one_shift(calibrated):
+    """Same SF sequence and seed; a 30-minute shift keeps the physics run short."""
+    cfg = load_config(overrides={"line": {"shift_hours": 0.5}})
+    speeds = [0.8, 1.0, 1.2, 1.4, 0.6, 1.1]
+
+    def run(backend):
+        line = Line(cfg, backend, np.random.default_rng(5), days=1)
+        k = 0
+        while not line.done and line.t_robot < cfg.line.shift_hours * 3600:
+            line.step(speeds[k % len(speeds)])
+            k += 1
+        robot = [r[7] for r in line.trace if r[2] == "robot"]
+        return np.mean(robot), len(robot)
+
+    physics = PhysicsBackend(cfg, table=calibrated.table)
+    (ct_p, n_p), (ct_c, n_c) = run(physics), run(calibrated)
+    assert abs(ct_c - ct_p) / ct_p < 0.01
+    assert abs(n_c - n_p) <= 1
+
+
+def test_physics_buffer_matches_the_line(calibrated):
+    cfg = load_config(overrides={"line": {"shift_hours": 0.1},
+                                 "operators": [{"id": k, "base_ct_s": 70.0} for k in (1, 2, 3)]})
+    backend = PhysicsBackend(cfg, table=calibrated.table)
+    line = Line(cfg, backend, np.random.default_rng(0))
+    while not line.done:
+        line.step(1.5)
+        assert sorted(backend.cell.slots) == sorted(slot for _, slot, _ in line.buffer)
+        for slot, index in backend.cell.slots.items():
+            housing, _ = backend.cell.product_pose(index)
+            seat = backend.cell.model.site(f"buffer_slot_{slot}").pos
+            assert np.linalg.norm(housing[:2] - seat[:2]) < 0.035
+    assert line.counters.delivered >= 10
+
+
+def test_simulate_json_and_trace_agree(tmp_path):
+    trace = tmp_path / "trace.csv"
+    proc = subprocess.run(
+        [sys.executable, "-m", "twin.cli", "simulate", "--policy", "feedback", "--days", "6",
+         "--start-weekday", "thu", "--trace", str(trace), "--json"],
+        capture_output=True, text=True, check=True,
+    )
+    out = json.loads(proc.stdout)
+    assert set(out) == {"policy", "backend", "days", "totals", "wall_s"}
+    assert [d["weekday"] for d in out["days"]] == ["thu", "fri", "mon", "tue", "wed", "thu"]
+    assert [d["shift_order"] for d in out["days"]] == ["123", "123", "231", "231", "231", "231"]
+    for day in out["days"]:
+        for s in day["shifts"]:
+            assert set(s) == {"shift", "operator", "products", "scrapped", "robot_idle_s", "human_idle_s",
+                              "mean_robot_ct_s", "mean_human_ct_s"}
+    lines = trace.read_text().splitlines()
+    assert lines[0] == ("t_start_s,t_end_s,station,weekday,shift,operator,speed_factor,cycle_time_s,"
+                        "idle_before_s,buffer_after,product_id")
+    rows = [line.split(",") for line in lines[1:]]
+    robot = [r for r in rows if r[2] == "robot"]
+    human = [r for r in rows if r[2] == "human"]
+    t = out["totals"]
+    assert len(human) == t["products"]
+    assert sum(1 for r in robot if r[10] == "") == t["scrapped"]
+    assert sum(float(r[8]) for r in robot) == pytest.approx(t["robot_idle_s"], abs=1e-2)
+    assert sum(float(r[8]) for r in human) == pytest.approx(t["human_idle_s"], abs=1e-2)
+    assert t["idle_s"] == pytest.approx(t["robot_idle_s"] + t["human_idle_s"])
+    first = out["days"][0]["shifts"][1]
+    mine = [float(r[7]) for r in robot if r[3] == "thu" and r[4] == "midday" and float(r[0]) < 86400]
+    assert np.mean(mine) == pytest.approx(first["mean_robot_ct_s"], rel=1e-6)

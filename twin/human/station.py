@@ -1,0 +1,79 @@
+"""The manual station (cell 2): a human operator's cycle time, paper eq. 4.
+
+    CT(n, weekday, shift, t) = CT_n x WM_n(weekday) x SM_n(shift) x FM_n(t)
+
+* ``linear`` fatigue (the paper, PAPER.md): FM rises linearly from 1 at the
+  start of the shift to the table's end-of-shift value.
+* ``recovery`` fatigue (Jaber & Neumann 2010, "Modelling worker fatigue and
+  recovery in dual-resource constrained systems", Computers & Industrial
+  Engineering 59(1) 75-84): a fatigue level F in [0, 1) builds while the
+  operator works, F <- 1 - (1 - F) exp(-lambda dt), and recovers while the
+  operator is starved, F <- F exp(-mu dt). FM = 1 + (FM_end - 1) F / F_shift,
+  with F_shift = 1 - exp(-lambda T_shift), so an operator who never waits
+  ends the shift at the table's value, as in the linear model, while one who
+  is often starved ends it fresher.
+
+A new operator (a new shift) starts with no fatigue. Per-cycle variability is
+a seeded lognormal factor of mean 1 and the configured coefficient of
+variation; off by default.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from twin.config import HumanConfig, Operator, TwinConfig
+from twin.human.calendar import ShiftSlot
+
+__all__ = ["HumanStation", "eq4_cycle_time"]
+
+
+def eq4_cycle_time(op: Operator, weekday: int, shift: int, fatigue_modifier: float) -> float:
+    """Paper eq. 4 [s] for operator ``op`` on ``weekday`` (0 = Mon) in ``shift`` (0 = AM)."""
+    return op.base_ct_s * op.weekday_modifiers[weekday] * op.shift_modifiers[shift] * fatigue_modifier
+
+
+class HumanStation:
+    """The operator on duty and their fatigue; gives the cycle time of each product."""
+
+    def __init__(self, cfg: TwinConfig) -> None:
+        self._cfg: HumanConfig = cfg.human
+        self._operators = {op.id: op for op in cfg.operators}
+        self._shift_s = cfg.line.shift_hours * 3600.0
+        rec = cfg.human.recovery
+        self._lam = rec.fatigue_rate_per_h / 3600.0
+        self._mu = rec.recovery_rate_per_h / 3600.0
+        self._f_shift = 1.0 - math.exp(-self._lam * self._shift_s)
+        cv = cfg.human.variability_cv
+        self._sigma = math.sqrt(math.log1p(cv * cv)) if cv > 0 else 0.0
+        self.reset()
+
+    def reset(self) -> None:
+        self._shift_index = -1
+        self._fatigue = 0.0
+        self._last_t = 0.0
+
+    def fatigue_modifier(self, op: Operator, slot: ShiftSlot, t: float) -> float:
+        """FM at line time ``t`` [s] for ``op`` on ``slot`` (call in time order)."""
+        if self._cfg.fatigue_model == "linear":
+            progress = min(max((t - slot.start_s) / self._shift_s, 0.0), 1.0)
+            return 1.0 + (op.fatigue_end - 1.0) * progress
+        return 1.0 + (op.fatigue_end - 1.0) * self._fatigue / self._f_shift
+
+    def start_cycle(self, slot: ShiftSlot, t: float, rng: np.random.Generator) -> tuple[int, float]:
+        """The operator on duty takes a product at ``t`` [s]: (operator id, cycle time [s])."""
+        op = self._operators[slot.operator_id]
+        if slot.index != self._shift_index:
+            self._shift_index = slot.index
+            self._fatigue = 0.0
+        elif self._cfg.fatigue_model == "recovery":
+            self._fatigue *= math.exp(-self._mu * (t - self._last_t))
+        ct = eq4_cycle_time(op, slot.weekday, slot.shift, self.fatigue_modifier(op, slot, t))
+        if self._sigma > 0.0:
+            ct *= math.exp(rng.normal(-0.5 * self._sigma**2, self._sigma))
+        if self._cfg.fatigue_model == "recovery":
+            self._fatigue = 1.0 - (1.0 - self._fatigue) * math.exp(-self._lam * ct)
+        self._last_t = t + ct
+        return op.id, ct

@@ -1,0 +1,358 @@
+"""The line: robot cell -> buffer -> manual station, as a discrete-event simulation.
+
+The robot starts a cycle whenever it is free; a controller picks the speed
+factor at each start. It needs a free buffer slot only for its place step:
+when the buffer is full the robot is **blocked**, product in the cup, until the
+human takes a product out (robot idle). The human takes the oldest product as
+soon as they are free; when the buffer is empty the operator is **starved**
+(human idle). Nothing else makes either station wait: upstream always has
+parts, downstream always takes finished goods.
+
+Shift boundaries: the line runs on. The buffer carries over; the operator in
+the middle of a product finishes it (it counts for the shift it was started
+in, under that operator); the next product is taken by the new operator, who
+starts the shift free of fatigue. Days follow each other with the same buffer;
+the weekend is a pause.
+
+Bookkeeping: every completed station cycle is one trace row, attributed to the
+shift and operator on duty when it **started**. A row's ``idle_before_s`` is
+the blocked (robot: before its place step) or starved (human: before its take)
+time of that cycle, so the JSON totals are sums over rows: a cycle still open
+when the run ends is not booked.
+"""
+
+from __future__ import annotations
+
+import csv
+import heapq
+import io
+import os
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from twin.config import TwinConfig
+from twin.human.calendar import Calendar
+from twin.human.station import HumanStation
+from twin.robot.backends import RobotBackend
+
+__all__ = ["Line", "Observation", "CycleOutcome", "TRACE_HEADER", "write_trace"]
+
+TRACE_HEADER = (
+    "t_start_s", "t_end_s", "station", "weekday", "shift", "operator", "speed_factor",
+    "cycle_time_s", "idle_before_s", "buffer_after", "product_id",
+)
+ROBOT, HUMAN = "robot", "human"
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a controller sees at the start of a robot cycle (paper §3, plus time).
+
+    Times in seconds; ``bc`` in products.
+    """
+
+    ct: float
+    """The robot's last cycle time (working time)."""
+    tct: float
+    """Target cycle time: time left in the shift / products still needed (the time
+    left itself once the shift's target is met)."""
+    cct: float
+    """The collaborator's (human's) last cycle time."""
+    it: float
+    """Robot idle (blocked) time in the last robot cycle."""
+    cit: float
+    """Collaborator idle (starved) time during the last robot cycle."""
+    sf: float
+    """The speed factor of the last cycle."""
+    bc: int
+    """Products in the buffer now."""
+    shift_progress: float
+    """Fraction of the current shift elapsed, 0..1."""
+    weekday: int
+    """0 = Monday .. 4 = Friday."""
+    shift: int
+    """0 = AM, 1 = midday, 2 = PM."""
+    t: float
+    """Line time [s]."""
+
+
+@dataclass(frozen=True)
+class CycleOutcome:
+    """What one robot cycle did (the reward is computed from this)."""
+
+    ct: float
+    it: float
+    cit: float
+    delivered: bool
+    scrapped: bool
+    t_end: float
+
+
+@dataclass
+class _ShiftTotals:
+    products: int = 0
+    scrapped: int = 0
+    delivered: int = 0
+    robot_idle_s: float = 0.0
+    human_idle_s: float = 0.0
+    robot_ct_sum: float = 0.0
+    robot_cycles: int = 0
+    human_ct_sum: float = 0.0
+    human_cycles: int = 0
+
+
+@dataclass
+class _Counters:
+    made: int = 0
+    delivered: int = 0
+    scrapped: int = 0
+    taken: int = 0
+    finished: int = 0
+
+
+class Line:
+    """The line over ``days`` working days, stepped one robot cycle at a time.
+
+    Args:
+        cfg: the configuration.
+        backend: the robot backend (physics or calibrated).
+        rng: the run's random generator (the backend's and the human's draws).
+        days: working days to simulate.
+        trace: keep one row per completed station cycle.
+        events: keep the event list ``[(t, station, event), ...]`` (for tests).
+        on_event: a callable run with the line after every event.
+    """
+
+    def __init__(self, cfg: TwinConfig, backend: RobotBackend, rng: np.random.Generator,
+                 days: int = 1, trace: bool = True, events: bool = False, on_event=None) -> None:
+        self.cfg = cfg
+        self.backend = backend
+        self.rng = rng
+        self.calendar = Calendar(cfg.line)
+        self.human = HumanStation(cfg)
+        self.days = days
+        self.horizon = days * self.calendar.day_s
+        self._keep_trace = trace
+        self._keep_events = events or on_event is not None
+        self.on_event = on_event
+        """Called with the line after every event (with ``events`` on), e.g. to check invariants."""
+        self._target_per_shift = cfg.line.target_per_hour * cfg.line.shift_hours
+        self.reset()
+
+    # -- state ------------------------------------------------------------------
+    def reset(self) -> None:
+        """Empty buffer, both stations idle at t = 0."""
+        self.backend.reset()
+        self.human.reset()
+        cap = self.cfg.line.buffer_capacity
+        self.free_slots = list(range(cap))
+        heapq.heapify(self.free_slots)
+        self.buffer: deque[tuple[int, int, float]] = deque()  # (product id, slot, arrival [s]), oldest first
+        self.t_robot = 0.0
+        self.done = False
+        self.counters = _Counters()
+        self.shifts: dict[int, _ShiftTotals] = {}
+        self.trace: list[tuple] = []
+        self.events: list[tuple[float, str, str]] = []
+        # human state
+        self._h_busy = False
+        self._h_done = 0.0
+        self._h_free_since = 0.0
+        self._h_job: tuple | None = None  # (product id, t_take, operator, shift index, ct, idle, buffer after)
+        self._h_idle_booked = 0.0
+        # last-cycle figures for the observation
+        self._sf = self.cfg.robot.initial_speed
+        self._ct = self.backend.expected_cycle_time(self._sf)
+        self._cct = self._ct
+        self._it = 0.0
+        self._cit = 0.0
+        self._next_product = 0
+
+    def _totals(self, index: int) -> _ShiftTotals:
+        t = self.shifts.get(index)
+        if t is None:
+            t = self.shifts[index] = _ShiftTotals()
+        return t
+
+    def _event(self, t: float, station: str, what: str) -> None:
+        self.events.append((round(t, 6), station, what))
+        if self.on_event is not None:
+            self.on_event(self)
+
+    @property
+    def buffer_count(self) -> int:
+        """Products sitting in the buffer (not counting one being placed)."""
+        return len(self.buffer)
+
+    def human_idle_until(self, t: float) -> float:
+        """Starved time of the human from 0 to ``t`` [s], open interval included."""
+        open_idle = 0.0 if self._h_busy else max(0.0, t - self._h_free_since)
+        return self._h_idle_booked + open_idle
+
+    # -- the human ----------------------------------------------------------------
+    def _human_until(self, t_limit: float) -> None:
+        """Run the manual station's events up to ``t_limit`` [s]."""
+        while True:
+            if self._h_busy:
+                t_done = self._h_done
+                if t_done > t_limit or t_done > self.horizon:
+                    return
+                self._finish_human(t_done)
+            if not self.buffer:
+                return
+            t_take = max(self._h_free_since, self.buffer[0][2])
+            if t_take > t_limit or t_take >= self.horizon:
+                return
+            self._take(t_take)
+
+    def _take(self, t: float) -> None:
+        pid, slot, _ = self.buffer.popleft()
+        heapq.heappush(self.free_slots, slot)
+        self.backend.take(t, slot)
+        shift = self.calendar.at(t)
+        operator, ct = self.human.start_cycle(shift, t, self.rng)
+        idle = t - self._h_free_since
+        self._h_idle_booked += idle
+        self._h_job = (pid, t, operator, shift.index, ct, idle, len(self.buffer))
+        self._h_busy = True
+        self._h_done = t + ct
+        self.counters.taken += 1
+        if self._keep_events:
+            self._event(t, HUMAN, "take")
+
+    def _finish_human(self, t: float) -> None:
+        pid, t_take, operator, shift_index, ct, idle, buffer_after = self._h_job
+        totals = self._totals(shift_index)
+        totals.products += 1
+        totals.human_idle_s += idle
+        totals.human_ct_sum += ct
+        totals.human_cycles += 1
+        self.counters.finished += 1
+        self._cct = ct
+        self._h_busy = False
+        self._h_free_since = t
+        self.backend.human_done(t)
+        if self._keep_trace:
+            info = self.calendar.shift(shift_index)
+            self.trace.append((t_take, t, HUMAN, info.weekday_name, info.shift_name, operator,
+                               "", ct, idle, buffer_after, pid))
+        if self._keep_events:
+            self._event(t, HUMAN, "done")
+
+    # -- the robot ----------------------------------------------------------------
+    def observe(self) -> Observation:
+        """The controller's view at the start of the next robot cycle."""
+        t = self.t_robot
+        shift = self.calendar.at(min(t, self.horizon - 1e-9))
+        left = shift.end_s - t
+        delivered = self._totals(shift.index).delivered
+        needed = self._target_per_shift - delivered
+        tct = left / needed if needed >= 1.0 else left
+        return Observation(
+            ct=self._ct, tct=tct, cct=self._cct, it=self._it, cit=self._cit, sf=self._sf,
+            bc=len(self.buffer), shift_progress=(t - shift.start_s) / self.calendar.shift_s,
+            weekday=shift.weekday, shift=shift.shift, t=t,
+        )
+
+    def step(self, sf: float) -> CycleOutcome:
+        """Run one robot cycle at speed factor ``sf`` from the current decision time."""
+        t0 = self.t_robot
+        shift = self.calendar.at(t0)
+        idle_h0 = self.human_idle_until(t0)
+        if self._keep_events:
+            self._event(t0, ROBOT, "start")
+        pre, scrapped = self.backend.begin(t0, sf, self.rng)
+        t_ready = t0 + pre
+        if t_ready > self.horizon:
+            return self._end_open(sf)
+        blocked, slot, delivered = 0.0, -1, False
+        if scrapped:
+            t_end = t_ready
+            self._human_until(t_end)
+        else:
+            self._human_until(t_ready)
+            if not self.free_slots:
+                if self._keep_events:
+                    self._event(t_ready, ROBOT, "blocked")
+                # The buffer is full, so the human is busy and frees a slot when done.
+                t_free = self._h_done
+                if t_free > self.horizon:
+                    return self._end_open(sf)
+                self._human_until(t_free)
+                blocked = t_free - t_ready
+            t_place = t_ready + blocked
+            slot = heapq.heappop(self.free_slots)
+            place_s, scrapped = self.backend.place(t_place, slot)
+            t_end = t_place + place_s
+            self._human_until(t_end)
+            if scrapped:
+                heapq.heappush(self.free_slots, slot)
+                slot = -1
+        if t_end > self.horizon:
+            return self._end_open(sf)
+        self.counters.made += 1
+        totals = self._totals(shift.index)
+        pid = -1
+        if scrapped:
+            self.counters.scrapped += 1
+            totals.scrapped += 1
+            if self._keep_events:
+                self._event(t_end, ROBOT, "scrap")
+        else:
+            pid = self._next_product
+            self._next_product += 1
+            self.buffer.append((pid, slot, t_end))
+            self.counters.delivered += 1
+            self._totals(self.calendar.at(t_end).index).delivered += 1
+            delivered = True
+            if self._keep_events:
+                self._event(t_end, ROBOT, "deliver")
+        ct = t_end - t0 - blocked
+        totals.robot_idle_s += blocked
+        totals.robot_ct_sum += ct
+        totals.robot_cycles += 1
+        if self._keep_trace:
+            self.trace.append((t0, t_end, ROBOT, shift.weekday_name, shift.shift_name, shift.operator_id,
+                               sf, ct, blocked, len(self.buffer), pid if delivered else ""))
+        # A starved operator takes the new product at once.
+        self._human_until(t_end)
+        self._sf, self._ct, self._it = sf, ct, blocked
+        self._cit = self.human_idle_until(t_end) - idle_h0
+        self.t_robot = t_end
+        if t_end >= self.horizon:
+            self._close()
+        return CycleOutcome(ct, blocked, self._cit, delivered, scrapped, t_end)
+
+    def _end_open(self, sf: float) -> CycleOutcome:
+        """The robot's cycle runs past the end of the run: it is not booked."""
+        self.t_robot = self.horizon
+        self._close()
+        return CycleOutcome(self._ct, 0.0, 0.0, False, False, self.horizon)
+
+    def _close(self) -> None:
+        self._human_until(self.horizon)
+        self.done = True
+
+    def run(self, controller) -> None:
+        """Run to the end with ``controller`` (Observation -> speed factor)."""
+        while not self.done:
+            self.step(controller(self.observe()))
+
+
+def write_trace(path: str | Path, rows: list[tuple]) -> None:
+    """Write trace ``rows`` as CSV with :data:`TRACE_HEADER`, atomically."""
+    path = Path(path)
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(TRACE_HEADER)
+    for r in rows:
+        writer.writerow((
+            f"{r[0]:.6f}", f"{r[1]:.6f}", r[2], r[3], r[4], r[5],
+            "" if r[6] == "" else f"{r[6]:.6g}", f"{r[7]:.6f}", f"{r[8]:.6f}", r[9], r[10],
+        ))
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(buf.getvalue())
+    os.replace(tmp, path)

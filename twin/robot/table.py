@@ -1,0 +1,195 @@
+"""The calibrated cycle table: the physics backend swept over speed factors and seeds.
+
+For each speed factor of a grid and each seed (which jitters the housing on
+the infeed and picks the buffer slot), one cycle is run in MuJoCo and its
+durations are stored: the working time before the place step (pick, join,
+glue; the cure is added from the config when sampling, so changing it needs no
+rebuild), the place step, and whether the product was scrapped.
+
+Sampling a cycle at speed factor SF draws one seed's row and interpolates it
+linearly in 1/SF between the two neighbouring grid points (motion time is
+close to affine in 1/SF, so this is nearly exact); scrap is drawn with the
+interpolated scrap frequency. So the calibrated backend keeps the physics'
+spread and its scrap, not just its mean.
+
+The table is stored as ``assets/calibration/robot_cycles-<key>.npz``, where
+the key hashes the cell MJCF, the motion parameters and the sweep; a missing
+key is rebuilt automatically (about a minute on two cores) and written
+atomically.
+"""
+
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import hashlib
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from twin.cell.compose import ASSETS, CELL_XML
+from twin.errors import TwinError
+from twin.motion.routine import MotionParams
+
+__all__ = ["CycleTable", "TABLE_DIR", "SPEED_GRID", "SEEDS"]
+
+TABLE_DIR = ASSETS.parent / "calibration"
+SPEED_GRID = tuple(float(x) for x in np.round(np.arange(0.5, 3.0001, 0.1), 3))
+"""Speed factors of the sweep."""
+SEEDS = 8
+"""Cycles per speed factor; seed k also places into buffer slot k % 10."""
+_FORMAT = 1
+
+
+def _sweep_chunk(args: tuple[str, dict, list[float], int]) -> list[tuple[float, list]]:
+    from twin.robot.physics import PhysicsCell
+
+    mjcf, params, speeds, seeds = args
+    cell = PhysicsCell(mjcf, MotionParams(**params))
+    out = []
+    for sf in speeds:
+        rows = []
+        for seed in range(seeds):
+            cell.reset()
+            report = cell.run_cycle(sf, np.random.default_rng(seed), seed % 10)
+            ops = {op.name: op.duration_s for op in report.operations}
+            pre = sum(d for name, d in ops.items() if name not in ("cure", "place", "recover"))
+            if report.scrapped and "place" not in ops:
+                rows.append((pre + ops.get("recover", 0.0), 0.0, 1.0, 0.0))
+            else:
+                place = ops["place"] + ops.get("recover", 0.0)
+                rows.append((pre, place, float(report.scrapped), 1.0))
+        out.append((sf, rows))
+    return out
+
+
+class CycleTable:
+    """Cycle durations sampled from the physics (see the module docstring).
+
+    Arrays, (n_speeds, n_seeds): ``pre_s`` working time before the place step
+    (without the cure) [s]; ``place_s`` the place step [s] (0 if scrapped before
+    it); ``scrapped`` 0/1; ``cured`` 1 if the cycle reached the cure.
+    """
+
+    def __init__(self, speeds: np.ndarray, pre_s: np.ndarray, place_s: np.ndarray,
+                 scrapped: np.ndarray, cured: np.ndarray, key: str) -> None:
+        self.speeds = np.asarray(speeds, dtype=float)
+        self.pre_s, self.place_s = np.asarray(pre_s, float), np.asarray(place_s, float)
+        self.scrapped, self.cured = np.asarray(scrapped, float), np.asarray(cured, float)
+        self.key = key
+        # Plain Python lists: sampling is on the hot path of the calibrated line.
+        self._u = [1.0 / s for s in self.speeds[::-1].tolist()]  # increasing
+        self._pre = self.pre_s[::-1].tolist()
+        self._place = self.place_s[::-1].tolist()
+        self._cured = self.cured[::-1].tolist()
+        self._scrap_rate = self.scrapped[::-1].mean(axis=1).tolist()
+        self._scrap_rows = [np.flatnonzero(r).tolist() for r in self.scrapped[::-1]]
+        self._ok_rows = [np.flatnonzero(r == 0).tolist() for r in self.scrapped[::-1]]
+        self._n = self.pre_s.shape[1]
+        mean_ct = (self.pre_s + self.place_s).mean(axis=1)
+        self._mean_ct = mean_ct  # (n_speeds,), without cure
+
+    # -- lookup ----------------------------------------------------------------
+    def _bracket(self, sf: float) -> tuple[int, float]:
+        u = 1.0 / sf
+        i = bisect.bisect_right(self._u, u) - 1
+        i = min(max(i, 0), len(self._u) - 2)
+        w = (u - self._u[i]) / (self._u[i + 1] - self._u[i])
+        return i, min(max(w, 0.0), 1.0)
+
+    def sample(self, sf: float, rng: np.random.Generator) -> tuple[float, float, bool, bool]:
+        """One cycle at ``sf``: (pre-place working time without cure [s], place [s],
+        scrapped, reached the cure)."""
+        i, w = self._bracket(sf)
+        rate = (1.0 - w) * self._scrap_rate[i] + w * self._scrap_rate[i + 1]
+        near = i if w < 0.5 else i + 1
+        if rate > 0.0 and rng.random() < rate:
+            rows = self._scrap_rows[near] or self._scrap_rows[i] or self._scrap_rows[i + 1]
+            j = rows[int(rng.integers(len(rows)))]
+            scrapped = True
+        else:
+            rows = self._ok_rows[near] or self._ok_rows[i] or self._ok_rows[i + 1]
+            j = rows[int(rng.integers(len(rows)))] if len(rows) < self._n else int(rng.integers(self._n))
+            scrapped = False
+        pre = (1.0 - w) * self._pre[i][j] + w * self._pre[i + 1][j]
+        place = (1.0 - w) * self._place[i][j] + w * self._place[i + 1][j]
+        return pre, place, scrapped, self._cured[near][j] > 0.5
+
+    def mean_cycle_time(self, sf: float, cure_s: float) -> float:
+        """Mean robot cycle time [s] at ``sf`` (working time, cure included)."""
+        i, w = self._bracket(sf)
+        m = self._mean_ct[::-1]
+        return float((1.0 - w) * m[i] + w * m[i + 1]) + cure_s
+
+    def speed_for_cycle_time(self, ct: float, cure_s: float) -> float:
+        """The speed factor whose mean cycle time is ``ct`` [s], clipped to the grid."""
+        motion = np.asarray(self._mean_ct[::-1])  # by increasing 1/SF: increasing CT
+        target = ct - cure_s
+        if target <= motion[0]:
+            return float(self.speeds[-1])
+        if target >= motion[-1]:
+            return float(self.speeds[0])
+        i = int(np.searchsorted(motion, target)) - 1
+        w = (target - motion[i]) / (motion[i + 1] - motion[i])
+        u = (1.0 - w) * self._u[i] + w * self._u[i + 1]
+        return float(1.0 / u)
+
+    # -- storage ---------------------------------------------------------------
+    @staticmethod
+    def key_for(mjcf: Path, params: MotionParams) -> str:
+        """Hash of the MJCF text, the motion parameters (less the cure) and the sweep."""
+        h = hashlib.sha256()
+        h.update(Path(mjcf).read_bytes())
+        h.update(dataclasses.replace(params, cure_s=0.0).digest().encode())
+        h.update(repr((SPEED_GRID, SEEDS, _FORMAT)).encode())
+        return h.hexdigest()[:16]
+
+    @classmethod
+    def path_for(cls, key: str, directory: Path = TABLE_DIR) -> Path:
+        return directory / f"robot_cycles-{key}.npz"
+
+    @classmethod
+    def load_or_build(cls, mjcf: Path = CELL_XML, params: MotionParams | None = None,
+                      directory: Path = TABLE_DIR, progress=None) -> "CycleTable":
+        """The table for this cell and these parameters, from disk or swept anew."""
+        params = params or MotionParams()
+        key = cls.key_for(mjcf, params)
+        path = cls.path_for(key, directory)
+        if path.is_file():
+            try:
+                with np.load(path) as z:
+                    return cls(z["speeds"], z["pre_s"], z["place_s"], z["scrapped"], z["cured"], key)
+            except (OSError, ValueError, KeyError):
+                pass  # a damaged file is swept again below
+        table = cls.build(mjcf, params, progress=progress)
+        directory.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}.npz")
+        np.savez(tmp, speeds=table.speeds, pre_s=table.pre_s, place_s=table.place_s,
+                 scrapped=table.scrapped, cured=table.cured)
+        os.replace(tmp, path)
+        return table
+
+    @classmethod
+    def build(cls, mjcf: Path = CELL_XML, params: MotionParams | None = None,
+              workers: int | None = None, progress=None) -> "CycleTable":
+        """Sweep the physics over ``SPEED_GRID`` x ``SEEDS`` (in parallel over the cores)."""
+        params = params or MotionParams()
+        workers = workers or min(len(SPEED_GRID), os.cpu_count() or 1)
+        chunks = [list(SPEED_GRID[k::workers]) for k in range(workers)]
+        jobs = [(str(mjcf), dataclasses.asdict(params), c, SEEDS) for c in chunks]
+        if progress:
+            progress(f"sweeping the physics over {len(SPEED_GRID)} speed factors x {SEEDS} seeds "
+                     f"on {workers} processes for the calibrated backend's table")
+        if workers == 1:
+            results = [_sweep_chunk(j) for j in jobs]
+        else:
+            with ProcessPoolExecutor(workers) as pool:
+                results = list(pool.map(_sweep_chunk, jobs))
+        by_speed = dict(item for chunk in results for item in chunk)
+        rows = np.array([by_speed[sf] for sf in SPEED_GRID])  # (n_speeds, n_seeds, 4)
+        if rows.shape != (len(SPEED_GRID), SEEDS, 4):
+            raise TwinError("the physics sweep for the calibrated table came back incomplete")
+        return cls(np.array(SPEED_GRID), rows[..., 0], rows[..., 1], rows[..., 2], rows[..., 3],
+                   cls.key_for(mjcf, params))
