@@ -137,6 +137,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             print(f"{d:>4} {day['weekday']:>7} {day['shift_order']:>5} {s['shift']:>6} {s['operator']:>2} "
                   f"{s['products']:>8} {s['scrapped']:>5} {s['robot_idle_s']:>12.1f} {s['human_idle_s']:>12.1f} "
                   f"{rct:>8} {hct:>8}")
+    if args.days > 1:
+        from twin.line.report import breakdown
+
+        groups = breakdown(out)
+        for key, title in (("by_weekday", "weekday"), ("by_shift_order", "shift order")):
+            print(f"per {title}:")
+            for name, g in groups[key].items():
+                print(f"  {name:>6}: {g['days']} day(s), {g['products']} products, "
+                      f"robot idle {g['robot_idle_s']:.0f} s, human idle {g['human_idle_s']:.0f} s")
     t = out["totals"]
     print(f"totals: {t['products']} products, {t['scrapped']} scrapped, robot idle {t['robot_idle_s']:.1f} s, "
           f"human idle {t['human_idle_s']:.1f} s, idle {t['idle_s']:.1f} s; {wall:.3f} s wall")
@@ -144,8 +153,19 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from twin.bench import run_bench
+    from twin.bench import run_bench, run_line_bench
 
+    if args.line:
+        result = run_line_bench()
+        if args.json:
+            print(json.dumps(result))
+            return 0
+        for name in ("static", "feedback"):
+            r = result[name]
+            print(f"calibrated line, {name:8s}: {r['day_wall_s'] * 1000:.1f} ms wall per simulated day "
+                  f"({r['decisions_per_day']:.0f} robot cycles a day; median of {result['days']} days)")
+        print(f"raw mj_step of cell.xml at rest, same run: {result['raw_idle_step_us']:.2f} us")
+        return 0
     result = run_bench(cycles=args.cycles, repeats=args.repeats)
     if args.json:
         print(json.dumps(result))
@@ -200,6 +220,7 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="measure speed against raw mj_step")
     p.add_argument("--cycles", type=int, default=2, help="cycles per repeat (default 2)")
     p.add_argument("--repeats", type=int, default=5, help="repeats; medians are reported (default 5)")
+    p.add_argument("--line", action="store_true", help="time a simulated day of the calibrated line instead")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_bench)
 

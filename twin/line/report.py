@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from twin.line.sim import Line
 
-__all__ = ["line_report"]
+__all__ = ["line_report", "breakdown"]
 
 
 def line_report(line: Line) -> dict:
@@ -41,3 +41,18 @@ def line_report(line: Line) -> dict:
         totals["human_idle_s"] += human_idle
     totals["idle_s"] = totals["robot_idle_s"] + totals["human_idle_s"]
     return {"days": days, "totals": totals}
+
+
+def breakdown(report: dict) -> dict:
+    """Products and idle per weekday and per shift order, summed over the run's days
+    (the paper's Fig. 9 view)."""
+    out: dict[str, dict] = {"by_weekday": {}, "by_shift_order": {}}
+    for day in report["days"]:
+        for key, group in (("by_weekday", day["weekday"]), ("by_shift_order", day["shift_order"])):
+            agg = out[key].setdefault(group, {"days": 0, "products": 0, "robot_idle_s": 0.0, "human_idle_s": 0.0})
+            agg["days"] += 1
+            for s in day["shifts"]:
+                agg["products"] += s["products"]
+                agg["robot_idle_s"] += s["robot_idle_s"]
+                agg["human_idle_s"] += s["human_idle_s"]
+    return out
