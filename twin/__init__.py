@@ -4,3 +4,13 @@ from twin.errors import TwinError
 
 __all__ = ["TwinError", "__version__"]
 __version__ = "0.1.0"
+
+
+def _register_envs() -> None:
+    import gymnasium
+
+    if "twin/WorkCell-v0" not in gymnasium.registry:
+        gymnasium.register(id="twin/WorkCell-v0", entry_point="twin.rl.envs:GymWorkCell")
+
+
+_register_envs()

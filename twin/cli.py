@@ -3,6 +3,8 @@
 Sub-commands:
   cycle       run N robot cycles in MuJoCo at a speed factor
   simulate    run the line (robot -> buffer -> human) over days of shifts
+  train       train the DQN that adapts the robot's speed factor
+  evaluate    a policy against the static and feedback baselines
   bench       measure the physics twin's speed against raw mj_step
   build-cell  recompose assets/mjcf/cell.xml from its component files
 
@@ -78,20 +80,6 @@ def _cmd_cycle(args: argparse.Namespace) -> int:
     return 0
 
 
-def _resolve_controller(name: str, cfg, backend):
-    from twin.control import FeedbackController, StaticController
-
-    if name == "static":
-        return StaticController(1.0)
-    if name == "feedback":
-        return FeedbackController(cfg, backend.table)
-    if not Path(name).exists():
-        raise TwinError(f"policy {name!r} is neither static, feedback nor an existing policy path")
-    from twin.rl.policy import load_policy_controller
-
-    return load_policy_controller(Path(name), cfg)
-
-
 def _simulate_overrides(args: argparse.Namespace) -> dict:
     line = {}
     if args.start_weekday is not None:
@@ -115,7 +103,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     cfg = load_config(args.config, _simulate_overrides(args))
     progress = (lambda msg: print(f"twin: {msg}", file=sys.stderr))
     backend = make_backend(args.backend, cfg, Path(args.mjcf), progress=progress)
-    controller = _resolve_controller(args.policy, cfg, backend)
+    from twin.control.factory import make_controller
+
+    controller = make_controller(args.policy, cfg, backend)
     line = Line(cfg, backend, np.random.default_rng(args.seed), days=args.days, trace=bool(args.trace))
     t0 = time.perf_counter()
     line.run(controller)
@@ -149,6 +139,59 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     t = out["totals"]
     print(f"totals: {t['products']} products, {t['scrapped']} scrapped, robot idle {t['robot_idle_s']:.1f} s, "
           f"human idle {t['human_idle_s']:.1f} s, idle {t['idle_s']:.1f} s; {wall:.3f} s wall")
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from twin.config import load_config
+    from twin.rl.train import train
+
+    overrides = {"dqn": {"episodes": args.episodes}} if args.episodes is not None else None
+    cfg = load_config(args.config, overrides)
+    out = Path(args.out)
+    if not args.resume and (out / "checkpoint.pt").exists():
+        raise TwinError(f"{out} already holds a training run; pass --resume to continue it or choose another --out")
+    result = train(cfg, out, backend_name=args.backend, seed=args.seed, resume=args.resume)
+    last = result.rows[-1]
+    print(f"trained {len(result.rows)} episodes into {out} ({result.steps} steps this run, "
+          f"{result.wall_s:.1f} s wall, {result.steps / max(result.wall_s, 1e-9):.0f} steps/s); last episode: "
+          f"score {last['score']:.1f}, {last['products']} products, "
+          f"idle {last['robot_idle_s'] + last['human_idle_s']:.0f} s")
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from twin.config import load_config
+    from twin.robot.backends import make_backend
+    from twin.rl.evaluate import evaluate, plot_evaluation
+
+    if args.weeks < 1:
+        raise TwinError(f"--weeks must be at least 1, got {args.weeks}")
+    overrides = {"line": {"target_per_hour": args.target_per_hour}} if args.target_per_hour else None
+    cfg = load_config(args.config, overrides)
+    backend = make_backend(args.backend, cfg, progress=lambda m: print(f"twin: {m}", file=sys.stderr))
+    names = [args.policy] + [b for b in ("static", "feedback") if b != args.policy]
+    result = evaluate(cfg, backend, names, weeks=args.weeks, seed=args.seed)
+    if args.plots:
+        plot_evaluation(result, Path(args.plots))
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    static = result["policies"]["static"]["totals"]
+    print(f"{args.weeks} weeks at {cfg.line.target_per_hour:.0f}/h, backend {args.backend}, seed {args.seed}")
+    print(f"{'policy':<28} {'products':>8} {'robot idle h':>12} {'human idle h':>12} {'idle vs static':>14} "
+          f"{'score':>10} {'80/h products':>13} {'80/h idle h':>11}")
+    for name, r in result["policies"].items():
+        t, h = r["totals"], r["demand_80"]["totals"]
+        change = (t["idle_s"] / static["idle_s"] - 1) * 100 if static["idle_s"] else 0.0
+        print(f"{name:<28} {t['products']:>8} {t['robot_idle_s'] / 3600:>12.2f} {t['human_idle_s'] / 3600:>12.2f} "
+              f"{change:>+13.1f}% {r['score']:>10.0f} {h['products']:>13} {h['idle_s'] / 3600:>11.2f}")
+    for key in ("by_weekday", "by_shift_order"):
+        print(f"idle [h] and products {key.replace('_', ' ')}:")
+        for name, r in result["policies"].items():
+            cells = "  ".join(f"{g}: {(v['robot_idle_s'] + v['human_idle_s']) / 3600:.2f} h / {v['products']}"
+                              for g, v in r[key].items())
+            print(f"  {name:<26} {cells}")
     return 0
 
 
@@ -216,6 +259,26 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--mjcf", default=str(CELL_XML), help="cell scene (default assets/mjcf/cell.xml)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("train", help="train the DQN that adapts the speed factor")
+    p.add_argument("--config", default=None, help="TOML config overlaying the defaults")
+    p.add_argument("--episodes", type=int, default=None, help="training episodes (default: config, 500)")
+    p.add_argument("--backend", default="calibrated", choices=("physics", "calibrated"))
+    p.add_argument("--out", default="runs/dqn", help="run directory (default runs/dqn)")
+    p.add_argument("--resume", action="store_true", help="continue from the run directory's last checkpoint")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("evaluate", help="a policy against static and feedback (paper Fig. 7, 9, 10)")
+    p.add_argument("--policy", required=True, help="static, feedback, or a policy directory")
+    p.add_argument("--weeks", type=int, default=3)
+    p.add_argument("--target-per-hour", type=float, default=None, help="demand (default 72)")
+    p.add_argument("--backend", default="calibrated", choices=("physics", "calibrated"))
+    p.add_argument("--config", default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--plots", default=None, help="directory for the figures")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("bench", help="measure speed against raw mj_step")
     p.add_argument("--cycles", type=int, default=2, help="cycles per repeat (default 2)")

@@ -29,6 +29,8 @@ __all__ = [
     "RecoveryFatigue",
     "HumanConfig",
     "FeedbackConfig",
+    "RLConfig",
+    "DQNConfig",
     "TwinConfig",
     "load_config",
     "config_to_toml",
@@ -120,11 +122,70 @@ class FeedbackConfig:
 
 
 @dataclass(frozen=True)
+class RLConfig:
+    """The MDP (paper §3, PAPER.md)."""
+
+    speed_step: float = field(default=0.05, metadata=_positive())
+    """SF change of the increase / decrease actions."""
+    reward: str = field(default="penalty", metadata={"choices": ("penalty", "weighted", "scaled")})
+    """Reward structure: paper eq. 1 (penalty), eq. 2 (weighted) or eq. 3 (scaled)."""
+    reward_base: float = field(default=10.0, metadata=_positive())
+    """R of the rewards (paper: 10)."""
+    w_target: float = field(default=1.0, metadata={"min": 0.0})
+    """w1 of eq. 2, on |TCT - CT|."""
+    w_collaborator: float = field(default=1.0, metadata={"min": 0.0})
+    """w2 of eq. 2, on |CCT - CT|."""
+    time_unit_s: float = field(default=50.0, metadata=_positive())
+    """Every time in a reward is divided by this [s] (the nominal CT), so that the
+    terms are of similar size."""
+    episode_days: int = field(default=1, metadata={"min": 1})
+    """Working days per episode (paper: one day)."""
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """The learner; defaults are the paper's where it gives them."""
+
+    hidden: tuple[int, ...] = field(default=(5,), metadata={"gt": 0})
+    """Hidden layer sizes (paper: one layer of 5; 10 and 2 x 10 compared)."""
+    lr: float = field(default=0.0025, metadata=_positive())
+    """Adam learning rate (paper: 0.0025)."""
+    gamma: float = field(default=0.7, metadata={"min": 0.0, "max": 1.0})
+    """Discount (paper: 0.7; 0.1 and 0.9 compared)."""
+    epsilon_start: float = field(default=1.0, metadata={"min": 0.0, "max": 1.0})
+    """Exploration rate of the first episode."""
+    epsilon_min: float = field(default=0.01, metadata={"min": 0.0, "max": 1.0})
+    """Floor of the exploration rate."""
+    epsilon_decay: float = field(default=0.99, metadata={"gt": 0.0, "max": 1.0})
+    """Per-episode factor of the exploration rate (paper: 0.99)."""
+    episodes: int = field(default=500, metadata={"min": 1})
+    """Training episodes (paper: 500)."""
+    eval_episodes: int = field(default=15, metadata={"min": 1})
+    """Evaluation episodes without training (paper: 15)."""
+    batch_size: int = field(default=32, metadata={"min": 1})
+    """Minibatch per gradient step; one step after each transition (paper)."""
+    replay_size: int = field(default=100_000, metadata={"min": 1})
+    """Transitions kept in experience replay."""
+    target_sync: int = field(default=500, metadata={"min": 1})
+    """tau: gradient steps between copies of the online network to the target."""
+    double_dqn: bool = False
+    """Double DQN targets (option)."""
+    huber: bool = False
+    """Huber instead of squared TD loss (option)."""
+    grad_clip: float = field(default=0.0, metadata={"min": 0.0})
+    """Max gradient norm; 0 = no clipping (option)."""
+    checkpoint_every: int = field(default=10, metadata={"min": 1})
+    """Episodes between checkpoints."""
+
+
+@dataclass(frozen=True)
 class TwinConfig:
     line: LineConfig = field(default_factory=LineConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     human: HumanConfig = field(default_factory=HumanConfig)
     feedback: FeedbackConfig = field(default_factory=FeedbackConfig)
+    rl: RLConfig = field(default_factory=RLConfig)
+    dqn: DQNConfig = field(default_factory=DQNConfig)
     operators: tuple[Operator, ...] = ()
 
     def operator(self, operator_id: int) -> Operator:

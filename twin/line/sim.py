@@ -57,8 +57,8 @@ class Observation:
     ct: float
     """The robot's last cycle time (working time)."""
     tct: float
-    """Target cycle time: time left in the shift / products still needed (the time
-    left itself once the shift's target is met)."""
+    """Target cycle time: time left in the shift / products still needed; once the
+    shift's target is met, any pace meets it, and TCT is the robot's own last CT."""
     cct: float
     """The collaborator's (human's) last cycle time."""
     it: float
@@ -250,7 +250,7 @@ class Line:
         left = shift.end_s - t
         delivered = self._totals(shift.index).delivered
         needed = self._target_per_shift - delivered
-        tct = left / needed if needed >= 1.0 else left
+        tct = left / needed if needed >= 1.0 else self._ct
         return Observation(
             ct=self._ct, tct=tct, cct=self._cct, it=self._it, cit=self._cit, sf=self._sf,
             bc=len(self.buffer), shift_progress=(t - shift.start_s) / self.calendar.shift_s,

@@ -1,0 +1,174 @@
+"""The MDP, its environments, the DQN learner, checkpoints and policies."""
+
+import json
+import pickle
+import subprocess
+import sys
+
+import dm_env
+import gymnasium
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+
+import twin  # noqa: F401  (registers twin/WorkCell-v0)
+from twin.config import load_config
+from twin.errors import TwinError
+from twin.rl.agent import DQNAgent
+from twin.rl.envs import DmWorkCell, GymWorkCell
+from twin.rl.mdp import OBS_NAMES, WorkCellMDP, reward_range
+from twin.rl.normalize import MinMaxNormalizer
+from twin.rl.policy import load_policy_controller
+from twin.rl.train import METRICS_HEADER, train
+
+SHORT = {"line": {"shift_hours": 0.25}, "dqn": {"episodes": 4, "checkpoint_every": 1, "batch_size": 8,
+                                                "target_sync": 20}}
+
+
+@pytest.mark.parametrize("reward", ["penalty", "weighted", "scaled"])
+def test_environments_follow_their_specs_for_random_episodes(reward):
+    cfg = load_config(overrides={"line": {"shift_hours": 0.5}, "rl": {"reward": reward}})
+    lo, hi = reward_range(cfg)
+    rng = np.random.default_rng(0)
+    env = DmWorkCell(cfg, seed=1)
+    spec = env.observation_spec()
+    for _ in range(3):
+        ts = env.reset()
+        assert ts.first()
+        steps = 0
+        while not ts.last():
+            spec.validate(ts.observation)
+            assert ts.observation.shape == (len(OBS_NAMES),) and np.all(np.isfinite(ts.observation))
+            ts = env.step(int(rng.integers(3)))
+            assert np.isfinite(ts.reward) and lo <= ts.reward <= hi
+            steps += 1
+        assert ts.step_type == dm_env.StepType.LAST and steps > 50
+    genv = gymnasium.make("twin/WorkCell-v0", config=cfg)
+    obs, _ = genv.reset(seed=3)
+    for _ in range(100):
+        assert genv.observation_space.contains(obs)
+        obs, r, terminated, truncated, info = genv.step(genv.action_space.sample())
+        assert np.isfinite(r) and lo <= r <= hi
+        if terminated:
+            obs, _ = genv.reset()
+
+
+def test_gymnasium_env_checker_and_pickling():
+    env = GymWorkCell(load_config(overrides={"line": {"shift_hours": 0.25}}))
+    check_env(env)
+    clone = pickle.loads(pickle.dumps(env))
+    a, _ = env.reset(seed=5)
+    b, _ = clone.reset(seed=5)
+    assert np.array_equal(a, b)
+    for action in [0, 2, 2, 1, 0]:
+        assert np.array_equal(env.step(action)[0], clone.step(action)[0])
+
+
+def test_actions_move_the_speed_factor_within_bounds(calibrated):
+    cfg = load_config(overrides={"line": {"shift_hours": 0.25}})
+    mdp = WorkCellMDP(cfg, calibrated, seed=0)
+    mdp.reset(0)
+    speeds = []
+    for action in [2] * 15 + [0] * 30:
+        mdp.step(action)
+        speeds.append(mdp.speed)
+    assert speeds[0] == pytest.approx(1.05) and max(speeds) == pytest.approx(1.5)
+    assert min(speeds) == pytest.approx(0.5)
+
+
+def test_normalizer_rescales_stored_raw_observations():
+    norm = MinMaxNormalizer(2)
+    norm.update([0.0, 5.0])
+    norm.update([10.0, 5.0])
+    assert np.allclose(norm(np.array([5.0, 5.0])), [0.5, 0.0])
+    norm.update([20.0, 7.0])
+    assert np.allclose(norm(np.array([5.0, 6.0])), [0.25, 0.5])
+
+
+@pytest.mark.parametrize("options", [{}, {"huber": True}, {"double_dqn": True}, {"grad_clip": 0.5},
+                                     {"hidden": [10, 10]}])
+def test_fast_gradient_step_equals_autograd_with_adam(options):
+    cfg = load_config(overrides={"dqn": {**options, "target_sync": 3}}).dqn
+    torch.manual_seed(0)
+    fast = DQNAgent(cfg, 10, 3)
+    ref = DQNAgent(cfg, 10, 3)
+    ref.online.load_state_dict(fast.online.state_dict())
+    ref.target.load_state_dict(fast.target.state_dict())
+    optimizer = torch.optim.Adam(ref.params, lr=cfg.lr)
+    rng = np.random.default_rng(0)
+    for _ in range(7):
+        o, n = rng.random((32, 10)), rng.random((32, 10))
+        a, r = rng.integers(0, 3, 32), rng.normal(0, 3, 32)
+        assert fast.train_step(o, a, r, n) == pytest.approx(ref.train_step_autograd(o, a, r, n, optimizer), rel=1e-10)
+    for p, q in zip(fast.params, ref.params):
+        assert torch.allclose(p, q, atol=1e-12)
+    for p, q in zip(fast.target.parameters(), ref.target.parameters()):
+        assert torch.allclose(p, q, atol=1e-12)
+
+
+def _metrics(path):
+    lines = path.read_text().splitlines()
+    assert lines[0].split(",") == list(METRICS_HEADER)
+    return [line.rsplit(",", 1)[0] for line in lines[1:]]  # wall_s is wall-clock time
+
+
+def test_resumed_training_equals_an_uninterrupted_run(tmp_path):
+    cfg = load_config(overrides=SHORT)
+    whole = tmp_path / "whole"
+    train(cfg, whole, seed=3, progress=False)
+    broken = tmp_path / "broken"
+    train(cfg, broken, seed=3, progress=False, stop_after=2)
+    assert len(_metrics(broken / "metrics.csv")) == 2 and not (broken / "policy.pt").exists()
+    train(cfg, broken, seed=3, progress=False, resume=True)
+    assert _metrics(broken / "metrics.csv") == _metrics(whole / "metrics.csv")
+    a = torch.load(whole / "policy.pt", weights_only=True)["state_dict"]
+    b = torch.load(broken / "policy.pt", weights_only=True)["state_dict"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    for name in ("config.toml", "run.json", "checkpoint.pt", "training.png"):
+        assert (whole / name).is_file()
+
+
+def test_bad_checkpoints_and_policies_give_clear_errors(tmp_path):
+    cfg = load_config(overrides=SHORT)
+    run = tmp_path / "run"
+    train(cfg, run, seed=0, progress=False, episodes=1)
+    policy = (run / "policy.pt").read_bytes()
+    cases = {
+        "truncated": policy[: len(policy) // 2],
+        "garbage": b"not a checkpoint at all",
+    }
+    for label, data in cases.items():
+        bad = tmp_path / label
+        bad.mkdir()
+        (bad / "policy.pt").write_bytes(data)
+        with pytest.raises(TwinError, match="corrupt or truncated"):
+            load_policy_controller(bad, cfg)
+    other = tmp_path / "other"
+    other.mkdir()
+    torch.save({"kind": "something-else"}, other / "policy.pt")
+    with pytest.raises(TwinError, match="is not a twin-dqn-policy"):
+        load_policy_controller(other, cfg)
+    mismatched = torch.load(run / "policy.pt", weights_only=True)
+    mismatched["hidden"] = [7]
+    (tmp_path / "mismatch").mkdir()
+    torch.save(mismatched, tmp_path / "mismatch" / "policy.pt")
+    with pytest.raises(TwinError, match="does not match its declared network"):
+        load_policy_controller(tmp_path / "mismatch", cfg)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(TwinError, match="has no policy.pt"):
+        load_policy_controller(tmp_path / "empty", cfg)
+    (run / "checkpoint.pt").write_bytes(b"\x00" * 10)
+    with pytest.raises(TwinError, match="corrupt or truncated"):
+        train(cfg, run, seed=0, progress=False, resume=True)
+
+
+def test_a_policy_directory_refuses_unsafe_pickles(tmp_path):
+    class Evil:
+        def __reduce__(self):
+            return (print, ("pwned",))
+
+    (tmp_path / "evil").mkdir()
+    torch.save({"kind": "twin-dqn-policy/1", "payload": Evil()}, tmp_path / "evil" / "policy.pt")
+    with pytest.raises(TwinError, match="refusing to unpickle"):
+        load_policy_controller(tmp_path / "evil", load_config())

@@ -1,0 +1,1 @@
+"""Reinforcement learning on the twin: the MDP, its standard environments, and the DQN."""

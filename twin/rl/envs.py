@@ -1,0 +1,103 @@
+"""Standard interfaces to the MDP: a ``dm_env.Environment`` and a ``gymnasium.Env``.
+
+``import twin`` registers the Gymnasium one as ``twin/WorkCell-v0``::
+
+    env = gymnasium.make("twin/WorkCell-v0", backend="calibrated")
+
+Both wrap :class:`~twin.rl.mdp.WorkCellMDP` (see it for the observation, the
+actions, the rewards and the episodes) and stay picklable.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import dm_env
+import gymnasium
+import numpy as np
+from dm_env import specs
+
+from twin.config import TwinConfig, load_config
+from twin.robot.backends import make_backend
+from twin.rl.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP, reward_range
+
+__all__ = ["GymWorkCell", "DmWorkCell", "OBS_HIGH"]
+
+OBS_HIGH = np.array([1e4, 1e5, 1e4, 1e5, 1e5, 3.0, 100.0, 1.0, 4.0, 2.0])
+"""Upper bounds (10,) of the observation: times [s], SF, products, fractions, indices."""
+
+
+def _make_mdp(config: TwinConfig | str | Path | None, backend: str, seed: int) -> WorkCellMDP:
+    cfg = config if isinstance(config, TwinConfig) else load_config(config)
+    return WorkCellMDP(cfg, make_backend(backend, cfg), seed)
+
+
+class GymWorkCell(gymnasium.Env):
+    """The robot cell's speed-factor MDP as a Gymnasium environment.
+
+    Args:
+        config: a TwinConfig, the path of a TOML config, or None for the defaults.
+        backend: "calibrated" (fast) or "physics" (MuJoCo every cycle).
+        seed: default seed of the episodes' randomness.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, config: TwinConfig | str | Path | None = None, backend: str = "calibrated",
+                 seed: int = 0) -> None:
+        self.mdp = _make_mdp(config, backend, seed)
+        self.observation_space = gymnasium.spaces.Box(
+            low=np.zeros(len(OBS_NAMES), dtype=np.float32), high=OBS_HIGH.astype(np.float32), dtype=np.float32
+        )
+        self.action_space = gymnasium.spaces.Discrete(N_ACTIONS)
+        self.reward_range = reward_range(self.mdp.cfg)
+
+    def _obs(self, raw: np.ndarray) -> np.ndarray:
+        return np.minimum(raw, OBS_HIGH).astype(np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.mdp.seed = seed
+            self.mdp.episode = -1
+        episode = None if options is None else options.get("episode")
+        return self._obs(self.mdp.reset(episode)), {"episode": self.mdp.episode}
+
+    def step(self, action):
+        if not self.action_space.contains(action):
+            raise ValueError(f"action must be 0 (slower), 1 (hold) or 2 (faster), got {action!r}")
+        raw, reward, done = self.mdp.step(int(action))
+        return self._obs(raw), float(reward), bool(done), False, {"speed_factor": self.mdp.speed}
+
+
+class DmWorkCell(dm_env.Environment):
+    """The same MDP as a ``dm_env.Environment`` (discount 1 within an episode)."""
+
+    def __init__(self, config: TwinConfig | str | Path | None = None, backend: str = "calibrated",
+                 seed: int = 0) -> None:
+        self.mdp = _make_mdp(config, backend, seed)
+        self._reset_next = True
+
+    def reset(self) -> dm_env.TimeStep:
+        self._reset_next = False
+        return dm_env.restart(np.minimum(self.mdp.reset(), OBS_HIGH))
+
+    def step(self, action) -> dm_env.TimeStep:
+        if self._reset_next:
+            return self.reset()
+        raw, reward, done = self.mdp.step(int(action))
+        obs = np.minimum(raw, OBS_HIGH)
+        if done:
+            self._reset_next = True
+            return dm_env.termination(reward, obs)
+        return dm_env.transition(reward, obs)
+
+    def observation_spec(self) -> specs.BoundedArray:
+        return specs.BoundedArray((len(OBS_NAMES),), np.float64, np.zeros(len(OBS_NAMES)), OBS_HIGH,
+                                  name="observation")
+
+    def action_spec(self) -> specs.DiscreteArray:
+        return specs.DiscreteArray(N_ACTIONS, name="action")
+
+    def reward_spec(self) -> specs.Array:
+        return specs.Array((), np.float64, name="reward")

@@ -1,0 +1,112 @@
+"""``twin evaluate``: the paper's evaluations of a policy against the baselines.
+
+For every policy: the line over ``weeks`` weeks (Monday to Friday, the shift
+order rotating weekly, the buffer carried over), at the configured demand
+(Fig. 7: idle and products; Fig. 9: per weekday and per shift order), and again
+at the raised demand of 80 products/h (Fig. 10). The score is the sum of the
+configured reward over every robot cycle, so baselines are scored like the DQN.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from twin.config import TwinConfig
+from twin.control.factory import make_controller
+from twin.line.report import breakdown, line_report
+from twin.line.sim import Line
+from twin.rl.mdp import reward_of
+
+__all__ = ["evaluate", "RAISED_DEMAND"]
+
+RAISED_DEMAND = 80.0
+"""The paper's raised demand [products/h] (45 s)."""
+
+
+def _run(cfg: TwinConfig, backend, controller, days: int, seed: int) -> dict:
+    line = Line(cfg, backend, np.random.default_rng(seed), days=days, trace=False)
+    controller.reset()
+    score = 0.0
+    while not line.done:
+        seen = line.observe()
+        outcome = line.step(controller(seen))
+        score += reward_of(cfg, seen, outcome)
+    report = line_report(line)
+    report.update(breakdown(report))
+    report["score"] = score
+    return report
+
+
+def evaluate(cfg: TwinConfig, backend, policies: list[str], weeks: int = 3, seed: int = 0) -> dict:
+    """``{"policies": {NAME: {"totals", "score", "by_weekday", "by_shift_order", "days",
+    "demand_80": {"totals", "score"}}}, "weeks", "target_per_hour"}``."""
+    raised = dataclasses.replace(cfg, line=dataclasses.replace(cfg.line, target_per_hour=RAISED_DEMAND))
+    out: dict = {"weeks": weeks, "target_per_hour": cfg.line.target_per_hour, "policies": {}}
+    for name in policies:
+        controller = make_controller(name, cfg, backend)
+        main = _run(cfg, backend, controller, weeks * 5, seed)
+        high = _run(raised, backend, controller, weeks * 5, seed)
+        main["demand_80"] = {"totals": high["totals"], "score": high["score"]}
+        out["policies"][name] = main
+    return out
+
+
+def plot_evaluation(result: dict, directory: Path) -> list[Path]:
+    """Fig. 7, 9 and 10 as PNGs in ``directory``."""
+    from twin.rl.plots import plt, save_figure
+
+    directory.mkdir(parents=True, exist_ok=True)
+    names = list(result["policies"])
+    labels = [Path(n).name if "/" in n else n for n in names]
+    pol = result["policies"]
+    paths = []
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    x = np.arange(len(names))
+    robot = [pol[n]["totals"]["robot_idle_s"] / 3600 for n in names]
+    human = [pol[n]["totals"]["human_idle_s"] / 3600 for n in names]
+    axes[0].bar(x, robot, label="robot")
+    axes[0].bar(x, human, bottom=robot, label="human")
+    axes[0].set_xticks(x, labels)
+    axes[0].set_ylabel("idle [h]")
+    axes[0].set_title(f"idle over {result['weeks']} weeks at {result['target_per_hour']:.0f}/h")
+    axes[0].legend()
+    axes[1].bar(x, [pol[n]["totals"]["products"] for n in names], color="tab:green")
+    axes[1].set_xticks(x, labels)
+    axes[1].set_ylabel("products")
+    paths.append(directory / "fig7_idle_products.png")
+    save_figure(fig, paths[-1])
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7))
+    for col, key in enumerate(("by_weekday", "by_shift_order")):
+        groups = list(pol[names[0]][key])
+        gx = np.arange(len(groups))
+        width = 0.8 / len(names)
+        for k, n in enumerate(names):
+            g = pol[n][key]
+            axes[0, col].bar(gx + k * width, [(g[q]["robot_idle_s"] + g[q]["human_idle_s"]) / 3600 for q in groups],
+                             width, label=labels[k])
+            axes[1, col].bar(gx + k * width, [g[q]["products"] for q in groups], width, label=labels[k])
+        for row in (0, 1):
+            axes[row, col].set_xticks(gx + 0.4 - width / 2, groups)
+        axes[0, col].set_ylabel("idle [h]")
+        axes[1, col].set_ylabel("products")
+        axes[0, col].set_title(key.replace("_", " "))
+    axes[0, 0].legend()
+    paths.append(directory / "fig9_weekday_shift_order.png")
+    save_figure(fig, paths[-1])
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    axes[0].bar(x, [pol[n]["demand_80"]["totals"]["products"] for n in names], color="tab:green")
+    axes[0].set_ylabel("products")
+    axes[1].bar(x, [pol[n]["demand_80"]["totals"]["idle_s"] / 3600 for n in names])
+    axes[1].set_ylabel("idle [h]")
+    for ax in axes:
+        ax.set_xticks(x, labels)
+    axes[0].set_title(f"raised demand {RAISED_DEMAND:.0f}/h")
+    paths.append(directory / "fig10_raised_demand.png")
+    save_figure(fig, paths[-1])
+    return paths

@@ -1,0 +1,123 @@
+"""The MDP of the paper (§3) over the line: the line seen from the controller's seat.
+
+* **Decision point**: the start of each robot cycle.
+* **Observation** (10,), raw units (seconds, products):
+  ``[CT, TCT, CCT, IT, CIT, SF, BC, shift_progress, weekday, shift]``, the
+  paper's seven plus time features (PAPER.md: "the ability to conceptualize time").
+* **Actions**: 0 = decrease SF, 1 = no change, 2 = increase SF, by
+  ``rl.speed_step`` within ``robot.speed_min .. speed_max``.
+* **Reward** of a cycle, with CT the cycle's working time, TCT and CCT as the
+  agent saw them at the decision, IT the system idle of the cycle (robot blocked
+  + human starved), every time divided by ``rl.time_unit_s`` (the nominal 50 s):
+
+  - penalty (eq. 1):  r = R - (|TCT - CT| + |CCT - CT|) - IT      range (-inf, R]
+  - weighted (eq. 2): r = R - (w1 |TCT - CT| + w2 |CCT - CT|) - IT  range (-inf, R]
+  - scaled (eq. 3):   r = R / (1 + |TCT - CT| + |CCT - CT| + IT)  range (0, R]
+
+* **Episode**: ``rl.episode_days`` working days (default one). Episode ``k``
+  simulates calendar day ``k`` of a continuing calendar (weekdays and the
+  weekly shift rotation advance episode by episode), with its randomness drawn
+  from ``(seed, k)``; so episodes are independent, reproducible and resumable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from twin.config import WEEKDAYS, TwinConfig
+from twin.human.calendar import rotate_order
+from twin.line.sim import CycleOutcome, Line, Observation
+from twin.robot.backends import RobotBackend
+
+__all__ = ["WorkCellMDP", "OBS_NAMES", "N_ACTIONS", "observation_vector", "reward_of", "reward_range"]
+
+OBS_NAMES = ("ct", "tct", "cct", "it", "cit", "sf", "bc", "shift_progress", "weekday", "shift")
+N_ACTIONS = 3
+DECREASE, HOLD, INCREASE = 0, 1, 2
+
+
+def observation_vector(obs: Observation) -> np.ndarray:
+    """The observation (10,) as float64, in :data:`OBS_NAMES` order."""
+    return np.array([obs.ct, obs.tct, obs.cct, obs.it, obs.cit, obs.sf, obs.bc,
+                     obs.shift_progress, obs.weekday, obs.shift], dtype=np.float64)
+
+
+def reward_of(cfg: TwinConfig, seen: Observation, outcome: CycleOutcome) -> float:
+    """The configured reward of one cycle (module docstring)."""
+    rl = cfg.rl
+    u = rl.time_unit_s
+    d_target = abs(seen.tct - outcome.ct) / u
+    d_collab = abs(seen.cct - outcome.ct) / u
+    idle = (outcome.it + outcome.cit) / u
+    if rl.reward == "penalty":
+        return rl.reward_base - (d_target + d_collab) - idle
+    if rl.reward == "weighted":
+        return rl.reward_base - (rl.w_target * d_target + rl.w_collaborator * d_collab) - idle
+    return rl.reward_base / (1.0 + d_target + d_collab + idle)
+
+
+def reward_range(cfg: TwinConfig) -> tuple[float, float]:
+    """Documented bounds of the configured reward."""
+    if cfg.rl.reward == "scaled":
+        return 0.0, cfg.rl.reward_base
+    return -np.inf, cfg.rl.reward_base
+
+
+class WorkCellMDP:
+    """Episodes of the line as an MDP; the shared core of the dm_env and Gymnasium envs.
+
+    Args:
+        cfg: the configuration (its ``rl`` section defines the MDP).
+        backend: robot backend.
+        seed: seed of every episode's randomness.
+    """
+
+    def __init__(self, cfg: TwinConfig, backend: RobotBackend, seed: int = 0) -> None:
+        self.cfg = cfg
+        self.backend = backend
+        self.seed = seed
+        self.episode = -1
+        self.line: Line | None = None
+        self._lo, self._hi = cfg.robot.speed_min, cfg.robot.speed_max
+        self._step = cfg.rl.speed_step
+        self._first_weekday = WEEKDAYS.index(cfg.line.start_weekday)
+        self._day_cfgs: dict[tuple[int, str], TwinConfig] = {}
+
+    def _config_for_day(self, day: int) -> TwinConfig:
+        absolute = self._first_weekday + day
+        key = (absolute % 5, rotate_order(self.cfg.line.shift_order, absolute // 5))
+        cfg = self._day_cfgs.get(key)
+        if cfg is None:
+            line = dataclasses.replace(self.cfg.line, start_weekday=WEEKDAYS[key[0]], shift_order=key[1])
+            cfg = self._day_cfgs[key] = dataclasses.replace(self.cfg, line=line)
+        return cfg
+
+    def reset(self, episode: int | None = None) -> np.ndarray:
+        """Start episode ``episode`` (default: the next one); returns the first observation."""
+        self.episode = self.episode + 1 if episode is None else episode
+        day = self.episode * self.cfg.rl.episode_days
+        rng = np.random.default_rng([self.seed, self.episode])
+        self.line = Line(self._config_for_day(day), self.backend, rng,
+                         days=self.cfg.rl.episode_days, trace=False)
+        self._seen = self.line.observe()
+        self.speed = self.cfg.robot.initial_speed
+        return observation_vector(self._seen)
+
+    def speed_after(self, action: int) -> float:
+        """The SF that ``action`` leads to from the current SF."""
+        sf = self.speed + (int(action) - HOLD) * self._step
+        return min(max(sf, self._lo), self._hi)
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool]:
+        """Apply ``action``; returns (next observation, reward, episode over)."""
+        return self.step_speed(self.speed_after(action))
+
+    def step_speed(self, sf: float) -> tuple[np.ndarray, float, bool]:
+        """Run the next robot cycle at speed factor ``sf`` directly (for baselines)."""
+        self.speed = sf
+        outcome = self.line.step(sf)
+        reward = reward_of(self.cfg, self._seen, outcome)
+        self._seen = self.line.observe()
+        return observation_vector(self._seen), reward, self.line.done
