@@ -1,5 +1,11 @@
 """twin: a physical digital twin of a human-robot manufacturing cell."""
 
+import os
+
+# Offscreen rendering through EGL unless the user chose another GL backend; this
+# must happen before anything imports mujoco.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 from twin.errors import TwinError
 
 __all__ = ["TwinError", "__version__"]

@@ -5,6 +5,8 @@ Sub-commands:
   simulate    run the line (robot -> buffer -> human) over days of shifts
   train       train the DQN that adapts the robot's speed factor
   evaluate    a policy against the static and feedback baselines
+  study       the paper's gamma-reward and grid studies
+  render      stills and episode videos (offscreen EGL, HUD, side by side)
   bench       measure the physics twin's speed against raw mj_step
   build-cell  recompose assets/mjcf/cell.xml from its component files
 
@@ -195,6 +197,96 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_study(args: argparse.Namespace) -> int:
+    from twin.config import load_config
+    from twin.rl import studies
+
+    cfg = load_config(args.config)
+    out = Path(args.out)
+    if args.study == "gamma-reward":
+        episodes = args.episodes or cfg.dqn.episodes
+        path = studies.gamma_reward(cfg, out, episodes=episodes, seed=args.seed)
+    else:
+        from twin.robot.backends import make_backend
+
+        backend = make_backend("calibrated", cfg)
+        sizes = tuple(args.sizes) if args.sizes else studies.GRID_SIZES
+        path = studies.grid(cfg, backend, out, steps=args.steps, seed=args.seed, sizes=sizes)
+    print(f"wrote {path} and its figure in {out}")
+    return 0
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise TwinError(f"--size must look like 640x480, got {text!r}") from None
+    if not (16 <= w <= 4096 and 16 <= h <= 4096):
+        raise TwinError(f"--size {text} is out of range; use 16..4096 per side")
+    return w, h
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from twin.render.renderer import STILL, OffscreenRenderer
+
+    width, height = _parse_size(args.size or ("1280x720" if args.still else "640x480"))
+    if args.bench:
+        from twin.render.bench import run_render_bench
+
+        r = run_render_bench(width, height)
+        if args.json:
+            print(json.dumps(r))
+        else:
+            for key, value in r.items():
+                print(f"{key}: {value:.3f}" if isinstance(value, float) else f"{key}: {value}")
+        return 0
+    if not args.out:
+        raise TwinError("--out is required: the PNG (with --still) or MP4 to write")
+    out = Path(args.out)
+    if args.still:
+        import cv2
+
+        from twin.robot.physics import PhysicsCell
+
+        cell = PhysicsCell()
+        rng = np.random.default_rng(args.seed)
+        for slot in range(4):
+            cell.run_cycle(1.0, rng, slot)
+        cell.begin_cycle(1.0, rng)
+        renderer = OffscreenRenderer(cell.model, width, height, STILL)
+        if args.camera not in ("overview", "closeup"):
+            raise TwinError(f"unknown camera {args.camera!r}; use overview or closeup")
+        img = renderer.render(cell.data, args.camera)
+        renderer.close()
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(f".{out.stem}.tmp{out.suffix or '.png'}")
+        if not cv2.imwrite(str(tmp), img[:, :, ::-1]):
+            raise TwinError(f"could not write {out}; use a .png or .jpg name in a writable folder")
+        os.replace(tmp, out)
+        print(f"wrote {out} ({width}x{height}, camera {args.camera})")
+        return 0
+    from twin.config import load_config
+    from twin.render.episode import record, render_video
+
+    if args.fps < 1 or args.seconds <= 0 or args.speedup <= 0:
+        raise TwinError("--fps, --seconds and --speedup must be positive")
+    if args.backend != "physics":
+        raise TwinError("episode videos show the physics; use --backend physics")
+    cfg = load_config(args.config)
+    policies = args.compare.split(",") if args.compare else [args.policy]
+    if args.compare and len(policies) != 2:
+        raise TwinError(f"--compare takes two policies separated by a comma, got {args.compare!r}")
+    t0 = time.perf_counter()
+    recordings = [record(cfg, p, args.seconds, args.fps, args.speedup, args.seed, args.start) for p in policies]
+    stats = render_video(recordings, out, width, height, args.fps, args.camera)
+    wall = time.perf_counter() - t0
+    print(f"wrote {out}: {stats['frames']} frames ({args.seconds:g} s at {args.fps} fps, {args.speedup:g}x), "
+          f"{wall:.1f} s wall ({stats['physics_wall_s']:.1f} s physics, {stats['compose_wall_s']:.1f} s render+encode)")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from twin.bench import run_bench, run_line_bench
 
@@ -280,6 +372,34 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_evaluate)
 
+    p = sub.add_parser("study", help="the paper's studies: gamma-reward (Fig. 8), grid (Fig. 5)")
+    p.add_argument("study", choices=("gamma-reward", "grid"))
+    p.add_argument("--config", default=None)
+    p.add_argument("--out", default=None, help="output folder (default runs/study-<name>)")
+    p.add_argument("--episodes", type=int, default=None, help="gamma-reward: training episodes per run")
+    p.add_argument("--steps", type=int, default=5000, help="grid: gradient steps per network")
+    p.add_argument("--sizes", type=int, nargs="*", default=None, help="grid: dataset sizes (default 10000 25000)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_study)
+
+    p = sub.add_parser("render", help="stills and episode videos of the cell (offscreen, EGL)")
+    p.add_argument("--still", action="store_true", help="one PNG of the cell instead of a video")
+    p.add_argument("--bench", action="store_true", help="measure the video pipeline against the raw renderer")
+    p.add_argument("--camera", default="overview", help="overview or closeup")
+    p.add_argument("--size", default=None, help="WxH (default 1280x720 stills, 640x480 videos)")
+    p.add_argument("--policy", default="static", help="static, feedback, or a policy directory")
+    p.add_argument("--compare", default=None, help="two policies side by side, e.g. static,policies/dqn")
+    p.add_argument("--backend", default="physics", help="physics (videos always show the physics)")
+    p.add_argument("--seconds", type=float, default=10.0, help="video length [s] (default 10)")
+    p.add_argument("--speedup", type=float, default=1.0, help="sim seconds per video second (default 1)")
+    p.add_argument("--start", type=float, default=0.0, help="sim time [s] where the clip starts (default 0)")
+    p.add_argument("--fps", type=int, default=30)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--config", default=None)
+    p.add_argument("--out", default=None)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_render)
+
     p = sub.add_parser("bench", help="measure speed against raw mj_step")
     p.add_argument("--cycles", type=int, default=2, help="cycles per repeat (default 2)")
     p.add_argument("--repeats", type=int, default=5, help="repeats; medians are reported (default 5)")
@@ -293,10 +413,28 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _mujoco_importable() -> bool:
+    """MuJoCo loads its GL backend (MUJOCO_GL) at import; a missing one is a user fix."""
+    try:
+        import mujoco  # noqa: F401
+    except Exception as exc:  # the GL bindings raise ImportError, AttributeError, RuntimeError
+        detail = " ".join(str(exc).split())[:120]
+        print(f"twin: error: MuJoCo could not load the OpenGL backend MUJOCO_GL="
+              f"{os.environ.get('MUJOCO_GL', '')!r} ({type(exc).__name__}: {detail}); install it (EGL: "
+              "apt-get install libegl1 libgl1-mesa-dri; OSMesa: apt-get install libosmesa6) or set "
+              "MUJOCO_GL=egl", file=sys.stderr)
+        return False
+    return True
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``twin`` console script."""
+    if not _mujoco_importable():
+        return 2
     parser = _parser()
     args = parser.parse_args(argv)
+    if getattr(args, "func", None) is _cmd_study and args.out is None:
+        args.out = f"runs/study-{args.study}"
     try:
         return args.func(args)
     except TwinError as exc:

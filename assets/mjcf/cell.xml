@@ -197,8 +197,8 @@
     <site name="buffer_slot_8" pos="0.04 -0.55 0.795"/>
     <site name="buffer_slot_9" pos="0.13 -0.55 0.795"/>
     <site name="human_work" pos="-0.05 -1 0.795"/>
-    <camera name="overview" target="overview_target" pos="2.1 -2 2.1" mode="targetbody"/>
-    <camera name="closeup" target="closeup_target" pos="1.05 -0.35 1.25" mode="targetbody"/>
+    <camera name="overview" target="overview_target" pos="1.55 1.45 1.95" mode="targetbody" fovy="50"/>
+    <camera name="closeup" target="closeup_target" pos="1 0.75 1.3" mode="targetbody"/>
     <light name="key" pos="1.5 -1.5 3.5" dir="-0.348155 0.348155 -0.870388" diffuse="0.6 0.6 0.6" type="directional"/>
     <light name="fill" castshadow="false" pos="-1.5 1.5 3" dir="0.348155 -0.348155 -0.870388" diffuse="0.3 0.3 0.3" type="directional"/>
     <body name="operator" pos="-0.05 -1.45 0">
@@ -209,8 +209,8 @@
       <geom name="operator_arm_l" class="decor" size="0.045 0.278747" pos="-0.16 0.19 1.2" quat="0.926687 0.367773 -0.077426 0" type="capsule" material="overall"/>
       <geom name="operator_arm_r" class="decor" size="0.045 0.278747" pos="0.16 0.19 1.2" quat="0.926687 0.367773 0.077426 0" type="capsule" material="overall"/>
     </body>
-    <body name="overview_target" pos="0 -0.3 0.8"/>
-    <body name="closeup_target" pos="0.4 0.15 0.8"/>
+    <body name="overview_target" pos="-0.05 -0.4 0.75"/>
+    <body name="closeup_target" pos="0.3 0.05 0.8"/>
     <frame pos="0 0 0.75" quat="0 0 0 1">
       <body name="ur5e_base_link" childclass="ur5e_ur5e">
         <inertial pos="0 0 0.04" mass="4" diaginertia="0.0044 0.0044 0.0072"/>

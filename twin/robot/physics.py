@@ -96,6 +96,9 @@ class PhysicsCell:
         self._seats = {k: self.routine.sites[names.buffer_slot_site(k)] for k in range(names.BUFFER_SLOTS)}
         self._human_site = self.data.site(names.HUMAN_WORK_SITE)
         self.physics_steps = 0
+        self.frame_clock = None
+        """A listener with ``next_t`` [s] and ``capture(cell)``: called whenever the
+        clock passes ``next_t`` (the renderer samples frames at video times)."""
         self.trace: list | None = None
         """When a list, every stepped move is appended as (state, arm ctrl rows (N, 6),
         suction, substeps per row),
@@ -116,6 +119,8 @@ class PhysicsCell:
         """Buffer slot -> pool index of the product in it."""
         self.at_human: int | None = None
         self._pending: tuple[int, list[Operation], float] | None = None
+        self.current: int | None = None
+        """Pool index of the product in the robot cell, if any."""
         self.physics_steps = 0
 
     @property
@@ -125,7 +130,15 @@ class PhysicsCell:
 
     def wait(self, seconds: float) -> None:
         """Hold still for ``seconds``: nothing moves, so the clock jumps."""
-        self.data.time += seconds
+        fc = self.frame_clock
+        if fc is not None:
+            end = self.data.time + seconds
+            while fc.next_t <= end:
+                self.data.time = max(self.data.time, fc.next_t)
+                fc.capture(self)
+            self.data.time = end
+        else:
+            self.data.time += seconds
 
     # -- products ------------------------------------------------------------
     def _park(self, index: int) -> None:
@@ -158,6 +171,34 @@ class PhysicsCell:
         for v in (p.housing_v, p.cap_v):
             self.data.qvel[v : v + 6] = 0.0
         return index, pos, yaw
+
+    def product_qpos(self, index: int) -> np.ndarray:
+        """Free-joint coordinates (14,) of product ``index``: housing (7,), cap (7,)."""
+        p, d = self._products[index], self.data
+        return np.concatenate([d.qpos[p.housing_q : p.housing_q + 7], d.qpos[p.cap_q : p.cap_q + 7]])
+
+    def set_product_qpos(self, index: int, qpos: np.ndarray) -> None:
+        """Put product ``index`` at free-joint coordinates (14,) (for rendering replays)."""
+        p, d = self._products[index], self.data
+        d.qpos[p.housing_q : p.housing_q + 7] = qpos[:7]
+        d.qpos[p.cap_q : p.cap_q + 7] = qpos[7:]
+
+    def set_product_qpos_in(self, data: mujoco.MjData, index: int, qpos: np.ndarray) -> None:
+        """Like :meth:`set_product_qpos`, into another ``data`` of the same model."""
+        p = self._products[index]
+        data.qpos[p.housing_q : p.housing_q + 7] = qpos[:7]
+        data.qpos[p.cap_q : p.cap_q + 7] = qpos[7:]
+
+    def parked_qpos(self, index: int) -> np.ndarray:
+        """Free-joint coordinates (14,) of product ``index`` in its parking spot."""
+        p, q0 = self._products[index], self.model.qpos0
+        return np.concatenate([q0[p.housing_q : p.housing_q + 7], q0[p.cap_q : p.cap_q + 7]])
+
+    def human_qpos(self) -> np.ndarray:
+        """Free-joint coordinates (14,) of a product on the human station's work spot."""
+        housing = self._human_site.xpos.copy()
+        unit = np.array([1.0, 0.0, 0.0, 0.0])
+        return np.concatenate([housing, unit, housing + _SEAT, unit])
 
     def product_pose(self, index: int) -> tuple[np.ndarray, np.ndarray]:
         """World positions (3,), (3,) [m] of pool product ``index``'s housing and cap."""
@@ -210,9 +251,12 @@ class PhysicsCell:
             ctrl[self._suction] = path.suction
             if self.trace is not None:
                 self._record(u, path.suction)
+            fc = self.frame_clock
             for row in u:
                 ctrl[:6] = row
                 mujoco.mj_step(m, d, nstep=self._substeps)
+                if fc is not None and d.time >= fc.next_t:
+                    fc.capture(self)
             self.physics_steps += len(u) * self._substeps
 
     def _snapshot(self) -> np.ndarray:
@@ -242,6 +286,8 @@ class PhysicsCell:
                 break
             mujoco.mj_step(m, d, nstep=self._substeps)
             chunks += 1
+            if self.frame_clock is not None and d.time >= self.frame_clock.next_t:
+                self.frame_clock.capture(self)
         self.physics_steps += chunks * self._substeps
         if state is not None and chunks:
             self._record(np.repeat(goal[None, :], chunks, axis=0), d.ctrl[self._suction], state)
@@ -265,6 +311,7 @@ class PhysicsCell:
         self._execute(self.routine.recover(self.data.qpos[self._arm_q].copy()), sf)
         self._settle(self.routine.home_q)
         self._park(index)
+        self.current = None
         ops.append(Operation("recover", float(self.data.time - t0)))
         return CycleReport(sf, tuple(ops), delivered=False, scrapped=True, slot=None, fault=fault)
 
@@ -278,6 +325,7 @@ class PhysicsCell:
         if self._pending is not None:
             raise TwinError("a cycle is already waiting to place its product; call finish_cycle first")
         index, pos, yaw = self._spawn(rng)
+        self.current = index
         r, s = self.routine, self.routine.sites
         jig, cure = s[names.JIG_SITE], s[names.CURE_SITE]
         steps = [
@@ -323,6 +371,7 @@ class PhysicsCell:
         if fault:
             return self._scrap(index, ops, sf, fault)
         self.slots[slot] = index
+        self.current = None
         return CycleReport(sf, tuple(ops), delivered=True, scrapped=False, slot=slot)
 
     def run_cycle(self, speed_factor: float, rng: np.random.Generator, slot: int) -> CycleReport:
@@ -336,9 +385,7 @@ class PhysicsCell:
         if self.at_human is not None:
             self._park(self.at_human)
         p = self._products[index]
-        housing = self._human_site.xpos.copy()
-        self._pose(p.housing_q, housing, 0.0)
-        self._pose(p.cap_q, housing + _SEAT, 0.0)
+        self.set_product_qpos(index, self.human_qpos())
         for v in (p.housing_v, p.cap_v):
             self.data.qvel[v : v + 6] = 0.0
         self.at_human = index

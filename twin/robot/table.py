@@ -65,6 +65,31 @@ def _sweep_chunk(args: tuple[str, dict, list[float], int]) -> list[tuple[float, 
     return out
 
 
+_PHYSICS_FIELDS = (
+    "opt.timestep", "opt.gravity", "opt.integrator", "opt.cone", "opt.impratio", "opt.noslip_iterations",
+    "body_pos", "body_quat", "body_mass", "body_inertia", "body_ipos", "body_iquat", "body_gravcomp",
+    "jnt_type", "jnt_range", "jnt_pos", "jnt_axis", "dof_armature", "dof_damping", "dof_frictionloss",
+    "geom_type", "geom_size", "geom_pos", "geom_quat", "geom_friction", "geom_contype", "geom_conaffinity",
+    "geom_condim", "geom_solref", "geom_solimp", "geom_margin", "geom_gap", "geom_priority",
+    "site_pos", "site_quat", "actuator_gainprm", "actuator_biasprm", "actuator_forcerange",
+    "actuator_ctrlrange", "eq_data", "eq_solref", "qpos0",
+)
+
+
+def physics_fingerprint(model) -> str:
+    """Hash of every model field that can change a cycle (geometry, inertia, contact,
+    actuation, sites the routine aims at); cameras, lights and colours are left out,
+    so editing a render setting does not trigger a new sweep."""
+    h = hashlib.sha256()
+    for name in _PHYSICS_FIELDS:
+        obj = model
+        for part in name.split("."):
+            obj = getattr(obj, part)
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(np.asarray(obj, dtype=float)).tobytes())
+    return h.hexdigest()
+
+
 class CycleTable:
     """Cycle durations sampled from the physics (see the module docstring).
 
@@ -139,9 +164,12 @@ class CycleTable:
     # -- storage ---------------------------------------------------------------
     @staticmethod
     def key_for(mjcf: Path, params: MotionParams) -> str:
-        """Hash of the MJCF text, the motion parameters (less the cure) and the sweep."""
+        """Hash of the cell's physics (see :func:`physics_fingerprint`), the motion
+        parameters (less the cure) and the sweep."""
+        from twin.cell.load import load_cell_model
+
         h = hashlib.sha256()
-        h.update(Path(mjcf).read_bytes())
+        h.update(physics_fingerprint(load_cell_model(mjcf)).encode())
         h.update(dataclasses.replace(params, cure_s=0.0).digest().encode())
         h.update(repr((SPEED_GRID, SEEDS, _FORMAT)).encode())
         return h.hexdigest()[:16]

@@ -131,9 +131,9 @@
     </body>
 
     <!-- Cameras for renders. -->
-    <body name="overview_target" pos="0.0 -0.3 0.8"/>
-    <body name="closeup_target" pos="0.4 0.15 0.8"/>
-    <camera name="overview" pos="2.1 -2.0 2.1" mode="targetbody" target="overview_target" fovy="45"/>
-    <camera name="closeup" pos="1.05 -0.35 1.25" mode="targetbody" target="closeup_target" fovy="45"/>
+    <body name="overview_target" pos="-0.05 -0.4 0.75"/>
+    <body name="closeup_target" pos="0.3 0.05 0.8"/>
+    <camera name="overview" pos="1.55 1.45 1.95" mode="targetbody" target="overview_target" fovy="50"/>
+    <camera name="closeup" pos="1.0 0.75 1.3" mode="targetbody" target="closeup_target" fovy="45"/>
   </worldbody>
 </mujoco>

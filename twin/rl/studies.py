@@ -1,0 +1,195 @@
+"""The paper's studies, run in parallel over the machine's cores.
+
+* ``gamma_reward`` (Fig. 8): training curves for gamma 0.1 / 0.7 / 0.9 under the
+  penalty and the scaled reward. Scores are divided by R x decisions, so the
+  two rewards share one axis (1 = the best possible cycle every cycle).
+* ``grid`` (Fig. 5): random-action datasets of (s, a, r, s') tuples, split 10:1
+  into train and test; for each (hidden layers, nodes, learning rate) a
+  Q-network is fitted to the train split by DQN updates (minibatches, target
+  network) and scored by the RMSE of its TD error on the test split.
+
+Each study writes a CSV of its numbers and its figure into the output folder.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import itertools
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from twin.config import TwinConfig, config_to_dict
+from twin.rl.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP
+
+__all__ = ["gamma_reward", "grid", "random_dataset", "GAMMAS", "REWARDS"]
+
+GAMMAS = (0.1, 0.7, 0.9)
+REWARDS = ("penalty", "scaled")
+GRID_LAYERS = (1, 2)
+GRID_NODES = (5, 10, 20)
+GRID_LRS = (0.0005, 0.0025, 0.01)
+GRID_SIZES = (10_000, 25_000)
+
+
+def _workers(n_jobs: int) -> int:
+    return max(1, min(n_jobs, os.cpu_count() or 1))
+
+
+def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
+def _config_from_dict(data: dict) -> TwinConfig:
+    from twin.config import _build  # the validated builder, also for worker processes
+
+    return _build(TwinConfig, data, "<study>")
+
+
+# -- Fig. 8 -------------------------------------------------------------------------
+def _train_one(args: tuple[dict, str, int, int]) -> tuple[str, float, list[dict]]:
+    from twin.rl.train import train
+
+    data, out, seed, episodes = args
+    cfg = _config_from_dict(data)
+    result = train(cfg, Path(out), seed=seed, episodes=episodes, progress=False)
+    return cfg.rl.reward, cfg.dqn.gamma, result.rows
+
+
+def gamma_reward(cfg: TwinConfig, out: Path, episodes: int, seed: int = 0) -> Path:
+    """Train the 3 x 2 grid of (gamma, reward); returns the CSV path."""
+    jobs = []
+    for reward, gamma in itertools.product(REWARDS, GAMMAS):
+        c = dataclasses.replace(cfg, rl=dataclasses.replace(cfg.rl, reward=reward),
+                                dqn=dataclasses.replace(cfg.dqn, gamma=gamma))
+        jobs.append((config_to_dict(c), str(out / f"{reward}_gamma{gamma}"), seed, episodes))
+    with ProcessPoolExecutor(_workers(len(jobs))) as pool:
+        results = list(pool.map(_train_one, jobs))
+    rows = []
+    for reward, gamma, metrics in results:
+        for m in metrics:
+            rows.append([reward, gamma, m["episode"], m["score"], m["products"], m["robot_idle_s"],
+                         m["human_idle_s"], m["epsilon"], m["loss"]])
+    path = out / "gamma_reward.csv"
+    _write_csv(path, ["reward", "gamma", "episode", "score", "products", "robot_idle_s", "human_idle_s",
+                      "epsilon", "loss"], rows)
+    _plot_gamma_reward(results, cfg, out / "fig8_gamma_reward.png")
+    return path
+
+
+def _plot_gamma_reward(results, cfg: TwinConfig, path: Path) -> None:
+    from twin.rl.plots import plt, save_figure
+
+    fig, axes = plt.subplots(2, len(REWARDS), figsize=(11, 6.5), sharex=True)
+    for reward, gamma, metrics in results:
+        col = REWARDS.index(reward)
+        ep = [m["episode"] for m in metrics]
+        # decisions per episode ~ products + scrapped; normalise by R per decision
+        norm = [m["score"] / (cfg.rl.reward_base * max(m["products"], 1)) for m in metrics]
+        axes[0, col].plot(ep, norm, lw=1, label=f"gamma {gamma}")
+        axes[1, col].plot(ep, [(m["robot_idle_s"] + m["human_idle_s"]) / 3600 for m in metrics], lw=1)
+        axes[0, col].set_title(f"{reward} reward")
+    axes[0, 0].set_ylabel("score / (R x products)")
+    axes[1, 0].set_ylabel("idle [h]")
+    for ax in axes[1]:
+        ax.set_xlabel("episode")
+    axes[0, 0].legend()
+    save_figure(fig, path)
+
+
+# -- Fig. 5 -------------------------------------------------------------------------
+def random_dataset(cfg: TwinConfig, backend, size: int, seed: int) -> dict[str, np.ndarray]:
+    """``size`` transitions under uniformly random actions, raw observations."""
+    mdp = WorkCellMDP(cfg, backend, seed)
+    rng = np.random.default_rng(seed)
+    obs = np.zeros((size, len(OBS_NAMES)))
+    nxt = np.zeros_like(obs)
+    act = np.zeros(size, dtype=np.int64)
+    rew = np.zeros(size)
+    o = mdp.reset(0)
+    for i in range(size):
+        a = int(rng.integers(N_ACTIONS))
+        n, r, done = mdp.step(a)
+        obs[i], act[i], rew[i], nxt[i] = o, a, r, n
+        o = mdp.reset() if done else n
+    return {"obs": obs, "actions": act, "rewards": rew, "next_obs": nxt}
+
+
+def _fit_one(args) -> tuple[int, int, int, float, float]:
+    import torch
+
+    from twin.rl.agent import DQNAgent
+    from twin.rl.normalize import MinMaxNormalizer
+
+    data_cfg, size, layers, nodes, lr, data, steps, seed = args
+    torch.set_num_threads(1)
+    torch.manual_seed(seed)
+    cfg = _config_from_dict(data_cfg)
+    dcfg = dataclasses.replace(cfg.dqn, hidden=(nodes,) * layers, lr=lr)
+    n = len(data["actions"])
+    split = n * 10 // 11  # train : test = 10 : 1
+    norm = MinMaxNormalizer(len(OBS_NAMES))
+    for x in data["obs"][:split]:
+        norm.update(x)
+    o, nx = norm(data["obs"]), norm(data["next_obs"])
+    agent = DQNAgent(dcfg, len(OBS_NAMES), N_ACTIONS)
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        idx = rng.integers(0, split, dcfg.batch_size)
+        agent.train_step(o[idx], data["actions"][idx], data["rewards"][idx], nx[idx])
+    with torch.no_grad():
+        test = slice(split, n)
+        q = agent.online(torch.from_numpy(o[test])).gather(
+            1, torch.from_numpy(data["actions"][test]).unsqueeze(1)).squeeze(1)
+        y = torch.from_numpy(data["rewards"][test]) + dcfg.gamma * agent.online(
+            torch.from_numpy(nx[test])).max(1).values
+        rmse = float(torch.sqrt(torch.mean((q - y) ** 2)))
+    return size, layers, nodes, lr, rmse
+
+
+def grid(cfg: TwinConfig, backend, out: Path, steps: int = 5000, seed: int = 0,
+         sizes: tuple[int, ...] = GRID_SIZES) -> Path:
+    """The Fig. 5 grid search; returns the CSV path."""
+    datasets = {s: random_dataset(cfg, backend, s, seed + s) for s in sizes}
+    data_cfg = config_to_dict(cfg)
+    jobs = [(data_cfg, s, layers, nodes, lr, datasets[s], steps, seed)
+            for s in sizes for layers in GRID_LAYERS for nodes in GRID_NODES for lr in GRID_LRS]
+    with ProcessPoolExecutor(_workers(len(jobs))) as pool:
+        results = list(pool.map(_fit_one, jobs))
+    path = out / "grid.csv"
+    _write_csv(path, ["dataset_size", "hidden_layers", "nodes", "lr", "test_rmse"], [list(r) for r in results])
+    _plot_grid(results, sizes, out / "fig5_grid.png")
+    return path
+
+
+def _plot_grid(results, sizes, path: Path) -> None:
+    from twin.rl.plots import plt, save_figure
+
+    rows = [(layers, nodes) for layers in GRID_LAYERS for nodes in GRID_NODES]
+    fig, axes = plt.subplots(1, len(sizes), figsize=(5 * len(sizes), 4), squeeze=False)
+    for k, size in enumerate(sizes):
+        m = np.full((len(rows), len(GRID_LRS)), np.nan)
+        for s, layers, nodes, lr, rmse in results:
+            if s == size:
+                m[rows.index((layers, nodes)), GRID_LRS.index(lr)] = rmse
+        ax = axes[0, k]
+        im = ax.imshow(m, cmap="viridis_r")
+        for i in range(m.shape[0]):
+            for j in range(m.shape[1]):
+                ax.text(j, i, f"{m[i, j]:.2f}", ha="center", va="center", color="w", fontsize=8)
+        ax.set_xticks(range(len(GRID_LRS)), [str(lr) for lr in GRID_LRS])
+        ax.set_yticks(range(len(rows)), [f"{layers}x{nodes}" for layers, nodes in rows])
+        ax.set_xlabel("learning rate")
+        ax.set_ylabel("hidden layers x nodes")
+        ax.set_title(f"test RMSE, {size} transitions")
+        fig.colorbar(im, ax=ax)
+    save_figure(fig, path)
