@@ -7,6 +7,8 @@ Sub-commands:
   evaluate    a policy against the static and feedback baselines
   study       the paper's gamma-reward and grid studies
   render      stills and episode videos (offscreen EGL, HUD, side by side)
+  validate    the twin's cycle times against a real line's log
+  calibrate   fit the twin to a real line's log
   bench       measure the physics twin's speed against raw mj_step
   build-cell  recompose assets/mjcf/cell.xml from its component files
 
@@ -287,6 +289,76 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _load_validation(args: argparse.Namespace):
+    from twin.config import load_config
+    from twin.robot.backends import CalibratedBackend
+    from twin.validate import parse_station_map, robot_time_model
+    from twin.validate.logs import read_log
+
+    cfg = load_config(args.config)
+    station_map = parse_station_map(args.station_map)
+    log = read_log(args.log, break_threshold_s=args.break_threshold, day_start_hour=cfg.line.day_start_hour,
+                   shift_hours=cfg.line.shift_hours)
+    model, base_scale = robot_time_model(cfg)
+    return cfg, station_map, log, model, base_scale, CalibratedBackend(cfg, table=model.table)
+
+
+def _print_validation(result: dict) -> None:
+    print(f"{result['format']} log, {result['rows']} rows; tolerance {result['tolerance_pct']:.1f}%")
+    for name, s in result["stations"].items():
+        print(f"  {name:>10}: n {s['n']:>6}  real mean {s['real_mean_s']:7.2f} s (median {s['real_median_s']:.2f}, "
+              f"p5 {s['real_p5_s']:.2f}, p95 {s['real_p95_s']:.2f})  twin mean {s['twin_mean_s']:7.2f} s "
+              f"(median {s['twin_median_s']:.2f}, p5 {s['twin_p5_s']:.2f}, p95 {s['twin_p95_s']:.2f})  "
+              f"bias {s['bias_pct']:+.2f}%  MAPE {s['mape_pct']:.2f}%  KS {s['ks']:.3f}  "
+              f"{'PASS' if s['pass'] else 'FAIL'}")
+    t = result["takt"]
+    print(f"  takt {t['takt_s']:.1f} s ({t['demand_per_h']:.0f}/h): real {t['real_throughput_per_h']:.1f}/h, "
+          f"twin {t['twin_throughput_per_h']:.1f}/h over {t['available_h']:.1f} h")
+    for f in result["fallbacks"]:
+        print(f"  fallback: {f}")
+    d = result["dropped"]
+    if any(d["stoppages"].values()) or d["rows_of_unmapped_stations"]:
+        print(f"  dropped: stoppages {d['stoppages']}, {d['rows_of_unmapped_stations']} rows of unmapped "
+              f"stations {d['unmapped_stations']}")
+    print("PASS" if result["pass"] else "FAIL")
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from twin.validate.compare import validate
+
+    if not 0 < args.tolerance < 1:
+        raise TwinError(f"--tolerance is a fraction such as 0.05, got {args.tolerance}")
+    cfg, station_map, log, model, _, backend = _load_validation(args)
+    result, samples = validate(log, cfg, backend, model, station_map, args.tolerance, seed=args.seed)
+    if args.plots:
+        from twin.validate.plots import plot_validation
+
+        plot_validation(samples, Path(args.plots))
+    if args.json:
+        print(json.dumps(result))
+    else:
+        _print_validation(result)
+    return 0 if result["pass"] else 1
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from twin.config import config_to_toml
+    from twin.validate.calibrate import calibrate
+    from twin.validate.compare import conditions
+
+    cfg, station_map, log, model, base_scale, _ = _load_validation(args)
+    cond = conditions(log, cfg)
+    fitted, fits = calibrate(log, cfg, cond, model, station_map, base_scale)
+    out = Path(args.out)
+    _write_atomic(out, "# Fitted by `twin calibrate` to " + str(log.path) + "\n" + config_to_toml(fitted))
+    for f in fits:
+        print(f"{f.name:<40} {f.value:10.4f} +- {f.stderr:.4f}  (n = {f.n})")
+    for fb in cond.fallbacks:
+        print(f"fallback: {fb}")
+    print(f"wrote {out}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from twin.bench import run_bench, run_line_bench
 
@@ -399,6 +471,23 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_render)
+
+    for name, helptext, func in (("validate", "compare the twin with a real line's log", _cmd_validate),
+                                 ("calibrate", "fit the twin to a real line's log", _cmd_calibrate)):
+        p = sub.add_parser(name, help=helptext)
+        p.add_argument("--log", required=True, help="CSV log (cycles or completions; see the README)")
+        p.add_argument("--config", default=None)
+        p.add_argument("--station-map", default=None, help="robot=NAME,human=NAME (default robot, human)")
+        p.add_argument("--break-threshold", type=float, default=None,
+                       help="completions logs: a gap longer than this [s] is a stoppage (default 5 x median)")
+        p.add_argument("--seed", type=int, default=0)
+        if name == "validate":
+            p.add_argument("--tolerance", type=float, default=0.05, help="allowed |bias| as a fraction")
+            p.add_argument("--plots", default=None, help="directory for histogram and CDF overlays")
+            p.add_argument("--json", action="store_true")
+        else:
+            p.add_argument("--out", required=True, help="the fitted config (TOML) to write")
+        p.set_defaults(func=func)
 
     p = sub.add_parser("bench", help="measure speed against raw mj_step")
     p.add_argument("--cycles", type=int, default=2, help="cycles per repeat (default 2)")

@@ -78,6 +78,8 @@ class LineConfig:
     """Weekday of the first simulated day."""
     shift_order: str = field(default="123", metadata={"shift_order": True})
     """Operators of the AM, midday and PM shifts in the first week."""
+    day_start_hour: float = field(default=6.0, metadata={"min": 0.0, "max": 24.0})
+    """Wall-clock hour at which the AM shift starts; maps ISO timestamps of real logs to shifts."""
 
 
 @dataclass(frozen=True)

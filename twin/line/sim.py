@@ -124,17 +124,19 @@ class Line:
         trace: keep one row per completed station cycle.
         events: keep the event list ``[(t, station, event), ...]`` (for tests).
         on_event: a callable run with the line after every event.
+        horizon_s: end of the run [s], instead of ``days`` whole days.
     """
 
     def __init__(self, cfg: TwinConfig, backend: RobotBackend, rng: np.random.Generator,
-                 days: int = 1, trace: bool = True, events: bool = False, on_event=None) -> None:
+                 days: int = 1, trace: bool = True, events: bool = False, on_event=None,
+                 horizon_s: float | None = None) -> None:
         self.cfg = cfg
         self.backend = backend
         self.rng = rng
         self.calendar = Calendar(cfg.line)
         self.human = HumanStation(cfg)
         self.days = days
-        self.horizon = days * self.calendar.day_s
+        self.horizon = days * self.calendar.day_s if horizon_s is None else horizon_s
         self._keep_trace = trace
         self._keep_events = events or on_event is not None
         self.on_event = on_event

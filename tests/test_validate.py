@@ -1,0 +1,214 @@
+"""Validation against real-line logs and calibration, on logs generated from known parameters."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+from datetime import datetime, timedelta
+
+import numpy as np
+import pytest
+
+from twin.config import load_config
+from twin.control import StaticController
+from twin.errors import TwinError
+from twin.line import Line
+from twin.motion.routine import MotionParams
+from twin.robot.physics import PhysicsCell
+from twin.validate import parse_station_map, robot_time_model
+from twin.validate.calibrate import calibrate
+from twin.validate.compare import conditions, validate
+from twin.validate.logs import read_log
+
+MONDAY = datetime(2026, 3, 2, 6, 0, 0)  # a Monday, the AM shift starting at 06:00
+
+
+def _twin_rows(calibrated, days=2, seed=0, cfg=None):
+    cfg = cfg or load_config()
+    line = Line(cfg, calibrated, np.random.default_rng(seed), days=days)
+    line.run(StaticController())
+    rows = []
+    for r in line.trace:
+        start, end = r[0], r[1] - (r[8] if r[2] == "robot" else 0.0)
+        rows.append({"station": r[2], "start": start, "end": end, "operator": r[5], "weekday": r[3],
+                     "shift": r[4], "speed_factor": r[6] if r[2] == "robot" else ""})
+    return cfg, rows
+
+
+def _iso(t, day_s=86400.0):
+    day, rest = divmod(t, day_s)
+    day = int(day)
+    date = MONDAY + timedelta(days=(day // 5) * 7 + day % 5, seconds=rest)
+    return date.isoformat(timespec="milliseconds")
+
+
+def _write_cycles(path, rows, iso=False, columns=("station", "start", "end", "operator", "weekday", "shift",
+                                                   "speed_factor")):
+    lines = [",".join(columns)]
+    for r in rows:
+        vals = []
+        for c in columns:
+            v = r[c]
+            if c in ("start", "end"):
+                v = _iso(v) if iso else f"{v:.3f}"
+            vals.append(str(v))
+        lines.append(",".join(vals))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _write_completions(path, rows, iso=False):
+    lines = ["station,timestamp"] + [f"{r['station']},{_iso(r['end']) if iso else format(r['end'], '.3f')}"
+                                     for r in sorted(rows, key=lambda r: r["end"])]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _slow_robot(rows, factor):
+    return [dict(r, end=r["start"] + factor * (r["end"] - r["start"])) if r["station"] == "robot" else r
+            for r in rows]
+
+
+def _run(path, cfg, tolerance=0.05):
+    model, _ = robot_time_model(cfg)
+    from twin.robot.backends import CalibratedBackend
+
+    log = read_log(path, day_start_hour=cfg.line.day_start_hour)
+    return validate(log, cfg, CalibratedBackend(cfg, table=model.table), model, parse_station_map(None),
+                    tolerance)[0]
+
+
+@pytest.mark.parametrize("iso", [False, True])
+def test_a_cycles_log_from_the_twins_defaults_validates(tmp_path, calibrated, iso):
+    cfg, rows = _twin_rows(calibrated)
+    result = _run(_write_cycles(tmp_path / "log.csv", rows, iso=iso), cfg)
+    assert result["pass"] and result["format"] == "cycles"
+    for s in result["stations"].values():
+        assert abs(s["bias_pct"]) < 0.5 and s["mape_pct"] < 2.0 and s["ks"] < 0.1
+    assert result["takt"]["takt_s"] == pytest.approx(50.0)
+    assert result["takt"]["twin_throughput_per_h"] == pytest.approx(result["takt"]["real_throughput_per_h"], rel=0.02)
+
+
+def test_missing_columns_fall_back_to_the_calendar_and_say_so(tmp_path, calibrated):
+    cfg, rows = _twin_rows(calibrated)
+    path = _write_cycles(tmp_path / "log.csv", rows, columns=("station", "start", "end"))
+    result = _run(path, cfg)
+    assert result["pass"]
+    text = " ".join(result["fallbacks"])
+    assert "operator" in text and "weekday" in text and "shift" in text and "speed_factor" in text
+
+
+@pytest.mark.parametrize("fmt", ["cycles", "completions"])
+def test_a_robot_6_percent_slower_fails_at_5_percent_with_its_bias_reported(tmp_path, calibrated, fmt):
+    cfg, rows = _twin_rows(calibrated)
+    slow = _slow_robot(rows, 1.06)
+    if fmt == "cycles":
+        path = _write_cycles(tmp_path / "slow.csv", slow)
+    else:
+        # Completions of the real line: the robot's gaps stretched by 6 %.
+        robot = [r for r in rows if r["station"] == "robot"]
+        t, stretched = 0.0, []
+        for r in sorted(robot, key=lambda r: r["end"]):
+            gap = r["end"] - t
+            t += gap
+            stretched.append({"station": "robot", "end": t * 1.06})
+        path = _write_completions(tmp_path / "slow.csv", stretched + [r for r in rows if r["station"] == "human"])
+    result = _run(path, cfg)
+    robot = result["stations"]["robot"]
+    assert not result["pass"] and not robot["pass"] and result["stations"]["human"]["pass"]
+    assert robot["bias_pct"] == pytest.approx((1 / 1.06 - 1) * 100, abs=1.0)
+
+
+def test_completions_log_from_the_twin_validates_and_counts_stoppages(tmp_path, calibrated):
+    cfg, rows = _twin_rows(calibrated)
+    # A 40-minute stoppage of both stations in the middle of day 1.
+    shifted = [dict(r, end=r["end"] + (2400.0 if r["end"] > 30000 else 0.0)) for r in rows]
+    result = _run(_write_completions(tmp_path / "c.csv", shifted, iso=True), cfg)
+    assert result["format"] == "completions" and result["pass"]
+    assert result["dropped"]["stoppages"] == {"robot": 1, "human": 1}
+    assert "conditions" in result["fallbacks"][0]
+
+
+def test_calibration_recovers_a_physically_slower_robot_within_1_percent(tmp_path, calibrated):
+    true_scale = MotionParams().time_scale * 1.06
+    cell = PhysicsCell(params=MotionParams(time_scale=true_scale))
+    rng = np.random.default_rng(4)
+    rows, t = [], 0.0
+    for k, sf in enumerate([0.6, 0.8, 1.0, 1.2, 1.4] * 3):
+        ct = cell.run_cycle(sf, rng, k % 10).cycle_time_s
+        cell.clear_buffer()
+        rows.append({"station": "robot", "start": t, "end": t + ct, "operator": "", "weekday": "", "shift": "",
+                     "speed_factor": sf})
+        t += ct
+    cfg, human = _twin_rows(calibrated, days=1)
+    rows += [r for r in human if r["station"] == "human"]
+    path = _write_cycles(tmp_path / "physics.csv", rows)
+    log = read_log(path)
+    model, base = robot_time_model(cfg)
+    fitted, fits = calibrate(log, cfg, conditions(log, cfg), model, parse_station_map(None), base)
+    assert fitted.robot.time_scale == pytest.approx(true_scale, rel=0.01)
+    fit = next(f for f in fits if f.name == "robot.time_scale")
+    assert 0 < fit.stderr < 0.01 * true_scale
+
+
+def test_calibrating_on_a_biased_log_makes_it_validate(tmp_path, calibrated):
+    cfg, rows = _twin_rows(calibrated, days=5)
+    # The real line: robot 6 % slower, operator 2 at 50 s instead of 45 s.
+    real = [dict(r, end=r["start"] + (r["end"] - r["start"]) * 50 / 45)
+            if r["station"] == "human" and r["operator"] == 2 else r for r in _slow_robot(rows, 1.06)]
+    path = _write_cycles(tmp_path / "real.csv", real)
+    assert not _run(path, cfg)["pass"]
+    out = tmp_path / "fitted.toml"
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "calibrate", "--log", str(path), "--out", str(out)],
+                          capture_output=True, text=True, check=True)
+    assert "robot.time_scale" in proc.stdout and "+-" in proc.stdout
+    fitted = load_config(out)
+    assert fitted.operator(2).base_ct_s == pytest.approx(50.0, rel=0.01)
+    assert fitted.operator(1).base_ct_s == pytest.approx(40.0, rel=0.01)
+    assert fitted.operator(3).weekday_modifiers[0] == pytest.approx(1.1, rel=0.02)
+    result = _run(path, fitted)
+    assert result["pass"], result["stations"]
+    assert all(abs(s["bias_pct"]) < 1.0 for s in result["stations"].values())
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("", "is empty"),
+        ("station,start,end\n", "has a header but no rows"),
+        ("station,start,end,colour\nrobot,0,50,red\n", "line 1: unknown column 'colour'"),
+        ("station,start,end\nrobot,0,50\nrobot,50,yesterday\n", "line 3, column end: 'yesterday' is neither"),
+        ("station,start,end\nrobot,0,50\nrobot,60,60\n", "line 3, column end: the cycle ends at or before its start"),
+        ("station,start,end\nrobot,0,50\nrobot,100\n", "line 3: 2 fields where the header has 3"),
+        ("station,timestamp\nrobot,10\nrobot,2026-03-02T06:00:00\n", "mix ISO 8601 and seconds"),
+        ("station,timestamp\nrobot,10\nrobot,10\n", "completes twice at the same instant"),
+        ("station,start,end,operator\nrobot,0,50,x\n", "line 2, column operator"),
+    ],
+)
+def test_bad_logs_give_messages_naming_the_line_and_column(tmp_path, text, message):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    with pytest.raises(TwinError, match=message.replace("(", r"\(")):
+        read_log(path)
+
+
+def test_a_station_that_never_appears_is_reported(tmp_path, calibrated):
+    cfg, rows = _twin_rows(calibrated, days=1)
+    path = _write_cycles(tmp_path / "log.csv", rows)
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--log", str(path),
+                           "--station-map", "robot=cell1,human=human"], capture_output=True, text=True)
+    assert proc.returncode == 2 and "no rows for station 'cell1'" in proc.stderr
+    assert proc.stderr.count("\n") == 1
+
+
+def test_validate_json_schema_and_plots(tmp_path, calibrated):
+    cfg, rows = _twin_rows(calibrated, days=1)
+    path = _write_cycles(tmp_path / "log.csv", rows)
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--log", str(path), "--json",
+                           "--plots", str(tmp_path / "plots")], capture_output=True, text=True, check=True)
+    out = json.loads(proc.stdout)
+    assert {"stations", "takt", "pass"} <= set(out)
+    for s in out["stations"].values():
+        assert {"n", "real_mean_s", "twin_mean_s", "bias_pct", "mape_pct", "ks", "pass"} <= set(s)
+    assert {"takt_s", "real_throughput_per_h", "twin_throughput_per_h"} <= set(out["takt"])
+    assert (tmp_path / "plots" / "validate_robot.png").is_file()

@@ -1,0 +1,39 @@
+"""Validation of the twin against a real line's logs, and calibration to them."""
+
+from __future__ import annotations
+
+from twin.config import TwinConfig
+from twin.errors import TwinError
+
+__all__ = ["robot_time_model", "parse_station_map"]
+
+
+def robot_time_model(cfg: TwinConfig):
+    """(RobotTimeModel, the table's time scale): the exact table for the config's
+    motion parameters if it is on disk, else the default one rescaled."""
+    from twin.cell.compose import CELL_XML
+    from twin.motion.routine import MotionParams
+    from twin.robot.backends import motion_params
+    from twin.robot.table import CycleTable
+    from twin.validate.compare import RobotTimeModel
+
+    params = motion_params(cfg)
+    if CycleTable.path_for(CycleTable.key_for(CELL_XML, params)).is_file():
+        return RobotTimeModel(CycleTable.load_or_build(CELL_XML, params), params.time_scale, cfg), params.time_scale
+    base = MotionParams()
+    table = CycleTable.load_or_build(CELL_XML, base)
+    return RobotTimeModel(table, base.time_scale, cfg), base.time_scale
+
+
+def parse_station_map(text: str | None) -> dict[str, str]:
+    """``robot=NAME,human=NAME`` -> {"robot": NAME, "human": NAME}."""
+    out = {"robot": "robot", "human": "human"}
+    if not text:
+        return out
+    for part in text.split(","):
+        key, sep, value = part.partition("=")
+        key, value = key.strip(), value.strip()
+        if not sep or key not in out or not value:
+            raise TwinError(f"--station-map must look like robot=NAME,human=NAME, got {text!r}")
+        out[key] = value
+    return out

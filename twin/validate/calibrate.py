@@ -1,0 +1,154 @@
+"""``twin calibrate``: fit the twin's parameters to a real line's log.
+
+* **Robot**: the nominal motion-time scale. With the time model of
+  :class:`~twin.validate.compare.RobotTimeModel`, CT_i - cure - dwell =
+  k x m(SF_i), linear in k = time_scale / s0, fitted by least squares; its
+  standard error comes from the residuals.
+* **Human**, per operator: eq. 4 on a log scale,
+  log CT = log base + log SM(shift) + log WM(weekday) + log(1 + (FM_end - 1) p),
+  the fatigue end value found by a 1-D search and the rest by least squares.
+  Only what the data can identify is fitted: shift modifiers with two or more
+  shifts of that operator (midday stays the reference), weekday modifiers with
+  two or more weekdays (Wednesday the reference), fatigue when the cycles cover
+  at least half of a shift; the rest keep the config's values. Standard errors
+  from the least-squares covariance (delta method for base times; the curvature
+  of the residual sum for fatigue).
+
+Robot cycles that were scrapped cannot be told from the log, so all robot rows
+are fitted; human rows are fitted as working time (a cycles log) or as gaps
+(a completions log, where they include starved time: calibrate on cycles).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from twin.config import SHIFTS, WEEKDAYS, Operator, TwinConfig
+from twin.errors import TwinError
+from twin.validate.compare import Conditions, RobotTimeModel
+from twin.validate.logs import RealLog
+
+__all__ = ["calibrate", "Fit"]
+
+
+@dataclasses.dataclass
+class Fit:
+    name: str
+    value: float
+    stderr: float
+    n: int
+
+
+def _fit_robot(real: np.ndarray, sf: np.ndarray, model: RobotTimeModel, base_scale: float) -> Fit:
+    motion = np.array([model.motion(float(s)) for s in sf])
+    y = real - model.cure - model.dwell
+    k = float(np.dot(motion, y) / np.dot(motion, motion))
+    resid = y - k * motion
+    dof = max(len(y) - 1, 1)
+    se = float(np.sqrt(np.dot(resid, resid) / dof / np.dot(motion, motion)))
+    return Fit("robot.time_scale", k * base_scale, se * base_scale, len(y))
+
+
+def _fit_operator(op: Operator, ct: np.ndarray, cond: Conditions, rows: np.ndarray) -> tuple[Operator, list[Fit]]:
+    wd, sh, p = cond.weekday[rows], cond.shift[rows], cond.progress[rows]
+    y = np.log(ct)
+    shifts = sorted(set(sh.tolist()))
+    days = sorted(set(wd.tolist()))
+    ref_shift = 1 if 1 in shifts else shifts[0]
+    ref_day = 2 if 2 in days else days[0]
+    fit_shift = len(shifts) >= 2
+    fit_day = len(days) >= 2
+    fit_fatigue = float(p.max() - p.min()) >= 0.5
+    sm = np.array(op.shift_modifiers)
+    wm = np.array(op.weekday_modifiers)
+
+    def design(fe: float):
+        cols, names = [np.ones(len(y))], ["base"]
+        offset = np.log(1.0 + (fe - 1.0) * p)
+        if fit_shift:
+            offset += np.log(sm[ref_shift])
+            for s in shifts:
+                if s != ref_shift:
+                    cols.append((sh == s).astype(float))
+                    names.append(f"shift:{s}")
+        else:
+            offset += np.log(sm[sh])
+        if fit_day:
+            offset += np.log(wm[ref_day])
+            for d in days:
+                if d != ref_day:
+                    cols.append((wd == d).astype(float))
+                    names.append(f"weekday:{d}")
+        else:
+            offset += np.log(wm[wd])
+        return np.column_stack(cols), names, offset
+
+    def solve(fe: float):
+        x, names, offset = design(fe)
+        beta, *_ = np.linalg.lstsq(x, y - offset, rcond=None)
+        resid = y - offset - x @ beta
+        return float(resid @ resid), beta, x, names
+
+    fe = op.fatigue_end
+    fe_se = 0.0
+    if fit_fatigue:
+        grid = np.linspace(0.8, 1.6, 321)
+        sse = np.array([solve(g)[0] for g in grid])
+        j = int(np.argmin(sse))
+        fe = float(grid[j])
+        if 0 < j < len(grid) - 1:
+            h = grid[1] - grid[0]
+            curvature = (sse[j + 1] - 2 * sse[j] + sse[j - 1]) / h**2
+            sigma2 = sse[j] / max(len(y) - len(solve(fe)[1]) - 1, 1)
+            fe_se = float(np.sqrt(2 * sigma2 / curvature)) if curvature > 0 else float("nan")
+    sse, beta, x, names = solve(fe)
+    sigma2 = sse / max(len(y) - len(beta), 1)
+    cov = sigma2 * np.linalg.pinv(x.T @ x)
+    se = np.sqrt(np.diag(cov))
+    base = float(np.exp(beta[0]))
+    fits = [Fit(f"operator {op.id} base_ct_s", base, base * float(se[0]), len(y))]
+    new_sm, new_wm = sm.copy(), wm.copy()
+    for name, b, s in zip(names[1:], beta[1:], se[1:]):
+        kind, idx = name.split(":")
+        idx = int(idx)
+        if kind == "shift":
+            new_sm[idx] = sm[ref_shift] * float(np.exp(b))
+            fits.append(Fit(f"operator {op.id} shift_modifier {SHIFTS[idx]}", float(new_sm[idx]),
+                            float(new_sm[idx] * s), int((sh == idx).sum())))
+        else:
+            new_wm[idx] = wm[ref_day] * float(np.exp(b))
+            fits.append(Fit(f"operator {op.id} weekday_modifier {WEEKDAYS[idx]}", float(new_wm[idx]),
+                            float(new_wm[idx] * s), int((wd == idx).sum())))
+    if fit_fatigue:
+        fits.append(Fit(f"operator {op.id} fatigue_end", fe, fe_se, len(y)))
+    new = dataclasses.replace(op, base_ct_s=base, fatigue_end=fe, shift_modifiers=tuple(float(v) for v in new_sm),
+                              weekday_modifiers=tuple(float(v) for v in new_wm))
+    return new, fits
+
+
+def calibrate(log: RealLog, cfg: TwinConfig, cond: Conditions, robot: RobotTimeModel,
+              station_map: dict[str, str], base_scale: float) -> tuple[TwinConfig, list[Fit]]:
+    """The config fitted to ``log``, and every fitted value with its standard error."""
+    real = log.duration
+    fits: list[Fit] = []
+    robot_rows = log.station == station_map["robot"]
+    human_rows = log.station == station_map["human"]
+    if not robot_rows.any() and not human_rows.any():
+        raise TwinError(f"log {log.path} has no rows of the mapped stations; fix --station-map")
+    new_robot = cfg.robot
+    if robot_rows.any():
+        f = _fit_robot(real[robot_rows], cond.speed_factor[robot_rows], robot, base_scale)
+        fits.append(f)
+        new_robot = dataclasses.replace(cfg.robot, time_scale=round(f.value, 6))
+    ops = []
+    for op in cfg.operators:
+        rows = np.flatnonzero(human_rows & (cond.operator == op.id))
+        if len(rows) >= 3:
+            new, op_fits = _fit_operator(op, real[rows], cond, rows)
+            ops.append(new)
+            fits += op_fits
+        else:
+            ops.append(op)
+    return dataclasses.replace(cfg, robot=new_robot, operators=tuple(ops)), fits

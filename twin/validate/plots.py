@@ -1,0 +1,34 @@
+"""Histogram and CDF overlays of real and twin cycle times."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["plot_validation"]
+
+
+def plot_validation(samples: dict, directory: Path) -> list[Path]:
+    from twin.rl.plots import plt, save_figure
+
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, (real, twin) in samples.items():
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+        lo, hi = np.percentile(np.concatenate([real, twin]), [0.5, 99.5])
+        bins = np.linspace(lo, hi, 60)
+        axes[0].hist(real, bins, alpha=0.55, density=True, label="real")
+        axes[0].hist(twin, bins, alpha=0.55, density=True, label="twin")
+        axes[0].set_xlabel("cycle time [s]")
+        axes[0].legend()
+        for x, label in ((real, "real"), (twin, "twin")):
+            s = np.sort(x)
+            axes[1].plot(s, np.arange(1, len(s) + 1) / len(s), label=label)
+        axes[1].set_xlabel("cycle time [s]")
+        axes[1].set_ylabel("CDF")
+        axes[0].set_title(name)
+        path = directory / f"validate_{name}.png"
+        save_figure(fig, path)
+        paths.append(path)
+    return paths
