@@ -197,7 +197,7 @@ def test_a_station_that_never_appears_is_reported(tmp_path, calibrated):
     path = _write_cycles(tmp_path / "log.csv", rows)
     proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--log", str(path),
                            "--station-map", "robot=cell1,human=human"], capture_output=True, text=True)
-    assert proc.returncode == 2 and "no rows for station 'cell1'" in proc.stderr
+    assert proc.returncode == 2 and "no cycles for station 'cell1'" in proc.stderr
     assert proc.stderr.count("\n") == 1
 
 

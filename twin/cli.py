@@ -362,6 +362,18 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from twin.bench import run_bench, run_line_bench
 
+    if args.rl:
+        from twin.rl.bench import run_rl_bench
+
+        result = run_rl_bench()
+        if args.json:
+            print(json.dumps(result))
+            return 0
+        for key, value in result.items():
+            print(f"{key}: {value:.1f}" if isinstance(value, float) else f"{key}: {value}")
+        if result["sb3_cartpole_steps_per_s"] is None:
+            print("(install the bench extra, pip install -e '.[bench]', to time Stable-Baselines3 beside it)")
+        return 0
     if args.line:
         result = run_line_bench()
         if args.json:
@@ -493,6 +505,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--cycles", type=int, default=2, help="cycles per repeat (default 2)")
     p.add_argument("--repeats", type=int, default=5, help="repeats; medians are reported (default 5)")
     p.add_argument("--line", action="store_true", help="time a simulated day of the calibrated line instead")
+    p.add_argument("--rl", action="store_true", help="time the environment and DQN training (vs SB3)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_bench)
 

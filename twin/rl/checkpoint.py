@@ -39,7 +39,7 @@ def load_checked(path: Path, kind: str, what: str) -> dict:
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many types for damaged files
-        if "Weights only load failed" in str(exc):
+        if "Unsupported global" in str(exc):
             raise TwinError(f"{what} {path} holds objects other than tensors and numbers; refusing to "
                             "unpickle it (only files written by `twin train` load)") from None
         detail = " ".join(str(exc).split())[:160]

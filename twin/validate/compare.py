@@ -203,8 +203,9 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
     names = set(log.station.tolist())
     for twin_name, real_name in station_map.items():
         if real_name not in names:
-            raise TwinError(f"log {log.path} has no rows for station {real_name!r} (mapped to the twin's "
-                            f"{twin_name}); its stations are {', '.join(sorted(names))}; fix --station-map")
+            raise TwinError(f"log {log.path} has no cycles for station {real_name!r} (mapped to the twin's "
+                            f"{twin_name}; a completions log needs two completions of it); its stations are "
+                            f"{', '.join(sorted(names))}; fix --station-map or the log")
     to_twin = {real: twin for twin, real in station_map.items()}
     station_of = np.array([to_twin.get(s, "") for s in log.station.tolist()])
     ignored = sorted({s for s in log.station.tolist() if s not in to_twin})
