@@ -172,3 +172,20 @@ def test_a_policy_directory_refuses_unsafe_pickles(tmp_path):
     torch.save({"kind": "twin-dqn-policy/1", "payload": Evil()}, tmp_path / "evil" / "policy.pt")
     with pytest.raises(TwinError, match="refusing to unpickle"):
         load_policy_controller(tmp_path / "evil", load_config())
+
+
+def test_the_shipped_policy_simulates_and_evaluates_from_a_fresh_checkout():
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "simulate", "--policy", "policies/dqn", "--json"],
+                          capture_output=True, text=True, check=True)
+    sim = json.loads(proc.stdout)
+    assert sim["totals"]["products"] > 1500
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "evaluate", "--policy", "policies/dqn", "--weeks", "1",
+                           "--json"], capture_output=True, text=True, check=True)
+    out = json.loads(proc.stdout)
+    assert set(out["policies"]) == {"policies/dqn", "static", "feedback"}
+    for result in out["policies"].values():
+        assert set(result["totals"]) == {"products", "scrapped", "robot_idle_s", "human_idle_s", "idle_s"}
+        assert set(result["by_weekday"]) == {"mon", "tue", "wed", "thu", "fri"}
+        assert "demand_80" in result and "score" in result
+    dqn, static = out["policies"]["policies/dqn"]["totals"], out["policies"]["static"]["totals"]
+    assert dqn["idle_s"] < static["idle_s"] and dqn["products"] >= static["products"]
