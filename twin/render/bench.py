@@ -21,38 +21,49 @@ from twin.render.renderer import VIDEO, OffscreenRenderer
 __all__ = ["run_render_bench"]
 
 
-def run_render_bench(width: int = 640, height: int = 480, frames: int = 150, speedup: float = 5.0) -> dict:
-    cfg = load_config()
-    rec = record(cfg, "static", frames / 30.0, 30, speedup, seed=0)
-    model = rec.backend.cell.model
-    data = mujoco.MjData(model)
-    renderer = OffscreenRenderer(model, width, height, VIDEO)
-    for k in range(5):
-        rec.apply(k, data)
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_camlight(model, data)
-        renderer.render(data, "overview")
+def _raw_seconds(rec, renderer, model, data, frames: int) -> float:
     t0 = time.perf_counter()
     for k in range(frames):
         rec.apply(k, data)
         mujoco.mj_kinematics(model, data)
         mujoco.mj_camlight(model, data)
         renderer.render(data, "overview")
-    raw = time.perf_counter() - t0
-    renderer.close()
+    return time.perf_counter() - t0
+
+
+def run_render_bench(width: int = 640, height: int = 480, frames: int = 150, speedup: float = 5.0,
+                     repeats: int = 5) -> dict:
+    """Raw and pipeline rates, interleaved ``repeats`` times on the same frames;
+    medians (this machine is shared and noisy)."""
+    import statistics
+
+    cfg = load_config()
+    rec = record(cfg, "static", frames / 30.0, 30, speedup, seed=0)
+    model = rec.backend.cell.model
+    data = mujoco.MjData(model)
+    raw, pipe = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        stats = render_video([rec], Path(tmp) / "bench.mp4", width, height, 30, "overview", progress=False)
+        for _ in range(repeats):
+            renderer = OffscreenRenderer(model, width, height, VIDEO)
+            _raw_seconds(rec, renderer, model, data, 5)
+            raw.append(_raw_seconds(rec, renderer, model, data, frames))
+            renderer.close()
+            stats = render_video([rec], Path(tmp) / "bench.mp4", width, height, 30, "overview", progress=False)
+            pipe.append(stats["compose_wall_s"])
         t0 = time.perf_counter()
         clip = record(cfg, "static", 20.0, 30, speedup, seed=1)
         clip_stats = render_video([clip], Path(tmp) / "clip.mp4", width, height, 30, "overview", progress=False)
         clip_wall = time.perf_counter() - t0
-    pipeline = stats["compose_wall_s"]
+    raw_s, pipe_s = statistics.median(raw), statistics.median(pipe)
+    ratios = sorted(p / r for p, r in zip(pipe, raw))
     return {
         "size": f"{width}x{height}",
         "frames": frames,
-        "raw_fps": frames / raw,
-        "pipeline_fps": frames / pipeline,
-        "pipeline_cost_pct": (pipeline / raw - 1.0) * 100.0,
+        "repeats": repeats,
+        "raw_fps": frames / raw_s,
+        "pipeline_fps": frames / pipe_s,
+        "pipeline_cost_pct": (pipe_s / raw_s - 1.0) * 100.0,
+        "pipeline_cost_pct_range": [(ratios[0] - 1) * 100.0, (ratios[-1] - 1) * 100.0],
         "clip_frames": clip_stats["frames"],
         "clip_wall_s": clip_wall,
         "clip_physics_wall_s": clip_stats["physics_wall_s"],

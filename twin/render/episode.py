@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import bisect
 import math
+import queue
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -227,25 +229,49 @@ def render_video(recordings: list[Recording], out: Path, width: int, height: int
         bar = tqdm(total=n, unit="frame", dynamic_ncols=True, mininterval=1.0)
     t0 = time.perf_counter()
     render_s = 0.0
+    # Drawing the HUD and piping to the encoder run on a second thread while the
+    # next frame renders (MuJoCo's render and the pipe write release the GIL).
+    jobs: queue.Queue = queue.Queue(maxsize=4)
+    failure: list[BaseException] = []
+
+    def finish_frames() -> None:
+        try:
+            while (job := jobs.get()) is not None:
+                panes = [draw_progress(draw_hud(img, hud), uv, done) for img, hud, uv, done in job]
+                writer.write(panes[0] if len(panes) == 1 else np.hstack(panes))
+                if bar is not None:
+                    bar.update(1)
+        except BaseException as exc:  # surfaced in the main thread below
+            failure.append(exc)
+            while jobs.get() is not None:
+                pass
+
+    worker = threading.Thread(target=finish_frames, daemon=True)
+    worker.start()
     try:
         for k in range(n):
-            panes = []
+            job = []
             for rec in recordings:
                 buffer, done = rec.apply(k, data)
                 mujoco.mj_kinematics(model, data)
                 mujoco.mj_camlight(model, data)
                 t1 = time.perf_counter()
-                img = renderer.render(data, camera)
+                img = renderer.render(data, camera).copy()
                 render_s += time.perf_counter() - t1
-                draw_hud(img, rec.hud(k, buffer, calendar))
                 uv = project(model, data, camera, data.site_xpos[human_site], width, height)
-                draw_progress(img, uv, done)
-                panes.append(img)
-            writer.write(panes[0] if len(panes) == 1 else np.hstack(panes))
-            if bar is not None:
-                bar.update(1)
+                job.append((img, rec.hud(k, buffer, calendar), uv, done))
+            if failure:
+                break
+            jobs.put(job)
+        jobs.put(None)
+        worker.join()
+        if failure:
+            raise failure[0]
         writer.close()
     except BaseException:
+        if worker.is_alive():
+            jobs.put(None)
+            worker.join()
         writer.abort()
         raise
     finally:

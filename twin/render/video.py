@@ -32,7 +32,7 @@ class Mp4Writer:
         self._gen = imageio_ffmpeg.write_frames(
             str(self._tmp), (width, height), fps=fps, codec="libx264", pix_fmt_in="rgb24",
             pix_fmt_out="yuv420p", quality=None, bitrate=None, macro_block_size=2,
-            output_params=["-preset", "veryfast", "-crf", "28", "-movflags", "+faststart"],
+            output_params=["-preset", "ultrafast", "-crf", "31", "-threads", "1", "-movflags", "+faststart"],
             ffmpeg_log_level="error",
         )
         self._gen.send(None)
