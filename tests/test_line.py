@@ -10,7 +10,7 @@ import pytest
 from twin.config import load_config
 from twin.control import FeedbackController, StaticController
 from twin.line import Line, line_report
-from twin.robot.backends import CalibratedBackend, PhysicsBackend
+from twin.robot.backends import PhysicsBackend
 
 
 class FixedBackend:

@@ -1,6 +1,5 @@
 """Validation against real-line logs and calibration, on logs generated from known parameters."""
 
-import dataclasses
 import json
 import subprocess
 import sys

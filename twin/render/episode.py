@@ -203,7 +203,7 @@ def record(cfg: TwinConfig, policy: str, seconds: float, fps: int, speedup: floa
         line.step(controller(line.observe()))
     backend.cell.frame_clock = None
     if not clock.done:
-        raise TwinError(f"the run ended before the clip did; ask for fewer --seconds or a smaller --speedup")
+        raise TwinError("the run ended before the clip did; ask for fewer --seconds or a smaller --speedup")
     title = f"{getattr(controller, 'name', policy)}".split("/")[-1]
     return Recording(cfg, backend, line, clock, title, time.perf_counter() - t0)
 

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from twin.config import TwinConfig, config_to_toml, load_config
+from twin.config import TwinConfig, config_to_toml
 from twin.errors import TwinError
 from twin.robot.backends import make_backend
 from twin.rl.agent import DQNAgent
@@ -209,6 +209,3 @@ def train(cfg: TwinConfig, out: Path, backend_name: str = "calibrated", seed: in
         bar.close()
     return TrainResult(rows, out, steps, time.perf_counter() - t_run)
 
-
-def load_train_config(path: str | None, overrides: dict | None = None) -> TwinConfig:
-    return load_config(path, overrides)

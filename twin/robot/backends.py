@@ -29,7 +29,7 @@ from twin.cell.compose import CELL_XML
 from twin.config import TwinConfig
 from twin.errors import TwinError
 from twin.motion.routine import MotionParams
-from twin.robot.physics import PhysicsCell, check_speed_factor
+from twin.robot.physics import PhysicsCell
 from twin.robot.table import CycleTable
 
 __all__ = ["RobotBackend", "PhysicsBackend", "CalibratedBackend", "make_backend", "motion_params", "BACKENDS"]
@@ -152,8 +152,3 @@ def make_backend(name: str, cfg: TwinConfig, mjcf: Path = CELL_XML, progress=Non
         return CalibratedBackend(cfg, mjcf, progress=progress)
     raise TwinError(f"unknown backend {name!r}; use one of {', '.join(BACKENDS)}")
 
-
-def checked_speed(sf: float, cfg: TwinConfig) -> float:
-    """``sf`` clipped to the config's controller bounds, after the physics range check."""
-    sf = check_speed_factor(sf, MotionParams())
-    return min(max(sf, cfg.robot.speed_min), cfg.robot.speed_max)

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from twin.config import SHIFTS, WEEKDAYS, TwinConfig
+from twin.config import WEEKDAYS, TwinConfig
 from twin.errors import TwinError
 from twin.human.calendar import Calendar, rotate_order
 from twin.human.station import eq4_cycle_time
