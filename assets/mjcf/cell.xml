@@ -22,14 +22,15 @@
   </visual>
 
   <default>
+    <site size="0.006 0.005 0.005" group="4" rgba="1 0.5 0 1"/>
     <default class="workcell">
       <geom friction="0.8" solref="0.004"/>
-      <site size="0.006 0.005 0.005" group="4" rgba="1 0.5 0 1"/>
       <default class="decor">
         <geom contype="0" conaffinity="0" group="2"/>
       </default>
     </default>
     <default class="ur5e_main">
+      <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="ur5e_ur5e">
         <joint actuatorgravcomp="true" armature="0.1" damping="0.5"/>
         <site group="4" rgba="1 0 0 1"/>
@@ -54,6 +55,7 @@
       </default>
     </default>
     <default class="gripper_main">
+      <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="gripper_vacuum_gripper">
         <geom contype="0" conaffinity="0" group="2"/>
         <default class="gripper_pad">
@@ -62,61 +64,73 @@
       </default>
     </default>
     <default class="pool00_main">
+      <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool00_product">
         <geom type="box" condim="4" friction="0.9" solref="0.004"/>
       </default>
     </default>
     <default class="pool01_main">
+      <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool01_product">
         <geom type="box" condim="4" friction="0.9" solref="0.004"/>
       </default>
     </default>
     <default class="pool02_main">
+      <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool02_product">
         <geom type="box" condim="4" friction="0.9" solref="0.004"/>
       </default>
     </default>
     <default class="pool03_main">
+      <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool03_product">
         <geom type="box" condim="4" friction="0.9" solref="0.004"/>
       </default>
     </default>
     <default class="pool04_main">
+      <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool04_product">
         <geom type="box" condim="4" friction="0.9" solref="0.004"/>
       </default>
     </default>
     <default class="pool05_main">
+      <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool05_product">
         <geom type="box" condim="4" friction="0.9" solref="0.004"/>
       </default>
     </default>
     <default class="pool06_main">
+      <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool06_product">
         <geom type="box" condim="4" friction="0.9" solref="0.004"/>
       </default>
     </default>
     <default class="pool07_main">
+      <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool07_product">
         <geom type="box" condim="4" friction="0.9" solref="0.004"/>
       </default>
     </default>
     <default class="pool08_main">
+      <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool08_product">
         <geom type="box" condim="4" friction="0.9" solref="0.004"/>
       </default>
     </default>
     <default class="pool09_main">
+      <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool09_product">
         <geom type="box" condim="4" friction="0.9" solref="0.004"/>
       </default>
     </default>
     <default class="pool10_main">
+      <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool10_product">
         <geom type="box" condim="4" friction="0.9" solref="0.004"/>
       </default>
     </default>
     <default class="pool11_main">
+      <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool11_product">
         <geom type="box" condim="4" friction="0.9" solref="0.004"/>
       </default>

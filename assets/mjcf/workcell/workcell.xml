@@ -19,6 +19,7 @@
   </visual>
 
   <default>
+    <site group="4" size="0.006" rgba="1 0.5 0 1"/>
     <default class="workcell">
       <geom contype="1" conaffinity="1" friction="0.8 0.005 0.0001" condim="3" solref="0.004 1"/>
       <site size="0.006" group="4" rgba="1 0.5 0 1"/>
