@@ -187,3 +187,23 @@ def test_simulate_json_and_trace_agree(tmp_path):
     first = out["days"][0]["shifts"][1]
     mine = [float(r[7]) for r in robot if r[3] == "thu" and r[4] == "midday" and float(r[0]) < 86400]
     assert np.mean(mine) == pytest.approx(first["mean_robot_ct_s"], rel=1e-6)
+
+
+@pytest.mark.slow
+def test_calibrated_agrees_with_physics_over_a_full_8_hour_shift(calibrated):
+    """The issue's figure at full length (~3 min of physics): `pytest -m slow`."""
+    cfg = load_config()
+    speeds = [0.8, 1.0, 1.2, 1.4, 0.6, 1.1]
+
+    def run(backend):
+        line = Line(cfg, backend, np.random.default_rng(5), days=1)
+        k = 0
+        while not line.done and line.t_robot < cfg.line.shift_hours * 3600:
+            line.step(speeds[k % len(speeds)])
+            k += 1
+        robot = [r[7] for r in line.trace if r[2] == "robot" and r[0] < cfg.line.shift_hours * 3600]
+        return np.mean(robot), len(robot)
+
+    (ct_p, n_p), (ct_c, n_c) = run(PhysicsBackend(cfg, table=calibrated.table)), run(calibrated)
+    assert abs(ct_c - ct_p) / ct_p < 0.01
+    assert abs(n_c - n_p) <= 1
