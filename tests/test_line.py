@@ -122,24 +122,29 @@ def test_calibrated_line_is_deterministic_under_a_seed(calibrated):
     assert run(3) != run(4)
 
 
-def test_calibrated_agrees_with_physics_over_one_shift(calibrated):
-    """Same SF sequence and seed; a 30-minute shift keeps the physics run short."""
-    cfg = load_config(overrides={"line": {"shift_hours": 0.5}})
+def _mean_robot_ct_over_first_shift(cfg, backend):
+    """Mean robot CT and cycle count of the first shift, SF cycling through a fixed sequence."""
     speeds = [0.8, 1.0, 1.2, 1.4, 0.6, 1.1]
+    shift_s = cfg.line.shift_hours * 3600
+    line = Line(cfg, backend, np.random.default_rng(5), days=1)
+    k = 0
+    while not line.done and line.t_robot < shift_s:
+        line.step(speeds[k % len(speeds)])
+        k += 1
+    robot = [r[7] for r in line.trace if r[2] == "robot" and r[0] < shift_s]
+    return np.mean(robot), len(robot)
 
-    def run(backend):
-        line = Line(cfg, backend, np.random.default_rng(5), days=1)
-        k = 0
-        while not line.done and line.t_robot < cfg.line.shift_hours * 3600:
-            line.step(speeds[k % len(speeds)])
-            k += 1
-        robot = [r[7] for r in line.trace if r[2] == "robot"]
-        return np.mean(robot), len(robot)
 
-    physics = PhysicsBackend(cfg, table=calibrated.table)
-    (ct_p, n_p), (ct_c, n_c) = run(physics), run(calibrated)
+def _assert_calibrated_agrees_with_physics(cfg, calibrated):
+    ct_p, n_p = _mean_robot_ct_over_first_shift(cfg, PhysicsBackend(cfg, table=calibrated.table))
+    ct_c, n_c = _mean_robot_ct_over_first_shift(cfg, calibrated)
     assert abs(ct_c - ct_p) / ct_p < 0.01
     assert abs(n_c - n_p) <= 1
+
+
+def test_calibrated_agrees_with_physics_over_one_shift(calibrated):
+    """Same SF sequence and seed; a 30-minute shift keeps the physics run short."""
+    _assert_calibrated_agrees_with_physics(load_config(overrides={"line": {"shift_hours": 0.5}}), calibrated)
 
 
 def test_physics_buffer_matches_the_line(calibrated):
@@ -192,18 +197,4 @@ def test_simulate_json_and_trace_agree(tmp_path):
 @pytest.mark.slow
 def test_calibrated_agrees_with_physics_over_a_full_8_hour_shift(calibrated):
     """The issue's figure at full length (~3 min of physics): `pytest -m slow`."""
-    cfg = load_config()
-    speeds = [0.8, 1.0, 1.2, 1.4, 0.6, 1.1]
-
-    def run(backend):
-        line = Line(cfg, backend, np.random.default_rng(5), days=1)
-        k = 0
-        while not line.done and line.t_robot < cfg.line.shift_hours * 3600:
-            line.step(speeds[k % len(speeds)])
-            k += 1
-        robot = [r[7] for r in line.trace if r[2] == "robot" and r[0] < cfg.line.shift_hours * 3600]
-        return np.mean(robot), len(robot)
-
-    (ct_p, n_p), (ct_c, n_c) = run(PhysicsBackend(cfg, table=calibrated.table)), run(calibrated)
-    assert abs(ct_c - ct_p) / ct_p < 0.01
-    assert abs(n_c - n_p) <= 1
+    _assert_calibrated_agrees_with_physics(load_config(), calibrated)
