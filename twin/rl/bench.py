@@ -5,7 +5,8 @@
   replay, one gradient step per decision) on the twin;
 * ``ours_cartpole_steps_per_s`` / ``sb3_cartpole_steps_per_s``: the same agent and
   Stable-Baselines3's DQN on CartPole-v1 with one gradient step per env step, the
-  same network (64, 64) and batch (32). SB3 is an optional extra:
+  same network (64, 64) and batch (32); ``sb3_on_twin_steps_per_s``: SB3's DQN
+  training on ``twin/WorkCell-v0`` as it is. SB3 is an optional extra:
   ``pip install -e '.[bench]'``.
 """
 
@@ -70,15 +71,18 @@ def _ours_cartpole(steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def _sb3_cartpole(steps: int) -> float | None:
+def _sb3_cartpole(steps: int, env_id: str = "CartPole-v1") -> float | None:
     try:
         from stable_baselines3 import DQN
     except ImportError:
         return None
+    import gymnasium
     import torch
 
+    import twin  # noqa: F401  (registers twin/WorkCell-v0)
+
     torch.set_num_threads(1)
-    model = DQN("MlpPolicy", "CartPole-v1", learning_starts=32, batch_size=32, train_freq=1, gradient_steps=1,
+    model = DQN("MlpPolicy", gymnasium.make(env_id), learning_starts=32, batch_size=32, train_freq=1, gradient_steps=1,
                 target_update_interval=500, policy_kwargs={"net_arch": [64, 64]}, seed=0, verbose=0,
                 device="cpu")
     t0 = time.perf_counter()
@@ -94,6 +98,7 @@ def run_rl_bench(steps: int = 20000, train_episodes: int = 6) -> dict:
         result = train(load_config(), Path(tmp) / "run", episodes=train_episodes, progress=False)
     ours = _ours_cartpole(steps)
     sb3 = _sb3_cartpole(steps)
+    sb3_twin = _sb3_cartpole(steps, "twin/WorkCell-v0")
     return {
         "env_decisions_per_s": env_rate,
         "twin_train_steps_per_s": result.steps / result.wall_s,
@@ -101,4 +106,5 @@ def run_rl_bench(steps: int = 20000, train_episodes: int = 6) -> dict:
         "ours_cartpole_steps_per_s": ours,
         "sb3_cartpole_steps_per_s": sb3,
         "ours_over_sb3": ours / sb3 if sb3 else None,
+        "sb3_on_twin_steps_per_s": sb3_twin,
     }
