@@ -147,3 +147,15 @@ def test_twin_cycle_json_schema():
         assert sum(op["duration_s"] for op in cycle["operations"]) == pytest.approx(cycle["cycle_time_s"])
     assert out["sim_time_s"] == pytest.approx(sum(c["cycle_time_s"] for c in out["cycles"]))
     assert out["physics_steps"] > 0 and out["realtime_factor"] > 0
+
+
+def test_the_fixed_dwells_counted_by_the_time_model_are_the_routines(cell):
+    """MotionParams.fixed_dwell_s (used to rescale the swept table) must match the
+    unscaled moves the routine actually makes."""
+    from twin.motion.profile import duration
+
+    r = cell.routine
+    paths = (r.pick_upstream(r.sites[names.INFEED_SITE], 0.0) + r.pick_component() + r.join() + r.glue()
+             + r.place(0))
+    fixed = sum(duration(p, 1.0, cell.params.v_max, cell.params.a_max) for p in paths if not p.scaled)
+    assert fixed == pytest.approx(cell.params.fixed_dwell_s)

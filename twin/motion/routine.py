@@ -34,13 +34,15 @@ from twin.cell import names
 from twin.motion.ik import ArmIK
 from twin.motion.profile import JointPath
 
-__all__ = ["MotionParams", "Routine", "HOUSING_HALF", "CAP_HALF", "OPERATIONS"]
+__all__ = ["MotionParams", "Routine", "HOUSING_HALF", "CAP_HALF", "OPERATIONS", "VACUUM_DWELLS_PER_CYCLE"]
 
 HOUSING_HALF = 0.025
 """Half the housing's edge [m] (assets/mjcf/parts/product.xml)."""
 CAP_HALF = (0.015, 0.01)
 """Half the cap's width and height [m]."""
 OPERATIONS = ("pick_upstream", "pick_component", "join", "glue", "cure", "place")
+VACUUM_DWELLS_PER_CYCLE = 6
+"""Suction on/off dwells in one cycle of the routine (a test counts them in the paths)."""
 
 
 @dataclass(frozen=True)
@@ -87,6 +89,14 @@ class MotionParams:
     """Smallest accepted speed factor."""
     speed_max: float = 3.0
     """Largest accepted speed factor."""
+
+    @property
+    def fixed_dwell_s(self) -> float:
+        """Time of a cycle's moves that neither SF nor time_scale scales [s]: the
+        routine's vacuum dwells (on at the infeed, off in the jig, on at the
+        stockpile, off on the cure plate, on there again, off in the slot) and
+        the press hold."""
+        return VACUUM_DWELLS_PER_CYCLE * self.vacuum_s + self.press_hold_s
 
     def digest(self) -> str:
         """A short hash of every parameter."""

@@ -118,8 +118,7 @@ class RobotTimeModel:
         self.table = table
         self.ratio = cfg.robot.time_scale / table_time_scale
         self.cure = cfg.robot.cure_s
-        # vacuum dwells (7 a cycle) and the press hold are not scaled by SF or time_scale
-        self.dwell = 7 * p.vacuum_s + p.press_hold_s
+        self.dwell = p.fixed_dwell_s
 
     def sample(self, sf: float, rng: np.random.Generator) -> float:
         pre, place, scrapped, cured = self.table.sample(sf, rng)
@@ -212,6 +211,7 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
     span = float(log.end.max() - min(0.0, float(log.start.min())))
     stations, fallbacks, samples = {}, [], {}
     start_wd = WEEKDAYS.index(cfg.line.start_weekday)
+    line = None
     if log.format == "cycles":
         keep = station_of != ""
         cond = conditions(log, cfg)
@@ -241,7 +241,8 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
             stations[station_map[st]] = _station_stats(real, gaps[st], False, tolerance)
             samples[station_map[st]] = (real, gaps[st])
     takt = 3600.0 / cfg.line.target_per_hour
-    line = _simulate_span(cfg, backend, span, start_wd, seed)
+    if line is None:  # a completions log already ran the twin's line over this span
+        line = _simulate_span(cfg, backend, span, start_wd, seed)
     last = station_map["human"]
     hours = span / 3600.0
     result = {
