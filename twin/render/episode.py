@@ -154,12 +154,12 @@ class Recording:
                 continue
             kind, payload = events[j][2], events[j][4]
             if kind == "slot":
-                cell.set_product_qpos_in(data, index, payload)
+                cell.set_product_qpos(index, payload, data)
                 in_buffer += 1
             elif kind == "human":
-                cell.set_product_qpos_in(data, index, cell.human_qpos())
+                cell.set_product_qpos(index, cell.human_qpos(), data)
             elif kind == "parked":
-                cell.set_product_qpos_in(data, index, cell.parked_qpos(index))
+                cell.set_product_qpos(index, cell.parked_qpos(index), data)
         j = bisect.bisect_right(self._human_start, t) - 1
         progress = None
         if j >= 0:

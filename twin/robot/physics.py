@@ -144,8 +144,8 @@ class PhysicsCell:
     def _park(self, index: int) -> None:
         p, d = self._products[index], self.data
         d.eq_active[p.join] = 0
-        for q, v in ((p.housing_q, p.housing_v), (p.cap_q, p.cap_v)):
-            d.qpos[q : q + 7] = self.model.qpos0[q : q + 7]
+        self.set_product_qpos(index, self.parked_qpos(index))
+        for v in (p.housing_v, p.cap_v):
             d.qvel[v : v + 6] = 0.0
         self._free.append(index)
 
@@ -177,17 +177,12 @@ class PhysicsCell:
         p, d = self._products[index], self.data
         return np.concatenate([d.qpos[p.housing_q : p.housing_q + 7], d.qpos[p.cap_q : p.cap_q + 7]])
 
-    def set_product_qpos(self, index: int, qpos: np.ndarray) -> None:
-        """Put product ``index`` at free-joint coordinates (14,) (for rendering replays)."""
-        p, d = self._products[index], self.data
+    def set_product_qpos(self, index: int, qpos: np.ndarray, data: mujoco.MjData | None = None) -> None:
+        """Put product ``index`` at free-joint coordinates (14,), in the cell's data or in
+        another ``data`` of the same model (rendering replays)."""
+        p, d = self._products[index], self.data if data is None else data
         d.qpos[p.housing_q : p.housing_q + 7] = qpos[:7]
         d.qpos[p.cap_q : p.cap_q + 7] = qpos[7:]
-
-    def set_product_qpos_in(self, data: mujoco.MjData, index: int, qpos: np.ndarray) -> None:
-        """Like :meth:`set_product_qpos`, into another ``data`` of the same model."""
-        p = self._products[index]
-        data.qpos[p.housing_q : p.housing_q + 7] = qpos[:7]
-        data.qpos[p.cap_q : p.cap_q + 7] = qpos[7:]
 
     def parked_qpos(self, index: int) -> np.ndarray:
         """Free-joint coordinates (14,) of product ``index`` in its parking spot."""
