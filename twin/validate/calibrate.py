@@ -52,37 +52,32 @@ def _fit_robot(real: np.ndarray, sf: np.ndarray, model: RobotTimeModel, base_sca
 
 
 def _fit_operator(op: Operator, ct: np.ndarray, cond: Conditions, rows: np.ndarray) -> tuple[Operator, list[Fit]]:
-    wd, sh, p = cond.weekday[rows], cond.shift[rows], cond.progress[rows]
+    p = cond.progress[rows]
     y = np.log(ct)
-    shifts = sorted(set(sh.tolist()))
-    days = sorted(set(wd.tolist()))
-    ref_shift = 1 if 1 in shifts else shifts[0]
-    ref_day = 2 if 2 in days else days[0]
-    fit_shift = len(shifts) >= 2
-    fit_day = len(days) >= 2
     fit_fatigue = float(p.max() - p.min()) >= 0.5
-    sm = np.array(op.shift_modifiers)
-    wm = np.array(op.weekday_modifiers)
+    # The two categorical factors of eq. 4, each (label, names, per-row category,
+    # configured modifiers, reference category: midday / Wednesday when present).
+    factors = []
+    for label, labels, column, mods, preferred in (
+        ("shift_modifier", SHIFTS, cond.shift[rows], op.shift_modifiers, 1),
+        ("weekday_modifier", WEEKDAYS, cond.weekday[rows], op.weekday_modifiers, 2),
+    ):
+        present = sorted(set(column.tolist()))
+        ref = preferred if preferred in present else present[0]
+        factors.append((label, labels, column, np.array(mods), present, ref, len(present) >= 2))
 
     def design(fe: float):
         cols, names = [np.ones(len(y))], ["base"]
         offset = np.log(1.0 + (fe - 1.0) * p)
-        if fit_shift:
-            offset += np.log(sm[ref_shift])
-            for s in shifts:
-                if s != ref_shift:
-                    cols.append((sh == s).astype(float))
-                    names.append(f"shift:{s}")
-        else:
-            offset += np.log(sm[sh])
-        if fit_day:
-            offset += np.log(wm[ref_day])
-            for d in days:
-                if d != ref_day:
-                    cols.append((wd == d).astype(float))
-                    names.append(f"weekday:{d}")
-        else:
-            offset += np.log(wm[wd])
+        for k, (_, _, column, mods, present, ref, fitted) in enumerate(factors):
+            if not fitted:  # one category only: keep the config's modifiers
+                offset += np.log(mods[column])
+                continue
+            offset += np.log(mods[ref])
+            for c in present:
+                if c != ref:
+                    cols.append((column == c).astype(float))
+                    names.append((k, c))
         return np.column_stack(cols), names, offset
 
     def solve(fe: float):
@@ -109,22 +104,17 @@ def _fit_operator(op: Operator, ct: np.ndarray, cond: Conditions, rows: np.ndarr
     se = np.sqrt(np.diag(cov))
     base = float(np.exp(beta[0]))
     fits = [Fit(f"operator {op.id} base_ct_s", base, base * float(se[0]), len(y))]
-    new_sm, new_wm = sm.copy(), wm.copy()
-    for name, b, s in zip(names[1:], beta[1:], se[1:]):
-        kind, idx = name.split(":")
-        idx = int(idx)
-        if kind == "shift":
-            new_sm[idx] = sm[ref_shift] * float(np.exp(b))
-            fits.append(Fit(f"operator {op.id} shift_modifier {SHIFTS[idx]}", float(new_sm[idx]),
-                            float(new_sm[idx] * s), int((sh == idx).sum())))
-        else:
-            new_wm[idx] = wm[ref_day] * float(np.exp(b))
-            fits.append(Fit(f"operator {op.id} weekday_modifier {WEEKDAYS[idx]}", float(new_wm[idx]),
-                            float(new_wm[idx] * s), int((wd == idx).sum())))
+    new_mods = [mods.copy() for _, _, _, mods, _, _, _ in factors]
+    for (k, c), b, err in zip(names[1:], beta[1:], se[1:]):
+        label, labels, column, mods, _, ref, _ = factors[k]
+        new_mods[k][c] = mods[ref] * float(np.exp(b))
+        fits.append(Fit(f"operator {op.id} {label} {labels[c]}", float(new_mods[k][c]),
+                        float(new_mods[k][c] * err), int((column == c).sum())))
     if fit_fatigue:
         fits.append(Fit(f"operator {op.id} fatigue_end", fe, fe_se, len(y)))
-    new = dataclasses.replace(op, base_ct_s=base, fatigue_end=fe, shift_modifiers=tuple(float(v) for v in new_sm),
-                              weekday_modifiers=tuple(float(v) for v in new_wm))
+    new = dataclasses.replace(op, base_ct_s=base, fatigue_end=fe,
+                              shift_modifiers=tuple(float(v) for v in new_mods[0]),
+                              weekday_modifiers=tuple(float(v) for v in new_mods[1]))
     return new, fits
 
 
