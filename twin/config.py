@@ -33,6 +33,10 @@ __all__ = [
     "DQNConfig",
     "TwinConfig",
     "load_config",
+    "config_from_dict",
+    "config_to_dict",
+    "check_fits_cell",
+    "Source",
     "config_to_toml",
     "DEFAULT_CONFIG",
 ]
@@ -50,18 +54,18 @@ def _positive(**extra: Any) -> dict:
 class Operator:
     """One human operator's profile (paper eq. 4, Table 2)."""
 
-    id: int = field(metadata={"min": 0})
-    """Operator number, as the shift order names it (1-9)."""
+    id: int = field(metadata={"min": 0, "max": 9})
+    """Operator number, as the shift order names it (0-9: one digit of ``line.shift_order``)."""
     name: str = ""
     """A label, e.g. "experienced"."""
-    base_ct_s: float = field(default=45.0, metadata=_positive())
+    base_ct_s: float = field(default=45.0, metadata=_positive(max=3600.0))
     """Base cycle time CT_n [s]."""
-    fatigue_end: float = field(default=1.0, metadata=_positive())
+    fatigue_end: float = field(default=1.0, metadata=_positive(max=10.0))
     """Fatigue modifier at the end of a shift (1.0 = no fatigue)."""
-    shift_modifiers: tuple[float, ...] = field(default=(1.0, 1.0, 1.0), metadata={"len": 3, "gt": 0.0})
+    shift_modifiers: tuple[float, ...] = field(default=(1.0, 1.0, 1.0), metadata={"len": 3, "gt": 0.0, "max": 10.0})
     """SM_n for the AM, midday and PM shifts."""
     weekday_modifiers: tuple[float, ...] = field(
-        default=(1.0,) * 5, metadata={"len": 5, "gt": 0.0}
+        default=(1.0,) * 5, metadata={"len": 5, "gt": 0.0, "max": 10.0}
     )
     """WM_n for Monday..Friday."""
 
@@ -69,38 +73,38 @@ class Operator:
 @dataclass(frozen=True)
 class LineConfig:
     buffer_capacity: int = field(default=10, metadata={"min": 1})
-    """Products the buffer holds (paper: 10)."""
-    target_per_hour: float = field(default=72.0, metadata=_positive())
+    """Products the buffer holds (paper: 10); at most the MJCF's buffer slots (checked against the cell)."""
+    target_per_hour: float = field(default=72.0, metadata=_positive(max=3600.0))
     """Demand [products/h]; TCT = time left in the shift / products still needed."""
-    shift_hours: float = field(default=8.0, metadata=_positive())
-    """Length of each of the day's three shifts [h]."""
+    shift_hours: float = field(default=8.0, metadata=_positive(max=8.0))
+    """Length of each of the day's three shifts [h]; at most 8, so that a day's three fit in 24 h."""
     start_weekday: str = field(default="mon", metadata={"choices": WEEKDAYS})
     """Weekday of the first simulated day."""
     shift_order: str = field(default="123", metadata={"shift_order": True})
     """Operators of the AM, midday and PM shifts in the first week."""
-    day_start_hour: float = field(default=6.0, metadata={"min": 0.0, "max": 24.0})
+    day_start_hour: float = field(default=6.0, metadata={"min": 0.0, "lt": 24.0})
     """Wall-clock hour at which the AM shift starts; maps ISO timestamps of real logs to shifts."""
 
 
 @dataclass(frozen=True)
 class RobotConfig:
-    speed_min: float = field(default=0.5, metadata=_positive())
+    speed_min: float = field(default=0.5, metadata=_positive(max=100.0))
     """Slowest speed factor a controller may choose."""
-    speed_max: float = field(default=1.5, metadata=_positive())
+    speed_max: float = field(default=1.5, metadata=_positive(max=100.0))
     """Fastest speed factor a controller may choose."""
-    initial_speed: float = field(default=1.0, metadata=_positive())
+    initial_speed: float = field(default=1.0, metadata=_positive(max=100.0))
     """Speed factor of the first cycle."""
-    time_scale: float = field(default=1.489, metadata=_positive())
+    time_scale: float = field(default=1.489, metadata=_positive(max=100.0))
     """Nominal motion-time scale of the routine (MotionParams.time_scale)."""
-    cure_s: float = field(default=12.0, metadata={"min": 0.0})
+    cure_s: float = field(default=12.0, metadata={"min": 0.0, "max": 3600.0})
     """Cure delay [s]."""
 
 
 @dataclass(frozen=True)
 class RecoveryFatigue:
-    fatigue_rate_per_h: float = field(default=0.25, metadata=_positive())
+    fatigue_rate_per_h: float = field(default=0.25, metadata=_positive(max=100.0))
     """lambda [1/h] of Jaber & Neumann (2010): F rises as 1 - exp(-lambda t) at work."""
-    recovery_rate_per_h: float = field(default=1.5, metadata={"min": 0.0})
+    recovery_rate_per_h: float = field(default=1.5, metadata={"min": 0.0, "max": 100.0})
     """mu [1/h]: F decays as exp(-mu t) while the operator is starved."""
 
 
@@ -108,16 +112,16 @@ class RecoveryFatigue:
 class HumanConfig:
     fatigue_model: str = field(default="linear", metadata={"choices": ("linear", "recovery")})
     """"linear" (the paper's ramp over the shift) or "recovery"."""
-    variability_cv: float = field(default=0.0, metadata={"min": 0.0})
+    variability_cv: float = field(default=0.0, metadata={"min": 0.0, "max": 2.0})
     """Coefficient of variation of a per-cycle lognormal factor; 0 = deterministic."""
     recovery: RecoveryFatigue = field(default_factory=RecoveryFatigue)
 
 
 @dataclass(frozen=True)
 class FeedbackConfig:
-    buffer_target: float = field(default=3.0, metadata={"min": 0.0})
+    buffer_target: float = field(default=3.0, metadata={"min": 0.0, "max": 1000.0})
     """Products the feedback controller keeps in the buffer."""
-    buffer_gain: float = field(default=0.08, metadata={"min": 0.0})
+    buffer_gain: float = field(default=0.08, metadata={"min": 0.0, "max": 10.0})
     """Relative SF correction per product of buffer error."""
     ct_filter: float = field(default=0.3, metadata={"gt": 0.0, "max": 1.0})
     """Weight of the newest human cycle time in the running estimate."""
@@ -127,20 +131,20 @@ class FeedbackConfig:
 class RLConfig:
     """The MDP (paper §3, PAPER.md)."""
 
-    speed_step: float = field(default=0.05, metadata=_positive())
+    speed_step: float = field(default=0.05, metadata=_positive(max=2.5))
     """SF change of the increase / decrease actions."""
     reward: str = field(default="penalty", metadata={"choices": ("penalty", "weighted", "scaled")})
     """Reward structure: paper eq. 1 (penalty), eq. 2 (weighted) or eq. 3 (scaled)."""
-    reward_base: float = field(default=10.0, metadata=_positive())
+    reward_base: float = field(default=10.0, metadata=_positive(max=1e6))
     """R of the rewards (paper: 10)."""
-    w_target: float = field(default=1.0, metadata={"min": 0.0})
+    w_target: float = field(default=1.0, metadata={"min": 0.0, "max": 1e6})
     """w1 of eq. 2, on |TCT - CT|."""
-    w_collaborator: float = field(default=1.0, metadata={"min": 0.0})
+    w_collaborator: float = field(default=1.0, metadata={"min": 0.0, "max": 1e6})
     """w2 of eq. 2, on |CCT - CT|."""
-    time_unit_s: float = field(default=50.0, metadata=_positive())
+    time_unit_s: float = field(default=50.0, metadata=_positive(max=1e6))
     """Every time in a reward is divided by this [s] (the nominal CT), so that the
     terms are of similar size."""
-    episode_days: int = field(default=1, metadata={"min": 1})
+    episode_days: int = field(default=1, metadata={"min": 1, "max": 260})
     """Working days per episode (paper: one day)."""
 
 
@@ -148,9 +152,9 @@ class RLConfig:
 class DQNConfig:
     """The learner; defaults are the paper's where it gives them."""
 
-    hidden: tuple[int, ...] = field(default=(5,), metadata={"gt": 0})
+    hidden: tuple[int, ...] = field(default=(5,), metadata={"gt": 0, "max": 4096})
     """Hidden layer sizes (paper: one layer of 5; 10 and 2 x 10 compared)."""
-    lr: float = field(default=0.0025, metadata=_positive())
+    lr: float = field(default=0.0025, metadata=_positive(max=1.0))
     """Adam learning rate (paper: 0.0025)."""
     gamma: float = field(default=0.7, metadata={"min": 0.0, "max": 1.0})
     """Discount (paper: 0.7; 0.1 and 0.9 compared)."""
@@ -160,23 +164,23 @@ class DQNConfig:
     """Floor of the exploration rate."""
     epsilon_decay: float = field(default=0.99, metadata={"gt": 0.0, "max": 1.0})
     """Per-episode factor of the exploration rate (paper: 0.99)."""
-    episodes: int = field(default=500, metadata={"min": 1})
+    episodes: int = field(default=500, metadata={"min": 1, "max": 1_000_000})
     """Training episodes (paper: 500)."""
     eval_episodes: int = field(default=15, metadata={"min": 1})
     """Evaluation episodes without training (paper: 15)."""
-    batch_size: int = field(default=32, metadata={"min": 1})
+    batch_size: int = field(default=32, metadata={"min": 1, "max": 1_000_000})
     """Minibatch per gradient step; one step after each transition (paper)."""
-    replay_size: int = field(default=100_000, metadata={"min": 1})
+    replay_size: int = field(default=100_000, metadata={"min": 1, "max": 100_000_000})
     """Transitions kept in experience replay."""
-    target_sync: int = field(default=500, metadata={"min": 1})
+    target_sync: int = field(default=500, metadata={"min": 1, "max": 100_000_000})
     """tau: gradient steps between copies of the online network to the target."""
     double_dqn: bool = False
     """Double DQN targets (option)."""
     huber: bool = False
     """Huber instead of squared TD loss (option)."""
-    grad_clip: float = field(default=0.0, metadata={"min": 0.0})
+    grad_clip: float = field(default=0.0, metadata={"min": 0.0, "max": 1e6})
     """Max gradient norm; 0 = no clipping (option)."""
-    checkpoint_every: int = field(default=10, metadata={"min": 1})
+    checkpoint_every: int = field(default=10, metadata={"min": 1, "max": 1_000_000})
     """Episodes between checkpoints."""
 
 
@@ -197,20 +201,42 @@ class TwinConfig:
         raise TwinError(f"no operator {operator_id} in the config; add an [[operators]] entry with id = {operator_id}")
 
 
-def _fail(source: str, key: str, message: str) -> typing.NoReturn:
-    raise TwinError(f"config {source}: {key} {message}")
+class Source:
+    """Where config values came from, for error messages: a file, and the
+    command-line flags that override some dotted keys (``{"line.target_per_hour":
+    "--target-per-hour"}``), so that an error names the flag the user typed."""
+
+    def __init__(self, file: str, flags: dict[str, str] | None = None) -> None:
+        self.file = file
+        self.flags = dict(flags or {})
+
+    def describe(self, key: str, message: str) -> str:
+        flag = self.flags.get(key)
+        if flag is None:
+            flag = next((f for k, f in self.flags.items() if key.startswith(k + "[")), None)
+        if flag is not None:
+            return f"{flag} {message}"
+        return f"config {self.file}: {key} {message}"
 
 
-def _check_number(value: Any, meta: dict, source: str, key: str) -> None:
+def _fail(source: "Source | str", key: str, message: str) -> typing.NoReturn:
+    if isinstance(source, str):
+        source = Source(source)
+    raise TwinError(source.describe(key, message))
+
+
+def _check_number(value: Any, meta: dict, source: "Source | str", key: str) -> None:
     if "gt" in meta and not value > meta["gt"]:
         _fail(source, key, f"must be greater than {meta['gt']:g}, got {value}")
+    if "lt" in meta and not value < meta["lt"]:
+        _fail(source, key, f"must be less than {meta['lt']:g}, got {value}")
     if "min" in meta and value < meta["min"]:
         _fail(source, key, f"must be at least {meta['min']:g}, got {value}")
     if "max" in meta and value > meta["max"]:
         _fail(source, key, f"must be at most {meta['max']:g}, got {value}")
 
 
-def _convert(tp: Any, value: Any, meta: dict, source: str, key: str) -> Any:
+def _convert(tp: Any, value: Any, meta: dict, source: "Source | str", key: str) -> Any:
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             _fail(source, key, f"must be a table, got {value!r}")
@@ -246,13 +272,13 @@ def _convert(tp: Any, value: Any, meta: dict, source: str, key: str) -> Any:
             _fail(source, key, f"must be a string, got {value!r}")
         if "choices" in meta and value not in meta["choices"]:
             _fail(source, key, f"must be one of {', '.join(meta['choices'])}, got {value!r}")
-        if meta.get("shift_order") and not (len(value) == 3 and value.isdigit()):
+        if meta.get("shift_order") and not (len(value) == 3 and value.isascii() and value.isdigit()):
             _fail(source, key, f"must be three operator digits such as \"123\", got {value!r}")
         return value
     raise TypeError(f"unsupported config type {tp!r}")  # a bug in this module, not the user's
 
 
-def _build(cls: type, data: dict, source: str, prefix: str = "") -> Any:
+def _build(cls: type, data: dict, source: "Source | str", prefix: str = "") -> Any:
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
@@ -281,14 +307,14 @@ def _read_toml(path: Path) -> dict:
     if not path.is_file():
         raise TwinError(f"config file {path} not found; pass an existing TOML file to --config")
     try:
-        return tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except tomllib.TOMLDecodeError as exc:
         raise TwinError(f"config {path}: not valid TOML ({exc})") from None
     except UnicodeDecodeError:
         raise TwinError(f"config {path}: not a text file; pass a TOML file to --config") from None
 
 
-def _validate(cfg: TwinConfig, source: str) -> TwinConfig:
+def _validate(cfg: TwinConfig, source: "Source | str") -> TwinConfig:
     if not cfg.operators:
         _fail(source, "operators", "is empty; give at least one [[operators]] entry")
     ids = [op.id for op in cfg.operators]
@@ -301,22 +327,57 @@ def _validate(cfg: TwinConfig, source: str) -> TwinConfig:
         _fail(source, "robot.speed_min", f"({cfg.robot.speed_min}) is above robot.speed_max ({cfg.robot.speed_max})")
     if not cfg.robot.speed_min <= cfg.robot.initial_speed <= cfg.robot.speed_max:
         _fail(source, "robot.initial_speed", "must lie within robot.speed_min .. robot.speed_max")
-    if not (0.5 <= cfg.robot.speed_min and cfg.robot.speed_max <= 3.0):
-        _fail(source, "robot.speed_min/speed_max", "must lie within the physics range 0.5 .. 3.0")
+    from twin.motion.routine import MotionParams
+
+    cell = MotionParams()
+    if not (cell.speed_min <= cfg.robot.speed_min and cfg.robot.speed_max <= cell.speed_max):
+        _fail(source, "robot.speed_min/speed_max",
+              f"must lie within the cell's physical range {cell.speed_min:g} .. {cell.speed_max:g}")
+    if cfg.dqn.batch_size > cfg.dqn.replay_size:
+        _fail(source, "dqn.batch_size", f"({cfg.dqn.batch_size}) is larger than dqn.replay_size "
+              f"({cfg.dqn.replay_size}); no minibatch could ever be drawn")
+    check_fits_cell(cfg, source)
     return cfg
 
 
-def load_config(path: str | Path | None = None, overrides: dict | None = None) -> TwinConfig:
+def check_fits_cell(cfg: TwinConfig, source: "Source | str" = "", buffer_slots: int | None = None) -> None:
+    """Refuse a config that describes a cell the MJCF cannot be.
+
+    ``buffer_slots`` is the number of buffer slot sites of the cell model in use
+    (default: the twin's cell, :data:`twin.cell.names.BUFFER_SLOTS`, which
+    :func:`twin.cell.load.load_cell_model` requires of every MJCF).
+    """
+    from twin.cell.names import BUFFER_SLOTS
+
+    slots = BUFFER_SLOTS if buffer_slots is None else buffer_slots
+    if cfg.line.buffer_capacity > slots:
+        _fail(source, "line.buffer_capacity", f"({cfg.line.buffer_capacity}) is more than the cell's "
+              f"{slots} buffer slots in the MJCF; use at most {slots}")
+
+
+def load_config(path: str | Path | None = None, overrides: dict | None = None,
+                flags: dict[str, str] | None = None) -> TwinConfig:
     """The default config, overlaid by the TOML file at ``path`` and then by
-    ``overrides`` (a nested dict, e.g. from command-line flags)."""
-    data = tomllib.loads(DEFAULT_CONFIG.read_text())
-    source = str(DEFAULT_CONFIG)
+    ``overrides`` (a nested dict, e.g. from command-line flags).
+
+    ``flags`` maps dotted keys of ``overrides`` to the flags that set them, so
+    that an error in such a value names the flag rather than a file.
+    """
+    data = tomllib.loads(DEFAULT_CONFIG.read_text(encoding="utf-8"))
+    file = str(DEFAULT_CONFIG)
     if path is not None:
         data = _merge(data, _read_toml(Path(path)))
-        source = str(path)
+        file = str(path)
     if overrides:
         data = _merge(data, overrides)
+    source = Source(file, flags)
     return _validate(_build(TwinConfig, data, source), source)
+
+
+def config_from_dict(data: dict, source: str = "<dict>") -> TwinConfig:
+    """A validated config from a complete nested dict (as :func:`config_to_dict` gives)."""
+    src = Source(source)
+    return _validate(_build(TwinConfig, data, src), src)
 
 
 def config_to_dict(cfg: Any) -> Any:

@@ -10,7 +10,7 @@ from twin.cell import names
 from twin.cell.compose import CELL_XML, POOL_SIZE
 from twin.errors import TwinError
 
-__all__ = ["load_cell_model", "required_names"]
+__all__ = ["load_cell_model", "required_names", "buffer_slot_count"]
 
 
 def required_names() -> dict[mujoco.mjtObj, list[str]]:
@@ -55,3 +55,11 @@ def load_cell_model(path: str | Path = CELL_XML) -> mujoco.MjModel:
                     "compose the cell with `twin build-cell` or add the element"
                 )
     return model
+
+
+def buffer_slot_count(model: mujoco.MjModel) -> int:
+    """Buffer slot sites ``buffer_slot_0 .. buffer_slot_{n-1}`` the model has, counted from 0."""
+    n = 0
+    while mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, names.buffer_slot_site(n)) >= 0:
+        n += 1
+    return n

@@ -26,7 +26,7 @@ from __future__ import annotations
 import csv
 import heapq
 import io
-import os
+import math
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +36,7 @@ import numpy as np
 from twin.config import TwinConfig
 from twin.human.calendar import Calendar
 from twin.human.station import HumanStation
+from twin.io import write_text_atomic
 from twin.robot.backends import RobotBackend
 
 __all__ = ["Line", "Observation", "CycleOutcome", "TRACE_HEADER", "write_trace"]
@@ -338,10 +339,20 @@ class Line:
         self._human_until(self.horizon)
         self.done = True
 
-    def run(self, controller) -> None:
-        """Run to the end with ``controller`` (Observation -> speed factor)."""
-        while not self.done:
-            self.step(controller(self.observe()))
+    def run(self, controller, progress: bool = False) -> None:
+        """Run to the end with ``controller`` (Observation -> speed factor);
+        ``progress`` shows simulated days done on a terminal (:mod:`twin.progress`)."""
+        from twin.progress import bar
+
+        day_s = self.calendar.day_s
+        with bar(math.ceil(self.horizon / day_s), "simulate", unit="day", progress=progress) as b:
+            shown = 0
+            while not self.done:
+                self.step(controller(self.observe()))
+                days = int(min(self.t_robot, self.horizon) // day_s)
+                if days > shown:
+                    b.update(days - shown)
+                    shown = days
 
 
 def write_trace(path: str | Path, rows: list[tuple]) -> None:
@@ -355,6 +366,4 @@ def write_trace(path: str | Path, rows: list[tuple]) -> None:
             f"{r[0]:.6f}", f"{r[1]:.6f}", r[2], r[3], r[4], r[5],
             "" if r[6] == "" else f"{r[6]:.6g}", f"{r[7]:.6f}", f"{r[8]:.6f}", r[9], r[10],
         ))
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(buf.getvalue())
-    os.replace(tmp, path)
+    write_text_atomic(path, buf.getvalue())

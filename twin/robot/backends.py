@@ -145,7 +145,12 @@ class PhysicsBackend:
 
 
 def make_backend(name: str, cfg: TwinConfig, mjcf: Path = CELL_XML, progress=None) -> RobotBackend:
-    """The backend called ``name`` ("physics" or "calibrated")."""
+    """The backend called ``name`` ("physics" or "calibrated"), after checking that
+    ``cfg`` describes a cell the MJCF at ``mjcf`` can be (e.g. its buffer slots)."""
+    from twin.cell.load import buffer_slot_count, load_cell_model
+    from twin.config import check_fits_cell
+
+    check_fits_cell(cfg, f"for {mjcf}", buffer_slot_count(load_cell_model(mjcf)))
     if name == "physics":
         return PhysicsBackend(cfg, mjcf, progress=progress)
     if name == "calibrated":

@@ -12,10 +12,12 @@ close to affine in 1/SF, so this is nearly exact); scrap is drawn with the
 interpolated scrap frequency. So the calibrated backend keeps the physics'
 spread and its scrap, not just its mean.
 
-The table is stored as ``assets/calibration/robot_cycles-<key>.npz``, where
-the key hashes the cell MJCF, the motion parameters and the sweep; a missing
-key is rebuilt automatically (about a minute on two cores) and written
-atomically.
+The table is stored as ``robot_cycles-<key>.npz``, where the key hashes the
+cell MJCF, the motion parameters and the sweep. The default cell's table is
+committed in ``assets/calibration/``; any other key is swept automatically
+(about a minute on two cores) and written atomically to the user's cache
+(``$TWIN_CACHE_DIR``, else ``$XDG_CACHE_HOME/twin``, else ``~/.cache/twin``),
+never into the source tree.
 """
 
 from __future__ import annotations
@@ -175,13 +177,29 @@ class CycleTable:
         return h.hexdigest()[:16]
 
     @classmethod
-    def path_for(cls, key: str, directory: Path = TABLE_DIR) -> Path:
-        return directory / f"robot_cycles-{key}.npz"
+    def path_for(cls, key: str, directory: Path | None = None) -> Path:
+        """Where the table ``key`` lies: in ``directory`` when given; else the
+        committed copy in :data:`TABLE_DIR` if there is one, else the user's cache
+        (:func:`twin.io.cache_dir`, where a new sweep is written)."""
+        name = f"robot_cycles-{key}.npz"
+        if directory is not None:
+            return Path(directory) / name
+        shipped = TABLE_DIR / name
+        if shipped.is_file():
+            return shipped
+        from twin.io import cache_dir
+
+        return cache_dir() / "calibration" / name
 
     @classmethod
     def load_or_build(cls, mjcf: Path = CELL_XML, params: MotionParams | None = None,
-                      directory: Path = TABLE_DIR, progress=None) -> "CycleTable":
-        """The table for this cell and these parameters, from disk or swept anew."""
+                      directory: Path | None = None, progress=None) -> "CycleTable":
+        """The table for this cell and these parameters, from disk or swept anew.
+
+        A new sweep is written (atomically) to ``directory``, by default the
+        user's cache folder, never into the source tree; ``progress`` is a
+        callable given a one-line message before a sweep starts.
+        """
         params = params or MotionParams()
         key = cls.key_for(mjcf, params)
         path = cls.path_for(key, directory)
@@ -190,31 +208,43 @@ class CycleTable:
                 with np.load(path) as z:
                     return cls(z["speeds"], z["pre_s"], z["place_s"], z["scrapped"], z["cured"], key)
             except (OSError, ValueError, KeyError):
-                pass  # a damaged file is swept again below
-        table = cls.build(mjcf, params, progress=progress)
-        directory.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}.npz")
-        np.savez(tmp, speeds=table.speeds, pre_s=table.pre_s, place_s=table.place_s,
-                 scrapped=table.scrapped, cured=table.cured)
-        os.replace(tmp, path)
+                if path.parent == TABLE_DIR:
+                    raise TwinError(f"the committed calibration table {path} is damaged; restore it with "
+                                    f"`git checkout -- {path}`") from None
+                # a damaged cache file is swept again below
+        if progress:
+            progress(f"sweeping the physics over {len(SPEED_GRID)} speed factors x {SEEDS} seeds for the "
+                     f"calibrated backend's table (written to {path})")
+        table = cls.build(mjcf, params, progress=progress is not None)
+        from twin.io import write_bytes_atomic
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(path, lambda f: np.savez(f, speeds=table.speeds, pre_s=table.pre_s,
+                                                    place_s=table.place_s, scrapped=table.scrapped,
+                                                    cured=table.cured))
         return table
 
     @classmethod
     def build(cls, mjcf: Path = CELL_XML, params: MotionParams | None = None,
-              workers: int | None = None, progress=None) -> "CycleTable":
-        """Sweep the physics over ``SPEED_GRID`` x ``SEEDS`` (in parallel over the cores)."""
+              workers: int | None = None, progress: bool = False) -> "CycleTable":
+        """Sweep the physics over ``SPEED_GRID`` x ``SEEDS`` (in parallel over the cores);
+        ``progress`` shows a bar of speed factors done on a terminal."""
+        from twin.progress import bar
+
         params = params or MotionParams()
         workers = workers or min(len(SPEED_GRID), os.cpu_count() or 1)
-        chunks = [list(SPEED_GRID[k::workers]) for k in range(workers)]
-        jobs = [(str(mjcf), dataclasses.asdict(params), c, SEEDS) for c in chunks]
-        if progress:
-            progress(f"sweeping the physics over {len(SPEED_GRID)} speed factors x {SEEDS} seeds "
-                     f"on {workers} processes for the calibrated backend's table")
-        if workers == 1:
-            results = [_sweep_chunk(j) for j in jobs]
-        else:
-            with ProcessPoolExecutor(workers) as pool:
-                results = list(pool.map(_sweep_chunk, jobs))
+        jobs = [(str(mjcf), dataclasses.asdict(params), [sf], SEEDS) for sf in SPEED_GRID]
+        results = []
+        with bar(len(jobs), "physics sweep", unit="SF", progress=progress) as b:
+            if workers == 1:
+                for j in jobs:
+                    results.append(_sweep_chunk(j))
+                    b.update(1)
+            else:
+                with ProcessPoolExecutor(workers) as pool:
+                    for r in pool.map(_sweep_chunk, jobs):
+                        results.append(r)
+                        b.update(1)
         by_speed = dict(item for chunk in results for item in chunk)
         rows = np.array([by_speed[sf] for sf in SPEED_GRID])  # (n_speeds, n_seeds, 4)
         if rows.shape != (len(SPEED_GRID), SEEDS, 4):

@@ -1,0 +1,162 @@
+"""Files the twin writes: atomic, uniquely named while in flight, checked before work starts.
+
+Every result file (trace, checkpoint, policy, table, config, figure, video) is
+written to a temporary name beside its target and renamed over it, so a reader
+never sees half a file. The temporary name carries the PID and a random token,
+so two runs never share one, and it is removed on every exit path: an exception,
+Ctrl-C, and SIGTERM (the CLI turns SIGTERM into :class:`Terminated`, an exception,
+so ``finally`` blocks run; see :func:`install_sigterm_handler`).
+
+:func:`check_output_file` and :func:`check_output_dir` refuse an unusable path
+(a missing parent, a read-only folder, a directory where a file is meant)
+before any work starts, with a one-line :class:`TwinError` naming the flag.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import secrets
+import signal
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+from twin.errors import TwinError
+
+__all__ = [
+    "Terminated",
+    "install_sigterm_handler",
+    "temp_path",
+    "atomic_path",
+    "write_text_atomic",
+    "write_bytes_atomic",
+    "check_output_file",
+    "check_output_dir",
+    "cache_dir",
+]
+
+
+class Terminated(BaseException):
+    """Raised in the main thread when the process receives SIGTERM.
+
+    A ``BaseException`` (like ``KeyboardInterrupt``) so that ``except Exception``
+    handlers do not swallow it, while ``finally`` blocks and context managers run.
+    """
+
+
+def _raise_terminated(signum, frame) -> None:  # noqa: ARG001 (signal handler signature)
+    raise Terminated()
+
+
+def install_sigterm_handler() -> None:
+    """Turn SIGTERM into :class:`Terminated` in the main thread (the CLI calls this)."""
+    signal.signal(signal.SIGTERM, _raise_terminated)
+
+
+def temp_path(path: Path) -> Path:
+    """A unique hidden name beside ``path``: ``.NAME.tmp-PID-RANDOM.SUFFIX``.
+
+    The suffix is kept so that writers that pick a format from it (OpenCV,
+    matplotlib, ffmpeg, numpy) still do.
+    """
+    path = Path(path)
+    return path.with_name(f".{path.stem}.tmp-{os.getpid()}-{secrets.token_hex(4)}{path.suffix}")
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path to write; on success rename it over ``path``.
+
+    On any exception (``Terminated`` and ``KeyboardInterrupt`` included) the
+    temporary file is removed and ``path`` is left as it was.
+    """
+    path = Path(path)
+    tmp = temp_path(path)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def write_bytes_atomic(path: str | Path, data: bytes | Callable[[object], None]) -> None:
+    """Write ``data`` (bytes, or a function given the open binary file) atomically, fsynced."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            if callable(data):
+                data(f)
+            else:
+                f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def _writable_dir(folder: Path, flag: str, target: Path) -> None:
+    if not folder.exists():
+        raise TwinError(f"{flag} {target}: folder {folder} does not exist; create it or choose another path")
+    if not folder.is_dir():
+        raise TwinError(f"{flag} {target}: {folder} is not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise TwinError(f"{flag} {target}: folder {folder} is not writable; choose a writable path")
+
+
+def check_output_file(path: str | Path, flag: str, suffixes: tuple[str, ...] = ()) -> Path:
+    """``path`` as a Path, once it is known that a file can be written there.
+
+    Refuses an existing directory, a missing or read-only parent folder, and
+    (when ``suffixes`` are given, lower case with the dot) another file type.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise TwinError(f"{flag} {path} is an existing folder; give a file name")
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise TwinError(f"{flag} {path}: the file name must end in {' or '.join(suffixes)}")
+    _writable_dir(path.parent if str(path.parent) else Path("."), flag, path)
+    if path.exists() and not os.access(path, os.W_OK):
+        raise TwinError(f"{flag} {path} exists and is read-only; choose another path")
+    return path
+
+
+def check_output_dir(path: str | Path, flag: str) -> Path:
+    """``path`` as a Path, once it is known to be a writable folder or creatable as one.
+
+    Missing folders are created (with their parents) only if the nearest
+    existing ancestor is a writable folder; nothing is created otherwise.
+    """
+    path = Path(path)
+    if path.exists():
+        if not path.is_dir():
+            raise TwinError(f"{flag} {path} is an existing file; give a folder")
+        _writable_dir(path, flag, path)
+        return path
+    ancestor = path.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    _writable_dir(ancestor, flag, path)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def cache_dir() -> Path:
+    """The user's cache folder for the twin: ``$TWIN_CACHE_DIR``, else ``$XDG_CACHE_HOME/twin``,
+    else ``~/.cache/twin`` (created on first use). Never inside the source tree."""
+    explicit = os.environ.get("TWIN_CACHE_DIR")
+    if explicit:
+        root = Path(explicit).expanduser()
+    else:
+        xdg = os.environ.get("XDG_CACHE_HOME")
+        root = (Path(xdg).expanduser() if xdg else Path.home() / ".cache") / "twin"
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise TwinError(f"cache folder {root} cannot be created ({exc.strerror}); set TWIN_CACHE_DIR to a "
+                        "writable folder") from None
+    return root
