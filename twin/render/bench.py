@@ -45,9 +45,11 @@ def run_render_bench(width: int = 640, height: int = 480, frames: int = 150, spe
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(repeats):
             renderer = OffscreenRenderer(model, width, height, VIDEO)
-            _raw_seconds(rec, renderer, model, data, 5)
-            raw.append(_raw_seconds(rec, renderer, model, data, frames))
-            renderer.close()
+            try:
+                _raw_seconds(rec, renderer, model, data, 5)
+                raw.append(_raw_seconds(rec, renderer, model, data, frames))
+            finally:
+                renderer.close()
             stats = render_video([rec], Path(tmp) / "bench.mp4", width, height, 30, "overview", progress=False)
             pipe.append(stats["compose_wall_s"])
         t0 = time.perf_counter()

@@ -19,7 +19,9 @@ Two passes:
 from __future__ import annotations
 
 import bisect
+import contextlib
 import math
+import numbers
 import queue
 import threading
 import time
@@ -34,13 +36,78 @@ from twin.config import TwinConfig
 from twin.control.factory import make_controller
 from twin.errors import TwinError
 from twin.human.calendar import Calendar
+from twin.io import check_output_file
 from twin.line.sim import Line
+from twin.progress import bar
 from twin.render.hud import HudState, draw_hud, draw_progress
-from twin.render.renderer import VIDEO, OffscreenRenderer, project
+from twin.render.renderer import VIDEO, OffscreenRenderer, check_camera, project
 from twin.render.video import Mp4Writer
 from twin.robot.backends import PhysicsBackend
 
-__all__ = ["FrameClock", "RecordingBackend", "Recording", "record", "render_video"]
+__all__ = ["FrameClock", "RecordingBackend", "Recording", "record", "render_video", "check_clip",
+           "MAX_VIDEO_S", "MAX_SPEEDUP", "MAX_FPS", "MAX_FRAMES", "MAX_LINE_DAYS"]
+
+MAX_VIDEO_S = 3600.0
+"""Longest clip [s of video]: an hour."""
+MAX_SPEEDUP = 3600.0
+"""Largest ``speedup`` [sim s per video s]: an hour of line time per video second."""
+MAX_FPS = 120
+"""Highest frame rate [frames per video s]."""
+MAX_FRAMES = 108_000
+"""Most frames in one clip (an hour at 30 fps; each frame's physics state, ~1.4 kB, is kept in memory)."""
+MAX_LINE_DAYS = 5
+"""The clip must end within this many working days of line time (a Monday-to-Friday week; the
+physics runs from line time 0 to the clip's end, ~3 min of wall time per working day here)."""
+
+
+def _real(value, flag: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise TwinError(f"{flag} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _check_fps(fps) -> int:
+    if isinstance(fps, bool) or not isinstance(fps, numbers.Integral) or not 1 <= fps <= MAX_FPS:
+        raise TwinError(f"--fps must be a whole number of frames per second from 1 to {MAX_FPS}, got {fps!r}")
+    return int(fps)
+
+
+def check_clip(seconds: float, fps: int, speedup: float, start_s: float, day_s: float) -> int:
+    """The number of frames of a clip, once its numbers are known to be usable.
+
+    ``seconds`` of video (finite, > 0, at most :data:`MAX_VIDEO_S`) at ``fps``
+    frames per second (a whole number 1..:data:`MAX_FPS`; at most :data:`MAX_FRAMES`
+    frames in all), ``speedup`` sim seconds per video second (finite, > 0, at most
+    :data:`MAX_SPEEDUP`), starting at line time ``start_s`` [s] (finite, >= 0) and
+    ending within :data:`MAX_LINE_DAYS` working days of ``day_s`` [s] each.
+
+    Raises:
+        TwinError: one line naming the flag (``--seconds``, ``--fps``, ``--speedup``,
+            ``--start``) and the allowed range.
+    """
+    seconds, speedup, start_s = _real(seconds, "--seconds"), _real(speedup, "--speedup"), _real(start_s, "--start")
+    fps = _check_fps(fps)
+    if not 0 < seconds <= MAX_VIDEO_S:
+        raise TwinError(f"--seconds is the video length [s]: more than 0 and at most {MAX_VIDEO_S:g}, got {seconds:g}")
+    if not 0 < speedup <= MAX_SPEEDUP:
+        raise TwinError(f"--speedup is sim seconds per video second: more than 0 and at most {MAX_SPEEDUP:g}, "
+                        f"got {speedup:g}")
+    limit_s = MAX_LINE_DAYS * day_s
+    if not 0 <= start_s < limit_s:
+        raise TwinError(f"--start is the line time [s] where the clip starts: at least 0 and less than "
+                        f"{limit_s:g} ({MAX_LINE_DAYS} working days), got {start_s:g}")
+    n = int(round(seconds * fps))
+    if n < 1:
+        raise TwinError(f"--seconds {seconds:g} at --fps {fps} gives no frame; ask for at least one")
+    if n > MAX_FRAMES:
+        raise TwinError(f"--seconds {seconds:g} at --fps {fps} gives {n} frames, more than {MAX_FRAMES} (an hour "
+                        "at 30 fps); ask for fewer --seconds or a lower --fps")
+    end_s = start_s + n * speedup / fps
+    if end_s > limit_s:
+        raise TwinError(f"--start {start_s:g} + --seconds {seconds:g} x --speedup {speedup:g} ends at line time "
+                        f"{end_s:g} s, past {MAX_LINE_DAYS} working days ({limit_s:g} s); ask for a smaller "
+                        "--start, --seconds or --speedup")
+    return n
 
 
 class FrameClock:
@@ -186,13 +253,19 @@ class Recording:
 
 def record(cfg: TwinConfig, policy: str, seconds: float, fps: int, speedup: float, seed: int,
            start_s: float = 0.0) -> Recording:
-    """Pass 1: run the line on the physics backend and keep the frame states."""
-    n = int(round(seconds * fps))
-    if n < 1:
-        raise TwinError(f"--seconds {seconds} at --fps {fps} gives no frame; ask for at least one")
+    """Pass 1: run the line on the physics backend and keep the frame states.
+
+    ``seconds`` [s of video] at ``fps`` [1/s], ``speedup`` [sim s per video s],
+    from line time ``start_s`` [s]; the bounds are :func:`check_clip`'s (at most an
+    hour of video, 120 fps, speedup 3600, ending within 5 working days of line time).
+
+    Raises:
+        TwinError: a number out of range (naming its flag), or the run ended first.
+    """
+    calendar = Calendar(cfg.line)
+    n = check_clip(seconds, fps, speedup, start_s, calendar.day_s)
     backend = RecordingBackend(PhysicsBackend(cfg))
     controller = make_controller(policy, cfg, backend)
-    calendar = Calendar(cfg.line)
     span = start_s + n * speedup / fps
     days = max(1, math.ceil(span / calendar.day_s))
     line = Line(cfg, backend, np.random.default_rng(seed), days=days)
@@ -210,46 +283,77 @@ def record(cfg: TwinConfig, policy: str, seconds: float, fps: int, speedup: floa
 
 def render_video(recordings: list[Recording], out: Path, width: int, height: int, fps: int,
                  camera: str, progress: bool = True) -> dict:
-    """Pass 2: compose the frames of one recording, or several side by side."""
+    """Pass 2: compose the frames of one recording, or several side by side, into the MP4 ``out``.
+
+    ``out`` (checked first: a writable ``.mp4`` path, not a folder) appears only
+    once complete. On any exit before that (an error, Ctrl-C, :class:`twin.io.Terminated`)
+    the HUD thread is stopped, ffmpeg is killed and reaped and the temporary file
+    removed. ``progress`` shows a bar through :func:`twin.progress.bar`.
+    Returns frames, compose_wall_s [s], render_s [s] and physics_wall_s [s].
+    """
+    out = check_output_file(out, "--out", (".mp4",))
+    camera = check_camera(camera)
+    fps = _check_fps(fps)
     first = recordings[0]
-    cell = first.backend.cell
-    model = cell.model
-    if camera not in names.CAMERAS:
-        raise TwinError(f"unknown camera {camera!r}; use one of {', '.join(names.CAMERAS)}")
+    model = first.backend.cell.model
     data = mujoco.MjData(model)
+    t0 = time.perf_counter()
     renderer = OffscreenRenderer(model, width, height, VIDEO)
-    writer = Mp4Writer(out, width * len(recordings), height, fps)
+    try:
+        writer = Mp4Writer(out, width * len(recordings), height, fps)
+        try:
+            with bar(first.clock.n, "render", unit="frame", progress=progress) as pbar:
+                render_s = _compose(recordings, renderer, writer, data, camera, pbar)
+            writer.close()
+        except BaseException:
+            writer.abort()
+            raise
+    finally:
+        renderer.close()
+    return {"frames": writer.frames, "compose_wall_s": time.perf_counter() - t0, "render_s": render_s,
+            "physics_wall_s": sum(r.physics_wall_s for r in recordings)}
+
+
+def _compose(recordings: list[Recording], renderer: OffscreenRenderer, writer: Mp4Writer, data: mujoco.MjData,
+             camera: str, pbar) -> float:
+    """Render every frame here and hand it to a HUD thread that draws and encodes it;
+    the thread is stopped on every exit. Returns the time spent in ``Renderer.render`` [s]."""
+    first = recordings[0]
+    model = first.backend.cell.model
     calendar = Calendar(first.cfg.line)
     human_site = model.site(names.HUMAN_WORK_SITE).id
-    n = first.clock.n
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=n, unit="frame", dynamic_ncols=True, mininterval=1.0)
-    t0 = time.perf_counter()
-    render_s = 0.0
+    width, height = renderer.width, renderer.height
     # Drawing the HUD and piping to the encoder run on a second thread while the
     # next frame renders (MuJoCo's render and the pipe write release the GIL).
     jobs: queue.Queue = queue.Queue(maxsize=4)
+    stop = threading.Event()
     failure: list[BaseException] = []
 
     def finish_frames() -> None:
         try:
-            while (job := jobs.get()) is not None:
+            while not stop.is_set() and (job := jobs.get()) is not None:
                 panes = [draw_progress(draw_hud(img, hud), uv, done) for img, hud, uv, done in job]
                 writer.write(panes[0] if len(panes) == 1 else np.hstack(panes))
-                if bar is not None:
-                    bar.update(1)
-        except BaseException as exc:  # surfaced in the main thread below
+                pbar.update(1)
+        except BaseException as exc:  # surfaced in the main thread
             failure.append(exc)
-            while jobs.get() is not None:
+            stop.set()
+
+    def hand_over(job) -> None:
+        while not stop.is_set():  # never block on a thread that has stopped
+            try:
+                jobs.put(job, timeout=0.1)
+                return
+            except queue.Full:
                 pass
 
-    worker = threading.Thread(target=finish_frames, daemon=True)
+    worker = threading.Thread(target=finish_frames, name="twin-hud", daemon=True)
     worker.start()
+    render_s = 0.0
     try:
-        for k in range(n):
+        for k in range(first.clock.n):
+            if stop.is_set():
+                break
             job = []
             for rec in recordings:
                 buffer, done = rec.apply(k, data)
@@ -260,24 +364,16 @@ def render_video(recordings: list[Recording], out: Path, width: int, height: int
                 render_s += time.perf_counter() - t1
                 uv = project(model, data, camera, data.site_xpos[human_site], width, height)
                 job.append((img, rec.hud(k, buffer, calendar), uv, done))
-            if failure:
-                break
-            jobs.put(job)
-        jobs.put(None)
+            hand_over(job)
+        hand_over(None)
         worker.join()
-        if failure:
-            raise failure[0]
-        writer.close()
-    except BaseException:
-        if worker.is_alive():
-            jobs.put(None)
-            worker.join()
-        writer.abort()
-        raise
     finally:
-        renderer.close()
-        if bar is not None:
-            bar.close()
-    wall = time.perf_counter() - t0
-    return {"frames": writer.frames, "compose_wall_s": wall, "render_s": render_s,
-            "physics_wall_s": sum(r.physics_wall_s for r in recordings)}
+        if worker.is_alive():  # interrupted: stop the thread, even from a write to a stalled encoder
+            stop.set()
+            writer.kill()
+            with contextlib.suppress(queue.Full):
+                jobs.put_nowait(None)
+            worker.join(timeout=10.0)
+    if failure:
+        raise failure[0]
+    return render_s
