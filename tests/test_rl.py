@@ -16,6 +16,7 @@ import twin  # noqa: F401  (registers twin/WorkCell-v0)
 from twin.config import load_config
 from twin.errors import TwinError
 from twin.rl.agent import DQNAgent
+from twin.rl.checkpoint import save_atomic
 from twin.rl.envs import DmWorkCell, GymWorkCell
 from twin.rl.mdp import OBS_NAMES, WorkCellMDP, reward_range
 from twin.rl.normalize import MinMaxNormalizer
@@ -50,7 +51,7 @@ def test_environments_follow_their_specs_for_random_episodes(reward):
         assert genv.observation_space.contains(obs)
         obs, r, terminated, truncated, info = genv.step(genv.action_space.sample())
         assert np.isfinite(r) and lo <= r <= hi
-        if terminated:
+        if terminated or truncated:  # a day ends in a truncation (a time limit)
             obs, _ = genv.reset()
 
 
@@ -152,7 +153,7 @@ def test_bad_checkpoints_and_policies_give_clear_errors(tmp_path):
     mismatched = torch.load(run / "policy.pt", weights_only=True)
     mismatched["hidden"] = [7]
     (tmp_path / "mismatch").mkdir()
-    torch.save(mismatched, tmp_path / "mismatch" / "policy.pt")
+    save_atomic(mismatched, tmp_path / "mismatch" / "policy.pt")  # sealed, so that the shape check is reached
     with pytest.raises(TwinError, match="does not match its declared network"):
         load_policy_controller(tmp_path / "mismatch", cfg)
     (tmp_path / "empty").mkdir()

@@ -6,6 +6,14 @@
 
 Both wrap :class:`~twin.rl.mdp.WorkCellMDP` (see it for the observation, the
 actions, the rewards and the episodes) and stay picklable.
+
+The end of a day is a time limit, not a terminal state: the line would go on.
+Gymnasium's ``step`` returns ``terminated=False, truncated=True`` there, and
+dm_env's a LAST step with discount 1 (:func:`dm_env.truncation`), so that
+learners bootstrap from the last observation, as ``twin train`` does.
+Gymnasium's ``step`` after the end (or before the first ``reset``) raises
+:class:`~twin.rl.mdp.EpisodeOver`; dm_env's starts the next episode, as the
+``dm_env.Environment`` interface requires.
 """
 
 from __future__ import annotations
@@ -19,7 +27,7 @@ from dm_env import specs
 
 from twin.config import TwinConfig, load_config
 from twin.robot.backends import make_backend
-from twin.rl.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP, reward_range
+from twin.rl.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP, check_seed, reward_range
 
 __all__ = ["GymWorkCell", "DmWorkCell", "OBS_HIGH"]
 
@@ -29,7 +37,7 @@ OBS_HIGH = np.array([1e4, 1e5, 1e4, 1e5, 1e5, 3.0, 100.0, 1.0, 4.0, 2.0])
 
 def _make_mdp(config: TwinConfig | str | Path | None, backend: str, seed: int) -> WorkCellMDP:
     cfg = config if isinstance(config, TwinConfig) else load_config(config)
-    return WorkCellMDP(cfg, make_backend(backend, cfg), seed)
+    return WorkCellMDP(cfg, make_backend(backend, cfg), check_seed(seed, "seed"))
 
 
 class GymWorkCell(gymnasium.Env):
@@ -56,6 +64,8 @@ class GymWorkCell(gymnasium.Env):
         return np.minimum(raw, OBS_HIGH).astype(np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            seed = check_seed(seed, "seed")
         super().reset(seed=seed)
         if seed is not None:
             self.mdp.seed = seed
@@ -66,12 +76,12 @@ class GymWorkCell(gymnasium.Env):
     def step(self, action):
         if not self.action_space.contains(action):
             raise ValueError(f"action must be 0 (slower), 1 (hold) or 2 (faster), got {action!r}")
-        raw, reward, done = self.mdp.step(int(action))
-        return self._obs(raw), float(reward), bool(done), False, {"speed_factor": self.mdp.speed}
+        raw, reward, done = self.mdp.step(int(action))  # raises EpisodeOver after the end
+        return self._obs(raw), float(reward), False, bool(done), {"speed_factor": self.mdp.speed}
 
 
 class DmWorkCell(dm_env.Environment):
-    """The same MDP as a ``dm_env.Environment`` (discount 1 within an episode)."""
+    """The same MDP as a ``dm_env.Environment`` (discount 1 throughout, the last step included)."""
 
     def __init__(self, config: TwinConfig | str | Path | None = None, backend: str = "calibrated",
                  seed: int = 0) -> None:
@@ -89,7 +99,7 @@ class DmWorkCell(dm_env.Environment):
         obs = np.minimum(raw, OBS_HIGH)
         if done:
             self._reset_next = True
-            return dm_env.termination(reward, obs)
+            return dm_env.truncation(reward, obs)
         return dm_env.transition(reward, obs)
 
     def observation_spec(self) -> specs.BoundedArray:

@@ -10,15 +10,18 @@ configured reward over every robot cycle, so baselines are scored like the DQN.
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
 
 from twin.config import TwinConfig
 from twin.control.factory import make_controller
+from twin.errors import TwinError
 from twin.line.report import breakdown, line_report
 from twin.line.sim import Line
-from twin.rl.mdp import reward_of
+from twin.progress import bar
+from twin.rl.mdp import check_count, check_seed, reward_of
 
 __all__ = ["evaluate", "RAISED_DEMAND"]
 
@@ -26,39 +29,64 @@ RAISED_DEMAND = 80.0
 """The paper's raised demand [products/h] (45 s)."""
 
 
-def _run(cfg: TwinConfig, backend, controller, days: int, seed: int) -> dict:
+def _run(cfg: TwinConfig, backend, controller, days: int, seed: int, pbar) -> dict:
     line = Line(cfg, backend, np.random.default_rng(seed), days=days, trace=False)
     controller.reset()
     score = 0.0
+    day_s, shown = line.calendar.day_s, 0
     while not line.done:
         seen = line.observe()
         outcome = line.step(controller(seen))
         score += reward_of(cfg, seen, outcome)
+        done_days = int(min(line.t_robot, line.horizon) // day_s)
+        if done_days > shown:
+            pbar.update(done_days - shown)
+            shown = done_days
+    pbar.update(days - shown)
     report = line_report(line)
     report.update(breakdown(report))
     report["score"] = score
     return report
 
 
-def evaluate(cfg: TwinConfig, backend, policies: list[str], weeks: int = 3, seed: int = 0) -> dict:
+def evaluate(cfg: TwinConfig, backend, policies: list[str], weeks: int = 3, seed: int = 0,
+             target_per_hour: float | None = None, progress: bool = True) -> dict:
     """``{"policies": {NAME: {"totals", "score", "by_weekday", "by_shift_order", "days",
-    "demand_80": {"totals", "score"}}}, "weeks", "target_per_hour"}``."""
+    "demand_80": {"totals", "score"}}}, "weeks", "target_per_hour"}``.
+
+    ``target_per_hour`` [products/h], when given, replaces ``cfg.line.target_per_hour``
+    (the main evaluation's demand; the raised one stays 80/h). ``progress`` shows
+    simulated days done on a terminal.
+    """
+    weeks = check_count(weeks, "--weeks")
+    seed = check_seed(seed)
+    if target_per_hour is not None:
+        if isinstance(target_per_hour, bool) or not isinstance(target_per_hour, (int, float)) or \
+                not math.isfinite(target_per_hour) or target_per_hour <= 0:
+            raise TwinError(f"--target-per-hour must be a finite number of products per hour above 0, "
+                            f"got {target_per_hour!r}")
+        cfg = dataclasses.replace(cfg, line=dataclasses.replace(cfg.line, target_per_hour=float(target_per_hour)))
+    if not policies:
+        raise TwinError("no policy to evaluate; name one with --policy")
+    controllers = {name: make_controller(name, cfg, backend) for name in policies}  # refuse a bad one first
     raised = dataclasses.replace(cfg, line=dataclasses.replace(cfg.line, target_per_hour=RAISED_DEMAND))
     out: dict = {"weeks": weeks, "target_per_hour": cfg.line.target_per_hour, "policies": {}}
-    for name in policies:
-        controller = make_controller(name, cfg, backend)
-        main = _run(cfg, backend, controller, weeks * 5, seed)
-        high = _run(raised, backend, controller, weeks * 5, seed)
-        main["demand_80"] = {"totals": high["totals"], "score": high["score"]}
-        out["policies"][name] = main
+    days = weeks * 5
+    with bar(2 * days * len(controllers), "evaluate", unit="day", progress=progress) as pbar:
+        for name, controller in controllers.items():
+            main = _run(cfg, backend, controller, days, seed, pbar)
+            high = _run(raised, backend, controller, days, seed, pbar)
+            main["demand_80"] = {"totals": high["totals"], "score": high["score"]}
+            out["policies"][name] = main
     return out
 
 
 def plot_evaluation(result: dict, directory: Path) -> list[Path]:
     """Fig. 7, 9 and 10 as PNGs in ``directory``."""
+    from twin.io import check_output_dir
     from twin.rl.plots import plt, save_figure
 
-    directory.mkdir(parents=True, exist_ok=True)
+    directory = check_output_dir(directory, "--plots")
     names = list(result["policies"])
     labels = [Path(n).name if "/" in n else n for n in names]
     pol = result["policies"]

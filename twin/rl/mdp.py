@@ -14,7 +14,8 @@
   - weighted (eq. 2): r = R - (w1 |TCT - CT| + w2 |CCT - CT|) - IT  range (-inf, R]
   - scaled (eq. 3):   r = R / (1 + |TCT - CT| + |CCT - CT| + IT)  range (0, R]
 
-* **Episode**: ``rl.episode_days`` working days (default one). Episode ``k``
+* **Episode**: ``rl.episode_days`` working days (default one), ended by a time
+  limit (a truncation: the line goes on, so targets bootstrap). Episode ``k``
   simulates calendar day ``k`` of a continuing calendar (weekdays and the
   weekly shift rotation advance episode by episode), with its randomness drawn
   from ``(seed, k)``; so episodes are independent, reproducible and resumable.
@@ -27,15 +28,41 @@ import dataclasses
 import numpy as np
 
 from twin.config import WEEKDAYS, TwinConfig
+from twin.errors import TwinError
 from twin.human.calendar import rotate_order
 from twin.line.sim import CycleOutcome, Line, Observation
 from twin.robot.backends import RobotBackend
 
-__all__ = ["WorkCellMDP", "OBS_NAMES", "N_ACTIONS", "observation_vector", "reward_of", "reward_range"]
+__all__ = ["WorkCellMDP", "OBS_NAMES", "N_ACTIONS", "observation_vector", "reward_of", "reward_range",
+           "SEED_MAX", "check_seed", "check_count", "EpisodeOver"]
 
 OBS_NAMES = ("ct", "tct", "cct", "it", "cit", "sf", "bc", "shift_progress", "weekday", "shift")
 N_ACTIONS = 3
 DECREASE, HOLD, INCREASE = 0, 1, 2
+SEED_MAX = 2**32 - 1
+"""Largest seed accepted (numpy's legacy range, 0 .. 2**32 - 1)."""
+
+
+class EpisodeOver(TwinError, RuntimeError):
+    """``step()`` with no episode running (before the first ``reset()`` or after the day ended)."""
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def check_seed(seed: object, flag: str = "--seed") -> int:
+    """``seed`` as an int once it is known to lie in 0 .. :data:`SEED_MAX`; else a TwinError naming ``flag``."""
+    if not _is_int(seed) or not 0 <= int(seed) <= SEED_MAX:
+        raise TwinError(f"{flag} must be an integer in 0 .. {SEED_MAX}, got {seed!r}")
+    return int(seed)
+
+
+def check_count(value: object, flag: str, minimum: int = 1) -> int:
+    """``value`` as an int once it is known to be an integer >= ``minimum``; else a TwinError naming ``flag``."""
+    if not _is_int(value) or int(value) < minimum:
+        raise TwinError(f"{flag} must be an integer of at least {minimum}, got {value!r}")
+    return int(value)
 
 
 def observation_vector(obs: Observation) -> np.ndarray:
@@ -112,10 +139,17 @@ class WorkCellMDP:
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool]:
         """Apply ``action``; returns (next observation, reward, episode over)."""
+        self._check_running()
         return self.step_speed(self.speed_after(action))
+
+    def _check_running(self) -> None:
+        if self.line is None or self.line.done:
+            raise EpisodeOver("step() called with no episode running (the day has ended or reset() was never "
+                              "called); call reset() to start the next episode")
 
     def step_speed(self, sf: float) -> tuple[np.ndarray, float, bool]:
         """Run the next robot cycle at speed factor ``sf`` directly (for baselines)."""
+        self._check_running()
         self.speed = sf
         outcome = self.line.step(sf)
         reward = reward_of(self.cfg, self._seen, outcome)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import matplotlib
@@ -10,15 +9,18 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from twin.io import atomic_path  # noqa: E402
+
 __all__ = ["save_figure", "training_curves"]
 
 
 def save_figure(fig, path: Path) -> None:
-    """Save atomically and close."""
-    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    os.replace(tmp, path)
+    """Save atomically (:mod:`twin.io`) and close, also when saving fails."""
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    finally:
+        plt.close(fig)
 
 
 def training_curves(rows: list[dict], path: Path, title: str = "") -> None:

@@ -3,8 +3,9 @@
 A policy directory (``policies/<name>/`` or a ``twin train`` run directory)
 holds ``policy.pt`` (network weights, the normaliser's bounds, the action step)
 and ``config.toml``. Loading checks that the file is a twin DQN policy whose
-observation layout and network shape match this twin; anything else is a
-one-line :class:`TwinError`.
+checksum matches its contents (:mod:`twin.rl.checkpoint`) and whose observation
+layout and network shape match this twin; anything else is a one-line
+:class:`TwinError`.
 """
 
 from __future__ import annotations

@@ -15,17 +15,21 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import itertools
 import os
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 
 from twin.config import TwinConfig, config_to_dict
-from twin.rl.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP
+from twin.errors import TwinError
+from twin.io import check_output_dir, write_text_atomic
+from twin.progress import bar
+from twin.rl.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP, check_count, check_seed
 
-__all__ = ["gamma_reward", "grid", "random_dataset", "GAMMAS", "REWARDS"]
+__all__ = ["gamma_reward", "grid", "random_dataset", "grid_min_size", "GAMMAS", "REWARDS"]
 
 GAMMAS = (0.1, 0.7, 0.9)
 REWARDS = ("penalty", "scaled")
@@ -40,13 +44,22 @@ def _workers(n_jobs: int) -> int:
 
 
 def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        w.writerows(rows)
-    os.replace(tmp, path)
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(header)
+    w.writerows(rows)
+    write_text_atomic(path, buf.getvalue())
+
+
+def _run_all(fn, jobs: list, desc: str, progress: bool) -> list:
+    """``[fn(job) for job in jobs]`` over the cores, in order, with a bar of runs done."""
+    results: list = [None] * len(jobs)
+    with ProcessPoolExecutor(_workers(len(jobs))) as pool, bar(len(jobs), desc, "run", progress) as b:
+        futures = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
+        for future in as_completed(futures):
+            results[futures[future]] = future.result()
+            b.update(1)
+    return results
 
 
 def _config_from_dict(data: dict) -> TwinConfig:
@@ -56,24 +69,40 @@ def _config_from_dict(data: dict) -> TwinConfig:
 
 
 # -- Fig. 8 -------------------------------------------------------------------------
-def _train_one(args: tuple[dict, str, int, int]) -> tuple[str, float, list[dict]]:
+def _train_one(args: tuple[dict, str, int, int, bool]) -> tuple[str, float, list[dict]]:
     from twin.rl.train import train
 
-    data, out, seed, episodes = args
+    data, out, seed, episodes, force = args
     cfg = _config_from_dict(data)
-    result = train(cfg, Path(out), seed=seed, episodes=episodes, progress=False)
+    result = train(cfg, Path(out), seed=seed, episodes=episodes, progress=False, force=force)
     return cfg.rl.reward, cfg.dqn.gamma, result.rows
 
 
-def gamma_reward(cfg: TwinConfig, out: Path, episodes: int, seed: int = 0) -> Path:
-    """Train the 3 x 2 grid of (gamma, reward); returns the CSV path."""
+def gamma_reward(cfg: TwinConfig, out: Path, episodes: int | None = None, seed: int = 0,
+                 force: bool = False, progress: bool = True) -> Path:
+    """Train the 3 x 2 grid of (gamma, reward) for ``episodes`` each (default
+    ``cfg.dqn.episodes``) into ``out/<reward>_gamma<gamma>``; returns the CSV path.
+
+    A run folder that holds a run is refused (before any training) unless ``force``.
+    """
+    from twin.rl.train import check_learner, check_run_dir
+
+    seed = check_seed(seed)
+    episodes = check_count(cfg.dqn.episodes if episodes is None else episodes, "--episodes")
+    check_learner(cfg)
+    out = Path(out)
+    runs = [(reward, gamma, out / f"{reward}_gamma{gamma}") for reward, gamma in itertools.product(REWARDS, GAMMAS)]
+    for *_, run in runs:
+        if run.exists():
+            check_output_dir(run, "--out")
+            check_run_dir(run, force=force)
+    out = check_output_dir(out, "--out")
     jobs = []
-    for reward, gamma in itertools.product(REWARDS, GAMMAS):
+    for reward, gamma, run in runs:
         c = dataclasses.replace(cfg, rl=dataclasses.replace(cfg.rl, reward=reward),
                                 dqn=dataclasses.replace(cfg.dqn, gamma=gamma))
-        jobs.append((config_to_dict(c), str(out / f"{reward}_gamma{gamma}"), seed, episodes))
-    with ProcessPoolExecutor(_workers(len(jobs))) as pool:
-        results = list(pool.map(_train_one, jobs))
+        jobs.append((config_to_dict(c), str(run), seed, episodes, force))
+    results = _run_all(_train_one, jobs, "gamma-reward", progress)
     rows = []
     for reward, gamma, metrics in results:
         for m in metrics:
@@ -156,15 +185,31 @@ def _fit_one(args) -> tuple[int, int, int, float, float]:
     return size, layers, nodes, lr, rmse
 
 
+def grid_min_size(cfg: TwinConfig) -> int:
+    """The smallest dataset whose train split (10 of 11 parts) holds one ``dqn.batch_size`` minibatch."""
+    return -(-11 * cfg.dqn.batch_size // 10)
+
+
 def grid(cfg: TwinConfig, backend, out: Path, steps: int = 5000, seed: int = 0,
-         sizes: tuple[int, ...] = GRID_SIZES) -> Path:
-    """The Fig. 5 grid search; returns the CSV path."""
+         sizes: tuple[int, ...] = GRID_SIZES, progress: bool = True) -> Path:
+    """The Fig. 5 grid search over datasets of ``sizes`` transitions, ``steps``
+    gradient steps per network; returns the CSV path."""
+    seed = check_seed(seed)
+    steps = check_count(steps, "--steps")
+    sizes = tuple(sizes)
+    if not sizes:
+        raise TwinError("--sizes needs at least one dataset size")
+    low = grid_min_size(cfg)
+    for s in sizes:
+        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < low:
+            raise TwinError(f"--sizes must be integers of at least {low} (the train split, 10 of 11 parts, must "
+                            f"hold one dqn.batch_size = {cfg.dqn.batch_size} minibatch), got {s!r}")
+    out = check_output_dir(out, "--out")
     datasets = {s: random_dataset(cfg, backend, s, seed + s) for s in sizes}
     data_cfg = config_to_dict(cfg)
     jobs = [(data_cfg, s, layers, nodes, lr, datasets[s], steps, seed)
             for s in sizes for layers in GRID_LAYERS for nodes in GRID_NODES for lr in GRID_LRS]
-    with ProcessPoolExecutor(_workers(len(jobs))) as pool:
-        results = list(pool.map(_fit_one, jobs))
+    results = _run_all(_fit_one, jobs, "grid", progress)
     path = out / "grid.csv"
     _write_csv(path, ["dataset_size", "hidden_layers", "nodes", "lr", "test_rmse"], [list(r) for r in results])
     _plot_grid(results, sizes, out / "fig5_grid.png")

@@ -9,41 +9,62 @@ backend, versions), ``metrics.csv`` (one row per episode), ``checkpoint.pt``
 (every ``dqn.checkpoint_every`` episodes and at the end, written atomically),
 ``policy.pt`` (the trained greedy policy) and ``training.png`` (Fig. 6 panels).
 
-``--resume`` continues from the last checkpoint. Everything a run depends on is
-in it (networks, optimiser, replay, normaliser, the exploration generator's
-state, the metrics so far) and every episode's line randomness comes from
-(seed, episode), so a resumed run ends with the same ``metrics.csv`` (the
-``wall_s`` column aside, which is wall-clock time) and the same weights as one
-that was never interrupted.
+The run directory is checked before any work (a file where a folder is meant,
+a read-only parent), and held with an exclusive lock (``DIR/.lock``, flock)
+for the whole run, so two runs never write into one folder. A folder that
+already holds a run (``policy.pt``, ``checkpoint.pt`` or ``metrics.csv``) is
+refused unless the call resumes it or ``force`` replaces it.
+
+``--resume`` continues from the last checkpoint, with the same resolved config
+(every key but ``dqn.episodes``; a difference is named key by key), seed and
+backend. Everything a run depends on is in the checkpoint (networks, optimiser,
+replay, normaliser, the exploration generator's state, the metrics so far) and
+every episode's line randomness comes from (seed, episode), so a resumed run
+ends with the same ``metrics.csv`` (the ``wall_s`` column aside, which is
+wall-clock time) and the same weights as one that was never interrupted; and a
+finished run resumed with more episodes ends as if it had been asked for them
+from the start. Episodes end on a time limit (the end of the day), so every TD
+target bootstraps.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import dataclasses
+import fcntl
 import io
 import json
 import os
 import platform
 import time
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from twin.config import TwinConfig, config_to_toml
+from twin.config import TwinConfig, config_to_dict, config_to_toml
 from twin.errors import TwinError
-from twin.robot.backends import make_backend
+from twin.io import check_output_dir, write_text_atomic
+from twin.progress import bar
+from twin.robot.backends import BACKENDS, make_backend
 from twin.rl.agent import DQNAgent
 from twin.rl.checkpoint import CHECKPOINT_FILE, CHECKPOINT_KIND, POLICY_FILE, POLICY_KIND, load_checked, save_atomic
-from twin.rl.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP
+from twin.rl.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP, check_count, check_seed
 from twin.rl.normalize import MinMaxNormalizer
 from twin.rl.plots import training_curves
 from twin.rl.replay import ReplayBuffer
 
-__all__ = ["train", "METRICS_HEADER", "TrainResult", "episode_epsilon"]
+__all__ = ["train", "METRICS_HEADER", "TrainResult", "episode_epsilon", "check_run_dir", "check_learner",
+           "RUN_FILES", "LOCK_FILE"]
 
 METRICS_HEADER = ("episode", "score", "products", "robot_idle_s", "human_idle_s", "epsilon", "loss", "wall_s")
+RUN_FILES = (CHECKPOINT_FILE, POLICY_FILE, "metrics.csv", "run.json", "config.toml", "training.png")
+"""The files a run writes; ``force`` deletes these, and nothing else."""
+_RUN_MARKERS = (POLICY_FILE, CHECKPOINT_FILE, "metrics.csv")
+LOCK_FILE = ".lock"
 
 
 @dataclass
@@ -67,9 +88,120 @@ def _write_metrics(path: Path, rows: list[dict]) -> None:
     for r in rows:
         w.writerow([r["episode"], repr(r["score"]), r["products"], repr(r["robot_idle_s"]),
                     repr(r["human_idle_s"]), repr(r["epsilon"]), repr(r["loss"]), f"{r['wall_s']:.3f}"])
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(buf.getvalue())
-    os.replace(tmp, path)
+    write_text_atomic(path, buf.getvalue())
+
+
+# -- the run directory ----------------------------------------------------------------
+class _RunLock:
+    """An exclusive, non-blocking ``flock`` on ``folder/.lock`` holding this PID; removed on exit."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder, self.path, self.fd = folder, folder / LOCK_FILE, -1
+
+    def __enter__(self) -> "_RunLock":
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise TwinError(f"--out {self.folder}: cannot create the lock file {self.path} "
+                                f"({exc.strerror}); choose a writable folder") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+                os.close(fd)
+                raise TwinError(f"--out {self.folder} is in use by another training run (PID {holder}); wait "
+                                "for it to finish or choose another --out") from None
+            except OSError as exc:
+                os.close(fd)
+                raise TwinError(f"--out {self.folder}: cannot lock {self.path} ({exc.strerror}); choose a folder "
+                                "on a local file system") from None
+            try:  # the holder before us may have removed the file while we waited: lock the one on disk
+                on_disk = os.stat(self.path)
+                mine = os.fstat(fd)
+                if (on_disk.st_dev, on_disk.st_ino) == (mine.st_dev, mine.st_ino):
+                    break
+            except FileNotFoundError:
+                pass
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self.fd = fd
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)
+        os.close(self.fd)
+
+
+def check_run_dir(out: Path, resume: bool = False, force: bool = False) -> None:
+    """Refuse to start a fresh run in ``out`` if it holds one, unless ``force``; refuse
+    to resume one without a checkpoint. Touches nothing."""
+    out = Path(out)
+    if resume:
+        if not (out / CHECKPOINT_FILE).is_file():
+            raise TwinError(f"nothing to resume in {out}: no {CHECKPOINT_FILE}; start without --resume "
+                            "(with --force to replace what is there)")
+        return
+    found = [name for name in _RUN_MARKERS if (out / name).exists()]
+    if found and not force:
+        how = "pass --resume to continue it, --force to replace it" if CHECKPOINT_FILE in found else \
+            "pass --force to replace it"
+        raise TwinError(f"--out {out} already holds a training run ({', '.join(found)}); {how}, or choose "
+                        "another --out")
+
+
+def _flat(value: object, prefix: str = "") -> dict[str, object]:
+    """A nested config dict as ``{"dqn.lr": 0.0025, "operators[0].id": 1, ...}``."""
+    if isinstance(value, dict):
+        out: dict[str, object] = {}
+        for k, v in value.items():
+            out.update(_flat(v, f"{prefix}.{k}" if prefix else str(k)))
+        return out
+    if isinstance(value, (list, tuple)) and value and all(isinstance(v, dict) for v in value):
+        out = {}
+        for i, v in enumerate(value):
+            out.update(_flat(v, f"{prefix}[{i}]"))
+        return out
+    return {prefix: list(value) if isinstance(value, tuple) else value}
+
+
+def _shown(value: object) -> str:
+    return "nothing (no such key)" if value is _ABSENT else json.dumps(value)
+
+
+_ABSENT = object()
+
+
+def _check_resume(ck: dict, cfg: TwinConfig, seed: int, backend_name: str, path: Path) -> None:
+    """Refuse a checkpoint made with another config (every key but ``dqn.episodes``), seed or backend."""
+    if ck["seed"] != seed:
+        raise TwinError(f"checkpoint {path} was trained with seed {ck['seed']}, this run's seed is {seed}; "
+                        f"resume with --seed {ck['seed']} or start a new --out")
+    if ck["backend"] != backend_name:
+        raise TwinError(f"checkpoint {path} was trained with backend {ck['backend']}, this run's is "
+                        f"{backend_name}; resume with --backend {ck['backend']} or start a new --out")
+    stored = _flat(tomllib.loads(ck["config_toml"]))
+    current = _flat(config_to_dict(cfg))
+    keys = list(current) + [k for k in stored if k not in current]  # the config's order
+    differ = [k for k in keys if k != "dqn.episodes" and stored.get(k, _ABSENT) != current.get(k, _ABSENT)]
+    if differ:
+        k = differ[0]
+        more = f" (and {len(differ) - 1} more keys: {', '.join(differ[1:4])}{', ...' if len(differ) > 4 else ''})" \
+            if len(differ) > 1 else ""
+        raise TwinError(f"checkpoint {path} was trained with {k} = {_shown(stored.get(k, _ABSENT))}, the config "
+                        f"says {_shown(current.get(k, _ABSENT))}{more}; resume with the same config or start a "
+                        "new --out")
+
+
+def _run_json(seed: int, backend_name: str, episodes: int) -> str:
+    return json.dumps({
+        "seed": seed, "backend": backend_name, "episodes": episodes,
+        "python": platform.python_version(), "torch": torch.__version__,
+        "numpy": np.__version__, "mujoco": __import__("mujoco").__version__,
+        "machine": platform.machine(),
+    }, indent=2)
 
 
 def policy_payload(agent: DQNAgent, norm: MinMaxNormalizer, cfg: TwinConfig) -> dict:
@@ -86,17 +218,74 @@ def policy_payload(agent: DQNAgent, norm: MinMaxNormalizer, cfg: TwinConfig) -> 
     }
 
 
+def check_learner(cfg: TwinConfig) -> None:
+    """Refuse a learner config that cannot learn (a minibatch larger than the replay memory)."""
+    d = cfg.dqn
+    if d.batch_size > d.replay_size:
+        raise TwinError(f"dqn.batch_size ({d.batch_size}) is larger than dqn.replay_size ({d.replay_size}): no "
+                        "minibatch could ever be drawn and nothing would be learned; lower dqn.batch_size or "
+                        "raise dqn.replay_size")
+
+
 def train(cfg: TwinConfig, out: Path, backend_name: str = "calibrated", seed: int = 0,
           resume: bool = False, episodes: int | None = None, progress: bool = True,
-          stop_after: int | None = None) -> TrainResult:
+          stop_after: int | None = None, force: bool = False) -> TrainResult:
     """Train a DQN for ``episodes`` (default ``cfg.dqn.episodes``) into run directory ``out``.
+
+    ``out`` must not hold another run unless ``resume`` continues it or ``force``
+    deletes its files (:data:`RUN_FILES`) and starts afresh. A resumed run goes on
+    to ``episodes`` if given (more than are done extends a finished run), else to
+    the larger of its planned episodes and ``cfg.dqn.episodes``, so that a config
+    never shortens it unasked. Every argument is checked before ``out`` is
+    created, and a folder created here is removed again if the call fails before
+    writing into it.
 
     ``stop_after`` ends the process's work after that many episodes of this call
     (to test resumption); the run directory is then as a crash would leave it.
     """
-    episodes = episodes or cfg.dqn.episodes
-    out.mkdir(parents=True, exist_ok=True)
+    seed = check_seed(seed)
+    if episodes is not None:
+        episodes = check_count(episodes, "--episodes")
+    check_count(cfg.dqn.episodes, "dqn.episodes")
+    check_learner(cfg)
+    if backend_name not in BACKENDS:
+        raise TwinError(f"unknown backend {backend_name!r}; use one of {', '.join(BACKENDS)}")
+    if resume and force:
+        raise TwinError("--resume continues a run and --force replaces it; give one of them")
+    out = Path(out)
+    if resume and not out.is_dir():
+        check_run_dir(out, resume=True)
+    created = not out.exists()
+    out = check_output_dir(out, "--out")
+    try:
+        with _RunLock(out):
+            return _train_locked(cfg, out, backend_name, seed, resume, episodes, progress, stop_after, force)
+    finally:
+        if created:
+            with contextlib.suppress(OSError):  # only succeeds if nothing was written
+                out.rmdir()
+
+
+def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resume: bool, asked: int | None,
+                  progress: bool, stop_after: int | None, force: bool) -> TrainResult:
+    check_run_dir(out, resume, force)
     ckpt_path = out / CHECKPOINT_FILE
+    ck = None
+    episodes = cfg.dqn.episodes if asked is None else asked
+    if resume:
+        ck = load_checked(ckpt_path, CHECKPOINT_KIND, "checkpoint")
+        _check_resume(ck, cfg, seed, backend_name, ckpt_path)
+        done = int(ck["episode"])
+        planned = int(tomllib.loads(ck["config_toml"])["dqn"]["episodes"])
+        if asked is None:  # never shorten a run because a config says fewer episodes
+            episodes = max(planned, cfg.dqn.episodes)
+        if episodes < done:
+            raise TwinError(f"the run in {out} has {done} episodes done, more than the {episodes} asked for; "
+                            f"resume with --episodes N, N > {done}, to extend it")
+        if episodes == done and (out / POLICY_FILE).is_file():
+            raise TwinError(f"the run in {out} is finished ({done} episodes); resume with --episodes N, "
+                            f"N > {done}, to extend it")
+    cfg = dataclasses.replace(cfg, dqn=dataclasses.replace(cfg.dqn, episodes=episodes))
 
     # -- seeding ------------------------------------------------------------------
     torch.set_num_threads(1)
@@ -114,13 +303,7 @@ def train(cfg: TwinConfig, out: Path, backend_name: str = "calibrated", seed: in
     rows: list[dict] = []
     start = 0
 
-    if resume:
-        if not ckpt_path.is_file():
-            raise TwinError(f"nothing to resume in {out}: no {CHECKPOINT_FILE}; start without --resume")
-        ck = load_checked(ckpt_path, CHECKPOINT_KIND, "checkpoint")
-        if ck["config_toml"] != config_to_toml(cfg) or ck["seed"] != seed or ck["backend"] != backend_name:
-            raise TwinError(f"checkpoint {ckpt_path} was made with another config, seed or backend; "
-                            "resume with the same --config, --seed and --backend")
+    if ck is not None:
         agent.load(ck["agent"])
         replay.load({k: (v.numpy() if isinstance(v, torch.Tensor) else v) for k, v in ck["replay"].items()})
         norm.load({k: v.numpy() for k, v in ck["norm"].items()})
@@ -128,14 +311,21 @@ def train(cfg: TwinConfig, out: Path, backend_name: str = "calibrated", seed: in
         torch.set_rng_state(ck["torch_rng"])
         rows = [dict(r) for r in ck["metrics"]]
         start = int(ck["episode"])
+        if planned != episodes:  # an extended (or explicitly shortened) run
+            write_text_atomic(out / "config.toml", config_to_toml(cfg))
+            try:
+                meta = json.loads((out / "run.json").read_text(encoding="utf-8"))
+                meta["episodes"] = episodes
+                write_text_atomic(out / "run.json", json.dumps(meta, indent=2))
+            except (OSError, ValueError, TypeError):
+                write_text_atomic(out / "run.json", _run_json(seed, backend_name, episodes))
     else:
-        (out / "config.toml").write_text(config_to_toml(cfg))
-        (out / "run.json").write_text(json.dumps({
-            "seed": seed, "backend": backend_name, "episodes": episodes,
-            "python": platform.python_version(), "torch": torch.__version__,
-            "numpy": np.__version__, "mujoco": __import__("mujoco").__version__,
-            "machine": platform.machine(),
-        }, indent=2))
+        if force:
+            for name in RUN_FILES:
+                with contextlib.suppress(FileNotFoundError):
+                    (out / name).unlink()
+        write_text_atomic(out / "config.toml", config_to_toml(cfg))
+        write_text_atomic(out / "run.json", _run_json(seed, backend_name, episodes))
     _write_metrics(out / "metrics.csv", rows)
 
     def checkpoint(next_episode: int) -> None:
@@ -150,62 +340,54 @@ def train(cfg: TwinConfig, out: Path, backend_name: str = "calibrated", seed: in
             "metrics": rows,
         }, ckpt_path)
 
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=episodes, initial=start, unit="ep", dynamic_ncols=True)
-
     # -- the loop -----------------------------------------------------------------
     batch = cfg.dqn.batch_size
     t_run, steps = time.perf_counter(), 0
-    for episode in range(start, episodes):
-        t_ep = time.perf_counter()
-        epsilon = episode_epsilon(cfg, episode)
-        obs = mdp.reset(episode)
-        norm.update(obs)
-        score, loss_sum, n_loss = 0.0, 0.0, 0
-        done = False
-        while not done:
-            if rng.random() < epsilon:
-                action = int(rng.integers(N_ACTIONS))
-            else:
-                action = agent.greedy(norm(obs))
-            next_obs, reward, done = mdp.step(action)
-            norm.update(next_obs)
-            replay.add(obs, action, reward, next_obs)
-            if len(replay) >= batch:
-                idx = replay.sample(rng, batch)
-                loss_sum += agent.train_step(norm(replay.obs[idx]), replay.actions[idx],
-                                             replay.rewards[idx], norm(replay.next_obs[idx]))
-                n_loss += 1
-            obs = next_obs
-            score += reward
-            steps += 1
+    with bar(episodes, "train", unit="ep", progress=progress, initial=start) as pbar:
+        for episode in range(start, episodes):
+            t_ep = time.perf_counter()
+            epsilon = episode_epsilon(cfg, episode)
+            obs = mdp.reset(episode)
+            norm.update(obs)
+            score, loss_sum, n_loss = 0.0, 0.0, 0
+            done = False
+            while not done:
+                if rng.random() < epsilon:
+                    action = int(rng.integers(N_ACTIONS))
+                else:
+                    action = agent.greedy(norm(obs))
+                next_obs, reward, done = mdp.step(action)
+                norm.update(next_obs)
+                replay.add(obs, action, reward, next_obs)
+                if len(replay) >= batch:
+                    idx = replay.sample(rng, batch)
+                    loss_sum += agent.train_step(norm(replay.obs[idx]), replay.actions[idx],
+                                                 replay.rewards[idx], norm(replay.next_obs[idx]))
+                    n_loss += 1
+                obs = next_obs
+                score += reward
+                steps += 1
 
-        # -- logging ----------------------------------------------------------------
-        shifts = mdp.line.shifts.values()
-        row = {
-            "episode": episode, "score": score, "products": mdp.line.counters.finished,
-            "robot_idle_s": sum(s.robot_idle_s for s in shifts),
-            "human_idle_s": sum(s.human_idle_s for s in shifts),
-            "epsilon": epsilon, "loss": loss_sum / max(n_loss, 1), "wall_s": time.perf_counter() - t_ep,
-        }
-        rows.append(row)
-        _write_metrics(out / "metrics.csv", rows)
-        if bar is not None:
-            bar.set_postfix(score=f"{score:.0f}", idle=f"{row['robot_idle_s'] + row['human_idle_s']:.0f}s",
-                            products=row["products"])
-            bar.update(1)
-        last = episode + 1 == episodes
-        if (episode + 1) % cfg.dqn.checkpoint_every == 0 or last:
-            checkpoint(episode + 1)
-        if stop_after is not None and episode + 1 - start >= stop_after and not last:
-            break
-    else:
-        save_atomic(policy_payload(agent, norm, cfg), out / POLICY_FILE)
-        training_curves(rows, out / "training.png", title=f"DQN {list(cfg.dqn.hidden)}, {cfg.rl.reward} reward")
-    if bar is not None:
-        bar.close()
+            # -- logging ------------------------------------------------------------
+            shifts = mdp.line.shifts.values()
+            row = {
+                "episode": episode, "score": score, "products": mdp.line.counters.finished,
+                "robot_idle_s": sum(s.robot_idle_s for s in shifts),
+                "human_idle_s": sum(s.human_idle_s for s in shifts),
+                "epsilon": epsilon, "loss": loss_sum / max(n_loss, 1), "wall_s": time.perf_counter() - t_ep,
+            }
+            rows.append(row)
+            _write_metrics(out / "metrics.csv", rows)
+            pbar.set_postfix_str(f"score={score:.0f}, idle={row['robot_idle_s'] + row['human_idle_s']:.0f}s, "
+                                 f"products={row['products']}")
+            pbar.update(1)
+            last = episode + 1 == episodes
+            if (episode + 1) % cfg.dqn.checkpoint_every == 0 or last:
+                checkpoint(episode + 1)
+            if stop_after is not None and episode + 1 - start >= stop_after and not last:
+                break
+        else:
+            save_atomic(policy_payload(agent, norm, cfg), out / POLICY_FILE)
+            training_curves(rows, out / "training.png", title=f"DQN {list(cfg.dqn.hidden)}, {cfg.rl.reward} reward")
     return TrainResult(rows, out, steps, time.perf_counter() - t_run)
 

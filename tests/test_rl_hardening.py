@@ -1,0 +1,560 @@
+"""Hardening of the learning side: sealed files, guarded run folders, checked numbers,
+time-limit semantics, atomic writes and progress bars."""
+
+import dataclasses
+import io
+import json
+import os
+import struct
+import subprocess
+import sys
+import textwrap
+import unittest
+from pathlib import Path
+
+import dm_env
+import gymnasium
+import numpy as np
+import pytest
+import torch
+from dm_env import test_utils as dm_env_test_utils
+
+import twin  # noqa: F401  (registers twin/WorkCell-v0)
+import twin.progress
+from twin.config import load_config
+from twin.errors import TwinError
+from twin.rl import studies
+from twin.rl.checkpoint import load_checked, save_atomic
+from twin.rl.envs import DmWorkCell, GymWorkCell
+from twin.rl.evaluate import evaluate
+from twin.rl.plots import plt, save_figure
+from twin.rl.policy import load_policy_controller
+from twin.rl.train import train
+
+SHORT = {"line": {"shift_hours": 0.25}, "dqn": {"episodes": 2, "checkpoint_every": 1, "batch_size": 8,
+                                                "target_sync": 20}}
+ROOT = Path(__file__).resolve().parent.parent
+SHIPPED = sorted(str(p.parent.relative_to(ROOT)) for p in (ROOT / "policies").rglob("policy.pt"))
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config(overrides=SHORT)
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory, cfg):
+    """A finished 2-episode run (seed 0); tests copy it, never change it."""
+    run = tmp_path_factory.mktemp("finished") / "run"
+    train(cfg, run, seed=0, progress=False)
+    return run
+
+
+def _copy_run(src, dst):
+    dst.mkdir(parents=True)
+    for f in src.iterdir():
+        (dst / f.name).write_bytes(f.read_bytes())
+    return dst
+
+
+def _snapshot(folder):
+    return {f.name: f.read_bytes() for f in sorted(folder.iterdir())}
+
+
+def _metrics(path):
+    return [line.rsplit(",", 1)[0] for line in path.read_text().splitlines()]  # wall_s is wall-clock time
+
+
+# -- 1. files that lie -------------------------------------------------------------------
+def _flip(data: bytes, needle: bytes, offset: int) -> bytes:
+    assert data.count(needle) == 1, "the bytes to damage must be found exactly once"
+    at = data.index(needle) + offset
+    return data[:at] + bytes([data[at] ^ 0x40]) + data[at + 1:]
+
+
+def test_a_flipped_byte_in_a_weight_is_refused(tmp_path, cfg, finished_run):
+    data = (finished_run / "policy.pt").read_bytes()
+    weight = torch.load(finished_run / "policy.pt", weights_only=True)["state_dict"]["net.0.weight"]
+    damaged = _flip(data, weight.numpy().tobytes(), offset=8 * 7 + 6)  # a high byte of the 8th weight
+    (tmp_path / "policy.pt").write_bytes(damaged)
+    # without a checksum the damage is silent: the file loads and holds another weight
+    other = torch.load(tmp_path / "policy.pt", weights_only=True)["state_dict"]["net.0.weight"]
+    assert not torch.equal(other, weight)
+    with pytest.raises(TwinError, match="checksum does not match its contents: the file is damaged; retrain or "
+                                        "restore it"):
+        load_policy_controller(tmp_path, cfg)
+
+
+@pytest.mark.parametrize("field", ["norm_high", "speed_step"])
+def test_flipped_bounds_or_speed_step_are_refused(tmp_path, cfg, finished_run, field):
+    data = (finished_run / "policy.pt").read_bytes()
+    obj = torch.load(finished_run / "policy.pt", weights_only=True)
+    if field == "speed_step":  # a pickled float: opcode G, then 8 big-endian bytes
+        damaged = _flip(data, b"G" + struct.pack(">d", obj["speed_step"]), offset=2)
+    else:
+        damaged = _flip(data, obj["norm_high"].numpy().tobytes(), offset=6)
+    (tmp_path / "policy.pt").write_bytes(damaged)
+    assert not np.array_equal(np.asarray(torch.load(tmp_path / "policy.pt", weights_only=True)[field]),
+                              np.asarray(obj[field]))  # it loads, and would act differently
+    with pytest.raises(TwinError, match="checksum does not match"):
+        load_policy_controller(tmp_path, cfg)
+
+
+def test_a_flipped_byte_in_a_checkpoint_is_refused_on_resume(tmp_path, cfg, finished_run):
+    run = _copy_run(finished_run, tmp_path / "run")
+    ck = torch.load(run / "checkpoint.pt", weights_only=True)
+    needle = ck["replay"]["rewards"].numpy().tobytes()[:16]
+    (run / "checkpoint.pt").write_bytes(_flip((run / "checkpoint.pt").read_bytes(), needle, offset=6))
+    with pytest.raises(TwinError, match="checkpoint .* checksum does not match"):
+        train(cfg, run, seed=0, progress=False, resume=True, episodes=3)
+
+
+def test_truncated_and_foreign_files_are_refused(tmp_path, cfg, finished_run):
+    data = (finished_run / "policy.pt").read_bytes()
+    for cut in (len(data) - 10, len(data) // 2, 100, 0):
+        (tmp_path / "policy.pt").write_bytes(data[:cut])
+        with pytest.raises(TwinError, match="corrupt or truncated"):
+            load_policy_controller(tmp_path, cfg)
+    (tmp_path / "policy.pt").write_text("[dqn]\nlr = 0.1\n")
+    with pytest.raises(TwinError, match="corrupt or truncated"):
+        load_policy_controller(tmp_path, cfg)
+    (tmp_path / "policy.pt").write_bytes((finished_run / "checkpoint.pt").read_bytes())
+    with pytest.raises(TwinError, match="is not a twin-dqn-policy/1 file"):
+        load_policy_controller(tmp_path, cfg)
+    torch.save(torch.zeros(3), tmp_path / "policy.pt")
+    with pytest.raises(TwinError, match="is not a twin-dqn-policy/1 file"):
+        load_policy_controller(tmp_path, cfg)
+
+
+def test_a_file_without_checksum_is_refused_until_sealed(tmp_path, cfg, finished_run):
+    obj = torch.load(finished_run / "policy.pt", weights_only=True)
+    del obj["sha256"]
+    torch.save(obj, tmp_path / "policy.pt")
+    with pytest.raises(TwinError, match="has no checksum: it was written by an older twin; retrain it, or") as err:
+        load_policy_controller(tmp_path, cfg)
+    assert "python -m twin.rl.checkpoint" in str(err.value) and "\n" not in str(err.value)
+    proc = subprocess.run([sys.executable, "-m", "twin.rl.checkpoint", str(tmp_path / "policy.pt")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and "sealed" in proc.stdout
+    sealed = torch.load(tmp_path / "policy.pt", weights_only=True)
+    assert all(torch.equal(sealed["state_dict"][k], v) for k, v in obj["state_dict"].items())
+    load_policy_controller(tmp_path, cfg)
+
+
+def test_the_cli_reports_a_damaged_policy_in_one_line(tmp_path, finished_run):
+    weight = torch.load(finished_run / "policy.pt", weights_only=True)["state_dict"]["net.2.bias"]
+    (tmp_path / "policy.pt").write_bytes(_flip((finished_run / "policy.pt").read_bytes(),
+                                               weight.numpy().tobytes(), offset=7))
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "simulate", "--policy", str(tmp_path), "--json"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.startswith("twin: error: ") and proc.stderr.count("\n") == 1
+    assert "checksum does not match" in proc.stderr
+
+
+@pytest.mark.parametrize("path", SHIPPED)
+def test_every_shipped_policy_is_sealed_and_loads(path):
+    assert load_checked(ROOT / path / "policy.pt", "twin-dqn-policy/1", "policy")["sha256"]
+    load_policy_controller(ROOT / path, load_config())
+
+
+# -- 2. the run folder ---------------------------------------------------------------------
+@pytest.mark.parametrize("holds", ["run", "policy.pt", "checkpoint.pt", "metrics.csv"])
+def test_a_folder_holding_a_run_or_policy_is_refused(tmp_path, cfg, finished_run, holds):
+    out = tmp_path / "out"
+    if holds == "run":
+        _copy_run(finished_run, out)
+    else:
+        out.mkdir()
+        (out / holds).write_bytes((finished_run / holds).read_bytes())
+    before = _snapshot(out)
+    with pytest.raises(TwinError, match=r"already holds a training run .*--force to replace it") as err:
+        train(cfg, out, seed=1, progress=False)
+    assert ("--resume" in str(err.value)) == (holds in ("run", "checkpoint.pt"))
+    assert _snapshot(out) == before
+
+
+def test_force_starts_afresh_and_deletes_only_the_runs_files(tmp_path, cfg, finished_run):
+    out = _copy_run(finished_run, tmp_path / "out")
+    (out / "notes.txt").write_text("mine")
+    (out / "eval").mkdir()
+    train(cfg, out, seed=1, progress=False, force=True, stop_after=1, episodes=3)
+    names = {f.name for f in out.iterdir()}
+    assert names == {"notes.txt", "eval", "checkpoint.pt", "metrics.csv", "run.json", "config.toml"}
+    assert json.loads((out / "run.json").read_text())["seed"] == 1
+    assert len(_metrics(out / "metrics.csv")) == 2  # header + the new run's one episode
+    with pytest.raises(TwinError, match="give one of them"):
+        train(cfg, out, seed=1, progress=False, force=True, resume=True)
+
+
+def test_a_second_run_into_a_locked_folder_names_the_holders_pid(tmp_path, cfg):
+    out = tmp_path / "out"
+    out.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent("""
+        import fcntl, os, sys, time
+        fd = os.open(sys.argv[1], os.O_RDWR | os.O_CREAT)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        os.write(fd, str(os.getpid()).encode())
+        print("locked", flush=True)
+        time.sleep(60)
+        """), str(out / ".lock")], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        with pytest.raises(TwinError, match=rf"in use by another training run \(PID {holder.pid}\)"):
+            train(cfg, out, seed=0, progress=False)
+    finally:
+        holder.kill()
+        holder.wait()
+    assert {f.name for f in out.iterdir()} == {".lock"}  # nothing written; the lock file is the holder's
+
+
+def test_two_runs_started_into_one_folder_do_not_interleave(tmp_path):
+    out = tmp_path / "out"
+    script = textwrap.dedent(f"""
+        import sys
+        from twin.config import load_config
+        from twin.errors import TwinError
+        from twin.rl.train import train
+        cfg = load_config(overrides={dict(SHORT, dqn={**SHORT['dqn'], 'episodes': 6})!r})
+        try:
+            train(cfg, {str(out)!r}, seed=int(sys.argv[1]), progress=False)
+        except TwinError as exc:
+            print(exc, file=sys.stderr)
+            sys.exit(2)
+        """)
+    procs = [subprocess.Popen([sys.executable, "-c", script, str(seed)], stderr=subprocess.PIPE, text=True)
+             for seed in (0, 1)]
+    results = [(p.wait(), p.stderr.read()) for p in procs]
+    assert sorted(rc for rc, _ in results) == [0, 2], results
+    refused = next(err for rc, err in results if rc == 2)
+    assert "in use by another training run" in refused or "already holds a training run" in refused
+    seed = json.loads((out / "run.json").read_text())["seed"]
+    assert torch.load(out / "checkpoint.pt", weights_only=True)["seed"] == seed
+    assert not (out / ".lock").exists()
+
+
+def test_unusable_out_paths_are_refused_before_any_work(tmp_path, cfg):
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(TwinError, match="is an existing file; give a folder"):
+        train(cfg, tmp_path / "file", progress=False)
+    with pytest.raises(TwinError, match="does not exist|is not a folder"):
+        train(cfg, tmp_path / "file" / "run", progress=False)
+    if os.geteuid() != 0:
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o555)
+        try:
+            with pytest.raises(TwinError, match="is not writable"):
+                train(cfg, ro / "run", progress=False)
+        finally:
+            ro.chmod(0o755)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"seed": -1}, "--seed must be an integer in 0 .. 4294967295, got -1"),
+    ({"seed": 2**32}, "--seed must be an integer in 0 .. 4294967295"),
+    ({"seed": 1.5}, "--seed must be an integer"),
+    ({"seed": True}, "--seed must be an integer"),
+    ({"episodes": 0}, "--episodes must be an integer of at least 1, got 0"),
+    ({"episodes": -2}, "--episodes must be an integer of at least 1, got -2"),
+    ({"backend_name": "fast"}, "unknown backend 'fast'"),
+    ({"resume": True}, "nothing to resume"),
+])
+def test_bad_arguments_leave_no_out_folder(tmp_path, cfg, kwargs, match):
+    out = tmp_path / "new" / "run"
+    with pytest.raises(TwinError, match=match):
+        train(cfg, out, progress=False, **kwargs)
+    assert not (tmp_path / "new").exists()
+
+
+def test_a_batch_larger_than_the_replay_memory_is_refused(tmp_path, cfg):
+    big = dataclasses.replace(cfg, dqn=dataclasses.replace(cfg.dqn, batch_size=64, replay_size=32))
+    with pytest.raises(TwinError, match=r"dqn.batch_size \(64\) is larger than dqn.replay_size \(32\)"):
+        train(big, tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_failed_run_leaves_no_lock_and_no_temporary_files(tmp_path, cfg, finished_run):
+    run = _copy_run(finished_run, tmp_path / "run")
+    before = _snapshot(run)
+    with pytest.raises(TwinError):
+        train(cfg, run, seed=5, progress=False, resume=True, episodes=3)
+    assert _snapshot(run) == before
+    train(cfg, run, seed=0, progress=False, resume=True, episodes=3)
+    assert not [f.name for f in run.iterdir() if f.name.startswith(".")]
+
+
+# -- 3. resuming -----------------------------------------------------------------------------
+def _with(cfg, section, **values):
+    return dataclasses.replace(cfg, **{section: dataclasses.replace(getattr(cfg, section), **values)})
+
+
+@pytest.mark.parametrize("change, match", [
+    (lambda c: _with(c, "dqn", lr=0.001),
+     r"trained with dqn.lr = 0.0025, the config says 0.001; resume with the same config or start a new --out$"),
+    (lambda c: _with(c, "rl", reward="scaled"), r'trained with rl.reward = "penalty", the config says "scaled";'),
+    (lambda c: _with(c, "dqn", hidden=(7,)), r"trained with dqn.hidden = \[5\], the config says \[7\];"),
+    (lambda c: dataclasses.replace(c, operators=(dataclasses.replace(c.operators[0], base_ct_s=41.0),
+                                                 *c.operators[1:])),
+     r"trained with operators\[0\].base_ct_s = 40.0, the config says 41.0;"),
+    (lambda c: _with(_with(c, "dqn", gamma=0.9, target_sync=7), "line", buffer_capacity=5),
+     r"trained with line.buffer_capacity = 10, the config says 5 \(and 2 more keys: dqn.gamma, dqn.target_sync\)"),
+])
+def test_resume_names_the_key_that_differs(tmp_path, cfg, finished_run, change, match):
+    run = _copy_run(finished_run, tmp_path / "run")
+    with pytest.raises(TwinError, match=match):
+        train(change(cfg), run, seed=0, progress=False, resume=True, episodes=3)
+
+
+def test_resume_names_a_different_seed_or_backend(tmp_path, cfg, finished_run):
+    run = _copy_run(finished_run, tmp_path / "run")
+    with pytest.raises(TwinError, match="trained with seed 0, this run's seed is 4; resume with --seed 0"):
+        train(cfg, run, seed=4, progress=False, resume=True, episodes=3)
+    with pytest.raises(TwinError, match="trained with backend calibrated, this run's is physics; resume with "
+                                        "--backend calibrated"):
+        train(cfg, run, backend_name="physics", progress=False, resume=True, episodes=3)
+
+
+def test_a_finished_run_extends_to_more_episodes_as_if_never_stopped(tmp_path, cfg, finished_run):
+    run = _copy_run(finished_run, tmp_path / "run")
+    train(dataclasses.replace(cfg, dqn=dataclasses.replace(cfg.dqn, episodes=4)), run, seed=0, progress=False,
+          resume=True)  # as `twin train --resume --episodes 4` passes it, through the config
+    whole = tmp_path / "whole"
+    train(cfg, whole, seed=0, progress=False, episodes=4)
+    assert _metrics(run / "metrics.csv") == _metrics(whole / "metrics.csv")
+    a = torch.load(run / "policy.pt", weights_only=True)["state_dict"]
+    b = torch.load(whole / "policy.pt", weights_only=True)["state_dict"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert json.loads((run / "run.json").read_text())["episodes"] == 4
+    assert load_config(run / "config.toml").dqn.episodes == 4
+
+
+def test_an_interrupted_run_resumes_to_its_planned_episodes(tmp_path, cfg):
+    run = tmp_path / "run"
+    train(cfg, run, seed=0, progress=False, episodes=3, stop_after=1)
+    train(cfg, run, seed=0, progress=False, resume=True)  # cfg.dqn.episodes is 2: not a reason to stop early
+    assert len(_metrics(run / "metrics.csv")) == 1 + 3 and (run / "policy.pt").is_file()
+    short = tmp_path / "short"
+    train(cfg, short, seed=0, progress=False, episodes=3, stop_after=1)
+    train(cfg, short, seed=0, progress=False, resume=True, episodes=2)  # asked for explicitly
+    assert _metrics(short / "metrics.csv") == _metrics(run / "metrics.csv")[:3]
+    assert json.loads((short / "run.json").read_text())["episodes"] == 2
+
+
+def test_resuming_a_finished_run_without_more_episodes_is_a_clear_error(tmp_path, cfg, finished_run):
+    run = _copy_run(finished_run, tmp_path / "run")
+    before = _snapshot(run)
+    with pytest.raises(TwinError, match=r"is finished \(2 episodes\); resume with --episodes N, N > 2, to extend"):
+        train(cfg, run, seed=0, progress=False, resume=True)
+    with pytest.raises(TwinError, match="has 2 episodes done, more than the 1 asked for"):
+        train(cfg, run, seed=0, progress=False, resume=True, episodes=1)
+    assert _snapshot(run) == before
+
+
+# -- 4. numbers in evaluate and the studies ----------------------------------------------------
+@pytest.mark.parametrize("kwargs, match", [
+    ({"seed": -3}, "--seed must be an integer in 0 .. 4294967295"),
+    ({"weeks": 0}, "--weeks must be an integer of at least 1"),
+    ({"target_per_hour": 0}, "--target-per-hour must be a finite number of products per hour above 0, got 0"),
+    ({"target_per_hour": -72.0}, "--target-per-hour must be"),
+    ({"target_per_hour": float("nan")}, "--target-per-hour must be"),
+    ({"target_per_hour": float("inf")}, "--target-per-hour must be"),
+])
+def test_evaluate_refuses_bad_numbers(calibrated, kwargs, match):
+    with pytest.raises(TwinError, match=match):
+        evaluate(load_config(), calibrated, ["static"], progress=False, **{"weeks": 1, **kwargs})
+
+
+def test_evaluate_takes_an_explicit_demand(calibrated):
+    cfg = load_config(overrides={"line": {"shift_hours": 0.5}})
+    out = evaluate(cfg, calibrated, ["static"], weeks=1, target_per_hour=60.0, progress=False)
+    assert out["target_per_hour"] == 60.0
+    assert evaluate(cfg, calibrated, ["static"], weeks=1, progress=False)["target_per_hour"] == 72.0
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"episodes": 0}, "--episodes must be an integer of at least 1, got 0"),
+    ({"episodes": -2}, "--episodes must be an integer of at least 1, got -2"),
+    ({"episodes": 1, "seed": 2**32}, "--seed must be an integer in 0 .. 4294967295"),
+])
+def test_gamma_reward_refuses_bad_numbers(tmp_path, kwargs, match):
+    cfg = load_config(overrides={**SHORT, "dqn": {**SHORT["dqn"], "episodes": 1}})
+    with pytest.raises(TwinError, match=match):
+        studies.gamma_reward(cfg, tmp_path / "gr", progress=False, **kwargs)
+    assert not (tmp_path / "gr").exists()
+
+
+def test_gamma_reward_refuses_a_folder_of_earlier_runs_before_training(tmp_path, finished_run):
+    cfg = load_config(overrides=SHORT)
+    _copy_run(finished_run, tmp_path / "gr" / "scaled_gamma0.9")
+    with pytest.raises(TwinError, match="scaled_gamma0.9 already holds a training run"):
+        studies.gamma_reward(cfg, tmp_path / "gr", episodes=1, progress=False)
+    assert {f.name for f in (tmp_path / "gr").iterdir()} == {"scaled_gamma0.9"}
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"sizes": (0,)}, r"--sizes must be integers of at least 36 .*dqn.batch_size = 32 minibatch\), got 0"),
+    ({"sizes": (35,)}, "--sizes must be integers of at least 36"),
+    ({"sizes": ()}, "--sizes needs at least one dataset size"),
+    ({"steps": 0}, "--steps must be an integer of at least 1, got 0"),
+    ({"seed": -1}, "--seed must be an integer"),
+])
+def test_grid_refuses_bad_numbers(tmp_path, calibrated, kwargs, match):
+    with pytest.raises(TwinError, match=match):
+        studies.grid(load_config(), calibrated, tmp_path / "grid", progress=False, **{"sizes": (40,), **kwargs})
+    assert not (tmp_path / "grid").exists()
+
+
+# -- 5. the end of a day is a time limit ---------------------------------------------------------
+def test_gymnasium_truncates_at_the_end_of_a_day_and_refuses_to_step_past_it(cfg):
+    env = GymWorkCell(cfg)
+    with pytest.raises(RuntimeError, match=r"call reset\(\)"):
+        env.step(1)
+    env.reset(seed=2)
+    flags = []
+    truncated = False
+    while not truncated:
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        flags.append((terminated, truncated))
+    assert len(flags) > 20 and flags[-1] == (False, True) and set(flags[:-1]) == {(False, False)}
+    with pytest.raises(TwinError, match=r"the day has ended .*call reset\(\)"):
+        env.step(1)
+    env.reset()
+    env.step(1)
+    genv = gymnasium.make("twin/WorkCell-v0", config=cfg)
+    genv.reset(seed=0)
+    while not genv.step(1)[3]:
+        pass
+    with pytest.raises(RuntimeError, match=r"reset\(\)"):
+        genv.step(1)
+
+
+def test_environments_refuse_a_bad_seed(cfg):
+    with pytest.raises(TwinError, match="seed must be an integer in 0 .. 4294967295, got -1"):
+        GymWorkCell(cfg).reset(seed=-1)
+    with pytest.raises(TwinError, match="seed must be an integer in 0 .. 4294967295"):
+        DmWorkCell(cfg, seed=2**32)
+
+
+def test_dm_env_ends_a_day_with_a_truncation_of_discount_one(cfg):
+    env = DmWorkCell(cfg, seed=1)
+    ts = env.reset()
+    discounts = []
+    while not ts.last():
+        ts = env.step(2)
+        discounts.append(ts.discount)
+    assert ts.step_type == dm_env.StepType.LAST and ts.discount == 1.0 and set(discounts) == {1.0}
+    nxt = env.step(0)  # dm_env's contract: a step after LAST starts the next episode
+    assert nxt.first()
+
+
+class DmEnvContractTest(dm_env_test_utils.EnvironmentTestMixin, unittest.TestCase):
+    """dm_env's own conformance checks (a fresh env's and a finished episode's step() restart)."""
+
+    def make_object_under_test(self):
+        return DmWorkCell(load_config(overrides={"line": {"shift_hours": 0.1}}), seed=0)
+
+    def make_action_sequence(self):
+        return [1] * 120  # more than a day's decisions
+
+
+def test_our_training_loop_still_bootstraps_at_the_end_of_a_day(tmp_path):
+    """The shipped policy's first episodes reproduce (the README's training command)."""
+    out = tmp_path / "run"
+    train(load_config(ROOT / "policies/dqn/config.toml"), out, seed=0, progress=False, episodes=2)
+    ours = [r.split(",") for r in _metrics(out / "metrics.csv")]
+    shipped = [r.split(",") for r in _metrics(ROOT / "policies/dqn/metrics.csv")[:3]]
+    assert ours[0] == shipped[0]
+    for a, b in zip(ours[1:], shipped[1:]):
+        assert a[:6] == b[:6]  # episode, score, products, idle, epsilon: exactly
+        assert float(a[6]) == pytest.approx(float(b[6]), rel=1e-12)  # loss: to the last digits
+
+
+# -- 6. atomic writes ------------------------------------------------------------------------------
+def test_a_failed_save_leaves_the_old_file_and_no_temporary_file(tmp_path, monkeypatch, finished_run):
+    target = tmp_path / "policy.pt"
+    target.write_bytes((finished_run / "policy.pt").read_bytes())
+    before = target.read_bytes()
+    obj = torch.load(target, weights_only=True)
+
+    def broken_save(o, f):
+        f.write(b"half a file")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(torch, "save", broken_save)
+    with pytest.raises(KeyboardInterrupt):
+        save_atomic(obj, target)
+    assert [f.name for f in tmp_path.iterdir()] == ["policy.pt"] and target.read_bytes() == before
+
+
+def test_a_failed_figure_leaves_no_temporary_file(tmp_path):
+    fig, _ = plt.subplots()
+
+    def broken(path, **kwargs):
+        Path(path).write_bytes(b"partial")
+        raise OSError("disk full")
+
+    fig.savefig = broken
+    with pytest.raises(OSError):
+        save_figure(fig, tmp_path / "fig.png")
+    assert list(tmp_path.iterdir()) == [] and not plt.fignum_exists(fig.number)
+
+
+# -- 7. progress bars ------------------------------------------------------------------------------
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def _stderr_of(monkeypatch, fn, enabled=True) -> str:
+    term = _Terminal()
+    monkeypatch.setattr(sys, "stderr", term)
+    twin.progress.set_enabled(enabled)
+    try:
+        fn()
+    finally:
+        twin.progress.set_enabled(True)
+    return term.getvalue()
+
+
+def test_evaluate_shows_days_done_unless_quiet(monkeypatch, calibrated):
+    cfg = load_config(overrides={"line": {"shift_hours": 0.25}})
+    shown = _stderr_of(monkeypatch, lambda: evaluate(cfg, calibrated, ["static"], weeks=1))
+    assert "evaluate" in shown and "/10" in shown and "day" in shown
+    assert _stderr_of(monkeypatch, lambda: evaluate(cfg, calibrated, ["static"], weeks=1), enabled=False) == ""
+    assert _stderr_of(monkeypatch, lambda: evaluate(cfg, calibrated, ["static"], weeks=1, progress=False)) == ""
+
+
+def test_train_bar_is_silenced_by_quiet(monkeypatch, tmp_path, cfg):
+    assert "train" in _stderr_of(monkeypatch, lambda: train(cfg, tmp_path / "a", progress=True))
+    assert _stderr_of(monkeypatch, lambda: train(cfg, tmp_path / "b", progress=True), enabled=False) == ""
+
+
+def test_grid_shows_runs_done_and_writes_atomically(monkeypatch, tmp_path, calibrated):
+    out = tmp_path / "grid"
+    shown = _stderr_of(monkeypatch, lambda: studies.grid(load_config(), calibrated, out, steps=3, sizes=(40,)))
+    assert "grid" in shown and "/18" in shown and "run" in shown
+    assert sorted(f.name for f in out.iterdir()) == ["fig5_grid.png", "grid.csv"]
+    assert len((out / "grid.csv").read_text().splitlines()) == 19
+
+
+def test_an_interrupted_run_releases_its_folder(tmp_path, cfg, monkeypatch):
+    import twin.rl.train as train_module
+
+    calls = {"n": 0}
+    original = train_module.WorkCellMDP.step
+
+    def interrupted(self, action):
+        calls["n"] += 1
+        if calls["n"] == 30:
+            raise KeyboardInterrupt
+        return original(self, action)
+
+    monkeypatch.setattr(train_module.WorkCellMDP, "step", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, tmp_path / "run", progress=False)
+    assert not [f.name for f in (tmp_path / "run").iterdir() if f.name.startswith(".")]
+    monkeypatch.undo()
+    train(cfg, tmp_path / "run", progress=False, force=True)
+    assert (tmp_path / "run" / "policy.pt").is_file() and np.isfinite(
+        float(_metrics(tmp_path / "run" / "metrics.csv")[-1].split(",")[1]))
