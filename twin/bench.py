@@ -25,7 +25,7 @@ import numpy as np
 
 from twin.robot.physics import PhysicsCell
 
-__all__ = ["run_bench"]
+__all__ = ["run_bench", "run_line_bench", "print_bench"]
 
 
 def _replay(cell: PhysicsCell, trace: list) -> tuple[float, int]:
@@ -126,3 +126,25 @@ def run_line_bench(days: int = 20, seed: int = 0) -> dict:
     mujoco.mj_step(cell.model, cell.data, nstep=5000)
     out["raw_idle_step_us"] = (time.perf_counter() - t0) / 5000 * 1e6
     return out
+
+
+def print_bench(result: dict, kind: str) -> None:
+    """Print the figures of ``twin bench`` (``kind`` "cell"), ``--line`` ("line") or ``--rl`` ("rl")."""
+    if kind == "rl":
+        for key, value in result.items():
+            print(f"{key}: {value:.1f}" if isinstance(value, float) else f"{key}: {value}")
+        if result["sb3_cartpole_steps_per_s"] is None:
+            print("(install the bench extra, pip install -e '.[bench]', to time Stable-Baselines3 beside it)")
+    elif kind == "line":
+        for name in ("static", "feedback"):
+            r = result[name]
+            print(f"calibrated line, {name:8s}: {r['day_wall_s'] * 1000:.1f} ms wall per simulated day "
+                  f"({r['decisions_per_day']:.0f} robot cycles a day; median of {result['days']} days)")
+        print(f"raw mj_step of cell.xml at rest, same run: {result['raw_idle_step_us']:.2f} us")
+    else:
+        print(f"raw mj_step of cell.xml (same steps, replayed): {result['raw_step_us']:.2f} us/step (median)")
+        print(f"twin while the arm moves:                       {result['twin_step_us']:.2f} us/step "
+              f"({result['overhead_pct']:+.1f}% over raw)")
+        print(f"twin wall time per simulated second of motion:  {result['wall_s_per_moving_sim_s'] * 1000:.2f} ms")
+        print(f"full cycle at SF 1: {result['cycle_wall_s']:.3f} s wall, "
+              f"{result['realtime_factor']:.0f}x real time")

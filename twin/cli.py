@@ -20,9 +20,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
+import typing
 from pathlib import Path
 
 from twin.errors import TwinError
@@ -30,24 +32,73 @@ from twin.errors import TwinError
 __all__ = ["main"]
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+SEED_MAX = 2**32 - 1
+"""Largest seed numpy's generators take."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line in the twin's form, exit status 2."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        print(f"twin: error: {' '.join(message.split())} (see `{self.prog} --help`)", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def _integer(lo: int, hi: int) -> typing.Callable[[str], int]:
+    """An argparse type: a plain ASCII integer in [lo, hi]."""
+
+    def parse(text: str) -> int:
+        t = text.strip()
+        if not (t.isascii() and t.lstrip("+-").isdigit()) or not lo <= int(t) <= hi:
+            raise argparse.ArgumentTypeError(f"must be an integer from {lo} to {hi}, got {text!r}")
+        return int(t)
+
+    return parse
+
+
+def _number(lo: float, hi: float, lo_open: bool = False) -> typing.Callable[[str], float]:
+    """An argparse type: a finite number in [lo, hi] (or (lo, hi] with ``lo_open``)."""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            v = math.nan
+        if not math.isfinite(v) or v > hi or v < lo or (lo_open and v == lo):
+            interval = f"{'above' if lo_open else 'from'} {lo:g} {'and at most' if lo_open else 'to'} {hi:g}"
+            raise argparse.ArgumentTypeError(f"must be a finite number {interval}, got {text!r}")
+        return v
+
+    return parse
+
+
+def _shift_order(text: str) -> str:
+    if not (len(text) == 3 and text.isascii() and text.isdigit()):
+        raise argparse.ArgumentTypeError(f"must be three operator digits 0-9 such as 123, got {text!r}")
+    return text
+
+
+def _seed_arg(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--seed", type=_integer(0, SEED_MAX), default=0,
+                   help=f"seed of {what} (0 to 2^32-1; default 0)")
+
+
+def _cell_xml() -> Path:
+    from twin.cell.compose import CELL_XML
+
+    return CELL_XML
 
 
 def _cmd_cycle(args: argparse.Namespace) -> int:
     import numpy as np
 
     from twin.cell.names import BUFFER_SLOTS
-    from twin.robot.physics import PhysicsCell, check_speed_factor
     from twin.motion.routine import MotionParams
+    from twin.robot.physics import PhysicsCell, check_speed_factor
 
     params = MotionParams()
     sf = check_speed_factor(args.speed, params)
-    if args.cycles < 1:
-        raise TwinError(f"--cycles must be at least 1, got {args.cycles}")
-    cell = PhysicsCell(args.mjcf, params)
+    cell = PhysicsCell(args.mjcf or _cell_xml(), params)
     rng = np.random.default_rng(args.seed)
     t0 = time.perf_counter()
     reports = []
@@ -84,66 +135,90 @@ def _cmd_cycle(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulate_overrides(args: argparse.Namespace) -> dict:
+def _add_cycle(sub) -> None:
+    p = sub.add_parser("cycle", help="run N robot cycles in MuJoCo")
+    p.add_argument("--speed", default="1.0", help="speed factor SF, dimensionless (0.5 to 3.0; default 1.0)")
+    p.add_argument("--cycles", type=_integer(1, 10_000), default=1, help="number of cycles (1 to 10000; default 1)")
+    _seed_arg(p, "the infeed pose jitter")
+    p.add_argument("--mjcf", default=None, help="cell scene, an MJCF file (default assets/mjcf/cell.xml)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=_cmd_cycle)
+
+
+_LINE_FLAGS = {"line.start_weekday": "--start-weekday", "line.shift_order": "--shift-order",
+               "line.target_per_hour": "--target-per-hour"}
+"""Config keys that line flags override, so that errors name the flag."""
+
+
+def _line_overrides(args: argparse.Namespace) -> dict:
     line = {}
-    if args.start_weekday is not None:
-        line["start_weekday"] = args.start_weekday
-    if args.shift_order is not None:
-        line["shift_order"] = args.shift_order
-    if args.target_per_hour is not None:
-        line["target_per_hour"] = args.target_per_hour
+    for key, flag in _LINE_FLAGS.items():
+        value = getattr(args, flag.removeprefix("--").replace("-", "_"), None)
+        if value is not None:
+            line[key.removeprefix("line.")] = value
     return {"line": line} if line else {}
+
+
+def _add_line_flags(p: argparse.ArgumentParser, target_default: str = "the config's, 72") -> None:
+    from twin.config import WEEKDAYS
+
+    p.add_argument("--start-weekday", default=None, choices=WEEKDAYS,
+                   help="weekday of the first simulated day (default from the config: mon)")
+    p.add_argument("--shift-order", type=_shift_order, default=None,
+                   help="operators of the AM, midday and PM shifts in the first week, e.g. 123")
+    p.add_argument("--target-per-hour", type=_number(0.0, 3600.0, lo_open=True), default=None,
+                   help=f"demand [products/h] (above 0, at most 3600; default {target_default})")
+
+
+def _progress_message(msg: str) -> None:
+    print(f"twin: {msg}", file=sys.stderr)
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from twin.config import load_config
+    from twin.control.factory import make_controller
+    from twin.io import check_output_file
     from twin.line import Line, line_report, write_trace
     from twin.robot.backends import make_backend
 
-    if args.days < 1:
-        raise TwinError(f"--days must be at least 1, got {args.days}")
-    cfg = load_config(args.config, _simulate_overrides(args))
-    progress = (lambda msg: print(f"twin: {msg}", file=sys.stderr))
-    backend = make_backend(args.backend, cfg, Path(args.mjcf), progress=progress)
-    from twin.control.factory import make_controller
-
+    trace_path = check_output_file(args.trace, "--trace", (".csv",)) if args.trace else None
+    cfg = load_config(args.config, _line_overrides(args), flags=_LINE_FLAGS)
+    backend = make_backend(args.backend, cfg, Path(args.mjcf or _cell_xml()), progress=_progress_message)
     controller = make_controller(args.policy, cfg, backend)
     line = Line(cfg, backend, np.random.default_rng(args.seed), days=args.days, trace=bool(args.trace))
     t0 = time.perf_counter()
-    line.run(controller)
+    line.run(controller, progress=True)
     wall = time.perf_counter() - t0
     report = line_report(line)
     out = {"policy": args.policy, "backend": args.backend, **report, "wall_s": wall}
-    if args.trace:
-        write_trace(args.trace, line.trace)
+    if trace_path:
+        write_trace(trace_path, line.trace)
     if args.json:
         print(json.dumps(out))
         return 0
-    print(f"policy {args.policy}, backend {args.backend}, {args.days} day(s), seed {args.seed}")
-    print(f"{'day':>4} {'weekday':>7} {'order':>5} {'shift':>6} {'op':>2} {'products':>8} {'scrap':>5} "
-          f"{'robot idle s':>12} {'human idle s':>12} {'robot CT':>8} {'human CT':>8}")
-    for d, day in enumerate(out["days"], 1):
-        for s in day["shifts"]:
-            rct = f"{s['mean_robot_ct_s']:.2f}" if s["mean_robot_ct_s"] is not None else "-"
-            hct = f"{s['mean_human_ct_s']:.2f}" if s["mean_human_ct_s"] is not None else "-"
-            print(f"{d:>4} {day['weekday']:>7} {day['shift_order']:>5} {s['shift']:>6} {s['operator']:>2} "
-                  f"{s['products']:>8} {s['scrapped']:>5} {s['robot_idle_s']:>12.1f} {s['human_idle_s']:>12.1f} "
-                  f"{rct:>8} {hct:>8}")
-    if args.days > 1:
-        from twin.line.report import breakdown
+    from twin.line.report import print_simulation
 
-        groups = breakdown(out)
-        for key, title in (("by_weekday", "weekday"), ("by_shift_order", "shift order")):
-            print(f"per {title}:")
-            for name, g in groups[key].items():
-                print(f"  {name:>6}: {g['days']} day(s), {g['products']} products, "
-                      f"robot idle {g['robot_idle_s']:.0f} s, human idle {g['human_idle_s']:.0f} s")
-    t = out["totals"]
-    print(f"totals: {t['products']} products, {t['scrapped']} scrapped, robot idle {t['robot_idle_s']:.1f} s, "
-          f"human idle {t['human_idle_s']:.1f} s, idle {t['idle_s']:.1f} s; {wall:.3f} s wall")
+    print_simulation(out, args.days, args.seed)
     return 0
+
+
+def _add_simulate(sub) -> None:
+    from twin.robot.backends import BACKENDS
+
+    p = sub.add_parser("simulate", help="run the line: robot -> buffer -> human")
+    p.add_argument("--policy", default="static", help="static, feedback, or the path of a trained policy")
+    p.add_argument("--backend", default="calibrated", choices=BACKENDS, help="robot backend (default calibrated)")
+    p.add_argument("--days", type=_integer(1, 260), default=1,
+                   help="working days, 1 to 260; day 6 is the next Monday (default 1)")
+    _add_line_flags(p)
+    p.add_argument("--config", default=None, help="TOML config overlaying the defaults")
+    _seed_arg(p, "the run")
+    p.add_argument("--trace", default=None, help="write one CSV row per completed station cycle to this .csv file")
+    p.add_argument("--mjcf", default=None, help="cell scene, an MJCF file (default assets/mjcf/cell.xml)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=_cmd_simulate)
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -151,11 +226,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from twin.rl.train import train
 
     overrides = {"dqn": {"episodes": args.episodes}} if args.episodes is not None else None
-    cfg = load_config(args.config, overrides)
+    cfg = load_config(args.config, overrides, flags={"dqn.episodes": "--episodes"})
     out = Path(args.out)
-    if not args.resume and (out / "checkpoint.pt").exists():
-        raise TwinError(f"{out} already holds a training run; pass --resume to continue it or choose another --out")
-    result = train(cfg, out, backend_name=args.backend, seed=args.seed, resume=args.resume)
+    result = train(cfg, out, backend_name=args.backend, seed=args.seed, resume=args.resume, force=args.force)
     last = result.rows[-1]
     print(f"trained {len(result.rows)} episodes into {out} ({result.steps} steps this run, "
           f"{result.wall_s:.1f} s wall, {result.steps / max(result.wall_s, 1e-9):.0f} steps/s); last episode: "
@@ -164,25 +237,47 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_train(sub) -> None:
+    from twin.robot.backends import BACKENDS
+
+    p = sub.add_parser("train", help="train the DQN that adapts the speed factor")
+    p.add_argument("--config", default=None, help="TOML config overlaying the defaults")
+    p.add_argument("--episodes", type=_integer(1, 1_000_000), default=None,
+                   help="training episodes of one simulated day each (default: the config's, 500)")
+    p.add_argument("--backend", default="calibrated", choices=BACKENDS, help="robot backend (default calibrated)")
+    p.add_argument("--out", default="runs/dqn", help="run directory (default runs/dqn)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its last checkpoint (also to extend a finished run)")
+    p.add_argument("--force", action="store_true",
+                   help="start afresh in an --out that holds a run or a policy, replacing its files")
+    _seed_arg(p, "the training run")
+    p.set_defaults(func=_cmd_train)
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from twin.config import load_config
-    from twin.robot.backends import make_backend
+    from twin.io import check_output_dir
     from twin.rl.evaluate import evaluate, plot_evaluation
+    from twin.robot.backends import make_backend
 
-    if args.weeks < 1:
-        raise TwinError(f"--weeks must be at least 1, got {args.weeks}")
-    overrides = {"line": {"target_per_hour": args.target_per_hour}} if args.target_per_hour else None
-    cfg = load_config(args.config, overrides)
-    backend = make_backend(args.backend, cfg, progress=lambda m: print(f"twin: {m}", file=sys.stderr))
+    plots = check_output_dir(args.plots, "--plots") if args.plots else None
+    overrides = {"line": {"target_per_hour": args.target_per_hour}} if args.target_per_hour is not None else None
+    cfg = load_config(args.config, overrides, flags=_LINE_FLAGS)
+    backend = make_backend(args.backend, cfg, progress=_progress_message)
     names = [args.policy] + [b for b in ("static", "feedback") if b != args.policy]
     result = evaluate(cfg, backend, names, weeks=args.weeks, seed=args.seed)
-    if args.plots:
-        plot_evaluation(result, Path(args.plots))
+    if plots:
+        plot_evaluation(result, plots)
     if args.json:
         print(json.dumps(result))
         return 0
+    _print_evaluation(result, cfg.line.target_per_hour, args.weeks, args.backend, args.seed)
+    return 0
+
+
+def _print_evaluation(result: dict, target_per_hour: float, weeks: int, backend: str, seed: int) -> None:
     static = result["policies"]["static"]["totals"]
-    print(f"{args.weeks} weeks at {cfg.line.target_per_hour:.0f}/h, backend {args.backend}, seed {args.seed}")
+    print(f"{weeks} weeks at {target_per_hour:.0f}/h, backend {backend}, seed {seed}")
     print(f"{'policy':<28} {'products':>8} {'robot idle h':>12} {'human idle h':>12} {'idle vs static':>14} "
           f"{'score':>10} {'80/h products':>13} {'80/h idle h':>11}")
     for name, r in result["policies"].items():
@@ -196,33 +291,64 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             cells = "  ".join(f"{g}: {(v['robot_idle_s'] + v['human_idle_s']) / 3600:.2f} h / {v['products']}"
                               for g, v in r[key].items())
             print(f"  {name:<26} {cells}")
-    return 0
+
+
+def _add_evaluate(sub) -> None:
+    from twin.robot.backends import BACKENDS
+
+    p = sub.add_parser("evaluate", help="a policy against static and feedback (paper Fig. 7, 9, 10)")
+    p.add_argument("--policy", required=True, help="static, feedback, or a policy directory")
+    p.add_argument("--weeks", type=_integer(1, 52), default=3, help="weeks of five working days, 1 to 52 (default 3)")
+    p.add_argument("--target-per-hour", type=_number(0.0, 3600.0, lo_open=True), default=None,
+                   help="demand [products/h] (above 0, at most 3600; default the config's, 72)")
+    p.add_argument("--backend", default="calibrated", choices=BACKENDS, help="robot backend (default calibrated)")
+    p.add_argument("--config", default=None, help="TOML config overlaying the defaults")
+    _seed_arg(p, "the evaluation")
+    p.add_argument("--plots", default=None, help="folder for the figures (created if missing)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=_cmd_evaluate)
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
     from twin.config import load_config
     from twin.rl import studies
 
+    out = Path(args.out or f"runs/study-{args.study}")
     cfg = load_config(args.config)
-    out = Path(args.out)
     if args.study == "gamma-reward":
-        episodes = args.episodes or cfg.dqn.episodes
-        path = studies.gamma_reward(cfg, out, episodes=episodes, seed=args.seed)
+        path = studies.gamma_reward(cfg, out, episodes=args.episodes, seed=args.seed, force=args.force)
     else:
         from twin.robot.backends import make_backend
 
-        backend = make_backend("calibrated", cfg)
+        backend = make_backend("calibrated", cfg, progress=_progress_message)
         sizes = tuple(args.sizes) if args.sizes else studies.GRID_SIZES
         path = studies.grid(cfg, backend, out, steps=args.steps, seed=args.seed, sizes=sizes)
     print(f"wrote {path} and its figure in {out}")
     return 0
 
 
+def _add_study(sub) -> None:
+    p = sub.add_parser("study", help="the paper's studies: gamma-reward (Fig. 8), grid (Fig. 5)")
+    p.add_argument("study", choices=("gamma-reward", "grid"), help="which study")
+    p.add_argument("--config", default=None, help="TOML config overlaying the defaults")
+    p.add_argument("--out", default=None, help="output folder (default runs/study-<name>)")
+    p.add_argument("--episodes", type=_integer(1, 1_000_000), default=None,
+                   help="gamma-reward: training episodes per run (default: the config's, 500)")
+    p.add_argument("--steps", type=_integer(1, 10_000_000), default=5000,
+                   help="grid: gradient steps per network (default 5000)")
+    p.add_argument("--sizes", type=_integer(1, 10_000_000), nargs="+", default=None,
+                   help="grid: dataset sizes in transitions (default 10000 25000)")
+    p.add_argument("--force", action="store_true",
+                   help="gamma-reward: retrain into run folders that hold runs or policies, replacing them")
+    _seed_arg(p, "the study")
+    p.set_defaults(func=_cmd_study)
+
+
 def _parse_size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise TwinError(f"--size must look like 640x480, got {text!r}") from None
+    parts = text.lower().split("x")
+    if len(parts) != 2 or not all(v.isascii() and v.isdigit() for v in parts):
+        raise TwinError(f"--size must look like 640x480, got {text!r}")
+    w, h = (int(v) for v in parts)
     if not (16 <= w <= 4096 and 16 <= h <= 4096):
         raise TwinError(f"--size {text} is out of range; use 16..4096 per side")
     return w, h
@@ -231,7 +357,8 @@ def _parse_size(text: str) -> tuple[int, int]:
 def _cmd_render(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from twin.render.renderer import STILL, OffscreenRenderer
+    from twin.io import check_output_file
+    from twin.render.renderer import STILL, OffscreenRenderer, check_camera, save_png
 
     width, height = _parse_size(args.size or ("1280x720" if args.still else "640x480"))
     if args.bench:
@@ -246,10 +373,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
         return 0
     if not args.out:
         raise TwinError("--out is required: the PNG (with --still) or MP4 to write")
-    out = Path(args.out)
+    check_camera(args.camera)
     if args.still:
-        import cv2
-
+        out = check_output_file(args.out, "--out", (".png",))
         from twin.robot.physics import PhysicsCell
 
         cell = PhysicsCell()
@@ -258,27 +384,20 @@ def _cmd_render(args: argparse.Namespace) -> int:
             cell.run_cycle(1.0, rng, slot)
         cell.begin_cycle(1.0, rng)
         renderer = OffscreenRenderer(cell.model, width, height, STILL)
-        if args.camera not in ("overview", "closeup"):
-            raise TwinError(f"unknown camera {args.camera!r}; use overview or closeup")
-        img = renderer.render(cell.data, args.camera)
-        renderer.close()
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(f".{out.stem}.tmp{out.suffix or '.png'}")
-        if not cv2.imwrite(str(tmp), img[:, :, ::-1]):
-            raise TwinError(f"could not write {out}; use a .png or .jpg name in a writable folder")
-        os.replace(tmp, out)
+        try:
+            img = renderer.render(cell.data, args.camera)
+        finally:
+            renderer.close()
+        save_png(out, img)
         print(f"wrote {out} ({width}x{height}, camera {args.camera})")
         return 0
+    out = check_output_file(args.out, "--out", (".mp4",))
     from twin.config import load_config
     from twin.render.episode import record, render_video
 
-    if args.fps < 1 or args.seconds <= 0 or args.speedup <= 0:
-        raise TwinError("--fps, --seconds and --speedup must be positive")
-    if args.backend != "physics":
-        raise TwinError("episode videos show the physics; use --backend physics")
     cfg = load_config(args.config)
     policies = args.compare.split(",") if args.compare else [args.policy]
-    if args.compare and len(policies) != 2:
+    if args.compare and (len(policies) != 2 or not all(policies)):
         raise TwinError(f"--compare takes two policies separated by a comma, got {args.compare!r}")
     t0 = time.perf_counter()
     recordings = [record(cfg, p, args.seconds, args.fps, args.speedup, args.seed, args.start) for p in policies]
@@ -287,6 +406,28 @@ def _cmd_render(args: argparse.Namespace) -> int:
     print(f"wrote {out}: {stats['frames']} frames ({args.seconds:g} s at {args.fps} fps, {args.speedup:g}x), "
           f"{wall:.1f} s wall ({stats['physics_wall_s']:.1f} s physics, {stats['compose_wall_s']:.1f} s render+encode)")
     return 0
+
+
+def _add_render(sub) -> None:
+    p = sub.add_parser("render", help="stills and episode videos of the cell (offscreen, EGL)")
+    p.add_argument("--still", action="store_true", help="one PNG of the cell instead of a video")
+    p.add_argument("--bench", action="store_true", help="measure the video pipeline against the raw renderer")
+    p.add_argument("--camera", default="overview", help="overview or closeup (default overview)")
+    p.add_argument("--size", default=None, help="WxH in pixels, 16 to 4096 a side (default 1280x720 stills, "
+                                                "640x480 videos)")
+    p.add_argument("--policy", default="static", help="static, feedback, or a policy directory")
+    p.add_argument("--compare", default=None, help="two policies side by side, e.g. static,policies/dqn")
+    p.add_argument("--backend", default="physics", choices=("physics",),
+                   help="physics (videos always show the physics)")
+    p.add_argument("--seconds", type=float, default=10.0, help="video length [s] (default 10)")
+    p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per video second (default 1)")
+    p.add_argument("--start", type=float, default=0.0, help="line time [s] where the clip starts (default 0)")
+    p.add_argument("--fps", type=_integer(1, 120), default=30, help="video frames per second, 1 to 120 (default 30)")
+    _seed_arg(p, "the run")
+    p.add_argument("--config", default=None, help="TOML config overlaying the defaults")
+    p.add_argument("--out", default=None, help="the .png (with --still) or .mp4 file to write")
+    p.add_argument("--json", action="store_true", help="--bench: print one JSON object on stdout")
+    p.set_defaults(func=_cmd_render)
 
 
 def _load_validation(args: argparse.Namespace):
@@ -303,248 +444,184 @@ def _load_validation(args: argparse.Namespace):
     return cfg, station_map, log, model, base_scale, CalibratedBackend(cfg, table=model.table)
 
 
-def _print_validation(result: dict) -> None:
-    print(f"{result['format']} log, {result['rows']} rows; tolerance {result['tolerance_pct']:.1f}%")
-    for name, s in result["stations"].items():
-        print(f"  {name:>10}: n {s['n']:>6}  real mean {s['real_mean_s']:7.2f} s (median {s['real_median_s']:.2f}, "
-              f"p5 {s['real_p5_s']:.2f}, p95 {s['real_p95_s']:.2f})  twin mean {s['twin_mean_s']:7.2f} s "
-              f"(median {s['twin_median_s']:.2f}, p5 {s['twin_p5_s']:.2f}, p95 {s['twin_p95_s']:.2f})  "
-              f"bias {s['bias_pct']:+.2f}%  MAPE {s['mape_pct']:.2f}%  KS {s['ks']:.3f}  "
-              f"{'PASS' if s['pass'] else 'FAIL'}")
-    t = result["takt"]
-    print(f"  takt {t['takt_s']:.1f} s ({t['demand_per_h']:.0f}/h): real {t['real_throughput_per_h']:.1f}/h, "
-          f"twin {t['twin_throughput_per_h']:.1f}/h over {t['available_h']:.1f} h")
-    for f in result["fallbacks"]:
-        print(f"  fallback: {f}")
-    d = result["dropped"]
-    if any(d["stoppages"].values()) or d["rows_of_unmapped_stations"]:
-        print(f"  dropped: stoppages {d['stoppages']}, {d['rows_of_unmapped_stations']} rows of unmapped "
-              f"stations {d['unmapped_stations']}")
-    print("PASS" if result["pass"] else "FAIL")
-
-
 def _cmd_validate(args: argparse.Namespace) -> int:
+    from twin.io import check_output_dir
     from twin.validate.compare import validate
+    from twin.validate.report import print_validation
 
-    if not 0 < args.tolerance < 1:
-        raise TwinError(f"--tolerance is a fraction such as 0.05, got {args.tolerance}")
+    plots = check_output_dir(args.plots, "--plots") if args.plots else None
     cfg, station_map, log, model, _, backend = _load_validation(args)
     result, samples = validate(log, cfg, backend, model, station_map, args.tolerance, seed=args.seed)
-    if args.plots:
+    if plots:
         from twin.validate.plots import plot_validation
 
-        plot_validation(samples, Path(args.plots))
+        plot_validation(samples, plots)
     if args.json:
         print(json.dumps(result))
     else:
-        _print_validation(result)
+        print_validation(result)
     return 0 if result["pass"] else 1
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from twin.config import config_to_toml
+    from twin.io import check_output_file, write_text_atomic
     from twin.validate.calibrate import calibrate
     from twin.validate.compare import conditions
 
+    out = check_output_file(args.out, "--out", (".toml",))
     cfg, station_map, log, model, base_scale, _ = _load_validation(args)
     cond = conditions(log, cfg)
     fitted, fits = calibrate(log, cfg, cond, model, station_map, base_scale)
-    out = Path(args.out)
-    _write_atomic(out, "# Fitted by `twin calibrate` to " + str(log.path) + "\n" + config_to_toml(fitted))
+    write_text_atomic(out, "# Fitted by `twin calibrate` to " + str(log.path) + "\n" + config_to_toml(fitted))
     for f in fits:
-        print(f"{f.name:<40} {f.value:10.4f} +- {f.stderr:.4f}  (n = {f.n})")
+        se = f"{f.stderr:.4f}" if math.isfinite(f.stderr) else "undefined (n < 3)"
+        print(f"{f.name:<40} {f.value:10.4f} +- {se}  (n = {f.n})")
     for fb in cond.fallbacks:
         print(f"fallback: {fb}")
     print(f"wrote {out}")
     return 0
 
 
+def _add_validate_and_calibrate(sub) -> None:
+    for name, helptext, func in (("validate", "compare the twin with a real line's log", _cmd_validate),
+                                 ("calibrate", "fit the twin to a real line's log", _cmd_calibrate)):
+        p = sub.add_parser(name, help=helptext)
+        p.add_argument("--log", required=True, help="CSV log (cycles or completions; see the README)")
+        p.add_argument("--config", default=None, help="TOML config overlaying the defaults")
+        p.add_argument("--station-map", default=None, help="robot=NAME,human=NAME (default robot, human)")
+        p.add_argument("--break-threshold", type=_number(0.0, 1e6, lo_open=True), default=None,
+                       help="completions logs: a gap longer than this [s] is a stoppage (default 5 x median)")
+        _seed_arg(p, "the twin's draws")
+        if name == "validate":
+            p.add_argument("--tolerance", type=_number(0.0, 1.0, lo_open=True), default=0.05,
+                           help="allowed |bias| of a station's mean cycle time, a fraction (default 0.05)")
+            p.add_argument("--plots", default=None, help="folder for histogram and CDF overlays")
+            p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+        else:
+            p.add_argument("--out", required=True, help="the fitted config, a .toml file to write")
+        p.set_defaults(func=func)
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from twin.bench import run_bench, run_line_bench
+    from twin.bench import print_bench, run_bench, run_line_bench
 
     if args.rl:
         from twin.rl.bench import run_rl_bench
 
         result = run_rl_bench()
-        if args.json:
-            print(json.dumps(result))
-            return 0
-        for key, value in result.items():
-            print(f"{key}: {value:.1f}" if isinstance(value, float) else f"{key}: {value}")
-        if result["sb3_cartpole_steps_per_s"] is None:
-            print("(install the bench extra, pip install -e '.[bench]', to time Stable-Baselines3 beside it)")
-        return 0
-    if args.line:
+    elif args.line:
         result = run_line_bench()
-        if args.json:
-            print(json.dumps(result))
-            return 0
-        for name in ("static", "feedback"):
-            r = result[name]
-            print(f"calibrated line, {name:8s}: {r['day_wall_s'] * 1000:.1f} ms wall per simulated day "
-                  f"({r['decisions_per_day']:.0f} robot cycles a day; median of {result['days']} days)")
-        print(f"raw mj_step of cell.xml at rest, same run: {result['raw_idle_step_us']:.2f} us")
-        return 0
-    result = run_bench(cycles=args.cycles, repeats=args.repeats)
+    else:
+        result = run_bench(cycles=args.cycles, repeats=args.repeats)
     if args.json:
         print(json.dumps(result))
     else:
-        print(f"raw mj_step of cell.xml (same steps, replayed): {result['raw_step_us']:.2f} us/step (median)")
-        print(f"twin while the arm moves:                       {result['twin_step_us']:.2f} us/step "
-              f"({result['overhead_pct']:+.1f}% over raw)")
-        print(f"twin wall time per simulated second of motion:  {result['wall_s_per_moving_sim_s'] * 1000:.2f} ms")
-        print(f"full cycle at SF 1: {result['cycle_wall_s']:.3f} s wall, "
-              f"{result['realtime_factor']:.0f}x real time")
+        print_bench(result, "rl" if args.rl else "line" if args.line else "cell")
     return 0
 
 
-def _cmd_build_cell(args: argparse.Namespace) -> int:
-    from twin.cell.compose import CELL_XML, cell_xml_text
+def _add_bench(sub) -> None:
+    p = sub.add_parser("bench", help="measure speed against raw mj_step")
+    p.add_argument("--cycles", type=_integer(1, 1000), default=2, help="cycles per repeat, 1 to 1000 (default 2)")
+    p.add_argument("--repeats", type=_integer(1, 1000), default=5,
+                   help="repeats, 1 to 1000; medians are reported (default 5)")
+    kind = p.add_mutually_exclusive_group()
+    kind.add_argument("--line", action="store_true", help="time a simulated day of the calibrated line instead")
+    kind.add_argument("--rl", action="store_true", help="time the environment and DQN training (vs SB3)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=_cmd_bench)
 
-    out = Path(args.out) if args.out else CELL_XML
-    _write_atomic(out, cell_xml_text())
+
+def _cmd_build_cell(args: argparse.Namespace) -> int:
+    from twin.cell.compose import cell_xml_text
+    from twin.io import check_output_file, write_text_atomic
+
+    out = check_output_file(args.out, "--out", (".xml",)) if args.out else _cell_xml()
+    write_text_atomic(out, cell_xml_text())
     print(f"wrote {out}")
     return 0
 
 
-def _parser() -> argparse.ArgumentParser:
-    from twin.cell.compose import CELL_XML
-
-    parser = argparse.ArgumentParser(prog="twin", description=__doc__.split("\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-
-    p = sub.add_parser("cycle", help="run N robot cycles in MuJoCo")
-    p.add_argument("--speed", default=1.0, help="speed factor SF (0.5 to 3.0; default 1.0)")
-    p.add_argument("--cycles", type=int, default=1, help="number of cycles (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the infeed pose jitter (default 0)")
-    p.add_argument("--mjcf", default=str(CELL_XML), help="cell scene (default assets/mjcf/cell.xml)")
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.set_defaults(func=_cmd_cycle)
-
-    p = sub.add_parser("simulate", help="run the line: robot -> buffer -> human")
-    p.add_argument("--policy", default="static", help="static, feedback, or the path of a trained policy")
-    p.add_argument("--backend", default="calibrated", choices=("physics", "calibrated"),
-                   help="robot backend (default calibrated)")
-    p.add_argument("--days", type=int, default=1, help="working days; day 6 is the next Monday (default 1)")
-    p.add_argument("--start-weekday", default=None, help="mon..fri (default from the config: mon)")
-    p.add_argument("--shift-order", default=None, help="operators of the AM, midday, PM shifts, e.g. 123")
-    p.add_argument("--target-per-hour", type=float, default=None, help="demand [products/h] (default 72)")
-    p.add_argument("--config", default=None, help="TOML config overlaying the defaults")
-    p.add_argument("--seed", type=int, default=0, help="seed of the run (default 0)")
-    p.add_argument("--trace", default=None, help="write one CSV row per completed station cycle")
-    p.add_argument("--mjcf", default=str(CELL_XML), help="cell scene (default assets/mjcf/cell.xml)")
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.set_defaults(func=_cmd_simulate)
-
-    p = sub.add_parser("train", help="train the DQN that adapts the speed factor")
-    p.add_argument("--config", default=None, help="TOML config overlaying the defaults")
-    p.add_argument("--episodes", type=int, default=None, help="training episodes (default: config, 500)")
-    p.add_argument("--backend", default="calibrated", choices=("physics", "calibrated"))
-    p.add_argument("--out", default="runs/dqn", help="run directory (default runs/dqn)")
-    p.add_argument("--resume", action="store_true", help="continue from the run directory's last checkpoint")
-    p.add_argument("--seed", type=int, default=0)
-    p.set_defaults(func=_cmd_train)
-
-    p = sub.add_parser("evaluate", help="a policy against static and feedback (paper Fig. 7, 9, 10)")
-    p.add_argument("--policy", required=True, help="static, feedback, or a policy directory")
-    p.add_argument("--weeks", type=int, default=3)
-    p.add_argument("--target-per-hour", type=float, default=None, help="demand (default 72)")
-    p.add_argument("--backend", default="calibrated", choices=("physics", "calibrated"))
-    p.add_argument("--config", default=None)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--plots", default=None, help="directory for the figures")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_evaluate)
-
-    p = sub.add_parser("study", help="the paper's studies: gamma-reward (Fig. 8), grid (Fig. 5)")
-    p.add_argument("study", choices=("gamma-reward", "grid"))
-    p.add_argument("--config", default=None)
-    p.add_argument("--out", default=None, help="output folder (default runs/study-<name>)")
-    p.add_argument("--episodes", type=int, default=None, help="gamma-reward: training episodes per run")
-    p.add_argument("--steps", type=int, default=5000, help="grid: gradient steps per network")
-    p.add_argument("--sizes", type=int, nargs="*", default=None, help="grid: dataset sizes (default 10000 25000)")
-    p.add_argument("--seed", type=int, default=0)
-    p.set_defaults(func=_cmd_study)
-
-    p = sub.add_parser("render", help="stills and episode videos of the cell (offscreen, EGL)")
-    p.add_argument("--still", action="store_true", help="one PNG of the cell instead of a video")
-    p.add_argument("--bench", action="store_true", help="measure the video pipeline against the raw renderer")
-    p.add_argument("--camera", default="overview", help="overview or closeup")
-    p.add_argument("--size", default=None, help="WxH (default 1280x720 stills, 640x480 videos)")
-    p.add_argument("--policy", default="static", help="static, feedback, or a policy directory")
-    p.add_argument("--compare", default=None, help="two policies side by side, e.g. static,policies/dqn")
-    p.add_argument("--backend", default="physics", help="physics (videos always show the physics)")
-    p.add_argument("--seconds", type=float, default=10.0, help="video length [s] (default 10)")
-    p.add_argument("--speedup", type=float, default=1.0, help="sim seconds per video second (default 1)")
-    p.add_argument("--start", type=float, default=0.0, help="sim time [s] where the clip starts (default 0)")
-    p.add_argument("--fps", type=int, default=30)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--config", default=None)
-    p.add_argument("--out", default=None)
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_render)
-
-    for name, helptext, func in (("validate", "compare the twin with a real line's log", _cmd_validate),
-                                 ("calibrate", "fit the twin to a real line's log", _cmd_calibrate)):
-        p = sub.add_parser(name, help=helptext)
-        p.add_argument("--log", required=True, help="CSV log (cycles or completions; see the README)")
-        p.add_argument("--config", default=None)
-        p.add_argument("--station-map", default=None, help="robot=NAME,human=NAME (default robot, human)")
-        p.add_argument("--break-threshold", type=float, default=None,
-                       help="completions logs: a gap longer than this [s] is a stoppage (default 5 x median)")
-        p.add_argument("--seed", type=int, default=0)
-        if name == "validate":
-            p.add_argument("--tolerance", type=float, default=0.05, help="allowed |bias| as a fraction")
-            p.add_argument("--plots", default=None, help="directory for histogram and CDF overlays")
-            p.add_argument("--json", action="store_true")
-        else:
-            p.add_argument("--out", required=True, help="the fitted config (TOML) to write")
-        p.set_defaults(func=func)
-
-    p = sub.add_parser("bench", help="measure speed against raw mj_step")
-    p.add_argument("--cycles", type=int, default=2, help="cycles per repeat (default 2)")
-    p.add_argument("--repeats", type=int, default=5, help="repeats; medians are reported (default 5)")
-    p.add_argument("--line", action="store_true", help="time a simulated day of the calibrated line instead")
-    p.add_argument("--rl", action="store_true", help="time the environment and DQN training (vs SB3)")
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.set_defaults(func=_cmd_bench)
-
+def _add_build_cell(sub) -> None:
     p = sub.add_parser("build-cell", help="recompose assets/mjcf/cell.xml")
-    p.add_argument("--out", default=None, help="output path (default assets/mjcf/cell.xml)")
+    p.add_argument("--out", default=None, help="output .xml path (default assets/mjcf/cell.xml)")
     p.set_defaults(func=_cmd_build_cell)
+
+
+def _parser() -> argparse.ArgumentParser:
+    from twin import __version__
+
+    parser = _Parser(prog="twin", description=__doc__.split("\n")[0])
+    parser.add_argument("--version", action="version", version=f"twin {__version__}")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for add in (_add_cycle, _add_simulate, _add_train, _add_evaluate, _add_study, _add_render,
+                _add_validate_and_calibrate, _add_bench, _add_build_cell):
+        add(sub)
     return parser
 
 
-def _mujoco_importable() -> bool:
-    """MuJoCo loads its GL backend (MUJOCO_GL) at import; a missing one is a user fix."""
+_GL_COMMANDS = {"render"}
+"""Sub-commands that open an OpenGL context; the others import MuJoCo without GL."""
+
+
+def _import_mujoco(needs_gl: bool) -> bool:
+    """Import MuJoCo before anything else does: with the user's MUJOCO_GL backend
+    for rendering (a missing one is a one-line error), else with GL disabled, so
+    that simulate, validate and cycle work without any GL stack."""
+    if "mujoco" in sys.modules:
+        return True
+    if not needs_gl:
+        saved = os.environ.get("MUJOCO_GL")
+        os.environ["MUJOCO_GL"] = "disable"
+        try:
+            import mujoco  # noqa: F401
+        finally:
+            if saved is None:
+                del os.environ["MUJOCO_GL"]
+            else:
+                os.environ["MUJOCO_GL"] = saved
+        return True
     try:
         import mujoco  # noqa: F401
     except Exception as exc:  # the GL bindings raise ImportError, AttributeError, RuntimeError
+        from twin.render.renderer import gl_install_hint
+
         detail = " ".join(str(exc).split())[:120]
         print(f"twin: error: MuJoCo could not load the OpenGL backend MUJOCO_GL="
-              f"{os.environ.get('MUJOCO_GL', '')!r} ({type(exc).__name__}: {detail}); install it (EGL: "
-              "apt-get install libegl1 libgl1-mesa-dri; OSMesa: apt-get install libosmesa6) or set "
-              "MUJOCO_GL=egl", file=sys.stderr)
+              f"{os.environ.get('MUJOCO_GL', '')!r} ({type(exc).__name__}: {detail}); {gl_install_hint()}",
+              file=sys.stderr)
         return False
     return True
 
 
+def _command_of(argv: list[str]) -> str | None:
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``twin`` console script."""
-    if not _mujoco_importable():
+    from twin import progress
+    from twin.io import Terminated, install_sigterm_handler
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not _import_mujoco(_command_of(argv) in _GL_COMMANDS):
         return 2
-    parser = _parser()
-    args = parser.parse_args(argv)
-    if getattr(args, "func", None) is _cmd_study and args.out is None:
-        args.out = f"runs/study-{args.study}"
+    install_sigterm_handler()
+    args = _parser().parse_args(argv)
+    progress.set_enabled(not args.quiet)
     try:
         return args.func(args)
     except TwinError as exc:
-        print(f"twin: error: {exc}", file=sys.stderr)
+        print(f"twin: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("twin: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("twin: terminated", file=sys.stderr)
+        return 143
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from twin.line.sim import Line
 
-__all__ = ["line_report", "breakdown"]
+__all__ = ["line_report", "breakdown", "print_simulation"]
 
 
 def line_report(line: Line) -> dict:
@@ -56,3 +56,27 @@ def breakdown(report: dict) -> dict:
                 agg["robot_idle_s"] += s["robot_idle_s"]
                 agg["human_idle_s"] += s["human_idle_s"]
     return out
+
+
+def print_simulation(out: dict, days: int, seed: int) -> None:
+    """Print ``twin simulate``'s table: one row per shift, per-group breakdowns, totals."""
+    print(f"policy {out['policy']}, backend {out['backend']}, {days} day(s), seed {seed}")
+    print(f"{'day':>4} {'weekday':>7} {'order':>5} {'shift':>6} {'op':>2} {'products':>8} {'scrap':>5} "
+          f"{'robot idle s':>12} {'human idle s':>12} {'robot CT':>8} {'human CT':>8}")
+    for d, day in enumerate(out["days"], 1):
+        for s in day["shifts"]:
+            rct = f"{s['mean_robot_ct_s']:.2f}" if s["mean_robot_ct_s"] is not None else "-"
+            hct = f"{s['mean_human_ct_s']:.2f}" if s["mean_human_ct_s"] is not None else "-"
+            print(f"{d:>4} {day['weekday']:>7} {day['shift_order']:>5} {s['shift']:>6} {s['operator']:>2} "
+                  f"{s['products']:>8} {s['scrapped']:>5} {s['robot_idle_s']:>12.1f} {s['human_idle_s']:>12.1f} "
+                  f"{rct:>8} {hct:>8}")
+    if days > 1:
+        groups = breakdown(out)
+        for key, title in (("by_weekday", "weekday"), ("by_shift_order", "shift order")):
+            print(f"per {title}:")
+            for name, g in groups[key].items():
+                print(f"  {name:>6}: {g['days']} day(s), {g['products']} products, "
+                      f"robot idle {g['robot_idle_s']:.0f} s, human idle {g['human_idle_s']:.0f} s")
+    t = out["totals"]
+    print(f"totals: {t['products']} products, {t['scrapped']} scrapped, robot idle {t['robot_idle_s']:.1f} s, "
+          f"human idle {t['human_idle_s']:.1f} s, idle {t['idle_s']:.1f} s; {out['wall_s']:.3f} s wall")
