@@ -8,7 +8,18 @@ import numpy as np
 import pytest
 
 from twin.cell import names
-from twin.cell.compose import CELL_XML, POOL_SIZE, cell_xml_text
+from twin.cell.compose import (
+    ASSETS,
+    BUFFER_COLUMNS,
+    BUFFER_MARKER_HALF,
+    BUFFER_MARKER_Z,
+    BUFFER_PITCH,
+    BUFFER_SLOT_0,
+    CELL_XML,
+    POOL_SIZE,
+    buffer_slot_positions,
+    cell_xml_text,
+)
 from twin.cell.load import load_cell_model
 from twin.errors import TwinError
 
@@ -28,6 +39,33 @@ def test_cell_xml_loads_with_plain_mujoco_and_has_every_component():
 
 def test_committed_cell_xml_is_what_the_components_compose_to():
     assert CELL_XML.read_text() == cell_xml_text(), "run `twin build-cell` and commit assets/mjcf/cell.xml"
+
+
+def test_buffer_slots_are_a_2_by_5_grid_generated_from_one_definition():
+    workcell = (ASSETS / "workcell" / "workcell.xml").read_text()
+    assert 'name="buffer_slot' not in workcell and 'material="slot"' not in workcell, "slots are generated"
+    model = mujoco.MjModel.from_xml_path(str(CELL_XML))
+    slots = [model.site(names.buffer_slot_site(k)) for k in range(names.BUFFER_SLOTS)]
+    # In slot order, one after the other, between cell 1's sites and cell 2's (workcell.xml's order).
+    assert [s.id for s in slots] == list(range(slots[0].id, slots[0].id + names.BUFFER_SLOTS))
+    assert model.site(names.CURE_SITE).id < slots[0].id < slots[-1].id < model.site(names.HUMAN_WORK_SITE).id
+    pos = np.array([s.pos for s in slots])
+    np.testing.assert_allclose(pos, buffer_slot_positions(), atol=1e-12)
+    np.testing.assert_allclose(pos[0], BUFFER_SLOT_0)
+    grid = pos.reshape(names.BUFFER_SLOTS // BUFFER_COLUMNS, BUFFER_COLUMNS, 3)
+    np.testing.assert_allclose(np.diff(grid[..., 0], axis=1), BUFFER_PITCH[0], atol=1e-9)
+    np.testing.assert_allclose(np.diff(grid[..., 1], axis=0), BUFFER_PITCH[1], atol=1e-9)
+    assert grid.shape == (2, 5, 3) and np.all(pos[:, 2] == pos[0, 2])
+    # Every slot lies on the tray and has its marker, a decor plate, right under it.
+    tray = model.geom("buffer_tray")
+    assert np.all(np.abs(pos[:, :2] - tray.pos[:2]) + BUFFER_MARKER_HALF[:2] <= tray.size[:2])
+    markers = [g for g in range(model.ngeom) if model.geom_matid[g] == model.material("slot").id]
+    assert len(markers) == names.BUFFER_SLOTS
+    for k, g in enumerate(markers):
+        np.testing.assert_allclose(model.geom_pos[g], [*pos[k, :2], BUFFER_MARKER_Z], atol=1e-12)
+        np.testing.assert_allclose(model.geom_size[g], BUFFER_MARKER_HALF)
+        assert model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0
+    assert markers == list(range(tray.id + 1, tray.id + 1 + names.BUFFER_SLOTS))  # right after the tray
 
 
 def test_the_gripper_holds_by_contact_not_by_a_weld():

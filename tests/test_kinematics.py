@@ -9,6 +9,9 @@ from twin.cell.dh import UR5E_COM, UR5E_MASSES, dh_forward
 from twin.cell.load import load_cell_model
 
 ARM_XML = ASSETS / "ur5e" / "ur5e.xml"
+ARM_JOINTS = [j.removeprefix(names.ARM_PREFIX) for j in names.ARM_JOINTS]
+"""Joint names in ur5e.xml itself, base to flange."""
+ARM_SERVOS = [a.removeprefix(names.ARM_PREFIX) for a in names.ARM_ACTUATORS]
 
 
 def _frame(data, site):
@@ -70,7 +73,26 @@ def test_joint_ranges_and_speed_limit_are_the_ur5e_datasheet_values():
     from twin.motion.routine import MotionParams
 
     model = mujoco.MjModel.from_xml_path(str(ARM_XML))
-    for joint in ("shoulder_pan", "shoulder_lift", "wrist_1", "wrist_2", "wrist_3"):
+    for joint in ("shoulder_pan_joint", "shoulder_lift_joint", "wrist_1_joint", "wrist_2_joint",
+                  "wrist_3_joint"):
         assert np.allclose(model.joint(joint).range, [-2 * np.pi, 2 * np.pi], atol=1e-5)
-    assert np.allclose(model.joint("elbow").range, [-np.pi, np.pi], atol=1e-5)
+    assert np.allclose(model.joint("elbow_joint").range, [-np.pi, np.pi], atol=1e-5)
+    for servo, joint in zip(ARM_SERVOS, ARM_JOINTS):  # a servo's range is its joint's
+        assert np.allclose(model.actuator(servo).ctrlrange, model.joint(joint).range)
     assert np.isclose(MotionParams().v_max, np.radians(180.0))
+
+
+def test_servo_force_limits_are_the_ur5e_joint_torques():
+    model = mujoco.MjModel.from_xml_path(str(ARM_XML))
+    for servo, torque in zip(ARM_SERVOS, [150, 150, 150, 28, 28, 28]):  # size-3, size-1 joints
+        assert np.allclose(model.actuator(servo).forcerange, [-torque, torque])
+
+
+def test_joints_and_servos_are_named_as_in_menagerie_and_as_names_py_says():
+    assert ARM_JOINTS == [f"{s}_joint" for s in ARM_SERVOS]
+    assert len(set(ARM_JOINTS) | set(ARM_SERVOS)) == 12  # no joint shares its servo's name
+    arm, cell = mujoco.MjModel.from_xml_path(str(ARM_XML)), load_cell_model()
+    for model, prefix in ((arm, ""), (cell, names.ARM_PREFIX)):
+        for k, (joint, servo) in enumerate(zip(ARM_JOINTS, ARM_SERVOS)):
+            assert model.actuator(prefix + servo).trnid[0] == model.joint(prefix + joint).id
+            assert model.actuator(prefix + servo).id == k  # base to flange, first in the model

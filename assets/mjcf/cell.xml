@@ -6,6 +6,12 @@
     10-slot buffer and the manual station (cell 2) beyond it. Everything the code
     uses is a named site; positions are the centre of a resting housing (or cap)
     at that fixture. Table top z = 0.75 m, fixture plates end at z = 0.77 m.
+
+    Sources: every position and size here is the project's own layout of the
+    case-study cell [OWN]. The *_seat sites and the buffer slots sit at their
+    plate's top (0.77 m) plus half the resting part (housing 25 mm, cap 10 mm;
+    assets/mjcf/parts). Contact and solver settings are [OWN] choices, with their
+    reason next to them.
   -->
   <compiler angle="radian"/>
 
@@ -32,8 +38,9 @@
     <default class="ur5e_main">
       <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="ur5e_ur5e">
-        <joint actuatorgravcomp="true" armature="0.1" damping="0.5"/>
+        <joint range="-6.28318 6.28318" actuatorgravcomp="true" armature="0.1" damping="0.5"/>
         <site group="4" rgba="1 0 0 1"/>
+        <general ctrlrange="-6.28318 6.28318" input="pos" biastype="affine" biasprm="0 -1 1"/>
         <default class="ur5e_visual">
           <geom contype="0" conaffinity="0" group="2" rgba="0.62 0.66 0.72 1"/>
           <default class="ur5e_visual_joint">
@@ -41,16 +48,15 @@
           </default>
         </default>
         <default class="ur5e_size3">
-          <joint range="-6.28318 6.28318"/>
-          <general ctrlrange="-6.28318 6.28318" forcerange="-150 150" input="pos" biastype="affine" gainprm="2000" biasprm="0 -2000 1"/>
+          <general forcerange="-150 150" gainprm="2000" biasprm="0 -2000"/>
           <default class="ur5e_size3_limited">
             <joint range="-3.14159 3.14159"/>
             <general ctrlrange="-3.14159 3.14159"/>
           </default>
         </default>
         <default class="ur5e_size1">
-          <joint range="-6.28318 6.28318" armature="0.05"/>
-          <general ctrlrange="-6.28318 6.28318" forcerange="-28 28" input="pos" biastype="affine" gainprm="500" biasprm="0 -500 1"/>
+          <joint armature="0.05"/>
+          <general forcerange="-28 28" gainprm="500" biasprm="0 -500"/>
         </default>
       </default>
     </default>
@@ -232,30 +238,30 @@
         <site name="ur5e_base"/>
         <body name="ur5e_shoulder_link" gravcomp="1">
           <inertial pos="0 -0.00193 0.13689" mass="3.761" diaginertia="0.0104 0.0104 0.0068"/>
-          <joint name="ur5e_shoulder_pan" class="ur5e_size3"/>
+          <joint name="ur5e_shoulder_pan_joint" class="ur5e_size3"/>
           <geom class="ur5e_visual_joint" size="0.06 0.07" pos="0 0 0.09"/>
           <body name="ur5e_upper_arm_link" pos="0 0 0.1625" quat="0.707107 0.707107 0 0" gravcomp="1">
             <inertial pos="-0.2125 0 0.11336" mass="8.058" diaginertia="0.0122 0.1274 0.1274"/>
-            <joint name="ur5e_shoulder_lift" class="ur5e_size3"/>
+            <joint name="ur5e_shoulder_lift_joint" class="ur5e_size3"/>
             <geom class="ur5e_visual_joint" size="0.06 0.06"/>
             <geom class="ur5e_visual" size="0.05 0.2125" pos="-0.2125 0 0" quat="0.707107 0 0.707107 0" type="capsule"/>
             <body name="ur5e_forearm_link" pos="-0.425 0 0" gravcomp="1">
               <inertial pos="-0.2422 0 0.0265" mass="2.846" diaginertia="0.00228 0.0376 0.0376"/>
-              <joint name="ur5e_elbow" class="ur5e_size3_limited"/>
+              <joint name="ur5e_elbow_joint" class="ur5e_size3_limited"/>
               <geom class="ur5e_visual_joint" size="0.05 0.05"/>
               <geom class="ur5e_visual" size="0.04 0.1961" pos="-0.1961 0 0" quat="0.707107 0 0.707107 0" type="capsule"/>
               <body name="ur5e_wrist_1_link" pos="-0.3922 0 0" gravcomp="1">
                 <inertial pos="0 -0.01634 0.1315" mass="1.37" diaginertia="0.0022 0.0022 0.0011"/>
-                <joint name="ur5e_wrist_1" class="ur5e_size1"/>
+                <joint name="ur5e_wrist_1_joint" class="ur5e_size1"/>
                 <geom class="ur5e_visual_joint" size="0.04 0.04"/>
                 <geom class="ur5e_visual" size="0.035 0.06665" pos="0 0 0.06665" quat="0 1 0 0" type="capsule"/>
                 <body name="ur5e_wrist_2_link" pos="0 0 0.1333" quat="0.707107 0.707107 0 0" gravcomp="1">
                   <inertial pos="0 0.01634 0.0979" mass="1.3" diaginertia="0.0021 0.0021 0.00104"/>
-                  <joint name="ur5e_wrist_2" class="ur5e_size1"/>
+                  <joint name="ur5e_wrist_2_joint" class="ur5e_size1"/>
                   <geom class="ur5e_visual" size="0.035 0.04985" pos="0 0 0.04985" quat="0 1 0 0" type="capsule"/>
                   <body name="ur5e_wrist_3_link" pos="0 0 0.0997" quat="0.707107 -0.707107 0 0" gravcomp="1">
                     <inertial pos="0 0 0.098441" mass="0.365" diaginertia="0.000195 0.000195 0.00029"/>
-                    <joint name="ur5e_wrist_3" class="ur5e_size1"/>
+                    <joint name="ur5e_wrist_3_joint" class="ur5e_size1"/>
                     <geom class="ur5e_visual_joint" size="0.035 0.04" pos="0 0 0.06" rgba="0.2 0.2 0.22 1"/>
                     <site name="ur5e_flange" pos="0 0 0.0996"/>
                     <frame pos="0 0 0.0996">
@@ -392,12 +398,12 @@
   </equality>
 
   <actuator>
-    <general name="ur5e_shoulder_pan" class="ur5e_size3" joint="ur5e_shoulder_pan" biasprm="0 -2000 -185.138"/>
-    <general name="ur5e_shoulder_lift" class="ur5e_size3" joint="ur5e_shoulder_lift" biasprm="0 -2000 -95.2401"/>
-    <general name="ur5e_elbow" class="ur5e_size3_limited" joint="ur5e_elbow" biasprm="0 -2000 -42.7009"/>
-    <general name="ur5e_wrist_1" class="ur5e_size1" joint="ur5e_wrist_1" biasprm="0 -500 -11.8494"/>
-    <general name="ur5e_wrist_2" class="ur5e_size1" joint="ur5e_wrist_2" biasprm="0 -500 -10.8334"/>
-    <general name="ur5e_wrist_3" class="ur5e_size1" joint="ur5e_wrist_3" biasprm="0 -500 -10.0388"/>
+    <general name="ur5e_shoulder_pan" class="ur5e_size3" joint="ur5e_shoulder_pan_joint" biasprm="0 -2000 -185.138"/>
+    <general name="ur5e_shoulder_lift" class="ur5e_size3" joint="ur5e_shoulder_lift_joint" biasprm="0 -2000 -95.2401"/>
+    <general name="ur5e_elbow" class="ur5e_size3_limited" joint="ur5e_elbow_joint" biasprm="0 -2000 -42.7009"/>
+    <general name="ur5e_wrist_1" class="ur5e_size1" joint="ur5e_wrist_1_joint" biasprm="0 -500 -11.8494"/>
+    <general name="ur5e_wrist_2" class="ur5e_size1" joint="ur5e_wrist_2_joint" biasprm="0 -500 -10.8334"/>
+    <general name="ur5e_wrist_3" class="ur5e_size1" joint="ur5e_wrist_3_joint" biasprm="0 -500 -10.0388"/>
     <general name="gripper_suction" body="gripper_cup" ctrlrange="0 1" ctrllimited="true" gainprm="40"/>
   </actuator>
 

@@ -1,5 +1,9 @@
 """Forward kinematics of the UR5e from Universal Robots' published DH table.
 
+Source of every number here: Universal Robots, "DH parameters for calculations of
+kinematics and dynamics", UR5e table,
+https://www.universal-robots.com/articles/ur/application-installation/dh-parameters-for-calculations-of-kinematics-and-dynamics/
+
 Standard (distal) Denavit-Hartenberg: T_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i).
 This is the reference the MJCF arm is tested against; it is not used at run time.
 """

@@ -37,11 +37,12 @@ __all__ = [
 ARM_PREFIX = "ur5e_"
 """Prefix under which the arm (and its gripper) is attached in the cell."""
 
-_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
-ARM_JOINTS = tuple(ARM_PREFIX + j for j in _JOINTS)
-"""The six revolute joints, base to flange."""
-ARM_ACTUATORS = ARM_JOINTS
-"""One position servo per joint, named like its joint."""
+_AXES = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
+ARM_JOINTS = tuple(f"{ARM_PREFIX}{axis}_joint" for axis in _AXES)
+"""The six revolute joints, base to flange (``ur5e_shoulder_pan_joint`` ...)."""
+ARM_ACTUATORS = tuple(ARM_PREFIX + axis for axis in _AXES)
+"""One position servo per joint, base to flange; as in MuJoCo Menagerie, a servo
+is named like its joint without the ``_joint`` suffix (``ur5e_shoulder_pan`` ...)."""
 
 BASE_SITE = ARM_PREFIX + "base"
 FLANGE_SITE = ARM_PREFIX + "flange"

@@ -5,9 +5,18 @@
     10-slot buffer and the manual station (cell 2) beyond it. Everything the code
     uses is a named site; positions are the centre of a resting housing (or cap)
     at that fixture. Table top z = 0.75 m, fixture plates end at z = 0.77 m.
+
+    Sources: every position and size here is the project's own layout of the
+    case-study cell [OWN]. The *_seat sites and the buffer slots sit at their
+    plate's top (0.77 m) plus half the resting part (housing 25 mm, cap 10 mm;
+    assets/mjcf/parts). Contact and solver settings are [OWN] choices, with their
+    reason next to them.
   -->
   <compiler angle="radian" autolimits="true"/>
 
+  <!-- [OWN] 2 ms step, for which the servo gains (assets/mjcf/ur5e) and the 4 ms
+       contact time constants are tuned; implicitfast treats the servos' velocity
+       damping implicitly; sleeping lets parked and buffered parts cost little. -->
   <option timestep="0.002" integrator="implicitfast">
     <flag sleep="enable"/>
   </option>
@@ -19,10 +28,13 @@
   </visual>
 
   <default>
+    <!-- Every site of the cell: visual only (group 4, hidden by default). -->
     <site group="4" size="0.006" rgba="1 0.5 0 1"/>
     <default class="workcell">
+      <!-- [OWN] friction 0.8: assumption for a part on a painted or plastic fixture;
+           solref 0.004 s: stiff contact, twice the time step (MuJoCo's lower bound). -->
       <geom contype="1" conaffinity="1" friction="0.8 0.005 0.0001" condim="3" solref="0.004 1"/>
-      <site size="0.006" group="4" rgba="1 0.5 0 1"/>
+      <!-- Decor: visual only, never collides. -->
       <default class="decor">
         <geom contype="0" conaffinity="0" group="2"/>
       </default>
@@ -94,26 +106,9 @@
 
     <!-- Buffer between cell 1 and cell 2: two rows of five slots. -->
     <geom name="buffer_tray" type="box" size="0.25 0.11 0.01" pos="-0.05 -0.50 0.76" material="fixture" class="workcell"/>
-    <site name="buffer_slot_0" pos="-0.23 -0.45 0.795"/>
-    <site name="buffer_slot_1" pos="-0.14 -0.45 0.795"/>
-    <site name="buffer_slot_2" pos="-0.05 -0.45 0.795"/>
-    <site name="buffer_slot_3" pos="0.04 -0.45 0.795"/>
-    <site name="buffer_slot_4" pos="0.13 -0.45 0.795"/>
-    <site name="buffer_slot_5" pos="-0.23 -0.55 0.795"/>
-    <site name="buffer_slot_6" pos="-0.14 -0.55 0.795"/>
-    <site name="buffer_slot_7" pos="-0.05 -0.55 0.795"/>
-    <site name="buffer_slot_8" pos="0.04 -0.55 0.795"/>
-    <site name="buffer_slot_9" pos="0.13 -0.55 0.795"/>
-    <geom type="box" size="0.035 0.035 0.001" pos="-0.23 -0.45 0.7705" material="slot" class="decor"/>
-    <geom type="box" size="0.035 0.035 0.001" pos="-0.14 -0.45 0.7705" material="slot" class="decor"/>
-    <geom type="box" size="0.035 0.035 0.001" pos="-0.05 -0.45 0.7705" material="slot" class="decor"/>
-    <geom type="box" size="0.035 0.035 0.001" pos="0.04 -0.45 0.7705" material="slot" class="decor"/>
-    <geom type="box" size="0.035 0.035 0.001" pos="0.13 -0.45 0.7705" material="slot" class="decor"/>
-    <geom type="box" size="0.035 0.035 0.001" pos="-0.23 -0.55 0.7705" material="slot" class="decor"/>
-    <geom type="box" size="0.035 0.035 0.001" pos="-0.14 -0.55 0.7705" material="slot" class="decor"/>
-    <geom type="box" size="0.035 0.035 0.001" pos="-0.05 -0.55 0.7705" material="slot" class="decor"/>
-    <geom type="box" size="0.035 0.035 0.001" pos="0.04 -0.55 0.7705" material="slot" class="decor"/>
-    <geom type="box" size="0.035 0.035 0.001" pos="0.13 -0.55 0.7705" material="slot" class="decor"/>
+    <!-- The ten slots (a site and a 70 mm marker each) are generated here by
+         twin/cell/compose.py from one definition (BUFFER_*); this file alone has the tray only. -->
+    <!-- @buffer_slots -->
 
     <!-- Cell 2: the manual assembly station and its operator, beyond the buffer. -->
     <geom name="human_table" type="box" size="0.4 0.25 0.02" pos="-0.05 -1.05 0.73" material="table" class="workcell"/>
