@@ -1,5 +1,6 @@
 """Validation against real-line logs and calibration, on logs generated from known parameters."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -64,8 +65,18 @@ def _write_completions(path, rows, iso=False):
 
 
 def _slow_robot(rows, factor):
-    return [dict(r, end=r["start"] + factor * (r["end"] - r["start"])) if r["station"] == "robot" else r
-            for r in rows]
+    """The robot's cycles ``factor`` x longer, re-timed one after another as a slower robot
+    runs them (a log's cycles of one station never overlap); the other rows as they were."""
+    out, delay = [], 0.0
+    for r in rows:
+        if r["station"] != "robot":
+            out.append(r)
+            continue
+        duration = r["end"] - r["start"]
+        start = r["start"] + delay
+        delay += (factor - 1.0) * duration
+        out.append(dict(r, start=start, end=start + factor * duration))
+    return out
 
 
 def _run(path, cfg, tolerance=0.05):
@@ -151,11 +162,11 @@ def test_calibration_recovers_a_physically_slower_robot_within_1_percent(tmp_pat
 
 
 def test_calibrating_on_a_biased_log_makes_it_validate(tmp_path, calibrated):
-    cfg, rows = _twin_rows(calibrated, days=5)
+    cfg = load_config()
     # The real line: robot 6 % slower, operator 2 at 50 s instead of 45 s.
-    real = [dict(r, end=r["start"] + (r["end"] - r["start"]) * 50 / 45)
-            if r["station"] == "human" and r["operator"] == 2 else r for r in _slow_robot(rows, 1.06)]
-    path = _write_cycles(tmp_path / "real.csv", real)
+    ops = tuple(dataclasses.replace(op, base_ct_s=50.0) if op.id == 2 else op for op in cfg.operators)
+    _, rows = _twin_rows(calibrated, days=5, cfg=dataclasses.replace(cfg, operators=ops))
+    path = _write_cycles(tmp_path / "real.csv", _slow_robot(rows, 1.06))
     assert not _run(path, cfg)["pass"]
     out = tmp_path / "fitted.toml"
     proc = subprocess.run([sys.executable, "-m", "twin.cli", "calibrate", "--log", str(path), "--out", str(out)],

@@ -16,6 +16,10 @@
 A new operator (a new shift) starts with no fatigue. Per-cycle variability is
 a seeded lognormal factor of mean 1 and the configured coefficient of
 variation; off by default.
+
+:meth:`HumanStation.work_cycle` is the one implementation of all this: the
+line calls it (through :meth:`HumanStation.start_cycle`) and so does
+validation, replaying a real log's human cycles.
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ class HumanStation:
         self._cfg: HumanConfig = cfg.human
         self._operators = {op.id: op for op in cfg.operators}
         self._shift_s = cfg.line.shift_hours * 3600.0
+        self._recovery = cfg.human.fatigue_model == "recovery"
         rec = cfg.human.recovery
         self._lam = rec.fatigue_rate_per_h / 3600.0
         self._mu = rec.recovery_rate_per_h / 3600.0
@@ -55,25 +60,49 @@ class HumanStation:
         self._fatigue = 0.0
         self._last_t = 0.0
 
+    def _modifier(self, op: Operator, shift_start_s: float, t: float) -> tuple[float, float]:
+        """(FM, fatigue fraction x) at ``t`` [s] of a shift started at ``shift_start_s`` [s]."""
+        if not self._recovery:
+            progress = min(max((t - shift_start_s) / self._shift_s, 0.0), 1.0)
+            return 1.0 + (op.fatigue_end - 1.0) * progress, progress
+        return 1.0 + (op.fatigue_end - 1.0) * self._fatigue / self._f_shift, self._fatigue / self._f_shift
+
     def fatigue_modifier(self, op: Operator, slot: ShiftSlot, t: float) -> float:
         """FM at line time ``t`` [s] for ``op`` on ``slot`` (call in time order)."""
-        if self._cfg.fatigue_model == "linear":
-            progress = min(max((t - slot.start_s) / self._shift_s, 0.0), 1.0)
-            return 1.0 + (op.fatigue_end - 1.0) * progress
-        return 1.0 + (op.fatigue_end - 1.0) * self._fatigue / self._f_shift
+        return self._modifier(op, slot.start_s, t)[0]
+
+    def work_cycle(self, operator_id: int, weekday: int, shift: int, shift_index: int, shift_start_s: float,
+                   t: float, rng: np.random.Generator, worked_s: float | None = None) -> tuple[float, float]:
+        """Operator ``operator_id`` takes a product at ``t`` [s]: (cycle time [s], fatigue fraction x).
+
+        Eq. 4 on ``weekday`` (0 = Mon) in ``shift`` (0 = AM) with the config's
+        fatigue model, FM = 1 + (FM_end - 1) x (x: the elapsed fraction of the
+        shift that started at ``shift_start_s`` [s], linear; F / F_shift,
+        recovery), times the variability factor (one normal draw from ``rng``
+        when the CV is > 0). Call in time order within a shift: a new
+        ``shift_index`` (any number naming the operator's shift) starts free of
+        fatigue; the wait since the previous cycle ended recovers. Fatigue then
+        builds over ``worked_s`` [s], by default the cycle time drawn (a replay
+        of a real log passes the real working time).
+        """
+        op = self._operators[operator_id]
+        if shift_index != self._shift_index:
+            self._shift_index = shift_index
+            self._fatigue = 0.0
+        elif self._recovery:
+            self._fatigue *= math.exp(-self._mu * (t - self._last_t))
+        fm, x = self._modifier(op, shift_start_s, t)
+        ct = eq4_cycle_time(op, weekday, shift, fm)
+        if self._sigma > 0.0:
+            ct *= math.exp(rng.normal(-0.5 * self._sigma**2, self._sigma))
+        worked = ct if worked_s is None else worked_s
+        if self._recovery:
+            self._fatigue = 1.0 - (1.0 - self._fatigue) * math.exp(-self._lam * worked)
+        self._last_t = t + worked
+        return ct, x
 
     def start_cycle(self, slot: ShiftSlot, t: float, rng: np.random.Generator) -> tuple[int, float]:
         """The operator on duty takes a product at ``t`` [s]: (operator id, cycle time [s])."""
         op = self._operators[slot.operator_id]
-        if slot.index != self._shift_index:
-            self._shift_index = slot.index
-            self._fatigue = 0.0
-        elif self._cfg.fatigue_model == "recovery":
-            self._fatigue *= math.exp(-self._mu * (t - self._last_t))
-        ct = eq4_cycle_time(op, slot.weekday, slot.shift, self.fatigue_modifier(op, slot, t))
-        if self._sigma > 0.0:
-            ct *= math.exp(rng.normal(-0.5 * self._sigma**2, self._sigma))
-        if self._cfg.fatigue_model == "recovery":
-            self._fatigue = 1.0 - (1.0 - self._fatigue) * math.exp(-self._lam * ct)
-        self._last_t = t + ct
+        ct, _ = self.work_cycle(slot.operator_id, slot.weekday, slot.shift, slot.index, slot.start_s, t, rng)
         return op.id, ct

@@ -28,12 +28,19 @@ def robot_time_model(cfg: TwinConfig):
 def parse_station_map(text: str | None) -> dict[str, str]:
     """``robot=NAME,human=NAME`` -> {"robot": NAME, "human": NAME}."""
     out = {"robot": "robot", "human": "human"}
-    if not text:
+    if text is None or not text.strip():
         return out
+    seen = set()
     for part in text.split(","):
         key, sep, value = part.partition("=")
         key, value = key.strip(), value.strip()
         if not sep or key not in out or not value:
             raise TwinError(f"--station-map must look like robot=NAME,human=NAME, got {text!r}")
+        if key in seen:
+            raise TwinError(f"--station-map names {key} twice in {text!r}")
+        seen.add(key)
         out[key] = value
+    if out["robot"] == out["human"]:
+        raise TwinError(f"--station-map maps robot and human to the same station {out['robot']!r}; "
+                        "give each its own log station")
     return out

@@ -3,9 +3,12 @@
 Under the same conditions: for a **cycles** log, every real cycle is paired with
 a twin cycle drawn for the same station, speed factor, operator, weekday, shift
 and time in the shift (robot: the calibrated table, i.e. the physics; human:
-eq. 4). For a **completions** log the twin's line runs over the same span and
-its completion gaps are compared with the real ones (the gaps include any
-blocked or starved time, on both sides).
+the human station's own eq. 4 and fatigue model, :meth:`HumanStation.work_cycle`,
+replaying the log's human cycles in time order per operator shift, so that
+recovery fatigue sees the log's waits). For a **completions** log the twin's
+line runs over the same span (of working days: the twin's calendar has no
+weekends) and its completion gaps are compared with the real ones (the gaps
+include any blocked or starved time, on both sides).
 
 Per station: n, real and twin mean / median / p5 / p95, bias % = (twin - real) /
 real x 100 of the means, MAPE (paired per row for cycles logs; between matched
@@ -18,21 +21,28 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from datetime import date, timedelta
 
 import numpy as np
 
 from twin.config import WEEKDAYS, TwinConfig
+from twin.control.controllers import StaticController
 from twin.errors import TwinError
 from twin.human.calendar import Calendar, rotate_order
-from twin.human.station import eq4_cycle_time
+from twin.human.station import HumanStation
 from twin.line.sim import Line
-from twin.control.controllers import StaticController
+from twin.progress import bar
 from twin.robot.table import CycleTable
-from twin.validate.logs import RealLog
+from twin.validate.logs import LARGE_LOG_ROWS, MAX_LOG_SPAN_S, RealLog, stoppage_threshold
 
-__all__ = ["Conditions", "conditions", "RobotTimeModel", "twin_cycle_times", "validate", "ks_distance"]
+__all__ = ["Conditions", "conditions", "RobotTimeModel", "twin_cycle_times", "replay_human", "validate",
+           "ks_distance", "working_span", "station_kinds"]
 
 STATIONS = ("robot", "human")
+_TICK = 10_000
+"""Rows between progress bar updates."""
+_CHUNK = 65_536
+"""Rows turned into Python numbers at a time."""
 
 
 @dataclasses.dataclass
@@ -43,39 +53,59 @@ class Conditions:
     shift: np.ndarray
     operator: np.ndarray
     progress: np.ndarray
-    """Fraction of the shift elapsed at the cycle's start."""
+    """Fraction of the shift elapsed at the cycle's start, 0..1."""
     speed_factor: np.ndarray
     fallbacks: list[str]
+    shift_index: np.ndarray | None = None
+    """A number per calendar shift the cycle starts in (int64): cycles of one
+    operator with the same number are one stretch of work."""
+    in_shift_s: np.ndarray | None = None
+    """Time from the start of that calendar shift to the cycle's start [s]."""
 
 
 def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
     """The operator, weekday, shift and SF of each row, from the log or, where a
-    column is missing (or a cell empty), from the calendar and the config."""
+    column is missing (or a cell empty), from the calendar and the config.
+
+    ISO logs are placed by their wall clock (``log.clock``) with plain date
+    arithmetic, never the machine's time zone: working day d begins at the
+    epoch's hour on the epoch's date + d days, and is named after that date."""
     shift_s = cfg.line.shift_hours * 3600.0
-    t = log.start
+    t = log.clock
     fallbacks = []
     if log.iso:
-        # Real time: weekday from the date; the AM shift starts at day_start_hour.
-        from datetime import datetime
-
-        days = np.floor(t / 86400.0).astype(int)
-        wd_cal = np.array([datetime.fromtimestamp(log.epoch + 86400.0 * d + 43200.0).weekday() for d in days])
-        sh_cal = np.minimum(((t - days * 86400.0) // shift_s).astype(int), 2)
+        days = np.floor(t / 86400.0).astype(np.int64)
+        epoch_day = math.floor(log.epoch / 86400.0)  # days since 1970-01-01, a Thursday
+        wd_cal = (epoch_day + days + 3) % 7
+        time_of_day = t - days * 86400.0
+        sh_cal = np.minimum((time_of_day // shift_s).astype(np.int64), 2)
+        weekend = np.flatnonzero(wd_cal > 4)
+        if weekend.size:
+            k = int(weekend[0])
+            day = date(1970, 1, 1) + timedelta(days=int(epoch_day + days[k]))
+            raise TwinError(f"log {log.path} line {int(log.line[k])}: a cycle on {day:%A} {day.isoformat()} (its "
+                            f"working day from {cfg.line.day_start_hour:g} h); the twin's calendar runs Monday to "
+                            "Friday")
         first_monday = days - wd_cal
-        week = (first_monday - first_monday.min()) // 7
-        progress = ((t - days * 86400.0) - sh_cal * shift_s) / shift_s
+        week = ((first_monday - first_monday.min()) // 7).astype(np.int32)
+        del first_monday
+        shift_index = days * 3 + sh_cal
+        in_shift = time_of_day - sh_cal * shift_s
+        del days, time_of_day
     else:
         cal = Calendar(cfg.line)
-        idx = (t // shift_s).astype(int)
-        slots = [cal.shift(int(i)) for i in idx]
-        wd_cal = np.array([s.weekday for s in slots])
-        sh_cal = np.array([s.shift for s in slots])
-        week = np.array([s.week for s in slots])
-        progress = (t - idx * shift_s) / shift_s
-    if np.any(wd_cal > 4):
-        raise TwinError(f"log {log.path} has cycles on a weekend day; the twin's calendar runs Monday to Friday")
-    order = [rotate_order(cfg.line.shift_order, int(w)) for w in range(int(week.max()) + 1)]
-    op_cal = np.array([int(order[w][s]) for w, s in zip(week, sh_cal)])
+        shift_index = (t // shift_s).astype(np.int64)
+        unique, inverse = np.unique(shift_index, return_inverse=True)
+        slots = [cal.shift(int(i)) for i in unique]
+        wd_cal = np.array([s.weekday for s in slots], np.int64)[inverse]
+        sh_cal = np.array([s.shift for s in slots], np.int64)[inverse]
+        week = np.array([s.week for s in slots], np.int32)[inverse]
+        in_shift = t - shift_index * shift_s
+    wd_cal, sh_cal = wd_cal.astype(np.int8), sh_cal.astype(np.int8)
+    orders = np.array([[int(c) for c in rotate_order(cfg.line.shift_order, w)]
+                       for w in range(int(week.max()) + 1 if len(week) else 1)], np.int32)
+    op_cal = orders[week, sh_cal]
+    del week
 
     def pick(column, calendar, name):
         if column is None:
@@ -95,11 +125,13 @@ def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
     else:
         sf = np.where(log.speed_factor > 0, log.speed_factor, cfg.robot.initial_speed)
     known = {op.id for op in cfg.operators}
-    unknown = sorted(set(operator.tolist()) - known)
+    unknown = sorted(set(np.unique(operator).tolist()) - known)
     if unknown:
-        raise TwinError(f"log {log.path} names operator {unknown[0]}, which the config lacks; add an "
-                        "[[operators]] entry for it (twin calibrate can fit its base time)")
-    return Conditions(weekday, shift, operator, np.clip(progress, 0.0, 1.0), sf, fallbacks)
+        k = int(np.argmax(operator == unknown[0]))
+        raise TwinError(f"log {log.path} line {int(log.line[k])} names operator {unknown[0]}, which the config "
+                        "lacks; add an [[operators]] entry for it (twin calibrate can fit its base time)")
+    return Conditions(weekday, shift, operator, np.clip(in_shift / shift_s, 0.0, 1.0), sf, fallbacks,
+                      shift_index, in_shift)
 
 
 class RobotTimeModel:
@@ -132,34 +164,95 @@ class RobotTimeModel:
         return self.table.mean_cycle_time(sf, 0.0) - self.dwell
 
 
-def twin_cycle_times(log: RealLog, cond: Conditions, cfg: TwinConfig, robot: RobotTimeModel,
-                     station_of: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """A twin cycle time (n,) [s] for every row of a cycles log, same conditions."""
-    ops = {op.id: op for op in cfg.operators}
-    out = np.empty(len(station_of))
-    cv = cfg.human.variability_cv
-    sigma = math.sqrt(math.log1p(cv * cv)) if cv > 0 else 0.0
-    for i, st in enumerate(station_of):
-        if st == "robot":
-            out[i] = robot.sample(float(cond.speed_factor[i]), rng)
-        else:
-            op = ops[int(cond.operator[i])]
-            fm = 1.0 + (op.fatigue_end - 1.0) * cond.progress[i]
-            ct = eq4_cycle_time(op, int(cond.weekday[i]), int(cond.shift[i]), fm)
-            if sigma:
-                ct *= math.exp(rng.normal(-0.5 * sigma * sigma, sigma))
-            out[i] = ct
+class _Ticker:
+    """Counts rows done onto a progress bar, for :data:`LARGE_LOG_ROWS` rows or more."""
+
+    def __init__(self, total: int, desc: str, progress: bool) -> None:
+        self.bar = bar(total, desc, "rows", progress and total >= LARGE_LOG_ROWS)
+        self.count = 0
+
+    def tick(self) -> None:
+        self.count += 1
+        if self.count % _TICK == 0:
+            self.bar.update(_TICK)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def replay_human(log: RealLog, cond: Conditions, cfg: TwinConfig, rows: np.ndarray, rng: np.random.Generator,
+                 ticker: _Ticker | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The human station's eq. 4 for the log's rows ``rows`` (k,) (indices, human cycles),
+    replayed through :meth:`HumanStation.work_cycle` in time order per operator shift,
+    each cycle working for its real duration: (twin cycle time (k,) [s], fatigue fraction x (k,))."""
+    station = HumanStation(cfg)
+    rows = np.asarray(rows, np.int64)
+    order = np.lexsort((log.start[rows], cond.operator[rows], cond.shift_index[rows]))  # positions in rows
+    ct, x = np.empty(len(rows)), np.empty(len(rows))
+    group, last = -1, None
+    for chunk in np.array_split(order, max(1, len(order) // _CHUNK)):  # bounded memory for Python lists
+        at = rows[chunk]
+        si, op = cond.shift_index[at].tolist(), cond.operator[at].tolist()
+        wd, sh = cond.weekday[at].tolist(), cond.shift[at].tolist()
+        start, end = log.start[at].tolist(), log.end[at].tolist()
+        in_shift = cond.in_shift_s[at].tolist()
+        for i, j in enumerate(chunk.tolist()):
+            key = (si[i], op[i])
+            if key != last:
+                group, last = group + 1, key
+            ct[j], x[j] = station.work_cycle(op[i], wd[i], sh[i], group, start[i] - in_shift[i], start[i], rng,
+                                             end[i] - start[i])
+            if ticker is not None:
+                ticker.tick()
+    return ct, x
+
+
+def _twin_times(log: RealLog, cond: Conditions, cfg: TwinConfig, robot: RobotTimeModel, kind: np.ndarray,
+                rng: np.random.Generator, progress: bool) -> np.ndarray:
+    out = np.full(len(kind), np.nan)
+    robot_rows = np.flatnonzero(kind == 0)
+    human_rows = np.flatnonzero(kind == 1)
+    ticker = _Ticker(len(robot_rows) + len(human_rows), "validating", progress)
+    try:
+        for chunk in np.array_split(robot_rows, max(1, len(robot_rows) // _CHUNK)):
+            for i, sf in zip(chunk.tolist(), cond.speed_factor[chunk].tolist()):
+                out[i] = robot.sample(sf, rng)
+                ticker.tick()
+        out[human_rows] = replay_human(log, cond, cfg, human_rows, rng, ticker)[0]
+    finally:
+        ticker.close()
     return out
 
 
+def twin_cycle_times(log: RealLog, cond: Conditions, cfg: TwinConfig, robot: RobotTimeModel,
+                     station_of: np.ndarray, rng: np.random.Generator, progress: bool = True) -> np.ndarray:
+    """A twin cycle time (n,) [s] for every row of a cycles log, same conditions;
+    ``station_of`` (n,) names each row's twin station ("robot", "human"; "" = none: NaN)."""
+    station_of = np.asarray(station_of)
+    kind = np.where(station_of == "robot", 0, np.where(station_of == "human", 1, -1))
+    return _twin_times(log, cond, cfg, robot, kind, rng, progress)
+
+
+_TIE_RTOL, _TIE_ATOL = 1e-6, 1e-5
+
+
 def ks_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """Two-sample Kolmogorov-Smirnov statistic: max |F_a - F_b|, with times taken to
-    the millisecond (a log's resolution at best), so equal times tie."""
-    a, b = np.sort(np.round(a, 3)), np.sort(np.round(b, 3))
-    grid = np.concatenate([a, b])
-    fa = np.searchsorted(a, grid, side="right") / len(a)
-    fb = np.searchsorted(b, grid, side="right") / len(b)
-    return float(np.max(np.abs(fa - fb)))
+    """Two-sample Kolmogorov-Smirnov statistic: max |F_a - F_b| over the pooled values.
+
+    Values within 1e-5 s + 1e-6 x |value| of their pooled neighbour tie (a log's
+    resolution is a millisecond at best, its numbers' formatting noise far
+    below), so the distance does not depend on which side of a rounding
+    boundary a value falls and ks(a, b) == ks(b, a)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    pooled = np.concatenate([a, b])
+    order = np.argsort(pooled, kind="stable")
+    s = pooled[order]
+    from_a = (order < len(a)).astype(np.int64)
+    # Each run of tied values ends where the next value is clearly larger.
+    ends = np.append(np.flatnonzero(np.diff(s) > _TIE_ATOL + _TIE_RTOL * np.abs(s[1:])), len(s) - 1)
+    ca = np.cumsum(from_a)[ends]
+    cb = (ends + 1) - ca
+    return float(np.max(np.abs(ca / len(a) - cb / len(b))))
 
 
 def _summary(x: np.ndarray) -> dict:
@@ -186,65 +279,93 @@ def _station_stats(real: np.ndarray, twin: np.ndarray, paired: bool, tolerance: 
     }
 
 
-def _simulate_span(cfg: TwinConfig, backend, span_s: float, start_weekday: int, seed: int) -> Line:
+def _simulate_span(cfg: TwinConfig, backend, span_s: float, start_weekday: int, seed: int, trace: bool) -> Line:
     line_cfg = dataclasses.replace(cfg.line, start_weekday=WEEKDAYS[start_weekday])
     c = dataclasses.replace(cfg, line=line_cfg)
-    line = Line(c, backend, np.random.default_rng(seed), horizon_s=span_s)
+    line = Line(c, backend, np.random.default_rng(seed), trace=trace, horizon_s=span_s)
     line.run(StaticController(cfg.robot.initial_speed))
     return line
 
 
+def working_span(log: RealLog, cfg: TwinConfig) -> tuple[float, int | None]:
+    """(The line time [s] the log covers, the weekday of its first day or None).
+
+    The twin's calendar has no weekends, so an ISO log's Saturdays and Sundays
+    are left out: its span is its working days before the last end, each of
+    3 x ``shift_hours``, plus the time of day of the last end. A seconds log is
+    on the twin's clock already (first weekday: None, the config's)."""
+    span = float(log.end.max() - min(0.0, float(log.start.min())))
+    if not log.iso:
+        return span, None
+    first = (math.floor(log.epoch / 86400.0) + 3) % 7  # 1970-01-01 was a Thursday
+    end = float(np.max(log.clock + (log.end - log.start)))
+    days = math.floor(end / 86400.0)
+    weeks, rest = divmod(days, 7)
+    working = 5 * weeks + sum(1 for d in range(rest) if (first + d) % 7 < 5)
+    day_s = 3 * cfg.line.shift_hours * 3600.0
+    return working * day_s + min(end - days * 86400.0, day_s), (first if first < 5 else None)
+
+
+def station_kinds(log: RealLog, station_map: dict[str, str]) -> np.ndarray:
+    """Each row's twin station (n,) int8: 0 robot, 1 human, -1 a station the map leaves out."""
+    lut = np.full(max(len(log.names), 1), -1, np.int8)
+    for k, st in enumerate(STATIONS):
+        if station_map[st] in log.names:
+            lut[log.names.index(station_map[st])] = k
+    return lut[log.codes]
+
+
 def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, station_map: dict[str, str],
-             tolerance: float, seed: int = 0) -> tuple[dict, dict]:
+             tolerance: float, seed: int = 0, progress: bool = True) -> tuple[dict, dict]:
     """The comparison as the ``twin validate --json`` object (module docstring),
-    and the real and twin samples per station (for plots)."""
+    and the real and twin samples per station (for plots). ``progress``: a bar
+    of rows done on a terminal, for large logs."""
     rng = np.random.default_rng(seed)
-    names = set(log.station.tolist())
+    counts = log.counts()
+    names = {name for name, c in counts.items() if c}
     for twin_name, real_name in station_map.items():
         if real_name not in names:
             raise TwinError(f"log {log.path} has no cycles for station {real_name!r} (mapped to the twin's "
                             f"{twin_name}; a completions log needs two completions of it); its stations are "
                             f"{', '.join(sorted(names))}; fix --station-map or the log")
-    to_twin = {real: twin for twin, real in station_map.items()}
-    station_of = np.array([to_twin.get(s, "") for s in log.station.tolist()])
-    ignored = sorted({s for s in log.station.tolist() if s not in to_twin})
-    span = float(log.end.max() - min(0.0, float(log.start.min())))
+    kind = station_kinds(log, station_map)
+    ignored = sorted(names - set(station_map.values()))
+    span, first_weekday = working_span(log, cfg)
+    if not (math.isfinite(span) and 0 < span <= MAX_LOG_SPAN_S):
+        raise TwinError(f"log {log.path} spans {span:g} s; a log must span a finite time of at most 10 years")
     stations, fallbacks, samples = {}, [], {}
-    start_wd = WEEKDAYS.index(cfg.line.start_weekday)
+    start_wd = WEEKDAYS.index(cfg.line.start_weekday) if first_weekday is None else first_weekday
     line = None
     if log.format == "cycles":
-        keep = station_of != ""
         cond = conditions(log, cfg)
         fallbacks = cond.fallbacks
-        twin = np.full(len(station_of), np.nan)
-        twin[keep] = twin_cycle_times(log, Conditions(cond.weekday[keep], cond.shift[keep], cond.operator[keep],
-                                                      cond.progress[keep], cond.speed_factor[keep], []),
-                                      cfg, robot, station_of[keep], rng)
+        twin = _twin_times(log, cond, cfg, robot, kind, rng, progress)
         real = log.duration
-        for st in STATIONS:
-            m = station_of == st
+        for k, st in enumerate(STATIONS):
+            m = kind == k
             stations[station_map[st]] = _station_stats(real[m], twin[m], True, tolerance)
             samples[station_map[st]] = (real[m], twin[m])
-        if log.iso:
-            start_wd = int(cond.weekday[np.argmin(log.start)])
     else:
         fallbacks = [f"conditions: a completions log has none; the twin's line runs with the config's calendar "
                      f"and SF = {cfg.robot.initial_speed}"]
-        line = _simulate_span(cfg, backend, span, start_wd, seed)
-        gaps = {}
-        for st in STATIONS:
+        line = _simulate_span(cfg, backend, span, start_wd, seed, trace=True)
+        for k, st in enumerate(STATIONS):
             ends = np.array(sorted(r[1] for r in line.trace if r[2] == st))
             g = np.diff(ends)
-            real = log.duration[station_of == st]
-            threshold = 5.0 * float(np.median(g)) if g.size else np.inf
-            gaps[st] = g[g <= threshold]
-            stations[station_map[st]] = _station_stats(real, gaps[st], False, tolerance)
-            samples[station_map[st]] = (real, gaps[st])
+            g = g[g <= stoppage_threshold(g)]
+            if not g.size:
+                raise TwinError(f"log {log.path} spans only {span:g} s, in which the twin's line completes fewer "
+                                f"than two products at its {st} station; give a longer log")
+            real = log.duration[kind == k]
+            stations[station_map[st]] = _station_stats(real, g, False, tolerance)
+            samples[station_map[st]] = (real, g)
     takt = 3600.0 / cfg.line.target_per_hour
     if line is None:  # a completions log already ran the twin's line over this span
-        line = _simulate_span(cfg, backend, span, start_wd, seed)
+        line = _simulate_span(cfg, backend, span, start_wd, seed, trace=False)
     last = station_map["human"]
     hours = span / 3600.0
+    # Products the last station finished: its cycles, or (completions) every completion it logged.
+    finished = counts[last] if log.format == "cycles" else counts[last] + log.stoppages.get(last, 0) + 1
     result = {
         "format": log.format,
         "rows": log.rows_read,
@@ -252,12 +373,12 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
         "takt": {
             "takt_s": takt,
             "demand_per_h": cfg.line.target_per_hour,
-            "real_throughput_per_h": float(np.sum(log.station == last)) / hours,
+            "real_throughput_per_h": finished / hours,
             "twin_throughput_per_h": line.counters.finished / hours,
             "available_h": hours,
         },
         "fallbacks": fallbacks,
-        "dropped": {"stoppages": log.stoppages, "rows_of_unmapped_stations": int(np.sum(station_of == "")),
+        "dropped": {"stoppages": log.stoppages, "rows_of_unmapped_stations": int(np.sum(kind < 0)),
                     "unmapped_stations": ignored},
         "tolerance_pct": tolerance * 100.0,
     }

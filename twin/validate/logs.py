@@ -6,21 +6,34 @@ Two formats, detected from the header (see the README for examples):
     ``station,start,end[,operator,weekday,shift,speed_factor,product_id]``
     (a ``twin simulate --trace`` file is one: ``t_start_s``/``t_end_s`` are read
     as ``start``/``end``, a robot row's blocked wait ``idle_before_s`` is taken
-    off its duration, and its other columns are allowed);
+    off its duration, and its other columns are allowed). Cycles of one station
+    may not overlap;
 (b) **completions**: ``station,timestamp``, one row per finished part, as a
     part counter gives them. A cycle is the gap between successive completions
-    of a station; a gap longer than the break threshold is a stoppage, not a cycle.
+    of a station; a gap longer than the break threshold (default
+    :func:`stoppage_threshold`) is a stoppage, not a cycle.
 
-Timestamps are ISO 8601 (``2026-03-02T06:00:12``; weekday and shift then come
-from the date and the time of day, the first shift starting at
-``line.day_start_hour``) or seconds (from the start of the first AM shift, as
-the twin's own clock). Every problem is a :class:`TwinError` naming the line
-and the column.
+Timestamps are seconds (from the start of the first AM shift, as the twin's own
+clock: 0 .. :data:`MAX_LOG_SPAN_S`) or ISO 8601 (``2026-03-02T06:00:12``,
+optionally with a UTC offset ``+01:00``; the same in every row). For ISO logs
+the weekday, shift and time in the shift come from the wall clock as written
+(never the machine's time zone), the first shift starting at
+``line.day_start_hour``; durations and order come from the real instants when
+offsets are given, else from the wall clock. Every problem is a one-line
+:class:`TwinError` naming the line and the column.
+
+The file is streamed (UTF-8, a byte-order mark allowed) and stored in columns:
+float64 times, small integer codes for stations and categories, about 40 bytes
+a row.
 """
 
 from __future__ import annotations
 
 import csv
+import io
+import math
+import re
+from array import array
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -29,37 +42,80 @@ import numpy as np
 
 from twin.config import SHIFTS, WEEKDAYS
 from twin.errors import TwinError
+from twin.progress import bar
 
-__all__ = ["RealLog", "read_log", "CYCLE_COLUMNS", "COMPLETION_COLUMNS"]
+__all__ = ["RealLog", "read_log", "stoppage_threshold", "CYCLE_COLUMNS", "COMPLETION_COLUMNS",
+           "STOPPAGE_FACTOR", "MAX_LOG_SPAN_S", "ISO_YEARS", "LARGE_LOG_ROWS"]
 
 CYCLE_COLUMNS = ("station", "start", "end", "operator", "weekday", "shift", "speed_factor", "product_id")
 COMPLETION_COLUMNS = ("station", "timestamp")
 _ALIASES = {"t_start_s": "start", "t_end_s": "end"}
 _TRACE_EXTRA = {"cycle_time_s", "idle_before_s", "buffer_after"}
 
+STOPPAGE_FACTOR = 5.0
+"""A completion gap longer than this x the median gap of its station is a stoppage."""
+MAX_LOG_SPAN_S = 10 * 365.25 * 86400.0
+"""Longest time a log may cover, and largest seconds timestamp [s]: 10 years."""
+ISO_YEARS = (1900, 2999)
+"""Years an ISO 8601 timestamp may carry."""
+LARGE_LOG_ROWS = 200_000
+"""From this many rows on, reading and validating show a progress bar (on a terminal)."""
+_PROGRESS_EVERY = 50_000
+"""Rows read between updates of the reading bar."""
+
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_NOT_FINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
+_OPERATOR = re.compile(r"[0-9]{1,9}")
+_DAY_NAMES = {**{d: i for i, d in enumerate(WEEKDAYS)},
+              **{d: i for i, d in enumerate(("monday", "tuesday", "wednesday", "thursday", "friday"))}}
+_EPOCH_ORDINAL = datetime(1970, 1, 1).toordinal()
+_TOUCHING_S = 1e-6
+"""Cycles of one station overlap when one starts more than this before the previous ends [s]."""
+
+
+def stoppage_threshold(gaps: np.ndarray) -> float:
+    """The default stoppage threshold for completion ``gaps`` (k,) [s]: :data:`STOPPAGE_FACTOR`
+    x their median (infinite when there are none). Used for real and twin gaps alike."""
+    return STOPPAGE_FACTOR * float(np.median(gaps)) if len(gaps) else math.inf
+
 
 @dataclass
 class RealLog:
-    """A parsed log; arrays (n,) per row, times in seconds.
+    """A parsed log; arrays (n,) per cycle, times in seconds.
 
-    For completions logs, ``start``/``end`` are the previous and the current
+    ``start``/``end`` are real instants from the log's epoch (``end - start`` is
+    the duration; for a seconds log, the twin's clock); ``clock`` is the start on
+    the log's wall clock from the epoch, which places it in the calendar (the
+    same array as ``start`` unless the ISO timestamps carry UTC offsets). For
+    completions logs, ``start``/``end`` are the previous and the current
     completion of the station (stoppages already removed and counted).
     """
 
     path: Path
     format: str
     """"cycles" or "completions"."""
-    station: np.ndarray
+    names: tuple[str, ...]
+    """Station names; ``codes`` index them."""
+    codes: np.ndarray
+    """Station of each cycle, an index into ``names`` (int16)."""
     start: np.ndarray
     end: np.ndarray
+    clock: np.ndarray
+    line: np.ndarray
+    """Line of the file each cycle comes from (a completions cycle: its second completion), int32."""
     operator: np.ndarray | None
+    """Operator number, -1 for an empty cell (int32); None without the column."""
     weekday: np.ndarray | None
+    """0 = Monday .. 4 = Friday, -1 for an empty cell (int8)."""
     shift: np.ndarray | None
+    """0 = AM, 1 = midday, 2 = PM, -1 for an empty cell (int8)."""
     speed_factor: np.ndarray | None
+    """-1 for an empty cell."""
     iso: bool
     """Timestamps were ISO 8601 (else seconds of the twin's clock)."""
     epoch: float = 0.0
-    """For ISO logs: the POSIX time of the first AM shift start of the first day [s]."""
+    """For ISO logs: the wall clock of the first AM shift start of the first day, in
+    seconds since 1970-01-01T00:00 of the same wall clock (no time zone applied) [s]."""
     stoppages: dict[str, int] = field(default_factory=dict)
     """Gaps dropped as stoppages, per station (completions logs)."""
     rows_read: int = 0
@@ -68,39 +124,199 @@ class RealLog:
     def duration(self) -> np.ndarray:
         return self.end - self.start
 
+    @property
+    def station(self) -> np.ndarray:
+        """Station name of each cycle (n,); built on each call, prefer ``codes`` and :meth:`rows_of`."""
+        return np.array(self.names, dtype=object)[self.codes].astype(str) if self.names else np.array([], str)
 
-def _parse_time(text: str, line: int, column: str, path: Path) -> tuple[float, bool]:
-    text = text.strip()
+    def rows_of(self, name: str) -> np.ndarray:
+        """Mask (n,) of the cycles of station ``name`` (all False if the log lacks it)."""
+        if name not in self.names:
+            return np.zeros(len(self.codes), bool)
+        return self.codes == self.names.index(name)
+
+    def counts(self) -> dict[str, int]:
+        """Cycles per station name."""
+        counts = np.bincount(self.codes, minlength=len(self.names))
+        return {name: int(c) for name, c in zip(self.names, counts)}
+
+
+class _Reader:
+    """Parses the cells of one log; every error names the file, line and column."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.kind: str | None = None  # "seconds", "naive" or "aware"
+        self.kind_at = (0, "")
+        self.ref_ordinal: int | None = None  # the day ISO wall clocks count from
+        self.speed_range: tuple[float, float] | None = None
+
+    def fail(self, line: int, column: str | None, message: str) -> TwinError:
+        where = f"line {line}, column {column}" if column else f"line {line}"
+        return TwinError(f"log {self.path} {where}: {message}")
+
+    def number(self, text: str, line: int, column: str) -> float:
+        """A finite plain (ASCII) decimal number."""
+        t = text.strip()
+        if _NUMBER.fullmatch(t):
+            v = float(t)
+            if math.isfinite(v):
+                return v
+        elif t.lower() not in _NOT_FINITE:
+            raise self.fail(line, column, f"{t!r} is not a number")
+        raise self.fail(line, column, f"{t!r} is not a finite number")
+
+    def _kind(self, kind: str, line: int, column: str, text: str) -> None:
+        if self.kind is None:
+            self.kind, self.kind_at = kind, (line, column)
+        elif kind != self.kind:
+            first = f"line {self.kind_at[0]}, column {self.kind_at[1]}"
+            if "seconds" in (kind, self.kind):
+                raise self.fail(line, column, f"{text!r}: timestamps mix ISO 8601 and seconds ({first} has "
+                                f"{'seconds' if self.kind == 'seconds' else 'ISO 8601'}); use one kind throughout")
+            has = "has a UTC offset" if kind == "aware" else "has no UTC offset"
+            raise self.fail(line, column, f"{text!r} {has} but {first} "
+                            f"{'does' if self.kind == 'aware' else 'does not'}; give every timestamp an "
+                            "offset (e.g. +01:00) or none")
+
+    def time(self, text: str, line: int, column: str) -> tuple[float, float]:
+        """(wall clock, real instant) [s]: seconds as they are, ISO 8601 from the log's first day."""
+        t = text.strip()
+        if _NUMBER.fullmatch(t):
+            v = float(t)
+            if not 0.0 <= v <= MAX_LOG_SPAN_S:
+                if v < 0:
+                    raise self.fail(line, column, f"{t} is negative; times in seconds count from the start of "
+                                    "the first AM shift, so they are >= 0")
+                raise self.fail(line, column, f"{t} s is out of range: a log may span at most 10 years "
+                                f"({MAX_LOG_SPAN_S:.4g} s)")
+            self._kind("seconds", line, column, t)
+            return v, v
+        if t.lower() in _NOT_FINITE:
+            raise self.fail(line, column, f"{t!r} is not a finite time")
+        try:
+            d = datetime.fromisoformat(t)
+        except ValueError:
+            raise self.fail(line, column, f"{t!r} is neither seconds nor an ISO 8601 timestamp "
+                            "(e.g. 2026-03-02T06:00:12)") from None
+        if not ISO_YEARS[0] <= d.year <= ISO_YEARS[1]:
+            raise self.fail(line, column, f"{t!r}: year {d.year} is out of range {ISO_YEARS[0]}..{ISO_YEARS[1]}")
+        offset = d.utcoffset()
+        self._kind("naive" if offset is None else "aware", line, column, t)
+        ordinal = d.toordinal()
+        if self.ref_ordinal is None:
+            self.ref_ordinal = ordinal
+        wall = (ordinal - self.ref_ordinal) * 86400.0 + (d.hour * 3600 + d.minute * 60 + d.second) \
+            + d.microsecond * 1e-6
+        return wall, wall if offset is None else wall - offset.total_seconds()
+
+    def operator(self, text: str, line: int) -> int:
+        t = text.strip()
+        if not t:
+            return -1
+        if not _OPERATOR.fullmatch(t):
+            raise self.fail(line, "operator", f"{t!r} is not an operator number (plain digits 0-9)")
+        return int(t)
+
+    def weekday(self, text: str, line: int) -> int:
+        t = text.strip().lower()
+        if not t:
+            return -1
+        day = _DAY_NAMES.get(t)
+        if day is None:
+            weekend = t in ("sat", "sun", "saturday", "sunday")
+            raise self.fail(line, "weekday", f"{text.strip()!r} is not mon..fri"
+                            + ("; the twin's calendar runs Monday to Friday" if weekend else ""))
+        return day
+
+    def shift(self, text: str, line: int) -> int:
+        t = text.strip().lower()
+        if not t:
+            return -1
+        if t not in SHIFTS:
+            raise self.fail(line, "shift", f"{text.strip()!r} is not am, midday or pm")
+        return SHIFTS.index(t)
+
+    def speed(self, text: str, line: int) -> float:
+        if not text.strip():
+            return -1.0
+        v = self.number(text, line, "speed_factor")
+        if self.speed_range is None:
+            from twin.motion.routine import MotionParams
+
+            p = MotionParams()
+            self.speed_range = (p.speed_min, p.speed_max)
+        lo, hi = self.speed_range
+        if not lo <= v <= hi:
+            raise self.fail(line, "speed_factor", f"{v:g} is outside the cell's physical range {lo:g} .. {hi:g}")
+        return v
+
+
+def _rows(path: Path, reader: _Reader, progress: bool):
+    """Yield (line, cells) of every record after the header; first the header itself.
+
+    A file is streamed; blank records at the end are dropped, blank ones
+    before a record are an error."""
     try:
-        return float(text), False
-    except ValueError:
-        pass
-    try:
-        return datetime.fromisoformat(text).timestamp(), True
-    except ValueError:
-        raise TwinError(f"log {path} line {line}, column {column}: {text!r} is neither seconds nor an "
-                        "ISO 8601 timestamp (e.g. 2026-03-02T06:00:12)") from None
+        raw = open(path, "rb")
+    except OSError as exc:
+        raise TwinError(f"log {path} cannot be read ({exc.strerror})") from None
+    size = max(path.stat().st_size, 1)
+    line = 0
+    with raw, io.TextIOWrapper(raw, encoding="utf-8-sig", newline="") as text:
+        records = csv.reader(text)
+        pbar = None
+        try:
+            blank = 0
+            for k, cells in enumerate(records):
+                line = records.line_num
+                if not any(c.strip() for c in cells):
+                    if k == 0:
+                        raise TwinError(f"log {path} line 1: the header is blank; it names the columns, "
+                                        "e.g. station,start,end")
+                    blank = blank or line
+                    continue
+                if blank:
+                    raise reader.fail(blank, None, "a blank line before more rows (mixed formats or a "
+                                      "broken row)")
+                yield line, cells
+                if k % _PROGRESS_EVERY == 0 and k:
+                    if pbar is None and k >= LARGE_LOG_ROWS:
+                        estimate = int(k * size / max(raw.tell(), 1))  # rows, from the bytes read so far
+                        pbar = bar(estimate, f"reading {path.name}", "rows", progress, initial=k)
+                    elif pbar is not None:
+                        pbar.update(_PROGRESS_EVERY)
+        except UnicodeDecodeError:
+            raise TwinError(f"log {path} line {line + 1}: not UTF-8 text; a log is a CSV text file") from None
+        except csv.Error as exc:
+            raise TwinError(f"log {path} line {records.line_num}: not valid CSV ({exc})") from None
+        finally:
+            if pbar is not None:
+                pbar.close()
 
 
 def read_log(path: str | Path, break_threshold_s: float | None = None, day_start_hour: float = 6.0,
-             shift_hours: float = 8.0) -> RealLog:
-    """Read and check a log; see the module docstring for the formats."""
+             shift_hours: float = 8.0, progress: bool = True) -> RealLog:
+    """Read and check a log; see the module docstring for the formats.
+
+    Args:
+        break_threshold_s: completions logs: a gap longer than this [s] is a
+            stoppage (the CLI's ``--break-threshold``); None: :func:`stoppage_threshold`.
+        day_start_hour: wall-clock hour of the AM shift start, for ISO timestamps.
+        shift_hours: accepted for the CLI's call; shifts are placed by :func:`conditions`.
+        progress: a bar on a terminal for logs of :data:`LARGE_LOG_ROWS` rows or more.
+    """
     path = Path(path)
+    if break_threshold_s is not None and not (math.isfinite(break_threshold_s) and break_threshold_s > 0):
+        raise TwinError(f"--break-threshold must be a finite number of seconds > 0, got {break_threshold_s}")
     if not path.is_file():
-        raise TwinError(f"log file {path} not found")
-    try:
-        text = path.read_text()
-    except UnicodeDecodeError:
-        raise TwinError(f"log {path} is not a text CSV file") from None
-    rows = list(csv.reader(text.splitlines()))
-    while rows and not any(c.strip() for c in rows[-1]):
-        rows.pop()
-    if not rows:
+        raise TwinError(f"log file {path} not found" if not path.exists() else f"log {path} is not a file")
+    reader = _Reader(path)
+    rows = _rows(path, reader, progress)
+    first = next(rows, None)
+    if first is None:
         raise TwinError(f"log {path} is empty; it needs a header line and at least one row")
-    header = [_ALIASES.get(c.strip(), c.strip()) for c in rows[0]]
-    body = rows[1:]
-    if not body:
-        raise TwinError(f"log {path} has a header but no rows")
+    header = [_ALIASES.get(c.strip(), c.strip()) for c in first[1]]
     cols = set(header)
     if cols == set(COMPLETION_COLUMNS):
         fmt = "completions"
@@ -114,123 +330,191 @@ def read_log(path: str | Path, break_threshold_s: float | None = None, day_start
         unknown = [c for c in header if c not in CYCLE_COLUMNS + COMPLETION_COLUMNS]
         hint = f"unknown column {unknown[0]!r}" if unknown else f"columns {', '.join(header)} fit neither format"
         raise TwinError(f"log {path} line 1: {hint}; use station,start,end[,...] or station,timestamp")
-    if len(set(header)) != len(header):
-        raise TwinError(f"log {path} line 1: a column appears twice")
+    if len(cols) != len(header):
+        twice = next(c for c in header if header.count(c) > 1)
+        raise TwinError(f"log {path} line 1: column {twice!r} appears twice")
     index = {c: i for i, c in enumerate(header)}
-    width = len(header)
-    for k, row in enumerate(body, start=2):
-        if len(row) != width:
-            raise TwinError(f"log {path} line {k}: {len(row)} fields where the header has {width} "
-                            "(mixed formats or a broken row)")
     if fmt == "cycles":
-        return _read_cycles(path, body, index, day_start_hour, shift_hours)
-    return _read_completions(path, body, index, break_threshold_s, day_start_hour)
+        log = _read_cycles(path, rows, index, reader, day_start_hour)
+    else:
+        log = _read_completions(path, rows, index, reader, break_threshold_s, day_start_hour)
+    if log.rows_read == 0:
+        raise TwinError(f"log {path} has a header but no rows")
+    return log
 
 
-def _epoch_for(first_ts: float, day_start_hour: float) -> float:
-    d = datetime.fromtimestamp(first_ts)
-    start = d.replace(hour=0, minute=0, second=0, microsecond=0).timestamp() + day_start_hour * 3600
-    return start if start <= first_ts else start - 86400
+def _checked_width(reader: _Reader, line: int, cells: list[str], width: int) -> None:
+    if len(cells) != width:
+        raise reader.fail(line, None, f"{len(cells)} fields where the header has {width} "
+                          "(mixed formats or a broken row)")
 
 
-def _read_cycles(path, body, index, day_start_hour, shift_hours) -> RealLog:
-    n = len(body)
-    station = np.array([r[index["station"]].strip() for r in body])
-    start, end = np.empty(n), np.empty(n)
-    iso_flags = set()
-    for k, r in enumerate(body):
-        start[k], a = _parse_time(r[index["start"]], k + 2, "start", path)
-        end[k], b = _parse_time(r[index["end"]], k + 2, "end", path)
-        iso_flags.update((a, b))
-    if len(iso_flags) > 1:
-        raise TwinError(f"log {path}: timestamps mix ISO 8601 and seconds; use one kind throughout")
-    bad = np.flatnonzero(end - start <= 0)
+def _station(cells: list[str], i: int, codes: dict[str, int], reader: _Reader, line: int) -> int:
+    name = cells[i].strip()
+    code = codes.get(name)
+    if code is None:
+        if not name:
+            raise reader.fail(line, "station", "the station name is empty")
+        if len(codes) >= 32767:
+            raise reader.fail(line, "station", "more than 32767 station names")
+        code = codes[name] = len(codes)
+    return code
+
+
+def _epochs(reader: _Reader, wall_min: float, instant_at_min: float, day_start_hour: float) -> tuple[float, float, float]:
+    """(epoch as RealLog.epoch, its wall clock and its instant on the reader's scale) for ISO logs."""
+    day = math.floor(wall_min / 86400.0) * 86400.0 + day_start_hour * 3600.0
+    wall0 = day if day <= wall_min else day - 86400.0
+    offset = wall_min - instant_at_min
+    return (reader.ref_ordinal - _EPOCH_ORDINAL) * 86400.0 + wall0, wall0, wall0 - offset
+
+
+def _check_span(path: Path, start: np.ndarray, end: np.ndarray, line: np.ndarray) -> None:
+    lo, hi = int(np.argmin(start)), int(np.argmax(end))
+    span = float(end[hi] - start[lo])
+    if span > MAX_LOG_SPAN_S:
+        raise TwinError(f"log {path} line {int(line[hi])}: the log spans {span / 86400 / 365.25:.1f} years from "
+                        f"line {int(line[lo])}; a log may span at most 10 years")
+
+
+def _read_cycles(path, rows, index, reader: _Reader, day_start_hour) -> RealLog:
+    width = len(index)
+    i_st, i_start, i_end = index["station"], index["start"], index["end"]
+    i_idle = index.get("idle_before_s")
+    optional = {name: index.get(name) for name in ("operator", "weekday", "shift", "speed_factor")}
+    codes: dict[str, int] = {}
+    st, lines = array("h"), array("i")
+    wall_s, start, end = array("d"), array("d"), array("d")
+    op, wd, sh, sf = array("i"), array("b"), array("b"), array("d")
+    robot = None
+    for line, cells in rows:
+        _checked_width(reader, line, cells, width)
+        code = _station(cells, i_st, codes, reader, line)
+        w0, t0 = reader.time(cells[i_start], line, "start")
+        _, t1 = reader.time(cells[i_end], line, "end")
+        if t1 - t0 <= 0:
+            raise reader.fail(line, "end", f"the cycle ends at or before its start (duration {t1 - t0:g} s); "
+                              "durations must be positive")
+        if i_idle is not None:
+            # A twin trace: a robot row spans its blocked wait too; the cycle is the working time.
+            idle = reader.number(cells[i_idle], line, "idle_before_s")
+            if idle < 0:
+                raise reader.fail(line, "idle_before_s", f"{idle:g} is negative; a wait is >= 0 s")
+            if robot is None and "robot" in codes:
+                robot = codes["robot"]
+            if code == robot:
+                if idle >= t1 - t0:
+                    raise reader.fail(line, "idle_before_s", f"the wait {idle:g} s is not shorter than the row's "
+                                      f"duration {t1 - t0:g} s")
+                t1 -= idle
+        st.append(code)
+        lines.append(line)
+        wall_s.append(w0)
+        start.append(t0)
+        end.append(t1)
+        if optional["operator"] is not None:
+            op.append(reader.operator(cells[optional["operator"]], line))
+        if optional["weekday"] is not None:
+            wd.append(reader.weekday(cells[optional["weekday"]], line))
+        if optional["shift"] is not None:
+            sh.append(reader.shift(cells[optional["shift"]], line))
+        if optional["speed_factor"] is not None:
+            sf.append(reader.speed(cells[optional["speed_factor"]], line))
+    n = len(st)
+    names = tuple(codes)
+    if n == 0:
+        empty = np.empty(0)
+        return RealLog(path, "cycles", names, np.empty(0, np.int16), empty, empty, empty, np.empty(0, np.int32),
+                       None, None, None, None, False)
+    # Views of the arrays' buffers (no copies), shifted in place.
+    s, e, w = np.frombuffer(start), np.frombuffer(end), np.frombuffer(wall_s)
+    line_arr, code_arr = np.frombuffer(lines, np.int32), np.frombuffer(st, np.int16)
+    _check_span(path, s, e, line_arr)
+    iso = reader.kind != "seconds"
+    epoch = 0.0
+    clock = s
+    if iso:
+        k = int(np.argmin(w))
+        epoch, wall0, instant0 = _epochs(reader, float(w[k]), float(s[k]), day_start_hour)
+        s -= instant0
+        e -= instant0
+        if reader.kind == "aware":
+            w -= wall0
+            clock = w
+    del w, wall_s
+    _check_overlaps(path, names, code_arr, s, e, line_arr)
+
+    def col(a: array, dtype, name: str) -> np.ndarray | None:
+        return np.frombuffer(a, dtype) if optional[name] is not None else None
+
+    return RealLog(path, "cycles", names, code_arr, s, e, clock, line_arr, col(op, np.int32, "operator"),
+                   col(wd, np.int8, "weekday"), col(sh, np.int8, "shift"), col(sf, np.float64, "speed_factor"),
+                   iso, epoch, rows_read=n)
+
+
+def _check_overlaps(path: Path, names, codes: np.ndarray, start: np.ndarray, end: np.ndarray,
+                    line: np.ndarray) -> None:
+    """Refuse a cycle that starts before the previous cycle of its station ended."""
+    order = np.lexsort((start, codes))
+    c = codes[order]
+    same = c[1:] == c[:-1]
+    bad = np.flatnonzero(same & (start[order][1:] < end[order][:-1] - _TOUCHING_S))
     if bad.size:
-        k = int(bad[0])
-        raise TwinError(f"log {path} line {k + 2}, column end: the cycle ends at or before its start "
-                        f"(duration {end[k] - start[k]:g} s); durations must be positive")
-    iso = iso_flags == {True}
-    epoch = _epoch_for(float(start.min()), day_start_hour) if iso else 0.0
-
-    def optional(name, parse):
-        if name not in index:
-            return None
-        out = []
-        for k, r in enumerate(body):
-            cell = r[index[name]].strip()
-            out.append(parse(cell, k + 2) if cell else -1)
-        return np.array(out)
-
-    def p_operator(cell, line):
-        if not cell.isdigit():
-            raise TwinError(f"log {path} line {line}, column operator: {cell!r} is not an operator number")
-        return int(cell)
-
-    def p_weekday(cell, line):
-        c = cell.lower()[:3]
-        if c not in WEEKDAYS:
-            raise TwinError(f"log {path} line {line}, column weekday: {cell!r} is not mon..fri")
-        return WEEKDAYS.index(c)
-
-    def p_shift(cell, line):
-        c = cell.lower()
-        if c not in SHIFTS:
-            raise TwinError(f"log {path} line {line}, column shift: {cell!r} is not am, midday or pm")
-        return SHIFTS.index(c)
-
-    def p_speed(cell, line):
-        try:
-            v = float(cell)
-        except ValueError:
-            raise TwinError(f"log {path} line {line}, column speed_factor: {cell!r} is not a number") from None
-        if not 0.0 < v < 10.0:
-            raise TwinError(f"log {path} line {line}, column speed_factor: {v} is out of range")
-        return v
-
-    speed = optional("speed_factor", p_speed)
-    if "idle_before_s" in index and "station" in index:
-        # A twin trace: a robot row spans its blocked wait too; the cycle is the working time.
-        for k, r in enumerate(body):
-            if r[index["station"]].strip() == "robot":
-                try:
-                    end[k] -= float(r[index["idle_before_s"]])
-                except ValueError:
-                    raise TwinError(f"log {path} line {k + 2}, column idle_before_s: not a number") from None
-    return RealLog(path, "cycles", station, start - epoch, end - epoch, optional("operator", p_operator),
-                   optional("weekday", p_weekday), optional("shift", p_shift),
-                   None if speed is None else speed.astype(float), iso, epoch, rows_read=n)
+        a, b = order[bad[0]], order[bad[0] + 1]
+        raise TwinError(f"log {path} line {int(line[b])}, column start: station {names[int(codes[b])]!r} starts a "
+                        f"cycle {float(end[a] - start[b]):g} s before its previous cycle (line {int(line[a])}) "
+                        "ends; cycles of one station cannot overlap (two machines need two station names)")
 
 
-def _read_completions(path, body, index, break_threshold_s, day_start_hour) -> RealLog:
-    n = len(body)
-    station = np.array([r[index["station"]].strip() for r in body])
-    ts = np.empty(n)
-    iso_flags = set()
-    for k, r in enumerate(body):
-        ts[k], f = _parse_time(r[index["timestamp"]], k + 2, "timestamp", path)
-        iso_flags.add(f)
-    if len(iso_flags) > 1:
-        raise TwinError(f"log {path}: timestamps mix ISO 8601 and seconds; use one kind throughout")
-    iso = iso_flags == {True}
-    epoch = _epoch_for(float(ts.min()), day_start_hour) if iso else 0.0
-    ts = ts - epoch
-    starts, ends, names, stoppages = [], [], [], {}
-    for name in dict.fromkeys(station):
-        rows = np.flatnonzero(station == name)
-        t = ts[rows]
-        order = np.argsort(t, kind="stable")
-        t = t[order]
-        gaps = np.diff(t)
+def _read_completions(path, rows, index, reader: _Reader, break_threshold_s, day_start_hour) -> RealLog:
+    width = len(index)
+    i_st, i_ts = index["station"], index["timestamp"]
+    codes: dict[str, int] = {}
+    st, lines, wall_s, ts = array("h"), array("i"), array("d"), array("d")
+    for line, cells in rows:
+        _checked_width(reader, line, cells, width)
+        st.append(_station(cells, i_st, codes, reader, line))
+        w, t = reader.time(cells[i_ts], line, "timestamp")
+        wall_s.append(w)
+        ts.append(t)
+        lines.append(line)
+    n = len(st)
+    names = tuple(codes)
+    code_arr, line_arr = np.frombuffer(st, np.int16), np.frombuffer(lines, np.int32)
+    t, w = np.frombuffer(ts), np.frombuffer(wall_s)
+    if n == 0:
+        empty = np.empty(0)
+        return RealLog(path, "completions", names, code_arr, empty, empty, empty, line_arr, None, None, None,
+                       None, False)
+    _check_span(path, t, t, line_arr)
+    iso = reader.kind != "seconds"
+    epoch = 0.0
+    if iso:
+        k = int(np.argmin(w))
+        epoch, wall0, instant0 = _epochs(reader, float(w[k]), float(t[k]), day_start_hour)
+        t, w = t - instant0, w - wall0
+    aware = reader.kind == "aware"
+    out = {"codes": [], "start": [], "end": [], "clock": [], "line": []}
+    stoppages = {}
+    for code, name in enumerate(names):
+        rows_k = np.flatnonzero(code_arr == code)
+        order = rows_k[np.argsort(t[rows_k], kind="stable")]
+        tk = t[order]
+        gaps = np.diff(tk)
         if gaps.size and np.any(gaps <= 0):
-            k = int(rows[order][1:][np.flatnonzero(gaps <= 0)[0]])
-            raise TwinError(f"log {path} line {k + 2}, column timestamp: station {name!r} completes twice at "
-                            "the same instant; completion gaps must be positive")
-        threshold = break_threshold_s if break_threshold_s is not None else (
-            5.0 * float(np.median(gaps)) if gaps.size else np.inf)
+            j = int(np.flatnonzero(gaps <= 0)[0])
+            raise TwinError(f"log {path} line {int(line_arr[order[j + 1]])}, column timestamp: station {str(name)!r} "
+                            f"completes twice at the same instant (also line {int(line_arr[order[j]])}); "
+                            "completion gaps must be positive")
+        threshold = break_threshold_s if break_threshold_s is not None else stoppage_threshold(gaps)
         keep = gaps <= threshold
         stoppages[name] = int((~keep).sum())
-        starts.append(t[:-1][keep])
-        ends.append(t[1:][keep])
-        names.append(np.full(int(keep.sum()), name))
-    return RealLog(path, "completions", np.concatenate(names), np.concatenate(starts), np.concatenate(ends),
-                   None, None, None, None, iso, epoch, stoppages, rows_read=n)
+        out["codes"].append(np.full(int(keep.sum()), code, np.int16))
+        out["start"].append(tk[:-1][keep])
+        out["end"].append(tk[1:][keep])
+        out["clock"].append((w[order] if aware else tk)[:-1][keep])
+        out["line"].append(line_arr[order][1:][keep])
+    cat = {k: np.concatenate(v) for k, v in out.items()}
+    return RealLog(path, "completions", names, cat["codes"], cat["start"], cat["end"],
+                   cat["clock"] if aware else cat["start"], cat["line"], None, None, None, None, iso, epoch,
+                   stoppages, rows_read=n)

@@ -10,6 +10,8 @@ __all__ = ["plot_validation"]
 
 
 def plot_validation(samples: dict, directory: Path) -> list[Path]:
+    """One PNG per station in ``directory``: histograms and CDFs of the real and
+    twin cycle times [s]; ``samples`` maps a station to (real (n,), twin (m,))."""
     from twin.rl.plots import plt, save_figure
 
     directory.mkdir(parents=True, exist_ok=True)
@@ -17,6 +19,8 @@ def plot_validation(samples: dict, directory: Path) -> list[Path]:
     for name, (real, twin) in samples.items():
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
         lo, hi = np.percentile(np.concatenate([real, twin]), [0.5, 99.5])
+        if not hi > lo:  # all times (nearly) equal: a bin range of +-0.5 s around them
+            lo, hi = lo - 0.5, hi + 0.5
         bins = np.linspace(lo, hi, 60)
         axes[0].hist(real, bins, alpha=0.55, density=True, label="real")
         axes[0].hist(twin, bins, alpha=0.55, density=True, label="twin")

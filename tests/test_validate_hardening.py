@@ -1,0 +1,498 @@
+"""Validation hardening: numbers and times in logs, one human model, real time zones, large logs."""
+
+import csv
+import dataclasses
+import inspect
+import json
+import math
+import os
+import subprocess
+import sys
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from twin.config import load_config
+from twin.control import StaticController
+from twin.errors import TwinError
+from twin.human.station import HumanStation
+from twin.line import Line
+from twin.line.sim import write_trace
+from twin.motion.routine import MotionParams
+from twin.validate import compare, logs, parse_station_map, robot_time_model
+from twin.validate.calibrate import Fit, calibrate
+from twin.validate.compare import conditions, ks_distance, replay_human, validate
+from twin.validate.logs import MAX_LOG_SPAN_S, read_log, stoppage_threshold
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _write(tmp_path, text, name="log.csv", encoding="utf-8"):
+    path = tmp_path / name
+    path.write_bytes(text.encode(encoding))
+    return path
+
+
+def _validate(path, cfg, **kw):
+    from twin.robot.backends import CalibratedBackend
+
+    model, _ = robot_time_model(cfg)
+    log = read_log(path, day_start_hour=cfg.line.day_start_hour, progress=False)
+    return validate(log, cfg, CalibratedBackend(cfg, table=model.table), model, parse_station_map(None), 0.05,
+                    progress=False, **kw)[0]
+
+
+def _trace(tmp_path, calibrated, cfg, days=2, seed=0, name="trace.csv"):
+    line = Line(cfg, calibrated, np.random.default_rng(seed), days=days)
+    line.run(StaticController())
+    path = tmp_path / name
+    write_trace(path, line.trace)
+    return path, line
+
+
+# -- 1. numbers in logs ----------------------------------------------------------------------
+
+CYCLES = "station,start,end\nrobot,0,50\n"
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (CYCLES + "robot,nan,100\n", "line 3, column start: 'nan' is not a finite time"),
+        (CYCLES + "robot,50,inf\n", "line 3, column end: 'inf' is not a finite time"),
+        (CYCLES + "robot,-inf,100\n", "line 3, column start: '-inf' is not a finite time"),
+        (CYCLES + "robot,50,1e300\n", "line 3, column end: 1e300 s is out of range"),
+        (CYCLES + f"robot,50,{MAX_LOG_SPAN_S * 1.01:.0f}\n", "line 3, column end: .* is out of range"),
+        (CYCLES + "robot,-10,20\n", "line 3, column start: -10 is negative"),
+        ("station,timestamp\nrobot,10\nrobot,NaN\n", "line 3, column timestamp: 'NaN' is not a finite time"),
+        ("station,timestamp\nrobot,10\nrobot,-5\n", "line 3, column timestamp: -5 is negative"),
+        (("station,start,end\nrobot,2026-03-02T06:00:00,2026-03-02T06:00:50\n"
+          "robot,3026-03-02T06:00:00,3026-03-02T06:00:50\n"), "line 3, column start: .*year 3026 is out of range"),
+        (("station,start,end\nrobot,1901-03-04T06:00:00,1901-03-04T06:00:50\n"
+          "robot,2026-03-02T06:00:00,2026-03-02T06:00:50\n"), "line 3: the log spans 125.0 years from line 2"),
+        ("station,start,end\nrobot,١٢,50\n", "line 2, column start: '١٢' is neither seconds nor"),
+        ("station,start,end,speed_factor\nrobot,0,50,5.0\n",
+         (f"line 2, column speed_factor: 5 is outside the cell's physical range "
+          f"{MotionParams().speed_min:g} .. {MotionParams().speed_max:g}")),
+        ("station,start,end,speed_factor\nrobot,0,50,0.4\n", "line 2, column speed_factor: 0.4 is outside"),
+        ("station,start,end,speed_factor\nrobot,0,50,nan\n", "line 2, column speed_factor: 'nan' is not a finite"),
+        ("station,start,end,speed_factor\nrobot,0,50,fast\n", "line 2, column speed_factor: 'fast' is not a number"),
+        ("station,start,end,idle_before_s\nrobot,0,50,nan\n", "line 2, column idle_before_s: 'nan' is not a finite"),
+        ("station,start,end,idle_before_s\nrobot,0,50,-1\n", "line 2, column idle_before_s: -1 is negative"),
+        ("station,start,end,idle_before_s\nrobot,0,50,50\n",
+         "line 2, column idle_before_s: the wait 50 s is not shorter than the row's duration 50 s"),
+        ("station,start,end,operator\nrobot,0,50,١\n", "line 2, column operator: '١' is not an operator number"),
+        ("station,start,end,operator\nrobot,0,50,+1\n", "line 2, column operator: '\\+1' is not an operator"),
+        ("station,start,end,operator\nrobot,0,50,1.0\n", "line 2, column operator: '1.0' is not an operator"),
+        ("station,start,end,weekday\nrobot,0,50,monkey\n", "line 2, column weekday: 'monkey' is not mon..fri"),
+        ("station,start,end,weekday\nrobot,0,50,sat\n", "line 2, column weekday: 'sat' is not mon..fri; the twin's"),
+        ("station,start,end\n,0,50\n", "line 2, column station: the station name is empty"),
+        ("station,start,end,start\nrobot,0,50,0\n", "line 1: column 'start' appears twice"),
+        ("station,start,end\nrobot,0,50\n\nrobot,50,100\n", "line 3: a blank line before more rows"),
+    ],
+)
+def test_bad_numbers_and_times_give_one_line_errors_naming_line_and_column(tmp_path, text, message):
+    with pytest.raises(TwinError, match=message) as info:
+        read_log(_write(tmp_path, text), progress=False)
+    assert "\n" not in str(info.value) and str(info.value).startswith("log ")
+
+
+def test_a_nan_timestamp_fails_at_once_instead_of_simulating_forever(tmp_path):
+    # Today's bug: the span became NaN and the line simulation never ended.
+    path = _write(tmp_path, "station,timestamp\nrobot,10\nrobot,nan\nhuman,30\nhuman,80\n")
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--log", str(path)], capture_output=True,
+                          text=True, timeout=120, check=False)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("twin: error: log ") and "line 3, column timestamp" in proc.stderr
+    assert proc.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, 0.0, -5.0])
+def test_break_threshold_must_be_finite_and_positive(tmp_path, value):
+    path = _write(tmp_path, "station,timestamp\nrobot,10\nrobot,60\n")
+    with pytest.raises(TwinError, match="--break-threshold must be a finite number of seconds > 0"):
+        read_log(path, break_threshold_s=value, progress=False)
+
+
+def test_file_errors_are_twin_errors(tmp_path):
+    with pytest.raises(TwinError, match="not found"):
+        read_log(tmp_path / "missing.csv")
+    with pytest.raises(TwinError, match="is not a file"):
+        read_log(tmp_path)
+    binary = tmp_path / "bin.csv"
+    binary.write_bytes(b"station,start,end\nrobot,0,50\nrobot,\xff\xfe,1\n")
+    with pytest.raises(TwinError, match="not UTF-8 text"):
+        read_log(binary)
+
+
+def test_station_map_mistakes_are_refused():
+    with pytest.raises(TwinError, match="same station 'x'"):
+        parse_station_map("robot=x,human=x")
+    with pytest.raises(TwinError, match="names robot twice"):
+        parse_station_map("robot=a,robot=b")
+
+
+# -- 2. one human model ------------------------------------------------------------------------
+
+MODELS = [
+    {"fatigue_model": "linear"},
+    {"fatigue_model": "recovery"},
+    {"fatigue_model": "linear", "variability_cv": 0.05},
+    {"fatigue_model": "recovery", "variability_cv": 0.05},
+]
+
+
+@pytest.mark.parametrize("human", MODELS, ids=lambda h: "-".join(f"{v}" for v in h.values()))
+def test_the_twins_own_trace_validates_with_each_fatigue_model(tmp_path, calibrated, human):
+    cfg = load_config(overrides={"human": human})
+    path, _ = _trace(tmp_path, calibrated, cfg, days=3)
+    result = _validate(path, cfg)
+    assert result["format"] == "cycles" and result["pass"], result["stations"]
+    assert abs(result["stations"]["human"]["bias_pct"]) < 0.5
+    assert abs(result["stations"]["robot"]["bias_pct"]) < 0.5
+
+
+def test_validation_replays_the_line_s_own_human_cycle_times(tmp_path, calibrated):
+    # No variability: the replay through HumanStation.work_cycle gives back every human cycle of the line.
+    cfg = load_config(overrides={"human": {"fatigue_model": "recovery"}})
+    path, _ = _trace(tmp_path, calibrated, cfg, days=1)
+    log = read_log(path, progress=False)
+    cond = conditions(log, cfg)
+    rows = np.flatnonzero(log.rows_of("human"))
+    ct, x = replay_human(log, cond, cfg, rows, np.random.default_rng(0))
+    np.testing.assert_allclose(ct, log.duration[rows], rtol=1e-6)
+    assert 0.0 <= x.min() and x.max() < 1.0 and x.max() > 0.5
+
+
+def test_start_cycle_is_work_cycle_with_the_slot(calibrated):
+    from twin.human.calendar import Calendar
+
+    cfg = load_config(overrides={"human": {"fatigue_model": "recovery", "variability_cv": 0.1}})
+    slot = Calendar(cfg.line).shift(4)
+    a, b = HumanStation(cfg), HumanStation(cfg)
+    ra, rb = np.random.default_rng(3), np.random.default_rng(3)
+    for t in (slot.start_s + 10.0, slot.start_s + 80.0, slot.start_s + 200.0):
+        _, ct = a.start_cycle(slot, t, ra)
+        assert b.work_cycle(slot.operator_id, slot.weekday, slot.shift, slot.index, slot.start_s, t, rb)[0] == ct
+
+
+def test_calibrate_fits_the_recovery_model_the_config_names(tmp_path, calibrated):
+    cfg = load_config(overrides={"human": {"fatigue_model": "recovery"}})
+    ops = tuple(dataclasses.replace(op, base_ct_s=56.0) if op.id == 2 else op for op in cfg.operators)
+    path, _ = _trace(tmp_path, calibrated, dataclasses.replace(cfg, operators=ops), days=3)
+    assert not _validate(path, cfg)["pass"]
+    log = read_log(path, progress=False)
+    model, base = robot_time_model(cfg)
+    fitted, _ = calibrate(log, cfg, conditions(log, cfg), model, parse_station_map(None), base, progress=False)
+    assert fitted.human.fatigue_model == "recovery"
+    assert fitted.operator(2).base_ct_s == pytest.approx(56.0, rel=0.005)
+    assert fitted.operator(1).base_ct_s == pytest.approx(40.0, rel=0.005)
+    assert fitted.operator(1).fatigue_end == pytest.approx(1.2, abs=0.01)
+    result = _validate(path, fitted)
+    assert result["pass"] and abs(result["stations"]["human"]["bias_pct"]) < 0.5
+
+
+def test_calibrate_refuses_a_fatigue_model_it_cannot_fit(tmp_path, calibrated):
+    cfg = load_config()
+    cfg = dataclasses.replace(cfg, human=dataclasses.replace(cfg.human, fatigue_model="exotic"))
+    log = read_log(_write(tmp_path, "station,start,end\nhuman,0,45\nhuman,45,90\nhuman,90,135\n"), progress=False)
+    model, base = robot_time_model(cfg)
+    with pytest.raises(TwinError, match="calibrate fits eq. 4 with the linear or recovery fatigue model; "
+                                        "human.fatigue_model = 'exotic' cannot be fitted"):
+        calibrate(log, cfg, conditions(log, cfg), model, parse_station_map(None), base, progress=False)
+
+
+# -- 3. calendars in real time zones -----------------------------------------------------------
+
+_READ_SCRIPT = """
+import json, sys, time
+from twin.config import load_config
+from twin.validate.logs import read_log
+from twin.validate.compare import conditions
+assert time.tzname != ("UTC", "UTC") or sys.argv[2] == "UTC", time.tzname
+cfg = load_config()
+log = read_log(sys.argv[1], progress=False)
+c = conditions(log, cfg)
+print(json.dumps({"weekday": c.weekday.tolist(), "shift": c.shift.tolist(), "operator": c.operator.tolist(),
+                  "progress": c.progress.round(9).tolist(), "duration": log.duration.round(9).tolist(),
+                  "start": log.start.round(9).tolist(), "epoch": log.epoch}))
+"""
+
+
+def _zone(name, posix):
+    return name if Path("/usr/share/zoneinfo", name).is_file() else posix
+
+
+ZONES = ["UTC", _zone("Europe/Berlin", "CET-1CEST,M3.5.0,M10.5.0/3"),
+         _zone("America/New_York", "EST5EDT,M3.2.0,M11.1.0")]
+
+# Friday 2026-03-27 and Monday 2026-03-30, around the EU spring change of Sunday 2026-03-29.
+DST_NAIVE = """station,start,end
+robot,2026-03-27T06:00:00,2026-03-27T06:00:50
+human,2026-03-27T06:00:50,2026-03-27T06:01:34
+robot,2026-03-27T23:59:30,2026-03-28T00:00:20
+robot,2026-03-30T06:30:00,2026-03-30T06:30:50
+human,2026-03-30T14:10:00,2026-03-30T14:10:45
+"""
+DST_AWARE = """station,start,end
+robot,2026-03-27T06:00:00+01:00,2026-03-27T06:00:50+01:00
+human,2026-03-27T06:00:50+01:00,2026-03-27T06:01:34+01:00
+robot,2026-03-27T23:59:30+01:00,2026-03-28T00:00:20+01:00
+robot,2026-03-30T06:30:00+02:00,2026-03-30T06:30:50+02:00
+human,2026-03-30T14:10:00+02:00,2026-03-30T13:10:45+01:00
+"""
+
+
+def _read_in_zone(path, zone):
+    env = dict(os.environ, TZ=zone, PYTHONPATH=str(ROOT))
+    proc = subprocess.run([sys.executable, "-c", _READ_SCRIPT, str(path), zone], capture_output=True, text=True,
+                          env=env, check=True)
+    return json.loads(proc.stdout)
+
+
+@pytest.mark.parametrize("text", [DST_NAIVE, DST_AWARE], ids=["naive", "offsets"])
+def test_iso_logs_read_the_same_in_every_machine_time_zone(tmp_path, text):
+    path = _write(tmp_path, text)
+    results = [_read_in_zone(path, zone) for zone in ZONES]
+    assert results[1] == results[0] and results[2] == results[0]
+    r = results[0]
+    assert r["weekday"] == [4, 4, 4, 0, 0]  # Friday x 3 (23:59 is still Friday's PM shift), then Monday
+    assert r["shift"] == [0, 0, 2, 0, 1]
+    assert r["operator"] == [1, 1, 3, 2, 3]  # the next week's order is 231
+    assert r["duration"] == [50.0, 44.0, 50.0, 50.0, 45.0]
+    assert r["progress"][3] == pytest.approx(0.5 / 8)
+
+
+def test_utc_offsets_give_real_durations_and_wall_clock_conditions(tmp_path):
+    naive = read_log(_write(tmp_path, DST_NAIVE, "n.csv"), progress=False)
+    aware = read_log(_write(tmp_path, DST_AWARE, "a.csv"), progress=False)
+    cfg = load_config()
+    cn, ca = conditions(naive, cfg), conditions(aware, cfg)
+    assert cn.weekday.tolist() == ca.weekday.tolist() and cn.shift.tolist() == ca.shift.tolist()
+    np.testing.assert_allclose(cn.progress, ca.progress)
+    np.testing.assert_allclose(naive.duration, aware.duration)
+    # The real instants: Monday 06:30+02:00 is 3 days less an hour after Friday 06:00+01:00.
+    assert aware.start[3] - aware.start[0] == pytest.approx(3 * 86400 + 1800 - 3600)
+    assert naive.start[3] - naive.start[0] == pytest.approx(3 * 86400 + 1800)
+    assert naive.epoch == aware.epoch == (datetime(2026, 3, 27, 6) - datetime(1970, 1, 1)).total_seconds()
+
+
+def _iso_trace(tmp_path, calibrated, cfg, days, name="iso.csv"):
+    """A twin trace with ISO timestamps from Monday 2026-03-02 06:00, weekends skipped
+    (a cycle running into a weekend ends its duration later, not after the weekend)."""
+    from datetime import timedelta
+
+    path, line = _trace(tmp_path, calibrated, cfg, days=days)
+    rows = list(csv.reader(path.read_text().splitlines()))
+    for r in rows[1:]:
+        day, rest = divmod(float(r[0]), 86400.0)
+        start = datetime(2026, 3, 2, 6) + timedelta(days=int(day) // 5 * 7 + int(day) % 5, seconds=rest)
+        end = start + timedelta(seconds=float(r[1]) - float(r[0]))
+        r[0], r[1] = start.isoformat(timespec="microseconds"), end.isoformat(timespec="microseconds")
+    out = tmp_path / name
+    out.write_text("\n".join(",".join(r) for r in rows) + "\n")
+    return out, line
+
+
+def test_an_iso_log_over_a_weekend_is_compared_over_its_working_days(tmp_path, calibrated):
+    cfg = load_config()
+    path, line = _iso_trace(tmp_path, calibrated, cfg, days=7)  # Monday .. Friday, Monday, Tuesday
+    result = _validate(path, cfg)
+    assert result["pass"]
+    takt = result["takt"]
+    assert takt["available_h"] == pytest.approx(7 * 24, abs=0.1)
+    assert takt["twin_throughput_per_h"] == pytest.approx(takt["real_throughput_per_h"], rel=0.01)
+    assert takt["real_throughput_per_h"] == pytest.approx(line.counters.finished / (7 * 24), rel=0.01)
+
+
+def test_a_weekend_cycle_names_its_line_and_day(tmp_path):
+    path = _write(tmp_path, "station,start,end\nrobot,2026-03-27T06:00:00,2026-03-27T06:00:50\n"
+                            "robot,2026-03-28T12:00:00,2026-03-28T12:00:50\n")
+    with pytest.raises(TwinError, match="line 3: a cycle on Saturday 2026-03-28"):
+        conditions(read_log(path, progress=False), load_config())
+
+
+def test_mixed_offset_and_naive_timestamps_are_refused(tmp_path):
+    path = _write(tmp_path, "station,start,end\nrobot,2026-03-27T06:00:00+01:00,2026-03-27T06:00:50+01:00\n"
+                            "robot,2026-03-27T06:00:50,2026-03-27T06:01:40+01:00\n")
+    with pytest.raises(TwinError, match="line 3, column start: '2026-03-27T06:00:50' has no UTC offset but line 2, "
+                                        "column start does"):
+        read_log(path, progress=False)
+
+
+# -- 4. small ones -----------------------------------------------------------------------------
+
+def test_a_utf8_byte_order_mark_is_stripped(tmp_path):
+    log = read_log(_write(tmp_path, "\ufeffstation,start,end\nrobot,0,50\n"), progress=False)
+    assert log.names == ("robot",) and log.duration.tolist() == [50.0]
+
+
+def test_duplicate_completion_names_the_station_plainly(tmp_path):
+    with pytest.raises(TwinError) as info:
+        read_log(_write(tmp_path, "station,timestamp\nrobot,10\nhuman,12\nrobot,10\n"), progress=False)
+    message = str(info.value)
+    assert "line 4, column timestamp: station 'robot' completes twice at the same instant (also line 2)" in message
+    assert "np.str_" not in message
+
+
+def test_overlapping_cycles_of_one_station_name_both_lines(tmp_path):
+    path = _write(tmp_path, "station,start,end\nrobot,0,50\nhuman,10,55\nrobot,40,90\n")
+    with pytest.raises(TwinError, match="line 4, column start: station 'robot' starts a cycle 10 s before its "
+                                        "previous cycle \\(line 2\\) ends"):
+        read_log(path, progress=False)
+    read_log(_write(tmp_path, "station,start,end\nrobot,0,50\nrobot,50,90\n", "touching.csv"), progress=False)
+
+
+def test_standard_errors_from_too_few_rows_are_undefined(tmp_path, calibrated):
+    cfg = load_config()
+    log = read_log(_write(tmp_path, "station,start,end,speed_factor\nrobot,0,50,1.0\nrobot,50,99,1.2\n"),
+                   progress=False)
+    model, base = robot_time_model(cfg)
+    _, fits = calibrate(log, cfg, conditions(log, cfg), model, parse_station_map(None), base, progress=False)
+    (fit,) = fits
+    assert fit.n == 2 and math.isnan(fit.stderr)
+    assert "+- undefined" in fit.describe() and fit.to_dict()["stderr"] is None
+    assert "+- 0.0100" in Fit("x", 1.0, 0.01, 5).describe()
+
+
+def test_ks_distance_is_stable_under_tiny_shifts_and_symmetric():
+    rng = np.random.default_rng(5)
+    # Values on a millisecond grid, half-way points included: rounding to the millisecond flips them.
+    a = np.round(rng.normal(45.0, 1.0, 400), 3) + 0.0005
+    b = np.round(rng.normal(45.1, 1.0, 300), 3)
+    b[:150] = a[:150]
+    below = a - 5e-10  # just under the half-way points: a shift of 1e-9 crosses them
+    for x, y in ((a, b), (b, a), (below, b), (b, below), (a, a), (np.full(10, 45.0), np.full(7, 45.0))):
+        base = ks_distance(x, y)
+        assert ks_distance(x + 1e-9, y) == base and ks_distance(x - 1e-9, y) == base
+        assert ks_distance(y, x) == base
+    assert ks_distance(a, a) == 0.0 and ks_distance(np.full(10, 45.0), np.full(7, 45.0) + 1e-9) == 0.0
+    assert ks_distance(np.array([1.0, 2.0]), np.array([3.0, 4.0])) == 1.0
+
+
+# -- 5. one stoppage threshold -----------------------------------------------------------------
+
+def test_one_stoppage_threshold_for_real_and_twin_gaps(monkeypatch, tmp_path):
+    assert compare.stoppage_threshold is logs.stoppage_threshold
+    assert "5.0 *" not in inspect.getsource(compare) and "stoppage_threshold(g)" in inspect.getsource(compare)
+    assert stoppage_threshold(np.array([1.0, 2.0, 3.0])) == 10.0 and stoppage_threshold(np.array([])) == math.inf
+    monkeypatch.setattr(logs, "STOPPAGE_FACTOR", 2.0)
+    log = read_log(_write(tmp_path, "station,timestamp\nrobot,0\nrobot,10\nrobot,20\nrobot,45\n"), progress=False)
+    assert log.stoppages == {"robot": 1}
+
+
+# -- 6. large logs -----------------------------------------------------------------------------
+
+def _reference_read(path):
+    """The old reader's plain parse (whole file in memory), for naive timestamps."""
+    rows = list(csv.reader(Path(path).read_text().splitlines()))
+    header = [{"t_start_s": "start", "t_end_s": "end"}.get(c, c) for c in rows[0]]
+    idx = {c: i for i, c in enumerate(header)}
+
+    def t(text):
+        try:
+            return float(text)
+        except ValueError:
+            return (datetime.fromisoformat(text) - datetime(1970, 1, 1)).total_seconds()
+
+    start = np.array([t(r[idx["start"]]) for r in rows[1:]])
+    end = np.array([t(r[idx["end"]]) for r in rows[1:]])
+    station = np.array([r[idx["station"]] for r in rows[1:]])
+    if "idle_before_s" in idx:
+        end -= np.array([float(r[idx["idle_before_s"]]) if s == "robot" else 0.0 for r, s in zip(rows[1:], station)])
+    op = np.array([int(r[idx["operator"]]) if r[idx["operator"]] else -1 for r in rows[1:]])
+    sf = np.array([float(r[idx["speed_factor"]]) if r[idx["speed_factor"]] else -1.0 for r in rows[1:]])
+    return station, start, end, op, sf
+
+
+@pytest.mark.parametrize("iso", [False, True])
+def test_the_streaming_reader_gives_the_old_readers_columns(tmp_path, calibrated, iso):
+    cfg = load_config()
+    # One day of the twin: with ISO timestamps, Monday 2026-03-02 from 06:00.
+    path = _iso_trace(tmp_path, calibrated, cfg, days=1)[0] if iso else _trace(tmp_path, calibrated, cfg, days=1)[0]
+    station, start, end, op, sf = _reference_read(path)
+    log = read_log(path, progress=False)
+    epoch = (datetime(2026, 3, 2, 6) - datetime(1970, 1, 1)).total_seconds() if iso else 0.0
+    assert log.rows_read == len(station) and log.epoch == epoch and log.iso == iso
+    assert log.station.tolist() == station.tolist()
+    np.testing.assert_allclose(log.start, start - epoch, atol=1e-6)
+    np.testing.assert_allclose(log.end, end - epoch, atol=1e-6)
+    assert log.operator.tolist() == op.tolist() and log.speed_factor.tolist() == sf.tolist()
+    assert log.codes.dtype == np.int16 and log.weekday.dtype == np.int8 and log.shift.dtype == np.int8
+    assert log.start.dtype == np.float64 and log.operator.dtype == np.int32
+
+
+def test_the_reader_streams_the_file(monkeypatch, tmp_path):
+    src = inspect.getsource(logs)
+    assert "read_text" not in src and "splitlines" not in src
+
+
+# -- 7. progress -------------------------------------------------------------------------------
+
+class _Recorder:
+    def __init__(self):
+        self.calls, self.updates = [], 0
+
+    def __call__(self, total, desc, unit="it", progress=True, initial=0):
+        self.calls.append((desc, unit, progress, total, initial))
+        recorder = self
+
+        class Bar:
+            def update(self, n=1):
+                recorder.updates += n
+
+            def close(self):
+                pass
+
+        return Bar()
+
+
+def test_reading_and_validating_a_large_log_show_progress(monkeypatch, tmp_path, calibrated):
+    cfg = load_config()
+    path, _ = _trace(tmp_path, calibrated, cfg, days=1)
+    rec = _Recorder()
+    monkeypatch.setattr(logs, "bar", rec)
+    monkeypatch.setattr(compare, "bar", rec)
+    monkeypatch.setattr(logs, "LARGE_LOG_ROWS", 500)
+    monkeypatch.setattr(logs, "_PROGRESS_EVERY", 250)
+    monkeypatch.setattr(compare, "LARGE_LOG_ROWS", 500)
+    log = read_log(path)
+    assert rec.calls and rec.calls[0][:3] == ("reading trace.csv", "rows", True) and rec.updates > 0
+    n = int(log.rows_of("robot").sum() + log.rows_of("human").sum())
+    rec.calls.clear()
+    _validate(path, cfg)
+    assert rec.calls[-1][:4] == ("validating", "rows", False, n)  # progress=False reaches the bar
+    rec.calls.clear()
+    from twin.robot.backends import CalibratedBackend
+
+    model, base = robot_time_model(cfg)
+    validate(log, cfg, CalibratedBackend(cfg, table=model.table), model, parse_station_map(None), 0.05)
+    assert rec.calls[-1][:4] == ("validating", "rows", True, n)
+    rec.calls.clear()
+    calibrate(log, cfg, conditions(log, cfg), model, parse_station_map(None), base)
+    assert rec.calls[-1][:3] == ("calibrating", "rows", True)
+
+
+# -- 8. the README's completions example -------------------------------------------------------
+
+README_COMPLETIONS = """station,timestamp
+robot,49.97
+human,93.97
+robot,99.94
+human,143.94
+robot,149.91
+human,193.91
+robot,199.88
+"""
+
+
+def test_the_corrected_readme_completions_example_validates(tmp_path):
+    # The operator takes each product as the robot delivers it and needs 44 s, so the human's
+    # completions follow the robot's pace; the gaps include the starved time.
+    cfg = load_config()
+    result = _validate(_write(tmp_path, README_COMPLETIONS), cfg)
+    assert result["pass"] and result["format"] == "completions"
+    assert {k: s["n"] for k, s in result["stations"].items()} == {"robot": 3, "human": 2}
+    assert result["takt"]["real_throughput_per_h"] == pytest.approx(result["takt"]["twin_throughput_per_h"])
