@@ -62,8 +62,9 @@ def test_whole_event_trace_of_a_small_hand_checked_case():
         (250, R, "start"), (280, R, "blocked"), (340, H, "done"), (340, H, "take"),
         (350, R, "deliver"), (350, R, "start"),
     ]
-    robot = [(r[0], r[1], r[7], r[8], r[9], r[10]) for r in line.trace if r[2] == R]
-    human = [(r[0], r[1], r[7], r[8], r[9], r[10]) for r in line.trace if r[2] == H]
+    fields = ("t_start_s", "t_end_s", "cycle_time_s", "idle_before_s", "buffer_after", "product_id")
+    robot = [tuple(getattr(r, f) for f in fields) for r in line.trace if r.station == R]
+    human = [tuple(getattr(r, f) for f in fields) for r in line.trace if r.station == H]
     # (t_start, t_end, cycle_time, idle_before, buffer_after, product)
     assert robot == [(0, 40, 40, 0, 1, 0), (40, 80, 40, 0, 1, 1), (80, 120, 40, 0, 2, 2),
                      (120, 160, 40, 0, 2, 3), (160, 250, 40, 50, 2, 4), (250, 350, 40, 60, 2, 5)]
@@ -71,7 +72,7 @@ def test_whole_event_trace_of_a_small_hand_checked_case():
     totals = line_report(line)["totals"]
     assert totals["robot_idle_s"] == 110 and totals["human_idle_s"] == 40 and totals["products"] == 3
     # Shift attribution by start time: 120 s shifts.
-    shifts = [(r[4], r[2]) for r in line.trace]
+    shifts = [(r.shift, r.station) for r in line.trace]
     assert ("am", R) in shifts and ("midday", R) in shifts and ("pm", R) in shifts
 
 
@@ -131,7 +132,7 @@ def _mean_robot_ct_over_first_shift(cfg, backend):
     while not line.done and line.t_robot < shift_s:
         line.step(speeds[k % len(speeds)])
         k += 1
-    robot = [r[7] for r in line.trace if r[2] == "robot" and r[0] < shift_s]
+    robot = [r.cycle_time_s for r in line.trace if r.station == "robot" and r.t_start_s < shift_s]
     return np.mean(robot), len(robot)
 
 

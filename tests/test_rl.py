@@ -15,13 +15,13 @@ from gymnasium.utils.env_checker import check_env
 import twin  # noqa: F401  (registers twin/WorkCell-v0)
 from twin.config import load_config
 from twin.errors import TwinError
-from twin.rl.agent import DQNAgent
-from twin.rl.checkpoint import save_atomic
-from twin.rl.envs import DmWorkCell, GymWorkCell
-from twin.rl.mdp import OBS_NAMES, WorkCellMDP, reward_range
-from twin.rl.normalize import MinMaxNormalizer
-from twin.rl.policy import load_policy_controller
-from twin.rl.train import METRICS_HEADER, train
+from twin.dqn.agent import DQNAgent
+from twin.dqn.checkpoint import save_atomic
+from twin.env.envs import DmWorkCell, GymWorkCell
+from twin.env.mdp import OBS_NAMES, WorkCellMDP, reward_range
+from twin.dqn.normalize import MinMaxNormalizer
+from twin.dqn.policy import load_policy_controller
+from twin.experiments.train import METRICS_HEADER, train
 
 SHORT = {"line": {"shift_hours": 0.25}, "dqn": {"episodes": 4, "checkpoint_every": 1, "batch_size": 8,
                                                 "target_sync": 20}}

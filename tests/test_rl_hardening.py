@@ -23,13 +23,13 @@ import twin  # noqa: F401  (registers twin/WorkCell-v0)
 import twin.progress
 from twin.config import load_config
 from twin.errors import TwinError
-from twin.rl import studies
-from twin.rl.checkpoint import load_checked, save_atomic
-from twin.rl.envs import DmWorkCell, GymWorkCell
-from twin.rl.evaluate import evaluate
-from twin.rl.plots import plt, save_figure
-from twin.rl.policy import load_policy_controller
-from twin.rl.train import train
+from twin.experiments import studies
+from twin.dqn.checkpoint import load_checked, save_atomic
+from twin.env.envs import DmWorkCell, GymWorkCell
+from twin.experiments.evaluate import evaluate
+from twin.experiments.plots import plt, save_figure
+from twin.dqn.policy import load_policy_controller
+from twin.experiments.train import train
 
 SHORT = {"line": {"shift_hours": 0.25}, "dqn": {"episodes": 2, "checkpoint_every": 1, "batch_size": 8,
                                                 "target_sync": 20}}
@@ -132,8 +132,8 @@ def test_a_file_without_checksum_is_refused_until_sealed(tmp_path, cfg, finished
     torch.save(obj, tmp_path / "policy.pt")
     with pytest.raises(TwinError, match="has no checksum: it was written by an older twin; retrain it, or") as err:
         load_policy_controller(tmp_path, cfg)
-    assert "python -m twin.rl.checkpoint" in str(err.value) and "\n" not in str(err.value)
-    proc = subprocess.run([sys.executable, "-m", "twin.rl.checkpoint", str(tmp_path / "policy.pt")],
+    assert "python -m twin.dqn.checkpoint" in str(err.value) and "\n" not in str(err.value)
+    proc = subprocess.run([sys.executable, "-m", "twin.dqn.checkpoint", str(tmp_path / "policy.pt")],
                           capture_output=True, text=True)
     assert proc.returncode == 0 and "sealed" in proc.stdout
     sealed = torch.load(tmp_path / "policy.pt", weights_only=True)
@@ -214,7 +214,7 @@ def test_two_runs_started_into_one_folder_do_not_interleave(tmp_path):
         import sys
         from twin.config import load_config
         from twin.errors import TwinError
-        from twin.rl.train import train
+        from twin.experiments.train import train
         cfg = load_config(overrides={dict(SHORT, dqn={**SHORT['dqn'], 'episodes': 6})!r})
         try:
             train(cfg, {str(out)!r}, seed=int(sys.argv[1]), progress=False)
@@ -539,7 +539,7 @@ def test_grid_shows_runs_done_and_writes_atomically(monkeypatch, tmp_path, calib
 
 
 def test_an_interrupted_run_releases_its_folder(tmp_path, cfg, monkeypatch):
-    import twin.rl.train as train_module
+    import twin.experiments.train as train_module
 
     calls = {"n": 0}
     original = train_module.WorkCellMDP.step

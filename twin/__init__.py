@@ -16,7 +16,17 @@ def _register_envs() -> None:
     import gymnasium
 
     if "twin/WorkCell-v0" not in gymnasium.registry:
-        gymnasium.register(id="twin/WorkCell-v0", entry_point="twin.rl.envs:GymWorkCell")
+        gymnasium.register(id="twin/WorkCell-v0", entry_point="twin.env.envs:GymWorkCell")
+
+
+
+def _register_controllers() -> None:
+    # A trained DQN policy is the controller kind named by a path; torch is
+    # imported only when one is built.
+    from twin.control.registry import is_path, register_controller
+
+    register_controller("policy", "twin.dqn.policy:policy_controller", matches=is_path)
 
 
 _register_envs()
+_register_controllers()

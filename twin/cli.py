@@ -178,7 +178,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from twin.config import load_config
-    from twin.control.factory import make_controller
+    from twin.control.registry import make_controller
     from twin.io import check_output_file
     from twin.line import Line, line_report, write_trace
     from twin.robot.backends import make_backend
@@ -186,7 +186,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     trace_path = check_output_file(args.trace, "--trace", (".csv",)) if args.trace else None
     cfg = load_config(args.config, _line_overrides(args), flags=_LINE_FLAGS)
     backend = make_backend(args.backend, cfg, Path(args.mjcf or _cell_xml()), progress=_progress_message)
-    controller = make_controller(args.policy, cfg, backend)
+    controller = make_controller(args.policy, cfg, backend.table)
     line = Line(cfg, backend, np.random.default_rng(args.seed), days=args.days, trace=bool(args.trace))
     t0 = time.perf_counter()
     line.run(controller, progress=True)
@@ -223,7 +223,7 @@ def _add_simulate(sub) -> None:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from twin.config import load_config
-    from twin.rl.train import train
+    from twin.experiments.train import train
 
     overrides = {"dqn": {"episodes": args.episodes}} if args.episodes is not None else None
     cfg = load_config(args.config, overrides, flags={"dqn.episodes": "--episodes"})
@@ -257,7 +257,7 @@ def _add_train(sub) -> None:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from twin.config import load_config
     from twin.io import check_output_dir
-    from twin.rl.evaluate import evaluate, plot_evaluation
+    from twin.experiments.evaluate import evaluate, plot_evaluation
     from twin.robot.backends import make_backend
 
     plots = check_output_dir(args.plots, "--plots") if args.plots else None
@@ -271,26 +271,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result))
         return 0
-    _print_evaluation(result, cfg.line.target_per_hour, args.weeks, args.backend, args.seed)
+    from twin.experiments.evaluate import print_evaluation
+
+    print_evaluation(result, cfg.line.target_per_hour, args.weeks, args.backend, args.seed)
     return 0
-
-
-def _print_evaluation(result: dict, target_per_hour: float, weeks: int, backend: str, seed: int) -> None:
-    static = result["policies"]["static"]["totals"]
-    print(f"{weeks} weeks at {target_per_hour:.0f}/h, backend {backend}, seed {seed}")
-    print(f"{'policy':<28} {'products':>8} {'robot idle h':>12} {'human idle h':>12} {'idle vs static':>14} "
-          f"{'score':>10} {'80/h products':>13} {'80/h idle h':>11}")
-    for name, r in result["policies"].items():
-        t, h = r["totals"], r["demand_80"]["totals"]
-        change = (t["idle_s"] / static["idle_s"] - 1) * 100 if static["idle_s"] else 0.0
-        print(f"{name:<28} {t['products']:>8} {t['robot_idle_s'] / 3600:>12.2f} {t['human_idle_s'] / 3600:>12.2f} "
-              f"{change:>+13.1f}% {r['score']:>10.0f} {h['products']:>13} {h['idle_s'] / 3600:>11.2f}")
-    for key in ("by_weekday", "by_shift_order"):
-        print(f"idle [h] and products {key.replace('_', ' ')}:")
-        for name, r in result["policies"].items():
-            cells = "  ".join(f"{g}: {(v['robot_idle_s'] + v['human_idle_s']) / 3600:.2f} h / {v['products']}"
-                              for g, v in r[key].items())
-            print(f"  {name:<26} {cells}")
 
 
 def _add_evaluate(sub) -> None:
@@ -311,7 +295,7 @@ def _add_evaluate(sub) -> None:
 
 def _cmd_study(args: argparse.Namespace) -> int:
     from twin.config import load_config
-    from twin.rl import studies
+    from twin.experiments import studies
 
     out = Path(args.out or f"runs/study-{args.study}")
     cfg = load_config(args.config)
@@ -475,8 +459,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     fitted, fits = calibrate(log, cfg, cond, model, station_map, base_scale)
     write_text_atomic(out, "# Fitted by `twin calibrate` to " + str(log.path) + "\n" + config_to_toml(fitted))
     for f in fits:
-        se = f"{f.stderr:.4f}" if math.isfinite(f.stderr) else "undefined (n < 3)"
-        print(f"{f.name:<40} {f.value:10.4f} +- {se}  (n = {f.n})")
+        print(f.describe())
     for fb in cond.fallbacks:
         print(f"fallback: {fb}")
     print(f"wrote {out}")
@@ -507,7 +490,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from twin.bench import print_bench, run_bench, run_line_bench
 
     if args.rl:
-        from twin.rl.bench import run_rl_bench
+        from twin.experiments.bench import run_rl_bench
 
         result = run_rl_bench()
     elif args.line:

@@ -9,19 +9,17 @@
 
   (a fuller buffer slows the robot, an emptier one speeds it up), then inverts
   the robot's measured CT(SF) curve (the calibrated table, swept from the
-  physics) to get SF, clipped to the config's bounds. A learned policy is the
-  third kind (``twin.rl``).
+  physics) to get SF, clipped to the config's bounds. A trained DQN policy
+  is another kind (:mod:`twin.dqn.policy`); :mod:`twin.control.registry` names them all.
 """
 
 from __future__ import annotations
 
 from twin.config import TwinConfig
-from twin.line.sim import Observation
+from twin.control.base import Observation
 from twin.robot.table import CycleTable
 
-__all__ = ["StaticController", "FeedbackController", "CONTROLLERS"]
-
-CONTROLLERS = ("static", "feedback")
+__all__ = ["StaticController", "FeedbackController", "static_controller", "feedback_controller"]
 
 
 class StaticController:
@@ -60,3 +58,13 @@ class FeedbackController:
         aim = self._cct * (1.0 + self._fb.buffer_gain * (obs.bc - self._fb.buffer_target))
         sf = self._table.speed_for_cycle_time(aim, self._cure)
         return min(max(sf, self._lo), self._hi)
+
+
+def static_controller(spec: str, cfg: TwinConfig, cycle_times=None) -> StaticController:
+    """The registry's builder for ``static``: SF = 1, the paper's benchmark."""
+    return StaticController(1.0)
+
+
+def feedback_controller(spec: str, cfg: TwinConfig, cycle_times: CycleTable) -> FeedbackController:
+    """The registry's builder for ``feedback``: it inverts ``cycle_times``, the robot's measured CT(SF)."""
+    return FeedbackController(cfg, cycle_times)

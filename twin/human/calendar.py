@@ -13,7 +13,28 @@ from dataclasses import dataclass
 
 from twin.config import SHIFTS, WEEKDAYS, LineConfig
 
-__all__ = ["Calendar", "ShiftSlot", "rotate_order"]
+__all__ = ["Calendar", "ShiftSlot", "rotate_order", "working_day", "civil_weekday", "SECONDS_PER_DAY",
+           "DAYS_PER_WEEK"]
+
+SECONDS_PER_DAY = 86400.0
+"""A wall-clock day [s] (real logs' dates; the twin's working day is 3 x shift_hours)."""
+DAYS_PER_WEEK = 7
+"""A civil week, weekends included (real logs' dates)."""
+_EPOCH_WEEKDAY = 3
+"""1970-01-01 was a Thursday (0 = Monday)."""
+
+
+def working_day(first_weekday: int, day: int) -> tuple[int, int]:
+    """(weekday 0 = Mon .. 4 = Fri, weeks since the start) of working day ``day``
+    (0-based) of a run whose first day is ``first_weekday``; the weekend is a pause."""
+    absolute = first_weekday + day
+    return absolute % len(WEEKDAYS), absolute // len(WEEKDAYS)
+
+
+def civil_weekday(epoch_day):
+    """Weekday (0 = Monday .. 6 = Sunday) of the date ``epoch_day`` days after
+    1970-01-01; an int or an integer array."""
+    return (epoch_day + _EPOCH_WEEKDAY) % DAYS_PER_WEEK
 
 
 def rotate_order(order: str, weeks: int) -> str:
@@ -68,12 +89,11 @@ class Calendar:
         slot = self._cache.get(index)
         if slot is None:
             day, shift = divmod(index, len(SHIFTS))
-            absolute = self._first_weekday + day
-            week = absolute // len(WEEKDAYS)
+            weekday, week = working_day(self._first_weekday, day)
             order = rotate_order(self._order, week)
             slot = ShiftSlot(
                 day=day,
-                weekday=absolute % len(WEEKDAYS),
+                weekday=weekday,
                 week=week,
                 shift=shift,
                 operator_id=int(order[shift]),

@@ -29,55 +29,50 @@ import io
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
 from pathlib import Path
 
 import numpy as np
 
 from twin.config import TwinConfig
+from twin.control.base import Observation
 from twin.human.calendar import Calendar
 from twin.human.station import HumanStation
 from twin.io import write_text_atomic
 from twin.robot.backends import RobotBackend
 
-__all__ = ["Line", "Observation", "CycleOutcome", "TRACE_HEADER", "write_trace"]
+__all__ = ["Line", "Observation", "CycleOutcome", "TraceRow", "TRACE_HEADER", "write_trace"]
 
-TRACE_HEADER = (
-    "t_start_s", "t_end_s", "station", "weekday", "shift", "operator", "speed_factor",
-    "cycle_time_s", "idle_before_s", "buffer_after", "product_id",
-)
+class TraceRow(NamedTuple):
+    """One completed station cycle (a row of ``twin simulate --trace``; see the README's "Booking")."""
+
+    t_start_s: float
+    """Start of the cycle [s]: the robot's cycle start, or the human's take."""
+    t_end_s: float
+    """End of the cycle [s]: the robot's place done, or the human's product done."""
+    station: str
+    """"robot" or "human"."""
+    weekday: str
+    """mon..fri of the shift the cycle is booked to (the one on duty at its start)."""
+    shift: str
+    """am, midday or pm."""
+    operator: int
+    """Operator on duty."""
+    speed_factor: float | str
+    """The robot's SF; "" on human rows."""
+    cycle_time_s: float
+    """Working time [s] (blocked or starved time excluded)."""
+    idle_before_s: float
+    """Robot: blocked before the place step; human: starved before the take [s]."""
+    buffer_after: int
+    """Products in the buffer right after the robot's place or the human's take."""
+    product_id: int | str
+    """The product's number; "" for a scrapped robot cycle."""
+
+
+TRACE_HEADER = TraceRow._fields
+"""The CSV header of a trace: the field names of :class:`TraceRow`."""
 ROBOT, HUMAN = "robot", "human"
-
-
-@dataclass(frozen=True)
-class Observation:
-    """What a controller sees at the start of a robot cycle (paper §3, plus time).
-
-    Times in seconds; ``bc`` in products.
-    """
-
-    ct: float
-    """The robot's last cycle time (working time)."""
-    tct: float
-    """Target cycle time: time left in the shift / products still needed; once the
-    shift's target is met, any pace meets it, and TCT is the robot's own last CT."""
-    cct: float
-    """The collaborator's (human's) last cycle time."""
-    it: float
-    """Robot idle (blocked) time in the last robot cycle."""
-    cit: float
-    """Collaborator idle (starved) time during the last robot cycle."""
-    sf: float
-    """The speed factor of the last cycle."""
-    bc: int
-    """Products in the buffer now."""
-    shift_progress: float
-    """Fraction of the current shift elapsed, 0..1."""
-    weekday: int
-    """0 = Monday .. 4 = Friday."""
-    shift: int
-    """0 = AM, 1 = midday, 2 = PM."""
-    t: float
-    """Line time [s]."""
 
 
 @dataclass(frozen=True)
@@ -158,7 +153,7 @@ class Line:
         self.done = False
         self.counters = _Counters()
         self.shifts: dict[int, _ShiftTotals] = {}
-        self.trace: list[tuple] = []
+        self.trace: list[TraceRow] = []
         self.events: list[tuple[float, str, str]] = []
         # human state
         self._h_busy = False
@@ -240,8 +235,8 @@ class Line:
         self.backend.human_done(t)
         if self._keep_trace:
             info = self.calendar.shift(shift_index)
-            self.trace.append((t_take, t, HUMAN, info.weekday_name, info.shift_name, operator,
-                               "", ct, idle, buffer_after, pid))
+            self.trace.append(TraceRow(t_take, t, HUMAN, info.weekday_name, info.shift_name, operator,
+                                       "", ct, idle, buffer_after, pid))
         if self._keep_events:
             self._event(t, HUMAN, "done")
 
@@ -318,8 +313,8 @@ class Line:
         totals.robot_ct_sum += ct
         totals.robot_cycles += 1
         if self._keep_trace:
-            self.trace.append((t0, t_end, ROBOT, shift.weekday_name, shift.shift_name, shift.operator_id,
-                               sf, ct, blocked, len(self.buffer), pid if delivered else ""))
+            self.trace.append(TraceRow(t0, t_end, ROBOT, shift.weekday_name, shift.shift_name, shift.operator_id,
+                                       sf, ct, blocked, len(self.buffer), pid if delivered else ""))
         # A starved operator takes the new product at once.
         self._human_until(t_end)
         self._sf, self._ct, self._it = sf, ct, blocked
@@ -355,7 +350,7 @@ class Line:
                     shown = days
 
 
-def write_trace(path: str | Path, rows: list[tuple]) -> None:
+def write_trace(path: str | Path, rows: list[TraceRow]) -> None:
     """Write trace ``rows`` as CSV with :data:`TRACE_HEADER`, atomically."""
     path = Path(path)
     buf = io.StringIO()
@@ -363,7 +358,8 @@ def write_trace(path: str | Path, rows: list[tuple]) -> None:
     writer.writerow(TRACE_HEADER)
     for r in rows:
         writer.writerow((
-            f"{r[0]:.6f}", f"{r[1]:.6f}", r[2], r[3], r[4], r[5],
-            "" if r[6] == "" else f"{r[6]:.6g}", f"{r[7]:.6f}", f"{r[8]:.6f}", r[9], r[10],
+            f"{r.t_start_s:.6f}", f"{r.t_end_s:.6f}", r.station, r.weekday, r.shift, r.operator,
+            "" if r.speed_factor == "" else f"{r.speed_factor:.6g}", f"{r.cycle_time_s:.6f}",
+            f"{r.idle_before_s:.6f}", r.buffer_after, r.product_id,
         ))
     write_text_atomic(path, buf.getvalue())

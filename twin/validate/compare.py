@@ -28,7 +28,7 @@ import numpy as np
 from twin.config import WEEKDAYS, TwinConfig
 from twin.control.controllers import StaticController
 from twin.errors import TwinError
-from twin.human.calendar import Calendar, rotate_order
+from twin.human.calendar import DAYS_PER_WEEK, SECONDS_PER_DAY, Calendar, civil_weekday, rotate_order
 from twin.human.station import HumanStation
 from twin.line.sim import Line
 from twin.progress import bar
@@ -74,10 +74,10 @@ def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
     t = log.clock
     fallbacks = []
     if log.iso:
-        days = np.floor(t / 86400.0).astype(np.int64)
-        epoch_day = math.floor(log.epoch / 86400.0)  # days since 1970-01-01, a Thursday
-        wd_cal = (epoch_day + days + 3) % 7
-        time_of_day = t - days * 86400.0
+        days = np.floor(t / SECONDS_PER_DAY).astype(np.int64)
+        epoch_day = math.floor(log.epoch / SECONDS_PER_DAY)  # days since 1970-01-01
+        wd_cal = civil_weekday(epoch_day + days)
+        time_of_day = t - days * SECONDS_PER_DAY
         sh_cal = np.minimum((time_of_day // shift_s).astype(np.int64), 2)
         weekend = np.flatnonzero(wd_cal > 4)
         if weekend.size:
@@ -87,7 +87,7 @@ def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
                             f"working day from {cfg.line.day_start_hour:g} h); the twin's calendar runs Monday to "
                             "Friday")
         first_monday = days - wd_cal
-        week = ((first_monday - first_monday.min()) // 7).astype(np.int32)
+        week = ((first_monday - first_monday.min()) // DAYS_PER_WEEK).astype(np.int32)
         del first_monday
         shift_index = days * 3 + sh_cal
         in_shift = time_of_day - sh_cal * shift_s
@@ -297,13 +297,14 @@ def working_span(log: RealLog, cfg: TwinConfig) -> tuple[float, int | None]:
     span = float(log.end.max() - min(0.0, float(log.start.min())))
     if not log.iso:
         return span, None
-    first = (math.floor(log.epoch / 86400.0) + 3) % 7  # 1970-01-01 was a Thursday
+    first = int(civil_weekday(math.floor(log.epoch / SECONDS_PER_DAY)))
     end = float(np.max(log.clock + (log.end - log.start)))
-    days = math.floor(end / 86400.0)
-    weeks, rest = divmod(days, 7)
-    working = 5 * weeks + sum(1 for d in range(rest) if (first + d) % 7 < 5)
-    day_s = 3 * cfg.line.shift_hours * 3600.0
-    return working * day_s + min(end - days * 86400.0, day_s), (first if first < 5 else None)
+    days = math.floor(end / SECONDS_PER_DAY)
+    weeks, rest = divmod(days, DAYS_PER_WEEK)
+    n_week = len(WEEKDAYS)
+    working = n_week * weeks + sum(1 for d in range(rest) if (first + d) % DAYS_PER_WEEK < n_week)
+    day_s = Calendar(cfg.line).day_s
+    return working * day_s + min(end - days * SECONDS_PER_DAY, day_s), (first if first < n_week else None)
 
 
 def station_kinds(log: RealLog, station_map: dict[str, str]) -> np.ndarray:
@@ -350,7 +351,7 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
                      f"and SF = {cfg.robot.initial_speed}"]
         line = _simulate_span(cfg, backend, span, start_wd, seed, trace=True)
         for k, st in enumerate(STATIONS):
-            ends = np.array(sorted(r[1] for r in line.trace if r[2] == st))
+            ends = np.array(sorted(r.t_end_s for r in line.trace if r.station == st))
             g = np.diff(ends)
             g = g[g <= stoppage_threshold(g)]
             if not g.size:

@@ -42,6 +42,7 @@ import numpy as np
 
 from twin.config import SHIFTS, WEEKDAYS
 from twin.errors import TwinError
+from twin.human.calendar import SECONDS_PER_DAY
 from twin.progress import bar
 
 __all__ = ["RealLog", "read_log", "stoppage_threshold", "CYCLE_COLUMNS", "COMPLETION_COLUMNS",
@@ -54,7 +55,7 @@ _TRACE_EXTRA = {"cycle_time_s", "idle_before_s", "buffer_after"}
 
 STOPPAGE_FACTOR = 5.0
 """A completion gap longer than this x the median gap of its station is a stoppage."""
-MAX_LOG_SPAN_S = 10 * 365.25 * 86400.0
+MAX_LOG_SPAN_S = 10 * 365.25 * SECONDS_PER_DAY
 """Longest time a log may cover, and largest seconds timestamp [s]: 10 years."""
 ISO_YEARS = (1900, 2999)
 """Years an ISO 8601 timestamp may carry."""
@@ -206,7 +207,7 @@ class _Reader:
         ordinal = d.toordinal()
         if self.ref_ordinal is None:
             self.ref_ordinal = ordinal
-        wall = (ordinal - self.ref_ordinal) * 86400.0 + (d.hour * 3600 + d.minute * 60 + d.second) \
+        wall = (ordinal - self.ref_ordinal) * SECONDS_PER_DAY + (d.hour * 3600 + d.minute * 60 + d.second) \
             + d.microsecond * 1e-6
         return wall, wall if offset is None else wall - offset.total_seconds()
 
@@ -363,10 +364,10 @@ def _station(cells: list[str], i: int, codes: dict[str, int], reader: _Reader, l
 
 def _epochs(reader: _Reader, wall_min: float, instant_at_min: float, day_start_hour: float) -> tuple[float, float, float]:
     """(epoch as RealLog.epoch, its wall clock and its instant on the reader's scale) for ISO logs."""
-    day = math.floor(wall_min / 86400.0) * 86400.0 + day_start_hour * 3600.0
-    wall0 = day if day <= wall_min else day - 86400.0
+    day = math.floor(wall_min / SECONDS_PER_DAY) * SECONDS_PER_DAY + day_start_hour * 3600.0
+    wall0 = day if day <= wall_min else day - SECONDS_PER_DAY
     offset = wall_min - instant_at_min
-    return (reader.ref_ordinal - _EPOCH_ORDINAL) * 86400.0 + wall0, wall0, wall0 - offset
+    return (reader.ref_ordinal - _EPOCH_ORDINAL) * SECONDS_PER_DAY + wall0, wall0, wall0 - offset
 
 
 def _check_span(path: Path, start: np.ndarray, end: np.ndarray, line: np.ndarray) -> None:

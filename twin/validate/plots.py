@@ -12,7 +12,7 @@ __all__ = ["plot_validation"]
 def plot_validation(samples: dict, directory: Path) -> list[Path]:
     """One PNG per station in ``directory``: histograms and CDFs of the real and
     twin cycle times [s]; ``samples`` maps a station to (real (n,), twin (m,))."""
-    from twin.rl.plots import plt, save_figure
+    from twin.plotting import plt, save_figure
 
     directory.mkdir(parents=True, exist_ok=True)
     paths = []

@@ -16,14 +16,14 @@ from pathlib import Path
 import numpy as np
 
 from twin.config import TwinConfig
-from twin.control.factory import make_controller
+from twin.control.registry import make_controller
 from twin.errors import TwinError
 from twin.line.report import breakdown, line_report
 from twin.line.sim import Line
 from twin.progress import bar
-from twin.rl.mdp import check_count, check_seed, reward_of
+from twin.env.mdp import check_count, check_seed, reward_of
 
-__all__ = ["evaluate", "RAISED_DEMAND"]
+__all__ = ["evaluate", "print_evaluation", "RAISED_DEMAND"]
 
 RAISED_DEMAND = 80.0
 """The paper's raised demand [products/h] (45 s)."""
@@ -68,7 +68,7 @@ def evaluate(cfg: TwinConfig, backend, policies: list[str], weeks: int = 3, seed
         cfg = dataclasses.replace(cfg, line=dataclasses.replace(cfg.line, target_per_hour=float(target_per_hour)))
     if not policies:
         raise TwinError("no policy to evaluate; name one with --policy")
-    controllers = {name: make_controller(name, cfg, backend) for name in policies}  # refuse a bad one first
+    controllers = {name: make_controller(name, cfg, backend.table) for name in policies}  # refuse a bad one first
     raised = dataclasses.replace(cfg, line=dataclasses.replace(cfg.line, target_per_hour=RAISED_DEMAND))
     out: dict = {"weeks": weeks, "target_per_hour": cfg.line.target_per_hour, "policies": {}}
     days = weeks * 5
@@ -84,7 +84,7 @@ def evaluate(cfg: TwinConfig, backend, policies: list[str], weeks: int = 3, seed
 def plot_evaluation(result: dict, directory: Path) -> list[Path]:
     """Fig. 7, 9 and 10 as PNGs in ``directory``."""
     from twin.io import check_output_dir
-    from twin.rl.plots import plt, save_figure
+    from twin.plotting import plt, save_figure
 
     directory = check_output_dir(directory, "--plots")
     names = list(result["policies"])
@@ -138,3 +138,23 @@ def plot_evaluation(result: dict, directory: Path) -> list[Path]:
     paths.append(directory / "fig10_raised_demand.png")
     save_figure(fig, paths[-1])
     return paths
+
+
+def print_evaluation(result: dict, target_per_hour: float, weeks: int, backend: str, seed: int) -> None:
+    """Print ``twin evaluate``'s table: totals per policy at both demands, then per weekday and shift order."""
+    raised = f"{RAISED_DEMAND:.0f}/h"
+    static = result["policies"]["static"]["totals"]
+    print(f"{weeks} weeks at {target_per_hour:.0f}/h, backend {backend}, seed {seed}")
+    print(f"{'policy':<28} {'products':>8} {'robot idle h':>12} {'human idle h':>12} {'idle vs static':>14} "
+          f"{'score':>10} {raised + ' products':>13} {raised + ' idle h':>11}")
+    for name, r in result["policies"].items():
+        t, h = r["totals"], r["demand_80"]["totals"]
+        change = (t["idle_s"] / static["idle_s"] - 1) * 100 if static["idle_s"] else 0.0
+        print(f"{name:<28} {t['products']:>8} {t['robot_idle_s'] / 3600:>12.2f} {t['human_idle_s'] / 3600:>12.2f} "
+              f"{change:>+13.1f}% {r['score']:>10.0f} {h['products']:>13} {h['idle_s'] / 3600:>11.2f}")
+    for key in ("by_weekday", "by_shift_order"):
+        print(f"idle [h] and products {key.replace('_', ' ')}:")
+        for name, r in result["policies"].items():
+            cells = "  ".join(f"{g}: {(v['robot_idle_s'] + v['human_idle_s']) / 3600:.2f} h / {v['products']}"
+                              for g, v in r[key].items())
+            print(f"  {name:<26} {cells}")

@@ -4,7 +4,7 @@
 
     env = gymnasium.make("twin/WorkCell-v0", backend="calibrated")
 
-Both wrap :class:`~twin.rl.mdp.WorkCellMDP` (see it for the observation, the
+Both wrap :class:`~twin.env.mdp.WorkCellMDP` (see it for the observation, the
 actions, the rewards and the episodes) and stay picklable.
 
 The end of a day is a time limit, not a terminal state: the line would go on.
@@ -12,7 +12,7 @@ Gymnasium's ``step`` returns ``terminated=False, truncated=True`` there, and
 dm_env's a LAST step with discount 1 (:func:`dm_env.truncation`), so that
 learners bootstrap from the last observation, as ``twin train`` does.
 Gymnasium's ``step`` after the end (or before the first ``reset``) raises
-:class:`~twin.rl.mdp.EpisodeOver`; dm_env's starts the next episode, as the
+:class:`~twin.env.mdp.EpisodeOver`; dm_env's starts the next episode, as the
 ``dm_env.Environment`` interface requires.
 """
 
@@ -27,7 +27,7 @@ from dm_env import specs
 
 from twin.config import TwinConfig, load_config
 from twin.robot.backends import make_backend
-from twin.rl.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP, check_seed, reward_range
+from twin.env.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP, check_seed, reward_range
 
 __all__ = ["GymWorkCell", "DmWorkCell", "OBS_HIGH"]
 

@@ -27,7 +27,7 @@ from twin.config import TwinConfig, config_to_dict
 from twin.errors import TwinError
 from twin.io import check_output_dir, write_text_atomic
 from twin.progress import bar
-from twin.rl.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP, check_count, check_seed
+from twin.env.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP, check_count, check_seed
 
 __all__ = ["gamma_reward", "grid", "random_dataset", "grid_min_size", "GAMMAS", "REWARDS"]
 
@@ -63,14 +63,14 @@ def _run_all(fn, jobs: list, desc: str, progress: bool) -> list:
 
 
 def _config_from_dict(data: dict) -> TwinConfig:
-    from twin.config import _build  # the validated builder, also for worker processes
+    from twin.config import config_from_dict  # the validated builder, also in worker processes
 
-    return _build(TwinConfig, data, "<study>")
+    return config_from_dict(data, "<study>")
 
 
 # -- Fig. 8 -------------------------------------------------------------------------
 def _train_one(args: tuple[dict, str, int, int, bool]) -> tuple[str, float, list[dict]]:
-    from twin.rl.train import train
+    from twin.experiments.train import train
 
     data, out, seed, episodes, force = args
     cfg = _config_from_dict(data)
@@ -85,7 +85,7 @@ def gamma_reward(cfg: TwinConfig, out: Path, episodes: int | None = None, seed: 
 
     A run folder that holds a run is refused (before any training) unless ``force``.
     """
-    from twin.rl.train import check_learner, check_run_dir
+    from twin.experiments.train import check_learner, check_run_dir
 
     seed = check_seed(seed)
     episodes = check_count(cfg.dqn.episodes if episodes is None else episodes, "--episodes")
@@ -116,7 +116,7 @@ def gamma_reward(cfg: TwinConfig, out: Path, episodes: int | None = None, seed: 
 
 
 def _plot_gamma_reward(results, cfg: TwinConfig, path: Path) -> None:
-    from twin.rl.plots import plt, save_figure
+    from twin.plotting import plt, save_figure
 
     fig, axes = plt.subplots(2, len(REWARDS), figsize=(11, 6.5), sharex=True)
     for reward, gamma, metrics in results:
@@ -156,8 +156,8 @@ def random_dataset(cfg: TwinConfig, backend, size: int, seed: int) -> dict[str, 
 def _fit_one(args) -> tuple[int, int, int, float, float]:
     import torch
 
-    from twin.rl.agent import DQNAgent
-    from twin.rl.normalize import MinMaxNormalizer
+    from twin.dqn.agent import DQNAgent
+    from twin.dqn.normalize import MinMaxNormalizer
 
     data_cfg, size, layers, nodes, lr, data, steps, seed = args
     torch.set_num_threads(1)
@@ -217,7 +217,7 @@ def grid(cfg: TwinConfig, backend, out: Path, steps: int = 5000, seed: int = 0,
 
 
 def _plot_grid(results, sizes, path: Path) -> None:
-    from twin.rl.plots import plt, save_figure
+    from twin.plotting import plt, save_figure
 
     rows = [(layers, nodes) for layers in GRID_LAYERS for nodes in GRID_NODES]
     fig, axes = plt.subplots(1, len(sizes), figsize=(5 * len(sizes), 4), squeeze=False)

@@ -50,12 +50,12 @@ from twin.errors import TwinError
 from twin.io import check_output_dir, write_text_atomic
 from twin.progress import bar
 from twin.robot.backends import BACKENDS, make_backend
-from twin.rl.agent import DQNAgent
-from twin.rl.checkpoint import CHECKPOINT_FILE, CHECKPOINT_KIND, POLICY_FILE, POLICY_KIND, load_checked, save_atomic
-from twin.rl.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP, check_count, check_seed
-from twin.rl.normalize import MinMaxNormalizer
-from twin.rl.plots import training_curves
-from twin.rl.replay import ReplayBuffer
+from twin.dqn.agent import DQNAgent
+from twin.dqn.checkpoint import CHECKPOINT_FILE, CHECKPOINT_KIND, POLICY_FILE, POLICY_KIND, load_checked, save_atomic
+from twin.env.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP, check_count, check_seed
+from twin.dqn.normalize import MinMaxNormalizer
+from twin.experiments.plots import training_curves
+from twin.dqn.replay import ReplayBuffer
 
 __all__ = ["train", "METRICS_HEADER", "TrainResult", "episode_epsilon", "check_run_dir", "check_learner",
            "RUN_FILES", "LOCK_FILE"]

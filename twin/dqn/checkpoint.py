@@ -9,7 +9,7 @@ bit in a weight, a bound or the speed step is refused instead of silently
 running another policy. A corrupt, truncated, foreign, unsealed or mismatched
 file is a one-line :class:`TwinError`.
 
-``python -m twin.rl.checkpoint FILE...`` seals files written by an older twin
+``python -m twin.dqn.checkpoint FILE...`` seals files written by an older twin
 (no checksum) in place, without changing their contents.
 """
 
@@ -103,7 +103,7 @@ def load_checked(path: Path, kind: str, what: str) -> dict:
     stored = obj.get(CHECKSUM_KEY)
     if stored is None:
         raise TwinError(f"{what} {path} has no checksum: it was written by an older twin; retrain it, or if you "
-                        f"trust the file seal it with `python -m twin.rl.checkpoint {path}`")
+                        f"trust the file seal it with `python -m twin.dqn.checkpoint {path}`")
     try:
         actual = payload_digest(obj)
     except TypeError:
@@ -130,7 +130,7 @@ def seal_file(path: Path) -> bool:
 
 def _main(argv: list[str]) -> int:
     if not argv:
-        print("usage: python -m twin.rl.checkpoint FILE...  (seal policy.pt / checkpoint.pt files with a checksum)",
+        print("usage: python -m twin.dqn.checkpoint FILE...  (seal policy.pt / checkpoint.pt files with a checksum)",
               file=sys.stderr)
         return 2
     try:

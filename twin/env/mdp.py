@@ -29,8 +29,9 @@ import numpy as np
 
 from twin.config import WEEKDAYS, TwinConfig
 from twin.errors import TwinError
-from twin.human.calendar import rotate_order
-from twin.line.sim import CycleOutcome, Line, Observation
+from twin.human.calendar import rotate_order, working_day
+from twin.control.base import Observation
+from twin.line.sim import CycleOutcome, Line
 from twin.robot.backends import RobotBackend
 
 __all__ = ["WorkCellMDP", "OBS_NAMES", "N_ACTIONS", "observation_vector", "reward_of", "reward_range",
@@ -113,8 +114,8 @@ class WorkCellMDP:
         self._day_cfgs: dict[tuple[int, str], TwinConfig] = {}
 
     def _config_for_day(self, day: int) -> TwinConfig:
-        absolute = self._first_weekday + day
-        key = (absolute % 5, rotate_order(self.cfg.line.shift_order, absolute // 5))
+        weekday, week = working_day(self._first_weekday, day)
+        key = (weekday, rotate_order(self.cfg.line.shift_order, week))
         cfg = self._day_cfgs.get(key)
         if cfg is None:
             line = dataclasses.replace(self.cfg.line, start_weekday=WEEKDAYS[key[0]], shift_order=key[1])

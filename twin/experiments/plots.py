@@ -1,26 +1,12 @@
-"""Figures of training and evaluation (matplotlib, no display needed)."""
+"""Figures of training (the paper's Fig. 6), drawn with :mod:`twin.plotting`."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+from twin.plotting import plt, save_figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from twin.io import atomic_path  # noqa: E402
-
-__all__ = ["save_figure", "training_curves"]
-
-
-def save_figure(fig, path: Path) -> None:
-    """Save atomically (:mod:`twin.io`) and close, also when saving fails."""
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    finally:
-        plt.close(fig)
+__all__ = ["training_curves"]
 
 
 def training_curves(rows: list[dict], path: Path, title: str = "") -> None:

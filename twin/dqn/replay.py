@@ -10,7 +10,7 @@ __all__ = ["ReplayBuffer"]
 class ReplayBuffer:
     """Holds up to ``capacity`` transitions with observations of size ``obs_dim``.
 
-    Observations are stored raw (unnormalised): see :mod:`twin.rl.normalize`.
+    Observations are stored raw (unnormalised): see :mod:`twin.dqn.normalize`.
     """
 
     def __init__(self, capacity: int, obs_dim: int) -> None:

@@ -3,7 +3,7 @@
 A policy directory (``policies/<name>/`` or a ``twin train`` run directory)
 holds ``policy.pt`` (network weights, the normaliser's bounds, the action step)
 and ``config.toml``. Loading checks that the file is a twin DQN policy whose
-checksum matches its contents (:mod:`twin.rl.checkpoint`) and whose observation
+checksum matches its contents (:mod:`twin.dqn.checkpoint`) and whose observation
 layout and network shape match this twin; anything else is a one-line
 :class:`TwinError`.
 """
@@ -17,13 +17,13 @@ import torch
 
 from twin.config import TwinConfig
 from twin.errors import TwinError
-from twin.line.sim import Observation
-from twin.rl.checkpoint import POLICY_FILE, POLICY_KIND, load_checked
-from twin.rl.mdp import HOLD, N_ACTIONS, OBS_NAMES, observation_vector
-from twin.rl.network import QNetwork
-from twin.rl.normalize import MinMaxNormalizer
+from twin.control.base import Observation
+from twin.dqn.checkpoint import POLICY_FILE, POLICY_KIND, load_checked
+from twin.env.mdp import HOLD, N_ACTIONS, OBS_NAMES, observation_vector
+from twin.dqn.network import QNetwork
+from twin.dqn.normalize import MinMaxNormalizer
 
-__all__ = ["PolicyController", "load_policy_controller"]
+__all__ = ["PolicyController", "load_policy_controller", "policy_controller"]
 
 
 class PolicyController:
@@ -72,3 +72,9 @@ def load_policy_controller(path: Path, cfg: TwinConfig) -> PolicyController:
         raise TwinError(f"policy {file} has no normaliser bounds; it was saved before any training step")
     return PolicyController(net, norm, float(obj["speed_step"]), cfg.robot.speed_min, cfg.robot.speed_max,
                             name=str(path))
+
+
+def policy_controller(spec: str, cfg: TwinConfig, cycle_times=None) -> PolicyController:
+    """The controller registry's builder for the ``policy`` kind (:mod:`twin.control.registry`):
+    ``spec`` is the path of a policy directory or file; ``cycle_times`` is not needed."""
+    return load_policy_controller(Path(spec), cfg)

@@ -26,7 +26,7 @@ __all__ = ["run_rl_bench"]
 
 def _env_rate(steps: int) -> float:
     from twin.robot.backends import CalibratedBackend
-    from twin.rl.mdp import WorkCellMDP
+    from twin.env.mdp import WorkCellMDP
 
     cfg = load_config()
     mdp = WorkCellMDP(cfg, CalibratedBackend(cfg), seed=0)
@@ -44,8 +44,8 @@ def _ours_cartpole(steps: int) -> float:
     import gymnasium
     import torch
 
-    from twin.rl.agent import DQNAgent
-    from twin.rl.replay import ReplayBuffer
+    from twin.dqn.agent import DQNAgent
+    from twin.dqn.replay import ReplayBuffer
 
     torch.set_num_threads(1)
     cfg = dataclasses.replace(load_config().dqn, hidden=(64, 64), lr=1e-3, gamma=0.99)
@@ -91,7 +91,7 @@ def _sb3_cartpole(steps: int, env_id: str = "CartPole-v1") -> float | None:
 
 
 def run_rl_bench(steps: int = 20000, train_episodes: int = 6) -> dict:
-    from twin.rl.train import train
+    from twin.experiments.train import train
 
     env_rate = _env_rate(steps)
     with tempfile.TemporaryDirectory() as tmp:

@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 
 from twin.config import DQNConfig
-from twin.rl.network import QNetwork
+from twin.dqn.network import QNetwork
 
 __all__ = ["DQNAgent"]
 

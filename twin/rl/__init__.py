@@ -1,1 +1,0 @@
-"""Reinforcement learning on the twin: the MDP, its standard environments, and the DQN."""
