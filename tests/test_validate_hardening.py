@@ -477,15 +477,15 @@ def test_reading_and_validating_a_large_log_show_progress(monkeypatch, tmp_path,
 
 # -- 8. the README's completions example -------------------------------------------------------
 
-README_COMPLETIONS = """station,timestamp
-robot,49.97
-human,93.97
-robot,99.94
-human,143.94
-robot,149.91
-human,193.91
-robot,199.88
-"""
+def _readme_block(after: str) -> str:
+    """The first fenced block in the README after the line starting with ``after``."""
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    rest = text[text.index(after):]
+    start = rest.index("```\n") + 4
+    return rest[start:rest.index("```", start)]
+
+
+README_COMPLETIONS = _readme_block("**(b) completions**")
 
 
 def test_the_corrected_readme_completions_example_validates(tmp_path):
