@@ -104,7 +104,7 @@ def test_the_infeed_pose_jitters_with_the_seed(cell):
         cell.reset()
         index, pos, yaw = cell._spawn(np.random.default_rng(seed))
         poses.append((pos.copy(), yaw))
-        cell._park(index)
+        cell.pool.park(index)
     (p0, y0), (p1, y1) = poses
     assert 0 < np.linalg.norm(p0 - p1) < 0.009 and y0 != y1
 
@@ -123,7 +123,7 @@ def test_a_weak_cup_drops_the_part_at_high_speed_and_the_cycle_is_scrapped(tmp_p
     assert fast.operations[-1].name == "recover" and fast.fault
     assert cell.slots == {}
     # The lost product went back to the pool: the next cycles can still run.
-    assert len(cell._free) == len(cell._products)
+    assert len(cell.pool.free) == cell.pool.size
 
 
 def test_speed_factor_out_of_range_is_refused(cell):

@@ -75,7 +75,7 @@ CYCLES = "station,start,end\nrobot,0,50\n"
         ("station,start,end\nrobot,١٢,50\n", "line 2, column start: '١٢' is neither seconds nor"),
         ("station,start,end,speed_factor\nrobot,0,50,5.0\n",
          (f"line 2, column speed_factor: 5 is outside the cell's physical range "
-          f"{MotionParams().speed_min:g} .. {MotionParams().speed_max:g}")),
+          f"{MotionParams().cell_sf_min:g} .. {MotionParams().cell_sf_max:g}")),
         ("station,start,end,speed_factor\nrobot,0,50,0.4\n", "line 2, column speed_factor: 0.4 is outside"),
         ("station,start,end,speed_factor\nrobot,0,50,nan\n", "line 2, column speed_factor: 'nan' is not a finite"),
         ("station,start,end,speed_factor\nrobot,0,50,fast\n", "line 2, column speed_factor: 'fast' is not a number"),

@@ -12,7 +12,9 @@ Three figures, each against raw ``mj_step`` measured in the same run:
   cure is a clock jump, not stepped.
 
 The machine is shared and noisy, so every figure is the median of ``repeats``
-runs, and ratios matter more than absolute times.
+runs, and ratios matter more than absolute times. The steps to replay are
+recorded by :class:`StepTrace`, a listener on the physics cell
+(:mod:`twin.robot.listeners`), in a second, untimed run of the same cycles.
 """
 
 from __future__ import annotations
@@ -23,20 +25,44 @@ import time
 import mujoco
 import numpy as np
 
+from twin.robot.listeners import StepListener
 from twin.robot.physics import PhysicsCell
 
-__all__ = ["run_bench", "run_line_bench", "print_bench"]
+__all__ = ["StepTrace", "run_bench", "run_line_bench", "print_bench"]
+
+_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+class StepTrace(StepListener):
+    """A listener that keeps every stepped move as (state before it, arm ctrl rows
+    (N, 6) [rad], suction, physics steps per row), so that the very same steps can
+    be replayed through raw ``mj_step``."""
+
+    def __init__(self) -> None:
+        self.moves: list[tuple[np.ndarray, np.ndarray, float, int]] = []
+        self._start: tuple | None = None
+
+    def before_move(self, cell: PhysicsCell, ctrl_rows: np.ndarray, suction: float, substeps: int) -> None:
+        state = np.empty(mujoco.mj_stateSize(cell.model, _STATE))
+        mujoco.mj_getState(cell.model, cell.data, state, _STATE)
+        self._start = (state, ctrl_rows, float(suction), substeps)
+
+    def after_move(self, cell: PhysicsCell, rows_stepped: int) -> None:
+        state, rows, suction, substeps = self._start
+        self._start = None
+        if rows_stepped:
+            self.moves.append((state, np.array(rows[:rows_stepped]), suction, substeps))
 
 
 def _replay(cell: PhysicsCell, trace: list) -> tuple[float, int]:
     """Wall time [s] and step count of replaying ``trace`` through raw mj_step."""
     m, d = cell.model, cell.data
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     ctrl = d.ctrl
+    suction_id = cell.suction_actuator
     wall, steps = 0.0, 0
     for state, rows, suction, substeps in trace:
-        mujoco.mj_setState(m, d, state, spec)
-        ctrl[cell._suction] = suction
+        mujoco.mj_setState(m, d, state, _STATE)
+        ctrl[suction_id] = suction
         t0 = time.perf_counter()
         for row in rows:
             ctrl[:6] = row
@@ -72,10 +98,13 @@ def run_bench(speed_factor: float = 1.0, cycles: int = 2, repeats: int = 5, seed
     twin_us, raw_us, rtf, moving_wall_per_sim, cycle_wall = [], [], [], [], []
     for r in range(repeats):
         sim, wall, steps = _run_cycles(cell, speed_factor, cycles, seed + r)
-        cell.trace = []
-        _, _, traced_steps = _run_cycles(cell, speed_factor, cycles, seed + r)
-        trace, cell.trace = cell.trace, None
-        raw_wall, raw_steps = _replay(cell, trace)
+        trace = StepTrace()
+        cell.add_listener(trace)
+        try:
+            _, _, traced_steps = _run_cycles(cell, speed_factor, cycles, seed + r)
+        finally:
+            cell.remove_listener(trace)
+        raw_wall, raw_steps = _replay(cell, trace.moves)
         assert raw_steps == traced_steps == steps, "the twin must be deterministic"
         twin_us.append(wall / steps * 1e6)
         raw_us.append(raw_wall / raw_steps * 1e6)
@@ -105,12 +134,13 @@ def run_line_bench(days: int = 20, seed: int = 0) -> dict:
     from twin.config import load_config
     from twin.control import FeedbackController, StaticController
     from twin.line import Line
-    from twin.robot.backends import CalibratedBackend
+    from twin.robot.backends import CalibratedBackend, cycle_table
 
     cfg = load_config()
-    backend = CalibratedBackend(cfg)
+    table = cycle_table(cfg)
+    backend = CalibratedBackend(cfg, table=table)
     out: dict = {"days": days}
-    for controller in (StaticController(), FeedbackController(cfg, backend.table)):
+    for controller in (StaticController(), FeedbackController(cfg, table)):
         walls, decisions = [], 0
         for d in range(days):
             line = Line(cfg, backend, np.random.default_rng(seed + d), trace=False)

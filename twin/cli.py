@@ -137,7 +137,10 @@ def _cmd_cycle(args: argparse.Namespace) -> int:
 
 def _add_cycle(sub) -> None:
     p = sub.add_parser("cycle", help="run N robot cycles in MuJoCo")
-    p.add_argument("--speed", default="1.0", help="speed factor SF, dimensionless (0.5 to 3.0; default 1.0)")
+    from twin.motion.params import CELL_SF_MAX, CELL_SF_MIN
+
+    p.add_argument("--speed", default="1.0",
+                   help=f"speed factor SF, dimensionless ({CELL_SF_MIN:g} to {CELL_SF_MAX:g}; default 1.0)")
     p.add_argument("--cycles", type=_integer(1, 10_000), default=1, help="number of cycles (1 to 10000; default 1)")
     _seed_arg(p, "the infeed pose jitter")
     p.add_argument("--mjcf", default=None, help="cell scene, an MJCF file (default assets/mjcf/cell.xml)")
@@ -181,12 +184,14 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from twin.control.registry import make_controller
     from twin.io import check_output_file
     from twin.line import Line, line_report, write_trace
-    from twin.robot.backends import make_backend
+    from twin.robot.backends import cycle_table, make_backend
 
     trace_path = check_output_file(args.trace, "--trace", (".csv",)) if args.trace else None
     cfg = load_config(args.config, _line_overrides(args), flags=_LINE_FLAGS)
-    backend = make_backend(args.backend, cfg, Path(args.mjcf or _cell_xml()), progress=_progress_message)
-    controller = make_controller(args.policy, cfg, backend.table)
+    mjcf = Path(args.mjcf or _cell_xml())
+    table = cycle_table(cfg, mjcf, progress=_progress_message)
+    backend = make_backend(args.backend, cfg, mjcf, table=table)
+    controller = make_controller(args.policy, cfg, table)
     line = Line(cfg, backend, np.random.default_rng(args.seed), days=args.days, trace=bool(args.trace))
     t0 = time.perf_counter()
     line.run(controller, progress=True)
@@ -258,14 +263,15 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from twin.config import load_config
     from twin.io import check_output_dir
     from twin.experiments.evaluate import evaluate, plot_evaluation
-    from twin.robot.backends import make_backend
+    from twin.robot.backends import cycle_table, make_backend
 
     plots = check_output_dir(args.plots, "--plots") if args.plots else None
     overrides = {"line": {"target_per_hour": args.target_per_hour}} if args.target_per_hour is not None else None
     cfg = load_config(args.config, overrides, flags=_LINE_FLAGS)
-    backend = make_backend(args.backend, cfg, progress=_progress_message)
+    table = cycle_table(cfg, progress=_progress_message)
+    backend = make_backend(args.backend, cfg, table=table)
     names = [args.policy] + [b for b in ("static", "feedback") if b != args.policy]
-    result = evaluate(cfg, backend, names, weeks=args.weeks, seed=args.seed)
+    result = evaluate(cfg, backend, names, weeks=args.weeks, seed=args.seed, cycle_times=table)
     if plots:
         plot_evaluation(result, plots)
     if args.json:

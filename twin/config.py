@@ -19,6 +19,7 @@ from typing import Any
 import tomli_w
 
 from twin.errors import TwinError
+from twin.motion.params import CELL_SF_MAX, CELL_SF_MIN, MotionParams
 
 __all__ = [
     "WEEKDAYS",
@@ -88,16 +89,29 @@ class LineConfig:
 
 @dataclass(frozen=True)
 class RobotConfig:
+    """The robot as the line and its controllers see it.
+
+    ``speed_min`` .. ``speed_max`` is the **controller's** range, what a controller
+    or policy may choose; it must lie within the **cell's physical range**,
+    :data:`twin.motion.params.CELL_SF_MIN` .. ``CELL_SF_MAX`` (0.5 .. 3.0,
+    ``MotionParams.cell_sf_min`` / ``cell_sf_max``), which the physics accepts and
+    the calibrated table is swept over. The routine's defaults (``time_scale``,
+    ``cure_s``) are :class:`~twin.motion.params.MotionParams`'s.
+    """
+
     speed_min: float = field(default=0.5, metadata=_positive(max=100.0))
-    """Slowest speed factor a controller may choose."""
+    """Slowest speed factor a controller may choose (the controller's range; at
+    least the cell's ``MotionParams.cell_sf_min``)."""
     speed_max: float = field(default=1.5, metadata=_positive(max=100.0))
-    """Fastest speed factor a controller may choose."""
+    """Fastest speed factor a controller may choose (the controller's range; at
+    most the cell's ``MotionParams.cell_sf_max``)."""
     initial_speed: float = field(default=1.0, metadata=_positive(max=100.0))
     """Speed factor of the first cycle."""
-    time_scale: float = field(default=1.489, metadata=_positive(max=100.0))
-    """Nominal motion-time scale of the routine (MotionParams.time_scale)."""
-    cure_s: float = field(default=12.0, metadata={"min": 0.0, "max": 3600.0})
-    """Cure delay [s]."""
+    time_scale: float = field(default=MotionParams.time_scale, metadata=_positive(max=100.0))
+    """Nominal motion-time scale of the routine; default MotionParams.time_scale
+    (CT(1) = 50 s); `twin calibrate` fits it."""
+    cure_s: float = field(default=MotionParams.cure_s, metadata={"min": 0.0, "max": 3600.0})
+    """Cure delay [s], not scaled by speed; default MotionParams.cure_s."""
 
 
 @dataclass(frozen=True)
@@ -166,8 +180,6 @@ class DQNConfig:
     """Per-episode factor of the exploration rate (paper: 0.99)."""
     episodes: int = field(default=500, metadata={"min": 1, "max": 1_000_000})
     """Training episodes (paper: 500)."""
-    eval_episodes: int = field(default=15, metadata={"min": 1})
-    """Evaluation episodes without training (paper: 15)."""
     batch_size: int = field(default=32, metadata={"min": 1, "max": 1_000_000})
     """Minibatch per gradient step; one step after each transition (paper)."""
     replay_size: int = field(default=100_000, metadata={"min": 1, "max": 100_000_000})
@@ -217,6 +229,12 @@ class Source:
         if flag is not None:
             return f"{flag} {message}"
         return f"config {self.file}: {key} {message}"
+
+
+RETIRED_KEYS = {
+    "dqn.eval_episodes": "it was never read; `twin evaluate --weeks` sets how long a policy is evaluated",
+}
+"""Keys that older configs carry, with the reason each went: refused by name, never silently dropped."""
 
 
 def _fail(source: "Source | str", key: str, message: str) -> typing.NoReturn:
@@ -282,6 +300,9 @@ def _build(cls: type, data: dict, source: "Source | str", prefix: str = "") -> A
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
+    for key in unknown:
+        if prefix + key in RETIRED_KEYS:
+            _fail(source, prefix + key, f"is no longer a key ({RETIRED_KEYS[prefix + key]}); delete it")
     if unknown:
         _fail(source, prefix + unknown[0], f"is not a known key; known keys here: {', '.join(fields)}")
     kwargs = {}
@@ -327,12 +348,9 @@ def _validate(cfg: TwinConfig, source: "Source | str") -> TwinConfig:
         _fail(source, "robot.speed_min", f"({cfg.robot.speed_min}) is above robot.speed_max ({cfg.robot.speed_max})")
     if not cfg.robot.speed_min <= cfg.robot.initial_speed <= cfg.robot.speed_max:
         _fail(source, "robot.initial_speed", "must lie within robot.speed_min .. robot.speed_max")
-    from twin.motion.routine import MotionParams
-
-    cell = MotionParams()
-    if not (cell.speed_min <= cfg.robot.speed_min and cfg.robot.speed_max <= cell.speed_max):
+    if not (CELL_SF_MIN <= cfg.robot.speed_min and cfg.robot.speed_max <= CELL_SF_MAX):
         _fail(source, "robot.speed_min/speed_max",
-              f"must lie within the cell's physical range {cell.speed_min:g} .. {cell.speed_max:g}")
+              f"must lie within the cell's physical range {CELL_SF_MIN:g} .. {CELL_SF_MAX:g}")
     if cfg.dqn.batch_size > cfg.dqn.replay_size:
         _fail(source, "dqn.batch_size", f"({cfg.dqn.batch_size}) is larger than dqn.replay_size "
               f"({cfg.dqn.replay_size}); no minibatch could ever be drawn")

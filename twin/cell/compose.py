@@ -13,7 +13,8 @@ Composition:
     and put in where the file says ``<!-- @buffer_slots -->``;
   * ``ur5e/ur5e.xml``          - the arm, attached at the ``robot_mount`` site;
   * ``vacuum_gripper/vacuum_gripper.xml`` - the cup, attached at the arm's
-    ``flange`` site;
+    ``flange`` site (both by :func:`attach_arm_and_gripper`, which the IK's
+    arm-only model uses too);
   * ``parts/product.xml``      - ``POOL_SIZE`` products (housing + cap + join
     weld), parked on the floor behind the cell and recycled cycle to cycle, so
     the model never changes size.
@@ -32,6 +33,7 @@ __all__ = [
     "ASSETS",
     "CELL_XML",
     "POOL_SIZE",
+    "PRODUCTS_IN_FLIGHT",
     "PARK_HOUSING",
     "BUFFER_COLUMNS",
     "BUFFER_SLOT_0",
@@ -39,6 +41,7 @@ __all__ = [
     "BUFFER_MARKER_HALF",
     "BUFFER_MARKER_Z",
     "buffer_slot_positions",
+    "attach_arm_and_gripper",
     "compose_cell",
     "cell_xml_text",
 ]
@@ -46,9 +49,13 @@ __all__ = [
 ASSETS = Path(__file__).resolve().parents[2] / "assets" / "mjcf"
 CELL_XML = ASSETS / "cell.xml"
 
-POOL_SIZE = 12
-"""Products in the recycled pool: 10 buffer slots + one in the robot cell + one
-at the human station."""
+PRODUCTS_IN_FLIGHT = 2
+"""Products outside the buffer at any one time: one in the robot cell (from the
+pick on the infeed until it is placed in a slot) and one at the human station
+(from the take until the operator finishes it)."""
+POOL_SIZE = names.BUFFER_SLOTS + PRODUCTS_IN_FLIGHT
+"""Products in the recycled pool: a full buffer plus :data:`PRODUCTS_IN_FLIGHT`
+(10 + 2 = 12), so that a cycle always finds a parked product."""
 
 PARK_HOUSING = ((-0.6, 0.95, 0.025), (0.1, 0.0, 0.0))
 """Parking spot of pool product 0's housing (x, y, z) [m] and the step per
@@ -110,16 +117,23 @@ def _workcell(assets: Path) -> mujoco.MjSpec:
     return spec
 
 
+def attach_arm_and_gripper(spec: mujoco.MjSpec, mount_site: str, assets: Path = ASSETS) -> None:
+    """Attach the UR5e (``ur5e/ur5e.xml``, prefix :data:`names.ARM_PREFIX`) at the
+    site ``mount_site`` of ``spec``, and the vacuum gripper
+    (``vacuum_gripper/vacuum_gripper.xml``, prefix :data:`names.GRIPPER_PREFIX`) at
+    the arm's flange. The one way the robot is put into a model: the cell and the
+    IK's arm-only model both use it."""
+    arm = mujoco.MjSpec.from_file(str(assets / "ur5e" / "ur5e.xml"))
+    gripper = mujoco.MjSpec.from_file(str(assets / "vacuum_gripper" / "vacuum_gripper.xml"))
+    spec.site(mount_site).attach_body(arm.body("base_link"), names.ARM_PREFIX, "")
+    spec.site(names.FLANGE_SITE).attach_body(gripper.body("vacuum_gripper"), names.GRIPPER_PREFIX, "")
+
+
 def compose_cell(assets: Path = ASSETS) -> mujoco.MjSpec:
     """Return the cell as one ``MjSpec`` (not yet compiled)."""
     cell = _workcell(assets)
     cell.modelname = "twin_cell"
-    arm = mujoco.MjSpec.from_file(str(assets / "ur5e" / "ur5e.xml"))
-    gripper = mujoco.MjSpec.from_file(str(assets / "vacuum_gripper" / "vacuum_gripper.xml"))
-    cell.site("robot_mount").attach_body(arm.body("base_link"), names.ARM_PREFIX, "")
-    cell.site(names.FLANGE_SITE).attach_body(
-        gripper.body("vacuum_gripper"), names.GRIPPER_PREFIX, ""
-    )
+    attach_arm_and_gripper(cell, "robot_mount", assets)
     (x0, y0, z0), (dx, dy, _dz) = PARK_HOUSING
     for k in range(POOL_SIZE):
         product = mujoco.MjSpec.from_file(str(assets / "parts" / "product.xml"))

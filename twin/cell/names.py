@@ -15,8 +15,6 @@ __all__ = [
     "FLANGE_SITE",
     "TCP_SITE",
     "SUCTION_ACTUATOR",
-    "CUP_BODY",
-    "CUP_PAD_GEOM",
     "HOME_SITE",
     "INFEED_SITE",
     "STOCKPILE_SITE",
@@ -49,8 +47,6 @@ FLANGE_SITE = ARM_PREFIX + "flange"
 GRIPPER_PREFIX = "gripper_"
 """Prefix under which the vacuum gripper is attached at the flange."""
 TCP_SITE = GRIPPER_PREFIX + "tcp"
-CUP_BODY = GRIPPER_PREFIX + "cup"
-CUP_PAD_GEOM = GRIPPER_PREFIX + "cup_pad"
 SUCTION_ACTUATOR = GRIPPER_PREFIX + "suction"
 
 HOME_SITE = "home"

@@ -50,13 +50,14 @@ def _run(cfg: TwinConfig, backend, controller, days: int, seed: int, pbar) -> di
 
 
 def evaluate(cfg: TwinConfig, backend, policies: list[str], weeks: int = 3, seed: int = 0,
-             target_per_hour: float | None = None, progress: bool = True) -> dict:
+             target_per_hour: float | None = None, progress: bool = True, cycle_times=None) -> dict:
     """``{"policies": {NAME: {"totals", "score", "by_weekday", "by_shift_order", "days",
     "demand_80": {"totals", "score"}}}, "weeks", "target_per_hour"}``.
 
     ``target_per_hour`` [products/h], when given, replaces ``cfg.line.target_per_hour``
     (the main evaluation's demand; the raised one stays 80/h). ``progress`` shows
-    simulated days done on a terminal.
+    simulated days done on a terminal. ``cycle_times`` is the robot's CT(SF) table
+    given to controllers that invert it (default: the config's, :func:`~twin.robot.backends.cycle_table`).
     """
     weeks = check_count(weeks, "--weeks")
     seed = check_seed(seed)
@@ -68,7 +69,11 @@ def evaluate(cfg: TwinConfig, backend, policies: list[str], weeks: int = 3, seed
         cfg = dataclasses.replace(cfg, line=dataclasses.replace(cfg.line, target_per_hour=float(target_per_hour)))
     if not policies:
         raise TwinError("no policy to evaluate; name one with --policy")
-    controllers = {name: make_controller(name, cfg, backend.table) for name in policies}  # refuse a bad one first
+    if cycle_times is None:
+        from twin.robot.backends import cycle_table
+
+        cycle_times = cycle_table(cfg)
+    controllers = {name: make_controller(name, cfg, cycle_times) for name in policies}  # refuse a bad one first
     raised = dataclasses.replace(cfg, line=dataclasses.replace(cfg.line, target_per_hour=RAISED_DEMAND))
     out: dict = {"weeks": weeks, "target_per_hour": cfg.line.target_per_hour, "policies": {}}
     days = weeks * 5

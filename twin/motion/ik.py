@@ -17,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from twin.cell import names
-from twin.cell.compose import ASSETS
+from twin.cell.compose import ASSETS, attach_arm_and_gripper
 from twin.errors import TwinError
 
 __all__ = ["ArmIK", "tool_down_rotation"]
@@ -33,10 +33,7 @@ def tool_down_rotation(yaw: float) -> np.ndarray:
 
 def _arm_model(assets: Path) -> mujoco.MjModel:
     spec = mujoco.MjSpec.from_string("<mujoco><worldbody><site name='mount'/></worldbody></mujoco>")
-    arm = mujoco.MjSpec.from_file(str(assets / "ur5e" / "ur5e.xml"))
-    gripper = mujoco.MjSpec.from_file(str(assets / "vacuum_gripper" / "vacuum_gripper.xml"))
-    spec.site("mount").attach_body(arm.body("base_link"), names.ARM_PREFIX, "")
-    spec.site(names.FLANGE_SITE).attach_body(gripper.body("vacuum_gripper"), names.GRIPPER_PREFIX, "")
+    attach_arm_and_gripper(spec, "mount", assets)
     return spec.compile()
 
 

@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
 __all__ = ["JointPath", "duration", "sample"]
 
@@ -88,7 +87,3 @@ def sample(path: JointPath, total_s: float, dt: float) -> tuple[np.ndarray, np.n
     qd_ref = dq * (pieces * s_rate)[:, None]
     return q_ref, qd_ref
 
-
-def as_knots(points: npt.ArrayLike) -> np.ndarray:
-    """Knots (K, 6) [rad] as a float array."""
-    return np.asarray(points, dtype=float).reshape(-1, 6)

@@ -16,14 +16,13 @@ durations come from nominal speeds times ``MotionParams.time_scale``; the joint
 limits then stretch them (see :mod:`twin.motion.profile`). Solved paths are
 cached: only the pick of the housing, whose pose jitters cycle to cycle, is
 solved anew each cycle.
+
+:class:`MotionParams` lives in the MuJoCo-free :mod:`twin.motion.params` (the
+config reads its defaults) and is re-exported here.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
-import json
-from dataclasses import dataclass
 from functools import lru_cache
 
 import mujoco
@@ -32,76 +31,37 @@ import numpy.typing as npt
 
 from twin.cell import names
 from twin.motion.ik import ArmIK
+from twin.motion.params import (
+    CELL_SF_MAX,
+    CELL_SF_MIN,
+    VACUUM_DWELLS_PER_CYCLE,
+    MotionParams,
+)
 from twin.motion.profile import JointPath
 
-__all__ = ["MotionParams", "Routine", "HOUSING_HALF", "CAP_HALF", "OPERATIONS", "VACUUM_DWELLS_PER_CYCLE"]
+__all__ = [
+    "MotionParams", "Routine", "HOUSING_HALF", "CAP_HALF", "VACUUM_DWELLS_PER_CYCLE", "CELL_SF_MIN", "CELL_SF_MAX",
+    "OPERATIONS", "OP_PICK_UPSTREAM", "OP_PICK_COMPONENT", "OP_JOIN", "OP_GLUE", "OP_CURE", "OP_PLACE", "OP_RECOVER",
+]
 
 HOUSING_HALF = 0.025
 """Half the housing's edge [m] (assets/mjcf/parts/product.xml)."""
 CAP_HALF = (0.015, 0.01)
 """Half the cap's width and height [m]."""
-OPERATIONS = ("pick_upstream", "pick_component", "join", "glue", "cure", "place")
-VACUUM_DWELLS_PER_CYCLE = 6
-"""Suction on/off dwells in one cycle of the routine (a test counts them in the paths)."""
 
-
-@dataclass(frozen=True)
-class MotionParams:
-    """Parameters of the routine. Their hash (with the MJCF's) keys cached tables."""
-
-    time_scale: float = 1.489
-    """Multiplies every nominal move duration; calibrated so that CT(SF=1) is the
-    case study's 50 s (PAPER.md) with the cure below. `twin cycle --speed 1` checks it."""
-    cure_s: float = 12.0
-    """Cure delay after gluing [s]; a fixed process time, not scaled by SF."""
-    vacuum_s: float = 0.25
-    """Suction build-up or release dwell [s]; a pneumatic time, not scaled by SF."""
-    press_hold_s: float = 0.4
-    """Dwell holding the press force on the snap-fit [s]; not scaled by SF."""
-    clearance_m: float = 0.08
-    """Height of approach and lift above a grip or release pose [m]."""
-    transit_speed: float = 1.0
-    """Nominal mean joint speed of transits at SF = 1 [rad/s]."""
-    linear_speed: float = 0.1
-    """Nominal TCP speed of approaches and lifts at SF = 1 [m/s]."""
-    bead_speed: float = 0.06
-    """Nominal TCP speed along the glue bead at SF = 1 [m/s]."""
-    min_move_s: float = 0.6
-    """Shortest nominal move [s]."""
-    v_max: float = np.pi
-    """Joint speed limit [rad/s]: 180 deg/s, the UR5e datasheet value for all joints."""
-    a_max: float = 8.0
-    """Joint acceleration limit [rad/s^2]; UR publishes none, this is a common
-    conservative setting of the UR controller."""
-    control_dt: float = 0.01
-    """Period of the trajectory setpoints [s] (5 physics steps of 2 ms)."""
-    settle_q_tol: float = 2e-3
-    """An operation has settled when every joint is within this of its goal [rad]..."""
-    settle_qd_tol: float = 0.05
-    """...and slower than this [rad/s]."""
-    settle_timeout_s: float = 3.0
-    """Longest wait for settling before the operation counts as a fault [s]."""
-    jitter_m: float = 0.003
-    """Half-range of the housing's position jitter on the infeed [m]."""
-    jitter_rad: float = float(np.radians(3.0))
-    """Half-range of the housing's yaw jitter on the infeed [rad]."""
-    speed_min: float = 0.5
-    """Smallest accepted speed factor."""
-    speed_max: float = 3.0
-    """Largest accepted speed factor."""
-
-    @property
-    def fixed_dwell_s(self) -> float:
-        """Time of a cycle's moves that neither SF nor time_scale scales [s]: the
-        routine's vacuum dwells (on at the infeed, off in the jig, on at the
-        stockpile, off on the cure plate, on there again, off in the slot) and
-        the press hold."""
-        return VACUUM_DWELLS_PER_CYCLE * self.vacuum_s + self.press_hold_s
-
-    def digest(self) -> str:
-        """A short hash of every parameter."""
-        text = json.dumps(dataclasses.asdict(self), sort_keys=True)
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
+# The operations' names, as a cycle report gives them (and the calibrated table reads them).
+OP_PICK_UPSTREAM = "pick_upstream"
+OP_PICK_COMPONENT = "pick_component"
+OP_JOIN = "join"
+OP_GLUE = "glue"
+OP_CURE = "cure"
+OP_PLACE = "place"
+OPERATIONS = (OP_PICK_UPSTREAM, OP_PICK_COMPONENT, OP_JOIN, OP_GLUE, OP_CURE, OP_PLACE)
+"""The operations of a delivered cycle, in order."""
+OP_RECOVER = "recover"
+"""The operation that ends a scrapped cycle: release, and go home."""
+_PLACE_START = "place_start"
+"""The lift off the cure plate, the part of ``place`` that every slot shares (cached alone)."""
 
 
 def _site_positions(model: mujoco.MjModel) -> dict[str, np.ndarray]:
@@ -139,10 +99,10 @@ class Routine:
 
     def warm(self) -> None:
         """Solve every cached path now (about 0.3 s), so no cycle pays for it later."""
-        for op in ("pick_upstream", "pick_component", "join", "glue"):
+        for op in (OP_PICK_UPSTREAM, OP_PICK_COMPONENT, OP_JOIN, OP_GLUE):
             self._cached(op)
         for slot in range(names.BUFFER_SLOTS):
-            self._cached("place", slot)
+            self._cached(OP_PLACE, slot)
 
     # -- poses ---------------------------------------------------------------
     def _tcp_over_housing(self, seat: np.ndarray, press: float = 0.0) -> np.ndarray:
@@ -193,7 +153,7 @@ class Routine:
         q_grip = descend.knots[-1]
         # The lift retraces the descent, so its knots are the same IK solutions reversed.
         lift = JointPath("lift housing", descend.knots[::-1].copy(), descend.nominal_s, 1.0)
-        fixed = self._cached("pick_upstream")
+        fixed = self._cached(OP_PICK_UPSTREAM)
         return [
             self._transit("home to infeed", self.home_q, q_above, 0.0),
             descend,
@@ -204,16 +164,16 @@ class Routine:
         ]
 
     def pick_component(self) -> list[JointPath]:
-        return self._cached("pick_component")
+        return self._cached(OP_PICK_COMPONENT)
 
     def join(self) -> list[JointPath]:
-        return self._cached("join")
+        return self._cached(OP_JOIN)
 
     def glue(self) -> list[JointPath]:
-        return self._cached("glue")
+        return self._cached(OP_GLUE)
 
     def place(self, slot: int) -> list[JointPath]:
-        return self._cached("place", slot)
+        return self._cached(OP_PLACE, slot)
 
     def recover(self, q: npt.ArrayLike) -> list[JointPath]:
         """From wherever the arm is, suction off, straight up, and home."""
@@ -226,7 +186,7 @@ class Routine:
     def _slot_travel_uncached(self) -> tuple[float, float]:
         """Largest joint travel [rad] from above the cure plate to above any slot,
         and from there to home."""
-        q_from = self._cached("place_start")[0].knots[-1]
+        q_from = self._cached(_PLACE_START)[0].knots[-1]
         to_slot, to_home = 0.0, 0.0
         for k in range(names.BUFFER_SLOTS):
             above = self._up(self._tcp_over_product(self.sites[names.buffer_slot_site(k)]))
@@ -241,7 +201,7 @@ class Routine:
         jig = s[names.JIG_SITE]
         release_jig = self._tcp_over_housing(jig)
         q_above_jig, yaw_jig = self._solve_at(self._up(release_jig), 0.0, "above the jig")
-        if op == "pick_upstream":
+        if op == OP_PICK_UPSTREAM:
             down = self._linear("lower into jig", q_above_jig, self._up(release_jig), release_jig,
                                 yaw_jig, 1.0)
             q_rel = down.knots[-1]
@@ -251,7 +211,7 @@ class Routine:
         cap_grip = cap_seat + np.array([0.0, 0.0, CAP_HALF[1] - 0.0005])
         hover = self._tcp_over_product(jig) + np.array([0.0, 0.0, 0.002])
         seated = self._tcp_over_product(jig, press=0.0015)
-        if op == "pick_component":
+        if op == OP_PICK_COMPONENT:
             q_above_cap, yaw_cap = self._solve_at(self._up(cap_grip), 0.0, "above the stockpile")
             down = self._linear("descend to cap", q_above_cap, self._up(cap_grip), cap_grip, yaw_cap, 0.0)
             q_cap = down.knots[-1]
@@ -259,21 +219,21 @@ class Routine:
             q_over, yaw_over = self._solve_at(self._up(hover), 0.0, "above the housing")
             lower = self._linear("lower cap onto housing", q_over, self._up(hover), hover, yaw_over, 1.0)
             return [
-                self._transit("jig to stockpile", self._cached("pick_upstream")[-1].knots[-1],
+                self._transit("jig to stockpile", self._cached(OP_PICK_UPSTREAM)[-1].knots[-1],
                               q_above_cap, 0.0),
                 down, self._dwell("suction on", q_cap, 1.0, p.vacuum_s), up,
                 self._transit("stockpile to jig", up.knots[-1], q_over, 1.0),
                 lower,
             ]
-        q_hover = self._cached("pick_component")[-1].knots[-1]
+        q_hover = self._cached(OP_PICK_COMPONENT)[-1].knots[-1]
         yaw_hover = self.ik.grip_yaw(hover, 0.0)
-        if op == "join":
+        if op == OP_JOIN:
             press = self._linear("press cap", q_hover, hover, seated, yaw_hover, 1.0, speed=0.01)
             return [press, self._dwell("hold press", press.knots[-1], 1.0, p.press_hold_s)]
-        q_seated = self._cached("join")[-1].knots[-1]
+        q_seated = self._cached(OP_JOIN)[-1].knots[-1]
         cure = s[names.CURE_SITE]
         release_cure = self._tcp_over_product(cure, press=0.0005)
-        if op == "glue":
+        if op == OP_GLUE:
             lift = self._linear("lift product", q_seated, seated, self._up(seated), yaw_hover, 1.0)
             start = self._tcp_over_product(s[names.GLUE_START_SITE])
             end = self._tcp_over_product(s[names.GLUE_END_SITE])
@@ -290,14 +250,14 @@ class Routine:
                 down,
                 self._dwell("suction off", down.knots[-1], 0.0, p.vacuum_s),
             ]
-        if op == "place_start":
-            q_cure = self._cached("glue")[-1].knots[-1]
+        if op == _PLACE_START:
+            q_cure = self._cached(OP_GLUE)[-1].knots[-1]
             yaw_cure = self.ik.grip_yaw(release_cure, 0.0)
             lift = self._linear("lift from cure", q_cure, release_cure, self._up(release_cure), yaw_cure, 1.0)
             return [lift]
-        if op == "place":
-            q_cure = self._cached("glue")[-1].knots[-1]
-            lift = self._cached("place_start")[0]
+        if op == OP_PLACE:
+            q_cure = self._cached(OP_GLUE)[-1].knots[-1]
+            lift = self._cached(_PLACE_START)[0]
             slot_seat = s[names.buffer_slot_site(slot)]
             release_slot = self._tcp_over_product(slot_seat)
             q_above_slot, yaw_slot = self._solve_at(self._up(release_slot), 0.0, f"above buffer slot {slot}")

@@ -33,7 +33,7 @@ import numpy as np
 
 from twin.cell import names
 from twin.config import TwinConfig
-from twin.control.factory import make_controller
+from twin.control.registry import make_controller
 from twin.errors import TwinError
 from twin.human.calendar import Calendar
 from twin.io import check_output_file
@@ -42,7 +42,8 @@ from twin.progress import bar
 from twin.render.hud import HudState, draw_hud, draw_progress
 from twin.render.renderer import VIDEO, OffscreenRenderer, check_camera, project
 from twin.render.video import Mp4Writer
-from twin.robot.backends import PhysicsBackend
+from twin.robot.backends import PhysicsBackend, cycle_table
+from twin.robot.listeners import StepListener
 
 __all__ = ["FrameClock", "RecordingBackend", "Recording", "record", "render_video", "check_clip",
            "MAX_VIDEO_S", "MAX_SPEEDUP", "MAX_FPS", "MAX_FRAMES", "MAX_LINE_DAYS"]
@@ -110,8 +111,11 @@ def check_clip(seconds: float, fps: int, speedup: float, start_s: float, day_s: 
     return n
 
 
-class FrameClock:
-    """Keeps the physics state at each of ``n`` frame times ``t0 + k dt`` [s]."""
+class FrameClock(StepListener):
+    """Keeps the physics state at each of ``n`` frame times ``t0 + k dt`` [s]: a
+    listener on the physics cell (``cell.add_listener(clock)``) that keeps the
+    qpos after each control step that passes a frame time, and the held qpos for
+    every frame time a wait jumps over."""
 
     def __init__(self, t0: float, dt: float, n: int) -> None:
         self.times = t0 + dt * np.arange(n)
@@ -124,10 +128,20 @@ class FrameClock:
     def done(self) -> bool:
         return self.k >= self.n
 
-    def capture(self, cell) -> None:
-        t = cell.data.time
+    def after_step(self, cell) -> None:
+        if cell.data.time >= self.next_t:
+            self._keep(cell.data.time, cell.data.qpos)
+
+    def on_wait(self, cell, t_from: float, t_to: float) -> None:
+        t = t_from
+        while self.next_t <= t_to:
+            t = max(t, self.next_t)
+            self._keep(t, cell.data.qpos)
+
+    def _keep(self, t: float, qpos: np.ndarray) -> None:
+        """Keep ``qpos`` for every frame time up to ``t`` [s] not kept yet."""
         while self.k < self.n and t >= self.next_t - 1e-9:
-            self.states.append(cell.data.qpos.copy())
+            self.states.append(qpos.copy())
             self.k += 1
             self.next_t = float(self.times[self.k]) if self.k < self.n else math.inf
 
@@ -137,7 +151,7 @@ class RecordingBackend:
 
     def __init__(self, inner: PhysicsBackend) -> None:
         self.inner, self.cell = inner, inner.cell
-        self.name, self.table = inner.name, inner.table
+        self.name = inner.name
         self.log: list[tuple] = []  # (t, seq, kind, pool index, payload)
         self.speeds: list[tuple[float, float]] = []
 
@@ -154,25 +168,26 @@ class RecordingBackend:
     def begin(self, t: float, sf: float, rng):
         out = self.inner.begin(t, sf, rng)
         self.speeds.append((t, sf))
-        self._add(t, "robot", self.cell.current)
+        self._add(t, "robot", self.cell.state().current)
         return out
 
     def place(self, t: float, slot: int):
-        index = self.cell.current
+        index = self.cell.state().current
         place_s, scrapped = self.inner.place(t, slot)
         if not scrapped:
-            self._add(t + place_s, "slot", self.cell.slots[slot], self.cell.product_qpos(self.cell.slots[slot]))
+            placed = self.cell.state().slots[slot]
+            self._add(t + place_s, "slot", placed, self.cell.product_qpos(placed))
         else:
             self._add(t + place_s, "parked", index)
         return place_s, scrapped
 
     def take(self, t: float, slot: int) -> None:
-        index = self.cell.slots.get(slot)
+        index = self.cell.state().slots.get(slot)
         self.inner.take(t, slot)
         self._add(t, "human", index)
 
     def human_done(self, t: float) -> None:
-        index = self.cell.at_human
+        index = self.cell.state().at_human
         self.inner.human_done(t)
         self._add(t, "parked", index)
 
@@ -195,16 +210,16 @@ class Recording:
             per_index.setdefault(entry[3], []).append(entry)
         self._timelines = {i: ([e[0] for e in ev], ev) for i, ev in per_index.items()}
         self._speed_t = [t for t, _ in self.backend.speeds]
-        robot = sorted((r for r in self.line.trace if r[2] == "robot"), key=lambda r: r[1])
-        human = sorted((r for r in self.line.trace if r[2] == "human"), key=lambda r: r[1])
-        self._robot_end = [r[1] for r in robot]
+        robot = sorted((r for r in self.line.trace if r.station == "robot"), key=lambda r: r.t_end_s)
+        human = sorted((r for r in self.line.trace if r.station == "human"), key=lambda r: r.t_end_s)
+        self._robot_end = [r.t_end_s for r in robot]
         self._robot = robot
-        self._robot_idle = np.cumsum([0.0] + [r[8] for r in robot])
-        self._human_end = [r[1] for r in human]
+        self._robot_idle = np.cumsum([0.0] + [r.idle_before_s for r in robot])
+        self._human_end = [r.t_end_s for r in human]
         self._human = human
-        self._human_idle = np.cumsum([0.0] + [r[8] for r in human])
-        self._human_start = sorted(r[0] for r in human)
-        self._human_by_start = sorted(human, key=lambda r: r[0])
+        self._human_idle = np.cumsum([0.0] + [r.idle_before_s for r in human])
+        self._human_start = sorted(r.t_start_s for r in human)
+        self._human_by_start = sorted(human, key=lambda r: r.t_start_s)
 
     def apply(self, k: int, data: mujoco.MjData) -> tuple[int, float | None]:
         """Load frame ``k``'s state into ``data``, products placed as the line has them.
@@ -231,8 +246,8 @@ class Recording:
         progress = None
         if j >= 0:
             row = self._human_by_start[j]
-            if t < row[1]:
-                progress = (t - row[0]) / max(row[1] - row[0], 1e-9)
+            if t < row.t_end_s:
+                progress = (t - row.t_start_s) / max(row.t_end_s - row.t_start_s, 1e-9)
         return in_buffer, progress
 
     def hud(self, k: int, buffer: int, calendar: Calendar) -> HudState:
@@ -244,8 +259,8 @@ class Recording:
         h = bisect.bisect_right(self._human_end, t)
         return HudState(
             t=t, weekday=shift.weekday_name, shift=shift.shift_name, operator=shift.operator_id,
-            speed_factor=sf, robot_ct=self._robot[r - 1][7] if r else None,
-            human_ct=self._human[h - 1][7] if h else None, buffer=buffer,
+            speed_factor=sf, robot_ct=self._robot[r - 1].cycle_time_s if r else None,
+            human_ct=self._human[h - 1].cycle_time_s if h else None, buffer=buffer,
             capacity=self.cfg.line.buffer_capacity, robot_idle=float(self._robot_idle[r]),
             human_idle=float(self._human_idle[h]), title=self.title,
         )
@@ -264,17 +279,20 @@ def record(cfg: TwinConfig, policy: str, seconds: float, fps: int, speedup: floa
     """
     calendar = Calendar(cfg.line)
     n = check_clip(seconds, fps, speedup, start_s, calendar.day_s)
-    backend = RecordingBackend(PhysicsBackend(cfg))
-    controller = make_controller(policy, cfg, backend)
+    table = cycle_table(cfg)
+    backend = RecordingBackend(PhysicsBackend(cfg, table=table))
+    controller = make_controller(policy, cfg, table)
     span = start_s + n * speedup / fps
     days = max(1, math.ceil(span / calendar.day_s))
     line = Line(cfg, backend, np.random.default_rng(seed), days=days)
     clock = FrameClock(start_s, speedup / fps, n)
-    backend.cell.frame_clock = clock
+    backend.cell.add_listener(clock)
     t0 = time.perf_counter()
-    while not clock.done and not line.done:
-        line.step(controller(line.observe()))
-    backend.cell.frame_clock = None
+    try:
+        while not clock.done and not line.done:
+            line.step(controller(line.observe()))
+    finally:
+        backend.cell.remove_listener(clock)
     if not clock.done:
         raise TwinError("the run ended before the clip did; ask for fewer --seconds or a smaller --speedup")
     title = f"{getattr(controller, 'name', policy)}".split("/")[-1]

@@ -32,7 +32,8 @@ from twin.motion.routine import MotionParams
 from twin.robot.physics import PhysicsCell
 from twin.robot.table import CycleTable
 
-__all__ = ["RobotBackend", "PhysicsBackend", "CalibratedBackend", "make_backend", "motion_params", "BACKENDS"]
+__all__ = ["RobotBackend", "PhysicsBackend", "CalibratedBackend", "make_backend", "motion_params", "cycle_table",
+           "BACKENDS"]
 
 BACKENDS = ("physics", "calibrated")
 
@@ -42,9 +43,17 @@ def motion_params(cfg: TwinConfig) -> MotionParams:
     return MotionParams(time_scale=cfg.robot.time_scale, cure_s=cfg.robot.cure_s)
 
 
+def cycle_table(cfg: TwinConfig, mjcf: Path = CELL_XML, progress=None) -> CycleTable:
+    """The robot's measured CT(SF) table for this config's motion parameters and cell
+    (committed, cached, or swept; see :mod:`twin.robot.table`). The calibrated
+    backend samples it; controllers that invert CT(SF) are given it explicitly."""
+    return CycleTable.load_or_build(mjcf, motion_params(cfg), progress=progress)
+
+
 class RobotBackend(Protocol):
+    """Runs one robot cycle at a speed factor and reports its durations (the line's only view of the robot)."""
+
     name: str
-    table: CycleTable
 
     def reset(self) -> None: ...
 
@@ -110,8 +119,8 @@ class PhysicsBackend:
                  progress=None) -> None:
         params = motion_params(cfg)
         self.cell = PhysicsCell(mjcf, params)
-        # The table serves controllers that need CT(SF); the physics itself never reads it.
-        self.table = table or CycleTable.load_or_build(mjcf, params, progress=progress)
+        # Only expected_cycle_time reads the table; the physics itself never does.
+        self._table = table or CycleTable.load_or_build(mjcf, params, progress=progress)
 
     def reset(self) -> None:
         self.cell.reset()
@@ -141,10 +150,11 @@ class PhysicsBackend:
         self.cell.human_done()
 
     def expected_cycle_time(self, sf: float) -> float:
-        return self.table.mean_cycle_time(sf, self.cell.params.cure_s)
+        return self._table.mean_cycle_time(sf, self.cell.params.cure_s)
 
 
-def make_backend(name: str, cfg: TwinConfig, mjcf: Path = CELL_XML, progress=None) -> RobotBackend:
+def make_backend(name: str, cfg: TwinConfig, mjcf: Path = CELL_XML, table: CycleTable | None = None,
+                 progress=None) -> RobotBackend:
     """The backend called ``name`` ("physics" or "calibrated"), after checking that
     ``cfg`` describes a cell the MJCF at ``mjcf`` can be (e.g. its buffer slots)."""
     from twin.cell.load import buffer_slot_count, load_cell_model
@@ -152,8 +162,8 @@ def make_backend(name: str, cfg: TwinConfig, mjcf: Path = CELL_XML, progress=Non
 
     check_fits_cell(cfg, f"for {mjcf}", buffer_slot_count(load_cell_model(mjcf)))
     if name == "physics":
-        return PhysicsBackend(cfg, mjcf, progress=progress)
+        return PhysicsBackend(cfg, mjcf, table=table, progress=progress)
     if name == "calibrated":
-        return CalibratedBackend(cfg, mjcf, progress=progress)
+        return CalibratedBackend(cfg, mjcf, table=table, progress=progress)
     raise TwinError(f"unknown backend {name!r}; use one of {', '.join(BACKENDS)}")
 

@@ -3,64 +3,94 @@
 The arm's position servos track the timed joint paths of the routine; a cycle's
 operation durations are the simulated time the physics took, including the
 settling at the end of each operation. An operation ends when the arm has
-settled within tolerance *and* the product is where it should be; if the
-product is not (it slipped off the cup, fell, or the cap did not seat), the
-cycle is scrapped: the arm releases, returns home, and the product is not
-delivered. While the arm waits (the cure, or blocked by a full buffer) nothing
-moves, so the clock jumps without stepping.
+settled within tolerance *and* the product is where it should be
+(:class:`~twin.robot.tolerances.SuccessTolerances`); if the product is not (it
+slipped off the cup, fell, or the cap did not seat), the cycle is scrapped: the
+arm releases, returns home, and the product is not delivered. While the arm
+waits (the cure, or blocked by a full buffer) nothing moves, so the clock jumps
+without stepping.
 
-Parts are a fixed pool of products (housing + cap) parked on the floor. A cycle
-takes a parked product, puts its housing on the infeed at a seeded, jittered
-pose and its cap on the stockpile; the human station later takes products out
-of the buffer and they return to the pool.
+Parts are a fixed pool of products (housing + cap) parked on the floor
+(:class:`~twin.robot.pool.ProductPool`). A cycle takes a parked product, puts
+its housing on the infeed at a seeded, jittered pose and its cap on the
+stockpile; the human station later takes products out of the buffer and they
+return to the pool.
+
+Listeners (:mod:`twin.robot.listeners`) watch the stepping: the renderer's frame
+clock, the bench's step trace, and checks that need the physics every control
+step.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 
 import mujoco
 import numpy as np
 
 from twin.cell import names
-from twin.cell.compose import CELL_XML, POOL_SIZE
+from twin.cell.compose import CELL_XML
 from twin.cell.load import load_cell_model
 from twin.errors import TwinError
 from twin.motion.profile import JointPath, duration, sample
-from twin.motion.routine import CAP_HALF, HOUSING_HALF, MotionParams, Routine
+from twin.motion.routine import (
+    CAP_HALF,
+    HOUSING_HALF,
+    OP_CURE,
+    OP_GLUE,
+    OP_JOIN,
+    OP_PICK_COMPONENT,
+    OP_PICK_UPSTREAM,
+    OP_PLACE,
+    OP_RECOVER,
+    MotionParams,
+    Routine,
+)
+from twin.robot.listeners import HOOKS, bound_hooks
+from twin.robot.pool import ProductPool
 from twin.robot.report import CycleReport, Operation
+from twin.robot.tolerances import SuccessTolerances
 
-__all__ = ["PhysicsCell", "check_speed_factor"]
+__all__ = ["PhysicsCell", "CellState", "check_speed_factor"]
 
 _SEAT = np.array([0.0, 0.0, HOUSING_HALF + CAP_HALF[1]])
 """Cap centre relative to its housing's centre when seated [m]."""
 
+_SETTLE = "settle"
+""":attr:`PhysicsCell.move` while the arm settles at the end of an operation."""
+
 
 def check_speed_factor(speed_factor: float, params: MotionParams) -> float:
-    """Return ``speed_factor`` as a float, or raise TwinError if it is out of range."""
+    """Return ``speed_factor`` as a float, or raise TwinError if it is outside the
+    cell's physical range (``params.cell_sf_min`` .. ``params.cell_sf_max``)."""
     try:
         sf = float(speed_factor)
     except (TypeError, ValueError):
         raise TwinError(f"speed factor must be a number, got {speed_factor!r}") from None
-    if not (np.isfinite(sf) and params.speed_min <= sf <= params.speed_max):
+    if not (np.isfinite(sf) and params.cell_sf_min <= sf <= params.cell_sf_max):
         raise TwinError(
             f"speed factor {speed_factor} is out of range; use a value from "
-            f"{params.speed_min} to {params.speed_max}"
+            f"{params.cell_sf_min} to {params.cell_sf_max}"
         )
     return sf
 
 
-class _Product:
-    """Indices of one pool product in the model."""
+@dataclass(frozen=True)
+class CellState:
+    """Where the cell's products are, at one instant (:meth:`PhysicsCell.state`).
 
-    def __init__(self, model: mujoco.MjModel, index: int) -> None:
-        prefix = names.pool_prefix(index)
-        self.index = index
-        self.housing_q = int(model.joint(prefix + names.HOUSING).qposadr[0])
-        self.housing_v = int(model.joint(prefix + names.HOUSING).dofadr[0])
-        self.cap_q = int(model.joint(prefix + names.CAP).qposadr[0])
-        self.cap_v = int(model.joint(prefix + names.CAP).dofadr[0])
-        self.join = int(model.equality(prefix + names.JOIN).id)
+    Attributes:
+        current: pool index of the product in the robot cell, if any.
+        slots: buffer slot -> pool index of the product in it (read-only).
+        at_human: pool index of the product at the human station, if any.
+    """
+
+    current: int | None
+    slots: Mapping[int, int]
+    at_human: int | None
 
 
 class PhysicsCell:
@@ -69,10 +99,13 @@ class PhysicsCell:
     Args:
         mjcf: the cell scene (default ``assets/mjcf/cell.xml``).
         params: motion parameters of the routine.
+        tolerances: tolerances of the success checks (default: the cell's).
     """
 
-    def __init__(self, mjcf: str | Path = CELL_XML, params: MotionParams | None = None) -> None:
+    def __init__(self, mjcf: str | Path = CELL_XML, params: MotionParams | None = None,
+                 tolerances: SuccessTolerances | None = None) -> None:
         self.params = params or MotionParams()
+        self.tolerances = tolerances or SuccessTolerances()
         self.mjcf = Path(mjcf)
         self.model = load_cell_model(self.mjcf)
         self.data = mujoco.MjData(self.model)
@@ -92,35 +125,59 @@ class PhysicsCell:
         self._feedforward = kv / kp
         self._substeps = max(1, int(round(self.params.control_dt / m.opt.timestep)))
         self._tcp = int(m.site(names.TCP_SITE).id)
-        self._products = [_Product(m, k) for k in range(POOL_SIZE)]
+        self.pool = ProductPool(m, self.data)
+        """The product pool: indices, parking, poses (:class:`~twin.robot.pool.ProductPool`)."""
         self._seats = {k: self.routine.sites[names.buffer_slot_site(k)] for k in range(names.BUFFER_SLOTS)}
         self._human_site = self.data.site(names.HUMAN_WORK_SITE)
+        self._cos_upright = float(np.cos(np.radians(self.tolerances.upright_deg)))
+        self._listeners: list = []
+        self._hooks: dict[str, tuple] = {hook: () for hook in HOOKS}
         self.physics_steps = 0
-        self.frame_clock = None
-        """A listener with ``next_t`` [s] and ``capture(cell)``: called whenever the
-        clock passes ``next_t`` (the renderer samples frames at video times)."""
-        self.trace: list | None = None
-        """When a list, every stepped move is appended as (state, arm ctrl rows (N, 6),
-        suction, substeps per row),
-        so that ``twin bench`` can replay the same steps through raw ``mj_step``."""
         self.reset()
+
+    # -- listeners -----------------------------------------------------------
+    def add_listener(self, listener) -> None:
+        """Call ``listener``'s hooks from now on (see :mod:`twin.robot.listeners`),
+        after those of the listeners added before it."""
+        if any(x is listener for x in self._listeners):
+            raise ValueError("this listener is already on the cell")
+        self._listeners.append(listener)
+        self._bind()
+
+    def remove_listener(self, listener) -> None:
+        """Stop calling ``listener``'s hooks."""
+        for k, x in enumerate(self._listeners):
+            if x is listener:
+                del self._listeners[k]
+                self._bind()
+                return
+        raise ValueError("this listener is not on the cell")
+
+    @property
+    def listeners(self) -> tuple:
+        """The listeners on the cell, in the order they are called."""
+        return tuple(self._listeners)
+
+    def _bind(self) -> None:
+        self._hooks = {hook: bound_hooks(self._listeners, hook) for hook in HOOKS}
 
     # -- state ---------------------------------------------------------------
     def reset(self) -> None:
-        """All products parked, the buffer empty, the arm at home at rest, t = 0."""
+        """All products parked, the buffer empty, the arm at home at rest, t = 0.
+        Listeners stay on the cell."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         d.qpos[self._arm_q] = self.routine.home_q
         d.ctrl[:6] = self.routine.home_q
         d.eq_active[:] = 0
         mujoco.mj_forward(m, d)
-        self._free = list(range(POOL_SIZE))
-        self.slots: dict[int, int] = {}
-        """Buffer slot -> pool index of the product in it."""
-        self.at_human: int | None = None
+        self.pool.reset()
+        self._slots: dict[int, int] = {}
+        self._at_human: int | None = None
         self._pending: tuple[int, list[Operation], float] | None = None
-        self.current: int | None = None
-        """Pool index of the product in the robot cell, if any."""
+        self._current: int | None = None
+        self._operation_name: str | None = None
+        self._move_name: str | None = None
         self.physics_steps = 0
 
     @property
@@ -128,66 +185,73 @@ class PhysicsCell:
         """The cell's clock [s]; simulated physics time plus the waits."""
         return float(self.data.time)
 
+    @property
+    def current(self) -> int | None:
+        """Pool index of the product in the robot cell, if any."""
+        return self._current
+
+    @property
+    def slots(self) -> Mapping[int, int]:
+        """Buffer slot -> pool index of the product in it (a read-only live view)."""
+        return MappingProxyType(self._slots)
+
+    @property
+    def at_human(self) -> int | None:
+        """Pool index of the product at the human station, if any."""
+        return self._at_human
+
+    def state(self) -> CellState:
+        """A snapshot of where the products are (:class:`CellState`)."""
+        return CellState(self._current, MappingProxyType(dict(self._slots)), self._at_human)
+
+    @property
+    def operation(self) -> str | None:
+        """The operation running now (a name of the cycle report), or None between them."""
+        return self._operation_name
+
+    @property
+    def move(self) -> str | None:
+        """The move being stepped now (its path's name, or ``"settle"``), or None."""
+        return self._move_name
+
+    @property
+    def suction_actuator(self) -> int:
+        """Actuator id of the suction cup (its ctrl is the suction command, 0..1)."""
+        return self._suction
+
     def wait(self, seconds: float) -> None:
         """Hold still for ``seconds``: nothing moves, so the clock jumps."""
-        fc = self.frame_clock
-        if fc is not None:
-            end = self.data.time + seconds
-            while fc.next_t <= end:
-                self.data.time = max(self.data.time, fc.next_t)
-                fc.capture(self)
-            self.data.time = end
-        else:
-            self.data.time += seconds
+        t_from = self.data.time
+        t_to = t_from + seconds
+        for hook in self._hooks["on_wait"]:
+            hook(self, t_from, t_to)
+        self.data.time = t_to
 
     # -- products ------------------------------------------------------------
-    def _park(self, index: int) -> None:
-        p, d = self._products[index], self.data
-        d.eq_active[p.join] = 0
-        self.set_product_qpos(index, self.parked_qpos(index))
-        for v in (p.housing_v, p.cap_v):
-            d.qvel[v : v + 6] = 0.0
-        self._free.append(index)
-
-    def _pose(self, q: int, pos: np.ndarray, yaw: float) -> None:
-        d = self.data
-        d.qpos[q : q + 3] = pos
-        d.qpos[q + 3 : q + 7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
-
     def _spawn(self, rng: np.random.Generator) -> tuple[int, np.ndarray, float]:
-        if not self._free:
-            raise TwinError(
-                f"all {POOL_SIZE} pool products are in use; empty the buffer before the next cycle"
-            )
-        index = self._free.pop(0)
-        p = self._products[index]
+        """Take a parked product; its housing on the infeed at a jittered pose, its cap
+        on the stockpile. Returns (pool index, housing position (3,) [m], yaw [rad])."""
+        index = self.pool.take()
         jitter = self.params.jitter_m
         pos = self.routine.sites[names.INFEED_SITE] + np.array(
             [rng.uniform(-jitter, jitter), rng.uniform(-jitter, jitter), 0.0]
         )
         yaw = float(rng.uniform(-self.params.jitter_rad, self.params.jitter_rad))
-        self._pose(p.housing_q, pos, yaw)
-        self._pose(p.cap_q, self.routine.sites[names.STOCKPILE_SITE], 0.0)
-        for v in (p.housing_v, p.cap_v):
-            self.data.qvel[v : v + 6] = 0.0
+        self.pool.put(index, pos, yaw, self.routine.sites[names.STOCKPILE_SITE])
         return index, pos, yaw
 
     def product_qpos(self, index: int) -> np.ndarray:
         """Free-joint coordinates (14,) of product ``index``: housing (7,), cap (7,)."""
-        p, d = self._products[index], self.data
-        return np.concatenate([d.qpos[p.housing_q : p.housing_q + 7], d.qpos[p.cap_q : p.cap_q + 7]])
+        return self.pool.qpos(index)
 
     def set_product_qpos(self, index: int, qpos: np.ndarray, data: mujoco.MjData | None = None) -> None:
         """Put product ``index`` at free-joint coordinates (14,), in the cell's data or in
         another ``data`` of the same model (rendering replays)."""
-        p, d = self._products[index], self.data if data is None else data
-        d.qpos[p.housing_q : p.housing_q + 7] = qpos[:7]
-        d.qpos[p.cap_q : p.cap_q + 7] = qpos[7:]
+        self.pool.set_qpos(index, qpos, data)
 
     def parked_qpos(self, index: int) -> np.ndarray:
         """Free-joint coordinates (14,) of product ``index`` in its parking spot."""
-        p, q0 = self._products[index], self.model.qpos0
-        return np.concatenate([q0[p.housing_q : p.housing_q + 7], q0[p.cap_q : p.cap_q + 7]])
+        return self.pool.parked_qpos(index)
 
     def human_qpos(self) -> np.ndarray:
         """Free-joint coordinates (14,) of a product on the human station's work spot."""
@@ -197,72 +261,78 @@ class PhysicsCell:
 
     def product_pose(self, index: int) -> tuple[np.ndarray, np.ndarray]:
         """World positions (3,), (3,) [m] of pool product ``index``'s housing and cap."""
-        p, d = self._products[index], self.data
-        return d.qpos[p.housing_q : p.housing_q + 3].copy(), d.qpos[p.cap_q : p.cap_q + 3].copy()
+        return self.pool.positions(index)
 
+    # -- success checks --------------------------------------------------------
     def is_joined(self, index: int) -> bool:
-        """The cap sits on the housing, seated within 2 mm, and the snap-fit is engaged."""
-        housing, cap = self.product_pose(index)
-        p = self._products[index]
+        """The cap sits on the housing, seated within ``tolerances.joined_m``, and the
+        snap-fit is engaged."""
+        housing, cap = self.pool.positions(index)
         rot = np.empty(9)
-        mujoco.mju_quat2Mat(rot, self.data.qpos[p.housing_q + 3 : p.housing_q + 7])
+        mujoco.mju_quat2Mat(rot, self.pool.housing_quat(index))
         offset = rot.reshape(3, 3).T @ (cap - housing)
-        return bool(self.data.eq_active[p.join]) and float(np.linalg.norm(offset - _SEAT)) < 0.002
+        return self.pool.join_engaged(index) and float(np.linalg.norm(offset - _SEAT)) < self.tolerances.joined_m
 
     def _upright(self, index: int) -> bool:
-        q = self.data.qpos[self._products[index].housing_q + 3 : self._products[index].housing_q + 7]
+        q = self.pool.housing_quat(index)
         # z axis of the housing: cos of its tilt = 1 - 2 (qx^2 + qy^2)
-        return 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2) > np.cos(np.radians(5.0))
+        return 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2) > self._cos_upright
 
     def _housing_at(self, index: int, seat: np.ndarray, xy_tol: float) -> bool:
-        housing, _ = self.product_pose(index)
+        housing, _ = self.pool.positions(index)
         return (
             float(np.linalg.norm(housing[:2] - seat[:2])) < xy_tol
-            and abs(housing[2] - seat[2]) < 0.002
+            and abs(housing[2] - seat[2]) < self.tolerances.rest_z_m
             and self._upright(index)
         )
 
     def _cap_in_cup(self, index: int) -> bool:
-        _, cap = self.product_pose(index)
+        _, cap = self.pool.positions(index)
         expected = self.data.site_xpos[self._tcp] - np.array([0.0, 0.0, CAP_HALF[1]])
-        return float(np.linalg.norm(cap - expected)) < 0.003
+        return float(np.linalg.norm(cap - expected)) < self.tolerances.cap_in_cup_m
 
     def _try_seat(self, index: int) -> bool:
         """The snap-fit: engage the join weld if the physics has seated the cap."""
-        housing, cap = self.product_pose(index)
+        housing, cap = self.pool.positions(index)
         offset = cap - housing
-        seated = float(np.linalg.norm(offset[:2])) < 0.002 and abs(offset[2] - _SEAT[2]) < 0.0015
+        tol = self.tolerances
+        seated = float(np.linalg.norm(offset[:2])) < tol.seat_xy_m and abs(offset[2] - _SEAT[2]) < tol.seat_z_m
         if seated:
-            self.data.eq_active[self._products[index].join] = 1
+            self.pool.engage_join(index)
         return seated
 
     # -- motion --------------------------------------------------------------
     def _execute(self, paths: list[JointPath], sf: float) -> None:
         m, d, p = self.model, self.data, self.params
-        ctrl = d.ctrl
+        ctrl, substeps = d.ctrl, self._substeps
         for path in paths:
             q_ref, qd_ref = sample(path, duration(path, sf, p.v_max, p.a_max), p.control_dt)
             u = q_ref + self._feedforward * qd_ref
             ctrl[self._suction] = path.suction
-            if self.trace is not None:
-                self._record(u, path.suction)
-            fc = self.frame_clock
-            for row in u:
-                ctrl[:6] = row
-                mujoco.mj_step(m, d, nstep=self._substeps)
-                if fc is not None and d.time >= fc.next_t:
-                    fc.capture(self)
-            self.physics_steps += len(u) * self._substeps
+            self._move_name = path.name
+            if self._listeners:
+                self._step_listened(u, path.suction)
+            else:
+                for row in u:
+                    ctrl[:6] = row
+                    mujoco.mj_step(m, d, nstep=substeps)
+            self.physics_steps += len(u) * substeps
 
-    def _snapshot(self) -> np.ndarray:
-        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-        state = np.empty(mujoco.mj_stateSize(self.model, spec))
-        mujoco.mj_getState(self.model, self.data, state, spec)
-        return state
-
-    def _record(self, rows: np.ndarray, suction: float, state: np.ndarray | None = None) -> None:
-        state = self._snapshot() if state is None else state
-        self.trace.append((state, rows.copy(), float(suction), self._substeps))
+    def _step_listened(self, rows: np.ndarray, suction: float) -> None:
+        """:meth:`_execute`'s row loop with the listeners' hooks around it."""
+        m, d, substeps, hooks = self.model, self.data, self._substeps, self._hooks
+        ctrl = d.ctrl
+        rows.setflags(write=False)
+        for hook in hooks["before_move"]:
+            hook(self, rows, suction, substeps)
+        after_step = hooks["after_step"]
+        for row in rows:
+            ctrl[:6] = row
+            mujoco.mj_step(m, d, nstep=substeps)
+            for hook in after_step:
+                hook(self)
+        for hook in hooks["after_move"]:
+            hook(self, len(rows))
 
     def _settle(self, goal: np.ndarray, pressing: bool = False) -> bool:
         """Step until the arm is within tolerance of ``goal`` and at rest. A press
@@ -270,44 +340,63 @@ class PhysicsCell:
         m, d, p = self.model, self.data, self.params
         d.ctrl[:6] = goal
         q_tol = np.inf if pressing else p.settle_q_tol
-        state = self._snapshot() if self.trace is not None else None
+        substeps, limit = self._substeps, int(p.settle_timeout_s / p.control_dt)
+        self._move_name = _SETTLE
+        hooks = self._hooks
+        listened = bool(self._listeners)
+        if listened:
+            for hook in hooks["before_move"]:
+                hook(self, np.broadcast_to(goal, (limit, 6)), float(d.ctrl[self._suction]), substeps)
+        after_step = hooks["after_step"]
         settled, chunks = False, 0
-        for _ in range(int(p.settle_timeout_s / p.control_dt)):
+        for _ in range(limit):
             if (
                 np.abs(d.qpos[self._arm_q] - goal).max() < q_tol
                 and np.abs(d.qvel[self._arm_v]).max() < p.settle_qd_tol
             ):
                 settled = True
                 break
-            mujoco.mj_step(m, d, nstep=self._substeps)
+            mujoco.mj_step(m, d, nstep=substeps)
             chunks += 1
-            if self.frame_clock is not None and d.time >= self.frame_clock.next_t:
-                self.frame_clock.capture(self)
-        self.physics_steps += chunks * self._substeps
-        if state is not None and chunks:
-            self._record(np.repeat(goal[None, :], chunks, axis=0), d.ctrl[self._suction], state)
+            if listened:
+                for hook in after_step:
+                    hook(self)
+        self.physics_steps += chunks * substeps
+        if listened:
+            for hook in hooks["after_move"]:
+                hook(self, chunks)
         return settled
+
+    def _ended(self, name: str, t0: float, fault: str | None = None) -> Operation:
+        """The operation ``name`` that began at ``t0`` is over; tell the listeners."""
+        op = Operation(name, float(self.data.time - t0))
+        self._operation_name = self._move_name = None
+        for hook in self._hooks["after_operation"]:
+            hook(self, name, op.duration_s, fault)
+        return op
 
     def _operation(
         self, name: str, paths: list[JointPath], sf: float, check, pressing: bool = False
     ) -> tuple[Operation, str | None]:
         t0 = self.data.time
+        self._operation_name = name
         self._execute(paths, sf)
         fault = None
         if not self._settle(paths[-1].knots[-1], pressing):
             fault = f"{name}: the arm did not settle within {self.params.settle_timeout_s} s"
         elif check is not None and (reason := check()) is not None:
             fault = f"{name}: {reason}"
-        return Operation(name, float(self.data.time - t0)), fault
+        return self._ended(name, t0, fault), fault
 
     # -- cycles --------------------------------------------------------------
     def _scrap(self, index: int, ops: list[Operation], sf: float, fault: str) -> CycleReport:
         t0 = self.data.time
+        self._operation_name = OP_RECOVER
         self._execute(self.routine.recover(self.data.qpos[self._arm_q].copy()), sf)
         self._settle(self.routine.home_q)
-        self._park(index)
-        self.current = None
-        ops.append(Operation("recover", float(self.data.time - t0)))
+        self.pool.park(index)
+        self._current = None
+        ops.append(self._ended(OP_RECOVER, t0))
         return CycleReport(sf, tuple(ops), delivered=False, scrapped=True, slot=None, fault=fault)
 
     def begin_cycle(self, speed_factor: float, rng: np.random.Generator) -> CycleReport | None:
@@ -320,29 +409,30 @@ class PhysicsCell:
         if self._pending is not None:
             raise TwinError("a cycle is already waiting to place its product; call finish_cycle first")
         index, pos, yaw = self._spawn(rng)
-        self.current = index
-        r, s = self.routine, self.routine.sites
+        self._current = index
+        r, s, tol = self.routine, self.routine.sites, self.tolerances
         jig, cure = s[names.JIG_SITE], s[names.CURE_SITE]
         steps = [
-            ("pick_upstream", r.pick_upstream(pos, yaw),
-             lambda: None if self._housing_at(index, jig, 0.003) else "the housing is not in the jig"),
-            ("pick_component", r.pick_component(),
+            (OP_PICK_UPSTREAM, r.pick_upstream(pos, yaw),
+             lambda: None if self._housing_at(index, jig, tol.jig_xy_m) else "the housing is not in the jig"),
+            (OP_PICK_COMPONENT, r.pick_component(),
              lambda: None if self._cap_in_cup(index) else "the cap slipped off the cup"),
-            ("join", r.join(),
+            (OP_JOIN, r.join(),
              lambda: None if self._try_seat(index) else "the cap did not seat on the housing"),
-            ("glue", r.glue(),
-             lambda: None if self._housing_at(index, cure, 0.010) and self.is_joined(index)
+            (OP_GLUE, r.glue(),
+             lambda: None if self._housing_at(index, cure, tol.cure_xy_m) and self.is_joined(index)
              else "the product did not arrive joined on the cure plate"),
         ]
         ops: list[Operation] = []
         for name, paths, check in steps:
-            op, fault = self._operation(name, paths, sf, check, pressing=name == "join")
+            op, fault = self._operation(name, paths, sf, check, pressing=name == OP_JOIN)
             ops.append(op)
             if fault:
                 return self._scrap(index, ops, sf, fault)
         t0 = self.data.time
+        self._operation_name = OP_CURE
         self.wait(self.params.cure_s)
-        ops.append(Operation("cure", float(self.data.time - t0)))
+        ops.append(self._ended(OP_CURE, t0))
         self._pending = (index, ops, sf)
         return None
 
@@ -350,23 +440,23 @@ class PhysicsCell:
         """Place the waiting product into buffer ``slot`` and return the whole cycle."""
         if self._pending is None:
             raise TwinError("no cycle is waiting to place; call begin_cycle first")
-        if slot in self.slots or not 0 <= slot < names.BUFFER_SLOTS:
+        if slot in self._slots or not 0 <= slot < names.BUFFER_SLOTS:
             raise TwinError(f"buffer slot {slot} is not a free slot (0-{names.BUFFER_SLOTS - 1})")
         index, ops, sf = self._pending
         self._pending = None
         seat = self._seats[slot]
 
         def in_slot() -> str | None:
-            if self._housing_at(index, seat, 0.010) and self.is_joined(index):
+            if self._housing_at(index, seat, self.tolerances.slot_xy_m) and self.is_joined(index):
                 return None
             return f"the product did not arrive joined in buffer slot {slot}"
 
-        op, fault = self._operation("place", self.routine.place(slot), sf, in_slot)
+        op, fault = self._operation(OP_PLACE, self.routine.place(slot), sf, in_slot)
         ops.append(op)
         if fault:
             return self._scrap(index, ops, sf, fault)
-        self.slots[slot] = index
-        self.current = None
+        self._slots[slot] = index
+        self._current = None
         return CycleReport(sf, tuple(ops), delivered=True, scrapped=False, slot=slot)
 
     def run_cycle(self, speed_factor: float, rng: np.random.Generator, slot: int) -> CycleReport:
@@ -376,22 +466,20 @@ class PhysicsCell:
 
     def take_from_buffer(self, slot: int) -> None:
         """The human takes the product in ``slot`` to the manual station."""
-        index = self.slots.pop(slot)
-        if self.at_human is not None:
-            self._park(self.at_human)
-        p = self._products[index]
-        self.set_product_qpos(index, self.human_qpos())
-        for v in (p.housing_v, p.cap_v):
-            self.data.qvel[v : v + 6] = 0.0
-        self.at_human = index
+        index = self._slots.pop(slot)
+        if self._at_human is not None:
+            self.pool.park(self._at_human)
+        self.pool.set_qpos(index, self.human_qpos())
+        self.pool.stop(index)
+        self._at_human = index
 
     def human_done(self) -> None:
         """The human finished the product at the station; it leaves the cell."""
-        if self.at_human is not None:
-            self._park(self.at_human)
-            self.at_human = None
+        if self._at_human is not None:
+            self.pool.park(self._at_human)
+            self._at_human = None
 
     def clear_buffer(self) -> None:
         """Remove every product from the buffer (no human in the loop)."""
-        for slot in list(self.slots):
-            self._park(self.slots.pop(slot))
+        for slot in list(self._slots):
+            self.pool.park(self._slots.pop(slot))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 __all__ = ["Operation", "CycleReport"]
 
@@ -36,7 +36,6 @@ class CycleReport:
     scrapped: bool
     slot: int | None
     fault: str | None = None
-    extra: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def cycle_time_s(self) -> float:

@@ -33,13 +33,23 @@ import numpy as np
 
 from twin.cell.compose import ASSETS, CELL_XML
 from twin.errors import TwinError
-from twin.motion.routine import MotionParams
+from twin.motion.routine import (
+    CELL_SF_MAX,
+    CELL_SF_MIN,
+    OP_CURE,
+    OP_PLACE,
+    OP_RECOVER,
+    MotionParams,
+)
 
-__all__ = ["CycleTable", "TABLE_DIR", "SPEED_GRID", "SEEDS"]
+__all__ = ["CycleTable", "TABLE_DIR", "SPEED_GRID", "SPEED_STEP", "SEEDS"]
 
 TABLE_DIR = ASSETS.parent / "calibration"
-SPEED_GRID = tuple(float(x) for x in np.round(np.arange(0.5, 3.0001, 0.1), 3))
-"""Speed factors of the sweep."""
+SPEED_STEP = 0.1
+"""Step of the sweep's speed factors."""
+SPEED_GRID = tuple(float(x) for x in np.round(np.arange(CELL_SF_MIN, CELL_SF_MAX + 1e-4, SPEED_STEP), 3))
+"""Speed factors of the sweep: the cell's physical range (``MotionParams.cell_sf_min``
+.. ``cell_sf_max``, 0.5 .. 3.0) in steps of :data:`SPEED_STEP`, both ends included."""
 SEEDS = 8
 """Cycles per speed factor; seed k also places into buffer slot k % 10."""
 _FORMAT = 1
@@ -57,11 +67,11 @@ def _sweep_chunk(args: tuple[str, dict, list[float], int]) -> list[tuple[float, 
             cell.reset()
             report = cell.run_cycle(sf, np.random.default_rng(seed), seed % 10)
             ops = {op.name: op.duration_s for op in report.operations}
-            pre = sum(d for name, d in ops.items() if name not in ("cure", "place", "recover"))
-            if report.scrapped and "place" not in ops:
-                rows.append((pre + ops.get("recover", 0.0), 0.0, 1.0, 0.0))
+            pre = sum(d for name, d in ops.items() if name not in (OP_CURE, OP_PLACE, OP_RECOVER))
+            if report.scrapped and OP_PLACE not in ops:
+                rows.append((pre + ops.get(OP_RECOVER, 0.0), 0.0, 1.0, 0.0))
             else:
-                place = ops["place"] + ops.get("recover", 0.0)
+                place = ops[OP_PLACE] + ops.get(OP_RECOVER, 0.0)
                 rows.append((pre, place, float(report.scrapped), 1.0))
         out.append((sf, rows))
     return out

@@ -43,6 +43,7 @@ import numpy as np
 from twin.config import SHIFTS, WEEKDAYS
 from twin.errors import TwinError
 from twin.human.calendar import SECONDS_PER_DAY
+from twin.motion.params import CELL_SF_MAX, CELL_SF_MIN
 from twin.progress import bar
 
 __all__ = ["RealLog", "read_log", "stoppage_threshold", "CYCLE_COLUMNS", "COMPLETION_COLUMNS",
@@ -150,7 +151,6 @@ class _Reader:
         self.kind: str | None = None  # "seconds", "naive" or "aware"
         self.kind_at = (0, "")
         self.ref_ordinal: int | None = None  # the day ISO wall clocks count from
-        self.speed_range: tuple[float, float] | None = None
 
     def fail(self, line: int, column: str | None, message: str) -> TwinError:
         where = f"line {line}, column {column}" if column else f"line {line}"
@@ -242,12 +242,7 @@ class _Reader:
         if not text.strip():
             return -1.0
         v = self.number(text, line, "speed_factor")
-        if self.speed_range is None:
-            from twin.motion.routine import MotionParams
-
-            p = MotionParams()
-            self.speed_range = (p.speed_min, p.speed_max)
-        lo, hi = self.speed_range
+        lo, hi = CELL_SF_MIN, CELL_SF_MAX
         if not lo <= v <= hi:
             raise self.fail(line, "speed_factor", f"{v:g} is outside the cell's physical range {lo:g} .. {hi:g}")
         return v

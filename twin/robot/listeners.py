@@ -1,0 +1,96 @@
+"""Listeners on the physics cell: code that watches the stepping without being part of it.
+
+In the spirit of dm_control's ``composer.Task.before_step`` / ``after_step``, a
+:class:`~twin.robot.physics.PhysicsCell` keeps one list of listeners
+(``cell.add_listener(l)`` / ``cell.remove_listener(l)``) and calls them around
+each control step and at the boundaries of moves, waits and operations. The
+renderer's frame clock (:class:`twin.render.episode.FrameClock`) and the step
+trace of ``twin bench`` (:class:`twin.bench.StepTrace`) are listeners; checks
+that need the physics every control step (energy, the glue bead, the press
+force, parts separating) are meant to be listeners too.
+
+A cell runs a move as rows of arm setpoints, one every ``control_dt``; each row
+is held for ``substeps`` physics steps (one ``mj_step(nstep=substeps)``). The
+hooks, all optional:
+
+* ``before_move(cell, ctrl_rows, suction, substeps)``: a move is about to be
+  stepped; ``ctrl_rows`` (N, 6) are its arm servo setpoints [rad] (read-only),
+  ``suction`` the suction command held through it (0..1). A settle (holding
+  the goal until the arm is at rest) passes the goal repeated for its whole
+  timeout and may stop earlier; ``after_move`` says how many rows ran.
+* ``after_step(cell)``: after each row's ``substeps`` physics steps; ``cell.data``
+  holds the new state (``cell.data.time`` the new clock).
+* ``after_move(cell, rows_stepped)``: the move is over, after ``rows_stepped``
+  rows (0 for a settle that found the arm already at rest).
+* ``on_wait(cell, t_from, t_to)``: the clock jumps from ``t_from`` to ``t_to``
+  [s] without stepping (the cure, a blocked wait); nothing moves, and
+  ``cell.data.time`` is still ``t_from`` during the call.
+* ``after_operation(cell, name, duration_s, fault)``: an operation of the cycle
+  report ended (``name`` one of :data:`twin.motion.routine.OPERATIONS` or
+  :data:`~twin.motion.routine.OP_RECOVER`), taking ``duration_s`` [s];
+  ``fault`` is the reason the cycle is scrapped, or None.
+
+While a cycle runs, ``cell.operation`` and ``cell.move`` name the operation and
+the move being stepped. Listeners read the cell; they must not change its data
+(a cycle must come out the same with or without them). A listener added or
+removed from inside a hook takes effect at the next move.
+
+When no listener is present the cell steps exactly as it would without this
+module: the per-row loop is the bare ``ctrl[:6] = row; mj_step(...)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from twin.robot.physics import PhysicsCell
+
+__all__ = ["StepListener", "HOOKS", "bound_hooks"]
+
+HOOKS = ("before_move", "after_step", "after_move", "on_wait", "after_operation")
+"""The hooks a listener may have, in the order of :class:`StepListener`'s methods."""
+
+
+class StepListener:
+    """Base class of a listener; every hook is a no-op, override those you need.
+
+    A listener need not derive from this class: any object with some of the
+    :data:`HOOKS` methods works. The cell calls only the hooks a listener
+    overrides, so a listener that needs only ``after_operation`` adds nothing
+    to the per-step loop.
+    """
+
+    def before_move(self, cell: PhysicsCell, ctrl_rows: np.ndarray, suction: float, substeps: int) -> None:
+        """A move of ``ctrl_rows`` (N, 6) [rad] at ``suction`` is about to be stepped."""
+
+    def after_step(self, cell: PhysicsCell) -> None:
+        """One row's ``substeps`` physics steps are done; ``cell.data`` is the new state."""
+
+    def after_move(self, cell: PhysicsCell, rows_stepped: int) -> None:
+        """The move is over after ``rows_stepped`` rows."""
+
+    def on_wait(self, cell: PhysicsCell, t_from: float, t_to: float) -> None:
+        """The clock jumps from ``t_from`` to ``t_to`` [s] with nothing moving."""
+
+    def after_operation(self, cell: PhysicsCell, name: str, duration_s: float, fault: str | None) -> None:
+        """Operation ``name`` ended after ``duration_s`` [s]; ``fault`` if it scraps the cycle."""
+
+
+def bound_hooks(listeners, hook: str) -> tuple[Callable, ...]:
+    """The bound ``hook`` methods of ``listeners``, in order, leaving out
+    listeners that lack it or inherit :class:`StepListener`'s no-op."""
+    if hook not in HOOKS:
+        raise ValueError(f"unknown listener hook {hook!r}; the hooks are {', '.join(HOOKS)}")
+    noop = getattr(StepListener, hook)
+    out = []
+    for listener in listeners:
+        if getattr(type(listener), hook, None) is noop:
+            continue
+        bound = getattr(listener, hook, None)
+        if callable(bound):
+            out.append(bound)
+    return tuple(out)
