@@ -245,7 +245,7 @@ def test_defaults_live_in_motion_params():
     assert load_config().robot.time_scale == params.time_scale
     assert (params.cell_sf_min, params.cell_sf_max) == (CELL_SF_MIN, CELL_SF_MAX) == (0.5, 3.0)
     assert SPEED_GRID[0] == CELL_SF_MIN and SPEED_GRID[-1] == CELL_SF_MAX and len(SPEED_GRID) == 26
-    assert "cell_sf_min" not in dataclasses.asdict(params)  # aliases stay out of the table's key
+    assert not hasattr(params, "speed_min")  # the controller's range is the config's robot.speed_min
     assert OPERATIONS == (OP_PICK_UPSTREAM, OP_PICK_COMPONENT, OP_JOIN, OP_GLUE, OP_CURE, OP_PLACE)
 
 

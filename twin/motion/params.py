@@ -7,16 +7,13 @@ without importing MuJoCo.
 
 Two speed-factor ranges exist and must not be confused:
 
-* the **cell's physical range**, :data:`CELL_SF_MIN` .. :data:`CELL_SF_MAX`
-  (0.5 .. 3.0, ``MotionParams.cell_sf_min`` / ``cell_sf_max``): what the
-  physics accepts and the calibrated table is swept over;
+* the **cell's physical range**, ``MotionParams.cell_sf_min`` ..
+  ``cell_sf_max`` (0.5 .. 3.0; :data:`CELL_SF_MIN` .. :data:`CELL_SF_MAX` for
+  the default cell): what the physics accepts and the calibrated table is
+  swept over;
 * the **controller's range**, the config's ``robot.speed_min`` ..
   ``robot.speed_max`` (0.5 .. 1.5 by default), within the cell's: what a
   controller or policy may choose.
-
-(The fields behind the cell's range are called ``speed_min`` / ``speed_max``
-because :meth:`MotionParams.digest`, and with it the calibrated table's key,
-hashes the field names; use the ``cell_sf_*`` names everywhere else.)
 """
 
 from __future__ import annotations
@@ -82,22 +79,12 @@ class MotionParams:
     """Half-range of the housing's position jitter on the infeed [m]."""
     jitter_rad: float = math.radians(3.0)
     """Half-range of the housing's yaw jitter on the infeed [rad]."""
-    speed_min: float = 0.5
-    """Smallest speed factor the cell accepts; read it as :attr:`cell_sf_min`."""
-    speed_max: float = 3.0
-    """Largest speed factor the cell accepts; read it as :attr:`cell_sf_max`."""
-
-    @property
-    def cell_sf_min(self) -> float:
-        """Smallest speed factor of the cell's physical range (the ``speed_min``
-        field); a controller's ``robot.speed_min`` must not be below it."""
-        return self.speed_min
-
-    @property
-    def cell_sf_max(self) -> float:
-        """Largest speed factor of the cell's physical range (the ``speed_max``
-        field); a controller's ``robot.speed_max`` must not be above it."""
-        return self.speed_max
+    cell_sf_min: float = 0.5
+    """Smallest speed factor of the cell's physical range; a controller's
+    ``robot.speed_min`` must not be below it."""
+    cell_sf_max: float = 3.0
+    """Largest speed factor of the cell's physical range; a controller's
+    ``robot.speed_max`` must not be above it."""
 
     @property
     def fixed_dwell_s(self) -> float:
@@ -113,7 +100,7 @@ class MotionParams:
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-CELL_SF_MIN: float = MotionParams.speed_min
+CELL_SF_MIN: float = MotionParams.cell_sf_min
 """The cell's physical speed-factor range, lower end (the default MotionParams')."""
-CELL_SF_MAX: float = MotionParams.speed_max
+CELL_SF_MAX: float = MotionParams.cell_sf_max
 """The cell's physical speed-factor range, upper end (the default MotionParams')."""
