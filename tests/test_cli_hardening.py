@@ -170,3 +170,71 @@ def test_commands_write_nothing_into_the_source_tree(tmp_path):
     changed = {line for line in after.splitlines() if "__pycache__" not in line and ".pytest_cache" not in line} - \
               {line for line in before.splitlines()}
     assert not changed, changed
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (("cycle", "--mjcf", ""), "--mjcf"),
+    (("build-cell", "--out", ""), "--out"),
+    (("render", "--size", "", "--out", "{tmp}/v.mp4"), "--size"),
+    (("validate", "--log", ""), "--log"),
+    (("simulate", "--config", ""), "--config"),
+])
+def test_an_empty_value_is_refused_never_taken_as_the_default(tmp_path, argv, flag):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    _one_line_error(_twin(*argv), f"{flag} is empty")
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (("cycle", "--speed", "0_1"), "--speed"),
+    (("cycle", "--speed", "\uff11"), "--speed"),  # a full-width digit
+    (("cycle", "--speed", "0x1"), "--speed"),
+    (("cycle", "--speed", "1e309"), "--speed"),
+    (("cycle", "--cycles", "+-1"), "--cycles"),
+    (("cycle", "--cycles", "1_0"), "--cycles"),
+    (("simulate", "--target-per-hour", "1_000"), "--target-per-hour"),
+    (("render", "--seconds", "1_0", "--out", "{tmp}/v.mp4"), "--seconds"),
+    (("render", "--start", "-100", "--out", "{tmp}/v.mp4"), "--start"),
+])
+def test_numbers_on_the_command_line_are_plain_ascii_decimals(tmp_path, argv, flag):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    _one_line_error(_twin(*argv), f"argument {flag}: must be")
+
+
+def test_a_config_files_mistake_is_named_in_the_file_not_as_a_flag(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text("[line]\nshift_order = 123\n")
+    _one_line_error(_twin("simulate", "--config", path), f"config {path}: line.shift_order must be a string")
+    # a flag given on the command line overrides the file, and its own mistakes name the flag
+    assert _twin("simulate", "--config", path, "--shift-order", "213").returncode == 0
+
+
+def test_a_deeply_nested_config_is_one_line(tmp_path):
+    path = tmp_path / "deep.toml"
+    path.write_text("a = " + "[" * 20000 + "]" * 20000 + "\n")
+    _one_line_error(_twin("simulate", "--config", path), "nested too deeply")
+
+
+def test_a_write_that_fails_after_the_checks_is_one_line_and_leaves_nothing(tmp_path):
+    proc = _twin("simulate", "--trace", "/proc/t.csv")
+    _one_line_error(proc, "cannot write /proc/t.csv")
+
+
+def test_plots_folders_are_not_created_when_the_run_fails(tmp_path):
+    _one_line_error(_twin("evaluate", "--policy", "nonexistent", "--plots", tmp_path / "p" / "q"), "nonexistent")
+    assert not (tmp_path / "p").exists()
+
+
+@pytest.mark.parametrize("delay_s", [0.3, 0.8, 1.5])
+def test_sigterm_at_any_moment_of_start_up_is_clean(tmp_path, delay_s):
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "twin", "--quiet", "simulate", "--days", "60", "--trace",
+                             str(tmp_path / "t.csv")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay_s)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    # Killed before Python set up the handler (no output), or the twin's own exit.
+    assert proc.returncode in (-signal.SIGTERM, 143), (proc.returncode, err)
+    assert "Traceback" not in err and err.strip() in ("", "twin: terminated")
+    assert list(tmp_path.iterdir()) == []

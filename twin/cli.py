@@ -22,6 +22,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import time
 import typing
@@ -44,12 +45,17 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+_DECIMAL = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
+"""What a number on the command line may look like: ASCII digits, no ``_``, no hex."""
+
+
 def _integer(lo: int, hi: int) -> typing.Callable[[str], int]:
     """An argparse type: a plain ASCII integer in [lo, hi]."""
 
     def parse(text: str) -> int:
         t = text.strip()
-        if not (t.isascii() and t.lstrip("+-").isdigit()) or not lo <= int(t) <= hi:
+        if not _INTEGER.fullmatch(t) or not lo <= int(t) <= hi:
             raise argparse.ArgumentTypeError(f"must be an integer from {lo} to {hi}, got {text!r}")
         return int(t)
 
@@ -60,10 +66,8 @@ def _number(lo: float, hi: float, lo_open: bool = False) -> typing.Callable[[str
     """An argparse type: a finite number in [lo, hi] (or (lo, hi] with ``lo_open``)."""
 
     def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            v = math.nan
+        t = text.strip()
+        v = float(t) if _DECIMAL.fullmatch(t) else math.nan
         if not math.isfinite(v) or v > hi or v < lo or (lo_open and v == lo):
             interval = f"{'above' if lo_open else 'from'} {lo:g} {'and at most' if lo_open else 'to'} {hi:g}"
             raise argparse.ArgumentTypeError(f"must be a finite number {interval}, got {text!r}")
@@ -139,7 +143,7 @@ def _add_cycle(sub) -> None:
     p = sub.add_parser("cycle", help="run N robot cycles in MuJoCo")
     from twin.motion.params import CELL_SF_MAX, CELL_SF_MIN
 
-    p.add_argument("--speed", default="1.0",
+    p.add_argument("--speed", type=_number(CELL_SF_MIN, CELL_SF_MAX), default=1.0,
                    help=f"speed factor SF, dimensionless ({CELL_SF_MIN:g} to {CELL_SF_MAX:g}; default 1.0)")
     p.add_argument("--cycles", type=_integer(1, 10_000), default=1, help="number of cycles (1 to 10000; default 1)")
     _seed_arg(p, "the infeed pose jitter")
@@ -265,7 +269,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from twin.experiments.evaluate import evaluate, plot_evaluation
     from twin.robot.backends import cycle_table, make_backend
 
-    plots = check_output_dir(args.plots, "--plots") if args.plots else None
+    plots = check_output_dir(args.plots, "--plots", create=False) if args.plots else None
     overrides = {"line": {"target_per_hour": args.target_per_hour}} if args.target_per_hour is not None else None
     cfg = load_config(args.config, overrides, flags=_LINE_FLAGS)
     table = cycle_table(cfg, progress=_progress_message)
@@ -409,9 +413,12 @@ def _add_render(sub) -> None:
     p.add_argument("--compare", default=None, help="two policies side by side, e.g. static,policies/dqn")
     p.add_argument("--backend", default="physics", choices=("physics",),
                    help="physics (videos always show the physics)")
-    p.add_argument("--seconds", type=float, default=10.0, help="video length [s] (default 10)")
-    p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per video second (default 1)")
-    p.add_argument("--start", type=float, default=0.0, help="line time [s] where the clip starts (default 0)")
+    p.add_argument("--seconds", type=_number(0.0, 3600.0, lo_open=True), default=10.0,
+                   help="video length [s], above 0 and at most 3600 (default 10)")
+    p.add_argument("--speedup", type=_number(0.0, 3600.0, lo_open=True), default=1.0,
+                   help="simulated seconds per video second, above 0 and at most 3600 (default 1)")
+    p.add_argument("--start", type=_number(0.0, 86400.0), default=0.0,
+                   help="line time [s] where the clip starts; the physics runs there from 0 (default 0)")
     p.add_argument("--fps", type=_integer(1, 120), default=30, help="video frames per second, 1 to 120 (default 30)")
     _seed_arg(p, "the run")
     p.add_argument("--config", default=None, help="TOML config overlaying the defaults")
@@ -439,7 +446,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from twin.validate.compare import validate
     from twin.validate.report import print_validation
 
-    plots = check_output_dir(args.plots, "--plots") if args.plots else None
+    plots = check_output_dir(args.plots, "--plots", create=False) if args.plots else None
     cfg, station_map, log, model, _, backend = _load_validation(args)
     result, samples = validate(log, cfg, backend, model, station_map, args.tolerance, seed=args.seed)
     if plots:
@@ -585,6 +592,14 @@ def _import_mujoco(needs_gl: bool) -> bool:
     return True
 
 
+def _refuse_empty_values(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """An option given as an empty string is a mistake, never "use the default"."""
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for action in sub.choices[args.command]._actions:
+        if action.option_strings and getattr(args, action.dest, None) == "":
+            raise TwinError(f"{action.option_strings[-1]} is empty; give a value or leave the flag out")
+
+
 def _command_of(argv: list[str]) -> str | None:
     return next((a for a in argv if not a.startswith("-")), None)
 
@@ -595,12 +610,14 @@ def main(argv: list[str] | None = None) -> int:
     from twin.io import Terminated, install_sigterm_handler
 
     argv = sys.argv[1:] if argv is None else list(argv)
-    if not _import_mujoco(_command_of(argv) in _GL_COMMANDS):
-        return 2
     install_sigterm_handler()
-    args = _parser().parse_args(argv)
-    progress.set_enabled(not args.quiet)
     try:
+        if not _import_mujoco(_command_of(argv) in _GL_COMMANDS):
+            return 2
+        parser = _parser()
+        args = parser.parse_args(argv)
+        _refuse_empty_values(parser, args)
+        progress.set_enabled(not args.quiet)
         return args.func(args)
     except TwinError as exc:
         print(f"twin: error: {' '.join(str(exc).split())}", file=sys.stderr)

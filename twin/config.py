@@ -333,6 +333,9 @@ def _read_toml(path: Path) -> dict:
         raise TwinError(f"config {path}: not valid TOML ({exc})") from None
     except UnicodeDecodeError:
         raise TwinError(f"config {path}: not a text file; pass a TOML file to --config") from None
+    except RecursionError:
+        raise TwinError(f"config {path}: nested too deeply to be a twin config; pass a TOML file like "
+                        "twin/configs/default.toml") from None
 
 
 def _validate(cfg: TwinConfig, source: "Source | str") -> TwinConfig:
@@ -388,8 +391,17 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None,
         file = str(path)
     if overrides:
         data = _merge(data, overrides)
-    source = Source(file, flags)
+    given = set(_dotted_keys(overrides or {}))
+    source = Source(file, {k: f for k, f in (flags or {}).items() if k in given})
     return _validate(_build(TwinConfig, data, source), source)
+
+
+def _dotted_keys(tree: dict, prefix: str = ""):
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            yield from _dotted_keys(value, f"{prefix}{key}.")
+        else:
+            yield prefix + key
 
 
 def config_from_dict(data: dict, source: str = "<dict>") -> TwinConfig:

@@ -75,9 +75,12 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     try:
         yield tmp
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             tmp.unlink()
+        if isinstance(exc, OSError):  # a full disk, a vanished folder, a special file system
+            raise TwinError(f"cannot write {path}: {exc.strerror or exc}; free space or choose another "
+                            "path") from None
         raise
 
 
@@ -125,11 +128,13 @@ def check_output_file(path: str | Path, flag: str, suffixes: tuple[str, ...] = (
     return path
 
 
-def check_output_dir(path: str | Path, flag: str) -> Path:
+def check_output_dir(path: str | Path, flag: str, create: bool = True) -> Path:
     """``path`` as a Path, once it is known to be a writable folder or creatable as one.
 
-    Missing folders are created (with their parents) only if the nearest
-    existing ancestor is a writable folder; nothing is created otherwise.
+    With ``create``, missing folders are created (with their parents), and only
+    if the nearest existing ancestor is a writable folder; without it (a check
+    before the work starts) nothing is created, so an error later leaves no
+    empty folder behind.
     """
     path = Path(path)
     if path.exists():
@@ -141,7 +146,8 @@ def check_output_dir(path: str | Path, flag: str) -> Path:
     while not ancestor.exists() and ancestor != ancestor.parent:
         ancestor = ancestor.parent
     _writable_dir(ancestor, flag, path)
-    path.mkdir(parents=True, exist_ok=True)
+    if create:
+        path.mkdir(parents=True, exist_ok=True)
     return path
 
 
