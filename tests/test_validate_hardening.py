@@ -6,6 +6,7 @@ import inspect
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 from datetime import datetime
@@ -496,3 +497,187 @@ def test_the_corrected_readme_completions_example_validates(tmp_path):
     assert result["pass"] and result["format"] == "completions"
     assert {k: s["n"] for k, s in result["stations"].items()} == {"robot": 3, "human": 2}
     assert result["takt"]["real_throughput_per_h"] == pytest.approx(result["takt"]["twin_throughput_per_h"])
+
+
+# -- 9. QA round: encodings, calendar columns, offsets, completion order, stoppages, station map --
+
+def _one_line_error(fn, match):
+    with pytest.raises(TwinError, match=match) as info:
+        fn()
+    assert "\n" not in str(info.value)
+    return str(info.value)
+
+
+SIX_ROWS = "station,start,end\n" + "".join(f"robot,{50 * k},{50 * k + 50}\n" for k in range(5))
+
+
+def test_a_latin1_byte_is_reported_at_its_line_and_column(tmp_path):
+    # Line 7, in the end column: "robot,250,3é0" is not UTF-8 (é as one Latin-1 byte).
+    path = _write(tmp_path, SIX_ROWS + "robot,250,3\xe90\n", encoding="latin-1")
+    message = _one_line_error(lambda: read_log(path, progress=False),
+                              r"line 7, column end, character 12: byte 0xe9 \('é' in Latin-1\) is not UTF-8 text")
+    assert message.startswith(f"log {path} ")
+    # Old Mac (\r) and Windows (\r\n) line ends count as the csv reader counts them; a BOM is no character.
+    cr = tmp_path / "cr.csv"
+    cr.write_bytes(b"\xef\xbb\xbfstation,start,end\r\nrobot,0,50\rrobot,50,100\r\nrob\xffot,100,150\n")
+    _one_line_error(lambda: read_log(cr, progress=False), r"line 4, column station, character 4: byte 0xff")
+    header = tmp_path / "header.csv"
+    header.write_bytes(b"\xef\xbb\xbfstation,st\xe4rt,end\nrobot,0,50\n")
+    _one_line_error(lambda: read_log(header, progress=False), r"line 1, character 11: byte 0xe4")
+
+
+def test_a_bad_byte_far_into_a_large_log_is_found_at_its_line(tmp_path):
+    rows = "".join(f"robot,{50 * k},{50 * k + 50}\n" for k in range(5000))  # ~70 kB, many decoder blocks
+    path = tmp_path / "big.csv"
+    path.write_bytes(("station,start,end\n" + rows).encode() + b"robot,250000,250050,\x93x\x94\n")
+    _one_line_error(lambda: read_log(path, progress=False), r"line 5002, column 4 \(past the header's 3\), "
+                                                          r"character 21: byte 0x93 is not UTF-8")
+
+
+def test_a_utf16_file_is_named_as_such(tmp_path):
+    path = _write(tmp_path, "station,start,end\nrobot,0,50\n", encoding="utf-16")
+    _one_line_error(lambda: read_log(path, progress=False), r"line 1, character 1: byte 0xff \(the file looks like "
+                                                          r"UTF-16\) is not UTF-8")
+
+
+COLUMNS_ISO = """station,start,end,operator,weekday,shift
+robot,2026-03-02T06:00:00,2026-03-02T06:00:50,1,mon,am
+robot,2026-03-02T06:00:50,2026-03-02T06:01:40,1,mon,am
+robot,2026-03-02T06:01:40,2026-03-02T06:02:30,1,,
+{row}
+"""
+
+
+BRIEF_CASE = """station,start,end,weekday,shift
+robot,2026-02-27T22:59:00+01:00,2026-02-27T22:59:50+01:00,fri,pm
+robot,2026-03-02T06:00:00+01:00,2026-03-02T06:00:50+01:00,fri,pm
+"""
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        # With UTC offsets the wall clock as written decides (the first row is in Friday's PM shift).
+        (BRIEF_CASE, re.escape("line 3, column weekday: 'fri' but the timestamp 2026-03-02T06:00:00 is a Monday "
+                               "(working day from 06:00); fix the column or the time")),
+        (COLUMNS_ISO.format(row="robot,2026-03-02T06:03:00,2026-03-02T06:03:50,1,fri,pm"),
+         re.escape("line 5, column weekday: 'fri' but the timestamp 2026-03-02T06:03:00 is a Monday (working day "
+                   "from 06:00); fix the column or the time")),
+        (COLUMNS_ISO.format(row="robot,2026-03-02T14:03:00.250,2026-03-02T14:03:50,2,mon,am"),
+         re.escape("line 5, column shift: 'am' but the timestamp 2026-03-02T14:03:00.250 is in the midday shift "
+                   "(am from 06:00, midday from 14:00, pm from 22:00); fix the column or the time")),
+        (COLUMNS_ISO.format(row="robot,2026-03-03T03:00:00,2026-03-03T03:00:50,3,tue,pm"),
+         re.escape("line 5, column weekday: 'tue' but the timestamp 2026-03-03T03:00:00 is in Monday's working day "
+                   "(from 06:00 on 2026-03-02)")),
+    ],
+    ids=["offsets", "weekday", "shift", "night"],
+)
+def test_weekday_and_shift_cells_must_agree_with_an_iso_timestamp(tmp_path, text, message):
+    log = read_log(_write(tmp_path, text), progress=False)
+    _one_line_error(lambda: conditions(log, load_config()), message)
+
+
+def test_a_contradicting_cell_fails_validate_and_calibrate_with_exit_2(tmp_path):
+    path = _write(tmp_path, COLUMNS_ISO.format(row="human,2026-03-02T06:02:30,2026-03-02T06:03:14,1,fri,am"))
+    for command in (["validate"], ["calibrate", "--out", str(tmp_path / "f.toml")]):
+        proc = subprocess.run([sys.executable, "-m", "twin.cli", *command, "--log", str(path)], capture_output=True,
+                              text=True, timeout=120, check=False)
+        assert proc.returncode == 2, proc.stderr
+        assert proc.stderr.startswith("twin: error: log ") and proc.stderr.count("\n") == 1
+        assert "line 5, column weekday: 'fri' but the timestamp 2026-03-02T06:02:30 is a Monday" in proc.stderr
+
+
+def test_cells_agreeing_with_the_timestamp_or_rounded_across_a_boundary_are_accepted(tmp_path):
+    # A start at 13:59:59.6 written as 14:00:00 (rounded) still belongs to the AM shift's cycle.
+    path = _write(tmp_path, COLUMNS_ISO.format(row="robot,2026-03-02T14:00:00.400,2026-03-02T14:00:50,1,mon,am")
+                  + "robot,2026-03-02T14:00:50,2026-03-02T14:01:40,2,Monday,MIDDAY\n"
+                    "robot,2026-03-03T05:59:59.500,2026-03-03T06:00:49,3,tue,am\n")
+    c = conditions(read_log(path, progress=False), load_config())
+    assert c.weekday.tolist() == [0, 0, 0, 0, 0, 1] and c.shift.tolist() == [0, 0, 0, 0, 1, 0]
+    assert any("weekday: 1 empty cells" in f for f in c.fallbacks)
+
+
+def test_a_seconds_log_keeps_its_weekday_and_shift_cells(tmp_path):
+    # On the twin's clock the cells are the only source of the calendar (its first weekday is the config's).
+    path = _write(tmp_path, "station,start,end,weekday,shift\nrobot,0,50,fri,pm\nrobot,50,100,wed,midday\n")
+    c = conditions(read_log(path, progress=False), load_config())
+    assert c.weekday.tolist() == [4, 2] and c.shift.tolist() == [2, 1]
+
+
+@pytest.mark.parametrize("offset, ok", [("+15:00", False), ("-12:30", False), ("+14:30", False), ("-13:00", False),
+                                        ("+14:00", True), ("-12:00", True), ("+05:45", True), ("Z", True)])
+def test_utc_offsets_must_be_those_of_real_time_zones(tmp_path, offset, ok):
+    path = _write(tmp_path, f"station,start,end\nrobot,2026-03-02T06:00:00,2026-03-02T06:00:50\n"
+                            f"robot,2026-03-02T06:00:50{offset},2026-03-02T06:01:40{offset}\n".replace(
+                                "T06:00:00,2026-03-02T06:00:50\n", f"T06:00:00{offset},2026-03-02T06:00:50{offset}\n"))
+    if ok:
+        assert read_log(path, progress=False).duration.tolist() == [50.0, 50.0]
+    else:
+        _one_line_error(lambda: read_log(path, progress=False),
+                        f"line 2, column start: '2026-03-02T06:00:00\\{offset}': the UTC offset \\{offset} is out of "
+                        "range -12:00 .. \\+14:00")
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("station,timestamp\nrobot,50\nhuman,60\nrobot,10\n",
+         (r"line 4, column timestamp: station 'robot' completes at 10 s, 40 s before its previous completion at "
+          r"50 s \(line 2\); a part counter's completions of one station come in time order")),
+        ("station,timestamp\nrobot,10\nrobot,50\nrobot,60\nrobot,40\nrobot,30\n",
+         r"line 5, column timestamp: station 'robot' completes at 40 s, 20 s before .* at 60 s \(line 4\)"),
+        ("station,timestamp\nrobot,2026-03-02T06:00:50+01:00\nrobot,2026-03-02T06:00:10+01:00\n",
+         (r"line 3, .* completes at 2026-03-02T06:00:10\+01:00, 40 s before its previous completion at "
+          r"2026-03-02T06:00:50\+01:00 \(line 2\)")),
+        ("station,timestamp\nrobot,2026-03-02T06:00:50\nrobot,2026-03-02T06:00:10.5\n",
+         (r"line 3, .* completes at 2026-03-02T06:00:10.500, 39.5 s before .*fix the time; if the clock was set "
+          r"back \(daylight saving\), give the timestamps UTC offsets")),
+    ],
+)
+def test_a_completion_before_the_previous_one_of_its_station_names_both_lines(tmp_path, text, message):
+    _one_line_error(lambda: read_log(_write(tmp_path, text), progress=False), message)
+
+
+def test_completions_in_order_per_station_stay_valid(tmp_path):
+    # Stations need not be interleaved in time order: each station's own completions are.
+    log = read_log(_write(tmp_path, "station,timestamp\nrobot,50\nrobot,100\nrobot,150\nhuman,94\nhuman,144\n"),
+                   progress=False)
+    assert log.counts() == {"robot": 2, "human": 1}
+    # Real instants decide with offsets: the wall clock goes back at the autumn change, time does not.
+    log = read_log(_write(tmp_path, "station,timestamp\nrobot,2026-10-25T02:59:30+02:00\n"
+                                    "robot,2026-10-25T02:00:20+01:00\n", "dst.csv"), progress=False)
+    assert log.duration.tolist() == [50.0]
+    # Equal instants keep their own message.
+    _one_line_error(lambda: read_log(_write(tmp_path, "station,timestamp\nrobot,10\nrobot,10\n", "eq.csv"),
+                                     progress=False), "completes twice at the same instant")
+
+
+COMPLETIONS_50S = "station,timestamp\n" + "".join(f"robot,{50 * k}\nhuman,{50 * k + 44}\n" for k in range(1, 6))
+
+
+def test_a_break_threshold_that_drops_every_gap_is_named(tmp_path):
+    path = _write(tmp_path, COMPLETIONS_50S)
+    log = read_log(path, break_threshold_s=10.0, progress=False)
+    assert log.stoppages == {"robot": 4, "human": 4} and log.break_threshold_s == 10.0
+    message = _one_line_error(
+        lambda: validate(log, load_config(), None, None, parse_station_map(None), 0.05, progress=False),
+        "station 'robot' \\(mapped to the twin's robot\\) has no cycles left: all 4 of its completion gaps are longer "
+        "than --break-threshold 10 s and were dropped as stoppages; raise --break-threshold")
+    assert "--station-map" not in message
+    cfg = load_config()
+    _one_line_error(lambda: calibrate(log, cfg, conditions(log, cfg), None, parse_station_map(None), 1.0,
+                                      progress=False), "all 4 of its completion gaps .* --break-threshold 10 s")
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--log", str(path), "--break-threshold",
+                           "10"], capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "--break-threshold 10 s" in proc.stderr
+    # A station missing for another reason still blames the map, listing the stations there are.
+    _one_line_error(lambda: validate(read_log(path, progress=False), cfg, None, None,
+                                     parse_station_map("robot=cell1,human=human"), 0.05, progress=False),
+                    "no cycles for station 'cell1' .* its stations are human, robot; fix --station-map")
+
+
+@pytest.mark.parametrize("text", ["", "  "])
+def test_an_empty_station_map_is_refused(text):
+    _one_line_error(lambda: parse_station_map(text),
+                    f"--station-map must look like robot=NAME,human=NAME, got {text!r}")
+    assert parse_station_map(None) == {"robot": "robot", "human": "human"}

@@ -26,10 +26,13 @@ def robot_time_model(cfg: TwinConfig):
 
 
 def parse_station_map(text: str | None) -> dict[str, str]:
-    """``robot=NAME,human=NAME`` -> {"robot": NAME, "human": NAME}."""
+    """``robot=NAME,human=NAME`` -> {"robot": NAME, "human": NAME}; None (no flag): the
+    default robot, human. An empty or blank string is refused (it names nothing)."""
     out = {"robot": "robot", "human": "human"}
-    if text is None or not text.strip():
+    if text is None:
         return out
+    if not text.strip():
+        raise TwinError(f"--station-map must look like robot=NAME,human=NAME, got {text!r}")
     seen = set()
     for part in text.split(","):
         key, sep, value = part.partition("=")

@@ -167,6 +167,9 @@ def calibrate(log: RealLog, cfg: TwinConfig, cond: Conditions, robot: RobotTimeM
     robot_rows = log.rows_of(station_map["robot"])
     human_rows = log.rows_of(station_map["human"])
     if not robot_rows.any() and not human_rows.any():
+        for twin_name in ("robot", "human"):
+            if log.stoppages.get(station_map[twin_name]):
+                raise log.no_cycles_error(station_map[twin_name], twin_name)
         raise TwinError(f"log {log.path} has no rows of the mapped stations; fix --station-map")
     new_robot = cfg.robot
     if robot_rows.any():

@@ -21,11 +21,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from datetime import date, timedelta
+from datetime import date, datetime, timedelta
 
 import numpy as np
 
-from twin.config import WEEKDAYS, TwinConfig
+from twin.config import SHIFTS, WEEKDAYS, TwinConfig
 from twin.control.controllers import StaticController
 from twin.errors import TwinError
 from twin.human.calendar import DAYS_PER_WEEK, SECONDS_PER_DAY, Calendar, civil_weekday, rotate_order
@@ -33,7 +33,7 @@ from twin.human.station import HumanStation
 from twin.line.sim import Line
 from twin.progress import bar
 from twin.robot.table import CycleTable
-from twin.validate.logs import LARGE_LOG_ROWS, MAX_LOG_SPAN_S, RealLog, stoppage_threshold
+from twin.validate.logs import LARGE_LOG_ROWS, MAX_LOG_SPAN_S, RealLog, iso_text, stoppage_threshold
 
 __all__ = ["Conditions", "conditions", "RobotTimeModel", "twin_cycle_times", "replay_human", "validate",
            "ks_distance", "working_span", "station_kinds"]
@@ -43,6 +43,9 @@ _TICK = 10_000
 """Rows between progress bar updates."""
 _CHUNK = 65_536
 """Rows turned into Python numbers at a time."""
+COLUMN_SLACK_S = 1.0
+"""An ISO log's weekday or shift cell may name the day or shift of a time this close to its
+timestamp [s], so that a start rounded across a shift boundary is not a contradiction."""
 
 
 @dataclasses.dataclass
@@ -69,16 +72,16 @@ def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
 
     ISO logs are placed by their wall clock (``log.clock``) with plain date
     arithmetic, never the machine's time zone: working day d begins at the
-    epoch's hour on the epoch's date + d days, and is named after that date."""
+    epoch's hour on the epoch's date + d days, and is named after that date.
+    There the weekday and shift cells must agree with the timestamp (within
+    :data:`COLUMN_SLACK_S`); a seconds log's cells are taken as they are (its
+    calendar depends on the config's first weekday, which the log may not share)."""
     shift_s = cfg.line.shift_hours * 3600.0
     t = log.clock
     fallbacks = []
     if log.iso:
-        days = np.floor(t / SECONDS_PER_DAY).astype(np.int64)
         epoch_day = math.floor(log.epoch / SECONDS_PER_DAY)  # days since 1970-01-01
-        wd_cal = civil_weekday(epoch_day + days)
-        time_of_day = t - days * SECONDS_PER_DAY
-        sh_cal = np.minimum((time_of_day // shift_s).astype(np.int64), 2)
+        days, wd_cal, time_of_day, sh_cal = _iso_calendar(t, epoch_day, shift_s)
         weekend = np.flatnonzero(wd_cal > 4)
         if weekend.size:
             k = int(weekend[0])
@@ -92,6 +95,7 @@ def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
         shift_index = days * 3 + sh_cal
         in_shift = time_of_day - sh_cal * shift_s
         del days, time_of_day
+        _check_iso_columns(log, epoch_day, wd_cal, sh_cal, shift_s)
     else:
         cal = Calendar(cfg.line)
         shift_index = (t // shift_s).astype(np.int64)
@@ -132,6 +136,54 @@ def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
                         "lacks; add an [[operators]] entry for it (twin calibrate can fit its base time)")
     return Conditions(weekday, shift, operator, np.clip(in_shift / shift_s, 0.0, 1.0), sf, fallbacks,
                       shift_index, in_shift)
+
+
+def _iso_calendar(t: np.ndarray, epoch_day: int, shift_s: float):
+    """(working day from the epoch, its civil weekday 0..6, time in the working day [s], shift 0..2)
+    of ISO wall clocks ``t`` (n,) [s] from the epoch."""
+    days = np.floor(t / SECONDS_PER_DAY).astype(np.int64)
+    time_of_day = t - days * SECONDS_PER_DAY
+    return days, civil_weekday(epoch_day + days), time_of_day, np.minimum((time_of_day // shift_s).astype(np.int64), 2)
+
+
+def _check_iso_columns(log: RealLog, epoch_day: int, wd_cal: np.ndarray, sh_cal: np.ndarray,
+                       shift_s: float) -> None:
+    """Refuse an ISO log's weekday or shift cell that contradicts its row's timestamp (the
+    calendar's value at the start, or within :data:`COLUMN_SLACK_S` of it)."""
+    found = []  # (line, column order, column, row)
+    for rank, (name, column, cal) in enumerate((("weekday", log.weekday, wd_cal), ("shift", log.shift, sh_cal))):
+        if column is None:
+            continue
+        rows = np.flatnonzero((column >= 0) & (column != cal))
+        if rows.size:
+            part = 1 if name == "weekday" else 3
+            near = [_iso_calendar(log.clock[rows] + d, epoch_day, shift_s)[part] for d in (-COLUMN_SLACK_S,
+                                                                                          COLUMN_SLACK_S)]
+            rows = rows[(column[rows] != near[0]) & (column[rows] != near[1])]
+        if rows.size:
+            k = int(rows[np.argmin(log.line[rows])])
+            found.append((int(log.line[k]), rank, name, k))
+    if not found:
+        return
+    line, _, name, k = min(found)
+    wall = datetime(1970, 1, 1) + timedelta(seconds=log.epoch) + timedelta(seconds=float(log.clock[k]))
+    stamp = iso_text(wall)
+    day_start = datetime(1970, 1, 1) + timedelta(seconds=log.epoch)
+    start_text = f"{day_start:%H:%M}" + (f":{day_start:%S}" if day_start.second else "")
+    if name == "weekday":
+        working = date(1970, 1, 1) + timedelta(days=epoch_day + math.floor(log.clock[k] / SECONDS_PER_DAY))
+        if working == wall.date():
+            is_ = f"is a {working:%A} (working day from {start_text})"
+        else:
+            is_ = f"is in {working:%A}'s working day (from {start_text} on {working.isoformat()})"
+        cell = WEEKDAYS[int(log.weekday[k])]
+    else:
+        starts = ", ".join(f"{s} from {day_start + timedelta(seconds=i * shift_s):%H:%M}"
+                           for i, s in enumerate(SHIFTS))
+        is_ = f"is in the {SHIFTS[int(sh_cal[k])]} shift ({starts})"
+        cell = SHIFTS[int(log.shift[k])]
+    raise TwinError(f"log {log.path} line {line}, column {name}: {cell!r} but the timestamp {stamp} {is_}; fix the "
+                    "column or the time")
 
 
 class RobotTimeModel:
@@ -326,9 +378,7 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
     names = {name for name, c in counts.items() if c}
     for twin_name, real_name in station_map.items():
         if real_name not in names:
-            raise TwinError(f"log {log.path} has no cycles for station {real_name!r} (mapped to the twin's "
-                            f"{twin_name}; a completions log needs two completions of it); its stations are "
-                            f"{', '.join(sorted(names))}; fix --station-map or the log")
+            raise log.no_cycles_error(real_name, twin_name)
     kind = station_kinds(log, station_map)
     ignored = sorted(names - set(station_map.values()))
     span, first_weekday = working_span(log, cfg)

@@ -15,12 +15,15 @@ Two formats, detected from the header (see the README for examples):
 
 Timestamps are seconds (from the start of the first AM shift, as the twin's own
 clock: 0 .. :data:`MAX_LOG_SPAN_S`) or ISO 8601 (``2026-03-02T06:00:12``,
-optionally with a UTC offset ``+01:00``; the same in every row). For ISO logs
+optionally with a UTC offset ``+01:00`` within :data:`UTC_OFFSET_RANGE_S`; the same kind in every
+row). For ISO logs
 the weekday, shift and time in the shift come from the wall clock as written
 (never the machine's time zone), the first shift starting at
 ``line.day_start_hour``; durations and order come from the real instants when
-offsets are given, else from the wall clock. Every problem is a one-line
-:class:`TwinError` naming the line and the column.
+offsets are given, else from the wall clock. A completions log gives the
+completions of each station in time order (a part counter cannot count
+backwards). Every problem is a one-line :class:`TwinError` naming the line and
+the column (a byte that is not UTF-8: its line, column and character).
 
 The file is streamed (UTF-8, a byte-order mark allowed) and stored in columns:
 float64 times, small integer codes for stations and categories, about 40 bytes
@@ -35,7 +38,7 @@ import math
 import re
 from array import array
 from dataclasses import dataclass, field
-from datetime import datetime
+from datetime import datetime, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -47,7 +50,8 @@ from twin.motion.params import CELL_SF_MAX, CELL_SF_MIN
 from twin.progress import bar
 
 __all__ = ["RealLog", "read_log", "stoppage_threshold", "CYCLE_COLUMNS", "COMPLETION_COLUMNS",
-           "STOPPAGE_FACTOR", "MAX_LOG_SPAN_S", "ISO_YEARS", "LARGE_LOG_ROWS"]
+           "STOPPAGE_FACTOR", "MAX_LOG_SPAN_S", "ISO_YEARS", "LARGE_LOG_ROWS", "UTC_OFFSET_RANGE_S",
+           "iso_text"]
 
 CYCLE_COLUMNS = ("station", "start", "end", "operator", "weekday", "shift", "speed_factor", "product_id")
 COMPLETION_COLUMNS = ("station", "timestamp")
@@ -60,6 +64,8 @@ MAX_LOG_SPAN_S = 10 * 365.25 * SECONDS_PER_DAY
 """Longest time a log may cover, and largest seconds timestamp [s]: 10 years."""
 ISO_YEARS = (1900, 2999)
 """Years an ISO 8601 timestamp may carry."""
+UTC_OFFSET_RANGE_S = (-12 * 3600.0, 14 * 3600.0)
+"""UTC offsets a timestamp may carry, -12:00 .. +14:00 (the range of the world's time zones) [s]."""
 LARGE_LOG_ROWS = 200_000
 """From this many rows on, reading and validating show a progress bar (on a terminal)."""
 _PROGRESS_EVERY = 50_000
@@ -73,6 +79,20 @@ _DAY_NAMES = {**{d: i for i, d in enumerate(WEEKDAYS)},
 _EPOCH_ORDINAL = datetime(1970, 1, 1).toordinal()
 _TOUCHING_S = 1e-6
 """Cycles of one station overlap when one starts more than this before the previous ends [s]."""
+
+
+def iso_text(d: datetime) -> str:
+    """``d`` in ISO 8601 with as many fractional digits as it needs (none, 3 or 6)."""
+    spec = "seconds" if not d.microsecond else "milliseconds" if not d.microsecond % 1000 else "microseconds"
+    return d.isoformat(timespec=spec)
+
+
+def _offset_text(seconds: float) -> str:
+    """A UTC offset as ``+HH:MM`` (``+HH:MM:SS`` when it has seconds)."""
+    sign = "-" if seconds < 0 else "+"
+    m, s = divmod(round(abs(seconds)), 60)
+    h, m = divmod(m, 60)
+    return f"{sign}{h:02d}:{m:02d}" + (f":{s:02d}" if s else "")
 
 
 def stoppage_threshold(gaps: np.ndarray) -> float:
@@ -121,6 +141,8 @@ class RealLog:
     stoppages: dict[str, int] = field(default_factory=dict)
     """Gaps dropped as stoppages, per station (completions logs)."""
     rows_read: int = 0
+    break_threshold_s: float | None = None
+    """The ``--break-threshold`` the log was read with (completions logs); None: the default."""
 
     @property
     def duration(self) -> np.ndarray:
@@ -141,6 +163,24 @@ class RealLog:
         """Cycles per station name."""
         counts = np.bincount(self.codes, minlength=len(self.names))
         return {name: int(c) for name, c in zip(self.names, counts)}
+
+    def no_cycles_error(self, name: str, twin_name: str) -> TwinError:
+        """The one-line error for a mapped station ``name`` (the twin's ``twin_name``)
+        without cycles: blaming the stoppage threshold when stoppages took them all,
+        else the station map (or the log)."""
+        dropped = self.stoppages.get(name, 0)
+        if dropped:
+            by = (f"--break-threshold {self.break_threshold_s:g} s" if self.break_threshold_s is not None
+                  else f"the stoppage threshold ({STOPPAGE_FACTOR:g} x the median gap)")
+            return TwinError(f"log {self.path}: station {name!r} (mapped to the twin's {twin_name}) has no cycles "
+                             f"left: all {dropped} of its completion gaps are longer than {by} and were dropped "
+                             "as stoppages; raise --break-threshold above its cycle time (or leave it out for "
+                             f"{STOPPAGE_FACTOR:g} x the median gap)")
+        present = sorted(n for n, c in self.counts().items() if c)
+        stations = f"its stations are {', '.join(present)}" if present else "it has no cycles of any station"
+        return TwinError(f"log {self.path} has no cycles for station {name!r} (mapped to the twin's {twin_name}; "
+                         f"a completions log needs two completions of it); {stations}; fix --station-map or "
+                         "the log")
 
 
 class _Reader:
@@ -203,6 +243,10 @@ class _Reader:
         if not ISO_YEARS[0] <= d.year <= ISO_YEARS[1]:
             raise self.fail(line, column, f"{t!r}: year {d.year} is out of range {ISO_YEARS[0]}..{ISO_YEARS[1]}")
         offset = d.utcoffset()
+        if offset is not None and not UTC_OFFSET_RANGE_S[0] <= offset.total_seconds() <= UTC_OFFSET_RANGE_S[1]:
+            lo, hi = (_offset_text(v) for v in UTC_OFFSET_RANGE_S)
+            raise self.fail(line, column, f"{t!r}: the UTC offset {_offset_text(offset.total_seconds())} is out "
+                            f"of range {lo} .. {hi} (the world's time zones)")
         self._kind("naive" if offset is None else "aware", line, column, t)
         ordinal = d.toordinal()
         if self.ref_ordinal is None:
@@ -210,6 +254,13 @@ class _Reader:
         wall = (ordinal - self.ref_ordinal) * SECONDS_PER_DAY + (d.hour * 3600 + d.minute * 60 + d.second) \
             + d.microsecond * 1e-6
         return wall, wall if offset is None else wall - offset.total_seconds()
+
+    def render(self, wall: float, instant: float) -> str:
+        """A time read by :meth:`time` as the log wrote it: seconds, or ISO 8601 with its offset."""
+        if self.kind == "seconds" or self.ref_ordinal is None:
+            return f"{wall:g} s"
+        d = datetime.fromordinal(self.ref_ordinal) + timedelta(seconds=wall)
+        return iso_text(d) + (_offset_text(wall - instant) if self.kind == "aware" else "")
 
     def operator(self, text: str, line: int) -> int:
         t = text.strip()
@@ -283,12 +334,54 @@ def _rows(path: Path, reader: _Reader, progress: bool):
                     elif pbar is not None:
                         pbar.update(_PROGRESS_EVERY)
         except UnicodeDecodeError:
-            raise TwinError(f"log {path} line {line + 1}: not UTF-8 text; a log is a CSV text file") from None
+            raise _not_utf8(path, line + 1) from None
         except csv.Error as exc:
             raise TwinError(f"log {path} line {records.line_num}: not valid CSV ({exc})") from None
         finally:
             if pbar is not None:
                 pbar.close()
+
+
+_UTF16_BOMS = (b"\xff\xfe", b"\xfe\xff")
+
+
+def _not_utf8(path: Path, fallback_line: int) -> TwinError:
+    """The error for the first byte of ``path`` that is not UTF-8: its line (as the csv
+    reader counts them: ``\n``, ``\r\n`` or a lone ``\r`` end one), its column (the
+    header's name, when the header is text) and its character in the line. (The text
+    decoder reads ahead in blocks, so the file is scanned again, as bytes.)"""
+    header = None
+    with open(path, "rb") as raw:
+        line = 0
+        for chunk in raw:  # up to and including a b"\n"
+            for piece in re.split(rb"\r(?!\n)", chunk) if b"\r" in chunk else (chunk,):
+                line += 1
+                if line == 1 and piece.startswith(b"\xef\xbb\xbf"):
+                    piece = piece[3:]
+                try:
+                    text = piece.decode("utf-8")
+                except UnicodeDecodeError as exc:
+                    return _not_utf8_at(path, header, line, piece, exc.start)
+                if line == 1:
+                    header = [_ALIASES.get(c.strip(), c.strip()) for c in next(csv.reader([text]), [])]
+    return TwinError(f"log {path} line {fallback_line}: not UTF-8 text; a log is a CSV text file in UTF-8")
+
+
+def _not_utf8_at(path: Path, header: list[str] | None, line: int, piece: bytes, at: int) -> TwinError:
+    before = piece[:at].decode("utf-8")
+    char = len(before) + 1
+    byte = piece[at]
+    where = f"line {line}, character {char}"
+    if header is not None and line > 1:
+        field_no = max(len(next(csv.reader([before]), [])), 1) - 1  # fields begun before the byte
+        name = header[field_no] if field_no < len(header) else f"{field_no + 1} (past the header's {len(header)})"
+        where = f"line {line}, column {name}, character {char}"
+    latin = bytes([byte]).decode("latin-1")
+    hint = f" ({latin!r} in Latin-1)" if byte >= 0xA1 and latin.isprintable() else ""
+    if line == 1 and at == 0 and piece[:2] in _UTF16_BOMS:
+        hint = " (the file looks like UTF-16)"
+    return TwinError(f"log {path} {where}: byte 0x{byte:02x}{hint} is not UTF-8 text; a log is a CSV text file "
+                     "in UTF-8 (save it as UTF-8)")
 
 
 def read_log(path: str | Path, break_threshold_s: float | None = None, day_start_hour: float = 6.0,
@@ -334,6 +427,7 @@ def read_log(path: str | Path, break_threshold_s: float | None = None, day_start
         log = _read_cycles(path, rows, index, reader, day_start_hour)
     else:
         log = _read_completions(path, rows, index, reader, break_threshold_s, day_start_hour)
+        log.break_threshold_s = break_threshold_s
     if log.rows_read == 0:
         raise TwinError(f"log {path} has a header but no rows")
     return log
@@ -462,6 +556,26 @@ def _check_overlaps(path: Path, names, codes: np.ndarray, start: np.ndarray, end
                         "ends; cycles of one station cannot overlap (two machines need two station names)")
 
 
+def _check_completion_order(path: Path, names, codes: np.ndarray, instant: np.ndarray, wall: np.ndarray,
+                             line: np.ndarray, reader: _Reader) -> None:
+    """Refuse a completion earlier than the previous completion (in the file) of its station."""
+    order = np.lexsort((np.arange(len(codes)), codes))  # by station, each in file order
+    c = codes[order]
+    back = np.flatnonzero((c[1:] == c[:-1]) & (np.diff(instant[order]) < 0))
+    if not back.size:
+        return
+    # The first backward step in the file (the earliest second line of a pair).
+    j = back[np.argmin(line[order[back + 1]])]
+    a, b = int(order[j]), int(order[j + 1])
+    hint = ("; if the clock was set back (daylight saving), give the timestamps UTC offsets"
+            if reader.kind == "naive" else "")
+    raise TwinError(f"log {path} line {int(line[b])}, column timestamp: station {str(names[int(codes[b])])!r} "
+                    f"completes at {reader.render(float(wall[b]), float(instant[b]))}, "
+                    f"{float(instant[a] - instant[b]):g} s before its previous completion at "
+                    f"{reader.render(float(wall[a]), float(instant[a]))} (line {int(line[a])}); a part "
+                    f"counter's completions of one station come in time order: sort them or fix the time{hint}")
+
+
 def _read_completions(path, rows, index, reader: _Reader, break_threshold_s, day_start_hour) -> RealLog:
     width = len(index)
     i_st, i_ts = index["station"], index["timestamp"]
@@ -483,6 +597,7 @@ def _read_completions(path, rows, index, reader: _Reader, break_threshold_s, day
         return RealLog(path, "completions", names, code_arr, empty, empty, empty, line_arr, None, None, None,
                        None, False)
     _check_span(path, t, t, line_arr)
+    _check_completion_order(path, names, code_arr, t, w, line_arr, reader)
     iso = reader.kind != "seconds"
     epoch = 0.0
     if iso:
