@@ -278,8 +278,8 @@ def test_save_png_refuses_an_unusable_path(tmp_path, name):
     ({"start_s": 1e9}, "--start"),
     ({"fps": 0}, "--fps"), ({"fps": 100_000}, "--fps"), ({"fps": 2.5}, "--fps"), ({"fps": -30}, "--fps"),
     ({"seconds": 3600.0, "fps": 120}, "--fps"),
-    ({"seconds": 3600.0, "speedup": 3600.0}, "working days"),
-    ({"start_s": 400_000.0, "seconds": 100.0, "speedup": 1000.0}, "working days"),
+    ({"seconds": 3600.0, "speedup": 3600.0}, "working day"),
+    ({"start_s": 400_000.0, "seconds": 100.0, "speedup": 1000.0}, "working day"),
 ])
 def test_record_refuses_bad_numbers_at_once_with_one_line_naming_the_flag(cfg, kwargs, flag):
     args = {"seconds": 1.0, "fps": 10, "speedup": 1.0, "start_s": 0.0, **kwargs}

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 
-__all__ = ["bar", "wanted", "set_enabled"]
+__all__ = ["bar", "wanted", "set_enabled", "enabled"]
 
 _ENABLED = True
 
@@ -20,6 +20,11 @@ def set_enabled(enabled: bool) -> None:
     """Switch every bar of this process on or off (the CLI's ``--quiet``)."""
     global _ENABLED
     _ENABLED = bool(enabled)
+
+
+def enabled() -> bool:
+    """Whether progress output is allowed at all (False under the CLI's ``--quiet``)."""
+    return _ENABLED
 
 
 def wanted(progress: bool = True) -> bool:

@@ -1,16 +1,85 @@
-"""Load a cell MJCF and check that it has every element the twin uses."""
+"""Load a cell MJCF and check that it has every element the twin uses and that
+its physical options are usable.
+
+Loading a cell also installs the twin's MuJoCo warning handler (once per
+process, :func:`install_warning_handler`): MuJoCo's warnings ("Nan, Inf or huge
+value in QACC ...") are recorded in memory (:func:`mujoco_warnings`) instead of
+going to stderr and to a ``MUJOCO_LOG.TXT`` in the working directory; the physics
+backend turns an unstable simulation into a one-line :class:`TwinError`.
+"""
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from pathlib import Path
+from typing import ClassVar
 
 import mujoco
+import numpy as np
 
 from twin.cell import names
 from twin.cell.compose import CELL_XML, POOL_SIZE
 from twin.errors import TwinError
 
-__all__ = ["load_cell_model", "required_names", "buffer_slot_count"]
+__all__ = ["load_cell_model", "required_names", "buffer_slot_count", "check_physics",
+           "install_warning_handler", "mujoco_warnings", "mark_warnings", "first_warning",
+           "MIN_TIMESTEP_S", "MAX_TIMESTEP_S", "MAX_GRAVITY"]
+
+MAX_TIMESTEP_S = 0.01
+"""Largest physics timestep [s] a cell may use. The arm's servos and the suction
+and contact settings are tuned for the 2 ms step of ``assets/mjcf/cell.xml``
+(already 2.5 ms lets a held part slip, see the README); 10 ms is the control
+step, so a coarser step would not even step once per control step."""
+MIN_TIMESTEP_S = 1e-5
+"""Smallest physics timestep [s]: 1000 physics steps per 10 ms control step; finer
+steps make a cycle take minutes of wall time and buy nothing."""
+MAX_GRAVITY = 100.0
+"""Largest magnitude of the gravity vector [m/s^2] (about 10 g); more is a typo."""
+
+class _WarningLog:
+    """What the handler has recorded: a count, the first message since the last
+    :func:`mark_warnings` and the last few messages."""
+
+    count = 0
+    first: str | None = None
+    recent: ClassVar[deque[str]] = deque(maxlen=32)
+
+
+_HANDLER: list = []
+
+
+def _record_warning(message) -> None:
+    text = " ".join(str(message).split())
+    _WarningLog.recent.append(text)
+    if _WarningLog.first is None:
+        _WarningLog.first = text
+    _WarningLog.count += 1
+
+
+def mark_warnings() -> int:
+    """Forget the first warning seen so far (:func:`first_warning` names the next one);
+    returns the count of warnings so far. Cheap: the physics calls it once per move."""
+    _WarningLog.first = None
+    return _WarningLog.count
+
+
+def first_warning() -> str | None:
+    """The first MuJoCo warning since the last :func:`mark_warnings`, if any."""
+    return _WarningLog.first
+
+
+def install_warning_handler() -> None:
+    """Route MuJoCo's warnings to an in-memory record (:func:`mujoco_warnings`),
+    once per process: nothing goes to stderr or to ``MUJOCO_LOG.TXT``."""
+    if not _HANDLER:
+        mujoco.set_mju_user_warning(_record_warning)
+        _HANDLER.append(_record_warning)
+
+
+def mujoco_warnings() -> tuple[int, list[str]]:
+    """(warnings MuJoCo has issued since the handler was installed, the last 32 of them)."""
+    return _WarningLog.count, list(_WarningLog.recent)
 
 
 def required_names() -> dict[mujoco.mjtObj, list[str]]:
@@ -31,13 +100,78 @@ def required_names() -> dict[mujoco.mjtObj, list[str]]:
     }
 
 
-def load_cell_model(path: str | Path = CELL_XML) -> mujoco.MjModel:
-    """Compile the cell MJCF at ``path``.
+def _bad(values: np.ndarray, negative_ok: bool = True) -> np.ndarray:
+    """Indices of the rows of ``values`` that hold a non-finite (or, unless
+    ``negative_ok``, a negative) entry."""
+    values = np.asarray(values, dtype=float).reshape(len(values), -1)
+    bad = ~np.isfinite(values)
+    if not negative_ok:
+        bad |= values < 0
+    return np.flatnonzero(bad.any(axis=1))
+
+
+def _name(model: mujoco.MjModel, obj: mujoco.mjtObj, i: int) -> str:
+    return mujoco.mj_id2name(model, obj, int(i)) or f"#{int(i)}"
+
+
+def check_physics(model: mujoco.MjModel, path: str | Path) -> None:
+    """Check that the physical options of ``model`` (compiled from ``path``) are
+    usable: timestep from :data:`MIN_TIMESTEP_S` to :data:`MAX_TIMESTEP_S`, gravity
+    finite and at most :data:`MAX_GRAVITY` in magnitude, every body mass and
+    inertia finite and non-negative, joint damping and armature finite and
+    non-negative, actuator gains and biases finite.
 
     Raises:
-        TwinError: the file is missing, does not compile, or lacks an element the
-            twin needs (the message names it).
+        TwinError: one line naming the MJCF file, the field and the allowed range.
     """
+    ts = float(model.opt.timestep)
+    if not (math.isfinite(ts) and MIN_TIMESTEP_S <= ts <= MAX_TIMESTEP_S):
+        raise TwinError(
+            f"MJCF file {path}: <option timestep> is {ts:g} s; use a value from {MIN_TIMESTEP_S:g} to "
+            f"{MAX_TIMESTEP_S:g} s (the cell's servos and contacts are tuned for 0.002 s)"
+        )
+    g = np.asarray(model.opt.gravity, dtype=float)
+    if not (np.isfinite(g).all() and float(np.linalg.norm(g)) <= MAX_GRAVITY):
+        raise TwinError(
+            f"MJCF file {path}: <option gravity> is {' '.join(f'{x:g}' for x in g)} m/s^2; use a finite vector "
+            f"of magnitude at most {MAX_GRAVITY:g} m/s^2 (the cell's is 0 0 -9.81)"
+        )
+    body, joint, actuator = mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_ACTUATOR
+    checks = [
+        (model.body_mass, False, body, "body", "mass", "finite and at least 0"),
+        (model.body_inertia, False, body, "body", "inertia", "finite and at least 0"),
+        (model.dof_damping, False, None, "joint", "damping", "finite and at least 0"),
+        (model.dof_armature, False, None, "joint", "armature", "finite and at least 0"),
+        (model.actuator_gainprm, True, actuator, "actuator", "gainprm", "finite"),
+        (model.actuator_biasprm, True, actuator, "actuator", "biasprm", "finite"),
+    ]
+    for values, negative_ok, obj, kind, field, rule in checks:
+        rows = _bad(values, negative_ok)
+        if not rows.size:
+            continue
+        i = int(rows[0])
+        if obj is None:  # a dof: name its joint
+            obj, index = joint, int(model.dof_jntid[i])
+        else:
+            index = i
+        shown = np.asarray(values[i], dtype=float).ravel()
+        shown_text = " ".join(f"{x:g}" for x in shown[:3]) + (" ..." if shown.size > 3 else "")
+        raise TwinError(
+            f"MJCF file {path}: {kind} {_name(model, obj, index)!r} has {field} {shown_text}; "
+            f"it must be {rule}"
+        )
+
+
+def load_cell_model(path: str | Path = CELL_XML) -> mujoco.MjModel:
+    """Compile the cell MJCF at ``path`` and check it (:func:`check_physics`).
+
+    Also installs the twin's MuJoCo warning handler (:func:`install_warning_handler`).
+
+    Raises:
+        TwinError: the file is missing, does not compile, has unusable physical
+            options, or lacks an element the twin needs (the message names it).
+    """
+    install_warning_handler()
     path = Path(path)
     if not path.is_file():
         raise TwinError(f"MJCF file {path} not found; pass the path of a cell scene such as {CELL_XML}")
@@ -46,6 +180,7 @@ def load_cell_model(path: str | Path = CELL_XML) -> mujoco.MjModel:
     except ValueError as exc:
         detail = " ".join(str(exc).split())
         raise TwinError(f"MJCF file {path} does not compile: {detail}") from None
+    check_physics(model, path)
     for obj, wanted in required_names().items():
         for name in wanted:
             if mujoco.mj_name2id(model, obj, name) < 0:

@@ -14,18 +14,36 @@ stretched until no joint exceeds its velocity or acceleration limit:
 so that the cycle time saturates at high SF instead of going to zero.
 (The acceleration bound neglects the polyline's kinks, which are small for the
 dense Cartesian segments and absent for two-knot joint moves.)
+
+A duration that is not finite or exceeds :data:`MAX_MOVE_S` (an hour per move)
+is refused with a :class:`~twin.errors.TwinError`: it only comes from a broken
+path (non-finite knots) or absurd limits, and sampling it would allocate
+gigabytes.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["JointPath", "duration", "sample"]
+from twin.errors import TwinError
+
+__all__ = ["JointPath", "duration", "sample", "MAX_MOVE_S"]
 
 PEAK_RATE = 15.0 / 8.0
 PEAK_ACCEL = 10.0 / np.sqrt(3.0)
+MAX_MOVE_S = 3600.0
+"""Longest duration of one move [s]: an hour (the cell's moves take 0.2-5 s)."""
+
+
+def _check_duration(path: JointPath, total_s: float) -> None:
+    if not (math.isfinite(total_s) and 0.0 <= total_s <= MAX_MOVE_S):
+        raise TwinError(
+            f"the move {path.name!r} would take {total_s:g} s, which is not a duration from 0 to "
+            f"{MAX_MOVE_S:g} s (an hour); its joint path or the joint limits (v_max, a_max) are broken"
+        )
 
 
 @dataclass(frozen=True)
@@ -57,13 +75,18 @@ def duration(path: JointPath, speed_factor: float, v_max: float, a_max: float) -
     """Duration [s] of ``path`` at ``speed_factor``, with joint limits v_max [rad/s]
     and a_max [rad/s^2]."""
     if not path.scaled:
+        _check_duration(path, path.nominal_s)
         return path.nominal_s
     slope = path.max_slope
-    return max(
+    total_s = max(
         path.nominal_s / speed_factor,
         PEAK_RATE * slope / v_max,
         float(np.sqrt(PEAK_ACCEL * slope / a_max)),
     )
+    if not math.isfinite(slope):  # max() hides a NaN slope if the nominal term comes first
+        total_s = math.nan
+    _check_duration(path, total_s)
+    return total_s
 
 
 def sample(path: JointPath, total_s: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -72,7 +95,15 @@ def sample(path: JointPath, total_s: float, dt: float) -> tuple[np.ndarray, np.n
     Returns:
         (q_ref (N, 6) [rad], qd_ref (N, 6) [rad/s]); the last row is the path's end
         at rest.
+
+    Raises:
+        TwinError: ``total_s`` is not finite or is more than :data:`MAX_MOVE_S`, or
+            ``dt`` is not a positive finite step (it would allocate without bound).
     """
+    _check_duration(path, total_s)
+    if not (math.isfinite(dt) and dt > 0.0) or total_s / dt > MAX_MOVE_S / 1e-3:
+        raise TwinError(f"the move {path.name!r} cannot be sampled every {dt:g} s; use a control step "
+                        f"of at least 1 ms")
     n = max(1, int(np.ceil(total_s / dt - 1e-9)))
     tau = np.minimum(np.arange(1, n + 1) * dt / total_s, 1.0)
     s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)

@@ -23,6 +23,7 @@ import contextlib
 import math
 import numbers
 import queue
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -46,7 +47,8 @@ from twin.robot.backends import PhysicsBackend, cycle_table
 from twin.robot.listeners import StepListener
 
 __all__ = ["FrameClock", "RecordingBackend", "Recording", "record", "render_video", "check_clip",
-           "MAX_VIDEO_S", "MAX_SPEEDUP", "MAX_FPS", "MAX_FRAMES", "MAX_LINE_DAYS"]
+           "MAX_VIDEO_S", "MAX_SPEEDUP", "MAX_FPS", "MAX_FRAMES", "MAX_LINE_DAYS", "PREROLL_RATE",
+           "PREROLL_NOTICE_S"]
 
 MAX_VIDEO_S = 3600.0
 """Longest clip [s of video]: an hour."""
@@ -56,9 +58,16 @@ MAX_FPS = 120
 """Highest frame rate [frames per video s]."""
 MAX_FRAMES = 108_000
 """Most frames in one clip (an hour at 30 fps; each frame's physics state, ~1.4 kB, is kept in memory)."""
-MAX_LINE_DAYS = 5
-"""The clip must end within this many working days of line time (a Monday-to-Friday week; the
-physics runs from line time 0 to the clip's end, ~3 min of wall time per working day here)."""
+MAX_LINE_DAYS = 1
+"""The clip must end within this many working days of line time (3 x ``line.shift_hours``, 86400 s
+by default): the physics backend simulates from line time 0 to the clip's end, at about
+:data:`PREROLL_RATE` line seconds per wall second, i.e. 10-15 min of wall time per working day."""
+PREROLL_RATE = 100.0
+"""Line seconds the physics backend simulates per wall second, to estimate the pre-roll: the line's
+real-time factor, measured at 108x (static policy) and 143x (feedback) over 2 h of line time on
+a 16-core x86 machine; the low end is used so the estimate is not optimistic."""
+PREROLL_NOTICE_S = 600.0
+"""A clip starting later than this line time [s] gets a one-line notice of its pre-roll on stderr."""
 
 
 def _real(value, flag: str) -> float:
@@ -80,7 +89,8 @@ def check_clip(seconds: float, fps: int, speedup: float, start_s: float, day_s: 
     frames per second (a whole number 1..:data:`MAX_FPS`; at most :data:`MAX_FRAMES`
     frames in all), ``speedup`` sim seconds per video second (finite, > 0, at most
     :data:`MAX_SPEEDUP`), starting at line time ``start_s`` [s] (finite, >= 0) and
-    ending within :data:`MAX_LINE_DAYS` working days of ``day_s`` [s] each.
+    ending within :data:`MAX_LINE_DAYS` working day of ``day_s`` [s] (3 x ``line.shift_hours``:
+    the physics simulates from line time 0 to the clip's end, 10-15 min of wall time per day).
 
     Raises:
         TwinError: one line naming the flag (``--seconds``, ``--fps``, ``--speedup``,
@@ -96,7 +106,8 @@ def check_clip(seconds: float, fps: int, speedup: float, start_s: float, day_s: 
     limit_s = MAX_LINE_DAYS * day_s
     if not 0 <= start_s < limit_s:
         raise TwinError(f"--start is the line time [s] where the clip starts: at least 0 and less than "
-                        f"{limit_s:g} ({MAX_LINE_DAYS} working days), got {start_s:g}")
+                        f"{limit_s:g} ({_days_text()}; the physics runs from line time 0 to the clip), "
+                        f"got {start_s:g}")
     n = int(round(seconds * fps))
     if n < 1:
         raise TwinError(f"--seconds {seconds:g} at --fps {fps} gives no frame; ask for at least one")
@@ -106,9 +117,24 @@ def check_clip(seconds: float, fps: int, speedup: float, start_s: float, day_s: 
     end_s = start_s + n * speedup / fps
     if end_s > limit_s:
         raise TwinError(f"--start {start_s:g} + --seconds {seconds:g} x --speedup {speedup:g} ends at line time "
-                        f"{end_s:g} s, past {MAX_LINE_DAYS} working days ({limit_s:g} s); ask for a smaller "
-                        "--start, --seconds or --speedup")
+                        f"{end_s:g} s, past {_days_text()} ({limit_s:g} s; the physics runs from line time 0 "
+                        "to the clip's end); ask for a smaller --start, --seconds or --speedup")
     return n
+
+
+def _days_text() -> str:
+    return f"{MAX_LINE_DAYS:g} working day" + ("" if MAX_LINE_DAYS == 1 else "s")
+
+
+def _preroll_notice(start_s: float) -> None:
+    """One line on stderr before a long pre-roll (``start_s`` > :data:`PREROLL_NOTICE_S`); none under ``--quiet``."""
+    from twin.progress import enabled
+
+    if not enabled():
+        return
+    minutes = max(1, round(start_s / PREROLL_RATE / 60.0))
+    print(f"twin: rendering from line time {start_s:g} s: about {minutes} min of physics to get there "
+          f"(at ~{PREROLL_RATE:g}x real time)", file=sys.stderr, flush=True)
 
 
 class FrameClock(StepListener):
@@ -272,7 +298,11 @@ def record(cfg: TwinConfig, policy: str, seconds: float, fps: int, speedup: floa
 
     ``seconds`` [s of video] at ``fps`` [1/s], ``speedup`` [sim s per video s],
     from line time ``start_s`` [s]; the bounds are :func:`check_clip`'s (at most an
-    hour of video, 120 fps, speedup 3600, ending within 5 working days of line time).
+    hour of video, 120 fps, speedup 3600, ending within one working day of line time,
+    3 x ``line.shift_hours``, because the physics runs from line time 0 to the clip's end).
+    A start later than :data:`PREROLL_NOTICE_S` prints one line on stderr with the
+    estimated pre-roll (at :data:`PREROLL_RATE`) and shows its progress through
+    :func:`twin.progress.bar` on a terminal.
 
     Raises:
         TwinError: a number out of range (naming its flag), or the run ended first.
@@ -289,6 +319,16 @@ def record(cfg: TwinConfig, policy: str, seconds: float, fps: int, speedup: floa
     backend.cell.add_listener(clock)
     t0 = time.perf_counter()
     try:
+        if start_s > PREROLL_NOTICE_S:
+            _preroll_notice(start_s)
+            with bar(math.ceil(start_s), "pre-roll", unit="line s") as pbar:
+                shown = 0
+                while clock.k == 0 and not line.done and line.t_robot < start_s:
+                    line.step(controller(line.observe()))
+                    now = int(min(line.t_robot, start_s))
+                    if now > shown:
+                        pbar.update(now - shown)
+                        shown = now
         while not clock.done and not line.done:
             line.step(controller(line.observe()))
     finally:

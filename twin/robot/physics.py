@@ -23,6 +23,7 @@ step.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,7 +34,7 @@ import numpy as np
 
 from twin.cell import names
 from twin.cell.compose import CELL_XML
-from twin.cell.load import load_cell_model
+from twin.cell.load import first_warning, load_cell_model, mark_warnings
 from twin.errors import TwinError
 from twin.motion.profile import JointPath, duration, sample
 from twin.motion.routine import (
@@ -61,6 +62,14 @@ _SEAT = np.array([0.0, 0.0, HOUSING_HALF + CAP_HALF[1]])
 
 _SETTLE = "settle"
 """:attr:`PhysicsCell.move` while the arm settles at the end of an operation."""
+
+_UNSTABLE = tuple(
+    int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                     mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
+)
+"""MuJoCo's warnings that mean the simulation blew up (it then resets the data)."""
+
+_WARNING_TIME = re.compile(r"\s*Time = ([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\.?\s*$")
 
 
 def check_speed_factor(speed_factor: float, params: MotionParams) -> float:
@@ -120,6 +129,10 @@ class PhysicsCell:
         self._suction = int(m.actuator(names.SUCTION_ACTUATOR).id)
         kp = m.actuator_gainprm[:6, 0]
         kv = -m.actuator_biasprm[:6, 2]
+        if not (kp > 0).all():
+            j = int(np.flatnonzero(~(kp > 0))[0])
+            raise TwinError(f"MJCF file {self.mjcf}: the arm's servo {names.ARM_ACTUATORS[j]!r} has gain "
+                            f"{kp[j]:g}; it must be more than 0")
         # Velocity feed-forward through the position servo: ctrl = q + kv/kp * qd gives
         # force kp (q_ref - q) + kv (qd_ref - qd), so the arm tracks without lag.
         self._feedforward = kv / kp
@@ -310,6 +323,8 @@ class PhysicsCell:
             u = q_ref + self._feedforward * qd_ref
             ctrl[self._suction] = path.suction
             self._move_name = path.name
+            t_start = d.time
+            mark_warnings()
             if self._listeners:
                 self._step_listened(u, path.suction)
             else:
@@ -317,6 +332,35 @@ class PhysicsCell:
                     ctrl[:6] = row
                     mujoco.mj_step(m, d, nstep=substeps)
             self.physics_steps += len(u) * substeps
+            self._check_stable(t_start)
+
+    def _check_stable(self, t_start: float) -> None:
+        """Raise TwinError if the move that began at ``t_start`` [s] made the simulation
+        unstable: MuJoCo flagged a bad qpos/qvel/qacc/ctrl (and reset the data, so the
+        clock went back), or the state is not finite. Run once per move, not per step."""
+        d = self.data
+        warning = d.warning
+        if (
+            not any(warning[k].number for k in _UNSTABLE)
+            and d.time >= t_start
+            and np.isfinite(d.qpos).all()
+            and np.isfinite(d.qvel).all()
+        ):
+            return
+        text = first_warning()
+        t = t_start
+        if text is None:
+            text = "non-finite joint positions or velocities"
+        elif (found := _WARNING_TIME.search(text)) is not None:
+            text = text[: found.start()]
+            try:
+                t = float(found.group(1))
+            except ValueError:
+                pass
+        raise TwinError(
+            f"the simulation of MJCF {self.mjcf} became unstable at t = {t:.3f} s "
+            f"(MuJoCo: {text.rstrip()}); check its timestep, gravity, masses and gains"
+        )
 
     def _step_listened(self, rows: np.ndarray, suction: float) -> None:
         """:meth:`_execute`'s row loop with the listeners' hooks around it."""
@@ -349,6 +393,8 @@ class PhysicsCell:
                 hook(self, np.broadcast_to(goal, (limit, 6)), float(d.ctrl[self._suction]), substeps)
         after_step = hooks["after_step"]
         settled, chunks = False, 0
+        t_start = d.time
+        mark_warnings()
         for _ in range(limit):
             if (
                 np.abs(d.qpos[self._arm_q] - goal).max() < q_tol
@@ -365,6 +411,7 @@ class PhysicsCell:
         if listened:
             for hook in hooks["after_move"]:
                 hook(self, chunks)
+        self._check_stable(t_start)
         return settled
 
     def _ended(self, name: str, t0: float, fault: str | None = None) -> Operation:
