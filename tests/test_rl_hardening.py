@@ -77,9 +77,19 @@ def test_a_flipped_byte_in_a_weight_is_refused(tmp_path, cfg, finished_run):
     weight = torch.load(finished_run / "policy.pt", weights_only=True)["state_dict"]["net.0.weight"]
     damaged = _flip(data, weight.numpy().tobytes(), offset=8 * 7 + 6)  # a high byte of the 8th weight
     (tmp_path / "policy.pt").write_bytes(damaged)
-    # without a checksum the damage is silent: the file loads and holds another weight
+    # without a check the damage is silent: the file loads and holds another weight
     other = torch.load(tmp_path / "policy.pt", weights_only=True)["state_dict"]["net.0.weight"]
     assert not torch.equal(other, weight)
+    with pytest.raises(TwinError, match=r"is corrupt or truncated \(zip archive: member 'archive/data/\d' fails "
+                                        r"its CRC-32\); retrain it or restore the file"):
+        load_policy_controller(tmp_path, cfg)
+
+
+def test_changed_contents_in_a_valid_archive_fail_the_checksum(tmp_path, cfg, finished_run):
+    """A file re-saved after an edit has valid zip CRCs; the payload checksum refuses it."""
+    obj = torch.load(finished_run / "policy.pt", weights_only=True)
+    obj["state_dict"]["net.0.weight"][0, 0] += 1e-9
+    torch.save(obj, tmp_path / "policy.pt")
     with pytest.raises(TwinError, match="checksum does not match its contents: the file is damaged; retrain or "
                                         "restore it"):
         load_policy_controller(tmp_path, cfg)
@@ -96,7 +106,7 @@ def test_flipped_bounds_or_speed_step_are_refused(tmp_path, cfg, finished_run, f
     (tmp_path / "policy.pt").write_bytes(damaged)
     assert not np.array_equal(np.asarray(torch.load(tmp_path / "policy.pt", weights_only=True)[field]),
                               np.asarray(obj[field]))  # it loads, and would act differently
-    with pytest.raises(TwinError, match="checksum does not match"):
+    with pytest.raises(TwinError, match="fails its CRC-32"):
         load_policy_controller(tmp_path, cfg)
 
 
@@ -105,7 +115,7 @@ def test_a_flipped_byte_in_a_checkpoint_is_refused_on_resume(tmp_path, cfg, fini
     ck = torch.load(run / "checkpoint.pt", weights_only=True)
     needle = ck["replay"]["rewards"].numpy().tobytes()[:16]
     (run / "checkpoint.pt").write_bytes(_flip((run / "checkpoint.pt").read_bytes(), needle, offset=6))
-    with pytest.raises(TwinError, match="checkpoint .* checksum does not match"):
+    with pytest.raises(TwinError, match="checkpoint .* is corrupt or truncated .*fails its CRC-32"):
         train(cfg, run, seed=0, progress=False, resume=True, episodes=3)
 
 
@@ -149,13 +159,230 @@ def test_the_cli_reports_a_damaged_policy_in_one_line(tmp_path, finished_run):
                           capture_output=True, text=True)
     assert proc.returncode == 2 and proc.stdout == ""
     assert proc.stderr.startswith("twin: error: ") and proc.stderr.count("\n") == 1
-    assert "checksum does not match" in proc.stderr
+    assert "fails its CRC-32" in proc.stderr
 
 
 @pytest.mark.parametrize("path", SHIPPED)
 def test_every_shipped_policy_is_sealed_and_loads(path):
     assert load_checked(ROOT / path / "policy.pt", "twin-dqn-policy/1", "policy")["sha256"]
     load_policy_controller(ROOT / path, load_config())
+
+
+# -- 1b. sealed files that lie: every field is checked ----------------------------------------------
+def _nan_weight(o):
+    o["state_dict"]["net.0.weight"][1, 2] = float("nan")
+
+
+def _float32_weight(o):
+    o["state_dict"]["net.0.weight"] = o["state_dict"]["net.0.weight"].float()
+
+
+def _low_above_high(o):
+    o["norm_low"] = o["norm_high"] + 1.0
+
+
+POLICY_LIES = [
+    (lambda o: o.update(hidden=["x"]), r"field hidden\[0\] must be an integer in 1 \.\. 4096, got 'x'"),
+    (lambda o: o.update(hidden=[5, 5]), (r"field state_dict does not match its declared network \[5, 5\] "
+                                         r"\(net\.2\.weight is \[3, 5\], expected \[5, 5\], net\.2\.bias is \[3\], "
+                                         r"expected \[5\], net\.4\.weight missing\)")),
+    (lambda o: o.update(hidden=[10**9]), r"field hidden\[0\] must be an integer in 1 \.\. 4096, got 1000000000"),
+    (lambda o: o.update(hidden=5), r"field hidden must be a list, got 5"),
+    (lambda o: o.update(speed_step=float("nan")), r"field speed_step must be a finite number in \(0, 2\.5\], got nan"),
+    (lambda o: o.update(speed_step="abc"), r"field speed_step must be a finite number in \(0, 2\.5\], got 'abc'"),
+    (lambda o: o.update(speed_step=-0.05), r"field speed_step must be a finite number in \(0, 2\.5\], got -0\.05"),
+    (lambda o: o.update(speed_step=1e300), r"field speed_step must be a finite number in \(0, 2\.5\], got 1e\+300"),
+    (lambda o: o.update(speed_step=True), r"field speed_step must be a finite number"),
+    (lambda o: o.pop("speed_step"), r"field speed_step is missing"),
+    (lambda o: o.pop("state_dict"), r"field state_dict is missing"),
+    (lambda o: o.update(norm_low=o["norm_low"].tolist()),
+     r"field norm_low must be a float64 tensor of shape \[10\], got \[.*\(a list\)"),
+    (lambda o: o.update(norm_low=o["norm_low"][:3]),
+     r"field norm_low must be a float64 tensor of shape \[10\], got a float64 tensor of shape \[3\]"),
+    (lambda o: o.update(norm_high=o["norm_high"].float()), r"field norm_high must be a float64 tensor"),
+    (_low_above_high, r"field norm_low must not exceed norm_high, but does for"),
+    (lambda o: o["norm_high"].__setitem__(0, float("inf")), r"field norm_high must be finite"),
+    (_nan_weight, r"field state_dict\['net\.0\.weight'\] must be finite, but holds 1 NaN or infinite values"),
+    (_float32_weight, r"field state_dict\['net\.0\.weight'\] must be a float64 tensor of shape \[5, 10\]"),
+    (lambda o: o["state_dict"].pop("net.2.bias"), r"field state_dict does not match .*\(net\.2\.bias missing\)"),
+    (lambda o: o["state_dict"].update(extra=torch.zeros(1)), r"field state_dict does not match .*\(extra unexpected\)"),
+    (lambda o: o.update(config_toml=3), r"field config_toml must be a string, got 3"),
+]
+
+
+@pytest.mark.parametrize("lie, match", POLICY_LIES)
+def test_a_sealed_policy_with_a_bad_field_is_refused_naming_it(tmp_path, cfg, finished_run, lie, match):
+    obj = torch.load(finished_run / "policy.pt", weights_only=True)
+    lie(obj)
+    save_atomic(obj, tmp_path / "policy.pt")  # a valid checksum: anyone can recompute it
+    with pytest.raises(TwinError, match=f"^policy {tmp_path / 'policy.pt'}: {match}") as err:
+        load_policy_controller(tmp_path, cfg)
+    assert str(err.value).endswith("; retrain it") and "\n" not in str(err.value)
+
+
+def test_equal_normaliser_bounds_are_accepted_and_map_to_zero(tmp_path, cfg, finished_run):
+    obj = torch.load(finished_run / "policy.pt", weights_only=True)
+    obj["norm_low"] = obj["norm_high"].clone()
+    save_atomic(obj, tmp_path / "policy.pt")
+    ctl = load_policy_controller(tmp_path, cfg)
+    x = obj["norm_high"].numpy()
+    assert np.all(ctl.norm(x) == 0.0)  # MinMaxNormalizer: a zero span divides by 1, the value seen maps to 0
+    assert np.all(np.isin(ctl.norm(np.stack([x - 5.0, x + 5.0])), (0.0, 1.0)))  # and others clip, finite
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "twin.cli", *map(str, args)], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONWARNINGS": "default"})
+
+
+def test_the_cli_reports_a_lying_policy_and_a_plain_pickle_in_one_line(tmp_path, finished_run):
+    obj = torch.load(finished_run / "policy.pt", weights_only=True)
+    obj["speed_step"] = float("nan")
+    save_atomic(obj, tmp_path / "policy.pt")
+    import pickle
+
+    (tmp_path / "plain.pt").write_bytes(pickle.dumps({"kind": "twin-dqn-policy/1"}, protocol=4))
+    zipped = tmp_path / "zipped.pt"  # torch's own format, but a legacy pickle inside would warn: none shown
+    torch.save({"kind": "twin-dqn-policy/1"}, zipped, _use_new_zipfile_serialization=False)
+    for file, match in ((tmp_path, "field speed_step must be a finite number in (0, 2.5], got nan"),
+                        (tmp_path / "plain.pt", "corrupt or truncated"), (zipped, "corrupt or truncated")):
+        proc = _cli("simulate", "--policy", file, "--json")
+        assert proc.returncode == 2 and proc.stdout == "", proc.stderr
+        assert proc.stderr.startswith("twin: error: ") and proc.stderr.count("\n") == 1, proc.stderr
+        assert match in proc.stderr
+
+
+def test_torch_warnings_are_silenced_while_loading(tmp_path, cfg, recwarn):
+    import pickle
+
+    (tmp_path / "policy.pt").write_bytes(pickle.dumps([1, 2], protocol=4))
+    with pytest.raises(TwinError, match="corrupt or truncated"):
+        load_policy_controller(tmp_path, cfg)
+    assert not [w for w in recwarn if "torch" in str(w.filename) or "pickle" in str(w.message)]
+
+
+def _bad_rng(ck):
+    ck["rng"] = {**ck["rng"], "state": {"state": "x", "inc": 1}}
+
+
+def _short_replay(ck):
+    ck["replay"]["obs"] = ck["replay"]["obs"][:-1]
+
+
+def _bad_action(ck):
+    ck["replay"]["actions"][0] = 7
+
+
+def _negative_moment(ck):
+    ck["agent"]["adam_v"][0][0, 0] = -1.0
+
+
+def _nan_target(ck):
+    ck["agent"]["target"]["net.2.bias"][0] = float("nan")
+
+
+def _row_without_loss(ck):
+    ck["metrics"][1].pop("loss")
+
+
+CHECKPOINT_LIES = [
+    (lambda c: c.update(episode=-5), r"field episode must be an integer in 0 \.\. 2, got -5"),
+    (lambda c: c.update(episode=3), r"field episode must be an integer in 0 \.\. 2, got 3"),
+    (lambda c: c.update(episode="2"), r"field episode must be an integer in 0 \.\. 2, got '2'"),
+    (lambda c: c.update(episode=1), r"field metrics must hold one row per episode done \(1\), holds 2"),
+    (lambda c: c.pop("metrics"), r"field metrics is missing"),
+    (_row_without_loss, r"field metrics\[1\] must hold exactly the keys episode, .*; loss missing"),
+    (lambda c: c["metrics"][0].update(score=float("nan")), r"field metrics\[0\]\.score must be a finite number"),
+    (lambda c: c.update(config_toml="[dqn\nlr = "), r"field config_toml is not valid TOML \("),
+    (lambda c: c.update(config_toml=c["config_toml"].replace("lr = 0.0025", "lr = -1.0")),
+     r"field config_toml does not load as a config \(.*dqn\.lr"),
+    (_bad_rng, r"field rng is not a numpy PCG64 generator state \("),
+    (lambda c: c.update(rng=5), r"field rng is not a numpy PCG64 generator state"),
+    (lambda c: c.update(torch_rng=c["torch_rng"][:10]), r"field torch_rng must be a uint8 tensor of shape"),
+    (_short_replay, r"field replay\.obs must be a float64 tensor of shape \[\d+, 10\]"),
+    (lambda c: c["replay"].update(size=c["replay"]["size"] + 1), r"field replay\.obs must be a float64 tensor"),
+    (lambda c: c["replay"].update(pos=0), r"field replay\.pos must be an integer in \d+ \.\. \d+, got 0"),
+    (_bad_action, r"field replay\.actions must be actions in 0 \.\. 2"),
+    (lambda c: c["replay"].pop("rewards"), r"field replay must hold exactly the keys .*; rewards missing"),
+    (_negative_moment, r"field agent\.adam_v\[0\] must not be negative"),
+    (_nan_target, r"field agent\.target\['net\.2\.bias'\] must be finite"),
+    (lambda c: c["agent"].update(train_steps=-1), r"field agent\.train_steps must be an integer of at least 0"),
+    (lambda c: c["norm"].update(low=c["norm"]["high"] + 1), r"field norm\.low must not exceed norm\.high"),
+    (lambda c: c.update(seed=2**40), r"field seed must be an integer in 0 \.\. 4294967295"),
+]
+
+
+@pytest.mark.parametrize("lie, match", CHECKPOINT_LIES)
+def test_a_sealed_checkpoint_with_a_bad_field_is_refused_on_resume(tmp_path, cfg, finished_run, lie, match):
+    run = _copy_run(finished_run, tmp_path / "run")
+    ck = torch.load(run / "checkpoint.pt", weights_only=True)
+    lie(ck)
+    save_atomic(ck, run / "checkpoint.pt")
+    before = _snapshot(run)
+    with pytest.raises(TwinError, match=f"^checkpoint {run / 'checkpoint.pt'}: {match}") as err:
+        train(cfg, run, seed=0, progress=False, resume=True, episodes=3)
+    assert "\n" not in str(err.value) and str(err.value).endswith("start the run afresh with --force")
+    assert _snapshot(run) == before
+
+
+def test_the_cli_reports_a_lying_checkpoint_in_one_line(tmp_path, finished_run):
+    run = _copy_run(finished_run, tmp_path / "run")
+    ck = torch.load(run / "checkpoint.pt", weights_only=True)
+    ck["episode"] = -5
+    save_atomic(ck, run / "checkpoint.pt")
+    proc = _cli("train", "--resume", "--out", run, "--config", run / "config.toml", "--episodes", 3)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert proc.stderr.startswith("twin: error: checkpoint ") and "field episode must be an integer" in proc.stderr
+
+
+def _metadata_offsets(data: bytes) -> list[int]:
+    """Offsets of the bytes of a torch zip archive that are not members' contents."""
+    import zipfile
+
+    inside = set()
+    with zipfile.ZipFile(io.BytesIO(data)) as z:
+        for info in z.infolist():
+            start = info.header_offset + 30 + len(info.filename) + struct.unpack_from("<H", data,
+                                                                                     info.header_offset + 28)[0]
+            inside.update(range(start, start + info.file_size))
+    return [i for i in range(len(data)) if i not in inside]
+
+
+@pytest.mark.parametrize("name", ["policy.pt", "checkpoint.pt"])
+def test_every_flipped_bit_of_the_zip_structure_is_refused(tmp_path, finished_run, name):
+    """Headers, data descriptors, CRCs, padding, the central directory and the end records:
+    torch itself reads few of them, so each is checked against the others. The one field left
+    out is the zip64 end record's writer versions (4 bytes), which vary between torch releases
+    and which nothing reads."""
+    data = (finished_run / name).read_bytes()
+    kind = "twin-dqn-policy/1" if name == "policy.pt" else "twin-dqn-checkpoint/1"
+    versions_at = data.rindex(b"PK\x06\x06") + 12
+    offsets = [i for i in _metadata_offsets(data) if not versions_at <= i < versions_at + 4]
+    assert len(offsets) > 500
+    target, loaded = tmp_path / name, []
+    for i in offsets:
+        for bit in range(8):
+            damaged = bytearray(data)
+            damaged[i] ^= 1 << bit
+            target.write_bytes(damaged)
+            try:
+                load_checked(target, kind, "file")
+            except TwinError:
+                continue
+            loaded.append((i, bit))
+    assert loaded == []
+
+
+def test_flipped_bits_in_the_pickle_are_refused(tmp_path, finished_run):
+    data = (finished_run / "policy.pt").read_bytes()
+    at = data.index(b"archive/data.pkl") + len("archive/data.pkl")
+    at += struct.unpack_from("<H", data, at - len("archive/data.pkl") - 2)[0]  # skip the padding
+    for i in range(at, at + 400, 3):
+        damaged = bytearray(data)
+        damaged[i] ^= 1 << (i % 8)
+        (tmp_path / "policy.pt").write_bytes(damaged)
+        with pytest.raises(TwinError, match="corrupt or truncated"):
+            load_checked(tmp_path / "policy.pt", "twin-dqn-policy/1", "policy")
 
 
 # -- 2. the run folder ---------------------------------------------------------------------
@@ -392,6 +619,41 @@ def test_gamma_reward_refuses_a_folder_of_earlier_runs_before_training(tmp_path,
     assert {f.name for f in (tmp_path / "gr").iterdir()} == {"scaled_gamma0.9"}
 
 
+def test_gamma_reward_advice_names_force_not_resume(tmp_path, finished_run):
+    cfg = load_config(overrides=SHORT)
+    _copy_run(finished_run, tmp_path / "gr" / "penalty_gamma0.1")  # holds a checkpoint
+    with pytest.raises(TwinError, match=r"penalty_gamma0.1 already holds a training run .*; pass --force to replace "
+                                        r"it, or choose another --out") as err:
+        studies.gamma_reward(cfg, tmp_path / "gr", episodes=1, progress=False)
+    assert "--resume" not in str(err.value)
+
+
+@pytest.mark.parametrize("name", ["gamma_reward.csv", "fig8_gamma_reward.png"])
+def test_gamma_reward_refuses_a_folder_of_an_earlier_study(tmp_path, name):
+    cfg = load_config(overrides={**SHORT, "dqn": {**SHORT["dqn"], "episodes": 1}})
+    (tmp_path / "gr").mkdir()
+    (tmp_path / "gr" / name).write_text("earlier")
+    with pytest.raises(TwinError, match=f"--out {tmp_path / 'gr'} already holds a gamma-reward study \\({name}\\); "
+                                        "pass --force to replace it, or choose another --out"):
+        studies.gamma_reward(cfg, tmp_path / "gr", progress=False)
+    assert [f.name for f in (tmp_path / "gr").iterdir()] == [name]
+
+
+def test_a_second_grid_into_one_folder_is_refused_unless_forced(tmp_path, calibrated):
+    out = tmp_path / "grid"
+    studies.grid(load_config(), calibrated, out, steps=1, sizes=(40,), progress=False)
+    before = _snapshot(out)
+    with pytest.raises(TwinError, match=r"already holds a grid study \(grid.csv, fig5_grid.png\); pass --force to "
+                                        "replace it, or choose another --out"):
+        studies.grid(load_config(), calibrated, out, steps=2, sizes=(40,), progress=False)
+    assert _snapshot(out) == before
+    (out / "grid.csv").unlink()
+    with pytest.raises(TwinError, match=r"already holds a grid study \(fig5_grid.png\)"):
+        studies.grid(load_config(), calibrated, out, steps=2, sizes=(40,), progress=False)
+    studies.grid(load_config(), calibrated, out, steps=2, sizes=(40,), progress=False, force=True)
+    assert len((out / "grid.csv").read_text().splitlines()) == 19
+
+
 @pytest.mark.parametrize("kwargs, match", [
     ({"sizes": (0,)}, r"--sizes must be integers of at least 36 .*dqn.batch_size = 32 minibatch\), got 0"),
     ({"sizes": (35,)}, "--sizes must be integers of at least 36"),
@@ -495,7 +757,7 @@ def test_a_failed_figure_leaves_no_temporary_file(tmp_path):
         raise OSError("disk full")
 
     fig.savefig = broken
-    with pytest.raises(OSError):
+    with pytest.raises(TwinError, match="disk full"):  # twin.io turns a failed write into one line
         save_figure(fig, tmp_path / "fig.png")
     assert list(tmp_path.iterdir()) == [] and not plt.fignum_exists(fig.number)
 

@@ -316,7 +316,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
         backend = make_backend("calibrated", cfg, progress=_progress_message)
         sizes = tuple(args.sizes) if args.sizes else studies.GRID_SIZES
-        path = studies.grid(cfg, backend, out, steps=args.steps, seed=args.seed, sizes=sizes)
+        path = studies.grid(cfg, backend, out, steps=args.steps, seed=args.seed, sizes=sizes, force=args.force)
     print(f"wrote {path} and its figure in {out}")
     return 0
 
@@ -333,7 +333,7 @@ def _add_study(sub) -> None:
     p.add_argument("--sizes", type=_integer(1, 10_000_000), nargs="+", default=None,
                    help="grid: dataset sizes in transitions (default 10000 25000)")
     p.add_argument("--force", action="store_true",
-                   help="gamma-reward: retrain into run folders that hold runs or policies, replacing them")
+                   help="replace an earlier study's results (and, for gamma-reward, its run folders) in --out")
     _seed_arg(p, "the study")
     p.set_defaults(func=_cmd_study)
 

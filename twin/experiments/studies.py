@@ -8,7 +8,8 @@
   Q-network is fitted to the train split by DQN updates (minibatches, target
   network) and scored by the RMSE of its TD error on the test split.
 
-Each study writes a CSV of its numbers and its figure into the output folder.
+Each study writes a CSV of its numbers and its figure into the output folder,
+and refuses a folder that already holds them unless ``force`` replaces them.
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ GRID_LAYERS = (1, 2)
 GRID_NODES = (5, 10, 20)
 GRID_LRS = (0.0005, 0.0025, 0.01)
 GRID_SIZES = (10_000, 25_000)
+GAMMA_REWARD_FILES = ("gamma_reward.csv", "fig8_gamma_reward.png")
+GRID_FILES = ("grid.csv", "fig5_grid.png")
 
 
 def _workers(n_jobs: int) -> int:
@@ -78,12 +81,21 @@ def _train_one(args: tuple[dict, str, int, int, bool]) -> tuple[str, float, list
     return cfg.rl.reward, cfg.dqn.gamma, result.rows
 
 
+def _check_study_dir(out: Path, names: tuple[str, ...], what: str, force: bool) -> None:
+    """Refuse an ``out`` that holds a study's results (``names``) unless ``force``; touches nothing."""
+    found = [name for name in names if (Path(out) / name).exists()]
+    if found and not force:
+        raise TwinError(f"--out {out} already holds {what} ({', '.join(found)}); pass --force to replace it, or "
+                        "choose another --out")
+
+
 def gamma_reward(cfg: TwinConfig, out: Path, episodes: int | None = None, seed: int = 0,
                  force: bool = False, progress: bool = True) -> Path:
     """Train the 3 x 2 grid of (gamma, reward) for ``episodes`` each (default
     ``cfg.dqn.episodes``) into ``out/<reward>_gamma<gamma>``; returns the CSV path.
 
-    A run folder that holds a run is refused (before any training) unless ``force``.
+    An ``out`` that holds the study's CSV or figure, or a run folder that holds a
+    run, is refused (before any training) unless ``force``.
     """
     from twin.experiments.train import check_learner, check_run_dir
 
@@ -92,10 +104,11 @@ def gamma_reward(cfg: TwinConfig, out: Path, episodes: int | None = None, seed: 
     check_learner(cfg)
     out = Path(out)
     runs = [(reward, gamma, out / f"{reward}_gamma{gamma}") for reward, gamma in itertools.product(REWARDS, GAMMAS)]
+    _check_study_dir(out, GAMMA_REWARD_FILES, "a gamma-reward study", force)
     for *_, run in runs:
         if run.exists():
             check_output_dir(run, "--out")
-            check_run_dir(run, force=force)
+            check_run_dir(run, force=force, resumable=False)  # `twin study` has no --resume
     out = check_output_dir(out, "--out")
     jobs = []
     for reward, gamma, run in runs:
@@ -108,10 +121,10 @@ def gamma_reward(cfg: TwinConfig, out: Path, episodes: int | None = None, seed: 
         for m in metrics:
             rows.append([reward, gamma, m["episode"], m["score"], m["products"], m["robot_idle_s"],
                          m["human_idle_s"], m["epsilon"], m["loss"]])
-    path = out / "gamma_reward.csv"
+    path = out / GAMMA_REWARD_FILES[0]
     _write_csv(path, ["reward", "gamma", "episode", "score", "products", "robot_idle_s", "human_idle_s",
                       "epsilon", "loss"], rows)
-    _plot_gamma_reward(results, cfg, out / "fig8_gamma_reward.png")
+    _plot_gamma_reward(results, cfg, out / GAMMA_REWARD_FILES[1])
     return path
 
 
@@ -191,9 +204,12 @@ def grid_min_size(cfg: TwinConfig) -> int:
 
 
 def grid(cfg: TwinConfig, backend, out: Path, steps: int = 5000, seed: int = 0,
-         sizes: tuple[int, ...] = GRID_SIZES, progress: bool = True) -> Path:
+         sizes: tuple[int, ...] = GRID_SIZES, progress: bool = True, force: bool = False) -> Path:
     """The Fig. 5 grid search over datasets of ``sizes`` transitions, ``steps``
-    gradient steps per network; returns the CSV path."""
+    gradient steps per network; returns the CSV path.
+
+    An ``out`` that holds a grid study (its CSV or figure) is refused before any
+    work unless ``force`` replaces it."""
     seed = check_seed(seed)
     steps = check_count(steps, "--steps")
     sizes = tuple(sizes)
@@ -204,15 +220,16 @@ def grid(cfg: TwinConfig, backend, out: Path, steps: int = 5000, seed: int = 0,
         if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < low:
             raise TwinError(f"--sizes must be integers of at least {low} (the train split, 10 of 11 parts, must "
                             f"hold one dqn.batch_size = {cfg.dqn.batch_size} minibatch), got {s!r}")
+    _check_study_dir(Path(out), GRID_FILES, "a grid study", force)
     out = check_output_dir(out, "--out")
     datasets = {s: random_dataset(cfg, backend, s, seed + s) for s in sizes}
     data_cfg = config_to_dict(cfg)
     jobs = [(data_cfg, s, layers, nodes, lr, datasets[s], steps, seed)
             for s in sizes for layers in GRID_LAYERS for nodes in GRID_NODES for lr in GRID_LRS]
     results = _run_all(_fit_one, jobs, "grid", progress)
-    path = out / "grid.csv"
+    path = out / GRID_FILES[0]
     _write_csv(path, ["dataset_size", "hidden_layers", "nodes", "lr", "test_rmse"], [list(r) for r in results])
-    _plot_grid(results, sizes, out / "fig5_grid.png")
+    _plot_grid(results, sizes, out / GRID_FILES[1])
     return path
 
 

@@ -45,20 +45,22 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from twin.config import TwinConfig, config_to_dict, config_to_toml
+from twin.config import TwinConfig, config_from_dict, config_to_dict, config_to_toml
 from twin.errors import TwinError
 from twin.io import check_output_dir, write_text_atomic
 from twin.progress import bar
 from twin.robot.backends import BACKENDS, make_backend
 from twin.dqn.agent import DQNAgent
-from twin.dqn.checkpoint import CHECKPOINT_FILE, CHECKPOINT_KIND, POLICY_FILE, POLICY_KIND, load_checked, save_atomic
+from twin.dqn.checkpoint import (CHECKPOINT_FILE, CHECKPOINT_KIND, POLICY_FILE, POLICY_KIND, Fields, load_checked,
+                                 save_atomic)
+from twin.dqn.policy import check_norm_bounds, network_shapes
 from twin.env.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP, check_count, check_seed
 from twin.dqn.normalize import MinMaxNormalizer
 from twin.experiments.plots import training_curves
 from twin.dqn.replay import ReplayBuffer
 
 __all__ = ["train", "METRICS_HEADER", "TrainResult", "episode_epsilon", "check_run_dir", "check_learner",
-           "RUN_FILES", "LOCK_FILE"]
+           "check_checkpoint", "RUN_FILES", "LOCK_FILE"]
 
 METRICS_HEADER = ("episode", "score", "products", "robot_idle_s", "human_idle_s", "epsilon", "loss", "wall_s")
 RUN_FILES = (CHECKPOINT_FILE, POLICY_FILE, "metrics.csv", "run.json", "config.toml", "training.png")
@@ -135,9 +137,10 @@ class _RunLock:
         os.close(self.fd)
 
 
-def check_run_dir(out: Path, resume: bool = False, force: bool = False) -> None:
+def check_run_dir(out: Path, resume: bool = False, force: bool = False, resumable: bool = True) -> None:
     """Refuse to start a fresh run in ``out`` if it holds one, unless ``force``; refuse
-    to resume one without a checkpoint. Touches nothing."""
+    to resume one without a checkpoint. Touches nothing. ``resumable=False`` (a caller
+    with no ``--resume``, as ``twin study``) leaves resuming out of the advice."""
     out = Path(out)
     if resume:
         if not (out / CHECKPOINT_FILE).is_file():
@@ -146,8 +149,8 @@ def check_run_dir(out: Path, resume: bool = False, force: bool = False) -> None:
         return
     found = [name for name in _RUN_MARKERS if (out / name).exists()]
     if found and not force:
-        how = "pass --resume to continue it, --force to replace it" if CHECKPOINT_FILE in found else \
-            "pass --force to replace it"
+        how = "pass --resume to continue it, --force to replace it" if CHECKPOINT_FILE in found and resumable \
+            else "pass --force to replace it"
         raise TwinError(f"--out {out} already holds a training run ({', '.join(found)}); {how}, or choose "
                         "another --out")
 
@@ -193,6 +196,82 @@ def _check_resume(ck: dict, cfg: TwinConfig, seed: int, backend_name: str, path:
         raise TwinError(f"checkpoint {path} was trained with {k} = {_shown(stored.get(k, _ABSENT))}, the config "
                         f"says {_shown(current.get(k, _ABSENT))}{more}; resume with the same config or start a "
                         "new --out")
+
+
+def check_checkpoint(ck: dict, path: Path) -> TwinConfig:
+    """Check every field of a loaded checkpoint (:class:`Fields`); returns the config it was trained with.
+
+    The config is valid TOML that loads as a config; the episode count is within it
+    and matches the metrics, one row of :data:`METRICS_HEADER` per episode done; the
+    networks and Adam moments have the config's shapes, finite; the replay memory's
+    arrays agree with each other, its size and write position; the normaliser's
+    bounds are finite and ordered; the generator states are ones numpy and torch accept."""
+    f = Fields("checkpoint", path, "restore the file, or start the run afresh with --force")
+    text = f.string(f.get(ck, "config_toml"), "config_toml")
+    try:
+        stored = config_from_dict(tomllib.loads(text), f"checkpoint {path} config_toml")
+    except tomllib.TOMLDecodeError as exc:
+        f.fail("config_toml", f"is not valid TOML ({' '.join(str(exc).split())})")
+    except TwinError as exc:
+        f.fail("config_toml", f"does not load as a config ({' '.join(str(exc).split())})")
+    done = f.integer(f.get(ck, "episode"), "episode", 0, stored.dqn.episodes)
+    f.integer(f.get(ck, "seed"), "seed", 0, 2**32 - 1)
+    f.string(f.get(ck, "backend"), "backend")
+
+    shapes = network_shapes(stored.dqn.hidden)
+    agent = f.dict(f.get(ck, "agent"), "agent", ("online", "target", "adam_m", "adam_v", "train_steps"))
+    for net in ("online", "target"):
+        f.state_dict(agent[net], f"agent.{net}", shapes)
+    for moment in ("adam_m", "adam_v"):
+        tensors = f.list(agent[moment], f"agent.{moment}", len(shapes))
+        for i, (t, shape) in enumerate(zip(tensors, shapes.values())):
+            f.tensor(t, f"agent.{moment}[{i}]", torch.float64, shape)
+            f.check(moment == "adam_m" or bool((t >= 0).all()), f"agent.{moment}[{i}]", "must not be negative")
+    f.integer(agent["train_steps"], "agent.train_steps", 0)
+
+    cap = stored.dqn.replay_size
+    rep = f.dict(f.get(ck, "replay"), "replay", ("obs", "next_obs", "actions", "rewards", "size", "pos"))
+    n = f.integer(rep["size"], "replay.size", 0, cap)
+    for key in ("obs", "next_obs"):
+        f.tensor(rep[key], f"replay.{key}", torch.float64, (n, len(OBS_NAMES)))
+    f.tensor(rep["rewards"], "replay.rewards", torch.float64, (n,))
+    actions = f.tensor(rep["actions"], "replay.actions", torch.int64, (n,))
+    f.check(not n or (0 <= int(actions.min()) and int(actions.max()) < N_ACTIONS), "replay.actions",
+            f"must be actions in 0 .. {N_ACTIONS - 1}")
+    if n < cap:
+        f.integer(rep["pos"], "replay.pos", n, n)  # not yet wrapped around: writing goes on after the last
+    else:
+        f.integer(rep["pos"], "replay.pos", 0, cap - 1)
+
+    norm = f.dict(f.get(ck, "norm"), "norm", ("low", "high"))
+    check_norm_bounds(f, norm["low"], norm["high"], "norm.low", "norm.high")
+
+    state = f.get(ck, "rng")
+    try:
+        np.random.default_rng(0).bit_generator.state = state
+    except Exception as exc:  # noqa: BLE001  (numpy: ValueError, TypeError, KeyError, OverflowError, ...)
+        f.fail("rng", f"is not a numpy PCG64 generator state ({' '.join(str(exc).split())[:120]})")
+    template = torch.get_rng_state()
+    t_rng = f.tensor(f.get(ck, "torch_rng"), "torch_rng", torch.uint8, tuple(template.shape))
+    try:
+        torch.set_rng_state(t_rng)
+    except Exception as exc:  # noqa: BLE001  (torch's own check of its generator state)
+        f.fail("torch_rng", f"is not a torch generator state ({' '.join(str(exc).split())[:120]})")
+    finally:
+        torch.set_rng_state(template)
+
+    rows = f.list(f.get(ck, "metrics"), "metrics")
+    f.check(len(rows) == done, "metrics", f"must hold one row per episode done ({done}), holds {len(rows)}")
+    for i, row in enumerate(rows):
+        name = f"metrics[{i}]"
+        f.dict(row, name, METRICS_HEADER)
+        f.integer(row["episode"], f"{name}.episode", i, i)
+        f.integer(row["products"], f"{name}.products", 0)
+        f.number(row["score"], f"{name}.score")
+        for key in ("robot_idle_s", "human_idle_s", "loss", "wall_s"):
+            f.number(row[key], f"{name}.{key}", 0.0)
+        f.number(row["epsilon"], f"{name}.epsilon", 0.0, 1.0)
+    return stored
 
 
 def _run_json(seed: int, backend_name: str, episodes: int) -> str:
@@ -274,9 +353,9 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
     episodes = cfg.dqn.episodes if asked is None else asked
     if resume:
         ck = load_checked(ckpt_path, CHECKPOINT_KIND, "checkpoint")
+        planned = check_checkpoint(ck, ckpt_path).dqn.episodes
         _check_resume(ck, cfg, seed, backend_name, ckpt_path)
         done = int(ck["episode"])
-        planned = int(tomllib.loads(ck["config_toml"])["dqn"]["episodes"])
         if asked is None:  # never shorten a run because a config says fewer episodes
             episodes = max(planned, cfg.dqn.episodes)
         if episodes < done:
