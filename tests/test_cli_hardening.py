@@ -197,7 +197,7 @@ def test_an_empty_value_is_refused_never_taken_as_the_default(tmp_path, argv, fl
 ])
 def test_numbers_on_the_command_line_are_plain_ascii_decimals(tmp_path, argv, flag):
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
-    _one_line_error(_twin(*argv), f"argument {flag}: must be")
+    _one_line_error(_twin(*argv), f"argument {flag}: ")
 
 
 def test_a_config_files_mistake_is_named_in_the_file_not_as_a_flag(tmp_path):

@@ -76,6 +76,20 @@ def _number(lo: float, hi: float, lo_open: bool = False) -> typing.Callable[[str
     return parse
 
 
+def _speed_factor(text: str) -> float:
+    """An argparse type: a speed factor within the cell's physical range."""
+    from twin.motion.params import CELL_SF_MAX, CELL_SF_MIN
+
+    t = text.strip()
+    if not _DECIMAL.fullmatch(t):
+        raise argparse.ArgumentTypeError(f"speed factor must be a number, got {text!r}")
+    v = float(t)
+    if not (math.isfinite(v) and CELL_SF_MIN <= v <= CELL_SF_MAX):
+        raise argparse.ArgumentTypeError(f"speed factor {text} is out of range; use a value from "
+                                         f"{CELL_SF_MIN} to {CELL_SF_MAX}")
+    return v
+
+
 def _shift_order(text: str) -> str:
     if not (len(text) == 3 and text.isascii() and text.isdigit()):
         raise argparse.ArgumentTypeError(f"must be three operator digits 0-9 such as 123, got {text!r}")
@@ -143,7 +157,7 @@ def _add_cycle(sub) -> None:
     p = sub.add_parser("cycle", help="run N robot cycles in MuJoCo")
     from twin.motion.params import CELL_SF_MAX, CELL_SF_MIN
 
-    p.add_argument("--speed", type=_number(CELL_SF_MIN, CELL_SF_MAX), default=1.0,
+    p.add_argument("--speed", type=_speed_factor, default=1.0,
                    help=f"speed factor SF, dimensionless ({CELL_SF_MIN:g} to {CELL_SF_MAX:g}; default 1.0)")
     p.add_argument("--cycles", type=_integer(1, 10_000), default=1, help="number of cycles (1 to 10000; default 1)")
     _seed_arg(p, "the infeed pose jitter")

@@ -103,7 +103,10 @@ def required_names() -> dict[mujoco.mjtObj, list[str]]:
 def _bad(values: np.ndarray, negative_ok: bool = True) -> np.ndarray:
     """Indices of the rows of ``values`` that hold a non-finite (or, unless
     ``negative_ok``, a negative) entry."""
-    values = np.asarray(values, dtype=float).reshape(len(values), -1)
+    values = np.asarray(values, dtype=float)
+    if values.size == 0:
+        return np.zeros(0, dtype=int)
+    values = values.reshape(len(values), -1)
     bad = ~np.isfinite(values)
     if not negative_ok:
         bad |= values < 0
