@@ -33,10 +33,6 @@ from twin.errors import TwinError
 __all__ = ["main"]
 
 
-SEED_MAX = 2**32 - 1
-"""Largest seed numpy's generators take."""
-
-
 class _Parser(argparse.ArgumentParser):
     """argparse whose usage errors are one line in the twin's form, exit status 2."""
 
@@ -78,16 +74,15 @@ def _number(lo: float, hi: float, lo_open: bool = False) -> typing.Callable[[str
 
 def _speed_factor(text: str) -> float:
     """An argparse type: a speed factor within the cell's physical range."""
-    from twin.motion.params import CELL_SF_MAX, CELL_SF_MIN
+    from twin.motion.params import MotionParams, check_speed_factor
 
     t = text.strip()
-    if not _DECIMAL.fullmatch(t):
-        raise argparse.ArgumentTypeError(f"speed factor must be a number, got {text!r}")
-    v = float(t)
-    if not (math.isfinite(v) and CELL_SF_MIN <= v <= CELL_SF_MAX):
-        raise argparse.ArgumentTypeError(f"speed factor {text} is out of range; use a value from "
-                                         f"{CELL_SF_MIN} to {CELL_SF_MAX}")
-    return v
+    try:
+        if not _DECIMAL.fullmatch(t):
+            raise TwinError(f"speed factor must be a number, got {text!r}")
+        return check_speed_factor(t, MotionParams())
+    except TwinError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _shift_order(text: str) -> str:
@@ -97,6 +92,8 @@ def _shift_order(text: str) -> str:
 
 
 def _seed_arg(p: argparse.ArgumentParser, what: str) -> None:
+    from twin.config import SEED_MAX
+
     p.add_argument("--seed", type=_integer(0, SEED_MAX), default=0,
                    help=f"seed of {what} (0 to 2^32-1; default 0)")
 
@@ -112,10 +109,10 @@ def _cmd_cycle(args: argparse.Namespace) -> int:
 
     from twin.cell.names import BUFFER_SLOTS
     from twin.motion.routine import MotionParams
-    from twin.robot.physics import PhysicsCell, check_speed_factor
+    from twin.robot.physics import PhysicsCell
 
     params = MotionParams()
-    sf = check_speed_factor(args.speed, params)
+    sf = args.speed  # checked against the cell's range by the argument's type
     cell = PhysicsCell(args.mjcf or _cell_xml(), params)
     rng = np.random.default_rng(args.seed)
     t0 = time.perf_counter()
@@ -449,8 +446,7 @@ def _load_validation(args: argparse.Namespace):
 
     cfg = load_config(args.config)
     station_map = parse_station_map(args.station_map)
-    log = read_log(args.log, break_threshold_s=args.break_threshold, day_start_hour=cfg.line.day_start_hour,
-                   shift_hours=cfg.line.shift_hours)
+    log = read_log(args.log, break_threshold_s=args.break_threshold, day_start_hour=cfg.line.day_start_hour)
     model, base_scale = robot_time_model(cfg)
     return cfg, station_map, log, model, base_scale, CalibratedBackend(cfg, table=model.table)
 
@@ -596,12 +592,9 @@ def _import_mujoco(needs_gl: bool) -> bool:
     try:
         import mujoco  # noqa: F401
     except Exception as exc:  # the GL bindings raise ImportError, AttributeError, RuntimeError
-        from twin.render.renderer import gl_install_hint
+        from twin.render.renderer import gl_error_message
 
-        detail = " ".join(str(exc).split())[:120]
-        print(f"twin: error: MuJoCo could not load the OpenGL backend MUJOCO_GL="
-              f"{os.environ.get('MUJOCO_GL', '')!r} ({type(exc).__name__}: {detail}); {gl_install_hint()}",
-              file=sys.stderr)
+        print(f"twin: error: {gl_error_message(exc)}", file=sys.stderr)
         return False
     return True
 

@@ -34,6 +34,7 @@ __all__ = [
     "DQNConfig",
     "TwinConfig",
     "load_config",
+    "SEED_MAX",
     "config_from_dict",
     "config_to_dict",
     "check_fits_cell",
@@ -45,6 +46,8 @@ __all__ = [
 WEEKDAYS = ("mon", "tue", "wed", "thu", "fri")
 SHIFTS = ("am", "midday", "pm")
 DEFAULT_CONFIG = Path(__file__).parent / "configs" / "default.toml"
+SEED_MAX = 2**32 - 1
+"""Largest seed a run takes (numpy's legacy range, 0 .. 2**32 - 1)."""
 
 
 def _positive(**extra: Any) -> dict:

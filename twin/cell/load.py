@@ -3,7 +3,7 @@ its physical options are usable.
 
 Loading a cell also installs the twin's MuJoCo warning handler (once per
 process, :func:`install_warning_handler`): MuJoCo's warnings ("Nan, Inf or huge
-value in QACC ...") are recorded in memory (:func:`mujoco_warnings`) instead of
+value in QACC ...") are recorded in memory (:func:`first_warning`) instead of
 going to stderr and to a ``MUJOCO_LOG.TXT`` in the working directory; the physics
 backend turns an unstable simulation into a one-line :class:`TwinError`.
 """
@@ -11,9 +11,7 @@ backend turns an unstable simulation into a one-line :class:`TwinError`.
 from __future__ import annotations
 
 import math
-from collections import deque
 from pathlib import Path
-from typing import ClassVar
 
 import mujoco
 import numpy as np
@@ -22,8 +20,8 @@ from twin.cell import names
 from twin.cell.compose import CELL_XML, POOL_SIZE
 from twin.errors import TwinError
 
-__all__ = ["load_cell_model", "required_names", "buffer_slot_count", "check_physics",
-           "install_warning_handler", "mujoco_warnings", "mark_warnings", "first_warning",
+__all__ = ["load_cell_model", "required_names", "check_physics",
+           "install_warning_handler", "mark_warnings", "first_warning",
            "MIN_TIMESTEP_S", "MAX_TIMESTEP_S", "MAX_GRAVITY"]
 
 MAX_TIMESTEP_S = 0.01
@@ -37,49 +35,33 @@ steps make a cycle take minutes of wall time and buy nothing."""
 MAX_GRAVITY = 100.0
 """Largest magnitude of the gravity vector [m/s^2] (about 10 g); more is a typo."""
 
-class _WarningLog:
-    """What the handler has recorded: a count, the first message since the last
-    :func:`mark_warnings` and the last few messages."""
-
-    count = 0
-    first: str | None = None
-    recent: ClassVar[deque[str]] = deque(maxlen=32)
-
-
+_FIRST_WARNING: list[str] = []
+"""The first MuJoCo warning since the last :func:`mark_warnings` (empty if none)."""
 _HANDLER: list = []
 
 
 def _record_warning(message) -> None:
-    text = " ".join(str(message).split())
-    _WarningLog.recent.append(text)
-    if _WarningLog.first is None:
-        _WarningLog.first = text
-    _WarningLog.count += 1
+    if not _FIRST_WARNING:
+        _FIRST_WARNING.append(" ".join(str(message).split()))
 
 
-def mark_warnings() -> int:
-    """Forget the first warning seen so far (:func:`first_warning` names the next one);
-    returns the count of warnings so far. Cheap: the physics calls it once per move."""
-    _WarningLog.first = None
-    return _WarningLog.count
+def mark_warnings() -> None:
+    """Forget the warning seen so far (:func:`first_warning` names the next one).
+    Cheap: the physics calls it once per move."""
+    _FIRST_WARNING.clear()
 
 
 def first_warning() -> str | None:
     """The first MuJoCo warning since the last :func:`mark_warnings`, if any."""
-    return _WarningLog.first
+    return _FIRST_WARNING[0] if _FIRST_WARNING else None
 
 
 def install_warning_handler() -> None:
-    """Route MuJoCo's warnings to an in-memory record (:func:`mujoco_warnings`),
-    once per process: nothing goes to stderr or to ``MUJOCO_LOG.TXT``."""
+    """Route MuJoCo's warnings to memory (:func:`first_warning`), once per process:
+    nothing goes to stderr or to ``MUJOCO_LOG.TXT``."""
     if not _HANDLER:
         mujoco.set_mju_user_warning(_record_warning)
         _HANDLER.append(_record_warning)
-
-
-def mujoco_warnings() -> tuple[int, list[str]]:
-    """(warnings MuJoCo has issued since the handler was installed, the last 32 of them)."""
-    return _WarningLog.count, list(_WarningLog.recent)
 
 
 def required_names() -> dict[mujoco.mjtObj, list[str]]:
@@ -193,11 +175,3 @@ def load_cell_model(path: str | Path = CELL_XML) -> mujoco.MjModel:
                     "compose the cell with `twin build-cell` or add the element"
                 )
     return model
-
-
-def buffer_slot_count(model: mujoco.MjModel) -> int:
-    """Buffer slot sites ``buffer_slot_0 .. buffer_slot_{n-1}`` the model has, counted from 0."""
-    n = 0
-    while mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, names.buffer_slot_site(n)) >= 0:
-        n += 1
-    return n

@@ -27,7 +27,7 @@ import dataclasses
 
 import numpy as np
 
-from twin.config import WEEKDAYS, TwinConfig
+from twin.config import SEED_MAX, WEEKDAYS, TwinConfig
 from twin.errors import TwinError
 from twin.human.calendar import rotate_order, working_day
 from twin.control.base import Observation
@@ -40,8 +40,6 @@ __all__ = ["WorkCellMDP", "OBS_NAMES", "N_ACTIONS", "observation_vector", "rewar
 OBS_NAMES = ("ct", "tct", "cct", "it", "cit", "sf", "bc", "shift_progress", "weekday", "shift")
 N_ACTIONS = 3
 DECREASE, HOLD, INCREASE = 0, 1, 2
-SEED_MAX = 2**32 - 1
-"""Largest seed accepted (numpy's legacy range, 0 .. 2**32 - 1)."""
 
 
 class EpisodeOver(TwinError, RuntimeError):
@@ -140,7 +138,7 @@ class WorkCellMDP:
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool]:
         """Apply ``action``; returns (next observation, reward, episode over)."""
-        self._check_running()
+        self._check_running()  # before speed_after, which reads the running line's speed
         return self.step_speed(self.speed_after(action))
 
     def _check_running(self) -> None:

@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from twin.config import TwinConfig, config_from_dict, config_to_dict, config_to_toml
+from twin.config import SEED_MAX, TwinConfig, config_from_dict, config_to_dict, config_to_toml
 from twin.errors import TwinError
 from twin.io import check_output_dir, write_text_atomic
 from twin.progress import bar
@@ -215,7 +215,7 @@ def check_checkpoint(ck: dict, path: Path) -> TwinConfig:
     except TwinError as exc:
         f.fail("config_toml", f"does not load as a config ({' '.join(str(exc).split())})")
     done = f.integer(f.get(ck, "episode"), "episode", 0, stored.dqn.episodes)
-    f.integer(f.get(ck, "seed"), "seed", 0, 2**32 - 1)
+    f.integer(f.get(ck, "seed"), "seed", 0, SEED_MAX)
     f.string(f.get(ck, "backend"), "backend")
 
     shapes = network_shapes(stored.dqn.hidden)
@@ -298,12 +298,10 @@ def policy_payload(agent: DQNAgent, norm: MinMaxNormalizer, cfg: TwinConfig) -> 
 
 
 def check_learner(cfg: TwinConfig) -> None:
-    """Refuse a learner config that cannot learn (a minibatch larger than the replay memory)."""
-    d = cfg.dqn
-    if d.batch_size > d.replay_size:
-        raise TwinError(f"dqn.batch_size ({d.batch_size}) is larger than dqn.replay_size ({d.replay_size}): no "
-                        "minibatch could ever be drawn and nothing would be learned; lower dqn.batch_size or "
-                        "raise dqn.replay_size")
+    """Refuse a config that the loader would refuse (e.g. a minibatch larger than the replay
+    memory), also when it was built in code with ``dataclasses.replace``: the config's own
+    validation, run again."""
+    config_from_dict(config_to_dict(cfg), "given to train")
 
 
 def train(cfg: TwinConfig, out: Path, backend_name: str = "calibrated", seed: int = 0,
@@ -325,7 +323,6 @@ def train(cfg: TwinConfig, out: Path, backend_name: str = "calibrated", seed: in
     seed = check_seed(seed)
     if episodes is not None:
         episodes = check_count(episodes, "--episodes")
-    check_count(cfg.dqn.episodes, "dqn.episodes")
     check_learner(cfg)
     if backend_name not in BACKENDS:
         raise TwinError(f"unknown backend {backend_name!r}; use one of {', '.join(BACKENDS)}")

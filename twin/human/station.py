@@ -103,6 +103,5 @@ class HumanStation:
 
     def start_cycle(self, slot: ShiftSlot, t: float, rng: np.random.Generator) -> tuple[int, float]:
         """The operator on duty takes a product at ``t`` [s]: (operator id, cycle time [s])."""
-        op = self._operators[slot.operator_id]
         ct, _ = self.work_cycle(slot.operator_id, slot.weekday, slot.shift, slot.index, slot.start_s, t, rng)
-        return op.id, ct
+        return slot.operator_id, ct

@@ -24,7 +24,7 @@ import json
 import math
 from dataclasses import dataclass
 
-__all__ = ["MotionParams", "VACUUM_DWELLS_PER_CYCLE", "CELL_SF_MIN", "CELL_SF_MAX"]
+__all__ = ["MotionParams", "VACUUM_DWELLS_PER_CYCLE", "CELL_SF_MIN", "CELL_SF_MAX", "check_speed_factor"]
 
 VACUUM_DWELLS_PER_CYCLE = 6
 """Suction on/off dwells in one cycle of the routine (a test counts them in the paths)."""
@@ -104,3 +104,20 @@ CELL_SF_MIN: float = MotionParams.cell_sf_min
 """The cell's physical speed-factor range, lower end (the default MotionParams')."""
 CELL_SF_MAX: float = MotionParams.cell_sf_max
 """The cell's physical speed-factor range, upper end (the default MotionParams')."""
+
+
+def check_speed_factor(speed_factor: float, params: MotionParams) -> float:
+    """Return ``speed_factor`` as a float, or raise TwinError if it is outside the
+    cell's physical range (``params.cell_sf_min`` .. ``params.cell_sf_max``)."""
+    from twin.errors import TwinError
+
+    try:
+        sf = float(speed_factor)
+    except (TypeError, ValueError):
+        raise TwinError(f"speed factor must be a number, got {speed_factor!r}") from None
+    if not (math.isfinite(sf) and params.cell_sf_min <= sf <= params.cell_sf_max):
+        raise TwinError(
+            f"speed factor {speed_factor} is out of range; use a value from "
+            f"{params.cell_sf_min} to {params.cell_sf_max}"
+        )
+    return sf

@@ -194,26 +194,26 @@ class RecordingBackend:
     def begin(self, t: float, sf: float, rng):
         out = self.inner.begin(t, sf, rng)
         self.speeds.append((t, sf))
-        self._add(t, "robot", self.cell.state().current)
+        self._add(t, "robot", self.cell.current)
         return out
 
     def place(self, t: float, slot: int):
-        index = self.cell.state().current
+        index = self.cell.current
         place_s, scrapped = self.inner.place(t, slot)
         if not scrapped:
-            placed = self.cell.state().slots[slot]
+            placed = self.cell.slots[slot]
             self._add(t + place_s, "slot", placed, self.cell.product_qpos(placed))
         else:
             self._add(t + place_s, "parked", index)
         return place_s, scrapped
 
     def take(self, t: float, slot: int) -> None:
-        index = self.cell.state().slots.get(slot)
+        index = self.cell.slots.get(slot)
         self.inner.take(t, slot)
         self._add(t, "human", index)
 
     def human_done(self, t: float) -> None:
-        index = self.cell.state().at_human
+        index = self.cell.at_human
         self.inner.human_done(t)
         self._add(t, "parked", index)
 

@@ -82,7 +82,7 @@ class CalibratedBackend:
     def __init__(self, cfg: TwinConfig, mjcf: Path = CELL_XML, table: CycleTable | None = None,
                  progress=None) -> None:
         self._params = motion_params(cfg)
-        self.table = table or CycleTable.load_or_build(mjcf, self._params, progress=progress)
+        self.table = table or cycle_table(cfg, mjcf, progress)
         self._cure = cfg.robot.cure_s
         self._place_s = 0.0
         self._place_scrapped = False
@@ -120,7 +120,7 @@ class PhysicsBackend:
         params = motion_params(cfg)
         self.cell = PhysicsCell(mjcf, params)
         # Only expected_cycle_time reads the table; the physics itself never does.
-        self._table = table or CycleTable.load_or_build(mjcf, params, progress=progress)
+        self._table = table or cycle_table(cfg, mjcf, progress)
 
     def reset(self) -> None:
         self.cell.reset()
@@ -155,12 +155,9 @@ class PhysicsBackend:
 
 def make_backend(name: str, cfg: TwinConfig, mjcf: Path = CELL_XML, table: CycleTable | None = None,
                  progress=None) -> RobotBackend:
-    """The backend called ``name`` ("physics" or "calibrated"), after checking that
-    ``cfg`` describes a cell the MJCF at ``mjcf`` can be (e.g. its buffer slots)."""
-    from twin.cell.load import buffer_slot_count, load_cell_model
-    from twin.config import check_fits_cell
-
-    check_fits_cell(cfg, f"for {mjcf}", buffer_slot_count(load_cell_model(mjcf)))
+    """The backend called ``name`` ("physics" or "calibrated"). (A loaded config already fits
+    the cell: :func:`twin.config.check_fits_cell` checks it against the buffer slots that
+    :func:`twin.cell.load.load_cell_model` requires of every MJCF.)"""
     if name == "physics":
         return PhysicsBackend(cfg, mjcf, table=table, progress=progress)
     if name == "calibrated":

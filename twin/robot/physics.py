@@ -36,6 +36,7 @@ from twin.cell import names
 from twin.cell.compose import CELL_XML
 from twin.cell.load import first_warning, load_cell_model, mark_warnings
 from twin.errors import TwinError
+from twin.motion.params import check_speed_factor
 from twin.motion.profile import JointPath, duration, sample
 from twin.motion.routine import (
     CAP_HALF,
@@ -70,21 +71,6 @@ _UNSTABLE = tuple(
 """MuJoCo's warnings that mean the simulation blew up (it then resets the data)."""
 
 _WARNING_TIME = re.compile(r"\s*Time = ([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\.?\s*$")
-
-
-def check_speed_factor(speed_factor: float, params: MotionParams) -> float:
-    """Return ``speed_factor`` as a float, or raise TwinError if it is outside the
-    cell's physical range (``params.cell_sf_min`` .. ``params.cell_sf_max``)."""
-    try:
-        sf = float(speed_factor)
-    except (TypeError, ValueError):
-        raise TwinError(f"speed factor must be a number, got {speed_factor!r}") from None
-    if not (np.isfinite(sf) and params.cell_sf_min <= sf <= params.cell_sf_max):
-        raise TwinError(
-            f"speed factor {speed_factor} is out of range; use a value from "
-            f"{params.cell_sf_min} to {params.cell_sf_max}"
-        )
-    return sf
 
 
 @dataclass(frozen=True)

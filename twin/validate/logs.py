@@ -385,14 +385,13 @@ def _not_utf8_at(path: Path, header: list[str] | None, line: int, piece: bytes, 
 
 
 def read_log(path: str | Path, break_threshold_s: float | None = None, day_start_hour: float = 6.0,
-             shift_hours: float = 8.0, progress: bool = True) -> RealLog:
+             progress: bool = True) -> RealLog:
     """Read and check a log; see the module docstring for the formats.
 
     Args:
         break_threshold_s: completions logs: a gap longer than this [s] is a
             stoppage (the CLI's ``--break-threshold``); None: :func:`stoppage_threshold`.
         day_start_hour: wall-clock hour of the AM shift start, for ISO timestamps.
-        shift_hours: accepted for the CLI's call; shifts are placed by :func:`conditions`.
         progress: a bar on a terminal for logs of :data:`LARGE_LOG_ROWS` rows or more.
     """
     path = Path(path)
