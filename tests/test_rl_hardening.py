@@ -801,10 +801,10 @@ def test_grid_shows_runs_done_and_writes_atomically(monkeypatch, tmp_path, calib
 
 
 def test_an_interrupted_run_releases_its_folder(tmp_path, cfg, monkeypatch):
-    import twin.experiments.train as train_module
+    from twin.env.mdp import WorkCellMDP
 
     calls = {"n": 0}
-    original = train_module.WorkCellMDP.step
+    original = WorkCellMDP.step
 
     def interrupted(self, action):
         calls["n"] += 1
@@ -812,7 +812,7 @@ def test_an_interrupted_run_releases_its_folder(tmp_path, cfg, monkeypatch):
             raise KeyboardInterrupt
         return original(self, action)
 
-    monkeypatch.setattr(train_module.WorkCellMDP, "step", interrupted)
+    monkeypatch.setattr(WorkCellMDP, "step", interrupted)
     with pytest.raises(KeyboardInterrupt):
         train(cfg, tmp_path / "run", progress=False)
     assert not [f.name for f in (tmp_path / "run").iterdir() if f.name.startswith(".")]

@@ -98,6 +98,31 @@ def _seed_arg(p: argparse.ArgumentParser, what: str) -> None:
                    help=f"seed of {what} (0 to 2^32-1; default 0)")
 
 
+def _seed_list(text: str) -> list[int]:
+    """An argparse type: comma-separated seeds such as 0,1,2, each once."""
+    from twin.config import SEED_MAX
+
+    parse = _integer(0, SEED_MAX)
+    seeds = [parse(part) for part in text.split(",")] if text.strip() else []
+    if not seeds:
+        raise argparse.ArgumentTypeError(f"must be seeds separated by commas such as 0,1,2, got {text!r}")
+    if len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"repeats a seed: {text!r}; give each seed once")
+    return seeds
+
+
+def _ray_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--ray-address", default=None,
+                   help="run the parallel work on the Ray cluster at this address (host:port, ray://host:port "
+                        "or auto); default: $RAY_ADDRESS, else a local Ray on this machine's cores")
+
+
+def _use_cluster(args: argparse.Namespace) -> None:
+    from twin.parallel import use_cluster
+
+    use_cluster(getattr(args, "ray_address", None))
+
+
 def _cell_xml() -> Path:
     from twin.cell.compose import CELL_XML
 
@@ -337,6 +362,7 @@ def _add_simulate(sub) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--safety", default=None, choices=("ssm", "reduced_zone", "off"),
                    help="safety mode near the operator, overriding the config's [safety] mode (default off)")
+    _ray_arg(p)
     p.set_defaults(func=_cmd_simulate)
 
 
@@ -347,7 +373,17 @@ def _cmd_train(args: argparse.Namespace) -> int:
     overrides = {"dqn": {"episodes": args.episodes}} if args.episodes is not None else None
     cfg = load_config(args.config, overrides, flags={"dqn.episodes": "--episodes"})
     out = Path(args.out)
-    result = train(cfg, out, backend_name=args.backend, seed=args.seed, resume=args.resume, force=args.force)
+    if args.seeds is not None:
+        from twin.experiments.multiseed import train_seeds
+
+        if args.envs != 1:
+            raise TwinError("--seeds trains its runs in parallel already; leave --envs out with --seeds")
+        summary = train_seeds(cfg, out, args.seeds, backend_name=args.backend, episodes=args.episodes,
+                              resume=args.resume, force=args.force, message=_progress_message)
+        print(f"trained seeds {','.join(map(str, args.seeds))} into {out}/seed_<n>; summary in {summary}")
+        return 0
+    result = train(cfg, out, backend_name=args.backend, seed=args.seed, resume=args.resume, force=args.force,
+                   envs=args.envs)
     last = result.rows[-1]
     print(f"trained {len(result.rows)} episodes into {out} ({result.steps} steps this run, "
           f"{result.wall_s:.1f} s wall, {result.steps / max(result.wall_s, 1e-9):.0f} steps/s); last episode: "
@@ -369,7 +405,15 @@ def _add_train(sub) -> None:
                    help="continue the run in --out from its last checkpoint (also to extend a finished run)")
     p.add_argument("--force", action="store_true",
                    help="start afresh in an --out that holds a run or a policy, replacing its files")
-    _seed_arg(p, "the training run")
+    seeding = p.add_mutually_exclusive_group()
+    _seed_arg(seeding, "the training run")
+    seeding.add_argument("--seeds", type=_seed_list, default=None,
+                         help="train one run per seed in parallel on Ray, e.g. 0,1,2,3,4, into --out/seed_<n>/ "
+                              "with --out/summary.csv")
+    p.add_argument("--envs", type=_integer(1, 64), default=1,
+                   help="environment copies feeding the one learner, more than 1 as Ray workers (e.g. with "
+                        "--backend physics, one MuJoCo cell per core; default 1)")
+    _ray_arg(p)
     p.set_defaults(func=_cmd_train)
 
 
@@ -410,6 +454,7 @@ def _add_evaluate(sub) -> None:
     _seed_arg(p, "the evaluation")
     p.add_argument("--plots", default=None, help="folder for the figures (created if missing)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    _ray_arg(p)
     p.set_defaults(func=_cmd_evaluate)
 
 
@@ -445,6 +490,7 @@ def _add_study(sub) -> None:
     p.add_argument("--force", action="store_true",
                    help="replace an earlier study's results (and, for gamma-reward, its run folders) in --out")
     _seed_arg(p, "the study")
+    _ray_arg(p)
     p.set_defaults(func=_cmd_study)
 
 
@@ -534,6 +580,7 @@ def _add_render(sub) -> None:
     p.add_argument("--config", default=None, help="TOML config overlaying the defaults")
     p.add_argument("--out", default=None, help="the .png (with --still) or .mp4 file to write")
     p.add_argument("--json", action="store_true", help="--bench: print one JSON object on stdout")
+    _ray_arg(p)
     p.set_defaults(func=_cmd_render)
 
 
@@ -724,6 +771,7 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
         _refuse_empty_values(parser, args)
         progress.set_enabled(not args.quiet)
+        _use_cluster(args)
         return args.func(args)
     except TwinError as exc:
         print(f"twin: error: {' '.join(str(exc).split())}", file=sys.stderr)

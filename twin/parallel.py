@@ -1,27 +1,185 @@
-"""The one place where the twin's sweeps fan out over processes.
+"""Ray: the one engine for everything in the twin that runs in parallel.
 
-Issue 12 makes Ray the engine for everything parallel; until then every sweep
-goes through :func:`map_jobs` (the calibrated cycle table, the safety slowdown
-table), so that the swap is one change here, not one per caller.
+Every fan-out goes through :func:`map_jobs`: the physics sweeps behind the
+calibrated cycle table and the safety slowdown table, the paper's studies and
+multi-seed training (``twin train --seeds``). There is no process pool of the
+twin's own.
+
+* **Local by default.** The first fan-out in a process starts Ray on this
+  machine's cores (a few seconds; ``twin bench --sweep`` measures it) and keeps
+  it for the rest of the process.
+* **A cluster by address.** ``--ray-address ADDRESS`` (commands that fan out)
+  or the ``RAY_ADDRESS`` environment variable joins a running cluster
+  (``ray start --head`` on one node, ``ray start --address ...`` on the
+  others). Every node needs this project installed at the same path, as the
+  jobs name MJCF files by path.
+* **Workers** get ``MUJOCO_GL`` (default ``egl``) in their runtime environment,
+  so mujoco, imported there for the first time, renders offscreen; a job that
+  renders builds its renderer inside the worker.
+* **Same numbers as serial.** Results come back in the jobs' order, and every
+  job is a pure function of its arguments (seeds included), so a fan-out gives
+  what ``serial=True`` gives in this process (a test).
+* **Failures.** A worker process that dies is retried (:data:`RETRIES` times);
+  a job that raises stops the whole map with that error, so a caller that
+  writes only after collecting every result never writes a partial table.
+
+The seam for a batched backend (many cells in one GPU step, e.g. MuJoCo Warp)
+sits one level up: the sweeps call a function from a batch of jobs to a batch
+of results (``twin.robot.table._sweep_chunk``), which such a backend would
+replace; this module only distributes those batches.
 """
 
 from __future__ import annotations
 
+import logging
 import os
+import time
 from collections.abc import Callable, Iterator, Sequence
 
-__all__ = ["map_jobs"]
+from twin.errors import TwinError
+
+__all__ = ["map_jobs", "actor_class", "get", "kill", "use_cluster", "ray_address", "shutdown", "start_seconds",
+           "RETRIES"]
+
+RETRIES = 3
+"""Times a job is run again after its worker process died (not after it raised)."""
+
+_OBJECT_STORE_BYTES = 256 * 1024**2
+"""Ray's shared-memory object store for a local instance [bytes]; the jobs pass
+configs and small arrays, so 256 MiB is plenty and leaves the machine's memory alone."""
+
+_address: str | None = None
+_started_s: float | None = None
 
 
-def map_jobs(fn: Callable, jobs: Sequence, workers: int | None = None) -> Iterator:
-    """``fn(job)`` for every job, results in the jobs' order; over ``workers``
-    processes (default: one per core, at most one per job), or in this process
-    for one worker. ``fn`` and the jobs must pickle."""
-    workers = workers or min(len(jobs), os.cpu_count() or 1)
-    if workers <= 1:
+def use_cluster(address: str | None) -> None:
+    """Run later fan-outs on the Ray cluster at ``address`` (``host:port``,
+    ``ray://host:port`` or ``auto``); None: ``RAY_ADDRESS`` if set, else local."""
+    global _address
+    if address is not None:
+        address = address.strip()
+        if not address or any(c.isspace() for c in address):
+            raise TwinError(f"--ray-address must be a Ray address such as 10.0.0.5:6379, ray://host:10001 or "
+                            f"auto, got {address!r}")
+    _address = address
+
+
+def ray_address() -> str | None:
+    """The cluster that fan-outs join, or None for a local Ray."""
+    return _address or os.environ.get("RAY_ADDRESS") or None
+
+
+def start_seconds() -> float | None:
+    """Wall time [s] that starting (or joining) Ray took in this process, None before."""
+    return _started_s
+
+
+def _ray():
+    """The ``ray`` module, started or joined once per process."""
+    global _started_s
+    # A job that raises stops the map; the jobs still in flight may fail too, and are not news.
+    os.environ.setdefault("RAY_IGNORE_UNHANDLED_ERRORS", "1")
+    import ray
+
+    if ray.is_initialized():
+        return ray
+    runtime_env = {"env_vars": {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}}
+    address = ray_address()
+    t0 = time.perf_counter()
+    try:
+        if address:
+            ray.init(address=address, runtime_env=runtime_env, logging_level=logging.WARNING)
+        else:
+            ray.init(address="local", num_cpus=os.cpu_count() or 1, object_store_memory=_OBJECT_STORE_BYTES,
+                     include_dashboard=False, runtime_env=runtime_env, logging_level=logging.WARNING)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        where = f"the Ray cluster at {address}" if address else "a local Ray"
+        raise TwinError(f"could not start {where}: {' '.join(str(exc).split())[:300]}; "
+                        f"{'check the address (ray status on the head node)' if address else 'check /tmp has space'}"
+                        ) from None
+    _started_s = time.perf_counter() - t0
+    return ray
+
+
+def shutdown() -> None:
+    """Stop (or leave) this process's Ray; the next fan-out starts it again."""
+    global _started_s
+    import sys
+
+    if "ray" in sys.modules and sys.modules["ray"].is_initialized():
+        sys.modules["ray"].shutdown()
+    _started_s = None
+
+
+def _cluster_cpus(ray) -> float:
+    return float(ray.cluster_resources().get("CPU", 1.0))
+
+
+def map_jobs(fn: Callable, jobs: Sequence, workers: int | None = None, serial: bool = False) -> Iterator:
+    """``fn(job)`` for every job, yielded in the jobs' order as each becomes ready.
+
+    On Ray (local or the cluster of :func:`use_cluster`) with at most ``workers``
+    jobs at once (default: every CPU Ray has); ``serial`` runs them one after
+    another in this process instead, which is also what a single job does.
+    ``fn`` must be a module-level function and the jobs must pickle.
+    """
+    jobs = list(jobs)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise TwinError(f"workers must be a whole number of at least 1, got {workers!r}")
+    if serial or (len(jobs) <= 1 and ray_address() is None):
         yield from map(fn, jobs)
         return
-    from concurrent.futures import ProcessPoolExecutor
+    ray = _ray()
+    cpus = _cluster_cpus(ray)
+    # Concurrency by resources: each job asks for cpus/workers CPUs, so at most `workers` run at once.
+    per_job = cpus / workers if workers is not None and workers < cpus else 1.0
+    remote = ray.remote(max_retries=RETRIES, num_cpus=per_job)(fn)
+    refs = [remote.remote(job) for job in jobs]
+    done = 0
+    try:
+        for ref in refs:
+            yield _get(ray, ref, fn)
+            done += 1
+    finally:
+        for ref in refs[done:]:  # an error or a consumer that stops early leaves nothing running
+            ray.cancel(ref, force=True)
 
-    with ProcessPoolExecutor(workers) as pool:
-        yield from pool.map(fn, jobs)
+
+def _get(ray, ref, fn: Callable):
+    from ray import exceptions
+
+    try:
+        return ray.get(ref)
+    except exceptions.RayTaskError as exc:
+        cause = exc.cause
+        if isinstance(cause, (TwinError, KeyboardInterrupt)):
+            raise cause from None
+        raise
+    except (exceptions.WorkerCrashedError, exceptions.NodeDiedError) as exc:
+        raise TwinError(f"a Ray worker running {fn.__name__} died {RETRIES + 1} times "
+                        f"({type(exc).__name__}); check the workers' memory (ray status) and logs") from None
+
+
+def actor_class(cls: type):
+    """``cls`` as a Ray actor class of one CPU per actor (Ray started or joined first).
+    An actor holds state (an environment mid-episode), so one that dies is not
+    restarted: :func:`get` then raises."""
+    return _ray().remote(num_cpus=1, max_restarts=0)(cls)
+
+
+def get(ref):
+    """The value of an actor call, with a job's errors as in :func:`map_jobs`; an actor
+    that died raises a TwinError."""
+    ray = _ray()
+    from ray import exceptions
+
+    try:
+        return _get(ray, ref, get)
+    except exceptions.RayActorError as exc:
+        raise TwinError(f"a Ray environment worker died ({type(exc).__name__}); continue from the last "
+                        "checkpoint with --resume") from None
+
+
+def kill(actor) -> None:
+    """End an actor (and free its CPU)."""
+    _ray().kill(actor)

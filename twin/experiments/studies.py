@@ -1,4 +1,4 @@
-"""The paper's studies, run in parallel over the machine's cores.
+"""The paper's studies, run in parallel on Ray (:func:`twin.parallel.map_jobs`).
 
 * ``gamma_reward`` (Fig. 8): training curves for gamma 0.1 / 0.7 / 0.9 under the
   penalty and the scaled reward. Scores are divided by R x decisions, so the
@@ -18,8 +18,6 @@ import csv
 import dataclasses
 import io
 import itertools
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -42,10 +40,6 @@ GAMMA_REWARD_FILES = ("gamma_reward.csv", "fig8_gamma_reward.png")
 GRID_FILES = ("grid.csv", "fig5_grid.png")
 
 
-def _workers(n_jobs: int) -> int:
-    return max(1, min(n_jobs, os.cpu_count() or 1))
-
-
 def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
     buf = io.StringIO()
     w = csv.writer(buf)
@@ -55,12 +49,13 @@ def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
 
 
 def _run_all(fn, jobs: list, desc: str, progress: bool) -> list:
-    """``[fn(job) for job in jobs]`` over the cores, in order, with a bar of runs done."""
-    results: list = [None] * len(jobs)
-    with ProcessPoolExecutor(_workers(len(jobs))) as pool, bar(len(jobs), desc, "run", progress) as b:
-        futures = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
-        for future in as_completed(futures):
-            results[futures[future]] = future.result()
+    """``[fn(job) for job in jobs]`` on Ray, in order, with a bar of runs done."""
+    from twin.parallel import map_jobs
+
+    results = []
+    with bar(len(jobs), desc, "run", progress) as b:
+        for result in map_jobs(fn, jobs):
+            results.append(result)
             b.update(1)
     return results
 
@@ -173,6 +168,7 @@ def _fit_one(args) -> tuple[int, int, int, float, float]:
     from twin.dqn.normalize import MinMaxNormalizer
 
     data_cfg, size, layers, nodes, lr, data, steps, seed = args
+    data = {k: np.array(v) for k, v in data.items()}  # Ray hands arrays over read-only
     torch.set_num_threads(1)
     torch.manual_seed(seed)
     cfg = _config_from_dict(data_cfg)

@@ -54,7 +54,7 @@ from twin.dqn.agent import DQNAgent
 from twin.dqn.checkpoint import (CHECKPOINT_FILE, CHECKPOINT_KIND, POLICY_FILE, POLICY_KIND, Fields, load_checked,
                                  save_atomic)
 from twin.dqn.policy import check_norm_bounds, network_shapes
-from twin.env.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP, check_count, check_seed
+from twin.env.mdp import N_ACTIONS, OBS_NAMES, check_count, check_seed
 from twin.dqn.normalize import MinMaxNormalizer
 from twin.experiments.plots import training_curves
 from twin.dqn.replay import ReplayBuffer
@@ -62,6 +62,8 @@ from twin.dqn.replay import ReplayBuffer
 __all__ = ["train", "METRICS_HEADER", "TrainResult", "episode_epsilon", "check_run_dir", "check_learner",
            "check_checkpoint", "RUN_FILES", "LOCK_FILE"]
 
+MAX_ENVS = 64
+"""The most environment copies ``--envs`` may ask for."""
 METRICS_HEADER = ("episode", "score", "products", "robot_idle_s", "human_idle_s", "epsilon", "loss", "wall_s")
 RUN_FILES = (CHECKPOINT_FILE, POLICY_FILE, "metrics.csv", "run.json", "config.toml", "training.png")
 """The files a run writes; ``force`` deletes these, and nothing else."""
@@ -217,6 +219,8 @@ def check_checkpoint(ck: dict, path: Path) -> TwinConfig:
     done = f.integer(f.get(ck, "episode"), "episode", 0, stored.dqn.episodes)
     f.integer(f.get(ck, "seed"), "seed", 0, SEED_MAX)
     f.string(f.get(ck, "backend"), "backend")
+    if "envs" in ck:  # checkpoints before --envs played one copy
+        f.integer(ck["envs"], "envs", 1, MAX_ENVS)
 
     shapes = network_shapes(stored.dqn.hidden)
     agent = f.dict(f.get(ck, "agent"), "agent", ("online", "target", "adam_m", "adam_v", "train_steps"))
@@ -306,8 +310,12 @@ def check_learner(cfg: TwinConfig) -> None:
 
 def train(cfg: TwinConfig, out: Path, backend_name: str = "calibrated", seed: int = 0,
           resume: bool = False, episodes: int | None = None, progress: bool = True,
-          stop_after: int | None = None, force: bool = False) -> TrainResult:
+          stop_after: int | None = None, force: bool = False, envs: int = 1) -> TrainResult:
     """Train a DQN for ``episodes`` (default ``cfg.dqn.episodes``) into run directory ``out``.
+
+    ``envs`` copies of the environment feed the one learner (:mod:`twin.env.workers`;
+    more than one run as Ray actors, so a physics backend simulates ``envs`` cycles at
+    once); a run resumes only with the ``envs`` it was started with.
 
     ``out`` must not hold another run unless ``resume`` continues it or ``force``
     deletes its files (:data:`RUN_FILES`) and starts afresh. A resumed run goes on
@@ -323,6 +331,8 @@ def train(cfg: TwinConfig, out: Path, backend_name: str = "calibrated", seed: in
     seed = check_seed(seed)
     if episodes is not None:
         episodes = check_count(episodes, "--episodes")
+    if isinstance(envs, bool) or not isinstance(envs, int) or not 1 <= envs <= MAX_ENVS:
+        raise TwinError(f"--envs must be a whole number from 1 to {MAX_ENVS}, got {envs!r}")
     check_learner(cfg)
     if backend_name not in BACKENDS:
         raise TwinError(f"unknown backend {backend_name!r}; use one of {', '.join(BACKENDS)}")
@@ -335,7 +345,7 @@ def train(cfg: TwinConfig, out: Path, backend_name: str = "calibrated", seed: in
     out = check_output_dir(out, "--out")
     try:
         with _RunLock(out):
-            return _train_locked(cfg, out, backend_name, seed, resume, episodes, progress, stop_after, force)
+            return _train_locked(cfg, out, backend_name, seed, resume, episodes, progress, stop_after, force, envs)
     finally:
         if created:
             with contextlib.suppress(OSError):  # only succeeds if nothing was written
@@ -343,7 +353,7 @@ def train(cfg: TwinConfig, out: Path, backend_name: str = "calibrated", seed: in
 
 
 def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resume: bool, asked: int | None,
-                  progress: bool, stop_after: int | None, force: bool) -> TrainResult:
+                  progress: bool, stop_after: int | None, force: bool, envs: int) -> TrainResult:
     check_run_dir(out, resume, force)
     ckpt_path = out / CHECKPOINT_FILE
     ck = None
@@ -352,6 +362,10 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
         ck = load_checked(ckpt_path, CHECKPOINT_KIND, "checkpoint")
         planned = check_checkpoint(ck, ckpt_path).dqn.episodes
         _check_resume(ck, cfg, seed, backend_name, ckpt_path)
+        if int(ck.get("envs", 1)) != envs:
+            raise TwinError(f"checkpoint {ckpt_path} was trained with --envs {ck.get('envs', 1)}, this run asks for "
+                            f"{envs}; resume with --envs {ck.get('envs', 1)} (the copies' transitions interleave "
+                            "by their number) or start a new --out")
         done = int(ck["episode"])
         if asked is None:  # never shorten a run because a config says fewer episodes
             episodes = max(planned, cfg.dqn.episodes)
@@ -368,9 +382,12 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
 
-    # -- environment --------------------------------------------------------------
-    backend = make_backend(backend_name, cfg)
-    mdp = WorkCellMDP(cfg, backend, seed)
+    # -- environments ---------------------------------------------------------------
+    from twin.env.workers import make_envs
+
+    if envs > 1:
+        make_backend(backend_name, cfg)  # sweeps any table the copies need, once, here
+    collector = make_envs(cfg, backend_name, seed, envs)
 
     # -- networks, memory, normaliser -------------------------------------------------
     agent = DQNAgent(cfg.dqn, len(OBS_NAMES), N_ACTIONS)
@@ -406,7 +423,7 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
 
     def checkpoint(next_episode: int) -> None:
         save_atomic({
-            "kind": CHECKPOINT_KIND, "episode": next_episode, "seed": seed, "backend": backend_name,
+            "kind": CHECKPOINT_KIND, "episode": next_episode, "seed": seed, "backend": backend_name, "envs": envs,
             "config_toml": config_to_toml(cfg),
             "agent": agent.state(),
             "replay": {k: (torch.from_numpy(v) if isinstance(v, np.ndarray) else v)
@@ -419,51 +436,73 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
     # -- the loop -----------------------------------------------------------------
     batch = cfg.dqn.batch_size
     t_run, steps = time.perf_counter(), 0
-    with bar(episodes, "train", unit="ep", progress=progress, initial=start) as pbar:
-        for episode in range(start, episodes):
-            t_ep = time.perf_counter()
-            epsilon = episode_epsilon(cfg, episode)
-            obs = mdp.reset(episode)
-            norm.update(obs)
-            score, loss_sum, n_loss = 0.0, 0.0, 0
-            done = False
-            while not done:
-                if rng.random() < epsilon:
-                    action = int(rng.integers(N_ACTIONS))
-                else:
-                    action = agent.greedy(norm(obs))
-                next_obs, reward, done = mdp.step(action)
-                norm.update(next_obs)
-                replay.add(obs, action, reward, next_obs)
-                if len(replay) >= batch:
-                    idx = replay.sample(rng, batch)
-                    loss_sum += agent.train_step(norm(replay.obs[idx]), replay.actions[idx],
-                                                 replay.rewards[idx], norm(replay.next_obs[idx]))
-                    n_loss += 1
-                obs = next_obs
-                score += reward
-                steps += 1
 
-            # -- logging ------------------------------------------------------------
-            shifts = mdp.line.shifts.values()
-            row = {
-                "episode": episode, "score": score, "products": mdp.line.counters.finished,
-                "robot_idle_s": sum(s.robot_idle_s for s in shifts),
-                "human_idle_s": sum(s.human_idle_s for s in shifts),
-                "epsilon": epsilon, "loss": loss_sum / max(n_loss, 1), "wall_s": time.perf_counter() - t_ep,
-            }
-            rows.append(row)
-            _write_metrics(out / "metrics.csv", rows)
-            pbar.set_postfix_str(f"score={score:.0f}, idle={row['robot_idle_s'] + row['human_idle_s']:.0f}s, "
-                                 f"products={row['products']}")
-            pbar.update(1)
-            last = episode + 1 == episodes
-            if (episode + 1) % cfg.dqn.checkpoint_every == 0 or last:
-                checkpoint(episode + 1)
-            if stop_after is not None and episode + 1 - start >= stop_after and not last:
-                break
-        else:
-            save_atomic(policy_payload(agent, norm, cfg), out / POLICY_FILE)
-            training_curves(rows, out / "training.png", title=f"DQN {list(cfg.dqn.hidden)}, {cfg.rl.reward} reward")
+    def learn(obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray) -> float | None:
+        norm.update(next_obs)
+        replay.add(obs, action, reward, next_obs)
+        if len(replay) < batch:
+            return None
+        idx = replay.sample(rng, batch)
+        return agent.train_step(norm(replay.obs[idx]), replay.actions[idx], replay.rewards[idx],
+                                norm(replay.next_obs[idx]))
+
+    # A round plays episodes [first, first + copies) at once, one per copy; each tick every copy
+    # still in its episode acts (in copy order), all of them step, and each transition is learnt
+    # from in copy order. With one copy this is the plain loop, step for step.
+    try:
+        with bar(episodes, "train", unit="ep", progress=progress, initial=start) as pbar:
+            first = start
+            while first < episodes:
+                t_round = time.perf_counter()
+                live = list(range(min(len(collector), episodes - first)))
+                obs, score, loss_sum, n_loss, wall = {}, {}, {}, {}, {}
+                for k in live:
+                    obs[k] = collector.reset(k, first + k)
+                    norm.update(obs[k])
+                    score[k], loss_sum[k], n_loss[k] = 0.0, 0.0, 0
+                while live:
+                    actions = {}
+                    for k in live:
+                        if rng.random() < episode_epsilon(cfg, first + k):
+                            actions[k] = int(rng.integers(N_ACTIONS))
+                        else:
+                            actions[k] = agent.greedy(norm(obs[k]))
+                    stepped = collector.step(actions)
+                    for k in list(live):
+                        next_obs, reward, done = stepped[k]
+                        loss = learn(obs[k], actions[k], reward, next_obs)
+                        if loss is not None:
+                            loss_sum[k] += loss
+                            n_loss[k] += 1
+                        obs[k] = next_obs
+                        score[k] += reward
+                        steps += 1
+                        if done:
+                            live.remove(k)
+                            wall[k] = time.perf_counter() - t_round
+
+                # -- logging --------------------------------------------------------
+                for k in sorted(score):
+                    episode = first + k
+                    row = {"episode": episode, "score": score[k], **collector.summary(k),
+                           "epsilon": episode_epsilon(cfg, episode), "loss": loss_sum[k] / max(n_loss[k], 1),
+                           "wall_s": wall[k]}
+                    rows.append({key: row[key] for key in METRICS_HEADER})
+                    pbar.set_postfix_str(f"score={row['score']:.0f}, products={row['products']}, "
+                                         f"idle={row['robot_idle_s'] + row['human_idle_s']:.0f}s")
+                    pbar.update(1)
+                _write_metrics(out / "metrics.csv", rows)
+                done_before, first = first, first + len(score)
+                last = first == episodes
+                if first // cfg.dqn.checkpoint_every > done_before // cfg.dqn.checkpoint_every or last:
+                    checkpoint(first)
+                if stop_after is not None and first - start >= stop_after and not last:
+                    break
+            else:
+                save_atomic(policy_payload(agent, norm, cfg), out / POLICY_FILE)
+                training_curves(rows, out / "training.png",
+                                title=f"DQN {list(cfg.dqn.hidden)}, {cfg.rl.reward} reward")
+    finally:
+        collector.close()
     return TrainResult(rows, out, steps, time.perf_counter() - t_run)
 

@@ -202,7 +202,7 @@ class SlowdownTable:
     @classmethod
     def build(cls, cfg: TwinConfig, mjcf: Path = CELL_XML, workers: int | None = None,
               progress: bool = False) -> "SlowdownTable":
-        """Sweep the physics (in parallel over the cores, :func:`twin.parallel.map_jobs`)."""
+        """Sweep the physics, one job per (SF, operator cycle time) on Ray (:func:`twin.parallel.map_jobs`)."""
         from twin.config import config_to_dict
         from twin.parallel import map_jobs
         from twin.progress import bar

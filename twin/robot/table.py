@@ -35,7 +35,6 @@ from __future__ import annotations
 import bisect
 import dataclasses
 import hashlib
-import os
 from pathlib import Path
 from typing import NamedTuple
 
@@ -344,26 +343,33 @@ class CycleTable:
     @classmethod
     def build(cls, mjcf: Path = CELL_XML, params: MotionParams | None = None,
               workers: int | None = None, progress: bool = False, energy: EnergyConfig | None = None,
-              process: ProcessConfig | None = None) -> "CycleTable":
-        """Sweep the physics over ``SPEED_GRID`` x ``SEEDS`` (in parallel over the cores);
-        ``progress`` shows a bar of speed factors done on a terminal."""
+              process: ProcessConfig | None = None, speeds: tuple[float, ...] = SPEED_GRID, seeds: int = SEEDS,
+              serial: bool = False) -> "CycleTable":
+        """Sweep the physics over ``speeds`` (default ``SPEED_GRID``) x ``seeds`` (default
+        ``SEEDS``), one job per speed factor on Ray (:func:`twin.parallel.map_jobs`; at most
+        ``workers`` at once, default every CPU; ``serial``: in this process); ``progress``
+        shows a bar of speed factors done on a terminal. Only the default grid is ever
+        written as the key's table (:meth:`load_or_build`).
+
+        Each job is :func:`_sweep_chunk`, a function from a batch of (SF, seed) for one
+        cell to a batch of cycle rows: the seam a batched backend (many cells in one
+        GPU step) would fill."""
+        from twin.parallel import map_jobs
         from twin.progress import bar
 
         params = params or MotionParams()
         energy, process = energy or EnergyConfig(), process or ProcessConfig()
-        workers = workers or min(len(SPEED_GRID), os.cpu_count() or 1)
+        speeds = tuple(float(sf) for sf in speeds)
         jobs = [(str(mjcf), dataclasses.asdict(params), dataclasses.asdict(energy), dataclasses.asdict(process),
-                 [sf], SEEDS) for sf in SPEED_GRID]
-        from twin.parallel import map_jobs
-
+                 [sf], seeds) for sf in speeds]
         results = []
         with bar(len(jobs), "physics sweep", unit="SF", progress=progress) as b:
-            for r in map_jobs(_sweep_chunk, jobs, workers):
+            for r in map_jobs(_sweep_chunk, jobs, workers, serial=serial):
                 results.append(r)
                 b.update(1)
         by_speed = dict(item for chunk in results for item in chunk)
-        rows = np.array([by_speed[sf] for sf in SPEED_GRID])  # (n_speeds, n_seeds, len(COLUMNS))
-        if rows.shape != (len(SPEED_GRID), SEEDS, len(COLUMNS)):
+        rows = np.array([by_speed[sf] for sf in speeds])  # (n_speeds, n_seeds, len(COLUMNS))
+        if rows.shape != (len(speeds), seeds, len(COLUMNS)):
             raise TwinError("the physics sweep for the calibrated table came back incomplete")
-        return cls(np.array(SPEED_GRID), {c: rows[..., k] for k, c in enumerate(COLUMNS)},
+        return cls(np.array(speeds), {c: rows[..., k] for k, c in enumerate(COLUMNS)},
                    cls.key_for(mjcf, params, energy, process))
