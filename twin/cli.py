@@ -662,6 +662,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from twin.experiments.bench import run_rl_bench
 
         result = run_rl_bench()
+    elif args.parallel:
+        from twin.parallel_bench import print_parallel_bench, run_parallel_bench
+
+        result = run_parallel_bench()
+        if not args.json:
+            print_parallel_bench(result)
+            return 0
     elif args.line:
         result = run_line_bench()
     else:
@@ -681,6 +688,8 @@ def _add_bench(sub) -> None:
     kind = p.add_mutually_exclusive_group()
     kind.add_argument("--line", action="store_true", help="time a simulated day of the calibrated line instead")
     kind.add_argument("--rl", action="store_true", help="time the environment and DQN training (vs SB3)")
+    kind.add_argument("--parallel", action="store_true",
+                      help="time Ray: its start, a physics sweep on 1 and 2 workers, vectorised physics envs")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_bench)
 
