@@ -35,3 +35,17 @@ def calibrated():
     from twin.robot.backends import CalibratedBackend
 
     return CalibratedBackend(load_config(PAPER_CONFIG))  # the paper's case study, no defect at any speed
+
+
+@pytest.fixture(autouse=True)
+def _no_ray_between_tests():
+    """A test that started Ray (a sweep, a study, --seeds) stops it when it ends, so that no
+    test sees another's Ray processes among its children (the render tests check that a
+    killed encoder leaves no child behind, and kill children they find)."""
+    yield
+    import sys
+
+    if "ray" in sys.modules and sys.modules["ray"].is_initialized():
+        from twin.parallel import shutdown
+
+        shutdown()

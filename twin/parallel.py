@@ -135,14 +135,17 @@ def map_jobs(fn: Callable, jobs: Sequence, workers: int | None = None, serial: b
     per_job = cpus / workers if workers is not None and workers < cpus else 1.0
     remote = ray.remote(max_retries=RETRIES, num_cpus=per_job)(fn)
     refs = [remote.remote(job) for job in jobs]
-    done = 0
+    fetched = 0
     try:
         for ref in refs:
-            yield _get(ray, ref, fn)
-            done += 1
+            value = _get(ray, ref, fn)
+            fetched += 1
+            yield value
     finally:
-        for ref in refs[done:]:  # an error or a consumer that stops early leaves nothing running
-            ray.cancel(ref, force=True)
+        # An error, or a consumer that stopped early, leaves nothing running.
+        if fetched < len(refs) and ray.is_initialized():
+            for ref in refs[fetched:]:
+                ray.cancel(ref, force=True)
 
 
 def _get(ray, ref, fn: Callable):

@@ -90,8 +90,8 @@ def train_seeds(cfg: TwinConfig, out: Path, seeds: list[int], backend_name: str 
     jobs = [(data, str(seed_dir(out, s)), backend_name, s, episodes, resume, force) for s in seeds]
     rows = []
     with bar(len(jobs), "seeds", "run", progress) as b:
-        for seed, (metrics, steps, wall_s) in zip(seeds, map_jobs(_train_one, jobs)):
-            rows.append(_summary_row(seed, metrics, steps, wall_s))
+        for k, (metrics, steps, wall_s) in enumerate(map_jobs(_train_one, jobs)):
+            rows.append(_summary_row(seeds[k], metrics, steps, wall_s))
             b.update(1)
     path = out / SUMMARY_FILE
     write_text_atomic(path, _summary_csv(rows))
