@@ -23,7 +23,7 @@ from twin.motion.profile import MAX_MOVE_S, JointPath, duration, sample
 from twin.render.episode import PREROLL_RATE, _preroll_notice, check_clip
 
 ROOT = Path(__file__).resolve().parents[1]
-OPTION = '<option integrator="implicitfast">'
+OPTION = '<option timestep="0.0025" integrator="implicitfast">'
 SERVO = '<general forcerange="-150 150" gainprm="2000" biasprm="0 -2000"/>'
 BASE_MASS = 'mass="4" diaginertia'
 
@@ -61,7 +61,7 @@ def _assert_one_line_error(rc: int, out: str, err: str, tmp_path: Path, *words: 
 def test_the_cell_copy_loads_from_another_folder(tmp_path):
     path = _variant(tmp_path, OPTION, OPTION, "cell.xml")
     model = load_cell_model(path)
-    assert model.opt.timestep == pytest.approx(0.002)
+    assert model.opt.timestep == pytest.approx(0.0025)
 
 
 @pytest.mark.parametrize("value", ["0", "-0.001", "0.1", "1e-9"])
@@ -71,12 +71,12 @@ def test_a_bad_timestep_is_one_line_naming_the_file_and_field(tmp_path, monkeypa
     rc = cli.main(["cycle", "--mjcf", str(path)])
     out, err = capfd.readouterr()
     line = _assert_one_line_error(rc, out, err, tmp_path, str(path), "timestep", f"{MAX_TIMESTEP_S:g}")
-    assert "2 ms" in line or "0.002" in line
+    assert "0.0025 s" in line
 
 
 @pytest.mark.parametrize("value", ["0 0 1e30", "0 0 -200", "0 nan -9.81"])
 def test_a_bad_gravity_is_refused_at_load(tmp_path, monkeypatch, capfd, value):
-    path = _variant(tmp_path, OPTION, f'<option gravity="{value}" integrator="implicitfast">')
+    path = _variant(tmp_path, OPTION, f'<option timestep="0.0025" gravity="{value}" integrator="implicitfast">')
     monkeypatch.chdir(tmp_path)
     rc = cli.main(["cycle", "--mjcf", str(path)])
     out, err = capfd.readouterr()
@@ -84,7 +84,7 @@ def test_a_bad_gravity_is_refused_at_load(tmp_path, monkeypatch, capfd, value):
 
 
 def test_huge_gravity_in_a_subprocess_floods_nothing(tmp_path):
-    path = _variant(tmp_path, OPTION, '<option gravity="0 0 1e30" integrator="implicitfast">')
+    path = _variant(tmp_path, OPTION, '<option timestep="0.0025" gravity="0 0 1e30" integrator="implicitfast">')
     proc = _run_cli(tmp_path, path)
     _assert_one_line_error(proc.returncode, proc.stdout, proc.stderr, tmp_path, "gravity")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.xml"]

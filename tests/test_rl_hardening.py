@@ -29,7 +29,7 @@ from twin.env.envs import DmWorkCell, GymWorkCell
 from twin.experiments.evaluate import evaluate
 from twin.experiments.plots import plt, save_figure
 from twin.dqn.policy import load_policy_controller
-from twin.experiments.train import train
+from twin.experiments.train import METRICS_HEADER, train
 
 SHORT = {"line": {"shift_hours": 0.25}, "dqn": {"episodes": 2, "checkpoint_every": 1, "batch_size": 8,
                                                 "target_sync": 20}}
@@ -726,10 +726,14 @@ def test_our_training_loop_still_bootstraps_at_the_end_of_a_day(tmp_path):
     train(load_config(ROOT / "policies/dqn/config.toml"), out, seed=0, progress=False, episodes=2)
     ours = [r.split(",") for r in _metrics(out / "metrics.csv")]
     shipped = [r.split(",") for r in _metrics(ROOT / "policies/dqn/metrics.csv")[:3]]
-    assert ours[0] == shipped[0]
+    # episode and products exactly; score, idle, epsilon and loss to 1e-9 (the cycle
+    # table's durations are sums of 2.5 ms steps since issue 12, the shipped run's of 2 ms steps,
+    # which rounds differently: idle moved by 8 ns in a day)
+    assert ours[0] == shipped[0]  # the header
     for a, b in zip(ours[1:], shipped[1:]):
-        assert a[:6] == b[:6]  # episode, score, products, idle, epsilon: exactly
-        assert float(a[6]) == pytest.approx(float(b[6]), rel=1e-12)  # loss: to the last digits
+        assert (a[0], a[2]) == (b[0], b[2])
+        for k in (1, 3, 4, 5, 6):
+            assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-9, abs=1e-6), METRICS_HEADER[k]
 
 
 # -- 6. atomic writes ------------------------------------------------------------------------------

@@ -15,8 +15,8 @@
   -->
   <compiler angle="radian"/>
 
-  <option integrator="implicitfast">
-    <flag sleep="enable"/>
+  <option timestep="0.0025" integrator="implicitfast">
+    <flag refsafe="disable" sleep="enable"/>
   </option>
 
   <size nkey="1"/>
@@ -30,7 +30,7 @@
   <default>
     <site size="0.006 0.005 0.005" group="4" rgba="1 0.5 0 1"/>
     <default class="workcell">
-      <geom friction="0.8" solref="0.004"/>
+      <geom friction="0.8" solref="0.0044"/>
       <default class="decor">
         <geom contype="0" conaffinity="0" group="2"/>
       </default>
@@ -65,80 +65,80 @@
       <default class="gripper_vacuum_gripper">
         <geom contype="0" conaffinity="0" group="2"/>
         <default class="gripper_pad">
-          <geom type="box" contype="2" conaffinity="1" condim="4" group="3" friction="1 0.01" solref="0.004" rgba="0.1 0.1 0.1 1"/>
+          <geom type="box" contype="2" conaffinity="1" condim="4" group="3" friction="1 0.01" solref="0.0044" rgba="0.1 0.1 0.1 1"/>
         </default>
       </default>
     </default>
     <default class="pool00_main">
       <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool00_product">
-        <geom type="box" condim="4" friction="0.9" solref="0.004"/>
+        <geom type="box" condim="4" friction="0.9" solref="0.0044"/>
       </default>
     </default>
     <default class="pool01_main">
       <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool01_product">
-        <geom type="box" condim="4" friction="0.9" solref="0.004"/>
+        <geom type="box" condim="4" friction="0.9" solref="0.0044"/>
       </default>
     </default>
     <default class="pool02_main">
       <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool02_product">
-        <geom type="box" condim="4" friction="0.9" solref="0.004"/>
+        <geom type="box" condim="4" friction="0.9" solref="0.0044"/>
       </default>
     </default>
     <default class="pool03_main">
       <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool03_product">
-        <geom type="box" condim="4" friction="0.9" solref="0.004"/>
+        <geom type="box" condim="4" friction="0.9" solref="0.0044"/>
       </default>
     </default>
     <default class="pool04_main">
       <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool04_product">
-        <geom type="box" condim="4" friction="0.9" solref="0.004"/>
+        <geom type="box" condim="4" friction="0.9" solref="0.0044"/>
       </default>
     </default>
     <default class="pool05_main">
       <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool05_product">
-        <geom type="box" condim="4" friction="0.9" solref="0.004"/>
+        <geom type="box" condim="4" friction="0.9" solref="0.0044"/>
       </default>
     </default>
     <default class="pool06_main">
       <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool06_product">
-        <geom type="box" condim="4" friction="0.9" solref="0.004"/>
+        <geom type="box" condim="4" friction="0.9" solref="0.0044"/>
       </default>
     </default>
     <default class="pool07_main">
       <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool07_product">
-        <geom type="box" condim="4" friction="0.9" solref="0.004"/>
+        <geom type="box" condim="4" friction="0.9" solref="0.0044"/>
       </default>
     </default>
     <default class="pool08_main">
       <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool08_product">
-        <geom type="box" condim="4" friction="0.9" solref="0.004"/>
+        <geom type="box" condim="4" friction="0.9" solref="0.0044"/>
       </default>
     </default>
     <default class="pool09_main">
       <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool09_product">
-        <geom type="box" condim="4" friction="0.9" solref="0.004"/>
+        <geom type="box" condim="4" friction="0.9" solref="0.0044"/>
       </default>
     </default>
     <default class="pool10_main">
       <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool10_product">
-        <geom type="box" condim="4" friction="0.9" solref="0.004"/>
+        <geom type="box" condim="4" friction="0.9" solref="0.0044"/>
       </default>
     </default>
     <default class="pool11_main">
       <site size="0.005 0.005 0.005" group="0" rgba="0.5 0.5 0.5 1"/>
       <default class="pool11_product">
-        <geom type="box" condim="4" friction="0.9" solref="0.004"/>
+        <geom type="box" condim="4" friction="0.9" solref="0.0044"/>
       </default>
     </default>
   </default>

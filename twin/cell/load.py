@@ -26,9 +26,10 @@ __all__ = ["load_cell_model", "required_names", "check_physics",
 
 MAX_TIMESTEP_S = 0.01
 """Largest physics timestep [s] a cell may use. The arm's servos and the suction
-and contact settings are tuned for the 2 ms step of ``assets/mjcf/cell.xml``
-(already 2.5 ms lets a held part slip, see the README); 10 ms is the control
-step, so a coarser step would not even step once per control step."""
+and contact settings are tuned for the 2.5 ms step of ``assets/mjcf/cell.xml``
+(its contacts' 4.4 ms time constant with it: a coarser step with the same
+contacts lets a held part slip, see the README); 10 ms is the control step, so a
+coarser step would not even step once per control step."""
 MIN_TIMESTEP_S = 1e-5
 """Smallest physics timestep [s]: 1000 physics steps per 10 ms control step; finer
 steps make a cycle take minutes of wall time and buy nothing."""
@@ -114,7 +115,7 @@ def check_physics(model: mujoco.MjModel, path: str | Path) -> None:
     if not (math.isfinite(ts) and MIN_TIMESTEP_S <= ts <= MAX_TIMESTEP_S):
         raise TwinError(
             f"MJCF file {path}: <option timestep> is {ts:g} s; use a value from {MIN_TIMESTEP_S:g} to "
-            f"{MAX_TIMESTEP_S:g} s (the cell's servos and contacts are tuned for 0.002 s)"
+            f"{MAX_TIMESTEP_S:g} s (the cell's servos and contacts are tuned for 0.0025 s)"
         )
     g = np.asarray(model.opt.gravity, dtype=float)
     if not (np.isfinite(g).all() and float(np.linalg.norm(g)) <= MAX_GRAVITY):

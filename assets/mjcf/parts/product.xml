@@ -10,10 +10,10 @@
   -->
   <default>
     <!-- [OWN] friction 0.9: assumption for moulded plastic parts; condim 4 adds
-         torsional friction (a part held at one face does not spin); solref 0.004 s:
-         stiff contact, twice the 2 ms step. -->
+         torsional friction (a part held at one face does not spin); solref 0.0044 s:
+         stiff contact, as the fixtures (workcell.xml's option). -->
     <default class="product">
-      <geom type="box" friction="0.9 0.005 0.0001" condim="4" solref="0.004 1"/>
+      <geom type="box" friction="0.9 0.005 0.0001" condim="4" solref="0.0044 1"/>
     </default>
   </default>
   <worldbody>

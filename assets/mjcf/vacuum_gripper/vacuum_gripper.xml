@@ -15,10 +15,10 @@
       <geom contype="0" conaffinity="0" group="2"/>
       <!-- The pad. [OWN] friction 1.0: assumption for a rubber cup on a plastic part;
            condim 4 adds torsional friction, so a held part does not spin about the
-           cup; solref 0.004 s: stiff contact, twice the 2 ms step, as the fixtures. -->
+           cup; solref 0.0044 s: stiff contact, as the fixtures (workcell.xml's option). -->
       <default class="pad">
         <geom type="box" contype="2" conaffinity="1" group="3" friction="1.0 0.01 0.0001"
-              condim="4" solref="0.004 1" rgba="0.1 0.1 0.1 1"/>
+              condim="4" solref="0.0044 1" rgba="0.1 0.1 0.1 1"/>
       </default>
     </default>
   </default>

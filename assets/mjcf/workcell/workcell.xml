@@ -14,11 +14,14 @@
   -->
   <compiler angle="radian" autolimits="true"/>
 
-  <!-- [OWN] 2 ms step, for which the servo gains (assets/mjcf/ur5e) and the 4 ms
-       contact time constants are tuned; implicitfast treats the servos' velocity
-       damping implicitly; sleeping lets parked and buffered parts cost little. -->
-  <option timestep="0.002" integrator="implicitfast">
-    <flag sleep="enable"/>
+  <!-- [OWN] 2.5 ms step (4 per 10 ms control row); implicitfast treats the servos'
+       velocity damping implicitly; sleeping lets parked and buffered parts cost little.
+       The contacts' 4.4 ms time constant is below MuJoCo's safe 2 x step, so refsafe
+       is off: the held part's soft-contact creep grows as timeconst^2 / step, and
+       4.4 ms at 2.5 ms keeps the creep, the bead and the cycle times of the former
+       4 ms at 2 ms (README, "A cheaper step"). Contacts go wrong near 1.3 x step. -->
+  <option timestep="0.0025" integrator="implicitfast">
+    <flag sleep="enable" refsafe="disable"/>
   </option>
 
   <visual>
@@ -32,8 +35,8 @@
     <site group="4" size="0.006" rgba="1 0.5 0 1"/>
     <default class="workcell">
       <!-- [OWN] friction 0.8: assumption for a part on a painted or plastic fixture;
-           solref 0.004 s: stiff contact, twice the time step (MuJoCo's lower bound). -->
-      <geom contype="1" conaffinity="1" friction="0.8 0.005 0.0001" condim="3" solref="0.004 1"/>
+           solref 0.0044 s: stiff contact (see the option's comment). -->
+      <geom contype="1" conaffinity="1" friction="0.8 0.005 0.0001" condim="3" solref="0.0044 1"/>
       <!-- Decor: visual only, never collides. -->
       <default class="decor">
         <geom contype="0" conaffinity="0" group="2"/>
