@@ -111,6 +111,17 @@ def _seed_list(text: str) -> list[int]:
     return seeds
 
 
+def _policy_list(text: str) -> list[str]:
+    """An argparse type: policies separated by commas, each once."""
+    names = [part.strip() for part in text.split(",")]
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"must be policies separated by commas such as static,feedback,"
+                                         f"policies/dqn, got {text!r}")
+    if len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"names a policy twice: {text!r}; give each once")
+    return names
+
+
 def _ray_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ray-address", default=None,
                    help="run the parallel work on the Ray cluster at this address (host:port, ray://host:port "
@@ -428,7 +439,19 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     cfg = load_config(args.config, overrides, flags=_LINE_FLAGS)
     table = cycle_table(cfg, progress=_progress_message)
     backend = make_backend(args.backend, cfg, table=table, progress=_progress_message)
-    names = [args.policy] + [b for b in ("static", "feedback") if b != args.policy]
+    if args.seeds is not None:
+        from twin.experiments.evaluate import evaluate_seeds, plot_seeds, print_evaluation_seeds
+
+        result = evaluate_seeds(cfg, args.backend, args.policy, seeds=args.seeds, weeks=args.weeks,
+                                first_seed=args.seed)
+        if plots:
+            plot_seeds(result, plots)
+        if args.json:
+            print(json.dumps(result))
+        else:
+            print_evaluation_seeds(result)
+        return 0
+    names = args.policy + [b for b in ("static", "feedback") if b not in args.policy]
     result = evaluate(cfg, backend, names, weeks=args.weeks, seed=args.seed, cycle_times=table)
     if plots:
         plot_evaluation(result, plots)
@@ -445,8 +468,13 @@ def _add_evaluate(sub) -> None:
     from twin.robot.backends import BACKENDS
 
     p = sub.add_parser("evaluate", help="a policy against static and feedback (paper Fig. 7, 9, 10)")
-    p.add_argument("--policy", required=True, help="static, feedback, or a policy directory")
+    p.add_argument("--policy", required=True, type=_policy_list,
+                   help="static, feedback, or a policy directory; several separated by commas")
     p.add_argument("--weeks", type=_integer(1, 52), default=3, help="weeks of five working days, 1 to 52 (default 3)")
+    p.add_argument("--seeds", type=_integer(1, 100), default=None,
+                   help="evaluate every --policy (and only those) over this many held-out seeds, from --seed on, "
+                        "in parallel on Ray; reports the mean and 95%% interval of cost per good product, good "
+                        "products, idle, energy per good product, defects and OEE")
     p.add_argument("--target-per-hour", type=_number(0.0, 3600.0, lo_open=True), default=None,
                    help="demand [products/h] (above 0, at most 3600; default the config's, 72)")
     p.add_argument("--backend", default="calibrated", choices=BACKENDS, help="robot backend (default calibrated)")

@@ -36,6 +36,7 @@ __all__ = [
     "EnergyConfig",
     "ProcessConfig",
     "SafetyConfig",
+    "CostConfig",
     "TwinConfig",
     "load_config",
     "SEED_MAX",
@@ -314,6 +315,22 @@ class SafetyConfig:
 
 
 @dataclass(frozen=True)
+class CostConfig:
+    """What the line's consequences cost, for ``twin evaluate``'s cost per good product:
+    (energy x price + robot idle x its rate + operator idle x theirs + scrapped x material)
+    / good products. Every default is an assumption [A] (sources in twin/configs/default.toml)."""
+
+    energy_eur_per_kwh: float = field(default=0.20, metadata={"min": 0.0, "max": 100.0})
+    """Electricity [EUR/kWh]."""
+    robot_idle_eur_per_h: float = field(default=15.0, metadata={"min": 0.0, "max": 1e5})
+    """An idle robot cell's cost per hour (depreciation, floor space, maintenance) [EUR/h]."""
+    operator_idle_eur_per_h: float = field(default=35.0, metadata={"min": 0.0, "max": 1e5})
+    """An idle operator's loaded labour cost per hour [EUR/h]."""
+    scrap_eur_per_part: float = field(default=2.0, metadata={"min": 0.0, "max": 1e6})
+    """Material of one scrapped product (housing, cap, glue) [EUR]."""
+
+
+@dataclass(frozen=True)
 class TwinConfig:
     line: LineConfig = field(default_factory=LineConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
@@ -324,6 +341,7 @@ class TwinConfig:
     energy: EnergyConfig = field(default_factory=EnergyConfig)
     process: ProcessConfig = field(default_factory=ProcessConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    cost: CostConfig = field(default_factory=CostConfig)
     operators: tuple[Operator, ...] = ()
 
     def operator(self, operator_id: int) -> Operator:

@@ -23,7 +23,8 @@ from twin.line.sim import Line
 from twin.progress import bar
 from twin.env.mdp import check_count, check_seed, reward_of
 
-__all__ = ["evaluate", "print_evaluation", "RAISED_DEMAND"]
+__all__ = ["evaluate", "print_evaluation", "RAISED_DEMAND", "evaluate_seeds", "print_evaluation_seeds", "mean_ci95",
+           "SEED_METRICS"]
 
 RAISED_DEMAND = 80.0
 """The paper's raised demand [products/h] (45 s)."""
@@ -167,3 +168,139 @@ def print_evaluation(result: dict, target_per_hour: float, weeks: int, backend: 
             cells = "  ".join(f"{g}: {(v['robot_idle_s'] + v['human_idle_s']) / 3600:.2f} h / {v['products']}"
                               for g, v in r[key].items())
             print(f"  {name:<26} {cells}")
+
+
+# -- held-out seeds ------------------------------------------------------------------
+SEED_METRICS = ("cost_per_good_product", "good_products", "products", "idle_s", "robot_idle_s", "human_idle_s",
+                "energy_per_good_product_wh", "defects", "oee", "score")
+"""What :func:`evaluate_seeds` reports per policy, each as mean, ci95 and the per-seed
+values: cost per good product [EUR], good products (robot cell), products (finished by
+the operator), idle [s] (robot + operator, and each), energy per good product [Wh],
+defects (scrapped products), OEE (fraction), the configured reward's sum."""
+
+_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228,
+         2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086)
+"""Student's t, 97.5% quantile, for 1 to 20 degrees of freedom (1.96 beyond)."""
+
+
+def mean_ci95(values: list[float]) -> dict:
+    """``{"mean", "ci95", "values"}``: the mean and the half-width of its two-sided 95%
+    interval (Student's t on n - 1 degrees of freedom; 0 for one value)."""
+    n = len(values)
+    mean = sum(values) / n
+    if n < 2:
+        return {"mean": mean, "ci95": 0.0, "values": list(values)}
+    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+    t = _T975[n - 2] if n - 1 <= len(_T975) else 1.96
+    return {"mean": mean, "ci95": t * sd / math.sqrt(n), "values": list(values)}
+
+
+def _seed_job(job: tuple) -> dict:
+    """One (policy, seed) run of :func:`evaluate_seeds`, in a Ray worker or here."""
+    from twin.config import config_from_dict
+    from twin.line.report import cost_per_good_product
+    from twin.progress import bar as _bar
+    from twin.robot.backends import cycle_table, make_backend
+
+    data, backend_name, name, seed, days = job
+    cfg = config_from_dict(data, "<evaluate --seeds>")
+    table = cycle_table(cfg)
+    backend = make_backend(backend_name, cfg, table=table)
+    with _bar(days, "evaluate", progress=False) as pbar:
+        report = _run(cfg, backend, make_controller(name, cfg, table), days, seed, pbar)
+    t = report["totals"]
+    return {"cost_per_good_product": cost_per_good_product(t, cfg.cost), "good_products": t["good_products"],
+            "products": t["products"], "idle_s": t["idle_s"], "robot_idle_s": t["robot_idle_s"],
+            "human_idle_s": t["human_idle_s"], "energy_per_good_product_wh": t["energy_per_good_product_wh"],
+            "defects": t["scrapped"], "oee": t["oee"]["oee"], "score": report["score"]}
+
+
+def evaluate_seeds(cfg: TwinConfig, backend_name: str, policies: list[str], seeds: int = 5, weeks: int = 3,
+                   first_seed: int = 0, progress: bool = True,
+                   serial: bool = False) -> dict:
+    """Every policy over ``seeds`` held-out seeds of ``weeks`` weeks each, one Ray job per
+    (policy, seed) (:func:`twin.parallel.map_jobs`; ``serial``: in this process).
+
+    Returns ``{"policies": {NAME: {METRIC: {"mean", "ci95", "values"}}}, "seeds",
+    "weeks", "backend", "target_per_hour"}`` over :data:`SEED_METRICS`. The seeds are
+    ``first_seed`` .. ``first_seed + seeds - 1``, given to the line's generator as
+    ``default_rng(seed)``; training draws its episodes from ``default_rng([seed,
+    episode])``, a different seed sequence, so no evaluation day is a training day.
+    """
+    from twin.config import config_to_dict
+    from twin.parallel import map_jobs
+    from twin.robot.backends import BACKENDS, cycle_table, make_backend
+
+    seeds = check_count(seeds, "--seeds")
+    weeks = check_count(weeks, "--weeks")
+    first_seed = check_seed(first_seed)
+    check_seed(first_seed + seeds - 1)
+    if backend_name not in BACKENDS:
+        raise TwinError(f"unknown backend {backend_name!r}; use one of {', '.join(BACKENDS)}")
+    if not policies:
+        raise TwinError("no policy to evaluate; name them with --policy, e.g. --policy static,feedback")
+    if len(set(policies)) != len(policies):
+        raise TwinError(f"--policy names a policy twice ({','.join(policies)}); give each once")
+    table = cycle_table(cfg)
+    make_backend(backend_name, cfg, table=table)  # sweeps what the workers will load, once, here
+    for name in policies:
+        make_controller(name, cfg, table)  # refuse a bad policy before any run
+    data, days = config_to_dict(cfg), weeks * 5
+    jobs = [(data, backend_name, name, first_seed + k, days) for name in policies for k in range(seeds)]
+    runs = []
+    with bar(len(jobs), "evaluate", unit="run", progress=progress) as b:
+        for r in map_jobs(_seed_job, jobs, serial=serial):
+            runs.append(r)
+            b.update(1)
+    out: dict = {"backend": backend_name, "weeks": weeks, "target_per_hour": cfg.line.target_per_hour,
+                 "seeds": list(range(first_seed, first_seed + seeds)), "policies": {}}
+    for i, name in enumerate(policies):
+        mine = runs[i * seeds:(i + 1) * seeds]
+        out["policies"][name] = {
+            m: (mean_ci95([r[m] for r in mine]) if all(r[m] is not None for r in mine)
+                else {"mean": None, "ci95": None, "values": [r[m] for r in mine]})
+            for m in SEED_METRICS}
+    return out
+
+
+def print_evaluation_seeds(result: dict) -> None:
+    """Print :func:`evaluate_seeds`' table: mean +- 95% half-width per policy."""
+    n = len(result["seeds"])
+    print(f"{result['weeks']} weeks x {n} held-out seeds at {result['target_per_hour']:.0f}/h, backend "
+          f"{result['backend']} (mean +- 95% interval)")
+    print(f"{'policy':24s} {'EUR/good product':>18s} {'good products':>18s} {'idle [h]':>14s} "
+          f"{'Wh/good':>13s} {'defects':>13s} {'OEE':>12s}")
+
+    def cell(v: dict, scale: float = 1.0, digits: int = 1) -> str:
+        if v["mean"] is None:
+            return "-"
+        return f"{v['mean'] * scale:.{digits}f} +- {v['ci95'] * scale:.{digits}f}"
+
+    for name, p in result["policies"].items():
+        label = Path(name).name if "/" in name else name
+        print(f"{label:24s} {cell(p['cost_per_good_product'], digits=4):>18s} {cell(p['good_products'], digits=0):>18s} "
+              f"{cell(p['idle_s'], 1 / 3600):>14s} {cell(p['energy_per_good_product_wh'], digits=3):>13s} "
+              f"{cell(p['defects'], digits=0):>13s} {cell(p['oee'], 100, 1):>12s}")
+
+
+def plot_seeds(result: dict, directory: Path) -> list[Path]:
+    """The Pareto figure of :func:`evaluate_seeds`: energy per good product against idle
+    per shift, one marker per policy and seed, as ``pareto.png`` in ``directory``."""
+    from twin.io import check_output_dir
+    from twin.plotting import plt, save_figure
+
+    directory = check_output_dir(directory, "--plots")
+    shifts = result["weeks"] * 5 * 3
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    for name, p in result["policies"].items():
+        idle = [v / shifts / 60.0 for v in p["idle_s"]["values"]]
+        wh = p["energy_per_good_product_wh"]["values"]
+        ax.scatter(idle, [w if w is not None else float("nan") for w in wh], label=Path(name).name if "/" in name
+                   else name, alpha=0.8)
+    ax.set_xlabel("idle per shift, robot + operator [min]")
+    ax.set_ylabel("energy per good product [Wh]")
+    ax.set_title(f"{len(result['seeds'])} held-out seeds x {result['weeks']} weeks")
+    ax.legend()
+    path = directory / "pareto.png"
+    save_figure(fig, path)
+    return [path]

@@ -24,7 +24,7 @@ from __future__ import annotations
 from twin.line.sim import Line
 from twin.robot.quality import DEFECT_CLASSES
 
-__all__ = ["line_report", "breakdown", "print_simulation", "consequences"]
+__all__ = ["line_report", "breakdown", "print_simulation", "consequences", "cost_per_good_product"]
 
 
 def consequences(cycles: int, scrapped: int, energy_j: float, defects: dict, planned_s: float,
@@ -44,6 +44,20 @@ def consequences(cycles: int, scrapped: int, energy_j: float, defects: dict, pla
         "oee": {"availability": availability, "performance": performance, "quality": quality,
                 "oee": availability * performance * quality},
     }
+
+
+def cost_per_good_product(totals: dict, cost) -> float | None:
+    """(energy x its price + robot idle x its rate + operator idle x theirs + scrapped x
+    material) / good products [EUR], from a run's ``totals`` and a
+    :class:`twin.config.CostConfig`; None without a good product."""
+    good = totals["good_products"]
+    if not good:
+        return None
+    spent = (totals["energy_kwh"] * cost.energy_eur_per_kwh
+             + totals["robot_idle_s"] / 3600.0 * cost.robot_idle_eur_per_h
+             + totals["human_idle_s"] / 3600.0 * cost.operator_idle_eur_per_h
+             + totals["scrapped"] * cost.scrap_eur_per_part)
+    return spent / good
 
 
 def safety(slowdown_s: float, stops: int, slowed: int, min_sep: float | None) -> dict:
