@@ -7,7 +7,13 @@ Three figures, each against raw ``mj_step`` measured in the same run:
   while the arm moved;
 * ``twin_step_us``: the twin's wall time per physics step while the arm moves
   [us], everything included (IK for the jittered pick, trajectory sampling,
-  settling and part checks); ``overhead_pct`` is its excess over raw;
+  settling and part checks); ``replay_overhead_pct`` is its excess over raw;
+* ``overhead_pct``: the twin's wall time outside ``mj_step`` over its time inside
+  it, on the same timed cycles (every ``mj_step`` call timed): the twin's own
+  cost on the very steps it took. The replay above cannot restore MuJoCo's
+  sleep state (a joined product's cap sleeps in the replay, not in the twin),
+  so its steps are cheaper than the twin's and ``replay_overhead_pct``
+  overstates the twin's cost;
 * ``realtime_factor``: simulated cycle time / wall time of a full cycle; the
   cure is a clock jump, not stepped;
 * ``measure_cost_pct``: what the cell's own meters (energy, bead, press;
@@ -139,6 +145,33 @@ def _run_cycles(cell: PhysicsCell, speed_factor: float, cycles: int, seed: int,
     return sim, wall, cell.physics_steps
 
 
+class _TimedStep:
+    """``mujoco.mj_step`` with the wall time spent inside it summed, installed for the
+    duration of a ``with`` block, so that a cycle's time in MuJoCo is measured on the
+    twin's own steps (the replay below cannot restore MuJoCo's sleep state, so its
+    steps have fewer bodies awake than the twin's; README, "A cheaper step")."""
+
+    def __init__(self) -> None:
+        self.inside_s = 0.0
+        self.calls = 0
+
+    def __enter__(self) -> "_TimedStep":
+        self._step = step = mujoco.mj_step
+        clock = time.perf_counter
+
+        def timed(m, d, nstep=1):
+            t0 = clock()
+            step(m, d, nstep=nstep)
+            self.inside_s += clock() - t0
+            self.calls += 1
+
+        mujoco.mj_step = timed
+        return self
+
+    def __exit__(self, *exc) -> None:
+        mujoco.mj_step = self._step
+
+
 def run_bench(speed_factor: float = 1.0, cycles: int = 2, repeats: int = 5, seed: int = 0) -> dict:
     """Run the benchmark; returns the figures as a dict (see the module docstring).
 
@@ -154,10 +187,12 @@ def run_bench(speed_factor: float = 1.0, cycles: int = 2, repeats: int = 5, seed
     guarded = PhysicsCell(safety=SafetyConfig(mode="ssm"))
     operator_cost, operator_rtf = [], []
     twin_us, raw_us, rtf, moving_wall_per_sim, cycle_wall = [], [], [], [], []
-    cycle_cost, measure_cost, replay_cost = [], [], []
+    cycle_cost, measure_cost, replay_cost, outside = [], [], [], []
     for r in range(repeats):
         _, bare_wall, _ = _run_cycles(bare, speed_factor, cycles, seed + r)
-        sim, wall, steps = _run_cycles(cell, speed_factor, cycles, seed + r)
+        with _TimedStep() as timed:
+            sim, wall, steps = _run_cycles(cell, speed_factor, cycles, seed + r)
+        outside.append(wall / timed.inside_s - 1.0)
         cycle_cost.append(wall / bare_wall - 1.0)
         g_sim, g_wall, _ = _run_cycles(guarded, speed_factor, cycles, seed + r, operator_ct_s=45.0)
         operator_cost.append((g_wall / g_sim) / (wall / sim) - 1.0)
@@ -187,7 +222,8 @@ def run_bench(speed_factor: float = 1.0, cycles: int = 2, repeats: int = 5, seed
         "timestep_s": cell.model.opt.timestep,
         "raw_step_us": raw_med,
         "twin_step_us": twin_med,
-        "overhead_pct": (twin_med / raw_med - 1.0) * 100.0,
+        "overhead_pct": statistics.median(outside) * 100.0,
+        "replay_overhead_pct": (twin_med / raw_med - 1.0) * 100.0,
         "wall_s_per_moving_sim_s": statistics.median(moving_wall_per_sim),
         "realtime_factor": statistics.median(rtf),
         "cycle_wall_s": statistics.median(cycle_wall),
@@ -247,7 +283,9 @@ def print_bench(result: dict, kind: str) -> None:
     else:
         print(f"raw mj_step of cell.xml (same steps, replayed): {result['raw_step_us']:.2f} us/step (median)")
         print(f"twin while the arm moves:                       {result['twin_step_us']:.2f} us/step "
-              f"({result['overhead_pct']:+.1f}% over raw)")
+              f"({result['replay_overhead_pct']:+.1f}% over the replay)")
+        print(f"twin overhead over its own mj_step calls:       {result['overhead_pct']:+.1f}% "
+              f"(wall time of the cycles outside mj_step, same run)")
         print(f"twin wall time per simulated second of motion:  {result['wall_s_per_moving_sim_s'] * 1000:.2f} ms")
         print(f"full cycle at SF {result['speed_factor']:g}: {result['cycle_wall_s']:.3f} s wall, "
               f"{result['realtime_factor']:.0f}x real time")

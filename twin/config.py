@@ -294,7 +294,7 @@ class SafetyConfig:
 
     mode: str = field(default="off", metadata={"choices": ("ssm", "reduced_zone", "off")})
     """Which safety function slows the arm. ``off`` by default: the calibrated backend
-    needs a slowdown sweep (about 7 min on two cores) for every new cell, motion or
+    needs a slowdown sweep (about 4.5 min on two cores) for every new cell, motion or
     process key, which the default config should not cost (README)."""
     human_speed_m_s: float = field(default=1.6, metadata=_positive(max=10.0))
     """v_h, ISO 13855 (8.1)."""
