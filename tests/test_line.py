@@ -198,7 +198,7 @@ def test_simulate_json_and_trace_agree(tmp_path):
     for day in out["days"]:
         for s in day["shifts"]:
             assert set(s) == {"shift", "operator", "products", "scrapped", "robot_idle_s", "human_idle_s",
-                              "mean_robot_ct_s", "mean_human_ct_s", "good_products", "energy_kwh",
+                              "robot_starved_s", "human_break_s", "mean_robot_ct_s", "mean_human_ct_s", "good_products", "energy_kwh",
                               "energy_per_good_product_wh", "defects", "first_pass_yield", "oee",
                               "safety_slowdown_s", "protective_stops", "slowed_cycles", "min_separation_m"}
             assert set(s["oee"]) == {"availability", "performance", "quality", "oee"}

@@ -47,6 +47,7 @@ __all__ = [
     "config_to_toml",
     "DEFAULT_CONFIG",
     "PAPER_CONFIG",
+    "REALISTIC_CONFIG",
 ]
 
 WEEKDAYS = ("mon", "tue", "wed", "thu", "fri")
@@ -54,6 +55,8 @@ SHIFTS = ("am", "midday", "pm")
 DEFAULT_CONFIG = Path(__file__).parent / "configs" / "default.toml"
 PAPER_CONFIG = Path(__file__).parent / "configs" / "paper.toml"
 """The paper's case study: the default cell with a process window no speed fails."""
+REALISTIC_CONFIG = Path(__file__).parent / "configs" / "realistic.toml"
+"""A realistic day: breaks, a varying operator, upstream stoppages, SSM (issue 11)."""
 SEED_MAX = 2**32 - 1
 """Largest seed a run takes (numpy's legacy range, 0 .. 2**32 - 1)."""
 
@@ -96,6 +99,16 @@ class LineConfig:
     """Operators of the AM, midday and PM shifts in the first week."""
     day_start_hour: float = field(default=6.0, metadata={"min": 0.0, "lt": 24.0})
     """Wall-clock hour at which the AM shift starts; maps ISO timestamps of real logs to shifts."""
+    break_starts_h: tuple[float, ...] = field(default=(), metadata={"min": 0.0, "max": 8.0})
+    """Scheduled breaks: hours into every shift at which the operator leaves (none by
+    default); the robot works on. Sorted, each within the shift."""
+    break_minutes: tuple[float, ...] = field(default=(), metadata={"gt": 0.0, "max": 480.0})
+    """Length of each break [min], one per ``break_starts_h``."""
+    upstream_mtbf_min: float = field(default=0.0, metadata={"min": 0.0, "max": 1e6})
+    """Mean time between upstream stoppages [min] (the infeed runs empty; exponential);
+    0: the infeed never stops."""
+    upstream_mttr_min: float = field(default=0.0, metadata={"min": 0.0, "max": 1e6})
+    """Mean length of an upstream stoppage [min] (exponential)."""
 
 
 @dataclass(frozen=True)
@@ -485,6 +498,10 @@ def _validate(cfg: TwinConfig, source: "Source | str") -> TwinConfig:
     for digit in cfg.line.shift_order:
         if int(digit) not in ids:
             _fail(source, "line.shift_order", f"names operator {digit}, which has no [[operators]] entry")
+    _check_breaks(cfg.line, source)
+    if (cfg.line.upstream_mtbf_min > 0) != (cfg.line.upstream_mttr_min > 0):
+        _fail(source, "line.upstream_mtbf_min", "and line.upstream_mttr_min must both be above 0 (upstream "
+              "stoppages) or both 0 (none)")
     if cfg.robot.speed_min > cfg.robot.speed_max:
         _fail(source, "robot.speed_min", f"({cfg.robot.speed_min}) is above robot.speed_max ({cfg.robot.speed_max})")
     if not cfg.robot.speed_min <= cfg.robot.initial_speed <= cfg.robot.speed_max:
@@ -502,6 +519,22 @@ def _validate(cfg: TwinConfig, source: "Source | str") -> TwinConfig:
               f"({cfg.dqn.replay_size}); no minibatch could ever be drawn")
     check_fits_cell(cfg, source)
     return cfg
+
+
+def _check_breaks(line: LineConfig, source: "Source | str") -> None:
+    starts, minutes = line.break_starts_h, line.break_minutes
+    if len(starts) != len(minutes):
+        _fail(source, "line.break_minutes", f"has {len(minutes)} entries for {len(starts)} line.break_starts_h; "
+              "give one length per break")
+    end_prev = 0.0
+    for k, (start, length) in enumerate(zip(starts, minutes)):
+        if start < end_prev:
+            _fail(source, f"line.break_starts_h[{k}]", f"({start:g} h) starts before the break before it ends "
+                  f"({end_prev:g} h); give the breaks in order, apart")
+        end_prev = start + length / 60.0
+        if end_prev > line.shift_hours:
+            _fail(source, f"line.break_starts_h[{k}]", f"({start:g} h + {length:g} min) ends after the "
+                  f"{line.shift_hours:g} h shift; every break lies within its shift")
 
 
 def check_fits_cell(cfg: TwinConfig, source: "Source | str" = "", buffer_slots: int | None = None) -> None:

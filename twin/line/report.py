@@ -71,11 +71,14 @@ def line_report(line: Line) -> dict:
     """``{"days": [...], "totals": {...}}`` for a finished (or partial) run.
 
     Per shift: products (finished by the human), scrapped (by the robot), robot
-    and human idle [s], mean robot and human cycle times [s] (working time), and
+    and human idle [s] (robot: blocked by a full buffer or starved by an upstream
+    stoppage, ``robot_starved_s`` of it; human: starved, scheduled breaks apart in
+    ``human_break_s``), mean robot and human cycle times [s] (working time), and
     the robot cell's consequences (:func:`consequences`).
     """
     days = []
-    totals = {"products": 0, "scrapped": 0, "robot_idle_s": 0.0, "human_idle_s": 0.0}
+    totals = {"products": 0, "scrapped": 0, "robot_idle_s": 0.0, "human_idle_s": 0.0, "robot_starved_s": 0.0,
+              "human_break_s": 0.0}
     run = {"cycles": 0, "energy_j": 0.0, "defects": {}, "planned_s": 0.0, "lost": 0.0, "stops": 0, "slowed": 0,
            "sep": None}
     ideal_ct = line.backend.expected_cycle_time(min(line.cfg.robot.speed_max, line.backend.window_edge_sf))
@@ -111,6 +114,8 @@ def line_report(line: Line) -> dict:
             "scrapped": scrapped,
             "robot_idle_s": robot_idle,
             "human_idle_s": human_idle,
+            "robot_starved_s": t.robot_starved_s if t else 0.0,
+            "human_break_s": t.human_break_s if t else 0.0,
             "mean_robot_ct_s": t.robot_ct_sum / t.robot_cycles if t and t.robot_cycles else None,
             "mean_human_ct_s": t.human_ct_sum / t.human_cycles if t and t.human_cycles else None,
             **consequences(cycles, scrapped, energy, defects, planned, robot_idle, ideal_ct),
@@ -121,6 +126,8 @@ def line_report(line: Line) -> dict:
         totals["scrapped"] += scrapped
         totals["robot_idle_s"] += robot_idle
         totals["human_idle_s"] += human_idle
+        totals["robot_starved_s"] += t.robot_starved_s if t else 0.0
+        totals["human_break_s"] += t.human_break_s if t else 0.0
     totals["idle_s"] = totals["robot_idle_s"] + totals["human_idle_s"]
     totals.update(consequences(run["cycles"], totals["scrapped"], run["energy_j"], run["defects"],
                                run["planned_s"], totals["robot_idle_s"], ideal_ct))

@@ -119,7 +119,9 @@ class _ShiftTotals:
     scrapped: int = 0
     delivered: int = 0
     robot_idle_s: float = 0.0
+    robot_starved_s: float = 0.0
     human_idle_s: float = 0.0
+    human_break_s: float = 0.0
     robot_ct_sum: float = 0.0
     robot_cycles: int = 0
     human_ct_sum: float = 0.0
@@ -193,6 +195,12 @@ class Line:
         self._h_free_since = 0.0
         self._h_job: tuple | None = None  # (product id, t_take, operator, shift index, ct, idle, buffer after)
         self._h_idle_booked = 0.0
+        self._h_back_at = 0.0  # when the operator is back from the breaks taken so far
+        self._h_away_s = 0.0  # break time since the operator became free
+        self._breaks = self._break_windows()
+        self._break_i = 0
+        self._stoppages = self._draw_stoppages()
+        self._stoppage_i = 0
         # last-cycle figures for the observation
         self._sf = self.cfg.robot.initial_speed
         self._ct = self.backend.expected_cycle_time(self._sf)
@@ -202,6 +210,54 @@ class Line:
         self._next_product = 0
         if hasattr(self.backend, "human_feed"):
             self.backend.human_feed = self._human_until
+
+    def _break_windows(self) -> list[tuple[float, float]]:
+        """(start [s], length [s]) of every scheduled break in the run, in order."""
+        line = self.cfg.line
+        if not line.break_starts_h:
+            return []
+        shifts = math.ceil(self.horizon / self.calendar.shift_s)
+        return [(k * self.calendar.shift_s + h * 3600.0, m * 60.0) for k in range(shifts)
+                for h, m in zip(line.break_starts_h, line.break_minutes)]
+
+    def _draw_stoppages(self) -> list[tuple[float, float]]:
+        """(start, end) [s] of the upstream stoppages over the run: exponential times
+        between them (MTBF) and lengths (MTTR), drawn from the run's generator (nothing
+        is drawn when the config has none, so such runs draw as before)."""
+        line = self.cfg.line
+        if line.upstream_mtbf_min <= 0:
+            return []
+        out, t = [], 0.0
+        while True:
+            t += self.rng.exponential(line.upstream_mtbf_min * 60.0)
+            if t >= self.horizon:
+                return out
+            end = t + self.rng.exponential(line.upstream_mttr_min * 60.0)
+            out.append((t, end))
+            t = end
+
+    def _breaks_before(self, t: float) -> float:
+        """Take every break that begins by ``t`` [s] (the operator free since
+        ``_h_free_since``: one due while they worked starts when the piece is done, and
+        lasts its full length); returns the earliest time at or after ``t`` they are back."""
+        while self._break_i < len(self._breaks) and self._breaks[self._break_i][0] <= t:
+            start, length = self._breaks[self._break_i]
+            leave = max(start, self._h_free_since, self._h_back_at)
+            self._h_back_at = leave + length
+            self._h_away_s += length
+            self._totals(self.calendar.at(min(leave, self.horizon - 1e-9)).index).human_break_s += length
+            self._break_i += 1
+            t = max(t, self._h_back_at)
+        return t
+
+    def _after_stoppage(self, t: float) -> float:
+        """The earliest time at or after ``t`` [s] the infeed has a part."""
+        stops = self._stoppages
+        while self._stoppage_i < len(stops) and stops[self._stoppage_i][1] <= t:
+            self._stoppage_i += 1
+        if self._stoppage_i < len(stops) and stops[self._stoppage_i][0] <= t:
+            return stops[self._stoppage_i][1]
+        return t
 
     def _totals(self, index: int) -> _ShiftTotals:
         t = self.shifts.get(index)
@@ -220,8 +276,10 @@ class Line:
         return len(self.buffer)
 
     def human_idle_until(self, t: float) -> float:
-        """Starved time of the human from 0 to ``t`` [s], open interval included."""
-        open_idle = 0.0 if self._h_busy else max(0.0, t - self._h_free_since)
+        """Starved time of the human from 0 to ``t`` [s], open interval included (less
+        the breaks taken in it so far; a break in progress counts as starved until the
+        operator's next take books it)."""
+        open_idle = 0.0 if self._h_busy else max(0.0, t - self._h_free_since - self._h_away_s)
         return self._h_idle_booked + open_idle
 
     # -- the human ----------------------------------------------------------------
@@ -235,7 +293,7 @@ class Line:
                 self._finish_human(t_done)
             if not self.buffer:
                 return
-            t_take = max(self._h_free_since, self.buffer[0][2])
+            t_take = self._breaks_before(max(self._h_free_since, self.buffer[0][2], self._h_back_at))
             if t_take > t_limit or t_take >= self.horizon:
                 return
             self._take(t_take)
@@ -246,7 +304,8 @@ class Line:
         shift = self.calendar.at(t)
         operator, ct = self.human.start_cycle(shift, t, self.rng)
         self.backend.take(t, slot, ct)
-        idle = t - self._h_free_since
+        idle = max(0.0, t - self._h_free_since - self._h_away_s)
+        self._h_away_s = 0.0
         self._h_idle_booked += idle
         self._h_job = (pid, t, operator, shift.index, ct, idle, len(self.buffer))
         self._h_busy = True
@@ -290,8 +349,15 @@ class Line:
         )
 
     def step(self, sf: float) -> CycleOutcome:
-        """Run one robot cycle at speed factor ``sf`` from the current decision time."""
-        t0 = self.t_robot
+        """Run one robot cycle at speed factor ``sf`` from the current decision time
+        (after any upstream stoppage then in progress: the robot waits, starved)."""
+        t0 = self._after_stoppage(self.t_robot)
+        if t0 > self.t_robot:
+            if t0 >= self.horizon:
+                return self._end_open(sf)
+            starved = self._totals(self.calendar.at(self.t_robot).index)
+            starved.robot_starved_s += t0 - self.t_robot
+            starved.robot_idle_s += t0 - self.t_robot
         shift = self.calendar.at(t0)
         idle_h0 = self.human_idle_until(t0)
         if self._keep_events:
@@ -311,11 +377,18 @@ class Line:
             if not self.free_slots:
                 if self._keep_events:
                     self._event(t_ready, ROBOT, "blocked")
-                # The buffer is full, so the human is busy and frees a slot when done.
-                t_free = self._h_done
-                if t_free > self.horizon:
-                    return self._end_open(sf)
-                self._human_until(t_free)
+                # The buffer is full: a slot frees when the operator next takes, after the
+                # piece in hand and any break.
+                t_free = t_ready
+                while not self.free_slots:
+                    if self._h_busy:
+                        t_next = self._h_done
+                    else:
+                        t_next = self._breaks_before(max(self._h_free_since, self._h_back_at, self.buffer[0][2]))
+                    t_free = max(t_free, t_next)
+                    if t_free > self.horizon:
+                        return self._end_open(sf)
+                    self._human_until(t_free)
                 blocked = t_free - t_ready
             t_place = t_ready + blocked
             slot = heapq.heappop(self.free_slots)
