@@ -25,6 +25,11 @@ def _register_controllers() -> None:
     # imported only when one is built.
     from twin.control.registry import is_path, register_controller
 
+    # The tuned feedback controller by name (the shipped one) or by its folder, before
+    # the DQN policy kind, which matches any existing path.
+    from twin.control.tuning import is_tuned
+
+    register_controller("feedback-tuned", "twin.control.tuning:tuned_feedback_controller", matches=is_tuned)
     register_controller("policy", "twin.dqn.policy:policy_controller", matches=is_path)
 
 

@@ -708,6 +708,36 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from twin.config import load_config
+    from twin.control.tuning import GRID, tune_feedback
+
+    cfg = load_config(args.config)
+    result = tune_feedback(cfg, Path(args.out), seeds=args.seeds, weeks=args.weeks, backend_name=args.backend,
+                           config_name=args.config or "", force=args.force)
+    best = result["best"]
+    keys = ", ".join(f"{k} = {best[k]:g}" for k in GRID)
+    print(f"tuned the feedback controller over {result['points']} points x {args.seeds} training seeds x "
+          f"{args.weeks} weeks: {keys}; {best['cost_per_good_product']:.4f} EUR per good product, "
+          f"{best['good_products']:.0f} good products per run; wrote {result['out']}/controller.toml")
+    return 0
+
+
+def _add_tune(sub) -> None:
+    from twin.robot.backends import BACKENDS
+
+    p = sub.add_parser("tune", help="tune a classical controller on training seeds (feedback)")
+    p.add_argument("controller", choices=("feedback",), help="the controller to tune")
+    p.add_argument("--config", default=None, help="TOML config overlaying the defaults (the scenario to tune for)")
+    p.add_argument("--seeds", type=_integer(1, 100), default=3, help="training seeds, from 1000 on (default 3)")
+    p.add_argument("--weeks", type=_integer(1, 52), default=1, help="weeks per seed (default 1)")
+    p.add_argument("--backend", default="calibrated", choices=BACKENDS, help="robot backend (default calibrated)")
+    p.add_argument("--out", default="runs/feedback-tuned", help="controller folder (default runs/feedback-tuned)")
+    p.add_argument("--force", action="store_true", help="replace a tuned controller in --out")
+    _ray_arg(p)
+    p.set_defaults(func=_cmd_tune)
+
+
 def _add_bench(sub) -> None:
     p = sub.add_parser("bench", help="measure speed against raw mj_step")
     p.add_argument("--cycles", type=_integer(1, 1000), default=2, help="cycles per repeat, 1 to 1000 (default 2)")
@@ -745,7 +775,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"twin {__version__}")
     parser.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for add in (_add_cycle, _add_simulate, _add_train, _add_evaluate, _add_study, _add_render,
+    for add in (_add_cycle, _add_simulate, _add_train, _add_evaluate, _add_tune, _add_study, _add_render,
                 _add_validate_and_calibrate, _add_bench, _add_build_cell):
         add(sub)
     return parser

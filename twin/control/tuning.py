@@ -1,0 +1,136 @@
+"""``twin tune feedback``: the feedback controller's gains and buffer target, tuned by a grid
+search on training seeds, so that learned agents are measured against a fair classical rival.
+
+Every point of :data:`GRID` (buffer target x buffer gain x CT filter) runs the line for
+``weeks`` on each of ``seeds`` training seeds (``TRAIN_SEED_BASE`` + k, never the held-out
+evaluation seeds 0, 1, ... of ``twin evaluate --seeds``), one Ray job per (point, seed)
+(:func:`twin.parallel.map_jobs`). The point with the lowest mean cost per good product wins
+(ties: more good products). The result is a controller folder:
+
+* ``controller.toml``: ``kind = "feedback"``, the winning ``[feedback]`` keys, and what it
+  was tuned on (config file, seeds, weeks, its mean cost and good products);
+* ``tuning.csv``: every grid point's mean cost per good product, good products and idle.
+
+Such a folder is a controller spec (:func:`is_tuned`); ``feedback-tuned`` names the shipped
+one, ``policies/feedback-tuned`` (tuned on ``twin/configs/realistic.toml``).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import tomllib
+from pathlib import Path
+
+from twin.errors import TwinError
+
+__all__ = ["GRID", "TRAIN_SEED_BASE", "SHIPPED", "tune_feedback", "is_tuned", "tuned_feedback_controller"]
+
+GRID = {
+    "buffer_target": (1.0, 2.0, 3.0, 5.0, 7.0),
+    "buffer_gain": (0.03, 0.08, 0.15),
+    "ct_filter": (0.2, 0.5),
+}
+"""The searched values of the ``[feedback]`` keys (30 points)."""
+TRAIN_SEED_BASE = 1000
+"""The tuning's first seed; evaluation's held-out seeds start at 0."""
+CONTROLLER_FILE = "controller.toml"
+SHIPPED = Path(__file__).resolve().parents[2] / "policies" / "feedback-tuned"
+"""The shipped tuned feedback controller, named ``feedback-tuned``."""
+
+
+def is_tuned(spec: str) -> bool:
+    """A spec that is a folder holding a tuned controller's ``controller.toml``."""
+    return (Path(spec) / CONTROLLER_FILE).is_file()
+
+
+def _load(folder: Path, cfg):
+    from twin.config import config_from_dict, config_to_dict
+
+    path = Path(folder) / CONTROLLER_FILE
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise TwinError(f"tuned controller {path} does not load ({' '.join(str(exc).split())}); restore it or tune "
+                        "again with `twin tune feedback`") from None
+    if data.get("kind") != "feedback" or not isinstance(data.get("feedback"), dict):
+        raise TwinError(f"tuned controller {path} has no kind = \"feedback\" with a [feedback] table; tune again with "
+                        "`twin tune feedback`")
+    merged = config_to_dict(cfg)
+    merged["feedback"] = {**merged["feedback"], **data["feedback"]}
+    return config_from_dict(merged, str(path))
+
+
+def tuned_feedback_controller(spec: str, cfg, cycle_times):
+    """The registry's builder for a tuned folder (or ``feedback-tuned``, the shipped one)."""
+    from twin.control.controllers import FeedbackController
+
+    folder = SHIPPED if spec == "feedback-tuned" else Path(spec)
+    if spec == "feedback-tuned" and not is_tuned(str(folder)):
+        raise TwinError(f"the shipped tuned controller {folder / CONTROLLER_FILE} is missing; restore it with "
+                        "`git checkout -- policies/feedback-tuned`")
+    controller = FeedbackController(_load(folder, cfg), cycle_times)
+    controller.name = "feedback-tuned" if spec == "feedback-tuned" else Path(spec).name
+    return controller
+
+
+def _job(job: tuple) -> dict:
+    from twin.experiments.evaluate import _seed_job
+
+    data, backend_name, seed, days, point = job
+    data = {**data, "feedback": {**data["feedback"], **point}}
+    return _seed_job((data, backend_name, "feedback", seed, days))
+
+
+def tune_feedback(cfg, out: Path, seeds: int = 3, weeks: int = 1, backend_name: str = "calibrated",
+                  config_name: str = "", force: bool = False, progress: bool = True) -> dict:
+    """Search :data:`GRID` (module docstring); writes ``out/controller.toml`` and
+    ``out/tuning.csv`` and returns the winning point with its scores."""
+    import tomli_w
+
+    from twin.config import config_to_dict
+    from twin.env.mdp import check_count
+    from twin.io import check_output_dir, write_text_atomic
+    from twin.parallel import map_jobs
+    from twin.progress import bar
+    from twin.robot.backends import cycle_table, make_backend
+
+    seeds, weeks = check_count(seeds, "--seeds"), check_count(weeks, "--weeks")
+    out = Path(out)
+    if (out / CONTROLLER_FILE).exists() and not force:
+        raise TwinError(f"--out {out} already holds a tuned controller; pass --force to replace it, or choose "
+                        "another --out")
+    out = check_output_dir(out, "--out")
+    make_backend(backend_name, cfg, table=cycle_table(cfg))  # any sweep the workers need, once, here
+    points = [dict(zip(GRID, values)) for values in itertools.product(*GRID.values())]
+    data, days = config_to_dict(cfg), weeks * 5
+    jobs = [(data, backend_name, TRAIN_SEED_BASE + k, days, p) for p in points for k in range(seeds)]
+    runs = []
+    with bar(len(jobs), "tune feedback", unit="run", progress=progress) as b:
+        for r in map_jobs(_job, jobs):
+            runs.append(r)
+            b.update(1)
+    rows = []
+    for i, p in enumerate(points):
+        mine = runs[i * seeds:(i + 1) * seeds]
+        costs = [r["cost_per_good_product"] for r in mine]
+        cost = sum(costs) / seeds if all(c is not None for c in costs) else float("inf")
+        rows.append({**p, "cost_per_good_product": cost,
+                     "good_products": sum(r["good_products"] for r in mine) / seeds,
+                     "idle_s": sum(r["idle_s"] for r in mine) / seeds})
+    best = min(rows, key=lambda r: (r["cost_per_good_product"], -r["good_products"]))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    write_text_atomic(out / "tuning.csv", buf.getvalue())
+    doc = {"kind": "feedback", "feedback": {k: best[k] for k in GRID},
+           "tuned_on": {"config": config_name or "<defaults>", "backend": backend_name,
+                        "seeds": [TRAIN_SEED_BASE + k for k in range(seeds)], "weeks": weeks,
+                        "cost_per_good_product": best["cost_per_good_product"],
+                        "good_products": best["good_products"], "idle_s": best["idle_s"]}}
+    write_text_atomic(out / CONTROLLER_FILE, "# Made by `twin tune feedback`; the [feedback] keys of the config.\n"
+                      + tomli_w.dumps(doc))
+    return {"best": best, "points": len(points), "out": str(out)}
+
