@@ -207,6 +207,11 @@ class RLConfig:
     """Weight of the cycle's electrical energy per kJ in every reward; 0 = off."""
     episode_days: int = field(default=1, metadata={"min": 1, "max": 260})
     """Working days per episode (paper: one day)."""
+    audit_every: int = field(default=0, metadata={"min": 0, "max": 1_000_000})
+    """Episodes between physics audits of training on the calibrated backend
+    (twin/experiments/audit.py; one shift of physics each); 0 = none."""
+    audit_tolerance: float = field(default=0.05, metadata={"gt": 0.0, "max": 10.0})
+    """A physics audit's drift beyond this (absolute) prints a warning."""
 
 
 @dataclass(frozen=True)

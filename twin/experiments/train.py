@@ -85,13 +85,21 @@ def episode_epsilon(cfg: TwinConfig, episode: int) -> float:
     return max(d.epsilon_min, d.epsilon_start * d.epsilon_decay**episode)
 
 
-def _write_metrics(path: Path, rows: list[dict]) -> None:
+def _write_metrics(path: Path, rows: list[dict], audits: dict | None = None) -> None:
+    """``metrics.csv``: one row of :data:`METRICS_HEADER` per episode; with ``audits``
+    (physics audits on), the audit columns follow, filled where an episode was audited."""
+    from twin.experiments.audit import AUDIT_COLUMNS
+
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(METRICS_HEADER)
+    w.writerow(METRICS_HEADER + (AUDIT_COLUMNS if audits is not None else ()))
     for r in rows:
-        w.writerow([r["episode"], repr(r["score"]), r["products"], repr(r["robot_idle_s"]),
-                    repr(r["human_idle_s"]), repr(r["epsilon"]), repr(r["loss"]), f"{r['wall_s']:.3f}"])
+        row = [r["episode"], repr(r["score"]), r["products"], repr(r["robot_idle_s"]),
+               repr(r["human_idle_s"]), repr(r["epsilon"]), repr(r["loss"]), f"{r['wall_s']:.3f}"]
+        if audits is not None:
+            found = audits.get(int(r["episode"]))
+            row += [repr(found[c]) if found else "" for c in AUDIT_COLUMNS]
+        w.writerow(row)
     write_text_atomic(path, buf.getvalue())
 
 
@@ -187,7 +195,8 @@ def _check_resume(ck: dict, cfg: TwinConfig, seed: int, backend_name: str, path:
     if ck["backend"] != backend_name:
         raise TwinError(f"checkpoint {path} was trained with backend {ck['backend']}, this run's is "
                         f"{backend_name}; resume with --backend {ck['backend']} or start a new --out")
-    stored = _flat(tomllib.loads(ck["config_toml"]))
+    # the stored config with today's defaults for keys added since it was written
+    stored = _flat(config_to_dict(config_from_dict(tomllib.loads(ck["config_toml"]), str(path))))
     current = _flat(config_to_dict(cfg))
     keys = list(current) + [k for k in stored if k not in current]  # the config's order
     differ = [k for k in keys if k != "dqn.episodes" and stored.get(k, _ABSENT) != current.get(k, _ABSENT)]
@@ -285,6 +294,34 @@ def _run_json(seed: int, backend_name: str, episodes: int) -> str:
         "numpy": np.__version__, "mujoco": __import__("mujoco").__version__,
         "machine": platform.machine(),
     }, indent=2)
+
+
+class _Auditor:
+    """Runs :func:`twin.experiments.audit.audit_shift` with the current greedy policy
+    and warns on stderr when a drift is beyond ``rl.audit_tolerance``."""
+
+    def __init__(self, cfg: TwinConfig, seed: int, agent: DQNAgent, norm: MinMaxNormalizer) -> None:
+        from twin.dqn.policy import PolicyController
+        from twin.robot.backends import CalibratedBackend, PhysicsBackend
+
+        self.cfg, self.seed = cfg, seed
+        self.calibrated, self.physics = CalibratedBackend(cfg), PhysicsBackend(cfg)
+        self.policy = PolicyController(agent.online, norm, cfg.rl.speed_step, cfg.robot.speed_min,
+                                       cfg.robot.speed_max, "training")
+
+    def __call__(self, episode: int) -> dict:
+        import sys
+
+        from twin.experiments.audit import audit_shift
+
+        drift = audit_shift(self.cfg, self.calibrated, self.physics, self.policy, self.seed, episode)
+        tol = self.cfg.rl.audit_tolerance
+        past = [f"{k[6:]} {v:+.3f}" for k, v in drift.items() if not np.isfinite(v) or abs(v) > tol]
+        if past:
+            print(f"twin: warning: the physics audit after episode {episode} finds the calibrated backend off "
+                  f"the physics beyond {tol:g}: {', '.join(past)} (rl.audit_tolerance; README, \"Physics "
+                  "audits\")", file=sys.stderr, flush=True)
+        return drift
 
 
 def policy_payload(agent: DQNAgent, norm: MinMaxNormalizer, cfg: TwinConfig) -> dict:
@@ -394,6 +431,8 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
     replay = ReplayBuffer(cfg.dqn.replay_size, len(OBS_NAMES))
     norm = MinMaxNormalizer(len(OBS_NAMES))
     rows: list[dict] = []
+    audits: dict[int, dict] = {}
+    audit_on = cfg.rl.audit_every > 0 and backend_name == "calibrated"
     start = 0
 
     if ck is not None:
@@ -403,6 +442,7 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
         rng.bit_generator.state = ck["rng"]
         torch.set_rng_state(ck["torch_rng"])
         rows = [dict(r) for r in ck["metrics"]]
+        audits = {int(k): dict(v) for k, v in ck.get("audits", {}).items()}
         start = int(ck["episode"])
         if planned != episodes:  # an extended (or explicitly shortened) run
             write_text_atomic(out / "config.toml", config_to_toml(cfg))
@@ -419,7 +459,8 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
                     (out / name).unlink()
         write_text_atomic(out / "config.toml", config_to_toml(cfg))
         write_text_atomic(out / "run.json", _run_json(seed, backend_name, episodes))
-    _write_metrics(out / "metrics.csv", rows)
+    _write_metrics(out / "metrics.csv", rows, audits if audit_on else None)
+    auditor = _Auditor(cfg, seed, agent, norm) if audit_on else None
 
     def checkpoint(next_episode: int) -> None:
         save_atomic({
@@ -430,7 +471,7 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
                        for k, v in replay.state().items()},
             "norm": {k: torch.from_numpy(v) for k, v in norm.state().items()},
             "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
-            "metrics": rows,
+            "metrics": rows, "audits": audits,
         }, ckpt_path)
 
     # -- the loop -----------------------------------------------------------------
@@ -491,7 +532,11 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
                     pbar.set_postfix_str(f"score={row['score']:.0f}, products={row['products']}, "
                                          f"idle={row['robot_idle_s'] + row['human_idle_s']:.0f}s")
                     pbar.update(1)
-                _write_metrics(out / "metrics.csv", rows)
+                if auditor is not None:
+                    for k in sorted(score):
+                        if (first + k + 1) % cfg.rl.audit_every == 0:
+                            audits[first + k] = auditor(first + k)
+                _write_metrics(out / "metrics.csv", rows, audits if audit_on else None)
                 done_before, first = first, first + len(score)
                 last = first == episodes
                 if first // cfg.dqn.checkpoint_every > done_before // cfg.dqn.checkpoint_every or last:
