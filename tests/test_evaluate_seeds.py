@@ -75,6 +75,7 @@ def test_the_cli_prints_the_seed_evaluation_as_json(tmp_path) -> None:
     assert set(result["policies"]) == {"static", "feedback"}
     assert set(result["policies"]["static"]["cost_per_good_product"]) == {"mean", "ci95", "values"}
     assert (tmp_path / "plots" / "pareto.png").stat().st_size > 1000
+    assert (tmp_path / "plots" / "day_sf_buffer.png").stat().st_size > 1000
     bad = subprocess.run([sys.executable, "-m", "twin.cli", "evaluate", "--policy", "static,,feedback", "--seeds",
                           "2"], capture_output=True, text=True)
     assert bad.returncode == 2 and "must be policies separated by commas" in bad.stderr

@@ -445,7 +445,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         result = evaluate_seeds(cfg, args.backend, args.policy, seeds=args.seeds, weeks=args.weeks,
                                 first_seed=args.seed)
         if plots:
+            from twin.experiments.evaluate import plot_day
+
             plot_seeds(result, plots)
+            plot_day(cfg, args.backend, args.policy, plots, seed=args.seed)
         if args.json:
             print(json.dumps(result))
         else:

@@ -304,3 +304,35 @@ def plot_seeds(result: dict, directory: Path) -> list[Path]:
     path = directory / "pareto.png"
     save_figure(fig, path)
     return [path]
+
+
+def plot_day(cfg: TwinConfig, backend_name: str, policies: list[str], directory: Path, seed: int = 0) -> Path:
+    """The speed factor and the buffer level through one working day (three shifts) under
+    each policy, from ``seed``, as ``day_sf_buffer.png`` in ``directory``."""
+    from twin.io import check_output_dir
+    from twin.plotting import plt, save_figure
+    from twin.robot.backends import cycle_table, make_backend
+
+    directory = check_output_dir(directory, "--plots")
+    table = cycle_table(cfg)
+    backend = make_backend(backend_name, cfg, table=table)
+    fig, axes = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
+    for name in policies:
+        line = Line(cfg, backend, np.random.default_rng(seed), days=1, trace=True)
+        line.run(make_controller(name, cfg, table))
+        robot = [r for r in line.trace if r.station == "robot"]
+        rows = sorted(line.trace, key=lambda r: r.t_end_s)
+        label = Path(name).name if "/" in name else name
+        axes[0].step([r.t_start_s / 3600 for r in robot], [r.speed_factor for r in robot], where="post", label=label)
+        axes[1].step([r.t_end_s / 3600 for r in rows], [r.buffer_after for r in rows], where="post", label=label)
+    for start, length in Line(cfg, backend, np.random.default_rng(seed), days=1, trace=False)._breaks:
+        for ax in axes:
+            ax.axvspan(start / 3600, (start + length) / 3600, color="0.85", lw=0)
+    axes[0].set_ylabel("speed factor")
+    axes[1].set_ylabel("buffer [products]")
+    axes[1].set_xlabel("time in the day [h] (grey: scheduled breaks)")
+    axes[0].legend(ncol=len(policies))
+    axes[0].set_title(f"one working day, seed {seed}, backend {backend_name}")
+    path = directory / "day_sf_buffer.png"
+    save_figure(fig, path)
+    return path
