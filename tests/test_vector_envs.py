@@ -101,6 +101,22 @@ def test_an_episode_is_the_same_on_a_ray_copy_as_in_this_process() -> None:
         remote.close()
 
 
+def test_more_copies_than_cpus_are_all_placed() -> None:
+    import os
+
+    from twin.env.workers import RayEnvs
+
+    n = (os.cpu_count() or 1) + 1
+    envs = RayEnvs(load_config(overrides=SHORT), "calibrated", 0, n)
+    try:
+        for k in range(n):
+            envs.reset(k, k)
+        stepped = envs.step({k: 1 for k in range(n)})
+        assert sorted(stepped) == list(range(n))
+    finally:
+        envs.close()
+
+
 def test_bad_env_counts_are_refused(tmp_path) -> None:
     cfg = load_config(overrides=SHORT)
     for bad in (0, 65, 1.5, True):

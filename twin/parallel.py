@@ -33,6 +33,8 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 
@@ -86,6 +88,10 @@ def _ray():
     runtime_env = {"env_vars": {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}}
     address = ray_address()
     t0 = time.perf_counter()
+    # ray.init installs its own SIGTERM handler in the driver (sys.exit); the twin's
+    # (Terminated, exit 143, temporary files removed) must stay.
+    main_thread = threading.current_thread() is threading.main_thread()
+    sigterm = signal.getsignal(signal.SIGTERM) if main_thread else None
     try:
         if address:
             ray.init(address=address, runtime_env=runtime_env, logging_level=logging.WARNING)
@@ -97,6 +103,9 @@ def _ray():
         raise TwinError(f"could not start {where}: {' '.join(str(exc).split())[:300]}; "
                         f"{'check the address (ray status on the head node)' if address else 'check /tmp has space'}"
                         ) from None
+    finally:
+        if main_thread and sigterm is not None:
+            signal.signal(signal.SIGTERM, sigterm)
     _started_s = time.perf_counter() - t0
     return ray
 
@@ -163,11 +172,14 @@ def _get(ray, ref, fn: Callable):
                         f"({type(exc).__name__}); check the workers' memory (ray status) and logs") from None
 
 
-def actor_class(cls: type):
-    """``cls`` as a Ray actor class of one CPU per actor (Ray started or joined first).
-    An actor holds state (an environment mid-episode), so one that dies is not
-    restarted: :func:`get` then raises."""
-    return _ray().remote(num_cpus=1, max_restarts=0)(cls)
+def actor_class(cls: type, actors: int = 1):
+    """``cls`` as a Ray actor class for ``actors`` actors (Ray started or joined first):
+    one CPU each, or an equal share of the CPUs when there are more actors than CPUs,
+    so that all of them are placed rather than some waiting forever. An actor holds
+    state (an environment mid-episode), so one that dies is not restarted: :func:`get`
+    then raises."""
+    ray = _ray()
+    return ray.remote(num_cpus=min(1.0, _cluster_cpus(ray) / max(actors, 1)), max_restarts=0)(cls)
 
 
 def get(ref):

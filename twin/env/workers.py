@@ -71,14 +71,14 @@ class LocalEnvs:
 
 
 class RayEnvs:
-    """``n`` MDP copies, one per Ray actor (one CPU each), stepped concurrently."""
+    """``n`` MDP copies, one per Ray actor (one CPU each, or a share of them), stepped concurrently."""
 
     def __init__(self, cfg: TwinConfig, backend_name: str, seed: int, n: int) -> None:
         from twin.parallel import actor_class, get
 
         self._get = get
         data = config_to_dict(cfg)
-        remote = actor_class(_Copy)
+        remote = actor_class(_Copy, n)
         self.actors = [remote.remote(data, backend_name, seed) for _ in range(n)]
 
     def __len__(self) -> int:
