@@ -572,7 +572,11 @@ def _compose(recordings: list[Recording], renderer: OffscreenRenderer, writer: M
                 job.append((img, rec.hud(k, buffer, calendar), uv, done))
             hand_over(job)
         hand_over(None)
-        worker.join()
+        # Timed joins: a signal (Ctrl-C, SIGTERM) that the kernel hands to another thread
+        # (the HUD thread, Mesa's) does not interrupt a blocking join, and Python runs its
+        # handler only when the main thread gets back to bytecode.
+        while worker.is_alive():
+            worker.join(timeout=0.1)
     finally:
         if worker.is_alive():  # interrupted: stop the thread, even from a write to a stalled encoder
             stop.set()

@@ -99,7 +99,7 @@ class Mp4Writer:
                 self._proc.stdin.close()
             except OSError:
                 pass  # ffmpeg already gone; its status says why
-            rc = self._proc.wait()
+            rc = self._wait()
             if rc != 0:
                 raise TwinError(f"the H.264 encoder failed (status {rc}) after {self.frames} frames"
                                 f"{self._ffmpeg_says()}")
@@ -108,6 +108,16 @@ class Mp4Writer:
             self.abort()
             raise
         self._log.close()
+
+    def _wait(self) -> int:
+        """ffmpeg's exit status, waiting in 0.1 s slices: a signal delivered to another
+        thread does not interrupt a blocking wait, and the main thread must get back to
+        Python to run the handler (Ctrl-C, SIGTERM) while a stalled encoder never exits."""
+        while True:
+            try:
+                return self._proc.wait(timeout=0.1)
+            except subprocess.TimeoutExpired:
+                continue
 
     def kill(self) -> None:
         """Stop ffmpeg now (SIGKILL), without waiting; safe from any thread, and twice."""
