@@ -30,8 +30,9 @@ from twin.render.video import Mp4Writer
 # The driver runs the real CLI with SIGTERM turned into Terminated, and on the way out
 # reports the child processes (running or zombie) and Python threads still around.
 DRIVER = textwrap.dedent("""
-    import json, os, sys, threading
+    import faulthandler, json, os, signal, sys, threading
     from twin import cli, io as tio
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # the test asks for stacks if it hangs
     tio.install_sigterm_handler()
     rc = None
     try:
@@ -150,7 +151,14 @@ def test_a_signal_during_render_leaves_no_file_no_ffmpeg_and_no_thread(tmp_path,
             time.sleep(1.0)  # the pipe and the HUD queue fill up; the render blocks
         t0 = time.monotonic()
         proc.send_signal(sig)
-        stdout, stderr = proc.communicate(timeout=20)
+        try:
+            stdout, stderr = proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGUSR1)  # every thread's stack on stderr, then fail with it
+            time.sleep(1.0)
+            proc.kill()
+            _, stderr = proc.communicate()
+            pytest.fail(f"the CLI did not stop within 20 s of the signal; its threads:\n{stderr[-6000:]}")
         took = time.monotonic() - t0
     finally:
         if proc.poll() is None:
