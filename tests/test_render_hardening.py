@@ -137,8 +137,11 @@ def test_a_signal_during_render_leaves_no_file_no_ffmpeg_and_no_thread(tmp_path,
     out_dir.mkdir()
     out = out_dir / "episode.mp4"
     cmd = [sys.executable, str(driver), "render", "--seconds", "60", "--size", "64x48", "--out", str(out)]
+    # A shell's background job inherits SIGINT ignored (bash does that without job control),
+    # and Python then installs no KeyboardInterrupt handler: give the child SIGINT's default.
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=dict(os.environ, MUJOCO_GL="egl"))
+                            env=dict(os.environ, MUJOCO_GL="egl"),
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     ffmpeg: dict[int, str] = {}
     try:
         assert _wait_for(lambda: _temps(out_dir) or proc.poll() is not None, 120.0), "the render never started"
