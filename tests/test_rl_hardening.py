@@ -1,6 +1,7 @@
 """Hardening of the learning side: sealed files, guarded run folders, checked numbers,
 time-limit semantics, atomic writes and progress bars."""
 
+import csv
 import dataclasses
 import io
 import json
@@ -407,7 +408,8 @@ def test_force_starts_afresh_and_deletes_only_the_runs_files(tmp_path, cfg, fini
     (out / "eval").mkdir()
     train(cfg, out, seed=1, progress=False, force=True, stop_after=1, episodes=3)
     names = {f.name for f in out.iterdir()}
-    assert names == {"notes.txt", "eval", "checkpoint.pt", "metrics.csv", "run.json", "config.toml"}
+    assert names == {"notes.txt", "eval", "checkpoint.pt", "metrics.csv", "run.json", "config.toml",
+                     "events.out.tfevents.twin"}
     assert json.loads((out / "run.json").read_text())["seed"] == 1
     assert len(_metrics(out / "metrics.csv")) == 2  # header + the new run's one episode
     with pytest.raises(TwinError, match="give one of them"):
@@ -724,16 +726,20 @@ def test_our_training_loop_still_bootstraps_at_the_end_of_a_day(tmp_path):
     """The shipped policy's first episodes reproduce (the README's training command)."""
     out = tmp_path / "run"
     train(load_config(ROOT / "policies/dqn/config.toml"), out, seed=0, progress=False, episodes=2)
-    ours = [r.split(",") for r in _metrics(out / "metrics.csv")]
-    shipped = [r.split(",") for r in _metrics(ROOT / "policies/dqn/metrics.csv")[:3]]
+    with open(out / "metrics.csv", encoding="utf-8") as f:
+        ours = list(csv.DictReader(f))
+    with open(ROOT / "policies/dqn/metrics.csv", encoding="utf-8") as f:
+        shipped = list(csv.DictReader(f))[:2]
+    # the shipped run predates the energy_kwh and defects columns; every column it has agrees:
     # episode and products exactly; score, idle, epsilon and loss to 1e-9 (the cycle
     # table's durations are sums of 2.5 ms steps since issue 12, the shipped run's of 2 ms steps,
     # which rounds differently: idle moved by 8 ns in a day)
-    assert ours[0] == shipped[0]  # the header
-    for a, b in zip(ours[1:], shipped[1:]):
-        assert (a[0], a[2]) == (b[0], b[2])
-        for k in (1, 3, 4, 5, 6):
-            assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-9, abs=1e-6), METRICS_HEADER[k]
+    assert list(ours[0]) == list(METRICS_HEADER) and set(shipped[0]) == set(METRICS_HEADER) - {"energy_kwh", "defects"}
+    for a, b in zip(ours, shipped):
+        assert (a["episode"], a["products"]) == (b["episode"], b["products"])
+        for k in ("score", "robot_idle_s", "human_idle_s", "epsilon", "loss"):
+            assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-9, abs=1e-6), k
+        assert float(a["energy_kwh"]) > 0 and a["defects"] == "0"
 
 
 # -- 6. atomic writes ------------------------------------------------------------------------------

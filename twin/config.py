@@ -184,14 +184,37 @@ class FeedbackConfig:
     """Weight of the newest human cycle time in the running estimate."""
 
 
+MAX_ACTIONS = 16
+"""The most ``rl.buffer_targets`` (actions) a policy may have."""
+
+
 @dataclass(frozen=True)
 class RLConfig:
     """The MDP (paper §3, PAPER.md)."""
 
     speed_step: float = field(default=0.05, metadata=_positive(max=2.5))
     """SF change of the increase / decrease actions."""
-    reward: str = field(default="penalty", metadata={"choices": ("penalty", "weighted", "scaled")})
-    """Reward structure: paper eq. 1 (penalty), eq. 2 (weighted) or eq. 3 (scaled)."""
+    reward: str = field(default="penalty", metadata={"choices": ("penalty", "weighted", "scaled", "cost")})
+    """Reward structure: paper eq. 1 (penalty), eq. 2 (weighted) or eq. 3 (scaled), or
+    ``cost``: the cycle's good products less its cost in EUR ([cost] prices) over
+    ``rl.good_product_eur`` (twin/env/mdp.py)."""
+    good_product_eur: float = field(default=0.04, metadata=_positive(max=1e6))
+    """What a good product is worth to the ``cost`` reward [EUR]: one good product
+    pays for this much idle, energy and scrap. Assumption [A]: about the tuned
+    feedback controller's cost per good product on twin/configs/realistic.toml."""
+    action: str = field(default="speed_step", metadata={"choices": ("speed_step", "buffer_target")})
+    """What an action means: ``speed_step`` (the paper's): decrease / hold / increase SF
+    by ``speed_step``; ``buffer_target``: action k sets the feedback controller's
+    buffer target to ``buffer_targets[k]`` for this cycle, and the feedback (the
+    config's [feedback] gain and filter) picks the SF (twin/env/mdp.py)."""
+    buffer_targets: tuple[float, ...] = field(default=(0.0, 2.0, 4.0, 6.0, 8.0, 10.0),
+                                              metadata={"min": 0.0, "max": 1000.0})
+    """The buffer targets [products] of the ``buffer_target`` actions, one per action (2 to 16)."""
+    action_repeat: int = field(default=1, metadata={"min": 1, "max": 1000})
+    """Robot cycles one decision holds its action for (the paper: 1). Above 1 an
+    MDP step runs that many cycles and sums their rewards (frame skip, as DQN on
+    Atari holds each action for 4 frames); a trained policy holds its action as
+    long, so that it acts as it learnt."""
     reward_base: float = field(default=10.0, metadata=_positive(max=1e6))
     """R of the rewards (paper: 10)."""
     w_target: float = field(default=1.0, metadata={"min": 0.0, "max": 1e6})
@@ -480,6 +503,31 @@ def _merge(base: dict, overlay: dict) -> dict:
     return out
 
 
+MAX_EXTENDS = 8
+"""The longest chain of ``extends`` a config may have."""
+
+
+def _read_config_file(path: Path, chain: tuple[Path, ...] = ()) -> dict:
+    """A config file's table, over the file its top-level ``extends`` names (a path
+    relative to this file; that file may extend another, up to :data:`MAX_EXTENDS`)."""
+    data = _read_toml(path)
+    base = data.pop("extends", None)
+    if base is None:
+        return data
+    if not isinstance(base, str) or not base:
+        raise TwinError(f"config {path}: extends must be the path of another TOML config, got {base!r}")
+    parent = (path.parent / base).resolve()
+    here = chain + (path.resolve(),)
+    if parent in here:
+        raise TwinError(f"config {path}: extends {base!r}, which extends back to it; break the cycle")
+    if len(here) > MAX_EXTENDS:
+        raise TwinError(f"config {path}: more than {MAX_EXTENDS} files extend one another; shorten the chain")
+    if not parent.is_file():
+        raise TwinError(f"config {path}: extends {base!r}, but {parent} is not a file; give a path relative "
+                        f"to {path.parent}")
+    return _merge(_read_config_file(parent, here), data)
+
+
 def _read_toml(path: Path) -> dict:
     if not path.is_file():
         raise TwinError(f"config file {path} not found; pass an existing TOML file to --config")
@@ -519,6 +567,9 @@ def _validate(cfg: TwinConfig, source: "Source | str") -> TwinConfig:
     if abs(sum(shares) - 1.0) > 1e-6:
         _fail(source, "human.motion", f"shares must add up to 1, got {sum(shares):.6g} "
               f"({' + '.join(f'{x:g}' for x in shares)})")
+    if not 2 <= len(cfg.rl.buffer_targets) <= MAX_ACTIONS:
+        _fail(source, "rl.buffer_targets", f"has {len(cfg.rl.buffer_targets)} entries; give 2 to {MAX_ACTIONS} "
+              "buffer targets, one per action")
     if cfg.dqn.batch_size > cfg.dqn.replay_size:
         _fail(source, "dqn.batch_size", f"({cfg.dqn.batch_size}) is larger than dqn.replay_size "
               f"({cfg.dqn.replay_size}); no minibatch could ever be drawn")
@@ -560,7 +611,9 @@ def check_fits_cell(cfg: TwinConfig, source: "Source | str" = "", buffer_slots: 
 def load_config(path: str | Path | None = None, overrides: dict | None = None,
                 flags: dict[str, str] | None = None) -> TwinConfig:
     """The default config, overlaid by the TOML file at ``path`` and then by
-    ``overrides`` (a nested dict, e.g. from command-line flags).
+    ``overrides`` (a nested dict, e.g. from command-line flags). A file whose top
+    level says ``extends = "other.toml"`` (relative to it) overlays that file, which
+    overlays the defaults (twin/configs/realistic_learner.toml extends realistic.toml).
 
     ``flags`` maps dotted keys of ``overrides`` to the flags that set them, so
     that an error in such a value names the flag rather than a file.
@@ -568,7 +621,7 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None,
     data = tomllib.loads(DEFAULT_CONFIG.read_text(encoding="utf-8"))
     file = str(DEFAULT_CONFIG)
     if path is not None:
-        data = _merge(data, _read_toml(Path(path)))
+        data = _merge(data, _read_config_file(Path(path)))
         file = str(path)
     if overrides:
         data = _merge(data, overrides)

@@ -58,9 +58,15 @@ class FeedbackController:
         self._cct: float | None = None
 
     def __call__(self, obs: Observation) -> float:
+        return self.speed_for(obs, self._fb.buffer_target)
+
+    def speed_for(self, obs: Observation, buffer_target: float) -> float:
+        """The SF for the cycle that starts now when the buffer should hold
+        ``buffer_target`` products (a learner that sets the target calls this; the
+        CT estimate is updated as by ``__call__``, once per cycle)."""
         a = self._fb.ct_filter
         self._cct = obs.cct if self._cct is None else (1 - a) * self._cct + a * obs.cct
-        aim = self._cct * (1.0 + self._fb.buffer_gain * (obs.bc - self._fb.buffer_target))
+        aim = self._cct * (1.0 + self._fb.buffer_gain * (obs.bc - buffer_target))
         sf = self._table.speed_for_cycle_time(aim, self._cure)
         return min(max(sf, self._lo), self._hi)
 

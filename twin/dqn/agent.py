@@ -32,7 +32,7 @@ def _linears(net: QNetwork) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
 
 class DQNAgent:
     def __init__(self, cfg: DQNConfig, obs_dim: int, n_actions: int) -> None:
-        self.cfg = cfg
+        self.cfg, self.n_actions = cfg, n_actions
         self.online = QNetwork(obs_dim, cfg.hidden, n_actions).double()
         self.target = QNetwork(obs_dim, cfg.hidden, n_actions).double()
         self.target.load_state_dict(self.online.state_dict())

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import torch
 
-from twin.config import DQNConfig, RLConfig, TwinConfig
+from twin.config import MAX_ACTIONS, DQNConfig, FeedbackConfig, RLConfig, TwinConfig
 from twin.errors import TwinError
 from twin.control.base import Observation
 from twin.dqn.checkpoint import POLICY_FILE, POLICY_KIND, Fields, load_checked
-from twin.env.mdp import HOLD, N_ACTIONS, OBS_NAMES, observation_vector
+from twin.env.mdp import N_ACTIONS, OBS_NAMES, ActionMap, observation_vector
 from twin.dqn.network import QNetwork
 from twin.dqn.normalize import MinMaxNormalizer
 
@@ -29,16 +29,19 @@ __all__ = ["PolicyController", "load_policy_controller", "policy_controller", "n
 
 
 class PolicyController:
-    """Greedy DQN policy: Observation -> speed factor (last SF +- one step)."""
+    """Greedy DQN policy: Observation -> action -> speed factor, by the policy's
+    :class:`twin.env.mdp.ActionMap` (the paper's last SF +- one step, or the buffer
+    target that the feedback then tracks)."""
 
-    def __init__(self, net: QNetwork, norm: MinMaxNormalizer, speed_step: float,
-                 speed_min: float, speed_max: float, name: str) -> None:
-        self.net, self.norm, self.step = net, norm, speed_step
-        self.lo, self.hi = speed_min, speed_max
-        self.name = name
+    def __init__(self, net: QNetwork, norm: MinMaxNormalizer, actions: ActionMap, name: str,
+                 repeat: int = 1) -> None:
+        self.net, self.norm, self.actions = net, norm, actions
+        self.name, self.repeat = name, repeat
+        self.reset()
 
     def reset(self) -> None:
-        pass
+        self.actions.reset()
+        self._held, self._left = 0, 0
 
     def action(self, obs: Observation) -> int:
         x = torch.from_numpy(self.norm(observation_vector(obs)))
@@ -46,14 +49,16 @@ class PolicyController:
             return int(self.net(x).argmax())
 
     def __call__(self, obs: Observation) -> float:
-        sf = obs.sf + (self.action(obs) - HOLD) * self.step
-        return min(max(sf, self.lo), self.hi)
+        if self._left == 0:  # a new decision; it holds for ``repeat`` cycles (rl.action_repeat)
+            self._held, self._left = self.action(obs), self.repeat
+        self._left -= 1
+        return self.actions.speed(self._held, obs)
 
 
-def network_shapes(hidden: tuple[int, ...]) -> dict[str, tuple[int, ...]]:
+def network_shapes(hidden: tuple[int, ...], n_actions: int = N_ACTIONS) -> dict[str, tuple[int, ...]]:
     """The ``state_dict`` shapes of a :class:`QNetwork` with ``hidden`` layers on this twin's observations."""
     shapes, width = {}, len(OBS_NAMES)
-    for i, h in enumerate((*hidden, N_ACTIONS)):
+    for i, h in enumerate((*hidden, n_actions)):
         shapes[f"net.{2 * i}.weight"], shapes[f"net.{2 * i}.bias"] = (h, width), (h,)
         width = h
     return shapes
@@ -80,12 +85,15 @@ def check_norm_bounds(fields: Fields, low: object, high: object, low_name: str, 
     fields.check(not above, low_name, f"must not exceed {high_name}, but does for {', '.join(above[:3])}")
 
 
-def load_policy_controller(path: Path, cfg: TwinConfig) -> PolicyController:
+def load_policy_controller(path: Path, cfg: TwinConfig, cycle_times=None) -> PolicyController:
     """The policy at ``path`` (a directory holding policy.pt, or the file itself).
 
     Every field is checked (:class:`Fields`): the layout, the network's sizes and
-    weights (float64, finite, the declared shapes), the normaliser's bounds and the
-    action step (the config's bounds of ``rl.speed_step``)."""
+    weights (float64, finite, the declared shapes), the normaliser's bounds, the
+    action step (the config's bounds of ``rl.speed_step``) and the action layout
+    (``speed_step``, or ``buffer_target`` with its targets and the feedback gain and
+    filter it was trained with; its feedback inverts ``cycle_times``, default the
+    config's table) and the cycles each decision holds (``action_repeat``)."""
     path = Path(path)
     file = path / POLICY_FILE if path.is_dir() else path
     if path.is_dir() and not file.is_file():
@@ -93,12 +101,26 @@ def load_policy_controller(path: Path, cfg: TwinConfig) -> PolicyController:
     obj = load_checked(file, POLICY_KIND, "policy")
     f = Fields("policy", file, "retrain it")
     names, n_actions = f.get(obj, "obs_names"), f.get(obj, "n_actions")
-    if not isinstance(names, (list, tuple)) or list(names) != list(OBS_NAMES) or \
-            isinstance(n_actions, bool) or n_actions != N_ACTIONS:
-        raise TwinError(f"policy {file} was trained on another observation or action layout "
-                        f"(expected {len(OBS_NAMES)} observations {', '.join(OBS_NAMES)} and {N_ACTIONS} actions)")
+    if not isinstance(names, (list, tuple)) or list(names) != list(OBS_NAMES):
+        raise TwinError(f"policy {file} was trained on another observation layout "
+                        f"(expected {len(OBS_NAMES)} observations {', '.join(OBS_NAMES)})")
+    action = obj.get("action", "speed_step")  # policies from before rl.action are speed_step ones
+    f.check(action in ("speed_step", "buffer_target"), "action", f"must be speed_step or buffer_target, got "
+            f"{action!r}")
+    if action == "speed_step":
+        if isinstance(n_actions, bool) or n_actions != N_ACTIONS:
+            raise TwinError(f"policy {file} was trained on another action layout (expected {N_ACTIONS} actions)")
+        targets: tuple[float, ...] = ()
+    else:
+        meta = _bounds(RLConfig, "buffer_targets")
+        targets = tuple(f.number(t, f"buffer_targets[{i}]", meta["min"], meta["max"])
+                        for i, t in enumerate(f.list(f.get(obj, "buffer_targets"), "buffer_targets")))
+        f.check(2 <= len(targets) <= MAX_ACTIONS, "buffer_targets", f"must hold 2 to {MAX_ACTIONS} targets, "
+                f"got {len(targets)}")
+        f.check(n_actions == len(targets) and not isinstance(n_actions, bool), "n_actions",
+                f"must equal the {len(targets)} buffer_targets, got {n_actions!r}")
     hidden = check_hidden(f, f.get(obj, "hidden"))
-    shapes = network_shapes(hidden)
+    shapes = network_shapes(hidden, int(n_actions))
     sd = f.dict(f.get(obj, "state_dict"), "state_dict")
     got = {k: list(v.shape) if isinstance(v, torch.Tensor) else None for k, v in sd.items()}
     if got != {k: list(v) for k, v in shapes.items()}:
@@ -115,15 +137,35 @@ def load_policy_controller(path: Path, cfg: TwinConfig) -> PolicyController:
     step_meta = _bounds(RLConfig, "speed_step")
     speed_step = f.number(f.get(obj, "speed_step"), "speed_step", step_meta["gt"], step_meta["max"], lo_open=True)
     f.string(f.get(obj, "config_toml"), "config_toml")
-    net = QNetwork(len(OBS_NAMES), hidden, N_ACTIONS).double()
+    net = QNetwork(len(OBS_NAMES), hidden, int(n_actions)).double()
     net.load_state_dict(sd)  # keys, dtypes and shapes checked above
     net.eval()
     norm = MinMaxNormalizer(len(OBS_NAMES))
     norm.load({"low": low.numpy(), "high": high.numpy()})
-    return PolicyController(net, norm, speed_step, cfg.robot.speed_min, cfg.robot.speed_max, name=str(path))
+    if action == "speed_step":
+        actions = ActionMap("speed_step", speed_step, cfg.robot.speed_min, cfg.robot.speed_max)
+    else:
+        actions = ActionMap.of(_trained_feedback(f, obj, cfg, targets), cycle_times)
+    repeat_meta = _bounds(RLConfig, "action_repeat")
+    repeat = f.integer(obj.get("action_repeat", 1), "action_repeat", repeat_meta["min"], repeat_meta["max"])
+    return PolicyController(net, norm, actions, name=str(path), repeat=repeat)
+
+
+def _trained_feedback(f: Fields, obj: dict, cfg: TwinConfig, targets: tuple[float, ...]) -> TwinConfig:
+    """``cfg`` with the ``buffer_target`` policy's own feedback gain and filter (those it was
+    trained with; the SF bounds and the cell stay the evaluation's)."""
+    fb = f.dict(f.get(obj, "feedback"), "feedback", ("buffer_gain", "ct_filter"))
+    gain_meta, filter_meta = _bounds(FeedbackConfig, "buffer_gain"), _bounds(FeedbackConfig, "ct_filter")
+    feedback = dataclasses.replace(
+        cfg.feedback,
+        buffer_gain=f.number(fb["buffer_gain"], "feedback.buffer_gain", gain_meta["min"], gain_meta["max"]),
+        ct_filter=f.number(fb["ct_filter"], "feedback.ct_filter", filter_meta["gt"], filter_meta["max"], lo_open=True))
+    rl = dataclasses.replace(cfg.rl, action="buffer_target", buffer_targets=targets)
+    return dataclasses.replace(cfg, feedback=feedback, rl=rl)
 
 
 def policy_controller(spec: str, cfg: TwinConfig, cycle_times=None) -> PolicyController:
     """The controller registry's builder for the ``policy`` kind (:mod:`twin.control.registry`):
-    ``spec`` is the path of a policy directory or file; ``cycle_times`` is not needed."""
-    return load_policy_controller(Path(spec), cfg)
+    ``spec`` is the path of a policy directory or file; ``cycle_times`` (the robot's
+    measured CT(SF) table) serves a ``buffer_target`` policy's feedback."""
+    return load_policy_controller(Path(spec), cfg, cycle_times)

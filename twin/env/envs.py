@@ -27,7 +27,7 @@ from dm_env import specs
 
 from twin.config import TwinConfig, load_config
 from twin.robot.backends import make_backend
-from twin.env.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP, check_seed, reward_range
+from twin.env.mdp import OBS_NAMES, WorkCellMDP, check_seed, n_actions, reward_range
 
 __all__ = ["GymWorkCell", "DmWorkCell", "OBS_HIGH"]
 
@@ -57,7 +57,7 @@ class GymWorkCell(gymnasium.Env):
         self.observation_space = gymnasium.spaces.Box(
             low=np.zeros(len(OBS_NAMES), dtype=np.float32), high=OBS_HIGH.astype(np.float32), dtype=np.float32
         )
-        self.action_space = gymnasium.spaces.Discrete(N_ACTIONS)
+        self.action_space = gymnasium.spaces.Discrete(n_actions(self.mdp.cfg))
         self.reward_range = reward_range(self.mdp.cfg)
 
     def _obs(self, raw: np.ndarray) -> np.ndarray:
@@ -107,7 +107,7 @@ class DmWorkCell(dm_env.Environment):
                                   name="observation")
 
     def action_spec(self) -> specs.DiscreteArray:
-        return specs.DiscreteArray(N_ACTIONS, name="action")
+        return specs.DiscreteArray(n_actions(self.mdp.cfg), name="action")
 
     def reward_spec(self) -> specs.Array:
         return specs.Array((), np.float64, name="reward")

@@ -4,8 +4,19 @@
 * **Observation** (10,), raw units (seconds, products):
   ``[CT, TCT, CCT, IT, CIT, SF, BC, shift_progress, weekday, shift]``, the
   paper's seven plus time features (PAPER.md: "the ability to conceptualize time").
-* **Actions**: 0 = decrease SF, 1 = no change, 2 = increase SF, by
-  ``rl.speed_step`` within ``robot.speed_min .. speed_max``.
+* **Actions** (``rl.action``):
+
+  - ``speed_step`` (the paper's): 0 = decrease SF, 1 = no change, 2 = increase
+    SF, by ``rl.speed_step`` within ``robot.speed_min .. speed_max``;
+  - ``buffer_target``: action k sets the buffer target of the feedback
+    controller (:class:`twin.control.controllers.FeedbackController`, the
+    config's ``[feedback]`` gain and filter) to ``rl.buffer_targets[k]`` for
+    this cycle, and the feedback picks the SF (within its bounds and the
+    process window's edge). The learner decides *how full* the buffer should
+    be (e.g. emptier before a break, fuller before a stoppage); the feedback
+    does the tracking.
+
+  :func:`n_actions` says how many a config has.
 * **Reward** of a cycle, with CT the cycle's working time, TCT and CCT as the
   agent saw them at the decision, IT the system idle of the cycle (robot blocked
   + human starved), every time divided by ``rl.time_unit_s`` (the nominal 50 s):
@@ -13,12 +24,23 @@
   - penalty (eq. 1):  r = R - (|TCT - CT| + |CCT - CT|) - IT - X        range (-inf, R]
   - weighted (eq. 2): r = R - (w1 |TCT - CT| + w2 |CCT - CT|) - IT - X  range (-inf, R]
   - scaled (eq. 3):   r = R / (1 + |TCT - CT| + |CCT - CT| + IT + X)  range (0, R]
+  - cost:             r = G - C / rl.good_product_eur                   range (-inf, 1]
+
+  where, for ``cost``, G is 1 for a good product (0 for a scrapped one) and C the
+  cycle's cost in EUR at the ``[cost]`` prices: its energy, the robot's idle
+  (blocked or starved) and the operator's idle (starved) in the cycle, and the
+  scrapped material. Summed over a run, -sum(r) x good_product_eur is the run's
+  cost less the value of its good products; at a fixed output, maximising it is
+  minimising the cost per good product that ``twin evaluate`` reports.
 
   where X = w_errors * errors + w_energy * E: errors the cycle's defect
   classes (eq. 3's errors term; 0 for a good product), E the cycle's electrical
   energy [kJ] (the outcome's ``energy_j`` / 1000). With the defaults
   (``rl.w_errors`` 1, ``rl.w_energy_per_kj`` 0) a cycle without a defect is
   rewarded exactly as before the energy and defects existed.
+
+* **Decisions**: one per ``rl.action_repeat`` robot cycles (default 1: every
+  cycle); a step holds its action for that many cycles and sums their rewards.
 
 * **Episode**: ``rl.episode_days`` working days (default one), ended by a time
   limit (a truncation: the line goes on, so targets bootstrap). Episode ``k``
@@ -40,12 +62,62 @@ from twin.control.base import Observation
 from twin.line.sim import CycleOutcome, Line
 from twin.robot.backends import RobotBackend
 
-__all__ = ["WorkCellMDP", "OBS_NAMES", "N_ACTIONS", "observation_vector", "reward_of", "reward_range",
+__all__ = ["WorkCellMDP", "OBS_NAMES", "N_ACTIONS", "n_actions", "ActionMap", "observation_vector", "reward_of", "reward_range",
            "SEED_MAX", "check_seed", "check_count", "EpisodeOver"]
 
 OBS_NAMES = ("ct", "tct", "cct", "it", "cit", "sf", "bc", "shift_progress", "weekday", "shift")
 N_ACTIONS = 3
+"""Actions of the paper's ``speed_step`` MDP."""
 DECREASE, HOLD, INCREASE = 0, 1, 2
+
+
+def n_actions(cfg: TwinConfig) -> int:
+    """How many actions the config's MDP has (``rl.action``)."""
+    return N_ACTIONS if cfg.rl.action == "speed_step" else len(cfg.rl.buffer_targets)
+
+
+class ActionMap:
+    """Action -> speed factor, for the MDP and for a trained policy alike.
+
+    Args:
+        action: ``rl.action``: ``"speed_step"`` or ``"buffer_target"``.
+        speed_step: the SF change of ``speed_step``'s actions.
+        speed_min, speed_max: the SF bounds.
+        buffer_targets: ``buffer_target``'s targets [products], one per action.
+        feedback: ``buffer_target``'s feedback controller (it keeps its CT
+            estimate, so call :meth:`reset` at each run's start and
+            :meth:`speed` once per cycle).
+    """
+
+    def __init__(self, action: str, speed_step: float, speed_min: float, speed_max: float,
+                 buffer_targets: tuple[float, ...] = (), feedback=None) -> None:
+        self.action, self.step, self.lo, self.hi = action, speed_step, speed_min, speed_max
+        self.targets, self.feedback = tuple(buffer_targets), feedback
+        self.n = N_ACTIONS if action == "speed_step" else len(self.targets)
+
+    @classmethod
+    def of(cls, cfg: TwinConfig, cycle_times=None) -> "ActionMap":
+        """The config's action map; ``buffer_target`` builds its feedback on ``cycle_times``
+        (the robot's measured CT(SF) table; default the config's)."""
+        if cfg.rl.action == "speed_step":
+            return cls("speed_step", cfg.rl.speed_step, cfg.robot.speed_min, cfg.robot.speed_max)
+        from twin.control.controllers import FeedbackController
+        from twin.robot.backends import cycle_table
+
+        table = cycle_times if cycle_times is not None else cycle_table(cfg)
+        return cls("buffer_target", cfg.rl.speed_step, cfg.robot.speed_min, cfg.robot.speed_max,
+                   cfg.rl.buffer_targets, FeedbackController(cfg, table))
+
+    def reset(self) -> None:
+        if self.feedback is not None:
+            self.feedback.reset()
+
+    def speed(self, action: int, obs: Observation) -> float:
+        """The SF of ``action`` at the observation ``obs`` (whose ``sf`` is the last cycle's)."""
+        if self.feedback is not None:
+            return self.feedback.speed_for(obs, self.targets[int(action)])
+        sf = obs.sf + (int(action) - HOLD) * self.step
+        return min(max(sf, self.lo), self.hi)
 
 
 class EpisodeOver(TwinError, RuntimeError):
@@ -83,6 +155,13 @@ def reward_of(cfg: TwinConfig, seen: Observation, outcome: CycleOutcome) -> floa
     d_target = abs(seen.tct - outcome.ct) / u
     d_collab = abs(seen.cct - outcome.ct) / u
     idle = (outcome.it + outcome.cit) / u
+    if rl.reward == "cost":
+        price = cfg.cost
+        eur = (outcome.energy_j / 3.6e6 * price.energy_eur_per_kwh
+               + outcome.it / 3600.0 * price.robot_idle_eur_per_h
+               + outcome.cit / 3600.0 * price.operator_idle_eur_per_h
+               + (price.scrap_eur_per_part if outcome.scrapped else 0.0))
+        return (0.0 if outcome.scrapped else 1.0) - eur / rl.good_product_eur
     costs = rl.w_errors * len(outcome.defects) + rl.w_energy_per_kj * outcome.energy_j / 1000.0
     if rl.reward == "penalty":
         return rl.reward_base - (d_target + d_collab) - idle - costs
@@ -95,6 +174,8 @@ def reward_range(cfg: TwinConfig) -> tuple[float, float]:
     """Documented bounds of the configured reward."""
     if cfg.rl.reward == "scaled":
         return 0.0, cfg.rl.reward_base
+    if cfg.rl.reward == "cost":
+        return -np.inf, 1.0
     return -np.inf, cfg.rl.reward_base
 
 
@@ -113,8 +194,7 @@ class WorkCellMDP:
         self.seed = seed
         self.episode = -1
         self.line: Line | None = None
-        self._lo, self._hi = cfg.robot.speed_min, cfg.robot.speed_max
-        self._step = cfg.rl.speed_step
+        self.actions = ActionMap.of(cfg, getattr(backend, "table", None))
         self._first_weekday = WEEKDAYS.index(cfg.line.start_weekday)
         self._day_cfgs: dict[tuple[int, str], TwinConfig] = {}
 
@@ -136,17 +216,27 @@ class WorkCellMDP:
                          days=self.cfg.rl.episode_days, trace=False)
         self._seen = self.line.observe()
         self.speed = self.cfg.robot.initial_speed
+        self.actions.reset()
         return observation_vector(self._seen)
 
     def speed_after(self, action: int) -> float:
-        """The SF that ``action`` leads to from the current SF."""
-        sf = self.speed + (int(action) - HOLD) * self._step
-        return min(max(sf, self._lo), self._hi)
+        """The SF that ``action`` leads to now (``buffer_target``: it advances the
+        feedback's CT estimate, so call it once per cycle, as :meth:`step` does)."""
+        if not 0 <= int(action) < self.actions.n:
+            raise TwinError(f"action {action!r} is outside 0 .. {self.actions.n - 1}")
+        return self.actions.speed(action, dataclasses.replace(self._seen, sf=self.speed))
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool]:
-        """Apply ``action``; returns (next observation, reward, episode over)."""
+        """Apply ``action`` for ``rl.action_repeat`` robot cycles (fewer if the episode
+        ends first); returns (next observation, the cycles' summed reward, episode over)."""
         self._check_running()  # before speed_after, which reads the running line's speed
-        return self.step_speed(self.speed_after(action))
+        total = 0.0
+        for _ in range(self.cfg.rl.action_repeat):
+            obs, reward, done = self.step_speed(self.speed_after(action))
+            total += reward
+            if done:
+                break
+        return obs, total, done
 
     def _check_running(self) -> None:
         if self.line is None or self.line.done:

@@ -44,7 +44,9 @@ class _Copy:
         shifts = line.shifts.values()
         return {"products": line.counters.finished,
                 "robot_idle_s": sum(s.robot_idle_s for s in shifts),
-                "human_idle_s": sum(s.human_idle_s for s in shifts)}
+                "human_idle_s": sum(s.human_idle_s for s in shifts),
+                "energy_kwh": sum(s.energy_j for s in shifts) / 3.6e6,
+                "defects": sum(s.scrapped for s in shifts)}
 
 
 class LocalEnvs:

@@ -26,7 +26,7 @@ from twin.config import TwinConfig, config_to_dict
 from twin.errors import TwinError
 from twin.io import check_output_dir, write_text_atomic
 from twin.progress import bar
-from twin.env.mdp import N_ACTIONS, OBS_NAMES, WorkCellMDP, check_count, check_seed
+from twin.env.mdp import OBS_NAMES, WorkCellMDP, check_count, check_seed, n_actions
 
 __all__ = ["gamma_reward", "grid", "random_dataset", "grid_min_size", "GAMMAS", "REWARDS"]
 
@@ -154,7 +154,7 @@ def random_dataset(cfg: TwinConfig, backend, size: int, seed: int) -> dict[str, 
     rew = np.zeros(size)
     o = mdp.reset(0)
     for i in range(size):
-        a = int(rng.integers(N_ACTIONS))
+        a = int(rng.integers(n_actions(mdp.cfg)))
         n, r, done = mdp.step(a)
         obs[i], act[i], rew[i], nxt[i] = o, a, r, n
         o = mdp.reset() if done else n
@@ -179,7 +179,7 @@ def _fit_one(args) -> tuple[int, int, int, float, float]:
     for x in data["obs"][:split]:
         norm.update(x)
     o, nx = norm(data["obs"]), norm(data["next_obs"])
-    agent = DQNAgent(dcfg, len(OBS_NAMES), N_ACTIONS)
+    agent = DQNAgent(dcfg, len(OBS_NAMES), n_actions(cfg))
     rng = np.random.default_rng(seed)
     for _ in range(steps):
         idx = rng.integers(0, split, dcfg.batch_size)

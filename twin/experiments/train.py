@@ -5,7 +5,9 @@ One training episode is one simulated day; after every transition one
 gradient step is taken on a random minibatch (the paper's regime).
 
 The run directory gets ``config.toml`` (fully resolved), ``run.json`` (seed,
-backend, versions), ``metrics.csv`` (one row per episode), ``checkpoint.pt``
+backend, versions), ``metrics.csv`` (one row per episode) and the same scalars
+as a TensorBoard event file (``events.out.tfevents.twin``, :mod:`twin.tensorboard`;
+``tensorboard --logdir DIR``), ``checkpoint.pt``
 (every ``dqn.checkpoint_every`` episodes and at the end, written atomically),
 ``policy.pt`` (the trained greedy policy) and ``training.png`` (Fig. 6 panels).
 
@@ -54,7 +56,8 @@ from twin.dqn.agent import DQNAgent
 from twin.dqn.checkpoint import (CHECKPOINT_FILE, CHECKPOINT_KIND, POLICY_FILE, POLICY_KIND, Fields, load_checked,
                                  save_atomic)
 from twin.dqn.policy import check_norm_bounds, network_shapes
-from twin.env.mdp import N_ACTIONS, OBS_NAMES, check_count, check_seed
+from twin.tensorboard import EVENT_FILE, write_scalars
+from twin.env.mdp import OBS_NAMES, ActionMap, check_count, check_seed, n_actions
 from twin.dqn.normalize import MinMaxNormalizer
 from twin.experiments.plots import training_curves
 from twin.dqn.replay import ReplayBuffer
@@ -64,8 +67,11 @@ __all__ = ["train", "METRICS_HEADER", "TrainResult", "episode_epsilon", "check_r
 
 MAX_ENVS = 64
 """The most environment copies ``--envs`` may ask for."""
-METRICS_HEADER = ("episode", "score", "products", "robot_idle_s", "human_idle_s", "epsilon", "loss", "wall_s")
-RUN_FILES = (CHECKPOINT_FILE, POLICY_FILE, "metrics.csv", "run.json", "config.toml", "training.png")
+METRICS_HEADER = ("episode", "score", "products", "robot_idle_s", "human_idle_s", "energy_kwh", "defects", "epsilon",
+                  "loss", "wall_s")
+_NEW_METRICS = ("energy_kwh", "defects")
+"""Metrics that checkpoints written before them lack (resumed, their rows show them empty)."""
+RUN_FILES = (CHECKPOINT_FILE, POLICY_FILE, "metrics.csv", "run.json", "config.toml", "training.png", EVENT_FILE)
 """The files a run writes; ``force`` deletes these, and nothing else."""
 _RUN_MARKERS = (POLICY_FILE, CHECKPOINT_FILE, "metrics.csv")
 LOCK_FILE = ".lock"
@@ -95,12 +101,46 @@ def _write_metrics(path: Path, rows: list[dict], audits: dict | None = None) -> 
     w.writerow(METRICS_HEADER + (AUDIT_COLUMNS if audits is not None else ()))
     for r in rows:
         row = [r["episode"], repr(r["score"]), r["products"], repr(r["robot_idle_s"]),
-               repr(r["human_idle_s"]), repr(r["epsilon"]), repr(r["loss"]), f"{r['wall_s']:.3f}"]
+               repr(r["human_idle_s"]), "" if r["energy_kwh"] is None else repr(r["energy_kwh"]),
+               "" if r["defects"] is None else r["defects"], repr(r["epsilon"]), repr(r["loss"]),
+               f"{r['wall_s']:.3f}"]
         if audits is not None:
             found = audits.get(int(r["episode"]))
             row += [repr(found[c]) if found else "" for c in AUDIT_COLUMNS]
         w.writerow(row)
     write_text_atomic(path, buf.getvalue())
+
+
+def _write_events(path: Path, rows: list[dict], audits: dict | None, start_time: float) -> None:
+    """The TensorBoard event file (:mod:`twin.tensorboard`) of the same metrics: per
+    episode (the step) ``train/score``, ``train/products``, ``train/idle_s`` (robot +
+    operator) and each of them, ``train/energy_kwh``, ``train/defects``,
+    ``train/epsilon``, ``train/loss``, and with audits ``audit/<drift>``; wall time
+    ``start_time`` + the episodes' ``wall_s`` so far."""
+    points, clock = [], start_time
+    for r in rows:
+        clock += r["wall_s"]
+        scalars = {f"train/{k}": r[k] for k in ("score", "products", "robot_idle_s", "human_idle_s", "energy_kwh",
+                                                 "defects", "epsilon", "loss")}
+        scalars["train/idle_s"] = r["robot_idle_s"] + r["human_idle_s"]
+        found = (audits or {}).get(int(r["episode"]))
+        if found:
+            scalars.update({f"audit/{k.removeprefix('audit_')}": v for k, v in found.items()})
+        points.append((int(r["episode"]), clock, scalars))
+    write_scalars(path, points, start_time)
+
+
+def _started(out: Path) -> float:
+    """When the run in ``out`` began [s since the epoch]: run.json's ``started_unix``
+    (runs from before it: run.json's modification time)."""
+    path = out / "run.json"
+    try:
+        value = json.loads(path.read_text(encoding="utf-8")).get("started_unix")
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value):
+            return float(value)
+        return path.stat().st_mtime
+    except (OSError, ValueError, TypeError, AttributeError):
+        return time.time()
 
 
 # -- the run directory ----------------------------------------------------------------
@@ -231,7 +271,8 @@ def check_checkpoint(ck: dict, path: Path) -> TwinConfig:
     if "envs" in ck:  # checkpoints before --envs played one copy
         f.integer(ck["envs"], "envs", 1, MAX_ENVS)
 
-    shapes = network_shapes(stored.dqn.hidden)
+    n_act = n_actions(stored)
+    shapes = network_shapes(stored.dqn.hidden, n_act)
     agent = f.dict(f.get(ck, "agent"), "agent", ("online", "target", "adam_m", "adam_v", "train_steps"))
     for net in ("online", "target"):
         f.state_dict(agent[net], f"agent.{net}", shapes)
@@ -249,8 +290,8 @@ def check_checkpoint(ck: dict, path: Path) -> TwinConfig:
         f.tensor(rep[key], f"replay.{key}", torch.float64, (n, len(OBS_NAMES)))
     f.tensor(rep["rewards"], "replay.rewards", torch.float64, (n,))
     actions = f.tensor(rep["actions"], "replay.actions", torch.int64, (n,))
-    f.check(not n or (0 <= int(actions.min()) and int(actions.max()) < N_ACTIONS), "replay.actions",
-            f"must be actions in 0 .. {N_ACTIONS - 1}")
+    f.check(not n or (0 <= int(actions.min()) and int(actions.max()) < n_act), "replay.actions",
+            f"must be actions in 0 .. {n_act - 1}")
     if n < cap:
         f.integer(rep["pos"], "replay.pos", n, n)  # not yet wrapped around: writing goes on after the last
     else:
@@ -277,7 +318,11 @@ def check_checkpoint(ck: dict, path: Path) -> TwinConfig:
     f.check(len(rows) == done, "metrics", f"must hold one row per episode done ({done}), holds {len(rows)}")
     for i, row in enumerate(rows):
         name = f"metrics[{i}]"
-        f.dict(row, name, METRICS_HEADER)
+        f.dict(row, name, METRICS_HEADER if isinstance(row, dict) and "energy_kwh" in row
+               else tuple(k for k in METRICS_HEADER if k not in _NEW_METRICS))
+        if row.get("energy_kwh") is not None:
+            f.number(row["energy_kwh"], f"{name}.energy_kwh", 0.0)
+            f.integer(row["defects"], f"{name}.defects", 0)
         f.integer(row["episode"], f"{name}.episode", i, i)
         f.integer(row["products"], f"{name}.products", 0)
         f.number(row["score"], f"{name}.score")
@@ -287,9 +332,10 @@ def check_checkpoint(ck: dict, path: Path) -> TwinConfig:
     return stored
 
 
-def _run_json(seed: int, backend_name: str, episodes: int) -> str:
+def _run_json(seed: int, backend_name: str, episodes: int, started: float | None = None) -> str:
     return json.dumps({
         "seed": seed, "backend": backend_name, "episodes": episodes,
+        "started_unix": time.time() if started is None else started,
         "python": platform.python_version(), "torch": torch.__version__,
         "numpy": np.__version__, "mujoco": __import__("mujoco").__version__,
         "machine": platform.machine(),
@@ -306,8 +352,8 @@ class _Auditor:
 
         self.cfg, self.seed = cfg, seed
         self.calibrated, self.physics = CalibratedBackend(cfg), PhysicsBackend(cfg)
-        self.policy = PolicyController(agent.online, norm, cfg.rl.speed_step, cfg.robot.speed_min,
-                                       cfg.robot.speed_max, "training")
+        self.policy = PolicyController(agent.online, norm, ActionMap.of(cfg, self.calibrated.table), "training",
+                                       cfg.rl.action_repeat)
 
     def __call__(self, episode: int) -> dict:
         import sys
@@ -329,7 +375,11 @@ def policy_payload(agent: DQNAgent, norm: MinMaxNormalizer, cfg: TwinConfig) -> 
         "kind": POLICY_KIND,
         "obs_names": list(OBS_NAMES),
         "hidden": list(cfg.dqn.hidden),
-        "n_actions": N_ACTIONS,
+        "n_actions": n_actions(cfg),
+        "action": cfg.rl.action,
+        "buffer_targets": list(cfg.rl.buffer_targets),
+        "feedback": {"buffer_gain": cfg.feedback.buffer_gain, "ct_filter": cfg.feedback.ct_filter},
+        "action_repeat": cfg.rl.action_repeat,
         "state_dict": agent.online.state_dict(),
         "norm_low": torch.from_numpy(norm.low.copy()),
         "norm_high": torch.from_numpy(norm.high.copy()),
@@ -427,7 +477,7 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
     collector = make_envs(cfg, backend_name, seed, envs)
 
     # -- networks, memory, normaliser -------------------------------------------------
-    agent = DQNAgent(cfg.dqn, len(OBS_NAMES), N_ACTIONS)
+    agent = DQNAgent(cfg.dqn, len(OBS_NAMES), n_actions(cfg))
     replay = ReplayBuffer(cfg.dqn.replay_size, len(OBS_NAMES))
     norm = MinMaxNormalizer(len(OBS_NAMES))
     rows: list[dict] = []
@@ -441,7 +491,7 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
         norm.load({k: v.numpy() for k, v in ck["norm"].items()})
         rng.bit_generator.state = ck["rng"]
         torch.set_rng_state(ck["torch_rng"])
-        rows = [dict(r) for r in ck["metrics"]]
+        rows = [{**dict.fromkeys(_NEW_METRICS), **r} for r in ck["metrics"]]
         audits = {int(k): dict(v) for k, v in ck.get("audits", {}).items()}
         start = int(ck["episode"])
         if planned != episodes:  # an extended (or explicitly shortened) run
@@ -451,7 +501,7 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
                 meta["episodes"] = episodes
                 write_text_atomic(out / "run.json", json.dumps(meta, indent=2))
             except (OSError, ValueError, TypeError):
-                write_text_atomic(out / "run.json", _run_json(seed, backend_name, episodes))
+                write_text_atomic(out / "run.json", _run_json(seed, backend_name, episodes, _started(out)))
     else:
         if force:
             for name in RUN_FILES:
@@ -459,7 +509,9 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
                     (out / name).unlink()
         write_text_atomic(out / "config.toml", config_to_toml(cfg))
         write_text_atomic(out / "run.json", _run_json(seed, backend_name, episodes))
+    started = _started(out)
     _write_metrics(out / "metrics.csv", rows, audits if audit_on else None)
+    _write_events(out / EVENT_FILE, rows, audits if audit_on else None, started)
     auditor = _Auditor(cfg, seed, agent, norm) if audit_on else None
 
     def checkpoint(next_episode: int) -> None:
@@ -505,7 +557,7 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
                     actions = {}
                     for k in live:
                         if rng.random() < episode_epsilon(cfg, first + k):
-                            actions[k] = int(rng.integers(N_ACTIONS))
+                            actions[k] = int(rng.integers(agent.n_actions))
                         else:
                             actions[k] = agent.greedy(norm(obs[k]))
                     stepped = collector.step(actions)
@@ -537,6 +589,7 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
                         if (first + k + 1) % cfg.rl.audit_every == 0:
                             audits[first + k] = auditor(first + k)
                 _write_metrics(out / "metrics.csv", rows, audits if audit_on else None)
+                _write_events(out / EVENT_FILE, rows, audits if audit_on else None, started)
                 done_before, first = first, first + len(score)
                 last = first == episodes
                 if first // cfg.dqn.checkpoint_every > done_before // cfg.dqn.checkpoint_every or last:

@@ -351,6 +351,9 @@ class Line:
     def step(self, sf: float) -> CycleOutcome:
         """Run one robot cycle at speed factor ``sf`` from the current decision time
         (after any upstream stoppage then in progress: the robot waits, starved)."""
+        # The cycle's operator idle counts from the decision, so that an operator starved
+        # while an upstream stoppage holds the robot is booked to the cycle that waited.
+        idle_h0 = self.human_idle_until(self.t_robot)
         t0 = self._after_stoppage(self.t_robot)
         if t0 > self.t_robot:
             if t0 >= self.horizon:
@@ -359,7 +362,6 @@ class Line:
             starved.robot_starved_s += t0 - self.t_robot
             starved.robot_idle_s += t0 - self.t_robot
         shift = self.calendar.at(t0)
-        idle_h0 = self.human_idle_until(t0)
         if self._keep_events:
             self._event(t0, ROBOT, "start")
         first = self.backend.begin(t0, sf, self.rng)

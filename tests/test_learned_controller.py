@@ -1,0 +1,177 @@
+"""The learned controller's parts: the buffer-target actions on top of the feedback, the cost
+reward, configs that extend configs, and TensorBoard event files of training."""
+
+import struct
+
+import numpy as np
+import pytest
+import torch
+
+from twin.config import load_config
+from twin.control.controllers import FeedbackController
+from twin.control.registry import make_controller
+from twin.dqn.checkpoint import save_atomic
+from twin.dqn.policy import load_policy_controller
+from twin.env.envs import GymWorkCell
+from twin.env.mdp import WorkCellMDP, n_actions
+from twin.errors import TwinError
+from twin.experiments.train import train
+from twin.line.report import line_report
+from twin.line.sim import Line
+from twin.robot.backends import CalibratedBackend, cycle_table
+from twin.tensorboard import EVENT_FILE, crc32c, read_scalars, write_scalars
+
+REALISTIC = "twin/configs/realistic.toml"
+TARGETS = {"rl": {"action": "buffer_target", "buffer_targets": [0.0, 5.0, 10.0]}}
+SHORT = {"line": {"shift_hours": 0.25}, "dqn": {"episodes": 3, "checkpoint_every": 1, "batch_size": 8,
+                                                "target_sync": 20}}
+
+
+def test_a_constant_buffer_target_action_is_the_feedback_controller(calibrated):
+    """Holding the action whose target is the feedback's own plays the feedback's day exactly."""
+    cfg = load_config(REALISTIC, overrides={**TARGETS, "feedback": {"buffer_target": 5.0}})
+    assert n_actions(cfg) == 3 and GymWorkCell(cfg).action_space.n == 3
+    mdp = WorkCellMDP(cfg, calibrated, seed=0)
+    mdp.reset(0)
+    done, speeds = False, []
+    while not done:
+        _, _, done = mdp.step(1)
+        speeds.append(mdp.speed)
+    reference = FeedbackController(cfg, calibrated.table)
+    line = Line(mdp.line.cfg, calibrated, np.random.default_rng([0, 0]), days=1, trace=True)
+    line.run(reference)
+    robot = [r.speed_factor for r in line.trace if r.station == "robot"]
+    assert speeds[:len(robot)] == robot
+    assert mdp.line.counters.finished == line.counters.finished
+
+
+def test_a_higher_buffer_target_keeps_a_fuller_buffer_and_the_process_window(calibrated):
+    cfg = load_config(REALISTIC, overrides=TARGETS)
+    mean_buffer = {}
+    for action in (0, 2):
+        mdp = WorkCellMDP(cfg, calibrated, seed=1)
+        mdp.reset(0)
+        seen, done = [], False
+        while not done:
+            obs, _, done = mdp.step(action)
+            seen.append(obs[6])
+            assert mdp.speed <= calibrated.table.window_edge_sf + 1e-12  # never past the window
+        mean_buffer[action] = np.mean(seen)
+        assert mdp.line.counters.scrapped == 0
+    assert mean_buffer[2] > mean_buffer[0] + 1.0
+    with pytest.raises(TwinError, match="outside 0 .. 2"):
+        mdp.reset(1)
+        mdp.step(3)
+
+
+def test_the_cost_reward_sums_to_the_days_value_less_its_cost(calibrated):
+    """sum(r) = good products - (energy + robot blocked + operator idle + scrap) [EUR] / good_product_eur;
+    the robot's starved time (upstream stoppages) is no cycle's choice and no cycle's cost."""
+    cfg = load_config(REALISTIC, overrides={**TARGETS, "rl": {**TARGETS["rl"], "reward": "cost"}})
+    mdp = WorkCellMDP(cfg, calibrated, seed=2)
+    mdp.reset(0)
+    total, done, rng = 0.0, False, np.random.default_rng(0)
+    while not done:
+        _, r, done = mdp.step(int(rng.integers(3)))
+        assert r <= 1.0
+        total += r
+    t = line_report(mdp.line)["totals"]
+    c = cfg.cost
+    cost = (t["energy_kwh"] * c.energy_eur_per_kwh + (t["robot_idle_s"] - t["robot_starved_s"]) / 3600
+            * c.robot_idle_eur_per_h + t["human_idle_s"] / 3600 * c.operator_idle_eur_per_h
+            + t["scrapped"] * c.scrap_eur_per_part)
+    assert t["robot_starved_s"] > 0 and t["human_idle_s"] > 0  # the day had stoppages and starved operators
+    # the operator's idle after the robot's last booked cycle is no cycle's: at most a cycle's worth
+    assert total == pytest.approx(t["good_products"] - cost / cfg.rl.good_product_eur, abs=2.0)
+
+
+def test_a_trained_buffer_target_policy_loads_acts_and_refuses_a_tampered_layout(tmp_path):
+    cfg = load_config(overrides={**SHORT, **TARGETS, "rl": {**TARGETS["rl"], "reward": "cost"}})
+    run = tmp_path / "run"
+    train(cfg, run, seed=0, progress=False)
+    table = cycle_table(cfg)
+    policy = make_controller(str(run), load_config(), table)  # evaluated under another config
+    assert policy.actions.targets == (0.0, 5.0, 10.0) and policy.actions.feedback is not None
+    # its feedback is the one it was trained with, not the evaluating config's
+    assert policy.actions.feedback._fb.buffer_gain == cfg.feedback.buffer_gain
+    line = Line(cfg, CalibratedBackend(cfg, table=table), np.random.default_rng(0), days=1, trace=False)
+    line.run(policy)
+    assert line.counters.finished > 0
+    obj = torch.load(run / "policy.pt", weights_only=True)
+    for change, message in [({"buffer_targets": [0.0, 5.0]}, "n_actions must equal the 2 buffer_targets"),
+                            ({"buffer_targets": [0.0, float("nan"), 1.0]}, r"buffer_targets\[1\]"),
+                            ({"action": "teleport"}, "field action must be speed_step or buffer_target"),
+                            ({"feedback": {"buffer_gain": -1.0, "ct_filter": 0.5}}, "feedback.buffer_gain")]:
+        bad = tmp_path / f"bad_{len(message)}.pt"
+        save_atomic({**obj, **change}, bad)
+        with pytest.raises(TwinError, match=message):
+            load_policy_controller(bad, cfg)
+
+
+def test_a_config_extends_another_and_bad_chains_are_one_line_errors(tmp_path):
+    learner = load_config("twin/configs/realistic_learner.toml")
+    realistic = load_config(REALISTIC)
+    assert learner.line == realistic.line and learner.safety == realistic.safety
+    assert learner.rl.action == "buffer_target" and realistic.rl.action == "speed_step"
+    (tmp_path / "a.toml").write_text('extends = "b.toml"\n')
+    (tmp_path / "b.toml").write_text('extends = "a.toml"\n')
+    with pytest.raises(TwinError, match="extends back to it"):
+        load_config(tmp_path / "a.toml")
+    (tmp_path / "c.toml").write_text('extends = "missing.toml"\n')
+    with pytest.raises(TwinError, match="missing.toml.*is not a file"):
+        load_config(tmp_path / "c.toml")
+    (tmp_path / "d.toml").write_text('extends = 3\n')
+    with pytest.raises(TwinError, match="extends must be the path"):
+        load_config(tmp_path / "d.toml")
+    (tmp_path / "e.toml").write_text('[rl]\nbuffer_targets = [1.0]\n')
+    with pytest.raises(TwinError, match="give 2 to 16 buffer targets"):
+        load_config(tmp_path / "e.toml")
+
+
+def test_event_files_round_trip_and_damage_is_refused(tmp_path):
+    assert crc32c(b"123456789") == 0xE3069283  # the CRC-32C check value
+    path = tmp_path / EVENT_FILE
+    write_scalars(path, [(0, 10.0, {"a": 1.5, "b": None}), (1, 11.0, {"a": -2.0, "b": float("nan")}),
+                         (2, 12.0, {"b": 3.0})], start_time=9.0)
+    assert read_scalars(path) == {"a": [(0, 1.5), (1, -2.0)], "b": [(2, 3.0)]}
+    data = bytearray(path.read_bytes())
+    data[-6] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(TwinError, match="damaged at record 3.*bad data CRC"):
+        read_scalars(path)
+    path.write_bytes(bytes(data[:-3]))
+    with pytest.raises(TwinError, match="damaged at record 3"):
+        read_scalars(path)
+
+
+def test_training_writes_tensorboard_scalars_equal_to_its_metrics(tmp_path):
+    import csv
+
+    cfg = load_config(overrides={**SHORT, "rl": {"audit_every": 2}})
+    run = tmp_path / "run"
+    train(cfg, run, seed=4, progress=False)
+    with open(run / "metrics.csv", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    scalars = read_scalars(run / EVENT_FILE)
+    for key in ("score", "products", "robot_idle_s", "human_idle_s", "energy_kwh", "defects", "epsilon", "loss"):
+        got = scalars[f"train/{key}"]
+        assert [s for s, _ in got] == [0, 1, 2]
+        want = [float(r[key]) for r in rows]
+        assert [v for _, v in got] == pytest.approx([struct.unpack("<f", struct.pack("<f", w))[0] for w in want])
+    assert all(float(r["energy_kwh"]) > 0 for r in rows)
+    assert [s for s, _ in scalars["audit/ct_drift"]] == [1]  # the audit after the second episode
+    assert [v for _, v in scalars["train/idle_s"]] == pytest.approx(
+        [float(r["robot_idle_s"]) + float(r["human_idle_s"]) for r in rows], rel=1e-6)
+
+
+def test_a_checkpoint_from_before_the_energy_metrics_resumes(tmp_path):
+    cfg = load_config(overrides=SHORT)
+    run = tmp_path / "run"
+    train(cfg, run, seed=5, progress=False, stop_after=1)
+    ck = torch.load(run / "checkpoint.pt", weights_only=False)
+    ck["metrics"] = [{k: v for k, v in r.items() if k not in ("energy_kwh", "defects")} for r in ck["metrics"]]
+    save_atomic(ck, run / "checkpoint.pt")
+    train(cfg, run, seed=5, progress=False, resume=True)
+    lines = (run / "metrics.csv").read_text().splitlines()
+    assert len(lines) == 4 and lines[1].split(",")[5:7] == ["", ""] and lines[2].split(",")[5] != ""
+    assert len(read_scalars(run / EVENT_FILE)["train/score"]) == 3
