@@ -28,11 +28,13 @@ from twin.errors import TwinError
 __all__ = ["GRID", "TRAIN_SEED_BASE", "SHIPPED", "tune_feedback", "is_tuned", "tuned_feedback_controller"]
 
 GRID = {
-    "buffer_target": (1.0, 2.0, 3.0, 5.0, 7.0),
-    "buffer_gain": (0.03, 0.08, 0.15),
+    "buffer_target": (1.0, 2.0, 3.0, 5.0, 7.0, 9.0),
+    "buffer_gain": (0.03, 0.08, 0.15, 0.3, 0.5, 1.0, 2.0),
     "ct_filter": (0.2, 0.5),
 }
-"""The searched values of the ``[feedback]`` keys (30 points)."""
+"""The searched values of the ``[feedback]`` keys (84 points). The first search (30 points,
+targets up to 7, gains up to 0.15) chose gain 0.15, its edge; the grid was widened so that
+the rival's optimum lies inside it."""
 TRAIN_SEED_BASE = 1000
 """The tuning's first seed; evaluation's held-out seeds start at 0."""
 CONTROLLER_FILE = "controller.toml"
