@@ -175,3 +175,84 @@ def test_a_checkpoint_from_before_the_energy_metrics_resumes(tmp_path):
     lines = (run / "metrics.csv").read_text().splitlines()
     assert len(lines) == 4 and lines[1].split(",")[5:7] == ["", ""] and lines[2].split(",")[5] != ""
     assert len(read_scalars(run / EVENT_FILE)["train/score"]) == 3
+
+
+def test_a_feedback_told_the_breaks_empties_the_buffer_before_them(calibrated):
+    """feedback.break_lead_min: the planner's reference. Before each break it aims at break_target,
+    so the operator leaves a near-empty buffer that the robot refills while they are away."""
+    def at_breaks(lead_min):
+        cfg = load_config(REALISTIC, overrides={"feedback": {"buffer_target": 9.0, "buffer_gain": 0.3,
+                                                             "break_lead_min": lead_min, "break_target": 0.0}})
+        line = Line(cfg, calibrated, np.random.default_rng(4), days=1, trace=True)
+        line.run(FeedbackController(cfg, calibrated.table))
+        rows = sorted(line.trace, key=lambda r: r.t_end_s)
+        starts = [s for s, _ in line._breaks]
+        levels = [next((r.buffer_after for r in reversed(rows) if r.t_end_s <= s), 0) for s in starts]
+        blocked = sum(r.idle_before_s for r in line.trace if r.station == "robot")
+        return np.mean(levels), blocked, line.counters.scrapped
+
+    reactive, told = at_breaks(0.0), at_breaks(20.0)
+    assert told[0] < 2.0 < 6.0 < reactive[0]   # the buffer at the breaks' start
+    assert told[1] < 0.8 * reactive[1]          # and the robot blocks less while the operator is away
+    assert told[2] == reactive[2] == 0
+
+
+def test_tune_feedback_breaks_searches_the_schedule_keys(tmp_path, monkeypatch):
+    from twin.control import tuning
+
+    monkeypatch.setitem(tuning.GRIDS, "feedback-breaks", {"buffer_target": (9.0,), "break_target": (0.0,),
+                                                          "break_lead_min": (0.0, 20.0), "buffer_gain": (0.3,),
+                                                          "ct_filter": (0.5,)})
+    cfg = load_config(REALISTIC)
+    result = tuning.tune_feedback(cfg, tmp_path / "breaks", seeds=1, weeks=1, progress=False,
+                                  grid=tuning.GRIDS["feedback-breaks"])
+    assert result["points"] == 2 and result["best"]["break_lead_min"] == 20.0  # anticipating pays
+    controller = make_controller(str(tmp_path / "breaks"), cfg, cycle_table(cfg))
+    assert controller._fb.break_lead_min == 20.0 and controller._before_breaks
+
+
+def test_the_shipped_learned_controller_is_its_configs_and_acts_on_the_realistic_day(calibrated):
+    """policies/target-dqn was trained with the committed twin/configs/realistic_learner.toml
+    (the README's command) and runs under realistic.toml, holding each decision 10 cycles."""
+    from twin.config import config_to_dict
+
+    shipped = load_config("policies/target-dqn/config.toml")
+    assert config_to_dict(shipped) == config_to_dict(load_config("twin/configs/realistic_learner.toml"))
+    cfg = load_config(REALISTIC)
+    policy = make_controller("policies/target-dqn", cfg, calibrated.table)
+    assert policy.repeat == 10 and policy.actions.targets == (2.0, 5.0, 9.0)
+    line = Line(cfg, calibrated, np.random.default_rng(0), days=1, trace=True)
+    line.run(policy)
+    robot = [r for r in line.trace if r.station == "robot"]
+    assert line.counters.finished > 1400 and line.counters.scrapped == 0
+    assert max(r.speed_factor for r in robot) <= calibrated.table.window_edge_sf + 1e-12
+
+
+def test_the_next_break_observation_counts_down_to_each_break(tmp_path, calibrated):
+    cfg = load_config(REALISTIC, overrides={"rl": {"observe_next_break": True}})
+    env = GymWorkCell(cfg)
+    obs, _ = env.reset(seed=1)
+    assert env.observation_space.shape == (11,) and obs[-1] == pytest.approx(2 * 3600)
+    mdp = WorkCellMDP(cfg, calibrated, seed=1)
+    mdp.reset(0)
+    starts = [s for s, _ in mdp.line._breaks]
+    done = False
+    while not done:
+        t = mdp.line.t_robot
+        obs, _, done = mdp.step(1)
+        seen = mdp.line.observe()
+        upcoming = [s for s in starts if s > seen.t]
+        assert obs[-1] == pytest.approx((upcoming[0] if upcoming else mdp.line.horizon) - seen.t)
+        assert seen.t > t
+    # a policy trained on the eleven observations loads and acts; the paper's ten-observation one too
+    short = load_config(REALISTIC, overrides={**SHORT, "line": {"shift_hours": 0.25, "break_starts_h": [0.1],
+                                                                 "break_minutes": [3.0]},
+                                              "rl": {"observe_next_break": True}})
+    train(short, tmp_path / "run", seed=0, progress=False)
+    plain = load_config(REALISTIC)
+    for spec in (str(tmp_path / "run"), "policies/dqn"):
+        policy = make_controller(spec, plain, calibrated.table)
+        line = Line(plain, calibrated, np.random.default_rng(0), days=1, trace=False)
+        line.run(policy)
+        assert line.counters.made > 0
+    assert make_controller(str(tmp_path / "run"), plain, calibrated.table).names[-1] == "next_break_s"

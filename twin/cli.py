@@ -713,14 +713,15 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def _cmd_tune(args: argparse.Namespace) -> int:
     from twin.config import load_config
-    from twin.control.tuning import GRID, tune_feedback
+    from twin.control.tuning import GRIDS, tune_feedback
 
     cfg = load_config(args.config)
+    grid = GRIDS[args.controller]
     result = tune_feedback(cfg, Path(args.out), seeds=args.seeds, weeks=args.weeks, backend_name=args.backend,
-                           config_name=args.config or "", force=args.force)
+                           config_name=args.config or "", force=args.force, grid=grid)
     best = result["best"]
-    keys = ", ".join(f"{k} = {best[k]:g}" for k in GRID)
-    print(f"tuned the feedback controller over {result['points']} points x {args.seeds} training seeds x "
+    keys = ", ".join(f"{k} = {best[k]:g}" for k in grid)
+    print(f"tuned the {args.controller} controller over {result['points']} points x {args.seeds} training seeds x "
           f"{args.weeks} weeks: {keys}; {best['cost_per_good_product']:.4f} EUR per good product, "
           f"{best['good_products']:.0f} good products per run; wrote {result['out']}/controller.toml")
     return 0
@@ -730,7 +731,9 @@ def _add_tune(sub) -> None:
     from twin.robot.backends import BACKENDS
 
     p = sub.add_parser("tune", help="tune a classical controller on training seeds (feedback)")
-    p.add_argument("controller", choices=("feedback",), help="the controller to tune")
+    p.add_argument("controller", choices=("feedback", "feedback-breaks"),
+                   help="the controller to tune: feedback (reactive, the learners' rival) or feedback-breaks (told the "
+                        "break schedule: the reference for anticipation)")
     p.add_argument("--config", default=None, help="TOML config overlaying the defaults (the scenario to tune for)")
     p.add_argument("--seeds", type=_integer(1, 100), default=3, help="training seeds, from 1000 on (default 3)")
     p.add_argument("--weeks", type=_integer(1, 52), default=1, help="weeks per seed (default 1)")

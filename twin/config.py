@@ -182,6 +182,12 @@ class FeedbackConfig:
     """Relative SF correction per product of buffer error."""
     ct_filter: float = field(default=0.3, metadata={"gt": 0.0, "max": 1.0})
     """Weight of the newest human cycle time in the running estimate."""
+    break_lead_min: float = field(default=0.0, metadata={"min": 0.0, "max": 480.0})
+    """Minutes before each scheduled break (``line.break_starts_h``) in which the
+    buffer target is ``break_target`` instead: a feedback told the break schedule.
+    0 (the default) = off, the purely reactive controller."""
+    break_target: float = field(default=0.0, metadata={"min": 0.0, "max": 1000.0})
+    """The buffer target [products] in the ``break_lead_min`` before a break."""
 
 
 MAX_ACTIONS = 16
@@ -210,6 +216,9 @@ class RLConfig:
     buffer_targets: tuple[float, ...] = field(default=(0.0, 2.0, 4.0, 6.0, 8.0, 10.0),
                                               metadata={"min": 0.0, "max": 1000.0})
     """The buffer targets [products] of the ``buffer_target`` actions, one per action (2 to 16)."""
+    observe_next_break: bool = False
+    """Append ``next_break_s`` (seconds to the next scheduled break) to the paper's
+    ten observations (:data:`twin.env.mdp.OBS_NAMES`); off, the paper's layout."""
     action_repeat: int = field(default=1, metadata={"min": 1, "max": 1000})
     """Robot cycles one decision holds its action for (the paper: 1). Above 1 an
     MDP step runs that many cycles and sums their rewards (frame skip, as DQN on

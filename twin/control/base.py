@@ -53,6 +53,9 @@ class Observation:
     """0 = AM, 1 = midday, 2 = PM."""
     t: float
     """Line time [s]."""
+    next_break_s: float = float("inf")
+    """Seconds until the next scheduled break begins (``line.break_starts_h``), or
+    until the run ends when no break is left; the line always fills it."""
 
 
 @runtime_checkable

@@ -13,7 +13,11 @@
   window's edge that the same sweep measured (``CycleTable.window_edge_sf``:
   it never asks for a speed at which the physics scrapped a product; without
   that cap an empty buffer drives it to the top speed, where every product is
-  scrapped and the buffer stays empty). A trained DQN policy
+  scrapped and the buffer stays empty). With ``feedback.break_lead_min`` > 0 it
+  is told the break schedule: in that many minutes before each scheduled break
+  its buffer target is ``feedback.break_target`` (a planner's rule, the
+  reference for what anticipating the breaks is worth; off by default, and
+  ``feedback-tuned`` is the reactive controller). A trained DQN policy
   is another kind (:mod:`twin.dqn.policy`); :mod:`twin.control.registry` names them all.
 """
 
@@ -48,6 +52,9 @@ class FeedbackController:
 
     def __init__(self, cfg: TwinConfig, table: CycleTable) -> None:
         self._fb = cfg.feedback
+        lead_h = cfg.feedback.break_lead_min / 60.0
+        self._shift_h = cfg.line.shift_hours
+        self._before_breaks = [(max(h - lead_h, 0.0), h) for h in cfg.line.break_starts_h] if lead_h > 0 else []
         self._lo = cfg.robot.speed_min
         self._hi = max(self._lo, min(cfg.robot.speed_max, table.window_edge_sf))
         self._cure = cfg.robot.cure_s
@@ -58,7 +65,12 @@ class FeedbackController:
         self._cct: float | None = None
 
     def __call__(self, obs: Observation) -> float:
-        return self.speed_for(obs, self._fb.buffer_target)
+        target = self._fb.buffer_target
+        if self._before_breaks:
+            h = obs.shift_progress * self._shift_h
+            if any(lo <= h < hi for lo, hi in self._before_breaks):
+                target = self._fb.break_target
+        return self.speed_for(obs, target)
 
     def speed_for(self, obs: Observation, buffer_target: float) -> float:
         """The SF for the cycle that starts now when the buffer should hold

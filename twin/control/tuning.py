@@ -25,7 +25,7 @@ from pathlib import Path
 
 from twin.errors import TwinError
 
-__all__ = ["GRID", "TRAIN_SEED_BASE", "SHIPPED", "tune_feedback", "is_tuned", "tuned_feedback_controller"]
+__all__ = ["GRID", "BREAKS_GRID", "GRIDS", "TRAIN_SEED_BASE", "SHIPPED", "tune_feedback", "is_tuned", "tuned_feedback_controller"]
 
 GRID = {
     "buffer_target": (1.0, 2.0, 3.0, 5.0, 7.0, 9.0),
@@ -35,6 +35,17 @@ GRID = {
 """The searched values of the ``[feedback]`` keys (84 points). The first search (30 points,
 targets up to 7, gains up to 0.15) chose gain 0.15, its edge; the grid was widened so that
 the rival's optimum lies inside it."""
+BREAKS_GRID = {
+    "buffer_target": (5.0, 7.0, 9.0),
+    "break_target": (0.0, 2.0),
+    "break_lead_min": (10.0, 20.0, 30.0),
+    "buffer_gain": (0.3, 1.0),
+    "ct_filter": (0.5,),
+}
+"""``twin tune feedback-breaks``: the feedback told the break schedule (``feedback.break_lead_min``,
+``feedback.break_target``; 36 points). Not the rival: the reference for what anticipating the
+breaks is worth, which a learner that sees only the clock would have to find."""
+GRIDS = {"feedback": GRID, "feedback-breaks": BREAKS_GRID}
 TRAIN_SEED_BASE = 1000
 """The tuning's first seed; evaluation's held-out seeds start at 0."""
 CONTROLLER_FILE = "controller.toml"
@@ -86,9 +97,10 @@ def _job(job: tuple) -> dict:
 
 
 def tune_feedback(cfg, out: Path, seeds: int = 3, weeks: int = 1, backend_name: str = "calibrated",
-                  config_name: str = "", force: bool = False, progress: bool = True) -> dict:
-    """Search :data:`GRID` (module docstring); writes ``out/controller.toml`` and
-    ``out/tuning.csv`` and returns the winning point with its scores."""
+                  config_name: str = "", force: bool = False, progress: bool = True, grid: dict | None = None) -> dict:
+    """Search ``grid`` (default :data:`GRID`; module docstring); writes ``out/controller.toml``
+    and ``out/tuning.csv`` and returns the winning point with its scores."""
+    grid = GRID if grid is None else grid
     import tomli_w
 
     from twin.config import config_to_dict
@@ -105,7 +117,7 @@ def tune_feedback(cfg, out: Path, seeds: int = 3, weeks: int = 1, backend_name: 
                         "another --out")
     out = check_output_dir(out, "--out")
     make_backend(backend_name, cfg, table=cycle_table(cfg))  # any sweep the workers need, once, here
-    points = [dict(zip(GRID, values)) for values in itertools.product(*GRID.values())]
+    points = [dict(zip(grid, values)) for values in itertools.product(*grid.values())]
     data, days = config_to_dict(cfg), weeks * 5
     jobs = [(data, backend_name, TRAIN_SEED_BASE + k, days, p) for p in points for k in range(seeds)]
     runs = []
@@ -127,7 +139,7 @@ def tune_feedback(cfg, out: Path, seeds: int = 3, weeks: int = 1, backend_name: 
     w.writeheader()
     w.writerows(rows)
     write_text_atomic(out / "tuning.csv", buf.getvalue())
-    doc = {"kind": "feedback", "feedback": {k: best[k] for k in GRID},
+    doc = {"kind": "feedback", "feedback": {k: best[k] for k in grid},
            "tuned_on": {"config": config_name or "<defaults>", "backend": backend_name,
                         "seeds": [TRAIN_SEED_BASE + k for k in range(seeds)], "weeks": weeks,
                         "cost_per_good_product": best["cost_per_good_product"],

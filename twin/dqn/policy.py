@@ -20,7 +20,7 @@ from twin.config import MAX_ACTIONS, DQNConfig, FeedbackConfig, RLConfig, TwinCo
 from twin.errors import TwinError
 from twin.control.base import Observation
 from twin.dqn.checkpoint import POLICY_FILE, POLICY_KIND, Fields, load_checked
-from twin.env.mdp import N_ACTIONS, OBS_NAMES, ActionMap, observation_vector
+from twin.env.mdp import LAYOUTS, N_ACTIONS, OBS_NAMES, ActionMap, observation_vector
 from twin.dqn.network import QNetwork
 from twin.dqn.normalize import MinMaxNormalizer
 
@@ -34,8 +34,8 @@ class PolicyController:
     target that the feedback then tracks)."""
 
     def __init__(self, net: QNetwork, norm: MinMaxNormalizer, actions: ActionMap, name: str,
-                 repeat: int = 1) -> None:
-        self.net, self.norm, self.actions = net, norm, actions
+                 repeat: int = 1, names: tuple[str, ...] = OBS_NAMES) -> None:
+        self.net, self.norm, self.actions, self.names = net, norm, actions, tuple(names)
         self.name, self.repeat = name, repeat
         self.reset()
 
@@ -44,7 +44,7 @@ class PolicyController:
         self._held, self._left = 0, 0
 
     def action(self, obs: Observation) -> int:
-        x = torch.from_numpy(self.norm(observation_vector(obs)))
+        x = torch.from_numpy(self.norm(observation_vector(obs, self.names)))
         with torch.no_grad():
             return int(self.net(x).argmax())
 
@@ -55,9 +55,10 @@ class PolicyController:
         return self.actions.speed(self._held, obs)
 
 
-def network_shapes(hidden: tuple[int, ...], n_actions: int = N_ACTIONS) -> dict[str, tuple[int, ...]]:
-    """The ``state_dict`` shapes of a :class:`QNetwork` with ``hidden`` layers on this twin's observations."""
-    shapes, width = {}, len(OBS_NAMES)
+def network_shapes(hidden: tuple[int, ...], n_actions: int = N_ACTIONS,
+                   n_obs: int = len(OBS_NAMES)) -> dict[str, tuple[int, ...]]:
+    """The ``state_dict`` shapes of a :class:`QNetwork` with ``hidden`` layers on ``n_obs`` observations."""
+    shapes, width = {}, n_obs
     for i, h in enumerate((*hidden, n_actions)):
         shapes[f"net.{2 * i}.weight"], shapes[f"net.{2 * i}.bias"] = (h, width), (h,)
         width = h
@@ -75,13 +76,14 @@ def check_hidden(fields: Fields, value: object, name: str = "hidden") -> tuple[i
     return tuple(fields.integer(h, f"{name}[{i}]", int(meta["gt"]) + 1, int(meta["max"])) for i, h in enumerate(sizes))
 
 
-def check_norm_bounds(fields: Fields, low: object, high: object, low_name: str, high_name: str) -> None:
+def check_norm_bounds(fields: Fields, low: object, high: object, low_name: str, high_name: str,
+                      names: tuple[str, ...] = OBS_NAMES) -> None:
     """Normaliser bounds: finite float64 (n_obs,) tensors, low <= high (equal bounds map to 0,
     see :class:`MinMaxNormalizer`)."""
-    shape = (len(OBS_NAMES),)
+    shape = (len(names),)
     fields.tensor(low, low_name, torch.float64, shape)
     fields.tensor(high, high_name, torch.float64, shape)
-    above = [OBS_NAMES[i] for i in torch.nonzero(low > high).flatten().tolist()]
+    above = [names[i] for i in torch.nonzero(low > high).flatten().tolist()]
     fields.check(not above, low_name, f"must not exceed {high_name}, but does for {', '.join(above[:3])}")
 
 
@@ -101,9 +103,11 @@ def load_policy_controller(path: Path, cfg: TwinConfig, cycle_times=None) -> Pol
     obj = load_checked(file, POLICY_KIND, "policy")
     f = Fields("policy", file, "retrain it")
     names, n_actions = f.get(obj, "obs_names"), f.get(obj, "n_actions")
-    if not isinstance(names, (list, tuple)) or list(names) != list(OBS_NAMES):
+    if not isinstance(names, (list, tuple)) or tuple(names) not in LAYOUTS:
         raise TwinError(f"policy {file} was trained on another observation layout "
-                        f"(expected {len(OBS_NAMES)} observations {', '.join(OBS_NAMES)})")
+                        f"(expected {len(OBS_NAMES)} observations {', '.join(OBS_NAMES)}, or those and "
+                        f"{LAYOUTS[1][-1]})")
+    names = tuple(names)
     action = obj.get("action", "speed_step")  # policies from before rl.action are speed_step ones
     f.check(action in ("speed_step", "buffer_target"), "action", f"must be speed_step or buffer_target, got "
             f"{action!r}")
@@ -120,7 +124,7 @@ def load_policy_controller(path: Path, cfg: TwinConfig, cycle_times=None) -> Pol
         f.check(n_actions == len(targets) and not isinstance(n_actions, bool), "n_actions",
                 f"must equal the {len(targets)} buffer_targets, got {n_actions!r}")
     hidden = check_hidden(f, f.get(obj, "hidden"))
-    shapes = network_shapes(hidden, int(n_actions))
+    shapes = network_shapes(hidden, int(n_actions), len(names))
     sd = f.dict(f.get(obj, "state_dict"), "state_dict")
     got = {k: list(v.shape) if isinstance(v, torch.Tensor) else None for k, v in sd.items()}
     if got != {k: list(v) for k, v in shapes.items()}:
@@ -133,14 +137,14 @@ def load_policy_controller(path: Path, cfg: TwinConfig, cycle_times=None) -> Pol
     if isinstance(low, torch.Tensor) and isinstance(high, torch.Tensor) and low.dtype == high.dtype == torch.float64 \
             and bool(torch.isinf(low).all()) and bool(torch.isinf(high).all()):
         raise TwinError(f"policy {file} has no normaliser bounds; it was saved before any training step")
-    check_norm_bounds(f, low, high, "norm_low", "norm_high")
+    check_norm_bounds(f, low, high, "norm_low", "norm_high", names)
     step_meta = _bounds(RLConfig, "speed_step")
     speed_step = f.number(f.get(obj, "speed_step"), "speed_step", step_meta["gt"], step_meta["max"], lo_open=True)
     f.string(f.get(obj, "config_toml"), "config_toml")
-    net = QNetwork(len(OBS_NAMES), hidden, int(n_actions)).double()
+    net = QNetwork(len(names), hidden, int(n_actions)).double()
     net.load_state_dict(sd)  # keys, dtypes and shapes checked above
     net.eval()
-    norm = MinMaxNormalizer(len(OBS_NAMES))
+    norm = MinMaxNormalizer(len(names))
     norm.load({"low": low.numpy(), "high": high.numpy()})
     if action == "speed_step":
         actions = ActionMap("speed_step", speed_step, cfg.robot.speed_min, cfg.robot.speed_max)
@@ -148,7 +152,7 @@ def load_policy_controller(path: Path, cfg: TwinConfig, cycle_times=None) -> Pol
         actions = ActionMap.of(_trained_feedback(f, obj, cfg, targets), cycle_times)
     repeat_meta = _bounds(RLConfig, "action_repeat")
     repeat = f.integer(obj.get("action_repeat", 1), "action_repeat", repeat_meta["min"], repeat_meta["max"])
-    return PolicyController(net, norm, actions, name=str(path), repeat=repeat)
+    return PolicyController(net, norm, actions, name=str(path), repeat=repeat, names=names)
 
 
 def _trained_feedback(f: Fields, obj: dict, cfg: TwinConfig, targets: tuple[float, ...]) -> TwinConfig:

@@ -27,11 +27,19 @@ from dm_env import specs
 
 from twin.config import TwinConfig, load_config
 from twin.robot.backends import make_backend
-from twin.env.mdp import OBS_NAMES, WorkCellMDP, check_seed, n_actions, reward_range
+from twin.env.mdp import WorkCellMDP, check_seed, n_actions, reward_range
 
 __all__ = ["GymWorkCell", "DmWorkCell", "OBS_HIGH"]
 
 OBS_HIGH = np.array([1e4, 1e5, 1e4, 1e5, 1e5, 3.0, 100.0, 1.0, 4.0, 2.0])
+NEXT_BREAK_HIGH = 1e7
+"""Upper bound of ``next_break_s`` [s] (a run of 260 working days is 2.2e7 s; beyond a
+break-free run's first 116 days the value is clipped)."""
+
+
+def obs_high(mdp: WorkCellMDP) -> np.ndarray:
+    """The observation space's upper bounds for the MDP's layout."""
+    return OBS_HIGH if len(mdp.names) == len(OBS_HIGH) else np.append(OBS_HIGH, NEXT_BREAK_HIGH)
 """Upper bounds (10,) of the observation: times [s], SF, products, fractions, indices."""
 
 
@@ -54,14 +62,15 @@ class GymWorkCell(gymnasium.Env):
     def __init__(self, config: TwinConfig | str | Path | None = None, backend: str = "calibrated",
                  seed: int = 0) -> None:
         self.mdp = _make_mdp(config, backend, seed)
+        self._high = obs_high(self.mdp)
         self.observation_space = gymnasium.spaces.Box(
-            low=np.zeros(len(OBS_NAMES), dtype=np.float32), high=OBS_HIGH.astype(np.float32), dtype=np.float32
+            low=np.zeros(len(self._high), dtype=np.float32), high=self._high.astype(np.float32), dtype=np.float32
         )
         self.action_space = gymnasium.spaces.Discrete(n_actions(self.mdp.cfg))
         self.reward_range = reward_range(self.mdp.cfg)
 
     def _obs(self, raw: np.ndarray) -> np.ndarray:
-        return np.minimum(raw, OBS_HIGH).astype(np.float32)
+        return np.minimum(raw, self._high).astype(np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None:
@@ -86,24 +95,25 @@ class DmWorkCell(dm_env.Environment):
     def __init__(self, config: TwinConfig | str | Path | None = None, backend: str = "calibrated",
                  seed: int = 0) -> None:
         self.mdp = _make_mdp(config, backend, seed)
+        self._high = obs_high(self.mdp)
         self._reset_next = True
 
     def reset(self) -> dm_env.TimeStep:
         self._reset_next = False
-        return dm_env.restart(np.minimum(self.mdp.reset(), OBS_HIGH))
+        return dm_env.restart(np.minimum(self.mdp.reset(), self._high))
 
     def step(self, action) -> dm_env.TimeStep:
         if self._reset_next:
             return self.reset()
         raw, reward, done = self.mdp.step(int(action))
-        obs = np.minimum(raw, OBS_HIGH)
+        obs = np.minimum(raw, self._high)
         if done:
             self._reset_next = True
             return dm_env.truncation(reward, obs)
         return dm_env.transition(reward, obs)
 
     def observation_spec(self) -> specs.BoundedArray:
-        return specs.BoundedArray((len(OBS_NAMES),), np.float64, np.zeros(len(OBS_NAMES)), OBS_HIGH,
+        return specs.BoundedArray((len(self._high),), np.float64, np.zeros(len(self._high)), self._high,
                                   name="observation")
 
     def action_spec(self) -> specs.DiscreteArray:

@@ -3,7 +3,9 @@
 * **Decision point**: the start of each robot cycle.
 * **Observation** (10,), raw units (seconds, products):
   ``[CT, TCT, CCT, IT, CIT, SF, BC, shift_progress, weekday, shift]``, the
-  paper's seven plus time features (PAPER.md: "the ability to conceptualize time").
+  paper's seven plus time features (PAPER.md: "the ability to conceptualize time");
+  (11,) with ``rl.observe_next_break``, which appends ``next_break_s``, the seconds
+  to the next scheduled break (:func:`obs_names`).
 * **Actions** (``rl.action``):
 
   - ``speed_step`` (the paper's): 0 = decrease SF, 1 = no change, 2 = increase
@@ -62,10 +64,14 @@ from twin.control.base import Observation
 from twin.line.sim import CycleOutcome, Line
 from twin.robot.backends import RobotBackend
 
-__all__ = ["WorkCellMDP", "OBS_NAMES", "N_ACTIONS", "n_actions", "ActionMap", "observation_vector", "reward_of", "reward_range",
+__all__ = ["WorkCellMDP", "OBS_NAMES", "NEXT_BREAK", "LAYOUTS", "obs_names", "N_ACTIONS", "n_actions", "ActionMap", "observation_vector", "reward_of", "reward_range",
            "SEED_MAX", "check_seed", "check_count", "EpisodeOver"]
 
 OBS_NAMES = ("ct", "tct", "cct", "it", "cit", "sf", "bc", "shift_progress", "weekday", "shift")
+NEXT_BREAK = "next_break_s"
+"""The observation ``rl.observe_next_break`` appends: seconds to the next scheduled break."""
+LAYOUTS = (OBS_NAMES, OBS_NAMES + (NEXT_BREAK,))
+"""The observation layouts a policy may have."""
 N_ACTIONS = 3
 """Actions of the paper's ``speed_step`` MDP."""
 DECREASE, HOLD, INCREASE = 0, 1, 2
@@ -142,10 +148,15 @@ def check_count(value: object, flag: str, minimum: int = 1) -> int:
     return int(value)
 
 
-def observation_vector(obs: Observation) -> np.ndarray:
-    """The observation (10,) as float64, in :data:`OBS_NAMES` order."""
-    return np.array([obs.ct, obs.tct, obs.cct, obs.it, obs.cit, obs.sf, obs.bc,
-                     obs.shift_progress, obs.weekday, obs.shift], dtype=np.float64)
+def obs_names(cfg: TwinConfig) -> tuple[str, ...]:
+    """The config's observation layout: :data:`OBS_NAMES`, plus ``next_break_s`` with
+    ``rl.observe_next_break``."""
+    return OBS_NAMES + (NEXT_BREAK,) if cfg.rl.observe_next_break else OBS_NAMES
+
+
+def observation_vector(obs: Observation, names: tuple[str, ...] = OBS_NAMES) -> np.ndarray:
+    """The observation (len(names),) as float64, in ``names`` order (default :data:`OBS_NAMES`, (10,))."""
+    return np.array([getattr(obs, n) for n in names], dtype=np.float64)
 
 
 def reward_of(cfg: TwinConfig, seen: Observation, outcome: CycleOutcome) -> float:
@@ -195,6 +206,7 @@ class WorkCellMDP:
         self.episode = -1
         self.line: Line | None = None
         self.actions = ActionMap.of(cfg, getattr(backend, "table", None))
+        self.names = obs_names(cfg)
         self._first_weekday = WEEKDAYS.index(cfg.line.start_weekday)
         self._day_cfgs: dict[tuple[int, str], TwinConfig] = {}
 
@@ -217,7 +229,7 @@ class WorkCellMDP:
         self._seen = self.line.observe()
         self.speed = self.cfg.robot.initial_speed
         self.actions.reset()
-        return observation_vector(self._seen)
+        return observation_vector(self._seen, self.names)
 
     def speed_after(self, action: int) -> float:
         """The SF that ``action`` leads to now (``buffer_target``: it advances the
@@ -250,4 +262,4 @@ class WorkCellMDP:
         outcome = self.line.step(sf)
         reward = reward_of(self.cfg, self._seen, outcome)
         self._seen = self.line.observe()
-        return observation_vector(self._seen), reward, self.line.done
+        return observation_vector(self._seen, self.names), reward, self.line.done

@@ -26,7 +26,7 @@ from twin.config import TwinConfig, config_to_dict
 from twin.errors import TwinError
 from twin.io import check_output_dir, write_text_atomic
 from twin.progress import bar
-from twin.env.mdp import OBS_NAMES, WorkCellMDP, check_count, check_seed, n_actions
+from twin.env.mdp import WorkCellMDP, check_count, check_seed, n_actions, obs_names
 
 __all__ = ["gamma_reward", "grid", "random_dataset", "grid_min_size", "GAMMAS", "REWARDS"]
 
@@ -148,7 +148,7 @@ def random_dataset(cfg: TwinConfig, backend, size: int, seed: int) -> dict[str, 
     """``size`` transitions under uniformly random actions, raw observations."""
     mdp = WorkCellMDP(cfg, backend, seed)
     rng = np.random.default_rng(seed)
-    obs = np.zeros((size, len(OBS_NAMES)))
+    obs = np.zeros((size, len(obs_names(mdp.cfg))))
     nxt = np.zeros_like(obs)
     act = np.zeros(size, dtype=np.int64)
     rew = np.zeros(size)
@@ -175,11 +175,11 @@ def _fit_one(args) -> tuple[int, int, int, float, float]:
     dcfg = dataclasses.replace(cfg.dqn, hidden=(nodes,) * layers, lr=lr)
     n = len(data["actions"])
     split = n * 10 // 11  # train : test = 10 : 1
-    norm = MinMaxNormalizer(len(OBS_NAMES))
+    norm = MinMaxNormalizer(len(obs_names(cfg)))
     for x in data["obs"][:split]:
         norm.update(x)
     o, nx = norm(data["obs"]), norm(data["next_obs"])
-    agent = DQNAgent(dcfg, len(OBS_NAMES), n_actions(cfg))
+    agent = DQNAgent(dcfg, len(obs_names(cfg)), n_actions(cfg))
     rng = np.random.default_rng(seed)
     for _ in range(steps):
         idx = rng.integers(0, split, dcfg.batch_size)

@@ -57,7 +57,7 @@ from twin.dqn.checkpoint import (CHECKPOINT_FILE, CHECKPOINT_KIND, POLICY_FILE, 
                                  save_atomic)
 from twin.dqn.policy import check_norm_bounds, network_shapes
 from twin.tensorboard import EVENT_FILE, write_scalars
-from twin.env.mdp import OBS_NAMES, ActionMap, check_count, check_seed, n_actions
+from twin.env.mdp import ActionMap, check_count, check_seed, n_actions, obs_names
 from twin.dqn.normalize import MinMaxNormalizer
 from twin.experiments.plots import training_curves
 from twin.dqn.replay import ReplayBuffer
@@ -271,8 +271,8 @@ def check_checkpoint(ck: dict, path: Path) -> TwinConfig:
     if "envs" in ck:  # checkpoints before --envs played one copy
         f.integer(ck["envs"], "envs", 1, MAX_ENVS)
 
-    n_act = n_actions(stored)
-    shapes = network_shapes(stored.dqn.hidden, n_act)
+    n_act, n_obs = n_actions(stored), len(obs_names(stored))
+    shapes = network_shapes(stored.dqn.hidden, n_act, n_obs)
     agent = f.dict(f.get(ck, "agent"), "agent", ("online", "target", "adam_m", "adam_v", "train_steps"))
     for net in ("online", "target"):
         f.state_dict(agent[net], f"agent.{net}", shapes)
@@ -287,7 +287,7 @@ def check_checkpoint(ck: dict, path: Path) -> TwinConfig:
     rep = f.dict(f.get(ck, "replay"), "replay", ("obs", "next_obs", "actions", "rewards", "size", "pos"))
     n = f.integer(rep["size"], "replay.size", 0, cap)
     for key in ("obs", "next_obs"):
-        f.tensor(rep[key], f"replay.{key}", torch.float64, (n, len(OBS_NAMES)))
+        f.tensor(rep[key], f"replay.{key}", torch.float64, (n, n_obs))
     f.tensor(rep["rewards"], "replay.rewards", torch.float64, (n,))
     actions = f.tensor(rep["actions"], "replay.actions", torch.int64, (n,))
     f.check(not n or (0 <= int(actions.min()) and int(actions.max()) < n_act), "replay.actions",
@@ -298,7 +298,7 @@ def check_checkpoint(ck: dict, path: Path) -> TwinConfig:
         f.integer(rep["pos"], "replay.pos", 0, cap - 1)
 
     norm = f.dict(f.get(ck, "norm"), "norm", ("low", "high"))
-    check_norm_bounds(f, norm["low"], norm["high"], "norm.low", "norm.high")
+    check_norm_bounds(f, norm["low"], norm["high"], "norm.low", "norm.high", obs_names(stored))
 
     state = f.get(ck, "rng")
     try:
@@ -353,7 +353,7 @@ class _Auditor:
         self.cfg, self.seed = cfg, seed
         self.calibrated, self.physics = CalibratedBackend(cfg), PhysicsBackend(cfg)
         self.policy = PolicyController(agent.online, norm, ActionMap.of(cfg, self.calibrated.table), "training",
-                                       cfg.rl.action_repeat)
+                                       cfg.rl.action_repeat, obs_names(cfg))
 
     def __call__(self, episode: int) -> dict:
         import sys
@@ -373,7 +373,7 @@ class _Auditor:
 def policy_payload(agent: DQNAgent, norm: MinMaxNormalizer, cfg: TwinConfig) -> dict:
     return {
         "kind": POLICY_KIND,
-        "obs_names": list(OBS_NAMES),
+        "obs_names": list(obs_names(cfg)),
         "hidden": list(cfg.dqn.hidden),
         "n_actions": n_actions(cfg),
         "action": cfg.rl.action,
@@ -477,9 +477,10 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
     collector = make_envs(cfg, backend_name, seed, envs)
 
     # -- networks, memory, normaliser -------------------------------------------------
-    agent = DQNAgent(cfg.dqn, len(OBS_NAMES), n_actions(cfg))
-    replay = ReplayBuffer(cfg.dqn.replay_size, len(OBS_NAMES))
-    norm = MinMaxNormalizer(len(OBS_NAMES))
+    n_obs = len(obs_names(cfg))
+    agent = DQNAgent(cfg.dqn, n_obs, n_actions(cfg))
+    replay = ReplayBuffer(cfg.dqn.replay_size, n_obs)
+    norm = MinMaxNormalizer(n_obs)
     rows: list[dict] = []
     audits: dict[int, dict] = {}
     audit_on = cfg.rl.audit_every > 0 and backend_name == "calibrated"

@@ -25,6 +25,7 @@ classes of a scrapped product (";"-separated).
 
 from __future__ import annotations
 
+import bisect
 import csv
 import heapq
 import io
@@ -198,6 +199,7 @@ class Line:
         self._h_back_at = 0.0  # when the operator is back from the breaks taken so far
         self._h_away_s = 0.0  # break time since the operator became free
         self._breaks = self._break_windows()
+        self._break_starts = [start for start, _ in self._breaks]
         self._break_i = 0
         self._stoppages = self._draw_stoppages()
         self._stoppage_i = 0
@@ -342,10 +344,12 @@ class Line:
         delivered = self._totals(shift.index).delivered
         needed = self._target_per_shift - delivered
         tct = left / needed if needed >= 1.0 else self._ct
+        k = bisect.bisect_right(self._break_starts, t)
+        next_break = self._break_starts[k] if k < len(self._break_starts) else self.horizon
         return Observation(
             ct=self._ct, tct=tct, cct=self._cct, it=self._it, cit=self._cit, sf=self._sf,
             bc=len(self.buffer), shift_progress=(t - shift.start_s) / self.calendar.shift_s,
-            weekday=shift.weekday, shift=shift.shift, t=t,
+            weekday=shift.weekday, shift=shift.shift, t=t, next_break_s=max(next_break - t, 0.0),
         )
 
     def step(self, sf: float) -> CycleOutcome:
