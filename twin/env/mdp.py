@@ -28,18 +28,19 @@
   - scaled (eq. 3):   r = R / (1 + |TCT - CT| + |CCT - CT| + IT + X)  range (0, R]
   - cost:             r = G - C / rl.good_product_eur                   range (-inf, 1]
 
-  where, for ``cost``, G is 1 for a good product (0 for a scrapped one) and C the
-  cycle's cost in EUR at the ``[cost]`` prices: its energy, the robot's idle
-  (blocked or starved) and the operator's idle (starved) in the cycle, and the
-  scrapped material. Summed over a run, -sum(r) x good_product_eur is the run's
-  cost less the value of its good products; at a fixed output, maximising it is
-  minimising the cost per good product that ``twin evaluate`` reports.
-
   where X = w_errors * errors + w_energy * E: errors the cycle's defect
   classes (eq. 3's errors term; 0 for a good product), E the cycle's electrical
   energy [kJ] (the outcome's ``energy_j`` / 1000). With the defaults
   (``rl.w_errors`` 1, ``rl.w_energy_per_kj`` 0) a cycle without a defect is
   rewarded exactly as before the energy and defects existed.
+
+  For ``cost``, G is 1 for a good product (0 for a scrapped one) and C the
+  cycle's cost in EUR at the ``[cost]`` prices: its energy, the robot's blocked
+  time, the operator's starved time since the decision, and the scrapped
+  material. The robot's wait on an upstream stoppage is no cycle's choice, so it
+  is in no cycle's C. Summed over a run, sum(r) is the good products less the
+  run's cost over ``good_product_eur``; at a fixed output, maximising it is
+  minimising the cost per good product that ``twin evaluate`` reports.
 
 * **Decisions**: one per ``rl.action_repeat`` robot cycles (default 1: every
   cycle); a step holds its action for that many cycles and sums their rewards.
@@ -64,8 +65,8 @@ from twin.control.base import Observation
 from twin.line.sim import CycleOutcome, Line
 from twin.robot.backends import RobotBackend
 
-__all__ = ["WorkCellMDP", "OBS_NAMES", "NEXT_BREAK", "LAYOUTS", "obs_names", "N_ACTIONS", "n_actions", "ActionMap", "observation_vector", "reward_of", "reward_range",
-           "SEED_MAX", "check_seed", "check_count", "EpisodeOver"]
+__all__ = ["WorkCellMDP", "OBS_NAMES", "NEXT_BREAK", "LAYOUTS", "obs_names", "N_ACTIONS", "n_actions", "ActionMap",
+           "observation_vector", "reward_of", "reward_range", "SEED_MAX", "check_seed", "check_count", "EpisodeOver"]
 
 OBS_NAMES = ("ct", "tct", "cct", "it", "cit", "sf", "bc", "shift_progress", "weekday", "shift")
 NEXT_BREAK = "next_break_s"
