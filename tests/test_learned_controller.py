@@ -113,19 +113,14 @@ def test_a_config_extends_another_and_bad_chains_are_one_line_errors(tmp_path):
     realistic = load_config(REALISTIC)
     assert learner.line == realistic.line and learner.safety == realistic.safety
     assert learner.rl.action == "buffer_target" and realistic.rl.action == "speed_step"
-    (tmp_path / "a.toml").write_text('extends = "b.toml"\n')
     (tmp_path / "b.toml").write_text('extends = "a.toml"\n')
-    with pytest.raises(TwinError, match="extends back to it"):
-        load_config(tmp_path / "a.toml")
-    (tmp_path / "c.toml").write_text('extends = "missing.toml"\n')
-    with pytest.raises(TwinError, match="missing.toml.*is not a file"):
-        load_config(tmp_path / "c.toml")
-    (tmp_path / "d.toml").write_text('extends = 3\n')
-    with pytest.raises(TwinError, match="extends must be the path"):
-        load_config(tmp_path / "d.toml")
-    (tmp_path / "e.toml").write_text('[rl]\nbuffer_targets = [1.0]\n')
-    with pytest.raises(TwinError, match="give 2 to 16 buffer targets"):
-        load_config(tmp_path / "e.toml")
+    for name, text, message in [("a", 'extends = "b.toml"\n', "extends back to it"),
+                                ("c", 'extends = "missing.toml"\n', "missing.toml.*is not a file"),
+                                ("d", "extends = 3\n", "extends must be the path"),
+                                ("e", "[rl]\nbuffer_targets = [1.0]\n", "give 2 to 16 buffer targets")]:
+        (tmp_path / f"{name}.toml").write_text(text)
+        with pytest.raises(TwinError, match=message):
+            load_config(tmp_path / f"{name}.toml")
 
 
 def test_event_files_round_trip_and_damage_is_refused(tmp_path):
@@ -186,7 +181,7 @@ def test_a_feedback_told_the_breaks_empties_the_buffer_before_them(calibrated):
         line = Line(cfg, calibrated, np.random.default_rng(4), days=1, trace=True)
         line.run(FeedbackController(cfg, calibrated.table))
         rows = sorted(line.trace, key=lambda r: r.t_end_s)
-        starts = [s for s, _ in line._breaks]
+        starts = [s for s, _ in line.breaks]
         levels = [next((r.buffer_after for r in reversed(rows) if r.t_end_s <= s), 0) for s in starts]
         blocked = sum(r.idle_before_s for r in line.trace if r.station == "robot")
         return np.mean(levels), blocked, line.counters.scrapped
@@ -235,7 +230,7 @@ def test_the_next_break_observation_counts_down_to_each_break(tmp_path, calibrat
     assert env.observation_space.shape == (11,) and obs[-1] == pytest.approx(2 * 3600)
     mdp = WorkCellMDP(cfg, calibrated, seed=1)
     mdp.reset(0)
-    starts = [s for s, _ in mdp.line._breaks]
+    starts = [s for s, _ in mdp.line.breaks]
     done = False
     while not done:
         t = mdp.line.t_robot

@@ -45,7 +45,7 @@ def test_no_take_falls_in_a_break_and_every_break_is_taken_on_a_real_day() -> No
                 on_event=_check_invariants)
     line.run(StaticController())
     takes = [t for t, station, what in line.events if station == "human" and what == "take"]
-    breaks = line._breaks
+    breaks = line.breaks
     assert len(breaks) == 3 * 3
     for start, length in breaks:
         assert not [t for t in takes if start + 1e-6 < t < start + length - 1e-6]
@@ -65,7 +65,7 @@ def test_without_breaks_or_stoppages_a_run_draws_as_before(calibrated) -> None:
     cfg = load_config(PAPER_CONFIG)
     a = Line(cfg, calibrated, np.random.default_rng(5), days=1)
     a.run(StaticController())
-    assert a._stoppages == [] and a._breaks == []
+    assert a._stoppages == [] and a.breaks == []
     assert line_report(a)["totals"]["robot_starved_s"] == 0.0 == line_report(a)["totals"]["human_break_s"]
 
 

@@ -13,9 +13,10 @@ little-endian, with ``masked(crc) = ((crc >> 15) | (crc << 17)) + 0xa282ead8``
     Summary { repeated Value value = 1; }
     Value   { string tag = 1; float simple_value = 2; }
 
-:func:`write_scalars` writes a whole file at once, atomically (a run rewrites it
-from its metrics whenever it rewrites ``metrics.csv``, so a stopped run never
-leaves half a record); :func:`read_scalars` reads one back, checking every CRC.
+:class:`ScalarLog` (and :func:`write_scalars`, all at once) writes a whole file,
+atomically (a run rewrites it whenever it rewrites ``metrics.csv``, so a stopped
+run never leaves half a record, and encodes each point once); :func:`read_scalars`
+reads one back, checking every CRC.
 TensorBoard finds a file whose name holds ``tfevents`` (:data:`EVENT_FILE`):
 ``tensorboard --logdir RUN_DIR``.
 """
@@ -30,7 +31,7 @@ from pathlib import Path
 from twin.errors import TwinError
 from twin.io import write_bytes_atomic
 
-__all__ = ["EVENT_FILE", "crc32c", "encode_event", "write_scalars", "read_scalars"]
+__all__ = ["EVENT_FILE", "crc32c", "encode_event", "ScalarLog", "write_scalars", "read_scalars"]
 
 EVENT_FILE = "events.out.tfevents.twin"
 """The event file's name in a run folder."""
@@ -99,19 +100,40 @@ def _record(data: bytes) -> bytes:
     return length + struct.pack("<I", _masked(crc32c(length))) + data + struct.pack("<I", _masked(crc32c(data)))
 
 
+class ScalarLog:
+    """An event file that grows point by point and is rewritten whole, atomically, on
+    :meth:`flush`; each point is encoded (and its CRCs computed) once, so a run that
+    flushes after every episode pays for its new points only, not for the whole file.
+
+    Args:
+        path: the event file.
+        start_time: the version event's wall time [s since the epoch].
+    """
+
+    def __init__(self, path: str | Path, start_time: float) -> None:
+        self.path = Path(path)
+        self._chunks = [_record(encode_event(start_time, 0, file_version=FILE_VERSION))]
+
+    def add(self, step: int, wall_time: float, scalars: dict[str, float | None]) -> None:
+        """One event of ``scalars`` (tag -> value); a value that is None or not finite is
+        left out (TensorBoard would draw it as a gap anyway)."""
+        kept = {t: float(v) for t, v in scalars.items() if v is not None and math.isfinite(float(v))}
+        self._chunks.append(_record(encode_event(wall_time, step, kept)))
+
+    def flush(self) -> Path:
+        write_bytes_atomic(self.path, b"".join(self._chunks))
+        return self.path
+
+
 def write_scalars(path: str | Path, points: Iterable[tuple[int, float, dict[str, float]]],
                   start_time: float) -> Path:
     """Write the event file ``path`` atomically: the version event at ``start_time``
     [s since the epoch], then one event per ``(step, wall_time, {tag: value})`` of
-    ``points``; a value that is None or not finite is left out (TensorBoard would
-    draw it as a gap anyway)."""
-    chunks = [_record(encode_event(start_time, 0, file_version=FILE_VERSION))]
+    ``points`` (:meth:`ScalarLog.add`)."""
+    log = ScalarLog(path, start_time)
     for step, wall_time, scalars in points:
-        kept = {t: float(v) for t, v in scalars.items() if v is not None and math.isfinite(float(v))}
-        chunks.append(_record(encode_event(wall_time, step, kept)))
-    path = Path(path)
-    write_bytes_atomic(path, b"".join(chunks))
-    return path
+        log.add(step, wall_time, scalars)
+    return log.flush()
 
 
 def _read_varint(buf: bytes, i: int) -> tuple[int, int]:

@@ -32,6 +32,7 @@ from twin.env.mdp import WorkCellMDP, check_seed, n_actions, reward_range
 __all__ = ["GymWorkCell", "DmWorkCell", "OBS_HIGH"]
 
 OBS_HIGH = np.array([1e4, 1e5, 1e4, 1e5, 1e5, 3.0, 100.0, 1.0, 4.0, 2.0])
+"""Upper bounds (10,) of the observation: times [s], SF, products, fractions, indices."""
 NEXT_BREAK_HIGH = 1e7
 """Upper bound of ``next_break_s`` [s] (a run of 260 working days is 2.2e7 s; beyond a
 break-free run's first 116 days the value is clipped)."""
@@ -40,7 +41,6 @@ break-free run's first 116 days the value is clipped)."""
 def obs_high(mdp: WorkCellMDP) -> np.ndarray:
     """The observation space's upper bounds for the MDP's layout."""
     return OBS_HIGH if len(mdp.names) == len(OBS_HIGH) else np.append(OBS_HIGH, NEXT_BREAK_HIGH)
-"""Upper bounds (10,) of the observation: times [s], SF, products, fractions, indices."""
 
 
 def _make_mdp(config: TwinConfig | str | Path | None, backend: str, seed: int) -> WorkCellMDP:

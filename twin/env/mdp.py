@@ -163,10 +163,6 @@ def observation_vector(obs: Observation, names: tuple[str, ...] = OBS_NAMES) -> 
 def reward_of(cfg: TwinConfig, seen: Observation, outcome: CycleOutcome) -> float:
     """The configured reward of one cycle (module docstring)."""
     rl = cfg.rl
-    u = rl.time_unit_s
-    d_target = abs(seen.tct - outcome.ct) / u
-    d_collab = abs(seen.cct - outcome.ct) / u
-    idle = (outcome.it + outcome.cit) / u
     if rl.reward == "cost":
         price = cfg.cost
         eur = (outcome.energy_j / 3.6e6 * price.energy_eur_per_kwh
@@ -174,6 +170,10 @@ def reward_of(cfg: TwinConfig, seen: Observation, outcome: CycleOutcome) -> floa
                + outcome.cit / 3600.0 * price.operator_idle_eur_per_h
                + (price.scrap_eur_per_part if outcome.scrapped else 0.0))
         return (0.0 if outcome.scrapped else 1.0) - eur / rl.good_product_eur
+    u = rl.time_unit_s
+    d_target = abs(seen.tct - outcome.ct) / u
+    d_collab = abs(seen.cct - outcome.ct) / u
+    idle = (outcome.it + outcome.cit) / u
     costs = rl.w_errors * len(outcome.defects) + rl.w_energy_per_kj * outcome.energy_j / 1000.0
     if rl.reward == "penalty":
         return rl.reward_base - (d_target + d_collab) - idle - costs
@@ -237,7 +237,7 @@ class WorkCellMDP:
         feedback's CT estimate, so call it once per cycle, as :meth:`step` does)."""
         if not 0 <= int(action) < self.actions.n:
             raise TwinError(f"action {action!r} is outside 0 .. {self.actions.n - 1}")
-        return self.actions.speed(action, dataclasses.replace(self._seen, sf=self.speed))
+        return self.actions.speed(action, self._seen)  # the observation's sf is self.speed, the last cycle's
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool]:
         """Apply ``action`` for ``rl.action_repeat`` robot cycles (fewer if the episode

@@ -325,7 +325,7 @@ def plot_day(cfg: TwinConfig, backend_name: str, policies: list[str], directory:
         label = Path(name).name if "/" in name else name
         axes[0].step([r.t_start_s / 3600 for r in robot], [r.speed_factor for r in robot], where="post", label=label)
         axes[1].step([r.t_end_s / 3600 for r in rows], [r.buffer_after for r in rows], where="post", label=label)
-    for start, length in Line(cfg, backend, np.random.default_rng(seed), days=1, trace=False)._breaks:
+    for start, length in line.breaks:  # the same schedule under every policy
         for ax in axes:
             ax.axvspan(start / 3600, (start + length) / 3600, color="0.85", lw=0)
     axes[0].set_ylabel("speed factor")

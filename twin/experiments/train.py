@@ -56,7 +56,7 @@ from twin.dqn.agent import DQNAgent
 from twin.dqn.checkpoint import (CHECKPOINT_FILE, CHECKPOINT_KIND, POLICY_FILE, POLICY_KIND, Fields, load_checked,
                                  save_atomic)
 from twin.dqn.policy import check_norm_bounds, network_shapes
-from twin.tensorboard import EVENT_FILE, write_scalars
+from twin.tensorboard import EVENT_FILE, ScalarLog
 from twin.env.mdp import ActionMap, check_count, check_seed, n_actions, obs_names
 from twin.dqn.normalize import MinMaxNormalizer
 from twin.experiments.plots import training_curves
@@ -111,23 +111,29 @@ def _write_metrics(path: Path, rows: list[dict], audits: dict | None = None) -> 
     write_text_atomic(path, buf.getvalue())
 
 
-def _write_events(path: Path, rows: list[dict], audits: dict | None, start_time: float) -> None:
-    """The TensorBoard event file (:mod:`twin.tensorboard`) of the same metrics: per
+class _Events:
+    """The run's TensorBoard event file (:mod:`twin.tensorboard`) of the same metrics: per
     episode (the step) ``train/score``, ``train/products``, ``train/idle_s`` (robot +
     operator) and each of them, ``train/energy_kwh``, ``train/defects``,
     ``train/epsilon``, ``train/loss``, and with audits ``audit/<drift>``; wall time
-    ``start_time`` + the episodes' ``wall_s`` so far."""
-    points, clock = [], start_time
-    for r in rows:
-        clock += r["wall_s"]
-        scalars = {f"train/{k}": r[k] for k in ("score", "products", "robot_idle_s", "human_idle_s", "energy_kwh",
-                                                 "defects", "epsilon", "loss")}
-        scalars["train/idle_s"] = r["robot_idle_s"] + r["human_idle_s"]
-        found = (audits or {}).get(int(r["episode"]))
-        if found:
-            scalars.update({f"audit/{k.removeprefix('audit_')}": v for k, v in found.items()})
-        points.append((int(r["episode"]), clock, scalars))
-    write_scalars(path, points, start_time)
+    ``start_time`` + the episodes' ``wall_s`` so far. Rows are only ever appended (an
+    episode's audit comes in the round its row does), so each is encoded once."""
+
+    def __init__(self, path: Path, start_time: float) -> None:
+        self.log, self.clock, self.done = ScalarLog(path, start_time), start_time, 0
+
+    def write(self, rows: list[dict], audits: dict | None) -> None:
+        for r in rows[self.done:]:
+            self.clock += r["wall_s"]
+            scalars = {f"train/{k}": r[k] for k in ("score", "products", "robot_idle_s", "human_idle_s",
+                                                     "energy_kwh", "defects", "epsilon", "loss")}
+            scalars["train/idle_s"] = r["robot_idle_s"] + r["human_idle_s"]
+            found = (audits or {}).get(int(r["episode"]))
+            if found:
+                scalars.update({f"audit/{k.removeprefix('audit_')}": v for k, v in found.items()})
+            self.log.add(int(r["episode"]), self.clock, scalars)
+        self.done = len(rows)
+        self.log.flush()
 
 
 def _started(out: Path) -> float:
@@ -510,9 +516,13 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
                     (out / name).unlink()
         write_text_atomic(out / "config.toml", config_to_toml(cfg))
         write_text_atomic(out / "run.json", _run_json(seed, backend_name, episodes))
-    started = _started(out)
-    _write_metrics(out / "metrics.csv", rows, audits if audit_on else None)
-    _write_events(out / EVENT_FILE, rows, audits if audit_on else None, started)
+    events = _Events(out / EVENT_FILE, _started(out))
+
+    def write_logs() -> None:
+        _write_metrics(out / "metrics.csv", rows, audits if audit_on else None)
+        events.write(rows, audits if audit_on else None)
+
+    write_logs()
     auditor = _Auditor(cfg, seed, agent, norm) if audit_on else None
 
     def checkpoint(next_episode: int) -> None:
@@ -589,8 +599,7 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
                     for k in sorted(score):
                         if (first + k + 1) % cfg.rl.audit_every == 0:
                             audits[first + k] = auditor(first + k)
-                _write_metrics(out / "metrics.csv", rows, audits if audit_on else None)
-                _write_events(out / EVENT_FILE, rows, audits if audit_on else None, started)
+                write_logs()
                 done_before, first = first, first + len(score)
                 last = first == episodes
                 if first // cfg.dqn.checkpoint_every > done_before // cfg.dqn.checkpoint_every or last:

@@ -213,6 +213,11 @@ class Line:
         if hasattr(self.backend, "human_feed"):
             self.backend.human_feed = self._human_until
 
+    @property
+    def breaks(self) -> list[tuple[float, float]]:
+        """(start [s], length [s]) of every scheduled break in the run, in order."""
+        return self._breaks
+
     def _break_windows(self) -> list[tuple[float, float]]:
         """(start [s], length [s]) of every scheduled break in the run, in order."""
         line = self.cfg.line
