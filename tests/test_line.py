@@ -42,12 +42,26 @@ class FixedBackend:
     window_edge_sf = 3.0
 
 
-def _hand_config(capacity=2, human_ct=100.0, shift_s=120.0):
+_HAND_EVENTS = [
+    (0, "robot", "start"), (40, "robot", "deliver"), (40, "human", "take"), (40, "robot", "start"),
+    (80, "robot", "deliver"), (80, "robot", "start"), (120, "robot", "deliver"), (120, "robot", "start"),
+    (140, "human", "done"), (140, "human", "take"), (160, "robot", "deliver"), (160, "robot", "start"),
+    (190, "robot", "blocked"), (240, "human", "done"), (240, "human", "take"), (250, "robot", "deliver"),
+    (250, "robot", "start"), (280, "robot", "blocked"), (340, "human", "done"), (340, "human", "take"),
+    (350, "robot", "deliver"), (350, "robot", "start"),
+]
+"""The hand-checked case's events: robot 30 s + 10 s place, human 100 s, buffer of 2, 360 s."""
+
+
+def _hand_config(capacity=2, human_ct=100.0, shift_s=120.0, safety="off"):
+    """A hand-checkable line; by default without the operator in the cell (the paper's
+    take: a slot is free the moment the operator takes its product)."""
     operator = {"base_ct_s": human_ct, "fatigue_end": 1.0, "shift_modifiers": [1, 1, 1],
                 "weekday_modifiers": [1, 1, 1, 1, 1]}
     return load_config(overrides={
         "line": {"buffer_capacity": capacity, "shift_hours": shift_s / 3600.0},
         "operators": [dict(operator, id=k) for k in (1, 2, 3)],
+        "safety": {"mode": safety},
     })
 
 
@@ -56,14 +70,7 @@ def test_whole_event_trace_of_a_small_hand_checked_case():
     line = Line(_hand_config(), FixedBackend(30.0, 10.0), np.random.default_rng(0), events=True)
     line.run(StaticController())
     R, H = "robot", "human"
-    assert line.events == [
-        (0, R, "start"), (40, R, "deliver"), (40, H, "take"), (40, R, "start"),
-        (80, R, "deliver"), (80, R, "start"), (120, R, "deliver"), (120, R, "start"),
-        (140, H, "done"), (140, H, "take"), (160, R, "deliver"), (160, R, "start"),
-        (190, R, "blocked"), (240, H, "done"), (240, H, "take"), (250, R, "deliver"),
-        (250, R, "start"), (280, R, "blocked"), (340, H, "done"), (340, H, "take"),
-        (350, R, "deliver"), (350, R, "start"),
-    ]
+    assert line.events == _HAND_EVENTS
     fields = ("t_start_s", "t_end_s", "cycle_time_s", "idle_before_s", "buffer_after", "product_id")
     robot = [tuple(getattr(r, f) for f in fields) for r in line.trace if r.station == R]
     human = [tuple(getattr(r, f) for f in fields) for r in line.trace if r.station == H]
@@ -76,6 +83,20 @@ def test_whole_event_trace_of_a_small_hand_checked_case():
     # Shift attribution by start time: 120 s shifts.
     shifts = [(r.shift, r.station) for r in line.trace]
     assert ("am", R) in shifts and ("midday", R) in shifts and ("pm", R) in shifts
+
+
+def test_with_the_operator_in_the_cell_a_slot_is_free_only_once_the_hand_has_its_product_out():
+    """The same case with safety on: the reach is 8 s (share 0.08 of 100 s), so a blocked robot
+    places into the slot just emptied 8 s after the take, not at it."""
+    line = Line(_hand_config(safety="ssm"), FixedBackend(30.0, 10.0), np.random.default_rng(0), events=True)
+    line.run(StaticController())
+    R = "robot"
+    # The same events, except that from the first blocked place on every robot event is 8 s later.
+    assert line.events == [(t + 8 if station == R and t >= 250 else t, station, what)
+                           for t, station, what in _HAND_EVENTS]
+    robot = [(r.t_start_s, r.t_end_s, r.idle_before_s) for r in line.trace if r.station == R]
+    assert robot[-2:] == [(160, 258, 58), (258, 358, 60)]
+    assert line_report(line)["totals"]["robot_idle_s"] == 118
 
 
 def _check_invariants(line):
@@ -200,7 +221,8 @@ def test_simulate_json_and_trace_agree(tmp_path):
             assert set(s) == {"shift", "operator", "products", "scrapped", "robot_idle_s", "human_idle_s",
                               "robot_starved_s", "human_break_s", "mean_robot_ct_s", "mean_human_ct_s", "good_products", "energy_kwh",
                               "energy_per_good_product_wh", "defects", "first_pass_yield", "oee",
-                              "safety_slowdown_s", "protective_stops", "slowed_cycles", "min_separation_m"}
+                              "safety_slowdown_s", "protective_stops", "slowed_cycles", "min_separation_m",
+                              "operator_wait_s"}
             assert set(s["oee"]) == {"availability", "performance", "quality", "oee"}
             assert s["oee"]["oee"] == pytest.approx(s["oee"]["availability"] * s["oee"]["performance"]
                                                     * s["oee"]["quality"])

@@ -83,3 +83,32 @@ def test_the_hand_reaches_every_buffer_slot_and_the_outfeed(scene):
     op.apply(d, 50.0 * (1.0 - shares.return_share))
     mujoco.mj_kinematics(m, d)
     assert np.linalg.norm(_hand(m, d, "r") - (m.site("outfeed").pos + [0, 0, 0.06])) < 0.01
+
+
+def test_giving_way_retraces_the_reach_waits_at_rest_and_ends_the_cycle_later_by_as_much(scene):
+    m, d, op = scene
+    op.clear()
+    slot = m.site(names.buffer_slot_site(2)).pos.copy()
+    op.schedule(HumanCycle(10.0, 50.0, slot, 5))  # reach: 4 s (share 0.08)
+
+    def hand(t):
+        op.apply(d, t)
+        mujoco.mj_kinematics(m, d)
+        return _hand(m, d, "r")
+
+    rest, at_1s, at_3s = hand(9.0), hand(11.0), hand(13.0)
+    op.withdraw(13.0)  # 3 s into the reach
+    assert op.giving_way(14.0) and op.phase_at(15.0)[0] == "reach"
+    # Backwards along the same path: 2 s after the withdrawal the hand is where it was 1 s into the reach.
+    assert np.linalg.norm(hand(15.0) - at_1s) < 1e-9
+    assert np.linalg.norm(hand(16.0) - rest) < 1e-9 and np.linalg.norm(hand(20.0) - rest) < 1e-9  # waits at rest
+    assert op.wait_s(20.0) == (10.0, pytest.approx(10.0))  # 3 s out, 3 s back, 4 s waiting
+    assert op.cycle_at(1000.0) is not None  # while it waits, the cycle's end is open
+    op.resume(20.0)
+    assert not op.giving_way(20.5)
+    assert np.linalg.norm(hand(23.0) - at_3s) < 1e-9  # the reach begun again from rest
+    assert op.lost_s(0, 30.0) == pytest.approx(10.0) and op.lost_s(0, 100.0) == pytest.approx(10.0)
+    assert op.cycle_at(69.9) is not None and op.cycle_at(70.1) is None  # 50 s of motion + 10 s given way
+    assert np.linalg.norm(hand(70.1) - rest) < 1e-9
+    with pytest.raises(ValueError, match="no operator cycle runs"):
+        op.withdraw(80.0)

@@ -158,10 +158,10 @@ def test_the_shared_zone_takes_the_colour_of_the_safety_mode_and_the_hud_names_i
     assert np.allclose(model.geom_rgba[zone], ZONE_DEFAULT_RGBA)  # the physics' model keeps its own
     with pytest.raises(TwinError, match="safety mode 'fast'"):
         OffscreenRenderer(model, 32, 32, VIDEO, safety_mode="fast")
-    assert rec.safety_mode == cfg.safety.mode == "off"
-    assert "safety: off" in hud_lines(rec.hud(0, 0, Calendar(cfg.line)))
-    ssm = dataclasses.replace(rec, cfg=load_config(overrides={"safety": {"mode": "ssm"}}))
-    assert ssm.safety_mode == "ssm" and "safety: ssm" in hud_lines(ssm.hud(0, 0, Calendar(cfg.line)))
+    assert rec.safety_mode == cfg.safety.mode == "ssm"  # the default
+    assert "safety: ssm" in hud_lines(rec.hud(0, 0, Calendar(cfg.line)))
+    off = dataclasses.replace(rec, cfg=load_config(overrides={"safety": {"mode": "off"}}))
+    assert off.safety_mode == "off" and "safety: off" in hud_lines(off.hud(0, 0, Calendar(cfg.line)))
 
 
 def test_a_still_shows_the_operator_at_rest_without_changing_the_cell():

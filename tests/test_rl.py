@@ -176,8 +176,10 @@ def test_a_policy_directory_refuses_unsafe_pickles(tmp_path):
 
 
 def test_the_shipped_policy_simulates_and_evaluates_from_a_fresh_checkout():
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "simulate", "--policy", "policies/dqn", "--json"],
-                          capture_output=True, text=True, check=True)
+    # Under the config it was trained for: the paper's line, robot alone (the default config's SSM
+    # nudges its cycle times, and this DQN, trained without a process window, then speeds up past it).
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "simulate", "--config", "twin/configs/paper.toml",
+                           "--policy", "policies/dqn", "--json"], capture_output=True, text=True, check=True)
     sim = json.loads(proc.stdout)
     assert sim["totals"]["products"] > 1500
     proc = subprocess.run([sys.executable, "-m", "twin.cli", "evaluate", "--config", "twin/configs/paper.toml",

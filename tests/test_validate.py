@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import subprocess
+from pathlib import Path
 import sys
 from datetime import datetime, timedelta
 
@@ -20,11 +21,21 @@ from twin.validate.calibrate import calibrate
 from twin.validate.compare import conditions, validate
 from twin.validate.logs import read_log
 
+
+ROBOT_ALONE = Path(__file__).parent / "configs" / "robot_alone.toml"
+"""The validation tests' line: the robot alone, without the safety function (their logs
+come from it; with a mode on, every fitted config would cost a slowdown sweep)."""
+
+
+def _cfg(path=None, overrides=None):
+    """The config at ``path`` (default: the default config) with the robot alone."""
+    return load_config(path, overrides={"safety": {"mode": "off"}, **(overrides or {})})
+
 MONDAY = datetime(2026, 3, 2, 6, 0, 0)  # a Monday, the AM shift starting at 06:00
 
 
 def _twin_rows(calibrated, days=2, seed=0, cfg=None):
-    cfg = cfg or load_config()
+    cfg = cfg or _cfg()
     line = Line(cfg, calibrated, np.random.default_rng(seed), days=days)
     line.run(StaticController())
     rows = []
@@ -163,14 +174,14 @@ def test_calibration_recovers_a_physically_slower_robot_within_1_percent(tmp_pat
 
 
 def test_calibrating_on_a_biased_log_makes_it_validate(tmp_path, calibrated):
-    cfg = load_config()
+    cfg = _cfg()
     # The real line: robot 6 % slower, operator 2 at 50 s instead of 45 s.
     ops = tuple(dataclasses.replace(op, base_ct_s=50.0) if op.id == 2 else op for op in cfg.operators)
     _, rows = _twin_rows(calibrated, days=5, cfg=dataclasses.replace(cfg, operators=ops))
     path = _write_cycles(tmp_path / "real.csv", _slow_robot(rows, 1.06))
     assert not _run(path, cfg)["pass"]
     out = tmp_path / "fitted.toml"
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "calibrate", "--log", str(path), "--out", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "calibrate", "--config", str(ROBOT_ALONE), "--log", str(path), "--out", str(out)],
                           capture_output=True, text=True, check=True)
     assert "robot.time_scale" in proc.stdout and "+-" in proc.stdout
     fitted = load_config(out)
@@ -206,7 +217,7 @@ def test_bad_logs_give_messages_naming_the_line_and_column(tmp_path, text, messa
 def test_a_station_that_never_appears_is_reported(tmp_path, calibrated):
     cfg, rows = _twin_rows(calibrated, days=1)
     path = _write_cycles(tmp_path / "log.csv", rows)
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--log", str(path),
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--config", str(ROBOT_ALONE), "--log", str(path),
                            "--station-map", "robot=cell1,human=human"], capture_output=True, text=True)
     assert proc.returncode == 2 and "no cycles for station 'cell1'" in proc.stderr
     assert proc.stderr.count("\n") == 1
@@ -215,7 +226,7 @@ def test_a_station_that_never_appears_is_reported(tmp_path, calibrated):
 def test_validate_json_schema_and_plots(tmp_path, calibrated):
     cfg, rows = _twin_rows(calibrated, days=1)
     path = _write_cycles(tmp_path / "log.csv", rows)
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--log", str(path), "--json",
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--config", str(ROBOT_ALONE), "--log", str(path), "--json",
                            "--plots", str(tmp_path / "plots")], capture_output=True, text=True, check=True)
     out = json.loads(proc.stdout)
     assert {"stations", "takt", "pass"} <= set(out)

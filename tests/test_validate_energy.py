@@ -5,6 +5,7 @@ import csv
 import dataclasses
 import json
 import subprocess
+from pathlib import Path
 import sys
 
 import numpy as np
@@ -20,6 +21,16 @@ from twin.validate import parse_station_map, robot_time_model
 from twin.validate.calibrate import calibrate
 from twin.validate.compare import conditions, validate
 from twin.validate.logs import read_log
+
+
+ROBOT_ALONE = Path(__file__).parent / "configs" / "robot_alone.toml"
+"""The validation tests' line: the robot alone, without the safety function (their logs
+come from it; with a mode on, every fitted config would cost a slowdown sweep)."""
+
+
+def _cfg(path=None, overrides=None):
+    """The config at ``path`` (default: the default config) with the robot alone."""
+    return load_config(path, overrides={"safety": {"mode": "off"}, **(overrides or {})})
 
 TRUE_STANDBY_W, TRUE_EFFICIENCY = 80.0, 0.8
 SPEEDS = (0.6, 0.8, 1.0, 1.2)
@@ -47,7 +58,7 @@ def _metered_trace(tmp_path, calibrated, standby_w=TRUE_STANDBY_W, efficiency=TR
                    speeds=SPEEDS, seed=3, name="trace.csv"):
     """A twin trace (energy_j [J], blocked waits in idle_before_s) of a line whose cell draws
     ``standby_w`` and whose drives are ``efficiency`` efficient; and the line."""
-    real = _energy_cfg(load_config(), standby_w, efficiency)
+    real = _energy_cfg(_cfg(), standby_w, efficiency)
     line = Line(real, CalibratedBackend(real, table=calibrated.table), np.random.default_rng(seed), days=days)
     line.run(_cycling(speeds) if len(speeds) > 1 else StaticController(speeds[0]))
     path = tmp_path / name
@@ -98,7 +109,7 @@ def _calibrate(path, cfg):
 def test_validate_finds_no_energy_bias_under_the_config_that_made_the_log_and_a_clear_one_under_the_default(
         tmp_path, calibrated):
     path = _as_wh(*_metered_trace(tmp_path, calibrated)[:1], tmp_path / "meter.csv")
-    matching, _ = _validate(path, _energy_cfg(load_config(), TRUE_STANDBY_W, TRUE_EFFICIENCY))
+    matching, _ = _validate(path, _energy_cfg(_cfg(), TRUE_STANDBY_W, TRUE_EFFICIENCY))
     e = matching["energy"]
     robot_rows = e["robot_rows"]
     assert e["unit"] == "Wh" and e["column"] == "energy_wh" and e["compared"] == robot_rows > 1000
@@ -108,7 +119,7 @@ def test_validate_finds_no_energy_bias_under_the_config_that_made_the_log_and_a_
     assert 1.0 < s["real_mean_wh"] < 2.0  # about 1.5 Wh a cycle of 57 s at 80 W standby
     assert matching["pass"]
 
-    default, _ = _validate(path, load_config())  # 60 W standby, 90 % efficient drives
+    default, _ = _validate(path, _cfg())  # 60 W standby, 90 % efficient drives
     s = default["energy"]["stations"]["robot"]
     assert s["bias_pct"] < -15.0 and not s["pass"] and s["ks"] > 0.3
     assert all(st["pass"] for st in default["stations"].values())  # the cycle times still agree ...
@@ -121,7 +132,7 @@ def test_cycle_times_are_the_same_with_or_without_an_energy_column(tmp_path, cal
     k = rows[0].index("energy_j")
     bare = tmp_path / "bare.csv"
     bare.write_text("\n".join(",".join(c for i, c in enumerate(r) if i != k) for r in rows) + "\n")
-    cfg = load_config()
+    cfg = _cfg()
     with_energy, samples_e = _validate(path, cfg)
     without, samples = _validate(bare, cfg)
     assert with_energy["stations"] == without["stations"]
@@ -137,15 +148,15 @@ def test_rows_without_a_reading_and_readings_of_other_stations_are_counted(tmp_p
     path = _as_wh(trace, tmp_path / "meter.csv", blank=set(range(0, 100, 2)), human_reading=0.5)
     log = read_log(path, progress=False)
     assert np.isfinite(log.energy_j[log.rows_of("human")]).sum() == 1
-    result, _ = _validate(path, _energy_cfg(load_config(), TRUE_STANDBY_W, TRUE_EFFICIENCY))
+    result, _ = _validate(path, _energy_cfg(_cfg(), TRUE_STANDBY_W, TRUE_EFFICIENCY))
     e = result["energy"]
     assert e["robot_rows_without_energy"] == 50 and e["compared"] == e["robot_rows"] - 50
     assert e["stations"]["robot"]["n"] == e["compared"] and e["readings_of_other_stations"] == 1
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--log", str(path)], capture_output=True,
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--config", str(ROBOT_ALONE), "--log", str(path)], capture_output=True,
                           text=True)
     assert f"{e['compared']} of {e['robot_rows']} robot rows compared, 50 without a reading" in proc.stdout
     assert "1 readings of other stations not compared" in proc.stdout
-    _, fits, notes = _calibrate(path, load_config())
+    _, fits, notes = _calibrate(path, _cfg())
     assert fits["energy.standby_w"].n == e["compared"]
     assert any(f"fitted to the {e['compared']} of {e['robot_rows']} robot rows with a reading (50 without)" in n
                for n in notes)
@@ -157,13 +168,13 @@ def test_calibrate_recovers_standby_power_and_drive_efficiency_and_the_fitted_co
                                                                                                 calibrated):
     path = _as_wh(*_metered_trace(tmp_path, calibrated)[:1], tmp_path / "meter.csv")
     out = tmp_path / "fitted.toml"
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "calibrate", "--log", str(path), "--out", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "calibrate", "--config", str(ROBOT_ALONE), "--log", str(path), "--out", str(out)],
                           capture_output=True, text=True, check=True)
     assert "energy.standby_w" in proc.stdout and "energy.drive_efficiency" in proc.stdout
     fitted = load_config(out)
     assert fitted.energy.standby_w == pytest.approx(TRUE_STANDBY_W, rel=0.01)
     assert fitted.energy.drive_efficiency == pytest.approx(TRUE_EFFICIENCY, rel=0.03)
-    _, fits, _ = _calibrate(path, load_config())
+    _, fits, _ = _calibrate(path, _cfg())
     eta = fits["energy.drive_efficiency"]
     assert 0 < eta.stderr < 0.02 and abs(eta.value - TRUE_EFFICIENCY) < 3 * eta.stderr + 1e-3
     assert 0 < fits["energy.standby_w"].stderr < 0.1
@@ -180,7 +191,7 @@ def test_one_speed_factor_keeps_the_efficiency_and_fits_standby_alone(tmp_path, 
     # Only the robot's cycles without a blocked wait: at one speed factor, all alike to the twin.
     path = _as_wh(trace, tmp_path / "meter.csv",
                   keep=lambda r: r["station"] != "robot" or float(r["idle_before_s"]) == 0.0)
-    cfg = load_config()
+    cfg = _cfg()
     fitted, fits, notes = _calibrate(path, cfg)
     assert "energy.drive_efficiency" not in fits and fitted.energy.drive_efficiency == cfg.energy.drive_efficiency
     # standby absorbs the drives' efficiency loss it cannot tell apart: within 0.5 % here
@@ -194,17 +205,17 @@ def test_a_fit_outside_the_config_bounds_is_refused_in_one_line(tmp_path, calibr
     path = _as_wh(*_metered_trace(tmp_path, calibrated, standby_w=60.0, efficiency=1.5)[:1], tmp_path / "m.csv")
     with pytest.raises(TwinError, match=r"energy\.drive_efficiency = 1\.5\d* .*outside the config's bounds "
                                         r"\[0\.05, 1\]") as info:
-        _calibrate(path, load_config())
+        _calibrate(path, _cfg())
     assert "\n" not in str(info.value) and "leave it out to calibrate the rest" in str(info.value)
     out = tmp_path / "fitted.toml"
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "calibrate", "--log", str(path), "--out", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "calibrate", "--config", str(ROBOT_ALONE), "--log", str(path), "--out", str(out)],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "outside the config's bounds" in proc.stderr
     assert not out.exists()
 
 
 def test_the_expected_parts_are_the_mean_of_the_table_draws(calibrated):
-    cfg = load_config()
+    cfg = _cfg()
     model, _ = robot_time_model(cfg)
     speeds = np.array([0.55, 1.0, 1.22, 1.27, 2.5])  # 1.22 .. 1.3: part of the cycles scrapped
     exact = model.mean_parts(speeds)
@@ -251,7 +262,7 @@ def test_bad_energy_cells_give_one_line_errors_naming_the_line_and_column(tmp_pa
 def test_a_bad_energy_cell_fails_validate_with_exit_2_and_one_line(tmp_path):
     path = tmp_path / "bad.csv"
     path.write_text(HEAD + "human,50,90,\nrobot,50,100,-1\n")
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--log", str(path)], capture_output=True,
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--config", str(ROBOT_ALONE), "--log", str(path)], capture_output=True,
                           text=True)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1
     assert proc.stderr.startswith("twin: error: log ") and "line 4, column energy_wh: -1 is negative" in proc.stderr

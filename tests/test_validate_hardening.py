@@ -27,6 +27,16 @@ from twin.validate.calibrate import Fit, calibrate
 from twin.validate.compare import conditions, ks_distance, replay_human, validate
 from twin.validate.logs import MAX_LOG_SPAN_S, read_log, stoppage_threshold
 
+
+ROBOT_ALONE = Path(__file__).parent / "configs" / "robot_alone.toml"
+"""The validation tests' line: the robot alone, without the safety function (their logs
+come from it; with a mode on, every fitted config would cost a slowdown sweep)."""
+
+
+def _cfg(path=None, overrides=None):
+    """The config at ``path`` (default: the default config) with the robot alone."""
+    return load_config(path, overrides={"safety": {"mode": "off"}, **(overrides or {})})
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -103,7 +113,7 @@ def test_bad_numbers_and_times_give_one_line_errors_naming_line_and_column(tmp_p
 def test_a_nan_timestamp_fails_at_once_instead_of_simulating_forever(tmp_path):
     # Today's bug: the span became NaN and the line simulation never ended.
     path = _write(tmp_path, "station,timestamp\nrobot,10\nrobot,nan\nhuman,30\nhuman,80\n")
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--log", str(path)], capture_output=True,
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--config", str(ROBOT_ALONE), "--log", str(path)], capture_output=True,
                           text=True, timeout=120, check=False)
     assert proc.returncode == 2
     assert proc.stderr.startswith("twin: error: log ") and "line 3, column timestamp" in proc.stderr
@@ -147,7 +157,7 @@ MODELS = [
 
 @pytest.mark.parametrize("human", MODELS, ids=lambda h: "-".join(f"{v}" for v in h.values()))
 def test_the_twins_own_trace_validates_with_each_fatigue_model(tmp_path, calibrated, human):
-    cfg = load_config(overrides={"human": human})
+    cfg = _cfg(overrides={"human": human})
     path, _ = _trace(tmp_path, calibrated, cfg, days=3)
     result = _validate(path, cfg)
     assert result["format"] == "cycles" and result["pass"], result["stations"]
@@ -157,7 +167,7 @@ def test_the_twins_own_trace_validates_with_each_fatigue_model(tmp_path, calibra
 
 def test_validation_replays_the_line_s_own_human_cycle_times(tmp_path, calibrated):
     # No variability: the replay through HumanStation.work_cycle gives back every human cycle of the line.
-    cfg = load_config(overrides={"human": {"fatigue_model": "recovery"}})
+    cfg = _cfg(overrides={"human": {"fatigue_model": "recovery"}})
     path, _ = _trace(tmp_path, calibrated, cfg, days=1)
     log = read_log(path, progress=False)
     cond = conditions(log, cfg)
@@ -170,7 +180,7 @@ def test_validation_replays_the_line_s_own_human_cycle_times(tmp_path, calibrate
 def test_start_cycle_is_work_cycle_with_the_slot(calibrated):
     from twin.human.calendar import Calendar
 
-    cfg = load_config(overrides={"human": {"fatigue_model": "recovery", "variability_cv": 0.1}})
+    cfg = _cfg(overrides={"human": {"fatigue_model": "recovery", "variability_cv": 0.1}})
     slot = Calendar(cfg.line).shift(4)
     a, b = HumanStation(cfg), HumanStation(cfg)
     ra, rb = np.random.default_rng(3), np.random.default_rng(3)
@@ -180,7 +190,7 @@ def test_start_cycle_is_work_cycle_with_the_slot(calibrated):
 
 
 def test_calibrate_fits_the_recovery_model_the_config_names(tmp_path, calibrated):
-    cfg = load_config(overrides={"human": {"fatigue_model": "recovery"}})
+    cfg = _cfg(overrides={"human": {"fatigue_model": "recovery"}})
     ops = tuple(dataclasses.replace(op, base_ct_s=56.0) if op.id == 2 else op for op in cfg.operators)
     path, _ = _trace(tmp_path, calibrated, dataclasses.replace(cfg, operators=ops), days=3)
     assert not _validate(path, cfg)["pass"]
@@ -196,7 +206,7 @@ def test_calibrate_fits_the_recovery_model_the_config_names(tmp_path, calibrated
 
 
 def test_calibrate_refuses_a_fatigue_model_it_cannot_fit(tmp_path, calibrated):
-    cfg = load_config()
+    cfg = _cfg()
     cfg = dataclasses.replace(cfg, human=dataclasses.replace(cfg.human, fatigue_model="exotic"))
     log = read_log(_write(tmp_path, "station,start,end\nhuman,0,45\nhuman,45,90\nhuman,90,135\n"), progress=False)
     model, base = robot_time_model(cfg)
@@ -213,7 +223,7 @@ from twin.config import load_config
 from twin.validate.logs import read_log
 from twin.validate.compare import conditions
 assert time.tzname != ("UTC", "UTC") or sys.argv[2] == "UTC", time.tzname
-cfg = load_config()
+cfg = load_config(overrides={"safety": {"mode": "off"}})
 log = read_log(sys.argv[1], progress=False)
 c = conditions(log, cfg)
 print(json.dumps({"weekday": c.weekday.tolist(), "shift": c.shift.tolist(), "operator": c.operator.tolist(),
@@ -269,7 +279,7 @@ def test_iso_logs_read_the_same_in_every_machine_time_zone(tmp_path, text):
 def test_utc_offsets_give_real_durations_and_wall_clock_conditions(tmp_path):
     naive = read_log(_write(tmp_path, DST_NAIVE, "n.csv"), progress=False)
     aware = read_log(_write(tmp_path, DST_AWARE, "a.csv"), progress=False)
-    cfg = load_config()
+    cfg = _cfg()
     cn, ca = conditions(naive, cfg), conditions(aware, cfg)
     assert cn.weekday.tolist() == ca.weekday.tolist() and cn.shift.tolist() == ca.shift.tolist()
     np.testing.assert_allclose(cn.progress, ca.progress)
@@ -298,7 +308,7 @@ def _iso_trace(tmp_path, calibrated, cfg, days, name="iso.csv"):
 
 
 def test_an_iso_log_over_a_weekend_is_compared_over_its_working_days(tmp_path, calibrated):
-    cfg = load_config()
+    cfg = _cfg()
     path, line = _iso_trace(tmp_path, calibrated, cfg, days=7)  # Monday .. Friday, Monday, Tuesday
     result = _validate(path, cfg)
     assert result["pass"]
@@ -312,7 +322,7 @@ def test_a_weekend_cycle_names_its_line_and_day(tmp_path):
     path = _write(tmp_path, "station,start,end\nrobot,2026-03-27T06:00:00,2026-03-27T06:00:50\n"
                             "robot,2026-03-28T12:00:00,2026-03-28T12:00:50\n")
     with pytest.raises(TwinError, match="line 3: a cycle on Saturday 2026-03-28"):
-        conditions(read_log(path, progress=False), load_config())
+        conditions(read_log(path, progress=False), _cfg())
 
 
 def test_mixed_offset_and_naive_timestamps_are_refused(tmp_path):
@@ -347,7 +357,7 @@ def test_overlapping_cycles_of_one_station_name_both_lines(tmp_path):
 
 
 def test_standard_errors_from_too_few_rows_are_undefined(tmp_path, calibrated):
-    cfg = load_config()
+    cfg = _cfg()
     log = read_log(_write(tmp_path, "station,start,end,speed_factor\nrobot,0,50,1.0\nrobot,50,99,1.2\n"),
                    progress=False)
     model, base = robot_time_model(cfg)
@@ -410,7 +420,7 @@ def _reference_read(path):
 
 @pytest.mark.parametrize("iso", [False, True])
 def test_the_streaming_reader_gives_the_old_readers_columns(tmp_path, calibrated, iso):
-    cfg = load_config()
+    cfg = _cfg()
     # One day of the twin: with ISO timestamps, Monday 2026-03-02 from 06:00.
     path = _iso_trace(tmp_path, calibrated, cfg, days=1)[0] if iso else _trace(tmp_path, calibrated, cfg, days=1)[0]
     station, start, end, op, sf = _reference_read(path)
@@ -451,7 +461,7 @@ class _Recorder:
 
 
 def test_reading_and_validating_a_large_log_show_progress(monkeypatch, tmp_path, calibrated):
-    cfg = load_config()
+    cfg = _cfg()
     path, _ = _trace(tmp_path, calibrated, cfg, days=1)
     rec = _Recorder()
     monkeypatch.setattr(logs, "bar", rec)
@@ -492,7 +502,7 @@ README_COMPLETIONS = _readme_block("**(b) completions**")
 def test_the_corrected_readme_completions_example_validates(tmp_path):
     # The operator takes each product as the robot delivers it and needs 44 s, so the human's
     # completions follow the robot's pace; the gaps include the starved time.
-    cfg = load_config()
+    cfg = _cfg()
     result = _validate(_write(tmp_path, README_COMPLETIONS), cfg)
     assert result["pass"] and result["format"] == "completions"
     assert {k: s["n"] for k, s in result["stations"].items()} == {"robot": 3, "human": 2}
@@ -574,13 +584,13 @@ robot,2026-03-02T06:00:00+01:00,2026-03-02T06:00:50+01:00,fri,pm
 )
 def test_weekday_and_shift_cells_must_agree_with_an_iso_timestamp(tmp_path, text, message):
     log = read_log(_write(tmp_path, text), progress=False)
-    _one_line_error(lambda: conditions(log, load_config()), message)
+    _one_line_error(lambda: conditions(log, _cfg()), message)
 
 
 def test_a_contradicting_cell_fails_validate_and_calibrate_with_exit_2(tmp_path):
     path = _write(tmp_path, COLUMNS_ISO.format(row="human,2026-03-02T06:02:30,2026-03-02T06:03:14,1,fri,am"))
     for command in (["validate"], ["calibrate", "--out", str(tmp_path / "f.toml")]):
-        proc = subprocess.run([sys.executable, "-m", "twin.cli", *command, "--log", str(path)], capture_output=True,
+        proc = subprocess.run([sys.executable, "-m", "twin.cli", *command, "--config", str(ROBOT_ALONE), "--log", str(path)], capture_output=True,
                               text=True, timeout=120, check=False)
         assert proc.returncode == 2, proc.stderr
         assert proc.stderr.startswith("twin: error: log ") and proc.stderr.count("\n") == 1
@@ -592,7 +602,7 @@ def test_cells_agreeing_with_the_timestamp_or_rounded_across_a_boundary_are_acce
     path = _write(tmp_path, COLUMNS_ISO.format(row="robot,2026-03-02T14:00:00.400,2026-03-02T14:00:50,1,mon,am")
                   + "robot,2026-03-02T14:00:50,2026-03-02T14:01:40,2,Monday,MIDDAY\n"
                     "robot,2026-03-03T05:59:59.500,2026-03-03T06:00:49,3,tue,am\n")
-    c = conditions(read_log(path, progress=False), load_config())
+    c = conditions(read_log(path, progress=False), _cfg())
     assert c.weekday.tolist() == [0, 0, 0, 0, 0, 1] and c.shift.tolist() == [0, 0, 0, 0, 1, 0]
     assert any("weekday: 1 empty cells" in f for f in c.fallbacks)
 
@@ -600,7 +610,7 @@ def test_cells_agreeing_with_the_timestamp_or_rounded_across_a_boundary_are_acce
 def test_a_seconds_log_keeps_its_weekday_and_shift_cells(tmp_path):
     # On the twin's clock the cells are the only source of the calendar (its first weekday is the config's).
     path = _write(tmp_path, "station,start,end,weekday,shift\nrobot,0,50,fri,pm\nrobot,50,100,wed,midday\n")
-    c = conditions(read_log(path, progress=False), load_config())
+    c = conditions(read_log(path, progress=False), _cfg())
     assert c.weekday.tolist() == [4, 2] and c.shift.tolist() == [2, 1]
 
 
@@ -660,14 +670,14 @@ def test_a_break_threshold_that_drops_every_gap_is_named(tmp_path):
     log = read_log(path, break_threshold_s=10.0, progress=False)
     assert log.stoppages == {"robot": 4, "human": 4} and log.break_threshold_s == 10.0
     message = _one_line_error(
-        lambda: validate(log, load_config(), None, None, parse_station_map(None), 0.05, progress=False),
+        lambda: validate(log, _cfg(), None, None, parse_station_map(None), 0.05, progress=False),
         "station 'robot' \\(mapped to the twin's robot\\) has no cycles left: all 4 of its completion gaps are longer "
         "than --break-threshold 10 s and were dropped as stoppages; raise --break-threshold")
     assert "--station-map" not in message
-    cfg = load_config()
+    cfg = _cfg()
     _one_line_error(lambda: calibrate(log, cfg, conditions(log, cfg), None, parse_station_map(None), 1.0,
                                       progress=False), "all 4 of its completion gaps .* --break-threshold 10 s")
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--log", str(path), "--break-threshold",
+    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--config", str(ROBOT_ALONE), "--log", str(path), "--break-threshold",
                            "10"], capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "--break-threshold 10 s" in proc.stderr
     # A station missing for another reason still blames the map, listing the stations there are.

@@ -342,10 +342,10 @@ class SafetyConfig:
     are the model's parameters; [A] marks an assumption (see the README's safety table).
     """
 
-    mode: str = field(default="off", metadata={"choices": ("ssm", "reduced_zone", "off")})
-    """Which safety function slows the arm. ``off`` by default: the calibrated backend
-    needs a slowdown sweep (about 4.5 min on two cores) for every new cell, motion or
-    process key, which the default config should not cost (README)."""
+    mode: str = field(default="ssm", metadata={"choices": ("ssm", "reduced_zone", "off")})
+    """Which safety function slows the arm; ``ssm`` by default, for this is a collaborative
+    cell. With a mode on, the calibrated backend needs a slowdown sweep (about 4.5 min on
+    two cores) for every new cell, motion, process or safety key (README)."""
     human_speed_m_s: float = field(default=1.6, metadata=_positive(max=10.0))
     """v_h, ISO 13855 (8.1)."""
     reaction_time_s: float = field(default=0.1, metadata={"min": 0.0, "max": 10.0})
@@ -362,6 +362,9 @@ class SafetyConfig:
     """The tool's speed limit in reduced mode, ISO 10218-1 (5.6): 250 mm/s."""
     check_period_s: float = field(default=0.05, metadata={"gt": 0.0, "max": 1.0})
     """How often the separation is measured and the speed decided [s]; within T_r."""
+    operator_clearance_m: float = field(default=0.1, metadata={"gt": 0.0, "max": 1.0})
+    """The operator gives way to the arm: a reach that comes this close to it [m] is
+    withdrawn to rest, and begun again once the arm's tool has left the shared zone [A]."""
 
 
 @dataclass(frozen=True)

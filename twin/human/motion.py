@@ -17,7 +17,14 @@ config, :class:`~twin.config.HumanMotion`), so a tired operator moves slower:
 5. ``return``: the right hand goes back to rest.
 
 Between cycles (starved) the operator waits at rest. Every move between two
-poses follows the minimum-jerk profile. The elbows come from planar two-link
+poses follows the minimum-jerk profile.
+
+**Giving way to the arm.** A cycle runs on its own motion clock, normally the
+line's clock less its take ``t0``. The physics may make the operator give way
+during a reach (:meth:`OperatorMotion.withdraw`): the clock then runs backwards,
+so the operator retraces its reach back to rest, waits there, and starts the
+reach again when told (:meth:`OperatorMotion.resume`). The seconds this costs
+(:meth:`OperatorMotion.wait_s`) push the rest of the cycle later. The elbows come from planar two-link
 inverse kinematics, the elbow pointing down and out.
 
 :class:`OperatorMotion` turns a schedule of cycles into mocap poses
@@ -140,6 +147,8 @@ class OperatorMotion:
         self._work_hands = self.work_spot + np.array([[-0.07, -0.02, _GRIP_M], [0.07, -0.02, _GRIP_M]])
         self._cycles: list[HumanCycle] = []
         self._starts: list[float] = []
+        self._clocks: list[list[tuple[float, float, int]]] = []
+        """Per cycle, its motion clock as segments (from [s], motion seconds then, rate -1/0/+1)."""
 
     # -- the schedule ----------------------------------------------------------
     def schedule(self, cycle: HumanCycle) -> None:
@@ -148,31 +157,91 @@ class OperatorMotion:
             raise ValueError("human cycles must be scheduled in time order")
         self._cycles.append(cycle)
         self._starts.append(cycle.t0)
+        self._clocks.append([(cycle.t0, 0.0, 1)])
 
     def clear(self) -> None:
         """Forget every scheduled cycle (the operator at rest)."""
         self._cycles.clear()
         self._starts.clear()
+        self._clocks.clear()
+
+    @property
+    def cycles(self) -> tuple[HumanCycle, ...]:
+        """The scheduled cycles, in time order."""
+        return tuple(self._cycles)
+
+    def _motion_s(self, k: int, t: float) -> float:
+        """Cycle ``k``'s motion clock at ``t`` [s]: the seconds of its own timeline done."""
+        segments = self._clocks[k]
+        j = len(segments) - 1
+        while j > 0 and segments[j][0] > t:
+            j -= 1
+        t_from, m, rate = segments[j]
+        return max(0.0, m + rate * (t - t_from))
+
+    def _end(self, k: int) -> float:
+        """When cycle ``k`` ends [s] (inf while it waits or withdraws: not yet known)."""
+        t_from, m, rate = self._clocks[k][-1]
+        return t_from + self._cycles[k].ct - m if rate == 1 else float("inf")
+
+    def _index_at(self, t: float) -> int | None:
+        k = bisect.bisect_right(self._starts, t) - 1
+        return k if k >= 0 and t < self._end(k) else None
 
     def cycle_at(self, t: float) -> HumanCycle | None:
         """The cycle running at ``t`` [s], if any."""
-        k = bisect.bisect_right(self._starts, t) - 1
-        if k < 0:
-            return None
-        c = self._cycles[k]
-        return c if t < c.t0 + c.ct else None
+        k = self._index_at(t)
+        return None if k is None else self._cycles[k]
+
+    def _phase(self, k: int, t: float) -> tuple[str, float]:
+        x = self._motion_s(k, t) / self._cycles[k].ct
+        i = min(int(np.searchsorted(self._shares, x, side="right")), len(PHASES) - 1)
+        lo = self._shares[i - 1] if i else 0.0
+        hi = self._shares[i]
+        return PHASES[i], (x - lo) / (hi - lo) if hi > lo else 1.0
 
     def phase_at(self, t: float) -> tuple[str, float] | None:
         """(phase, progress 0..1 within it) at ``t`` [s], or None at rest."""
-        c = self.cycle_at(t)
-        if c is None:
-            return None
-        x = (t - c.t0) / c.ct
-        k = int(np.searchsorted(self._shares, x, side="right"))
-        k = min(k, len(PHASES) - 1)
-        lo = self._shares[k - 1] if k else 0.0
-        hi = self._shares[k]
-        return PHASES[k], (x - lo) / (hi - lo) if hi > lo else 1.0
+        k = self._index_at(t)
+        return None if k is None else self._phase(k, t)
+
+    # -- giving way to the arm ------------------------------------------------------
+    def _set_rate(self, t: float, rate: int) -> None:
+        k = self._index_at(t)
+        if k is None:
+            raise ValueError(f"no operator cycle runs at t = {t:.3f} s")
+        segments = self._clocks[k]
+        if t < segments[-1][0]:
+            raise ValueError("the operator's motion clock is changed in time order")
+        if segments[-1][2] != rate:
+            segments.append((t, self._motion_s(k, t), rate))
+
+    def withdraw(self, t: float) -> None:
+        """From ``t`` [s] the operator gives way: it retraces its motion back to rest
+        (the motion clock runs backwards) and waits there until :meth:`resume`."""
+        self._set_rate(t, -1)
+
+    def resume(self, t: float) -> None:
+        """From ``t`` [s] the operator's motion goes on forwards."""
+        self._set_rate(t, 1)
+
+    def giving_way(self, t: float) -> bool:
+        """Whether the operator is withdrawing or waiting for the arm at ``t`` [s]."""
+        k = self._index_at(t)
+        return k is not None and self._clocks[k][-1][2] != 1
+
+    def lost_s(self, k: int, t: float) -> float:
+        """Seconds cycle ``k`` (in schedule order) has lost giving way to the arm by ``t`` [s]."""
+        c, end = self._cycles[k], self._end(k)
+        if t >= end:
+            return end - c.t0 - c.ct
+        return max(0.0, (t - c.t0) - self._motion_s(k, t))
+
+    def wait_s(self, t: float) -> tuple[float, float] | None:
+        """(take ``t0`` [s] of the cycle running at ``t``, the seconds it has lost giving way
+        by then), or None at rest."""
+        k = self._index_at(t)
+        return None if k is None else (self._cycles[k].t0, self.lost_s(k, t))
 
     # -- poses -------------------------------------------------------------------
     def targets(self, t: float) -> tuple[np.ndarray, float, np.ndarray, int | None, np.ndarray | None]:
@@ -180,10 +249,11 @@ class OperatorMotion:
         (2, 3) left and right [m], the product held or on the station, if any, and its
         housing's centre (3,)) at ``t`` [s]."""
         body, hands = self.rest_body.copy(), self._rest_hands.copy()
-        c = self.cycle_at(t)
-        if c is None:
+        k = self._index_at(t)
+        if k is None:
             return body, _WORK_BEND_RAD, hands, None, None
-        phase, u = self.phase_at(t)
+        c = self._cycles[k]
+        phase, u = self._phase(k, t)
         s = _min_jerk(u)
         grip = c.slot_pos + np.array([0.0, 0.0, _GRIP_M])
         right_work = self._work_hands[1]
@@ -224,13 +294,16 @@ class OperatorMotion:
     def still_until(self, t: float) -> float:
         """Until when [s] the pose at ``t`` stays as it is: the end of a rest (the next
         scheduled cycle, or forever) or of a work phase; ``t`` itself while moving."""
-        c = self.cycle_at(t)
-        if c is None:
+        k = self._index_at(t)
+        if k is None:
             k = bisect.bisect_right(self._starts, t)
             return self._starts[k] if k < len(self._starts) else float("inf")
-        x = (t - c.t0) / c.ct
-        lo, hi = self._shares[1], self._shares[2]  # the work phase
-        return c.t0 + hi * c.ct if lo <= x < hi else t
+        c = self._cycles[k]
+        if self._clocks[k][-1][2] != 1:
+            return t
+        m = self._motion_s(k, t)
+        lo, hi = self._shares[1] * c.ct, self._shares[2] * c.ct  # the work phase
+        return t + (hi - m) if lo <= m < hi else t
 
     def apply(self, data, t: float) -> tuple[int | None, np.ndarray | None]:
         """Write the operator's pose at ``t`` [s] into ``data``'s mocap bodies; returns

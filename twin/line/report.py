@@ -60,11 +60,12 @@ def cost_per_good_product(totals: dict, cost) -> float | None:
     return spent / good
 
 
-def safety(slowdown_s: float, stops: int, slowed: int, min_sep: float | None) -> dict:
-    """The shared zone's keys of a shift or a run: seconds the safety function added,
-    protective stops, robot cycles slowed, smallest separation [m] (None with safety off)."""
+def safety(slowdown_s: float, stops: int, slowed: int, min_sep: float | None, operator_wait_s: float = 0.0) -> dict:
+    """The shared zone's keys of a shift or a run: seconds the safety function added to the
+    robot's cycles, protective stops, robot cycles slowed, smallest separation [m] (None with
+    safety off), and the seconds the operator lost giving way to the arm."""
     return {"safety_slowdown_s": slowdown_s, "protective_stops": stops, "slowed_cycles": slowed,
-            "min_separation_m": min_sep}
+            "min_separation_m": min_sep, "operator_wait_s": operator_wait_s}
 
 
 def line_report(line: Line) -> dict:
@@ -80,7 +81,7 @@ def line_report(line: Line) -> dict:
     totals = {"products": 0, "scrapped": 0, "robot_idle_s": 0.0, "human_idle_s": 0.0, "robot_starved_s": 0.0,
               "human_break_s": 0.0}
     run = {"cycles": 0, "energy_j": 0.0, "defects": {}, "planned_s": 0.0, "lost": 0.0, "stops": 0, "slowed": 0,
-           "sep": None}
+           "sep": None, "wait": 0.0}
     ideal_ct = line.backend.expected_cycle_time(min(line.cfg.robot.speed_max, line.backend.window_edge_sf))
     n_shifts = line.days * 3
     for index in range(n_shifts):
@@ -103,6 +104,7 @@ def line_report(line: Line) -> dict:
             run["lost"] += t.safety_slowdown_s
             run["stops"] += t.protective_stops
             run["slowed"] += t.slowed_cycles
+            run["wait"] += t.operator_wait_s
             if t.min_separation_m is not None:
                 run["sep"] = t.min_separation_m if run["sep"] is None else min(run["sep"], t.min_separation_m)
         for c, n in defects.items():
@@ -120,7 +122,7 @@ def line_report(line: Line) -> dict:
             "mean_human_ct_s": t.human_ct_sum / t.human_cycles if t and t.human_cycles else None,
             **consequences(cycles, scrapped, energy, defects, planned, robot_idle, ideal_ct),
             **safety(t.safety_slowdown_s if t else 0.0, t.protective_stops if t else 0, t.slowed_cycles if t else 0,
-                     t.min_separation_m if t else None),
+                     t.min_separation_m if t else None, t.operator_wait_s if t else 0.0),
         })
         totals["products"] += products
         totals["scrapped"] += scrapped
@@ -131,7 +133,7 @@ def line_report(line: Line) -> dict:
     totals["idle_s"] = totals["robot_idle_s"] + totals["human_idle_s"]
     totals.update(consequences(run["cycles"], totals["scrapped"], run["energy_j"], run["defects"],
                                run["planned_s"], totals["robot_idle_s"], ideal_ct))
-    totals.update(safety(run["lost"], run["stops"], run["slowed"], run["sep"]))
+    totals.update(safety(run["lost"], run["stops"], run["slowed"], run["sep"], run["wait"]))
     return {"days": days, "totals": totals}
 
 

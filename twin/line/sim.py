@@ -76,7 +76,8 @@ class TraceRow(NamedTuple):
     defects: str = ""
     """Robot: the defect classes of a scrapped product, ";"-separated; "" otherwise."""
     safety_slowdown_s: float | str = ""
-    """Robot: seconds the safety function added to the cycle; "" on human rows."""
+    """Robot: seconds the safety function added to the cycle; human: seconds the operator
+    lost giving way to the arm (its row's end is that much after take + cycle time)."""
     protective_stops: int | str = ""
     """Robot: protective stops in the cycle; "" on human rows."""
     min_separation_m: float | str = ""
@@ -133,6 +134,7 @@ class _ShiftTotals:
     protective_stops: int = 0
     slowed_cycles: int = 0
     min_separation_m: float | None = None
+    operator_wait_s: float = 0.0
 
 
 @dataclass
@@ -183,6 +185,8 @@ class Line:
         cap = self.cfg.line.buffer_capacity
         self.free_slots = list(range(cap))
         heapq.heapify(self.free_slots)
+        self._slot_clear_at: dict[int, float] = {}  # slot -> when the operator's hand has its product out [s]
+        self._reach_share = self.cfg.human.motion.reach_share if self.cfg.safety.mode != "off" else 0.0
         self.buffer: deque[tuple[int, int, float]] = deque()  # (product id, slot, arrival [s]), oldest first
         self.t_robot = 0.0
         self.done = False
@@ -195,6 +199,7 @@ class Line:
         self._h_done = 0.0
         self._h_free_since = 0.0
         self._h_job: tuple | None = None  # (product id, t_take, operator, shift index, ct, idle, buffer after)
+        self._h_wait = 0.0  # seconds the operator's cycle in hand lost giving way to the arm
         self._h_idle_booked = 0.0
         self._h_back_at = 0.0  # when the operator is back from the breaks taken so far
         self._h_away_s = 0.0  # break time since the operator became free
@@ -212,6 +217,8 @@ class Line:
         self._next_product = 0
         if hasattr(self.backend, "human_feed"):
             self.backend.human_feed = self._human_until
+        if hasattr(self.backend, "human_wait"):
+            self.backend.human_wait = self._human_waited
 
     @property
     def breaks(self) -> list[tuple[float, float]]:
@@ -305,11 +312,35 @@ class Line:
                 return
             self._take(t_take)
 
+    def _human_waited(self, t_take: float, wait_s: float) -> None:
+        """The backend's word that the operator's cycle taken at ``t_take`` [s] has lost
+        ``wait_s`` [s] so far giving way to the arm: it ends that much later."""
+        if self._h_busy and self._h_job[1] == t_take and wait_s > self._h_wait:
+            self._h_wait = wait_s
+            self._h_done = t_take + self._h_job[4] + wait_s
+
+    def _slot_to_fill(self, t: float) -> tuple[int, float]:
+        """(the free slot the robot places into, when [s]) for a place due at ``t``: the
+        lowest free slot whose product has left it by then, else the one clear first. With
+        the operator in the cell (``safety.mode`` on) a take frees its slot only once the
+        hand has the product out, at the end of the reach; without, at once."""
+        clear = [s for s in self.free_slots if self._slot_clear_at.get(s, 0.0) <= t]
+        if clear:
+            slot = min(clear)
+        else:
+            slot = min(self.free_slots, key=lambda s: (self._slot_clear_at[s], s))
+            t = self._slot_clear_at[slot]
+        self.free_slots.remove(slot)
+        heapq.heapify(self.free_slots)
+        return slot, t
+
     def _take(self, t: float) -> None:
         pid, slot, _ = self.buffer.popleft()
         heapq.heappush(self.free_slots, slot)
         shift = self.calendar.at(t)
         operator, ct = self.human.start_cycle(shift, t, self.rng)
+        if self._reach_share:
+            self._slot_clear_at[slot] = t + self._reach_share * ct
         self.backend.take(t, slot, ct)
         idle = max(0.0, t - self._h_free_since - self._h_away_s)
         self._h_away_s = 0.0
@@ -317,6 +348,7 @@ class Line:
         self._h_job = (pid, t, operator, shift.index, ct, idle, len(self.buffer))
         self._h_busy = True
         self._h_done = t + ct
+        self._h_wait = 0.0
         self.counters.taken += 1
         if self._keep_events:
             self._event(t, HUMAN, "take")
@@ -328,15 +360,17 @@ class Line:
         totals.human_idle_s += idle
         totals.human_ct_sum += ct
         totals.human_cycles += 1
+        totals.operator_wait_s += self._h_wait
         self.counters.finished += 1
-        self._cct = ct
+        self._cct = ct + self._h_wait
         self._h_busy = False
         self._h_free_since = t
         self.backend.human_done(t)
         if self._keep_trace:
             info = self.calendar.shift(shift_index)
             self.trace.append(TraceRow(t_take, t, HUMAN, info.weekday_name, info.shift_name, operator,
-                                       "", ct, idle, buffer_after, pid))
+                                       "", ct, idle, buffer_after, pid,
+                                       safety_slowdown_s=self._h_wait if self._h_wait else ""))
         if self._keep_events:
             self._event(t, HUMAN, "done")
 
@@ -401,8 +435,14 @@ class Line:
                         return self._end_open(sf)
                     self._human_until(t_free)
                 blocked = t_free - t_ready
-            t_place = t_ready + blocked
-            slot = heapq.heappop(self.free_slots)
+            slot, t_place = self._slot_to_fill(t_ready + blocked)
+            if t_place > t_ready + blocked:
+                if t_place > self.horizon:
+                    return self._end_open(sf)
+                if self._keep_events and not blocked:
+                    self._event(t_ready, ROBOT, "blocked")
+                self._human_until(t_place)
+                blocked = t_place - t_ready
             second = self.backend.place(t_place, slot)
             scrapped, defects = second.scrapped, second.defects
             energy += second.energy_j

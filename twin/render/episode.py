@@ -215,7 +215,7 @@ class RecordingBackend:
     """The physics backend, logging where each pool product is, and when: ``slot``
     (payload: its coordinates there), ``human`` (the take; payload: (the slot it came
     from, the work's eq. 4 time [s] or None)), ``robot`` and ``parked``. Anything else
-    (``human_feed`` included) is the inner backend's."""
+    (``human_feed`` and ``human_wait`` included) is the inner backend's."""
 
     def __init__(self, inner: PhysicsBackend) -> None:
         self.inner, self.cell = inner, inner.cell
@@ -266,6 +266,14 @@ class RecordingBackend:
     @human_feed.setter
     def human_feed(self, feed) -> None:
         self.inner.human_feed = feed
+
+    @property
+    def human_wait(self):
+        return self.inner.human_wait  # AttributeError (hasattr False) where the inner has none
+
+    @human_wait.setter
+    def human_wait(self, callback) -> None:
+        self.inner.human_wait = callback
 
     def take(self, t: float, slot: int, work_s: float | None = None) -> None:
         index = self.cell.slots.get(slot)
@@ -350,10 +358,14 @@ class Recording:
         return cycles
 
     def _operator_cycles(self) -> OperatorMotion:
-        operator = OperatorMotion(self.backend.cell.model, self.cfg.human.motion)
+        """The operator's motion: with a safety mode on, the physics' own (its cycles are the
+        takes logged, and it gave way to the arm where it did); else rebuilt from the log."""
+        own = self.backend.cell.operator
+        operator = own if own is not None else OperatorMotion(self.backend.cell.model, self.cfg.human.motion)
         self._in_slot = {}
         for cycle, in_slot in self.human_cycles():
-            operator.schedule(cycle)
+            if own is None:
+                operator.schedule(cycle)
             self._in_slot[(cycle.product, cycle.t0)] = in_slot
         return operator
 

@@ -18,7 +18,10 @@ that the physical buffer matches the line's and, with ``safety.mode`` on, the
 operator's body moves through that cycle in the physics. A backend may have a
 ``human_feed`` attribute: the line sets it to a callable that runs the human
 station's events up to a time [s], so that a backend stepping the physics can
-learn of takes that begin while its robot phase runs.
+learn of takes that begin while its robot phase runs; and a ``human_wait``
+attribute, set to a callable told (a take's time [s], the seconds that
+operator cycle has lost giving way to the arm), so that the line ends the
+operator's cycle that much later.
 
 ``physics`` steps MuJoCo for every cycle; ``calibrated`` samples the same
 durations from a :class:`~twin.robot.table.CycleTable` swept from the physics.
@@ -132,12 +135,16 @@ class CalibratedBackend:
             self.slowdown = SlowdownTable.load_or_build(cfg, mjcf, progress=progress)
         self.human_feed = None
         """Set by the line: runs the human station's events up to a time [s]."""
+        self.human_wait = None
+        """Set by the line: told (a take's time [s], the seconds its operator has lost giving way)."""
         self.reset()
 
     def reset(self) -> None:
         self._sample = None
         self._clock = 0.0
-        self._takes: list[tuple[float, float]] = []  # (take time [s], the operator's cycle time [s])
+        self._takes: list[tuple[float, float, int]] = []  # (take time [s], operator's cycle time [s], slot)
+        self._stops_owed = 0.0  # the swept stops' fractions not yet booked (booked once they add up)
+        self._waited: dict[float, float] = {}  # take time [s] -> seconds its operator lost giving way
         self._sf = 1.0
         self._pre_safety = (0.0, 0, None)
 
@@ -145,25 +152,35 @@ class CalibratedBackend:
         """(seconds lost, stops, smallest separation) of a phase that starts at ``t0`` and
         takes ``duration`` [s] unslowed: the takes near it, from the line's timeline,
         looked up in the swept slowdown; the phase's end moves with its loss, which may
-        bring another take in, so it is settled in a few rounds."""
+        bring another take in, so it is settled in a few rounds. Each take's operator is
+        told (:attr:`human_wait`) the seconds it lost giving way in this phase."""
         loss, stops, sep = 0.0, 0, None
         for _ in range(4):
             end = t0 + duration + loss
             if self.human_feed is not None:
                 self.human_feed(end)
-            effects = [effect(t - t0, ct) for t, ct in self._takes if t0 - 12.0 <= t <= end]
-            new_loss, stops, sep = combine(effects)
+            near = [(t, effect(t - t0, ct, slot)) for t, ct, slot in self._takes if t0 - 12.0 <= t <= end]
+            new_loss, stops, sep = combine([e for _, e in near])
             if abs(new_loss - loss) < 1e-9:
                 break
             loss = new_loss
-        return new_loss, stops, sep
+        for t, e in near:
+            if e[3] > 0.0:
+                self._waited[t] = self._waited.get(t, 0.0) + float(e[3])
+                if self.human_wait is not None:
+                    self.human_wait(t, self._waited[t])
+        # The table's stops are interpolated, so fractional: book whole ones as their fractions add up.
+        self._stops_owed += stops
+        booked = int(np.floor(self._stops_owed + 1e-9))
+        self._stops_owed -= booked
+        return new_loss, booked, sep
 
     def _sum_effects(self, effects):
         if not effects:
-            return 0.0, 0, None
+            return 0.0, 0.0, None
         arr = np.array(effects)
         sep = float(arr[:, 2].min())
-        return float(arr[:, 0].sum()), int(round(arr[:, 1].sum())), sep if np.isfinite(sep) else None
+        return float(arr[:, 0].sum()), float(arr[:, 1].sum()), sep if np.isfinite(sep) else None
 
     def _place_effects(self, effects):
         ct = self._takes[-1][1] if self._takes else 50.0
@@ -172,7 +189,7 @@ class CalibratedBackend:
         if best[0] < base[0]:
             best = base
         sep = best[2]
-        return float(best[0]), int(round(best[1])), float(sep) if np.isfinite(sep) else None
+        return float(best[0]), float(best[1]), float(sep) if np.isfinite(sep) else None
 
     def _wait_j(self, seconds: float, hold_w: float) -> float:
         """A wait, as the physics books it: standby and holding power, arm at rest."""
@@ -185,7 +202,7 @@ class CalibratedBackend:
         energy = idle + electrical_j(self._energy, s.pre_energy)
         lost, stops, sep = 0.0, 0, None
         if self.slowdown is not None:
-            lost, stops, sep = self._safety(t, s.pre_s, lambda d, ct: self.slowdown.pre_effect(sf, ct, d),
+            lost, stops, sep = self._safety(t, s.pre_s, lambda d, ct, _slot: self.slowdown.pre_effect(sf, ct, d),
                                             self._sum_effects)
             energy += self._wait_j(lost, s.hold_w)  # slowed or stopped, the arm draws about its holding power
         pre = s.pre_s + lost
@@ -200,17 +217,20 @@ class CalibratedBackend:
         energy = self._wait_j(t - self._clock, s.hold_w) + electrical_j(self._energy, s.place_energy)
         lost, stops, sep = 0.0, 0, None
         if self.slowdown is not None and s.place_s > 0.0:
-            lost, stops, sep = self._safety(t, s.place_s, lambda d, ct: self.slowdown.place_effect(self._sf, ct, d),
-                                            self._place_effects)
+            side_of = self.slowdown.side_of
+            lost, stops, sep = self._safety(
+                t, s.place_s, lambda d, ct, hand: self.slowdown.place_effect(self._sf, ct, d, side_of(slot, hand)),
+                self._place_effects)
             energy += self._wait_j(lost, s.hold_w)
         self._clock = t + s.place_s + lost
         return Phase(s.place_s + lost, s.scrapped, energy, s.defects, lost, stops, sep)
 
     def take(self, t: float, slot: int, work_s: float | None = None) -> None:
         if self.slowdown is not None and work_s is not None:
-            self._takes.append((t, work_s))
+            self._takes.append((t, work_s, slot))
             if len(self._takes) > 64:
                 del self._takes[:32]
+                self._waited = {k: v for k, v in self._waited.items() if k >= self._takes[0][0]}
 
     def expected_cycle_time(self, sf: float) -> float:
         return self.table.mean_cycle_time(sf, self._cure)
@@ -254,6 +274,14 @@ class PhysicsBackend:
     @human_feed.setter
     def human_feed(self, feed) -> None:
         self.cell.human_feed = feed
+
+    @property
+    def human_wait(self):
+        return self.cell.human_wait
+
+    @human_wait.setter
+    def human_wait(self, callback) -> None:
+        self.cell.human_wait = callback
 
     def begin(self, t: float, sf: float, rng: np.random.Generator) -> Phase:
         self._sync(t)

@@ -135,7 +135,8 @@ class PhysicsCell:
         process: the process window of the bead and the press (default: the config's defaults).
         measure: run the energy, bead and press meters; off only to time the bare
             stepping (``twin bench``): energy is then 0 and no bead or press is judged.
-        safety: the safety-rated speed near the operator (default: off). With a mode
+        safety: the safety-rated speed near the operator (default: off, the robot alone,
+            whatever the config's default). With a mode
             other than ``off`` the operator moves through its cycles in the physics
             (:meth:`schedule_human`), the separation between its body and the arm is
             measured every ``safety.check_period_s``, and the arm's trajectory is
@@ -189,12 +190,16 @@ class PhysicsCell:
             self.monitor = ProcessMonitor(m, self.data, self.process, self.routine.sites[names.GLUE_START_SITE],
                                           self.routine.sites[names.GLUE_END_SITE], self.params.control_dt)
         self._meters = [x for x in (self.meter, self.monitor) if x is not None]
-        self.safety = safety or SafetyConfig()
+        self.safety = safety or SafetyConfig(mode="off")
         self.operator = None
         """The operator's motion (:class:`twin.human.motion.OperatorMotion`), with safety on."""
         self.human_feed = None
         """Called with the cell's clock [s] before each safety check, so that whoever
         schedules the operator's cycles (the line) can schedule those begun by then."""
+        self.human_wait = None
+        """Called with (the take ``t0`` [s] of the operator's cycle, the seconds it has lost
+        to giving way to the arm so far) whenever that grows, so that whoever schedules the
+        operator's cycles (the line) ends that cycle later by as much."""
         if self.safety.mode != "off":
             from twin.human.motion import OperatorMotion
 
@@ -538,6 +543,7 @@ class PhysicsCell:
         dist, _ = self.separation.min_distance(cutoff=cutoff)
         acc = self._safety_acc
         acc.min_sep = min(acc.min_sep, dist)
+        self._give_way(t, dist)
         v_nom = max(self._v_nominal, 0.05)
         if cfg.mode == "ssm":
             return min(1.0, allowed_speed(dist, cfg) / v_nom)
@@ -547,6 +553,35 @@ class PhysicsCell:
         if in_box(d.geom_xpos[self._hands], centre, half):
             return min(1.0, cfg.reduced_speed_m_s / v_nom)
         return 1.0
+
+    def _arm_clear(self) -> bool:
+        """Whether the arm's tool is outside the shared zone."""
+        centre, half = self._zone
+        return not in_box(self.data.site_xpos[self._tcp][None, :], centre, half)
+
+    def _give_way(self, t: float, dist: float) -> None:
+        """The operator's side of the shared zone at ``t`` [s], the separation being ``dist``
+        [m]: a reach that comes within ``safety.operator_clearance_m`` of the arm is withdrawn
+        (the arm, stopped by then, cannot back away; the operator can), and begun again once
+        the tool has left the zone. The seconds lost go to :attr:`human_wait`."""
+        op = self.operator
+        if op.giving_way(t):
+            if self._arm_clear():
+                op.resume(t)
+                self._operator_still_until = -1.0
+            if self.human_wait is not None:  # the wait grows only while giving way
+                self.human_wait(*op.wait_s(t))
+        elif dist < self.safety.operator_clearance_m:
+            phase = op.phase_at(t)
+            if phase is not None and phase[0] == "reach":
+                op.withdraw(t)
+                self._operator_still_until = -1.0
+
+    def _release_operator(self) -> None:
+        """At the end of an operation: an operator still giving way to an arm that has left
+        the zone goes on (no check runs while the arm waits or settles)."""
+        if self.operator is not None and self.operator.giving_way(float(self.data.time)):
+            self._give_way(float(self.data.time), float("inf"))
 
     def schedule_human(self, t_take: float, ct: float, slot: int, index: int) -> None:
         """The operator takes product ``index`` from buffer ``slot`` at ``t_take`` [s] and
@@ -612,6 +647,7 @@ class PhysicsCell:
 
     def _ended(self, name: str, t0: float, fault: str | None = None) -> Operation:
         """The operation ``name`` that began at ``t0`` is over; tell the listeners."""
+        self._release_operator()
         duration = float(self.data.time - t0)
         parts = self.meter.end_operation(duration) if self.meter is not None else EnergyParts(duration)
         acc, self._safety_acc = self._safety_acc, _SafetyAcc()

@@ -113,6 +113,8 @@ class SeparationMonitor:
         pairs whose lower bound exceeds ``cutoff`` [m] are not computed, and
         (``cutoff``, None) is returned when none is below it."""
         bounds = self.lower_bounds().ravel()
+        if bounds.min() >= cutoff:
+            return cutoff, None
         order = np.argsort(bounds)
         best, pair = cutoff, None
         n_robot = len(self.robot)

@@ -2,36 +2,39 @@
 
 With ``safety.mode`` on, the arm loses time when the operator's reach (and the
 take that follows it) overlaps a robot motion near the buffer. The table holds
-the seconds lost (with the protective stops and the smallest separation),
-measured in MuJoCo, as a function of
+the seconds lost (with the protective stops, the smallest separation and the
+seconds the operator lost giving way to the arm), measured in MuJoCo, as a
+function of
 
 * the speed factor SF (the controllers' grid, 0.5 .. 1.5 by 0.25);
 * the operator's cycle time ct (its phases scale with it: 40, 50, 60 s);
 * the offset of the take from the start of the robot phase, ``delta`` [s],
-  from before the phase (a reach still under way) to its end by 1 s;
+  from before the phase (a reach still under way) to its end, by 1 s (by
+  0.25 s for the place from 3 s before it to 12 s into it);
 
 for the two phases of a robot cycle apart: the work before the place
 (pick, join, glue; the cure is a wait and costs nothing) and the place. Each
 row is one physics half-cycle with one operator cycle scheduled at that
-offset, the arm placing into slot :data:`SLOT` and the operator reaching into
-the same slot, as on the line when a blocked robot places into the slot just
-emptied or a starved operator takes the product just placed. An offset far
-from the phase gives the loss with the operator at its station (the
-baseline).
+offset. An offset far from the phase gives the loss with the operator at its
+station (the baseline).
+
+Which slots: on the line the arm fills the lowest free slot and the operator
+takes the oldest product, so with the few products a paced buffer holds the
+two meet over neighbouring slots of the front row: the hand to the right of
+the arm's slot or to its left, which the physics tells apart (whether the
+operator has to give way depends on it). The place is swept for both
+:data:`SIDES`, and the line looks up the side of each take. A blocked robot
+places into the very slot a take empties, once the operator's hand has its
+product out, at the end of the reach (:meth:`twin.line.Line._slot_to_fill`),
+so for offsets up to minus the reach's length the operator reaches into the
+arm's own slot. During the pre-place work the operator reaches into
+:data:`PRE_SLOT`.
 
 The line applies it from the two timelines it already has
 (:class:`twin.robot.backends.CalibratedBackend`): for each take near a phase,
 the loss at its offset, summed over takes for the pre-place work and the
 largest one for the place (its baseline otherwise), interpolated in SF,
 offset and ct (the separation: the nearest offset's, the smallest of the SF and ct corners).
-
-Which slots: on the line a take that begins before the place (a blocked robot)
-empties the very slot the arm then places into, so for offsets up to 0 the
-operator reaches into :data:`SLOT`; a take after the place began is of the
-oldest product, never in the slot being filled, so for positive offsets the
-operator reaches into the neighbouring slot :data:`NEIGHBOUR`. The surrogate
-does not know the actual pair of slots on the line, which is why its count of
-slowed cycles agrees less well than its lost time (README).
 
 Stored as ``safety_slowdown-<key>.npz`` beside the cycle table (committed for
 the shipped configs, else swept into the user's cache).
@@ -49,24 +52,32 @@ from twin.cell.compose import CELL_XML
 from twin.config import TwinConfig
 from twin.errors import TwinError
 
-__all__ = ["SlowdownTable", "SPEEDS", "CYCLE_TIMES", "SLOT", "NEIGHBOUR", "PRE_OFFSETS", "PLACE_OFFSETS"]
+__all__ = ["SlowdownTable", "COLUMNS", "SPEEDS", "CYCLE_TIMES", "SIDES", "PRE_SLOT", "PRE_OFFSETS", "PLACE_OFFSETS"]
 
 SPEEDS = (0.5, 0.75, 1.0, 1.25, 1.5)
 """Speed factors of the sweep (the controllers' default range)."""
 CYCLE_TIMES = (40.0, 50.0, 60.0)
 """Operator cycle times of the sweep [s]."""
-SLOT = 2
-"""The buffer slot the arm places into in the sweep (and the operator reaches into before the place)."""
-NEIGHBOUR = 3
-"""The slot the operator reaches into for a take after the place began."""
-PRE_OFFSETS = tuple(float(x) for x in np.arange(-12.0, 46.0, 1.0))
-"""Take offsets from the start of the pre-place work [s]."""
-PLACE_OFFSETS = tuple(float(x) for x in np.arange(-12.0, 27.0, 1.0))
-"""Take offsets from the start of the place [s]."""
-_FORMAT = 2
+SIDES = ((0, 1), (1, 0))
+"""The place's sweeps: (the slot the arm places into, the slot a later take is from): the
+operator's hand to the right of the arm's slot, then to its left."""
+PRE_SLOT = 0
+"""The slot the operator reaches into during the pre-place work."""
+PRE_OFFSETS = tuple(float(x) for x in np.arange(-12.0, 46.0, 2.0))
+"""Take offsets from the start of the pre-place work [s] (2 s apart: the arm works far from
+the operator and loses little)."""
+PLACE_OFFSETS = tuple(float(x) for x in np.concatenate([np.arange(-12.0, -3.0, 1.0), np.arange(-3.0, 12.0, 0.25),
+                                                          np.arange(12.0, 27.0, 1.0)]))
+"""Take offsets from the start of the place [s]: 0.25 s apart where the loss and the
+operator's wait change fast (whether the operator gives way flips within a second),
+1 s elsewhere."""
+_FORMAT = 4
+COLUMNS = ("lost_s", "stops", "min_separation_m", "operator_wait_s")
+"""Per row: seconds the arm lost, protective stops, smallest separation [m] (inf where never
+measured) and seconds the operator lost giving way to the arm."""
 
 
-def _sweep_one(args: tuple) -> tuple[int, int, list[float], list[float]]:
+def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
     from twin.config import config_from_dict
     from twin.robot.backends import motion_params
     from twin.robot.physics import PhysicsCell
@@ -77,44 +88,53 @@ def _sweep_one(args: tuple) -> tuple[int, int, list[float], list[float]]:
                        human_motion=cfg.human.motion)
     sf, ct = SPEEDS[i_sf], CYCLE_TIMES[i_ct]
     index = cell.pool.size - 1
-    pre, place = [], []
+    reach_s = cfg.human.motion.reach_share * ct
 
-    def measured(ops) -> tuple[float, float, float]:
+    def measured(ops) -> tuple[float, float, float, float]:
         seps = [op.min_separation_m for op in ops if op.min_separation_m is not None]
         return (float(sum(op.safety_slowdown_s for op in ops)), float(sum(op.protective_stops for op in ops)),
-                min(seps) if seps else np.inf)
+                min(seps) if seps else np.inf, _waited(cell))
 
+    pre = []
     for delta in PRE_OFFSETS:
         cell.reset()
-        cell.schedule_human(delta, ct, SLOT, index)
+        cell.schedule_human(delta, ct, PRE_SLOT, index)
         report = cell.begin_cycle(sf, np.random.default_rng(0))
         pre.append(measured(report.operations if report is not None else cell.pending_operations))
-    for delta in PLACE_OFFSETS:
-        cell.reset()
-        report = cell.begin_cycle(sf, np.random.default_rng(0))
-        if report is not None:  # scrapped before the place: no place to slow
-            place.append((0.0, 0.0, np.inf))
-            continue
-        t_place = cell.time_s
-        cell.schedule_human(t_place + delta, ct, SLOT if delta <= 0.0 else NEIGHBOUR, index)
-        done = cell.finish_cycle(SLOT)
-        place.append(measured(done.operations[-1:]))
+    place = []
+    for arm, hand in SIDES:
+        rows = []
+        for delta in PLACE_OFFSETS:
+            cell.reset()
+            report = cell.begin_cycle(sf, np.random.default_rng(0))
+            if report is not None:  # scrapped before the place: no place to slow
+                rows.append((0.0, 0.0, np.inf, 0.0))
+                continue
+            cell.schedule_human(cell.time_s + delta, ct, arm if delta <= -reach_s else hand, index)
+            rows.append(measured(cell.finish_cycle(arm).operations[-1:]))
+        place.append(rows)
     return i_sf, i_ct, pre, place
+
+
+def _waited(cell) -> float:
+    """Seconds the sweep's one operator cycle lost giving way to the arm."""
+    return cell.operator.lost_s(0, cell.time_s) if cell.operator.cycles else 0.0
 
 
 class SlowdownTable:
     """Seconds lost to the safety function (module docstring).
 
-    Arrays: ``pre`` (n_speeds, n_cts, n_pre_offsets, 3) and ``place`` (n_speeds, n_cts,
-    n_place_offsets, 3): per row the seconds lost, the protective stops and the
-    smallest separation [m] (inf where it was never measured).
+    Arrays: ``pre`` (n_speeds, n_cts, n_pre_offsets, 4) and ``place`` (n_sides, n_speeds,
+    n_cts, n_place_offsets, 4): per row the :data:`COLUMNS`: the seconds the arm lost, the
+    protective stops, the smallest separation [m] (inf where it was never measured) and
+    the seconds the operator lost giving way to the arm.
     """
 
     def __init__(self, pre: np.ndarray, place: np.ndarray, key: str) -> None:
         self.pre = np.asarray(pre, float)
         self.place = np.asarray(place, float)
         shape = (len(SPEEDS), len(CYCLE_TIMES))
-        if self.pre.shape != shape + (len(PRE_OFFSETS), 3) or self.place.shape != shape + (len(PLACE_OFFSETS), 3):
+        if self.pre.shape != shape + (len(PRE_OFFSETS), 4) or self.place.shape != (len(SIDES),) + shape + (len(PLACE_OFFSETS), 4):
             raise KeyError("the slowdown table's arrays have the wrong shape")
         self.key = key
         self._speeds, self._cts = np.array(SPEEDS), np.array(CYCLE_TIMES)
@@ -122,10 +142,11 @@ class SlowdownTable:
 
     # -- lookup ----------------------------------------------------------------
     def _interp(self, grid: np.ndarray, offsets: np.ndarray, sf: float, ct: float, delta: float) -> np.ndarray:
-        """(seconds lost, stops, separation [m]): bilinear in SF and ct (clipped to the
-        grid), linear in the offset; (0, 0, inf) outside the offsets."""
+        """The :data:`COLUMNS` (4,) at an offset: bilinear in SF and ct (clipped to the grid),
+        linear in the offset; the separation is the nearest offset's, the smallest of the
+        corners'; (0, 0, inf, 0) outside the offsets."""
         if not offsets[0] <= delta <= offsets[-1]:
-            return np.array([0.0, 0.0, np.inf])
+            return np.array([0.0, 0.0, np.inf, 0.0])
 
         def weights(axis: np.ndarray, x: float) -> tuple[int, float]:
             x = min(max(x, axis[0]), axis[-1])
@@ -134,30 +155,37 @@ class SlowdownTable:
 
         i, wi = weights(self._speeds, sf)
         j, wj = weights(self._cts, ct)
-        out = np.zeros(3)
+        out = np.zeros(4)
         sep = np.inf
+        k = int(np.argmin(np.abs(offsets - delta)))
         for a, wa in ((i, 1.0 - wi), (i + 1, wi)):
             for b, wb in ((j, 1.0 - wj), (j + 1, wj)):
                 if wa * wb:
                     row = grid[a, b]
-                    out[:2] += wa * wb * np.array([np.interp(delta, offsets, row[:, 0]),
-                                                   np.interp(delta, offsets, row[:, 1])])
-                    k = int(np.argmin(np.abs(offsets - delta)))
+                    for c in (0, 1, 3):
+                        out[c] += wa * wb * np.interp(delta, offsets, row[:, c])
                     sep = min(sep, row[k, 2])
         out[2] = sep
         return out
 
     def pre_effect(self, sf: float, ct: float, delta: float) -> np.ndarray:
-        """(seconds lost, stops, separation) of the pre-place work for a take ``delta`` [s] after it began."""
+        """The :data:`COLUMNS` of the pre-place work for a take ``delta`` [s] after it began."""
         return self._interp(self.pre, self._pre_x, sf, ct, delta)
 
-    def place_effect(self, sf: float, ct: float, delta: float) -> np.ndarray:
-        """(seconds lost, stops, separation) of the place for a take ``delta`` [s] after it began."""
-        return self._interp(self.place, self._place_x, sf, ct, delta)
+    def place_effect(self, sf: float, ct: float, delta: float, side: int = 0) -> np.ndarray:
+        """The :data:`COLUMNS` of the place for a take ``delta`` [s] after it began, the hand
+        on :data:`SIDES` ``side`` of the arm's slot."""
+        return self._interp(self.place[side], self._place_x, sf, ct, delta)
 
     def place_baseline(self, sf: float, ct: float) -> np.ndarray:
-        """(seconds lost, stops, separation) of a place with the operator at its station."""
-        return self._interp(self.place, self._place_x, sf, ct, self._place_x[-1])
+        """The :data:`COLUMNS` of a place with the operator at its station."""
+        return self._interp(self.place[0], self._place_x, sf, ct, self._place_x[-1])
+
+    @staticmethod
+    def side_of(arm_slot: int, hand_slot: int, columns: int = 5) -> int:
+        """Which of :data:`SIDES` a take from ``hand_slot`` is to a place into ``arm_slot``
+        (``columns`` slots a row): 0 to the right (or the same column), 1 to the left."""
+        return 1 if hand_slot % columns < arm_slot % columns else 0
 
     # -- storage -----------------------------------------------------------------
     @staticmethod
@@ -170,7 +198,7 @@ class SlowdownTable:
         h = hashlib.sha256()
         h.update(CycleTable.key_for(mjcf, motion_params(cfg), cfg.energy, cfg.process).encode())
         h.update(repr((dataclasses.astuple(cfg.safety), dataclasses.astuple(cfg.human.motion), SPEEDS,
-                       CYCLE_TIMES, SLOT, NEIGHBOUR, PRE_OFFSETS, PLACE_OFFSETS, _FORMAT)).encode())
+                       CYCLE_TIMES, SIDES, PRE_SLOT, PRE_OFFSETS, PLACE_OFFSETS, _FORMAT)).encode())
         return h.hexdigest()[:16]
 
     @classmethod
@@ -191,7 +219,8 @@ class SlowdownTable:
                                     f"`git checkout -- {path}`") from None
         if progress:
             progress(f"sweeping the physics for the safety slowdown ({len(SPEEDS)} speeds x {len(CYCLE_TIMES)} "
-                     f"operator cycle times x {len(PRE_OFFSETS) + len(PLACE_OFFSETS)} offsets; written to {path})")
+                     f"operator cycle times x {len(PRE_OFFSETS) + len(SIDES) * len(PLACE_OFFSETS)} offsets and sides, "
+                     f"about 10 min on two cores; written to {path})")
         table = cls.build(cfg, mjcf, progress=progress is not None)
         from twin.io import write_bytes_atomic
 
@@ -210,10 +239,10 @@ class SlowdownTable:
         if cfg.safety.mode == "off":
             raise TwinError("the safety slowdown is swept for a safety mode; [safety] mode is off")
         jobs = [(str(mjcf), config_to_dict(cfg), i, j) for i in range(len(SPEEDS)) for j in range(len(CYCLE_TIMES))]
-        pre = np.zeros((len(SPEEDS), len(CYCLE_TIMES), len(PRE_OFFSETS), 3))
-        place = np.zeros((len(SPEEDS), len(CYCLE_TIMES), len(PLACE_OFFSETS), 3))
+        pre = np.zeros((len(SPEEDS), len(CYCLE_TIMES), len(PRE_OFFSETS), len(COLUMNS)))
+        place = np.zeros((len(SIDES), len(SPEEDS), len(CYCLE_TIMES), len(PLACE_OFFSETS), len(COLUMNS)))
         with bar(len(jobs), "slowdown sweep", unit="run", progress=progress) as b:
             for i, j, p_pre, p_place in map_jobs(_sweep_one, jobs, workers):
-                pre[i, j], place[i, j] = p_pre, p_place
+                pre[i, j], place[:, i, j] = p_pre, p_place
                 b.update(1)
         return cls(pre, place, cls.key_for(cfg, mjcf))
