@@ -36,6 +36,7 @@ renderer and the physics.
 from __future__ import annotations
 
 import bisect
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,36 +86,50 @@ def _min_jerk(u: float) -> float:
     return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
 
 
-def _quat_z_to(v: np.ndarray) -> np.ndarray:
+def _quat_z_to(v) -> tuple[float, float, float, float]:
     """Unit quaternion (w, x, y, z) rotating +z onto the direction ``v`` (3,)."""
-    v = v / np.linalg.norm(v)
-    w = 1.0 + v[2]
+    x, y, z = float(v[0]), float(v[1]), float(v[2])
+    n = math.sqrt(x * x + y * y + z * z)
+    x, y, z = x / n, y / n, z / n
+    w = 1.0 + z
     if w < 1e-9:  # pointing straight down: half a turn about x
-        return np.array([0.0, 1.0, 0.0, 0.0])
-    q = np.array([w, -v[1], v[0], 0.0])
-    return q / np.linalg.norm(q)
+        return 0.0, 1.0, 0.0, 0.0
+    m = math.sqrt(w * w + y * y + x * x)
+    return w / m, -y / m, x / m, 0.0
+
+
+def _elbow(sx: float, sy: float, sz: float, tx: float, ty: float, tz: float,
+           outward: float) -> tuple[float, float, float, float, float, float]:
+    """:func:`elbow` on plain floats (it runs at every safety check while the operator
+    moves): (elbow x, y, z, wrist x, y, z) [m]."""
+    dx, dy, dz = tx - sx, ty - sy, tz - sz
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+    reach = UPPER_ARM_M + FOREARM_M - 1e-6
+    if dist > reach:
+        k = reach / dist
+        dx, dy, dz, dist = dx * k, dy * k, dz * k, reach
+    dist = max(dist, abs(UPPER_ARM_M - FOREARM_M) + 1e-6)
+    ux, uy, uz = dx / dist, dy / dist, dz / dist
+    hx, hz = 0.35 * outward, -1.0
+    dot = hx * ux + hz * uz
+    nx, ny, nz = hx - dot * ux, -dot * uy, hz - dot * uz
+    norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if norm > 1e-9:
+        nx, ny, nz = nx / norm, ny / norm, nz / norm
+    else:
+        nx, ny, nz = 0.0, 0.0, -1.0
+    cos_a = (UPPER_ARM_M ** 2 + dist ** 2 - FOREARM_M ** 2) / (2.0 * UPPER_ARM_M * dist)
+    sin_a = math.sqrt(max(0.0, 1.0 - cos_a * cos_a))
+    a, b = UPPER_ARM_M * cos_a, UPPER_ARM_M * sin_a
+    return (sx + a * ux + b * nx, sy + a * uy + b * ny, sz + a * uz + b * nz, sx + dx, sy + dy, sz + dz)
 
 
 def elbow(shoulder: np.ndarray, wrist: np.ndarray, outward: float) -> tuple[np.ndarray, np.ndarray]:
     """Planar two-link IK: (elbow (3,), wrist (3,) [m]) for a wrist target, the
     elbow down and ``outward`` (-1 left, +1 right) in x; a target out of reach is
     pulled in to the arm's length."""
-    d = wrist - shoulder
-    dist = float(np.linalg.norm(d))
-    reach = UPPER_ARM_M + FOREARM_M - 1e-6
-    if dist > reach:
-        d = d * (reach / dist)
-        dist = reach
-    dist = max(dist, abs(UPPER_ARM_M - FOREARM_M) + 1e-6)
-    u = d / dist
-    hint = np.array([0.35 * outward, 0.0, -1.0])
-    n = hint - (hint @ u) * u
-    norm = float(np.linalg.norm(n))
-    n = n / norm if norm > 1e-9 else np.array([0.0, 0.0, -1.0])
-    cos_a = (UPPER_ARM_M ** 2 + dist ** 2 - FOREARM_M ** 2) / (2.0 * UPPER_ARM_M * dist)
-    sin_a = np.sqrt(max(0.0, 1.0 - cos_a * cos_a))
-    e = shoulder + UPPER_ARM_M * (cos_a * u + sin_a * n)
-    return e, shoulder + d
+    out = _elbow(*map(float, shoulder), *map(float, wrist), outward)
+    return np.array(out[:3]), np.array(out[3:])
 
 
 class OperatorMotion:
@@ -287,9 +302,9 @@ class OperatorMotion:
     @staticmethod
     def shoulders(body: np.ndarray, bend: float) -> np.ndarray:
         """Both shoulders (2, 3) [m] for the legs at ``body`` and the upper body pitched ``bend`` [rad]."""
-        c, s = np.cos(bend), np.sin(bend)
-        hip = body + _HIP
-        return np.array([hip + np.array([x, z * s, z * c]) for x, _, z in _SHOULDERS])
+        c, s = math.cos(bend), math.sin(bend)
+        hx, hy, hz = float(body[0]) + _HIP[0], float(body[1]) + _HIP[1], float(body[2]) + _HIP[2]
+        return np.array([[hx + x, hy + z * s, hz + z * c] for x, _, z in _SHOULDERS.tolist()])
 
     def still_until(self, t: float) -> float:
         """Until when [s] the pose at ``t`` stays as it is: the end of a rest (the next
@@ -316,16 +331,16 @@ class OperatorMotion:
         data.mocap_quat[self._mocap[TORSO]] = [np.cos(bend / 2), -np.sin(bend / 2), 0.0, 0.0]
         both = self.shoulders(body, bend)
         for side, outward in ((0, -1.0), (1, 1.0)):
-            shoulder = both[side]
-            target = hands[side]
+            sx, sy, sz = (float(x) for x in both[side])
+            tx, ty, tz = (float(x) for x in hands[side])
             # the hand's centre lies HAND_M beyond the wrist along the forearm: aim the wrist short of it
-            e, w = elbow(shoulder, target, outward)
-            fore = w - e
-            fore_dir = fore / np.linalg.norm(fore)
-            e, w = elbow(shoulder, target - HAND_M * fore_dir, outward)
+            ex, ey, ez, wx, wy, wz = _elbow(sx, sy, sz, tx, ty, tz, outward)
+            fx, fy, fz = wx - ex, wy - ey, wz - ez
+            k = HAND_M / math.sqrt(fx * fx + fy * fy + fz * fz)
+            ex, ey, ez, wx, wy, wz = _elbow(sx, sy, sz, tx - k * fx, ty - k * fy, tz - k * fz, outward)
             upper, forearm = SEGMENTS[2 * side], SEGMENTS[2 * side + 1]
-            data.mocap_pos[self._mocap[upper]] = shoulder
-            data.mocap_quat[self._mocap[upper]] = _quat_z_to(e - shoulder)
-            data.mocap_pos[self._mocap[forearm]] = e
-            data.mocap_quat[self._mocap[forearm]] = _quat_z_to(w - e)
+            data.mocap_pos[self._mocap[upper]] = (sx, sy, sz)
+            data.mocap_quat[self._mocap[upper]] = _quat_z_to((ex - sx, ey - sy, ez - sz))
+            data.mocap_pos[self._mocap[forearm]] = (ex, ey, ez)
+            data.mocap_quat[self._mocap[forearm]] = _quat_z_to((wx - ex, wy - ey, wz - ez))
         return product, held
