@@ -29,6 +29,7 @@ durations from a :class:`~twin.robot.table.CycleTable` swept from the physics.
 
 from __future__ import annotations
 
+import bisect
 from pathlib import Path
 from typing import Protocol
 
@@ -143,6 +144,7 @@ class CalibratedBackend:
         self._sample = None
         self._clock = 0.0
         self._takes: list[tuple[float, float, int]] = []  # (take time [s], operator's cycle time [s], slot)
+        self._take_times: list[float] = []  # the takes' times, for bisect
         self._stops_owed = 0.0  # the swept stops' fractions not yet booked (booked once they add up)
         self._waited: dict[float, float] = {}  # take time [s] -> seconds its operator lost giving way
         self._sf = 1.0
@@ -159,7 +161,9 @@ class CalibratedBackend:
             end = t0 + duration + loss
             if self.human_feed is not None:
                 self.human_feed(end)
-            near = [(t, effect(t - t0, ct, slot)) for t, ct, slot in self._takes if t0 - 12.0 <= t <= end]
+            takes = self._takes[bisect.bisect_left(self._take_times, t0 - 12.0):
+                                bisect.bisect_right(self._take_times, end)]
+            near = [(t, effect(t - t0, ct, slot)) for t, ct, slot in takes]
             new_loss, stops, sep = combine([e for _, e in near])
             if abs(new_loss - loss) < 1e-9:
                 break
@@ -228,8 +232,9 @@ class CalibratedBackend:
     def take(self, t: float, slot: int, work_s: float | None = None) -> None:
         if self.slowdown is not None and work_s is not None:
             self._takes.append((t, work_s, slot))
+            self._take_times.append(t)
             if len(self._takes) > 64:
-                del self._takes[:32]
+                del self._takes[:32], self._take_times[:32]
                 self._waited = {k: v for k, v in self._waited.items() if k >= self._takes[0][0]}
 
     def expected_cycle_time(self, sf: float) -> float:

@@ -42,8 +42,10 @@ the shipped configs, else swept into the user's cache).
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import hashlib
+import math
 from pathlib import Path
 
 import numpy as np
@@ -116,6 +118,13 @@ def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
     return i_sf, i_ct, pre, place
 
 
+def _weights(axis: list, x: float) -> tuple[int, float]:
+    """(i, w): ``x`` clipped to ``axis`` (ascending floats) lies at (1 - w) axis[i] + w axis[i + 1]."""
+    x = min(max(x, axis[0]), axis[-1])
+    i = min(bisect.bisect_right(axis, x) - 1, len(axis) - 2)
+    return i, (x - axis[i]) / (axis[i + 1] - axis[i])
+
+
 def _waited(cell) -> float:
     """Seconds the sweep's one operator cycle lost giving way to the arm."""
     return cell.operator.lost_s(0, cell.time_s) if cell.operator.cycles else 0.0
@@ -137,49 +146,48 @@ class SlowdownTable:
         if self.pre.shape != shape + (len(PRE_OFFSETS), 4) or self.place.shape != (len(SIDES),) + shape + (len(PLACE_OFFSETS), 4):
             raise KeyError("the slowdown table's arrays have the wrong shape")
         self.key = key
-        self._speeds, self._cts = np.array(SPEEDS), np.array(CYCLE_TIMES)
-        self._pre_x, self._place_x = np.array(PRE_OFFSETS), np.array(PLACE_OFFSETS)
+        self._speeds_l, self._cts_l = [float(x) for x in SPEEDS], [float(x) for x in CYCLE_TIMES]
+        self._pre_xl, self._place_xl = list(PRE_OFFSETS), list(PLACE_OFFSETS)
+        self._pre_l, self._place_l = self.pre.tolist(), self.place.tolist()
 
     # -- lookup ----------------------------------------------------------------
-    def _interp(self, grid: np.ndarray, offsets: np.ndarray, sf: float, ct: float, delta: float) -> np.ndarray:
+    def _interp(self, grid: list, offsets: list, sf: float, ct: float, delta: float) -> np.ndarray:
         """The :data:`COLUMNS` (4,) at an offset: bilinear in SF and ct (clipped to the grid),
         linear in the offset; the separation is the nearest offset's, the smallest of the
-        corners'; (0, 0, inf, 0) outside the offsets."""
+        corners'; (0, 0, inf, 0) outside the offsets. It runs for every take near every robot
+        phase, so it works on the table as nested lists of floats."""
         if not offsets[0] <= delta <= offsets[-1]:
             return np.array([0.0, 0.0, np.inf, 0.0])
-
-        def weights(axis: np.ndarray, x: float) -> tuple[int, float]:
-            x = min(max(x, axis[0]), axis[-1])
-            i = min(int(np.searchsorted(axis, x, side="right")) - 1, len(axis) - 2)
-            return i, (x - axis[i]) / (axis[i + 1] - axis[i])
-
-        i, wi = weights(self._speeds, sf)
-        j, wj = weights(self._cts, ct)
-        out = np.zeros(4)
-        sep = np.inf
-        k = int(np.argmin(np.abs(offsets - delta)))
+        i, wi = _weights(self._speeds_l, sf)
+        j, wj = _weights(self._cts_l, ct)
+        k, wk = _weights(offsets, delta)
+        nearest = k + 1 if wk > 0.5 else k
+        lost = stops = wait = 0.0
+        sep = math.inf
         for a, wa in ((i, 1.0 - wi), (i + 1, wi)):
             for b, wb in ((j, 1.0 - wj), (j + 1, wj)):
-                if wa * wb:
-                    row = grid[a, b]
-                    for c in (0, 1, 3):
-                        out[c] += wa * wb * np.interp(delta, offsets, row[:, c])
-                    sep = min(sep, row[k, 2])
-        out[2] = sep
-        return out
+                w = wa * wb
+                if w:
+                    row = grid[a][b]
+                    r0, r1 = row[k], row[k + 1]
+                    lost += w * ((1.0 - wk) * r0[0] + wk * r1[0])
+                    stops += w * ((1.0 - wk) * r0[1] + wk * r1[1])
+                    wait += w * ((1.0 - wk) * r0[3] + wk * r1[3])
+                    sep = min(sep, row[nearest][2])
+        return np.array([lost, stops, sep, wait])
 
     def pre_effect(self, sf: float, ct: float, delta: float) -> np.ndarray:
         """The :data:`COLUMNS` of the pre-place work for a take ``delta`` [s] after it began."""
-        return self._interp(self.pre, self._pre_x, sf, ct, delta)
+        return self._interp(self._pre_l, self._pre_xl, sf, ct, delta)
 
     def place_effect(self, sf: float, ct: float, delta: float, side: int = 0) -> np.ndarray:
         """The :data:`COLUMNS` of the place for a take ``delta`` [s] after it began, the hand
         on :data:`SIDES` ``side`` of the arm's slot."""
-        return self._interp(self.place[side], self._place_x, sf, ct, delta)
+        return self._interp(self._place_l[side], self._place_xl, sf, ct, delta)
 
     def place_baseline(self, sf: float, ct: float) -> np.ndarray:
         """The :data:`COLUMNS` of a place with the operator at its station."""
-        return self._interp(self.place[0], self._place_x, sf, ct, self._place_x[-1])
+        return self._interp(self._place_l[0], self._place_xl, sf, ct, self._place_xl[-1])
 
     @staticmethod
     def side_of(arm_slot: int, hand_slot: int, columns: int = 5) -> int:
