@@ -324,6 +324,8 @@ class Line:
         lowest free slot whose product has left it by then, else the one clear first. With
         the operator in the cell (``safety.mode`` on) a take frees its slot only once the
         hand has the product out, at the end of the reach; without, at once."""
+        if not self._slot_clear_at:  # the paper's instant take: the lowest free slot, now
+            return heapq.heappop(self.free_slots), t
         clear = [s for s in self.free_slots if self._slot_clear_at.get(s, 0.0) <= t]
         if clear:
             slot = min(clear)
