@@ -74,3 +74,26 @@ def test_pairs_beyond_the_cutoff_are_never_computed_exactly(scene):
     assert mon.min_distance(cutoff=low) == (low, None) and mon.exact_calls == 0
     best, _ = mon.min_distance()
     assert best >= low and mon.exact_calls >= 1
+
+
+def test_the_idle_envelope_holds_the_operator_away_from_the_buffer(scene):
+    m, d, people, _ = scene
+    op = OperatorMotion(m, load_config().human.motion)
+    low, high = op.idle_envelope(m, people)
+    for slot, ct in ((0, 30.0), (7, 61.0)):
+        op.clear()
+        op.schedule(HumanCycle(5.0, ct, m.site(names.buffer_slot_site(slot)).pos.copy(), 0))
+        seen_outside = False
+        for t in np.linspace(0.0, 5.0 + ct + 5.0, 997):
+            op.apply(d, t)
+            mujoco.mj_kinematics(m, d)
+            inside = bool(((d.geom_xpos[people] >= low) & (d.geom_xpos[people] <= high)).all())
+            if t < op.idle_until(t):  # at rest, at work, putting down or going back
+                assert inside, f"t = {t:.2f} s, {op.phase_at(t)}"
+            seen_outside |= not inside
+        assert seen_outside  # a reach leaves the box: the box is not the whole cell
+    # a cycle scheduled later brings idle_until earlier, never later
+    op.clear()
+    assert op.idle_until(1.0) == float("inf")
+    op.schedule(HumanCycle(4.0, 30.0, np.zeros(3), 0))
+    assert op.idle_until(1.0) == 4.0 and op.idle_until(4.5) == 4.5

@@ -79,6 +79,38 @@ def test_the_arm_slows_along_its_path_and_is_never_teleported(cells):
     assert step.max() <= cell.params.v_max * dt * 1.1  # never faster than the joint limit between steps
 
 
+def test_checks_settled_by_the_idle_box_change_nothing_the_physics_measures():
+    """A check that the idle box settles leaves the operator's pose alone; the next full
+    check must still measure the very distances, from the very geom positions, that a cell
+    checking in full every time measures, and the runs must end in the same state."""
+
+    def run(idle_box):
+        cell = PhysicsCell(safety=SafetyConfig(mode="ssm"))
+        cell._idle_checks = idle_box
+        seen, measure = {}, cell.separation.min_distance
+
+        def recorded(cutoff=float("inf")):
+            found = measure(cutoff)
+            seen[round(float(cell.data.time), 6)] = (found[0], cell.data.geom_xpos[cell.separation.people].copy())
+            return found
+
+        cell.separation.min_distance = recorded
+        cell.reset()
+        for k in range(20):  # 31 s cycles over five slots: reaches, puts and returns meet the arm's moves
+            cell.schedule_human(3.0 + 31.0 * k, 31.0, k % 5, cell.pool.size - 1)
+        rng = np.random.default_rng(1)
+        reports = [cell.run_cycle(1.1, rng, k) for k in range(4)]
+        return seen, reports, cell.data.qpos.copy(), cell.safety_checks, cell.idle_checks
+
+    full, full_reports, full_q, checks, _ = run(False)
+    part, part_reports, part_q, part_checks, idle = run(True)
+    assert part_checks == checks and 0.3 * checks < idle == checks - len(part)
+    assert set(part) <= set(full)
+    for t, (dist, geoms) in part.items():
+        assert dist == full[t][0] and np.array_equal(geoms, full[t][1]), f"t = {t} s"
+    assert part_reports == full_reports and np.array_equal(part_q, full_q)
+
+
 def test_the_swept_slowdown_matches_the_physics_between_its_grid_points():
     """Places at SF 1.2 beside an operator of 45 s cycles whose take falls between the sweep's
     offsets (every point off all three of its grids), the hand on either side of the arm's slot:

@@ -28,8 +28,11 @@ Three figures, each against raw ``mj_step`` measured in the same run:
 * ``operator_realtime_factor`` and ``operator_cost_pct``: the same cycles on a
   cell with ``safety.mode = "ssm"`` and the operator working through 45 s
   cycles beside it (its body moved, the separation measured every check,
-  the arm slowed where it must), against the plain cell in the same repeat:
-  wall time per simulated second, median of the per-repeat ratios.
+  the arm slowed where it must), against a plain cell, the two taking turns
+  cycle by cycle (untimed steps on both): wall time per simulated second,
+  median of the per-repeat ratios. ``operator_idle_checks_pct`` is the share
+  of the checks that the operator's idle box settled without its pose
+  (:class:`twin.robot.physics.PhysicsCell`).
 
 The machine is shared and noisy, so every figure is the median of ``repeats``
 runs, and ratios matter more than absolute times. The steps to replay are
@@ -145,6 +148,30 @@ def _run_cycles(cell: PhysicsCell, speed_factor: float, cycles: int, seed: int,
     return sim, wall, cell.physics_steps
 
 
+def _operator_cost(plain: PhysicsCell, guarded: PhysicsCell, speed_factor: float, cycles: int, seed: int,
+                   operator_ct_s: float = 45.0) -> tuple[float, float, float]:
+    """(wall per simulated second of ``guarded`` over that of ``plain``, less 1; ``guarded``'s
+    real-time factor; the share of its checks the idle box settled) over ``cycles`` cycles from
+    a reset, the two cells taking turns cycle by cycle so that the machine's drift falls
+    on both; ``guarded``'s operator takes from slot 1 every ``operator_ct_s`` [s]."""
+    for cell in (plain, guarded):
+        cell.reset()
+    for k in range(int(cycles * 60.0 / operator_ct_s) + 2):
+        guarded.schedule_human(5.0 + k * operator_ct_s, operator_ct_s, 1, guarded.pool.size - 1)
+    rngs = (np.random.default_rng(seed), np.random.default_rng(seed))
+    sim, wall = [0.0, 0.0], [0.0, 0.0]
+    for k in range(cycles):
+        for j, cell in enumerate((plain, guarded)):
+            t0 = time.perf_counter()
+            report = cell.run_cycle(speed_factor, rngs[j], k % 10)
+            wall[j] += time.perf_counter() - t0
+            sim[j] += report.cycle_time_s
+            cell.clear_buffer()
+    checks = guarded.safety_checks
+    idle = guarded.idle_checks / checks if checks else 0.0
+    return (wall[1] / sim[1]) / (wall[0] / sim[0]) - 1.0, sim[1] / wall[1], idle
+
+
 class _TimedStep:
     """``mujoco.mj_step`` with the wall time spent inside it summed, installed for the
     duration of a ``with`` block, so that a cycle's time in MuJoCo is measured on the
@@ -184,8 +211,8 @@ def run_bench(speed_factor: float = 1.0, cycles: int = 2, repeats: int = 5, seed
 
     cell = PhysicsCell()
     bare = PhysicsCell(measure=False)
-    guarded = PhysicsCell(safety=SafetyConfig(mode="ssm"))
-    operator_cost, operator_rtf = [], []
+    unguarded, guarded = PhysicsCell(), PhysicsCell(safety=SafetyConfig(mode="ssm"))
+    operator_cost, operator_rtf, operator_idle = [], [], []
     twin_us, raw_us, rtf, moving_wall_per_sim, cycle_wall = [], [], [], [], []
     cycle_cost, measure_cost, replay_cost, outside = [], [], [], []
     for r in range(repeats):
@@ -194,9 +221,10 @@ def run_bench(speed_factor: float = 1.0, cycles: int = 2, repeats: int = 5, seed
             sim, wall, steps = _run_cycles(cell, speed_factor, cycles, seed + r)
         outside.append(wall / timed.inside_s - 1.0)
         cycle_cost.append(wall / bare_wall - 1.0)
-        g_sim, g_wall, _ = _run_cycles(guarded, speed_factor, cycles, seed + r, operator_ct_s=45.0)
-        operator_cost.append((g_wall / g_sim) / (wall / sim) - 1.0)
-        operator_rtf.append(g_sim / g_wall)
+        cost, g_rtf, idle = _operator_cost(unguarded, guarded, speed_factor, cycles, seed + r)
+        operator_cost.append(cost)
+        operator_rtf.append(g_rtf)
+        operator_idle.append(idle)
         trace = StepTrace()
         cell.add_listener(trace)
         try:
@@ -232,6 +260,7 @@ def run_bench(speed_factor: float = 1.0, cycles: int = 2, repeats: int = 5, seed
         "measure_replay_pct": statistics.median(replay_cost) * 100.0,
         "operator_realtime_factor": statistics.median(operator_rtf),
         "operator_cost_pct": statistics.median(operator_cost) * 100.0,
+        "operator_idle_checks_pct": statistics.median(operator_idle) * 100.0,
     }
 
 
@@ -293,4 +322,5 @@ def print_bench(result: dict, kind: str) -> None:
               f"same moves, timed apart (scattered: whole cycles {result['measure_cycle_pct']:+.1f}%, "
               f"replays {result['measure_replay_pct']:+.1f}%)")
         print(f"with the operator and SSM: {result['operator_realtime_factor']:.0f}x real time, "
-              f"{result['operator_cost_pct']:+.1f}% wall time per simulated second over the plain cell")
+              f"{result['operator_cost_pct']:+.1f}% wall time per simulated second over the plain cell "
+              f"({result['operator_idle_checks_pct']:.0f}% of its checks settled by the idle box)")

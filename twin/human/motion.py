@@ -60,6 +60,7 @@ _HIP = np.array([0.0, 0.0, 0.9])
 """The torso's frame (the hips) above the legs' frame [m]."""
 _SHOULDERS = np.array([[-0.2, 0.0, 0.5], [0.2, 0.0, 0.5]])
 """Shoulders in the torso's frame [m]."""
+_HIP_F, _SHOULDERS_F = tuple(_HIP.tolist()), tuple(tuple(x) for x in _SHOULDERS.tolist())
 _STEP_M = 0.15
 """How far the operator steps towards the buffer to reach into it [m] (to the table's edge)."""
 _BEND_RAD = np.radians(70.0)
@@ -84,6 +85,19 @@ class HumanCycle:
 def _min_jerk(u: float) -> float:
     u = min(max(u, 0.0), 1.0)
     return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+
+
+def _add(a, b) -> tuple[float, float, float]:
+    return a[0] + b[0], a[1] + b[1], a[2] + b[2]
+
+
+def _scale(k: float, a) -> tuple[float, float, float]:
+    return k * a[0], k * a[1], k * a[2]
+
+
+_LEAN = (0.0, 0.3, 0.0)
+"""How far the left hand moves forward to steady the body on the table in a reach [m]."""
+_DOWN = (0.0, 0.0, -_GRIP_M)
 
 
 def _quat_z_to(v) -> tuple[float, float, float, float]:
@@ -160,6 +174,17 @@ class OperatorMotion:
         self._step = _STEP_M * toward
         self._rest_hands = self.work_spot + np.array([[-0.16, -0.12, 0.12], [0.16, -0.12, 0.12]])
         self._work_hands = self.work_spot + np.array([[-0.07, -0.02, _GRIP_M], [0.07, -0.02, _GRIP_M]])
+        self._rest_body_f = tuple(self.rest_body.tolist())
+        self._step_f = tuple(self._step.tolist())
+        self._rest_hands_f = tuple(tuple(h) for h in self._rest_hands.tolist())
+        self._work_hands_f = tuple(tuple(h) for h in self._work_hands.tolist())
+        self._work_spot_f = tuple(self.work_spot.tolist())
+        self._outfeed_f = tuple(self.outfeed.tolist())
+        self._out_f = _add(self._outfeed_f, (0.0, 0.0, _GRIP_M))
+        ids = [self._mocap[name] for name in (BODY, TORSO, *SEGMENTS)]
+        consecutive = ids == list(range(ids[0], ids[0] + len(ids)))
+        self._mocap_rows = slice(ids[0], ids[-1] + 1) if consecutive else ids
+        self._quat_rows = slice(ids[1], ids[-1] + 1) if consecutive else ids[1:]
         self._cycles: list[HumanCycle] = []
         self._starts: list[float] = []
         self._clocks: list[list[tuple[float, float, int]]] = []
@@ -258,46 +283,84 @@ class OperatorMotion:
         k = self._index_at(t)
         return None if k is None else (self._cycles[k].t0, self.lost_s(k, t))
 
+    def idle_until(self, t: float) -> float:
+        """Until when [s] the operator, as scheduled at ``t`` [s], stays out of its reaches
+        and takes (at rest, at work, putting down, going back): ``t`` itself while it
+        reaches, takes or gives way, else the next scheduled take (inf if none). Only
+        a cycle scheduled later, or a withdrawal (in a reach), can bring this earlier."""
+        k = self._index_at(t)
+        if k is not None and (self._clocks[k][-1][2] != 1 or self._phase(k, t)[0] in ("reach", "take")):
+            return t
+        j = bisect.bisect_right(self._starts, t)
+        return self._starts[j] if j < len(self._starts) else math.inf
+
+    def idle_envelope(self, model, geoms, samples: int = 400) -> tuple[np.ndarray, np.ndarray]:
+        """Per geom of ``geoms`` (ids of the operator's geoms, G of them), a box (low, high,
+        each (G, 3) [m]) that holds its centre at every instant the operator neither reaches
+        nor takes (:meth:`idle_until`). Those poses do not depend on the slot or the cycle
+        time, so they are sampled at ``samples`` instants of one cycle's work, put and
+        return and at rest, and each box is padded by the largest move of any geom between
+        two samples."""
+        import mujoco
+
+        probe = OperatorMotion(model, self.motion)
+        probe.schedule(HumanCycle(0.0, 1.0, np.zeros(3), -1))
+        data = mujoco.MjData(model)
+        geoms = np.asarray(geoms, dtype=int)
+        centres = []
+        for t in (-1.0, *np.linspace(float(self._shares[1]), 1.0, samples).tolist()):
+            probe.apply(data, t)
+            mujoco.mj_kinematics(model, data)
+            centres.append(data.geom_xpos[geoms].copy())
+        path = np.array(centres[1:])
+        pad = float(np.linalg.norm(np.diff(path, axis=0), axis=2).max())
+        every = np.array(centres)
+        return every.min(axis=0) - pad, every.max(axis=0) + pad
+
     # -- poses -------------------------------------------------------------------
     def targets(self, t: float) -> tuple[np.ndarray, float, np.ndarray, int | None, np.ndarray | None]:
         """(legs' position (3,) [m], the upper body's forward pitch [rad], hand centres
         (2, 3) left and right [m], the product held or on the station, if any, and its
         housing's centre (3,)) at ``t`` [s]."""
-        body, hands = self.rest_body.copy(), self._rest_hands.copy()
+        body, bend, left, right, product, held = self._pose(t)
+        return np.array(body), bend, np.array([left, right]), product, None if held is None else np.array(held)
+
+    def _pose(self, t: float):
+        """:meth:`targets` on plain float tuples (it runs at every safety check while the
+        operator moves): (legs, bend, left hand, right hand, product, held or None)."""
+        body, (left, right) = self._rest_body_f, self._rest_hands_f
         k = self._index_at(t)
         if k is None:
-            return body, _WORK_BEND_RAD, hands, None, None
+            return body, _WORK_BEND_RAD, left, right, None, None
         c = self._cycles[k]
         phase, u = self._phase(k, t)
         s = _min_jerk(u)
-        grip = c.slot_pos + np.array([0.0, 0.0, _GRIP_M])
-        right_work = self._work_hands[1]
-        out = self.outfeed + np.array([0.0, 0.0, _GRIP_M])
+        r = 1 - s
+        x, y, z = c.slot_pos.tolist()
+        grip = (x, y, z + _GRIP_M)
+        work_l, work_r = self._work_hands_f
         held, bend = None, _WORK_BEND_RAD
-        lean = np.array([0.0, 0.3, 0.0])  # the left hand steadies the body on the table
         if phase == "reach":
-            body = body + s * self._step
+            body = _add(body, _scale(s, self._step_f))
             bend = _WORK_BEND_RAD + s * (_BEND_RAD - _WORK_BEND_RAD)
-            hands[1] = (1 - s) * hands[1] + s * grip
-            hands[0] = hands[0] + s * lean
+            right = _add(_scale(r, right), _scale(s, grip))
+            left = _add(left, _scale(s, _LEAN))
         elif phase == "take":
-            body = body + (1 - s) * self._step
-            bend = _WORK_BEND_RAD + (1 - s) * (_BEND_RAD - _WORK_BEND_RAD)
-            hands[1] = (1 - s) * grip + s * right_work
-            hands[0] = (1 - s) * (hands[0] + lean) + s * self._work_hands[0]
-            held = hands[1] - np.array([0.0, 0.0, _GRIP_M])
+            body = _add(body, _scale(r, self._step_f))
+            bend = _WORK_BEND_RAD + r * (_BEND_RAD - _WORK_BEND_RAD)
+            right = _add(_scale(r, grip), _scale(s, work_r))
+            left = _add(_scale(r, _add(left, _LEAN)), _scale(s, work_l))
+            held = _add(right, _DOWN)
         elif phase == "work":
-            hands[0] = self._work_hands[0]
-            hands[1] = right_work
-            held = self.work_spot.copy()
+            left, right, held = work_l, work_r, self._work_spot_f
         elif phase == "put":
-            hands[0] = (1 - s) * self._work_hands[0] + s * self._rest_hands[0]
-            hands[1] = (1 - s) * right_work + s * out
-            held = hands[1] - np.array([0.0, 0.0, _GRIP_M])
+            left = _add(_scale(r, work_l), _scale(s, left))
+            right = _add(_scale(r, work_r), _scale(s, self._out_f))
+            held = _add(right, _DOWN)
         else:  # return
-            hands[1] = (1 - s) * out + s * self._rest_hands[1]
-            held = self.outfeed.copy()
-        return body, bend, hands, c.product, held
+            right = _add(_scale(r, self._out_f), _scale(s, right))
+            held = self._outfeed_f
+        return body, bend, left, right, c.product, held
 
     @staticmethod
     def shoulders(body: np.ndarray, bend: float) -> np.ndarray:
@@ -324,23 +387,20 @@ class OperatorMotion:
         """Write the operator's pose at ``t`` [s] into ``data``'s mocap bodies; returns
         (the product held or on the station, its housing's centre (3,)) or (None, None).
         Call ``mj_kinematics`` or a step afterwards for the geoms to follow."""
-        body, bend, hands, product, held = self.targets(t)
-        data.mocap_pos[self._mocap[BODY]] = body
-        data.mocap_pos[self._mocap[TORSO]] = body + _HIP
-        # pitch forward (towards +y) about the x axis: +z turns towards +y
-        data.mocap_quat[self._mocap[TORSO]] = [np.cos(bend / 2), -np.sin(bend / 2), 0.0, 0.0]
-        both = self.shoulders(body, bend)
-        for side, outward in ((0, -1.0), (1, 1.0)):
-            sx, sy, sz = (float(x) for x in both[side])
-            tx, ty, tz = (float(x) for x in hands[side])
+        body, bend, left, right, product, held = self._pose(t)
+        torso = _add(body, _HIP_F)
+        positions, quats = [body, torso], [(float(np.cos(bend / 2)), float(-np.sin(bend / 2)), 0.0, 0.0)]
+        c, s = math.cos(bend), math.sin(bend)
+        hx, hy, hz = torso
+        for (x, _, z), (tx, ty, tz), outward in zip(_SHOULDERS_F, (left, right), (-1.0, 1.0)):
+            sx, sy, sz = hx + x, hy + z * s, hz + z * c
             # the hand's centre lies HAND_M beyond the wrist along the forearm: aim the wrist short of it
             ex, ey, ez, wx, wy, wz = _elbow(sx, sy, sz, tx, ty, tz, outward)
             fx, fy, fz = wx - ex, wy - ey, wz - ez
             k = HAND_M / math.sqrt(fx * fx + fy * fy + fz * fz)
             ex, ey, ez, wx, wy, wz = _elbow(sx, sy, sz, tx - k * fx, ty - k * fy, tz - k * fz, outward)
-            upper, forearm = SEGMENTS[2 * side], SEGMENTS[2 * side + 1]
-            data.mocap_pos[self._mocap[upper]] = (sx, sy, sz)
-            data.mocap_quat[self._mocap[upper]] = _quat_z_to((ex - sx, ey - sy, ez - sz))
-            data.mocap_pos[self._mocap[forearm]] = (ex, ey, ez)
-            data.mocap_quat[self._mocap[forearm]] = _quat_z_to((wx - ex, wy - ey, wz - ez))
-        return product, held
+            positions += [(sx, sy, sz), (ex, ey, ez)]
+            quats += [_quat_z_to((ex - sx, ey - sy, ez - sz)), _quat_z_to((wx - ex, wy - ey, wz - ez))]
+        data.mocap_pos[self._mocap_rows] = positions
+        data.mocap_quat[self._quat_rows] = quats
+        return product, None if held is None else np.array(held)

@@ -212,6 +212,21 @@ class PhysicsCell:
             zone = m.geom("shared_zone")
             self._zone = (m.geom_pos[zone.id].copy(), m.geom_size[zone.id].copy())
             self._check_rows = max(1, int(round(self.safety.check_period_s / self.params.control_dt)))
+            low, high = self.operator.idle_envelope(m, people)
+            radius = m.geom_rbound[people][:, None]
+            self._idle_box = ((low - radius).min(axis=0), (high + radius).max(axis=0))
+            """A box [m] that holds every operator geom's bounding sphere while it is away from the buffer."""
+            hand = np.isin(people, self._hands)
+            centre, half = self._zone
+            hands_stay_out = bool(((low[hand].min(axis=0) > centre + half)
+                                   | (high[hand].max(axis=0) < centre - half)).any())
+            self._idle_checks = self.safety.mode == "ssm" or hands_stay_out
+            """Whether a check may use :attr:`_idle_box` instead of the operator's pose while
+            the operator is away from the buffer (reduced mode also needs the hands out of the zone)."""
+            self._people = np.asarray(people, dtype=int)
+            self._pose_data = mujoco.MjData(m)
+            """Scratch data in which :meth:`_catch_up_operator` finds the operator's geoms."""
+        self._cutoff_m = max(_SEPARATION_CUTOFF_M, self.safety.operator_clearance_m)
         self._hooks: dict[str, tuple] = {}
         self._bind()
         self.physics_steps = 0
@@ -263,11 +278,18 @@ class PhysicsCell:
         self._operation_name: str | None = None
         self._move_name: str | None = None
         self.physics_steps = 0
+        self.safety_checks = 0
+        """Safety checks since the reset (one every ``safety.check_period_s`` while the arm moves)."""
+        self.idle_checks = 0
+        """Of those, the checks that the idle box settled without the operator's pose."""
         for meter in self._meters:
             meter.reset()
         self._scale = 1.0
         self._v_nominal = 0.5
         self._operator_still_until = -1.0
+        self._idle_until = -1.0
+        self._last_check_t = -1.0
+        self._pose_stale = False
         self._safety_acc = _SafetyAcc()
         if self.operator is not None:
             self.operator.clear()
@@ -533,26 +555,56 @@ class PhysicsCell:
         the speed scale the safety mode allows."""
         d, cfg = self.data, self.safety
         t = float(d.time)
+        self.safety_checks += 1
         if self.human_feed is not None:
             self.human_feed(t)
-        if t >= self._operator_still_until:
-            self.operator.apply(d, t)  # the mocap bodies follow at the next step
-            self._operator_still_until = self.operator.still_until(t)
         # Beyond S_p at the arm's nominal speed nothing restricts it; farther pairs are not computed.
-        cutoff = max(protective_separation(self._v_nominal, cfg), _SEPARATION_CUTOFF_M)
-        dist, _ = self.separation.min_distance(cutoff=cutoff)
+        cutoff = max(protective_separation(self._v_nominal, cfg), self._cutoff_m)
+        idle = t < self._idle_until and self.separation.box_bound(*self._idle_box) >= cutoff
+        if idle:
+            # Away from the buffer the operator stays in the idle box, and all of the arm is
+            # beyond the cutoff from it: min_distance would return the cutoff. The operator's
+            # geoms touch nothing, so their pose can wait for the next full check.
+            dist = cutoff
+            self.idle_checks += 1
+            self._pose_stale = self._pose_stale or t >= self._operator_still_until
+        else:
+            if self._pose_stale:
+                self._catch_up_operator()
+            if t >= self._operator_still_until:
+                self.operator.apply(d, t)  # the mocap bodies follow at the next step
+                self._operator_still_until = self.operator.still_until(t)
+            dist, _ = self.separation.min_distance(cutoff=cutoff)
+            self._give_way(t, dist)
+            if self._idle_checks:
+                self._idle_until = self.operator.idle_until(t)
+        self._last_check_t = t
         acc = self._safety_acc
         acc.min_sep = min(acc.min_sep, dist)
-        self._give_way(t, dist)
         v_nom = max(self._v_nominal, 0.05)
         if cfg.mode == "ssm":
             return min(1.0, allowed_speed(dist, cfg) / v_nom)
         if dist < rest_distance(cfg):
             return 0.0  # reduced mode still never lets the arm touch the operator: a protective stop
         centre, half = self._zone
-        if in_box(d.geom_xpos[self._hands], centre, half):
+        if not idle and in_box(d.geom_xpos[self._hands], centre, half):
             return min(1.0, cfg.reduced_speed_m_s / v_nom)
         return 1.0
+
+    def _catch_up_operator(self) -> None:
+        """After checks that left the operator's pose alone: give the data the pose of the
+        previous check, geoms included, as though every check had written its own (each
+        check's pose reaches the geoms at the next step), so that the check now measures
+        exactly what it would have."""
+        d, pose, people = self.data, self._pose_data, self._people
+        self.operator.apply(d, self._last_check_t)
+        self._operator_still_until = self.operator.still_until(self._last_check_t)
+        pose.mocap_pos[:] = d.mocap_pos
+        pose.mocap_quat[:] = d.mocap_quat
+        mujoco.mj_kinematics(self.model, pose)
+        d.geom_xpos[people] = pose.geom_xpos[people]
+        d.geom_xmat[people] = pose.geom_xmat[people]
+        self._pose_stale = False
 
     def _arm_clear(self) -> bool:
         """Whether the arm's tool is outside the shared zone."""
@@ -592,6 +644,7 @@ class PhysicsCell:
 
             self.operator.schedule(HumanCycle(t_take, ct, self._seats[slot].copy(), index))
             self._operator_still_until = min(self._operator_still_until, t_take)
+            self._idle_until = min(self._idle_until, t_take)
 
     def _step_listened(self, rows: np.ndarray, suction: float) -> None:
         """:meth:`_execute`'s row loop with the listeners' hooks around it."""

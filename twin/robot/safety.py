@@ -84,6 +84,13 @@ def in_box(points: np.ndarray, centre: np.ndarray, half: np.ndarray) -> bool:
     return bool((np.abs(np.asarray(points) - centre) <= half).all(axis=1).any())
 
 
+def _rows(ids: np.ndarray):
+    """A slice for ``ids`` when they are consecutive (a view, no copy), else the ids."""
+    if len(ids) and np.array_equal(ids, np.arange(ids[0], ids[0] + len(ids))):
+        return slice(int(ids[0]), int(ids[0]) + len(ids))
+    return ids
+
+
 class SeparationMonitor:
     """The minimum distance between two sets of geoms, pruned by bounding spheres.
 
@@ -99,13 +106,24 @@ class SeparationMonitor:
         self.robot = np.asarray(robot, dtype=int)
         self._rb = model.geom_rbound
         self._ri = self._rb[self.people][:, None] + self._rb[self.robot][None, :]
+        self._rb_robot = self._rb[self.robot].copy()
+        self._people_rows = _rows(self.people)
+        self._robot_rows = _rows(self.robot)
         self.exact_calls = 0
         """Exact distance computations so far (for the bench)."""
+
+    def box_bound(self, low: np.ndarray, high: np.ndarray) -> float:
+        """A lower bound [m] on every pair's distance while every operator geom's bounding
+        sphere lies in the box ``low``..``high`` (3,) [m]: the arm's bounding spheres'
+        distance to the box."""
+        x = self.data.geom_xpos[self._robot_rows]
+        gap = np.maximum(np.maximum(low - x, x - high), 0.0)
+        return float((np.sqrt((gap * gap).sum(axis=1)) - self._rb_robot).min())
 
     def lower_bounds(self) -> np.ndarray:
         """Bounding-sphere lower bounds (n_people, n_robot) [m] on every pair's distance."""
         x = self.data.geom_xpos
-        diff = x[self.people][:, None, :] - x[self.robot][None, :, :]
+        diff = x[self._people_rows][:, None, :] - x[self._robot_rows][None, :, :]
         return np.sqrt((diff * diff).sum(axis=2)) - self._ri
 
     def min_distance(self, cutoff: float = math.inf) -> tuple[float, tuple[int, int] | None]:
@@ -115,7 +133,8 @@ class SeparationMonitor:
         bounds = self.lower_bounds().ravel()
         if bounds.min() >= cutoff:
             return cutoff, None
-        order = np.argsort(bounds)
+        near = np.flatnonzero(bounds < cutoff)
+        order = near[np.argsort(bounds[near])]
         best, pair = cutoff, None
         n_robot = len(self.robot)
         m, d = self.model, self.data
