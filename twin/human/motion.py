@@ -295,27 +295,32 @@ class OperatorMotion:
         return self._starts[j] if j < len(self._starts) else math.inf
 
     def idle_envelope(self, model, geoms, samples: int = 400) -> tuple[np.ndarray, np.ndarray]:
-        """Per geom of ``geoms`` (ids of the operator's geoms, G of them), a box (low, high,
-        each (G, 3) [m]) that holds its centre at every instant the operator neither reaches
-        nor takes (:meth:`idle_until`). Those poses do not depend on the slot or the cycle
-        time, so they are sampled at ``samples`` instants of one cycle's work, put and
-        return and at rest, and each box is padded by the largest move of any geom between
-        two samples."""
+        """Per geom of ``geoms`` (ids of the operator's geoms, G of them), a world box (low,
+        high, each (G, 3) [m]) that holds all of that geom at every instant the operator
+        neither reaches nor takes (:meth:`idle_until`). Those poses do not depend on the
+        slot or the cycle time, so they are sampled at ``samples`` instants of one cycle's
+        work, put and return and at rest: each sample's box is the geom's own bounding box
+        (``geom_aabb``) turned into the world, and the union is padded by the largest move
+        of any box face between two samples, and by 1 mm."""
         import mujoco
 
         probe = OperatorMotion(model, self.motion)
         probe.schedule(HumanCycle(0.0, 1.0, np.zeros(3), -1))
         data = mujoco.MjData(model)
         geoms = np.asarray(geoms, dtype=int)
-        centres = []
+        local_centre, local_half = model.geom_aabb[geoms, :3], model.geom_aabb[geoms, 3:]
+        lows, highs = [], []
         for t in (-1.0, *np.linspace(float(self._shares[1]), 1.0, samples).tolist()):
             probe.apply(data, t)
             mujoco.mj_kinematics(model, data)
-            centres.append(data.geom_xpos[geoms].copy())
-        path = np.array(centres[1:])
-        pad = float(np.linalg.norm(np.diff(path, axis=0), axis=2).max())
-        every = np.array(centres)
-        return every.min(axis=0) - pad, every.max(axis=0) + pad
+            rot = data.geom_xmat[geoms].reshape(-1, 3, 3)
+            centre = data.geom_xpos[geoms] + np.einsum("gij,gj->gi", rot, local_centre)
+            half = np.einsum("gij,gj->gi", np.abs(rot), local_half)
+            lows.append(centre - half)
+            highs.append(centre + half)
+        path = np.concatenate([np.array(lows[1:]), np.array(highs[1:])], axis=2)
+        pad = float(np.abs(np.diff(path, axis=0)).max()) + 1e-3
+        return np.min(lows, axis=0) - pad, np.max(highs, axis=0) + pad
 
     # -- poses -------------------------------------------------------------------
     def targets(self, t: float) -> tuple[np.ndarray, float, np.ndarray, int | None, np.ndarray | None]:

@@ -213,9 +213,8 @@ class PhysicsCell:
             self._zone = (m.geom_pos[zone.id].copy(), m.geom_size[zone.id].copy())
             self._check_rows = max(1, int(round(self.safety.check_period_s / self.params.control_dt)))
             low, high = self.operator.idle_envelope(m, people)
-            radius = m.geom_rbound[people][:, None]
-            self._idle_box = ((low - radius).min(axis=0), (high + radius).max(axis=0))
-            """A box [m] that holds every operator geom's bounding sphere while it is away from the buffer."""
+            self._idle_box = (low.min(axis=0), high.max(axis=0))
+            """A box [m] that holds all of the operator while it is away from the buffer."""
             hand = np.isin(people, self._hands)
             centre, half = self._zone
             hands_stay_out = bool(((low[hand].min(axis=0) > centre + half)
@@ -576,7 +575,7 @@ class PhysicsCell:
                 self._operator_still_until = self.operator.still_until(t)
             dist, _ = self.separation.min_distance(cutoff=cutoff)
             self._give_way(t, dist)
-            if self._idle_checks:
+            if self._idle_checks and t >= self._idle_until:  # (before it, nothing can have changed it)
                 self._idle_until = self.operator.idle_until(t)
         self._last_check_t = t
         acc = self._safety_acc

@@ -113,9 +113,10 @@ class SeparationMonitor:
         """Exact distance computations so far (for the bench)."""
 
     def box_bound(self, low: np.ndarray, high: np.ndarray) -> float:
-        """A lower bound [m] on every pair's distance while every operator geom's bounding
-        sphere lies in the box ``low``..``high`` (3,) [m]: the arm's bounding spheres'
-        distance to the box."""
+        """A lower bound [m] on every pair's distance while all of the operator lies in the
+        box ``low``..``high`` (3,) [m]: the arm's bounding spheres' distance to the box.
+        When it is at least a ``cutoff``, so is every exact distance, and
+        :meth:`min_distance` would return (``cutoff``, None)."""
         x = self.data.geom_xpos[self._robot_rows]
         gap = np.maximum(np.maximum(low - x, x - high), 0.0)
         return float((np.sqrt((gap * gap).sum(axis=1)) - self._rb_robot).min())
