@@ -30,6 +30,7 @@ durations from a :class:`~twin.robot.table.CycleTable` swept from the physics.
 from __future__ import annotations
 
 import bisect
+import math
 from pathlib import Path
 from typing import Protocol
 
@@ -157,13 +158,16 @@ class CalibratedBackend:
         bring another take in, so it is settled in a few rounds. Each take's operator is
         told (:attr:`human_wait`) the seconds it lost giving way in this phase."""
         loss, stops, sep = 0.0, 0, None
+        window = None
         for _ in range(4):
             end = t0 + duration + loss
             if self.human_feed is not None:
                 self.human_feed(end)
-            takes = self._takes[bisect.bisect_left(self._take_times, t0 - 12.0):
-                                bisect.bisect_right(self._take_times, end)]
-            near = [(t, effect(t - t0, ct, slot)) for t, ct, slot in takes]
+            lo, hi = bisect.bisect_left(self._take_times, t0 - 12.0), bisect.bisect_right(self._take_times, end)
+            if self._take_times[lo:hi] == window:  # the same takes: the same loss again
+                break
+            window = self._take_times[lo:hi]
+            near = [(t, effect(t - t0, ct, slot)) for t, ct, slot in self._takes[lo:hi]]
             new_loss, stops, sep = combine([e for _, e in near])
             if abs(new_loss - loss) < 1e-9:
                 break
@@ -179,21 +183,27 @@ class CalibratedBackend:
         self._stops_owed -= booked
         return new_loss, booked, sep
 
-    def _sum_effects(self, effects):
-        if not effects:
-            return 0.0, 0.0, None
-        arr = np.array(effects)
-        sep = float(arr[:, 2].min())
-        return float(arr[:, 0].sum()), float(arr[:, 1].sum()), sep if np.isfinite(sep) else None
+    @staticmethod
+    def _sum_effects(effects):
+        """(lost [s], stops, smallest separation [m] or None) of the pre-place work: the takes' effects add up."""
+        lost = stops = 0.0
+        sep = math.inf
+        for e in effects:
+            lost += e[0]
+            stops += e[1]
+            sep = min(sep, e[2])
+        return lost, stops, sep if sep != math.inf else None
 
     def _place_effects(self, effects):
+        """The same for the place: the take that costs it most, or the operator at its station."""
         ct = self._takes[-1][1] if self._takes else 50.0
-        base = self.slowdown.place_baseline(self._sf, ct)
-        best = max(effects, key=lambda e: e[0]) if effects else base
-        if best[0] < base[0]:
+        base, best = self.slowdown.place_baseline(self._sf, ct), None
+        for e in effects:
+            if best is None or e[0] > best[0]:
+                best = e
+        if best is None or best[0] < base[0]:
             best = base
-        sep = best[2]
-        return float(best[0]), float(best[1]), float(sep) if np.isfinite(sep) else None
+        return float(best[0]), float(best[1]), float(best[2]) if best[2] != math.inf else None
 
     def _wait_j(self, seconds: float, hold_w: float) -> float:
         """A wait, as the physics books it: standby and holding power, arm at rest."""

@@ -54,7 +54,7 @@ from twin.cell.compose import CELL_XML
 from twin.config import TwinConfig
 from twin.errors import TwinError
 
-__all__ = ["SlowdownTable", "COLUMNS", "SPEEDS", "CYCLE_TIMES", "SIDES", "PRE_SLOT", "PRE_OFFSETS", "PLACE_OFFSETS"]
+__all__ = ["SlowdownTable", "COLUMNS", "NO_EFFECT", "SPEEDS", "CYCLE_TIMES", "SIDES", "PRE_SLOT", "PRE_OFFSETS", "PLACE_OFFSETS"]
 
 SPEEDS = (0.5, 0.75, 1.0, 1.25, 1.5)
 """Speed factors of the sweep (the controllers' default range)."""
@@ -77,6 +77,8 @@ _FORMAT = 4
 COLUMNS = ("lost_s", "stops", "min_separation_m", "operator_wait_s")
 """Per row: seconds the arm lost, protective stops, smallest separation [m] (inf where never
 measured) and seconds the operator lost giving way to the arm."""
+NO_EFFECT = (0.0, 0.0, math.inf, 0.0)
+"""The :data:`COLUMNS` of a take too far from a phase to touch it."""
 
 
 def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
@@ -149,17 +151,22 @@ class SlowdownTable:
         self._speeds_l, self._cts_l = [float(x) for x in SPEEDS], [float(x) for x in CYCLE_TIMES]
         self._pre_xl, self._place_xl = list(PRE_OFFSETS), list(PLACE_OFFSETS)
         self._pre_l, self._place_l = self.pre.tolist(), self.place.tolist()
+        self._sf_at = self._ct_at = (math.nan, (0, 0.0))  # the last SF and ct looked up, and their weights
+        self._baselines: dict[tuple[float, float], tuple] = {}
 
     # -- lookup ----------------------------------------------------------------
-    def _interp(self, grid: list, offsets: list, sf: float, ct: float, delta: float) -> np.ndarray:
-        """The :data:`COLUMNS` (4,) at an offset: bilinear in SF and ct (clipped to the grid),
-        linear in the offset; the separation is the nearest offset's, the smallest of the
-        corners'; (0, 0, inf, 0) outside the offsets. It runs for every take near every robot
-        phase, so it works on the table as nested lists of floats."""
+    def _interp(self, grid: list, offsets: list, sf: float, ct: float, delta: float) -> tuple:
+        """The :data:`COLUMNS` at an offset, a tuple of 4 floats: bilinear in SF and ct
+        (clipped to the grid), linear in the offset; the separation is the nearest offset's,
+        the smallest of the corners'; (0, 0, inf, 0) outside the offsets. It runs for every
+        take near every robot phase, so it works on the table as nested lists of floats."""
         if not offsets[0] <= delta <= offsets[-1]:
-            return np.array([0.0, 0.0, np.inf, 0.0])
-        i, wi = _weights(self._speeds_l, sf)
-        j, wj = _weights(self._cts_l, ct)
+            return NO_EFFECT
+        if sf != self._sf_at[0]:  # a cycle's lookups share its SF, and a take's its ct
+            self._sf_at = (sf, _weights(self._speeds_l, sf))
+        if ct != self._ct_at[0]:
+            self._ct_at = (ct, _weights(self._cts_l, ct))
+        (i, wi), (j, wj) = self._sf_at[1], self._ct_at[1]
         k, wk = _weights(offsets, delta)
         nearest = k + 1 if wk > 0.5 else k
         lost = stops = wait = 0.0
@@ -174,20 +181,26 @@ class SlowdownTable:
                     stops += w * ((1.0 - wk) * r0[1] + wk * r1[1])
                     wait += w * ((1.0 - wk) * r0[3] + wk * r1[3])
                     sep = min(sep, row[nearest][2])
-        return np.array([lost, stops, sep, wait])
+        return lost, stops, sep, wait
 
-    def pre_effect(self, sf: float, ct: float, delta: float) -> np.ndarray:
+    def pre_effect(self, sf: float, ct: float, delta: float) -> tuple:
         """The :data:`COLUMNS` of the pre-place work for a take ``delta`` [s] after it began."""
         return self._interp(self._pre_l, self._pre_xl, sf, ct, delta)
 
-    def place_effect(self, sf: float, ct: float, delta: float, side: int = 0) -> np.ndarray:
+    def place_effect(self, sf: float, ct: float, delta: float, side: int = 0) -> tuple:
         """The :data:`COLUMNS` of the place for a take ``delta`` [s] after it began, the hand
         on :data:`SIDES` ``side`` of the arm's slot."""
         return self._interp(self._place_l[side], self._place_xl, sf, ct, delta)
 
-    def place_baseline(self, sf: float, ct: float) -> np.ndarray:
+    def place_baseline(self, sf: float, ct: float) -> tuple:
         """The :data:`COLUMNS` of a place with the operator at its station."""
-        return self._interp(self._place_l[0], self._place_xl, sf, ct, self._place_xl[-1])
+        key = (sf, ct)
+        found = self._baselines.get(key)
+        if found is None:  # a static line asks for a handful of these all day
+            if len(self._baselines) > 4096:
+                self._baselines.clear()
+            found = self._baselines[key] = self._interp(self._place_l[0], self._place_xl, sf, ct, self._place_xl[-1])
+        return found
 
     @staticmethod
     def side_of(arm_slot: int, hand_slot: int, columns: int = 5) -> int:
