@@ -113,24 +113,26 @@ def test_checks_settled_by_the_idle_box_change_nothing_the_physics_measures():
 
 def test_the_swept_slowdown_matches_the_physics_between_its_grid_points():
     """Places at SF 1.2 beside an operator of 45 s cycles whose take falls between the sweep's
-    offsets (every point off all three of its grids), the hand on either side of the arm's slot:
-    the table's interpolation against the physics, row by row, with no line in between to let
-    the two timelines drift apart."""
-    from twin.robot.slowdown import SIDES, SlowdownTable
+    offsets (every point off all three of its grids), for four of the swept slot pairs (the
+    most frequent, and two farther along the row): the table's interpolation against fresh
+    physics runs, row by row, with no line in between to let the two timelines drift apart."""
+    from twin.robot.slowdown import PAIRS, SlowdownTable
 
     cfg = load_config()
     table = SlowdownTable.load_or_build(cfg)
     cell = PhysicsBackend(cfg, table=cycle_table(cfg)).cell
     sf, ct = 1.2, 45.0
     lost_p, lost_c, wait_p, wait_c, slowed_p, slowed_c = [], [], [], [], 0, 0
-    for side, (arm, hand) in enumerate(SIDES):
+    for arm, hand in ((0, 1), (2, 0), (2, 3), (3, 1)):
+        pair = PAIRS.index((arm, hand))
+        assert SlowdownTable.pair_of(arm, hand) == pair
         for delta in np.arange(-3.125, 12.0, 0.5):
             cell.reset()
             assert cell.begin_cycle(sf, np.random.default_rng(0)) is None
             same = delta <= -cfg.human.motion.reach_share * ct
             cell.schedule_human(cell.time_s + delta, ct, arm if same else hand, cell.pool.size - 1)
             place = cell.finish_cycle(arm).operations[-1]
-            effect = table.place_effect(sf, ct, float(delta), side)
+            effect = table.place_effect(sf, ct, float(delta), pair)
             lost_p.append(place.safety_slowdown_s)
             lost_c.append(effect[0])
             wait_p.append(cell.operator.lost_s(0, cell.time_s))
@@ -154,10 +156,11 @@ def _day(cfg, backend, controller):
 def _assert_backends_agree_on_the_slowdown(shift_hours, lost_tol, slowed_tol):
     """Both backends over a day, each on its own timeline. Row by row the swept table is within
     10% of the physics (the test above); over a line's day the two timelines drift apart (a loss
-    or a wait moves every later overlap), so they meet different overlaps and agree less. The
-    tolerances guard the measured level (README): over full 8 h shifts the calibrated lost
-    +14% (feedback) and +17% (static) more seconds than the physics and slowed 0% and +10%
-    more cycles; over half-hour shifts, with 5 to 8 slowed cycles a day, +21% and +36%."""
+    or a wait moves every later overlap), so they meet different overlaps. The tolerances guard
+    the measured level (README): over full 8 h shifts the calibrated lost 2.5% (feedback) and
+    7.0% (static) fewer seconds than the physics, and slowed 1.7% fewer cycles under static
+    control but 49% fewer under feedback (it loses as much, in fewer cycles of a second or
+    more); over half-hour shifts 34% and 7% fewer seconds, and 62% and 0% fewer slowed cycles."""
     cfg = load_config(overrides={"safety": {"mode": "ssm"}, "line": {"shift_hours": shift_hours}})
     calibrated = CalibratedBackend(cfg)
     for controller in (lambda: FeedbackController(cfg, calibrated.table), lambda: StaticController(1.0)):
@@ -171,12 +174,12 @@ def _assert_backends_agree_on_the_slowdown(shift_hours, lost_tol, slowed_tol):
 
 
 def test_the_calibrated_backend_reproduces_the_physics_slowdown_over_a_day_of_half_hour_shifts():
-    _assert_backends_agree_on_the_slowdown(0.5, lost_tol=0.45, slowed_tol=0.4)
+    _assert_backends_agree_on_the_slowdown(0.5, lost_tol=0.4, slowed_tol=0.65)
 
 
 @pytest.mark.slow
 def test_the_calibrated_backend_reproduces_the_physics_slowdown_over_full_shifts():
-    _assert_backends_agree_on_the_slowdown(8.0, lost_tol=0.2, slowed_tol=0.15)
+    _assert_backends_agree_on_the_slowdown(8.0, lost_tol=0.1, slowed_tol=0.5)
 
 
 @pytest.mark.parametrize("mode,policy", [("ssm", "feedback"), ("reduced_zone", "feedback"), ("ssm", "static")])

@@ -231,9 +231,9 @@ class CalibratedBackend:
         energy = self._wait_j(t - self._clock, s.hold_w) + electrical_j(self._energy, s.place_energy)
         lost, stops, sep = 0.0, 0, None
         if self.slowdown is not None and s.place_s > 0.0:
-            side_of = self.slowdown.side_of
+            pair_of = self.slowdown.pair_of
             lost, stops, sep = self._safety(
-                t, s.place_s, lambda d, ct, hand: self.slowdown.place_effect(self._sf, ct, d, side_of(slot, hand)),
+                t, s.place_s, lambda d, ct, hand: self.slowdown.place_effect(self._sf, ct, d, pair_of(slot, hand)),
                 self._place_effects)
             energy += self._wait_j(lost, s.hold_w)
         self._clock = t + s.place_s + lost

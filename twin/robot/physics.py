@@ -28,6 +28,7 @@ clock, the bench's step trace, and whatever a user adds.
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -178,7 +179,7 @@ class PhysicsCell:
         self.pool = ProductPool(m, self.data)
         """The product pool: indices, parking, poses (:class:`~twin.robot.pool.ProductPool`)."""
         self._seats = {k: self.routine.sites[names.buffer_slot_site(k)] for k in range(names.BUFFER_SLOTS)}
-        self._human_site = self.data.site(names.HUMAN_WORK_SITE)
+        self._human_site = m.site(names.HUMAN_WORK_SITE).id
         self._cos_upright = float(np.cos(np.radians(self.tolerances.upright_deg)))
         self._listeners: list = []
         self.meter: EnergyMeter | None = None
@@ -223,6 +224,7 @@ class PhysicsCell:
             """Whether a check may use :attr:`_idle_box` instead of the operator's pose while
             the operator is away from the buffer (reduced mode also needs the hands out of the zone)."""
             self._people = np.asarray(people, dtype=int)
+            self._jac_tcp = np.zeros((3, m.nv))
             self._pose_data = mujoco.MjData(m)
             """Scratch data in which :meth:`_catch_up_operator` finds the operator's geoms."""
         self._cutoff_m = max(_SEPARATION_CUTOFF_M, self.safety.operator_clearance_m)
@@ -376,7 +378,7 @@ class PhysicsCell:
 
     def human_qpos(self) -> np.ndarray:
         """Free-joint coordinates (14,) of a product on the human station's work spot."""
-        housing = self._human_site.xpos.copy()
+        housing = self.data.site_xpos[self._human_site].copy()
         unit = np.array([1.0, 0.0, 0.0, 0.0])
         return np.concatenate([housing, unit, housing + _SEAT, unit])
 
@@ -489,13 +491,12 @@ class PhysicsCell:
         for hook in hooks["before_move"]:
             hook(self, rows, float(ctrl[self._suction]), substeps)
         after_step = hooks["after_step"]
-        tcp = d.site_xpos[self._tcp]
-        prev = tcp.copy()
         tau, s, steps, target = 0.0, self._scale, 0, self._scale
         stopped_since = None
         check = self._check_rows
         while True:
             if steps % check == 0:
+                self._v_nominal = self._path_speed(qd_ref[min(int(tau), n - 1)])
                 target = self._safety_target()
             if s == 1.0 and target >= 1.0 and tau == int(tau):
                 # Unrestricted: the path's own rows up to the next check, as the plain loop steps them.
@@ -507,7 +508,6 @@ class PhysicsCell:
                     for hook in after_step:
                         hook(self)
                 steps += k_end
-                prev[:] = tcp
                 if i + k_end >= n:
                     break
                 tau = float(i + k_end)
@@ -530,9 +530,6 @@ class PhysicsCell:
                 hook(self)
             if s < 0.999:
                 acc.reduced_s += dt
-            if s > 0.05:
-                self._v_nominal = float(np.linalg.norm(tcp - prev)) / dt / s
-            prev[:] = tcp
             if s <= 1e-9:
                 stopped_since = d.time if stopped_since is None else stopped_since
                 if d.time - stopped_since > 3600.0:
@@ -549,9 +546,25 @@ class PhysicsCell:
         for hook in hooks["after_move"]:
             hook(self, steps)
 
+    def _path_speed(self, qd: np.ndarray) -> float:
+        """The tool's speed [m/s] where the arm is, were it to follow its path unslowed at
+        joint velocities ``qd`` (6,) [rad/s] (the path's own at this row): |J_tcp qd|. This is
+        the v_r of S_p and what the allowed speed is a share of; it depends on the path
+        alone, not on how the arm came to be slowed."""
+        mujoco.mj_jacSite(self.model, self.data, self._jac_tcp, None, self._tcp)
+        v = self._jac_tcp[:, self._arm_v] @ qd
+        return math.sqrt(float(v @ v))
+
     def _safety_target(self) -> float:
         """Bring the operator to the cell's clock, measure the separation, and return
-        the speed scale the safety mode allows."""
+        the speed scale the safety mode allows.
+
+        Each check poses the operator for the steps that follow, so a check measures the
+        pose of the check before it. A check while the operator is away from the buffer
+        and the whole arm beyond the cutoff from its idle box is settled without posing it
+        (an idle check); the next full check first catches the pose up
+        (:meth:`_catch_up_operator`), so every check measures what it would have (tested
+        against a cell checking in full every time, distance by distance)."""
         d, cfg = self.data, self.safety
         t = float(d.time)
         self.safety_checks += 1
@@ -582,6 +595,8 @@ class PhysicsCell:
         acc.min_sep = min(acc.min_sep, dist)
         v_nom = max(self._v_nominal, 0.05)
         if cfg.mode == "ssm":
+            if dist >= cutoff:  # beyond S_p at the path's own speed (exactly 1, not a rounding under it)
+                return 1.0
             return min(1.0, allowed_speed(dist, cfg) / v_nom)
         if dist < rest_distance(cfg):
             return 0.0  # reduced mode still never lets the arm touch the operator: a protective stop

@@ -36,6 +36,11 @@ held part). Exact distances (``mj_geomDistance``) are costly, so pairs are
 taken in order of a cheap lower bound, the distance between their bounding
 spheres less their radii, and the search stops once that bound exceeds the
 best exact distance found; most checks then need one or two exact calls.
+While the operator is away from the buffer (at rest, at work, putting down,
+going back) it stays inside one box (:meth:`twin.human.motion.OperatorMotion.idle_envelope`);
+when all of the arm is beyond the cutoff from that box (:meth:`SeparationMonitor.box_bound`)
+the physics cell settles the check without posing the operator at all
+(:meth:`twin.robot.physics.PhysicsCell._safety_target`).
 """
 
 from __future__ import annotations

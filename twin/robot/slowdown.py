@@ -20,15 +20,17 @@ station (the baseline).
 
 Which slots: on the line the arm fills the lowest free slot and the operator
 takes the oldest product, so with the few products a paced buffer holds the
-two meet over neighbouring slots of the front row: the hand to the right of
-the arm's slot or to its left, which the physics tells apart (whether the
-operator has to give way depends on it). The place is swept for both
-:data:`SIDES`, and the line looks up the side of each take. A blocked robot
-places into the very slot a take empties, once the operator's hand has its
-product out, at the end of the reach (:meth:`twin.line.Line._slot_to_fill`),
-so for offsets up to minus the reach's length the operator reaches into the
-arm's own slot. During the pre-place work the operator reaches into
-:data:`PRE_SLOT`.
+two meet over the first slots of the front row. Whether and how long the arm
+slows depends on both slots, not only on which side of the arm the hand is,
+so the place is swept for each of the :data:`PAIRS` the line meets, and the
+line looks up the pair of each take. A blocked robot places into the very slot a take empties, once the
+operator's hand has its product out, at the end of the reach
+(:meth:`twin.line.Line._slot_to_fill`), so for offsets up to minus the
+reach's length the operator reaches into the arm's own slot (those rows
+depend on the arm's slot alone and are swept once per slot). During the
+pre-place work the operator reaches into :data:`PRE_SLOT`. Every place row
+starts from a copy of one cell waiting to place, so the work before the
+place is stepped once per (SF, ct), not once per row.
 
 The line applies it from the two timelines it already has
 (:class:`twin.robot.backends.CalibratedBackend`): for each take near a phase,
@@ -44,6 +46,7 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
+import functools
 import hashlib
 import math
 from pathlib import Path
@@ -54,15 +57,17 @@ from twin.cell.compose import CELL_XML
 from twin.config import TwinConfig
 from twin.errors import TwinError
 
-__all__ = ["SlowdownTable", "COLUMNS", "NO_EFFECT", "SPEEDS", "CYCLE_TIMES", "SIDES", "PRE_SLOT", "PRE_OFFSETS", "PLACE_OFFSETS"]
+__all__ = ["SlowdownTable", "COLUMNS", "NO_EFFECT", "SPEEDS", "CYCLE_TIMES", "PAIRS", "PRE_SLOT", "PRE_OFFSETS", "PLACE_OFFSETS"]
 
 SPEEDS = (0.5, 0.75, 1.0, 1.25, 1.5)
 """Speed factors of the sweep (the controllers' default range)."""
 CYCLE_TIMES = (40.0, 50.0, 60.0)
 """Operator cycle times of the sweep [s]."""
-SIDES = ((0, 1), (1, 0))
-"""The place's sweeps: (the slot the arm places into, the slot a later take is from): the
-operator's hand to the right of the arm's slot, then to its left."""
+PAIRS = ((0, 1), (2, 0), (1, 0), (1, 2), (3, 2), (0, 3), (2, 1), (1, 3), (3, 0), (2, 3), (3, 1), (0, 2))
+"""The place's sweeps: (the slot the arm places into, the slot a take is from), the pairs of
+the buffer's front row that a paced line meets, most often first (they held 94% of the takes
+near a place, same-slot takes aside, over 60 calibrated days of static and feedback control).
+Other pairs are looked up as the nearest of these (:meth:`SlowdownTable.pair_of`)."""
 PRE_SLOT = 0
 """The slot the operator reaches into during the pre-place work."""
 PRE_OFFSETS = tuple(float(x) for x in np.arange(-12.0, 46.0, 2.0))
@@ -73,7 +78,7 @@ PLACE_OFFSETS = tuple(float(x) for x in np.concatenate([np.arange(-12.0, -3.0, 1
 """Take offsets from the start of the place [s]: 0.25 s apart where the loss and the
 operator's wait change fast (whether the operator gives way flips within a second),
 1 s elsewhere."""
-_FORMAT = 4
+_FORMAT = 6
 COLUMNS = ("lost_s", "stops", "min_separation_m", "operator_wait_s")
 """Per row: seconds the arm lost, protective stops, smallest separation [m] (inf where never
 measured) and seconds the operator lost giving way to the arm."""
@@ -82,6 +87,8 @@ NO_EFFECT = (0.0, 0.0, math.inf, 0.0)
 
 
 def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
+    import copy
+
     from twin.config import config_from_dict
     from twin.robot.backends import motion_params
     from twin.robot.physics import PhysicsCell
@@ -94,7 +101,7 @@ def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
     index = cell.pool.size - 1
     reach_s = cfg.human.motion.reach_share * ct
 
-    def measured(ops) -> tuple[float, float, float, float]:
+    def measured(cell, ops) -> tuple[float, float, float, float]:
         seps = [op.min_separation_m for op in ops if op.min_separation_m is not None]
         return (float(sum(op.safety_slowdown_s for op in ops)), float(sum(op.protective_stops for op in ops)),
                 min(seps) if seps else np.inf, _waited(cell))
@@ -104,20 +111,38 @@ def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
         cell.reset()
         cell.schedule_human(delta, ct, PRE_SLOT, index)
         report = cell.begin_cycle(sf, np.random.default_rng(0))
-        pre.append(measured(report.operations if report is not None else cell.pending_operations))
+        pre.append(measured(cell, report.operations if report is not None else cell.pending_operations))
+    # Every place row starts from the same cell, waiting to place: copied, not re-run (the
+    # same rows to the bit; the model is shared, the data copied whole).
+    cell.reset()
+    if cell.begin_cycle(sf, np.random.default_rng(0)) is not None:  # scrapped before the place: nothing to slow
+        return i_sf, i_ct, pre, [[NO_EFFECT] * len(PLACE_OFFSETS) for _ in PAIRS]
+
+    def place_row(arm: int, hand: int, delta: float) -> tuple[float, float, float, float]:
+        row = copy.deepcopy(cell, {id(cell.model): cell.model})
+        row.schedule_human(row.time_s + delta, ct, hand, index)
+        return measured(row, row.finish_cycle(arm).operations[-1:])
+
+    own_slot: dict[tuple[int, float], tuple] = {}  # a reach done before the place: into the arm's own slot
     place = []
-    for arm, hand in SIDES:
+    for arm, hand in PAIRS:
         rows = []
         for delta in PLACE_OFFSETS:
-            cell.reset()
-            report = cell.begin_cycle(sf, np.random.default_rng(0))
-            if report is not None:  # scrapped before the place: no place to slow
-                rows.append((0.0, 0.0, np.inf, 0.0))
-                continue
-            cell.schedule_human(cell.time_s + delta, ct, arm if delta <= -reach_s else hand, index)
-            rows.append(measured(cell.finish_cycle(arm).operations[-1:]))
+            if delta <= -reach_s:
+                if (arm, delta) not in own_slot:
+                    own_slot[arm, delta] = place_row(arm, arm, delta)
+                rows.append(own_slot[arm, delta])
+            else:
+                rows.append(place_row(arm, hand, delta))
         place.append(rows)
     return i_sf, i_ct, pre, place
+
+
+@functools.lru_cache(maxsize=None)
+def _pair_index(arm: int, hand: int) -> int:
+    step = hand - arm
+    return min(range(len(PAIRS)), key=lambda k: (abs((PAIRS[k][1] - PAIRS[k][0]) - step),
+                                                 abs(PAIRS[k][0] - arm), -(PAIRS[k][1] - PAIRS[k][0])))
 
 
 def _weights(axis: list, x: float) -> tuple[int, float]:
@@ -135,7 +160,7 @@ def _waited(cell) -> float:
 class SlowdownTable:
     """Seconds lost to the safety function (module docstring).
 
-    Arrays: ``pre`` (n_speeds, n_cts, n_pre_offsets, 4) and ``place`` (n_sides, n_speeds,
+    Arrays: ``pre`` (n_speeds, n_cts, n_pre_offsets, 4) and ``place`` (n_pairs, n_speeds,
     n_cts, n_place_offsets, 4): per row the :data:`COLUMNS`: the seconds the arm lost, the
     protective stops, the smallest separation [m] (inf where it was never measured) and
     the seconds the operator lost giving way to the arm.
@@ -145,7 +170,7 @@ class SlowdownTable:
         self.pre = np.asarray(pre, float)
         self.place = np.asarray(place, float)
         shape = (len(SPEEDS), len(CYCLE_TIMES))
-        if self.pre.shape != shape + (len(PRE_OFFSETS), 4) or self.place.shape != (len(SIDES),) + shape + (len(PLACE_OFFSETS), 4):
+        if self.pre.shape != shape + (len(PRE_OFFSETS), 4) or self.place.shape != (len(PAIRS),) + shape + (len(PLACE_OFFSETS), 4):
             raise KeyError("the slowdown table's arrays have the wrong shape")
         self.key = key
         self._speeds_l, self._cts_l = [float(x) for x in SPEEDS], [float(x) for x in CYCLE_TIMES]
@@ -187,10 +212,10 @@ class SlowdownTable:
         """The :data:`COLUMNS` of the pre-place work for a take ``delta`` [s] after it began."""
         return self._interp(self._pre_l, self._pre_xl, sf, ct, delta)
 
-    def place_effect(self, sf: float, ct: float, delta: float, side: int = 0) -> tuple:
-        """The :data:`COLUMNS` of the place for a take ``delta`` [s] after it began, the hand
-        on :data:`SIDES` ``side`` of the arm's slot."""
-        return self._interp(self._place_l[side], self._place_xl, sf, ct, delta)
+    def place_effect(self, sf: float, ct: float, delta: float, pair: int = 0) -> tuple:
+        """The :data:`COLUMNS` of the place for a take ``delta`` [s] after it began, arm and
+        hand in :data:`PAIRS` ``pair`` (:meth:`pair_of`)."""
+        return self._interp(self._place_l[pair], self._place_xl, sf, ct, delta)
 
     def place_baseline(self, sf: float, ct: float) -> tuple:
         """The :data:`COLUMNS` of a place with the operator at its station."""
@@ -203,10 +228,12 @@ class SlowdownTable:
         return found
 
     @staticmethod
-    def side_of(arm_slot: int, hand_slot: int, columns: int = 5) -> int:
-        """Which of :data:`SIDES` a take from ``hand_slot`` is to a place into ``arm_slot``
-        (``columns`` slots a row): 0 to the right (or the same column), 1 to the left."""
-        return 1 if hand_slot % columns < arm_slot % columns else 0
+    def pair_of(arm_slot: int, hand_slot: int, columns: int = 5) -> int:
+        """The index in :data:`PAIRS` for a place into ``arm_slot`` and a take from
+        ``hand_slot``, by their columns (``columns`` slots a row): the pair itself, else the
+        nearest one, the hand as far and on the same side of the arm first, then the arm's
+        column nearest."""
+        return _pair_index(arm_slot % columns, hand_slot % columns)
 
     # -- storage -----------------------------------------------------------------
     @staticmethod
@@ -219,7 +246,7 @@ class SlowdownTable:
         h = hashlib.sha256()
         h.update(CycleTable.key_for(mjcf, motion_params(cfg), cfg.energy, cfg.process).encode())
         h.update(repr((dataclasses.astuple(cfg.safety), dataclasses.astuple(cfg.human.motion), SPEEDS,
-                       CYCLE_TIMES, SIDES, PRE_SLOT, PRE_OFFSETS, PLACE_OFFSETS, _FORMAT)).encode())
+                       CYCLE_TIMES, PAIRS, PRE_SLOT, PRE_OFFSETS, PLACE_OFFSETS, _FORMAT)).encode())
         return h.hexdigest()[:16]
 
     @classmethod
@@ -240,7 +267,7 @@ class SlowdownTable:
                                     f"`git checkout -- {path}`") from None
         if progress:
             progress(f"sweeping the physics for the safety slowdown ({len(SPEEDS)} speeds x {len(CYCLE_TIMES)} "
-                     f"operator cycle times x {len(PRE_OFFSETS) + len(SIDES) * len(PLACE_OFFSETS)} offsets and sides, "
+                     f"operator cycle times x {len(PRE_OFFSETS) + len(PAIRS) * len(PLACE_OFFSETS)} offsets and slot pairs, "
                      f"about 10 min on two cores; written to {path})")
         table = cls.build(cfg, mjcf, progress=progress is not None)
         from twin.io import write_bytes_atomic
@@ -261,7 +288,7 @@ class SlowdownTable:
             raise TwinError("the safety slowdown is swept for a safety mode; [safety] mode is off")
         jobs = [(str(mjcf), config_to_dict(cfg), i, j) for i in range(len(SPEEDS)) for j in range(len(CYCLE_TIMES))]
         pre = np.zeros((len(SPEEDS), len(CYCLE_TIMES), len(PRE_OFFSETS), len(COLUMNS)))
-        place = np.zeros((len(SIDES), len(SPEEDS), len(CYCLE_TIMES), len(PLACE_OFFSETS), len(COLUMNS)))
+        place = np.zeros((len(PAIRS), len(SPEEDS), len(CYCLE_TIMES), len(PLACE_OFFSETS), len(COLUMNS)))
         with bar(len(jobs), "slowdown sweep", unit="run", progress=progress) as b:
             for i, j, p_pre, p_place in map_jobs(_sweep_one, jobs, workers):
                 pre[i, j], place[:, i, j] = p_pre, p_place
