@@ -223,7 +223,6 @@ class PhysicsCell:
             self._idle_checks = self.safety.mode == "ssm" or hands_stay_out
             """Whether a check may use :attr:`_idle_box` instead of the operator's pose while
             the operator is away from the buffer (reduced mode also needs the hands out of the zone)."""
-            self._people = np.asarray(people, dtype=int)
             self._jac_tcp = np.zeros((3, m.nv))
             self._pose_data = mujoco.MjData(m)
             """Scratch data in which :meth:`_catch_up_operator` finds the operator's geoms."""
@@ -610,7 +609,7 @@ class PhysicsCell:
         previous check, geoms included, as though every check had written its own (each
         check's pose reaches the geoms at the next step), so that the check now measures
         exactly what it would have."""
-        d, pose, people = self.data, self._pose_data, self._people
+        d, pose, people = self.data, self._pose_data, self.separation.people
         self.operator.apply(d, self._last_check_t)
         self._operator_still_until = self.operator.still_until(self._last_check_t)
         pose.mocap_pos[:] = d.mocap_pos
