@@ -76,24 +76,47 @@ def test_pairs_beyond_the_cutoff_are_never_computed_exactly(scene):
     assert best >= low and mon.exact_calls >= 1
 
 
-def test_the_idle_envelope_holds_the_operator_away_from_the_buffer(scene):
+def _world_boxes(m, d, geoms):
+    """Each geom's own bounding box turned into the world: (low, high), (G, 3) [m]."""
+    rot = d.geom_xmat[geoms].reshape(-1, 3, 3)
+    centre = d.geom_xpos[geoms] + np.einsum("gij,gj->gi", rot, m.geom_aabb[geoms, :3])
+    half = np.einsum("gij,gj->gi", np.abs(rot), m.geom_aabb[geoms, 3:])
+    return centre - half, centre + half
+
+
+def test_each_stretch_envelope_holds_the_operator_until_the_stretch_ends(scene):
     m, d, people, _ = scene
     op = OperatorMotion(m, load_config().human.motion)
-    low, high = op.idle_envelope(m, people)
+    boxes = {}
     for slot, ct in ((0, 30.0), (7, 61.0)):
         op.clear()
         op.schedule(HumanCycle(5.0, ct, m.site(names.buffer_slot_site(slot)).pos.copy(), 0))
-        seen_outside = False
-        for t in np.linspace(0.0, 5.0 + ct + 5.0, 997):
-            op.apply(d, t)
-            mujoco.mj_kinematics(m, d)
-            inside = bool(((d.geom_xpos[people] >= low) & (d.geom_xpos[people] <= high)).all())
-            if t < op.idle_until(t):  # at rest, at work, putting down or going back
-                assert inside, f"t = {t:.2f} s, {op.phase_at(t)}"
-            seen_outside |= not inside
-        assert seen_outside  # a reach leaves the box: the box is not the whole cell
-    # a cycle scheduled later brings idle_until earlier, never later
+        keys, t = [], 0.0
+        while t < 5.0 + ct + 5.0:
+            key, until = op.stretch_at(t)
+            if key not in boxes:
+                boxes[key] = op.envelope(m, people, key)
+            low, high = boxes[key]
+            if not keys or keys[-1] != key:
+                keys.append(key)
+            for u in np.linspace(t, min(until, 5.0 + ct + 5.0), 23, endpoint=False):
+                assert op.stretch_at(u)[0] == key
+                op.apply(d, u)
+                mujoco.mj_kinematics(m, d)
+                g_low, g_high = _world_boxes(m, d, people)
+                assert (g_low >= low).all() and (g_high <= high).all(), f"t = {u:.3f} s, {op.phase_at(u)}"
+            t = max(until, np.nextafter(t, np.inf))  # (an end a rounding short of t leaves the stretch at once)
+        # rest, 24 stretches of reach and take, the work, 8 of put and return, rest again
+        assert keys[0] == keys[-1] == "rest" and len(keys) == 1 + 24 + 1 + 8 + 1
+        # the reach's stretches depend on the slot, the rest of the cycle's do not
+        assert keys[1][0] is not None and all(k[0] is None for k in keys[25:-1])
+    # the deepest reach leaves the rest's box: the boxes are not the whole cell
+    deep = max((k for k in boxes if k != "rest" and k[0] is not None), key=lambda k: k[1])
+    assert (boxes[deep][1] > boxes["rest"][1]).any()
+    # a cycle scheduled later ends the rest earlier; giving way has no stretch
     op.clear()
-    assert op.idle_until(1.0) == float("inf")
+    assert op.stretch_at(1.0) == ("rest", float("inf"))
     op.schedule(HumanCycle(4.0, 30.0, np.zeros(3), 0))
-    assert op.idle_until(1.0) == 4.0 and op.idle_until(4.5) == 4.5
+    assert op.stretch_at(1.0) == ("rest", 4.0)
+    op.withdraw(4.5)
+    assert op.stretch_at(4.6) is None

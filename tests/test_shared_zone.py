@@ -79,14 +79,14 @@ def test_the_arm_slows_along_its_path_and_is_never_teleported(cells):
     assert step.max() <= cell.params.v_max * dt * 1.1  # never faster than the joint limit between steps
 
 
-def test_checks_settled_by_the_idle_box_change_nothing_the_physics_measures():
-    """A check that the idle box settles leaves the operator's pose alone; the next full
+def test_checks_settled_by_the_operator_envelopes_change_nothing_the_physics_measures():
+    """A check that an envelope box settles leaves the operator's pose alone; the next full
     check must still measure the very distances, from the very geom positions, that a cell
     checking in full every time measures, and the runs must end in the same state."""
 
-    def run(idle_box):
+    def run(idle_box, prune=True):
         cell = PhysicsCell(safety=SafetyConfig(mode="ssm"))
-        cell._idle_checks = idle_box
+        cell._idle_checks, cell._prune_to_outcome = idle_box, prune
         seen, measure = {}, cell.separation.min_distance
 
         def recorded(cutoff=float("inf")):
@@ -109,6 +109,9 @@ def test_checks_settled_by_the_idle_box_change_nothing_the_physics_measures():
     for t, (dist, geoms) in part.items():
         assert dist == full[t][0] and np.array_equal(geoms, full[t][1]), f"t = {t} s"
     assert part_reports == full_reports and np.array_equal(part_q, full_q)
+    # nor does measuring every pair out to the reporting cutoff change what the cell reports
+    _, wide_reports, wide_q, _, _ = run(False, prune=False)
+    assert wide_reports == full_reports and np.array_equal(wide_q, full_q)
 
 
 def test_the_swept_slowdown_matches_the_physics_between_its_grid_points():

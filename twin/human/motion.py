@@ -69,6 +69,11 @@ _WORK_BEND_RAD = np.radians(25.0)
 """The upper body's forward pitch while standing at the station (at rest and at work)."""
 _GRIP_M = 0.06
 """The hand's centre above a held product's housing centre [m] (on its cap)."""
+REACH_WINDOWS, PUT_WINDOWS = 24, 8
+"""Equal stretches of a cycle's reach and take, and of its put and return, each with its own
+envelope (:meth:`OperatorMotion.envelope`); the work is one more, and the rest between
+cycles another. More stretches, tighter boxes, more safety checks settled without posing
+the operator."""
 
 
 @dataclass(frozen=True)
@@ -185,6 +190,10 @@ class OperatorMotion:
         consecutive = ids == list(range(ids[0], ids[0] + len(ids)))
         self._mocap_rows = slice(ids[0], ids[-1] + 1) if consecutive else ids
         self._quat_rows = slice(ids[1], ids[-1] + 1) if consecutive else ids[1:]
+        take, work = float(self._shares[1]), float(self._shares[2])
+        self._stretch_edges = [*np.linspace(0.0, take, REACH_WINDOWS + 1).tolist(),
+                               *np.linspace(work, 1.0, PUT_WINDOWS + 1).tolist()]
+        """The cycle shares [0, 1] at which the :meth:`stretch_at` stretches begin and end."""
         self._cycles: list[HumanCycle] = []
         self._starts: list[float] = []
         self._clocks: list[list[tuple[float, float, int]]] = []
@@ -283,44 +292,59 @@ class OperatorMotion:
         k = self._index_at(t)
         return None if k is None else (self._cycles[k].t0, self.lost_s(k, t))
 
-    def idle_until(self, t: float) -> float:
-        """Until when [s] the operator, as scheduled at ``t`` [s], stays out of its reaches
-        and takes (at rest, at work, putting down, going back): ``t`` itself while it
-        reaches, takes or gives way, else the next scheduled take (inf if none). Only
-        a cycle scheduled later, or a withdrawal (in a reach), can bring this earlier."""
+    # -- envelopes ---------------------------------------------------------------
+    def stretch_at(self, t: float) -> tuple[object, float] | None:
+        """The stretch of the operator's motion under way at ``t`` [s], as scheduled at
+        ``t``, and until when [s] it lasts: ("rest", the next scheduled take or inf) between
+        cycles, else (key, its end) for one of :data:`STRETCHES` of the running cycle (the key
+        is (the slot position as a tuple, or None where the stretch does not depend on the slot,
+        the stretch's index)), or None while the operator gives way (its pose then turns on
+        when the arm leaves). Only a cycle scheduled later, or a withdrawal (in a reach), can
+        end a stretch earlier. :meth:`envelope` gives each key's boxes."""
         k = self._index_at(t)
-        if k is not None and (self._clocks[k][-1][2] != 1 or self._phase(k, t)[0] in ("reach", "take")):
-            return t
-        j = bisect.bisect_right(self._starts, t)
-        return self._starts[j] if j < len(self._starts) else math.inf
+        if k is None:
+            j = bisect.bisect_right(self._starts, t)
+            return "rest", self._starts[j] if j < len(self._starts) else math.inf
+        if self._clocks[k][-1][2] != 1:
+            return None
+        c = self._cycles[k]
+        done = self._motion_s(k, t)
+        i = min(max(bisect.bisect_right(self._stretch_edges, done / c.ct) - 1, 0), len(self._stretch_edges) - 2)
+        key = (tuple(c.slot_pos.tolist()) if i < REACH_WINDOWS else None, i)
+        return key, t + (self._stretch_edges[i + 1] * c.ct - done)
 
-    def idle_envelope(self, model, geoms, samples: int = 400) -> tuple[np.ndarray, np.ndarray]:
+    def envelope(self, model, geoms, key, samples: int = 40) -> tuple[np.ndarray, np.ndarray]:
         """Per geom of ``geoms`` (ids of the operator's geoms, G of them), a world box (low,
-        high, each (G, 3) [m]) that holds all of that geom at every instant the operator
-        neither reaches nor takes (:meth:`idle_until`). Those poses do not depend on the
-        slot or the cycle time, so they are sampled at ``samples`` instants of one cycle's
-        work, put and return and at rest: each sample's box is the geom's own bounding box
-        (``geom_aabb``) turned into the world, and the union is padded by the largest move
-        of any box face between two samples, and by 1 mm."""
+        high, each (G, 3) [m]) that holds all of that geom throughout the stretch ``key`` of
+        :meth:`stretch_at`: its poses depend on the share of the cycle done and, in a reach or
+        take, on the slot, not on the cycle time, so they are sampled at ``samples`` instants
+        of the stretch of one cycle. Each sample's box is the geom's own bounding box
+        (``geom_aabb``) turned into the world, and the union is padded by the largest move of
+        any box face between two samples, and by 1 mm."""
         import mujoco
 
+        if key == "rest":
+            slot_pos, instants = np.zeros(3), [-1.0]
+        else:
+            slot, i = key
+            slot_pos = np.zeros(3) if slot is None else np.array(slot, dtype=float)
+            instants = np.linspace(self._stretch_edges[i], self._stretch_edges[i + 1], samples).tolist()
         probe = OperatorMotion(model, self.motion)
-        probe.schedule(HumanCycle(0.0, 1.0, np.zeros(3), -1))
+        probe.schedule(HumanCycle(0.0, 1.0, slot_pos, -1))
         data = mujoco.MjData(model)
         geoms = np.asarray(geoms, dtype=int)
         local_centre, local_half = model.geom_aabb[geoms, :3], model.geom_aabb[geoms, 3:]
-        lows, highs = [], []
-        for t in (-1.0, *np.linspace(float(self._shares[1]), 1.0, samples).tolist()):
+        boxes = []
+        for t in instants:
             probe.apply(data, t)
             mujoco.mj_kinematics(model, data)
             rot = data.geom_xmat[geoms].reshape(-1, 3, 3)
             centre = data.geom_xpos[geoms] + np.einsum("gij,gj->gi", rot, local_centre)
             half = np.einsum("gij,gj->gi", np.abs(rot), local_half)
-            lows.append(centre - half)
-            highs.append(centre + half)
-        path = np.concatenate([np.array(lows[1:]), np.array(highs[1:])], axis=2)
-        pad = float(np.abs(np.diff(path, axis=0)).max()) + 1e-3
-        return np.min(lows, axis=0) - pad, np.max(highs, axis=0) + pad
+            boxes.append(np.concatenate([centre - half, centre + half], axis=1))
+        path = np.array(boxes)  # (samples, G, 6)
+        pad = (float(np.abs(np.diff(path, axis=0)).max()) if len(path) > 1 else 0.0) + 1e-3
+        return path[:, :, :3].min(axis=0) - pad, path[:, :, 3:].max(axis=0) + pad
 
     # -- poses -------------------------------------------------------------------
     def targets(self, t: float) -> tuple[np.ndarray, float, np.ndarray, int | None, np.ndarray | None]:

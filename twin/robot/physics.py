@@ -161,6 +161,8 @@ class PhysicsCell:
         m = self.model
         self._arm_q = np.array([m.joint(j).qposadr[0] for j in names.ARM_JOINTS])
         self._arm_v = np.array([m.joint(j).dofadr[0] for j in names.ARM_JOINTS])
+        first = int(self._arm_v[0])
+        self._arm_cols = slice(first, first + 6) if np.array_equal(self._arm_v, np.arange(first, first + 6)) else self._arm_v
         arm_act = np.array([m.actuator(a).id for a in names.ARM_ACTUATORS])
         if not np.array_equal(arm_act, np.arange(6)):
             raise TwinError("the cell's first six actuators must be the arm's servos, base to flange")
@@ -213,17 +215,19 @@ class PhysicsCell:
             zone = m.geom("shared_zone")
             self._zone = (m.geom_pos[zone.id].copy(), m.geom_size[zone.id].copy())
             self._check_rows = max(1, int(round(self.safety.check_period_s / self.params.control_dt)))
-            low, high = self.operator.idle_envelope(m, people)
-            self._idle_box = (low.min(axis=0), high.max(axis=0))
-            """A box [m] that holds all of the operator while it is away from the buffer."""
-            hand = np.isin(people, self._hands)
-            centre, half = self._zone
-            hands_stay_out = bool(((low[hand].min(axis=0) > centre + half)
-                                   | (high[hand].max(axis=0) < centre - half)).any())
-            self._idle_checks = self.safety.mode == "ssm" or hands_stay_out
-            """Whether a check may use :attr:`_idle_box` instead of the operator's pose while
-            the operator is away from the buffer (reduced mode also needs the hands out of the zone)."""
+            self._envelopes: dict = {}
+            """Per stretch of the operator's motion (:meth:`twin.human.motion.OperatorMotion.stretch_at`),
+            a box (low, high (3,) [m]) that holds all of the operator, or None where it cannot
+            settle a check (reduced mode, a hand perhaps in the zone); filled as they come up."""
+            self._idle_checks = True
+            """Whether a check may be settled by the operator's envelope instead of its pose."""
+            self._prune_to_outcome = True
+            """Whether a check skips the pairs too far to change its outcome (else those beyond
+            the reporting cutoff): the two give the same reports."""
             self._jac_tcp = np.zeros((3, m.nv))
+            self._jac_arm = np.zeros((3, 6), order="F")
+            """The arm's columns of :attr:`_jac_tcp` (column-major, as a fancy index gave them
+            before: the product's rounding, and so the physics, stayed the same)."""
             self._pose_data = mujoco.MjData(m)
             """Scratch data in which :meth:`_catch_up_operator` finds the operator's geoms."""
         self._cutoff_m = max(_SEPARATION_CUTOFF_M, self.safety.operator_clearance_m)
@@ -281,13 +285,16 @@ class PhysicsCell:
         self.safety_checks = 0
         """Safety checks since the reset (one every ``safety.check_period_s`` while the arm moves)."""
         self.idle_checks = 0
-        """Of those, the checks that the idle box settled without the operator's pose."""
+        """Of those, the checks settled without the operator's pose, by the box of the stretch
+        of its motion under way (:meth:`_next_box`)."""
         for meter in self._meters:
             meter.reset()
         self._scale = 1.0
         self._v_nominal = 0.5
         self._operator_still_until = -1.0
-        self._idle_until = -1.0
+        self._box: tuple[np.ndarray, np.ndarray] | None = None
+        self._box_until = -1.0
+        """Until when [s] :attr:`_box` holds the operator, as scheduled so far."""
         self._last_check_t = -1.0
         self._pose_stale = False
         self._safety_acc = _SafetyAcc()
@@ -551,7 +558,9 @@ class PhysicsCell:
         the v_r of S_p and what the allowed speed is a share of; it depends on the path
         alone, not on how the arm came to be slowed."""
         mujoco.mj_jacSite(self.model, self.data, self._jac_tcp, None, self._tcp)
-        v = self._jac_tcp[:, self._arm_v] @ qd
+        arm = self._jac_arm
+        np.copyto(arm, self._jac_tcp[:, self._arm_cols])
+        v = arm @ qd
         return math.sqrt(float(v @ v))
 
     def _safety_target(self) -> float:
@@ -559,9 +568,10 @@ class PhysicsCell:
         the speed scale the safety mode allows.
 
         Each check poses the operator for the steps that follow, so a check measures the
-        pose of the check before it. A check while the operator is away from the buffer
-        and the whole arm beyond the cutoff from its idle box is settled without posing it
-        (an idle check); the next full check first catches the pose up
+        pose of the check before it. A check with the whole arm beyond the cutoff from the
+        box that holds the operator through the stretch of its motion under way
+        (:meth:`_next_box`) is settled without posing it (an idle check); the next full
+        check first catches the pose up
         (:meth:`_catch_up_operator`), so every check measures what it would have (tested
         against a cell checking in full every time, distance by distance)."""
         d, cfg = self.data, self.safety
@@ -569,14 +579,25 @@ class PhysicsCell:
         self.safety_checks += 1
         if self.human_feed is not None:
             self.human_feed(t)
-        # Beyond S_p at the arm's nominal speed nothing restricts it; farther pairs are not computed.
+        # Separations are reported up to the cutoff (farther ones as the cutoff). Beyond S_p at
+        # the arm's nominal speed nothing restricts it.
+        v_nom = max(self._v_nominal, 0.05)
         cutoff = max(protective_separation(self._v_nominal, cfg), self._cutoff_m)
-        idle = t < self._idle_until and self.separation.box_bound(*self._idle_box) >= cutoff
+        slows = protective_separation(v_nom, cfg) if cfg.mode == "ssm" else rest_distance(cfg)
+        acc = self._safety_acc
+        # A separation of at least this changes nothing the check yields: not the speed, not
+        # the operator's giving way, not the operation's smallest separation so far. Pairs
+        # beyond it are not computed.
+        needed = max(slows, cfg.operator_clearance_m, min(cutoff, acc.min_sep)) if self._prune_to_outcome else cutoff
+        if t >= self._box_until and self._idle_checks:
+            self._next_box(t)
+        box = self._box
+        idle = t < self._box_until and box is not None and self.separation.box_bound(*box) >= needed
         if idle:
-            # Away from the buffer the operator stays in the idle box, and all of the arm is
-            # beyond the cutoff from it: min_distance would return the cutoff. The operator's
-            # geoms touch nothing, so their pose can wait for the next full check.
-            dist = cutoff
+            # The operator stays in the box until _box_until, and all of the arm is beyond
+            # `needed` from it. The operator's geoms touch nothing, so their pose can wait for
+            # the next full check.
+            dist = needed
             self.idle_checks += 1
             self._pose_stale = self._pose_stale or t >= self._operator_still_until
         else:
@@ -585,24 +606,44 @@ class PhysicsCell:
             if t >= self._operator_still_until:
                 self.operator.apply(d, t)  # the mocap bodies follow at the next step
                 self._operator_still_until = self.operator.still_until(t)
-            dist, _ = self.separation.min_distance(cutoff=cutoff)
+            dist, _ = self.separation.min_distance(cutoff=needed)
             self._give_way(t, dist)
-            if self._idle_checks and t >= self._idle_until:  # (before it, nothing can have changed it)
-                self._idle_until = self.operator.idle_until(t)
         self._last_check_t = t
-        acc = self._safety_acc
         acc.min_sep = min(acc.min_sep, dist)
-        v_nom = max(self._v_nominal, 0.05)
         if cfg.mode == "ssm":
-            if dist >= cutoff:  # beyond S_p at the path's own speed (exactly 1, not a rounding under it)
+            if dist >= slows:  # at or beyond S_p at the path's own speed (exactly 1, not a rounding under it)
                 return 1.0
             return min(1.0, allowed_speed(dist, cfg) / v_nom)
-        if dist < rest_distance(cfg):
+        if dist < slows:
             return 0.0  # reduced mode still never lets the arm touch the operator: a protective stop
         centre, half = self._zone
         if not idle and in_box(d.geom_xpos[self._hands], centre, half):
             return min(1.0, cfg.reduced_speed_m_s / v_nom)
         return 1.0
+
+    def _settling_box(self, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The box around per-geom envelopes ``low``, ``high`` (G, 3) [m] of the operator, or
+        None in reduced mode if a hand's envelope meets the zone (the check must then see
+        whether a hand is in it)."""
+        if self.safety.mode == "reduced_zone":
+            hand = np.isin(self.separation.people, self._hands)
+            centre, half = self._zone
+            if not bool(((low[hand].min(axis=0) > centre + half) | (high[hand].max(axis=0) < centre - half)).any()):
+                return None
+        return low.min(axis=0), high.max(axis=0)
+
+    def _next_box(self, t: float) -> None:
+        """Find the box that holds the operator from ``t`` [s], and until when: that of the
+        stretch of its motion under way (:meth:`twin.human.motion.OperatorMotion.stretch_at`);
+        none while it gives way."""
+        found = self.operator.stretch_at(t)
+        if found is None:
+            self._box, self._box_until = None, t
+            return
+        key, until = found
+        if key not in self._envelopes:
+            self._envelopes[key] = self._settling_box(*self.operator.envelope(self.model, self.separation.people, key))
+        self._box, self._box_until = self._envelopes[key], until
 
     def _catch_up_operator(self) -> None:
         """After checks that left the operator's pose alone: give the data the pose of the
@@ -633,14 +674,14 @@ class PhysicsCell:
         if op.giving_way(t):
             if self._arm_clear():
                 op.resume(t)
-                self._operator_still_until = -1.0
+                self._operator_still_until = self._box_until = -1.0
             if self.human_wait is not None:  # the wait grows only while giving way
                 self.human_wait(*op.wait_s(t))
         elif dist < self.safety.operator_clearance_m:
             phase = op.phase_at(t)
             if phase is not None and phase[0] == "reach":
                 op.withdraw(t)
-                self._operator_still_until = -1.0
+                self._operator_still_until = self._box_until = -1.0
 
     def _release_operator(self) -> None:
         """At the end of an operation: an operator still giving way to an arm that has left
@@ -657,7 +698,7 @@ class PhysicsCell:
 
             self.operator.schedule(HumanCycle(t_take, ct, self._seats[slot].copy(), index))
             self._operator_still_until = min(self._operator_still_until, t_take)
-            self._idle_until = min(self._idle_until, t_take)
+            self._box_until = min(self._box_until, t_take)
 
     def _step_listened(self, rows: np.ndarray, suction: float) -> None:
         """:meth:`_execute`'s row loop with the listeners' hooks around it."""

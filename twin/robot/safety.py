@@ -36,9 +36,13 @@ held part). Exact distances (``mj_geomDistance``) are costly, so pairs are
 taken in order of a cheap lower bound, the distance between their bounding
 spheres less their radii, and the search stops once that bound exceeds the
 best exact distance found; most checks then need one or two exact calls.
-While the operator is away from the buffer (at rest, at work, putting down,
-going back) it stays inside one box (:meth:`twin.human.motion.OperatorMotion.idle_envelope`);
-when all of the arm is beyond the cutoff from that box (:meth:`SeparationMonitor.box_bound`)
+The physics cell asks only for what can change a check's outcome: pairs at or
+beyond the largest of S_p at the arm's speed, the operator's clearance and the
+operation's smallest separation so far are not computed. Each stretch of the
+operator's motion (its rest, 24 stretches of a reach and take, the work, 8 of
+a put and return) stays inside a box
+(:meth:`twin.human.motion.OperatorMotion.envelope`); when all of the arm is
+that far from the box of the stretch under way (:meth:`SeparationMonitor.box_bound`),
 the physics cell settles the check without posing the operator at all
 (:meth:`twin.robot.physics.PhysicsCell._safety_target`).
 """
@@ -114,6 +118,8 @@ class SeparationMonitor:
         self._rb_robot = self._rb[self.robot].copy()
         self._people_rows = _rows(self.people)
         self._robot_rows = _rows(self.robot)
+        self._pairs = [(g1, g2) for g1 in self.people.tolist() for g2 in self.robot.tolist()]
+        """(operator geom, arm geom) in the order of :meth:`lower_bounds`' flattened rows."""
         self.exact_calls = 0
         """Exact distance computations so far (for the bench)."""
 
@@ -137,19 +143,20 @@ class SeparationMonitor:
         pairs whose lower bound exceeds ``cutoff`` [m] are not computed, and
         (``cutoff``, None) is returned when none is below it."""
         bounds = self.lower_bounds().ravel()
-        if bounds.min() >= cutoff:
-            return cutoff, None
         near = np.flatnonzero(bounds < cutoff)
-        order = near[np.argsort(bounds[near])]
-        best, pair = cutoff, None
-        n_robot = len(self.robot)
-        m, d = self.model, self.data
-        for k in order.tolist():
-            if bounds[k] >= best:
+        if not len(near):
+            return cutoff, None
+        order = near[np.argsort(bounds[near])].tolist()
+        low = bounds.tolist()
+        best, pair, calls = cutoff, None, 0
+        m, d, pairs, distance = self.model, self.data, self._pairs, mujoco.mj_geomDistance
+        for k in order:
+            if low[k] >= best:
                 break
-            g1, g2 = int(self.people[k // n_robot]), int(self.robot[k % n_robot])
-            self.exact_calls += 1
-            dist = mujoco.mj_geomDistance(m, d, g1, g2, best, None)
+            g1, g2 = pairs[k]
+            calls += 1
+            dist = distance(m, d, g1, g2, best, None)
             if dist < best:
                 best, pair = dist, (g1, g2)
+        self.exact_calls += calls
         return best, pair
