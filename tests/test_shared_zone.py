@@ -148,6 +148,82 @@ def test_the_swept_slowdown_matches_the_physics_between_its_grid_points():
     assert abs(slowed_c - slowed_p) <= 0.10 * slowed_p, (slowed_c, slowed_p)
 
 
+def test_the_swept_pre_place_loss_follows_the_physics_between_its_grid_points():
+    """The work before the place beside a 45 s operator at SF 1.2 (both off their grids) whose
+    take falls halfway between the sweep's 0.5 s offsets. The loss swings with the offset as
+    the reach meets one or another of the arm's moves; the table follows the swing, not only
+    its mean (the 2 s grid of stop 20 did not: its rows spread less than the physics')."""
+    from twin.robot.slowdown import PRE_SLOT, SlowdownTable
+
+    cfg = load_config()
+    table = SlowdownTable.load_or_build(cfg)
+    cell = PhysicsBackend(cfg, table=cycle_table(cfg)).cell
+    sf, ct = 1.2, 45.0
+    lost_p, lost_c = [], []
+    for delta in np.arange(-5.75, 17.0, 1.0):
+        cell.reset()
+        cell.schedule_human(float(delta), ct, PRE_SLOT, cell.pool.size - 1)
+        report = cell.begin_cycle(sf, np.random.default_rng(0))
+        ops = report.operations if report is not None else cell.pending_operations
+        lost_p.append(sum(op.safety_slowdown_s for op in ops))
+        lost_c.append(table.pre_effect(sf, ct, float(delta))[0])
+    assert sum(lost_p) > 5.0 and max(lost_p) - min(lost_p) > 0.5
+    assert abs(sum(lost_c) - sum(lost_p)) < 0.10 * sum(lost_p), (lost_c, lost_p)
+    assert np.corrcoef(lost_p, lost_c)[0, 1] > 0.8, (lost_c, lost_p)
+
+
+def test_a_place_beside_an_operator_at_its_station_loses_what_the_physics_loses():
+    """No take near the place: the operator works at its station (a take 15..57 s before,
+    every offset off the 2 s grid), or rests. Its hands at the work spot are near the front
+    slots, so the arm slows there; the table's rows against fresh physics runs, at SF 1.2
+    and 45 s operator cycles (both off their grids)."""
+    from twin.robot.slowdown import SlowdownTable
+
+    cfg = load_config()
+    table = SlowdownTable.load_or_build(cfg)
+    cell = PhysicsBackend(cfg, table=cycle_table(cfg)).cell
+    sf, ct = 1.2, 45.0
+    lost_p, lost_c = [], []
+    for arm in (0, 1, 2):
+        pair = SlowdownTable.pair_of(arm, arm)
+        for delta in (-57.0, -47.0, -37.0, -27.0, -17.0, None):
+            cell.reset()
+            assert cell.begin_cycle(sf, np.random.default_rng(0)) is None
+            if delta is not None:
+                cell.schedule_human(cell.time_s + delta, ct, arm, cell.pool.size - 1)
+            lost_p.append(cell.finish_cycle(arm).operations[-1].safety_slowdown_s)
+            lost_c.append((table.place_effect(sf, ct, delta, pair) if delta is not None
+                           else table.place_baseline(sf, ct, pair))[0])
+    assert sum(lost_p) > 1.0  # the operator at its station slows the arm at the front slots
+    assert abs(sum(lost_c) - sum(lost_p)) < 0.10 * sum(lost_p), (lost_c, lost_p)
+    assert max(abs(c - p) for c, p in zip(lost_c, lost_p)) < 0.1, (lost_c, lost_p)
+
+
+def test_the_calibrated_place_looks_up_the_operator_at_work_or_at_rest():
+    """The calibrated backend's place with no take in its last minute: the operator still in a
+    cycle taken before that (the table's first offset), or at rest (its last); with a take
+    within the minute, that take's row."""
+    cfg = load_config()
+    backend = CalibratedBackend(cfg)
+    table, sf = backend.slowdown, 1.2
+    pair = table.pair_of(0, 0)
+
+    def place_lost(takes):
+        backend.reset()
+        backend.begin(0.0, sf, np.random.default_rng(0))
+        for t, work_s in takes:
+            backend.take(t, 0, work_s)
+        return backend.place(200.0, 0).safety_slowdown_s
+
+    at_rest = table.place_baseline(sf, 50.0, pair)[0]
+    assert place_lost([]) == pytest.approx(at_rest)
+    assert place_lost([(100.0, 45.0)]) == pytest.approx(table.place_baseline(sf, 45.0, pair)[0])  # its cycle is over
+    at_work = table.place_effect(sf, 45.0, -30.0, pair)[0]
+    assert place_lost([(170.0, 45.0)]) == pytest.approx(at_work) and at_work > at_rest + 0.2
+    long_cycle = table.place_baseline(sf, 80.0, pair, at_work=True)[0]
+    assert place_lost([(130.0, 80.0)]) == pytest.approx(long_cycle) and long_cycle > at_rest
+
+
 def _day(cfg, backend, controller):
     line = Line(cfg, backend, np.random.default_rng(3), days=1)
     line.run(controller)
@@ -160,10 +236,11 @@ def _assert_backends_agree_on_the_slowdown(shift_hours, lost_tol, slowed_tol):
     """Both backends over a day, each on its own timeline. Row by row the swept table is within
     10% of the physics (the test above); over a line's day the two timelines drift apart (a loss
     or a wait moves every later overlap), so they meet different overlaps. The tolerances guard
-    the measured level (README): over full 8 h shifts the calibrated lost 2.5% (feedback) and
-    7.0% (static) fewer seconds than the physics, and slowed 1.7% fewer cycles under static
-    control but 49% fewer under feedback (it loses as much, in fewer cycles of a second or
-    more); over half-hour shifts 34% and 7% fewer seconds, and 62% and 0% fewer slowed cycles."""
+    the measured level (README): over full 8 h shifts the calibrated lost 1.4% (feedback) and
+    2.8% (static) fewer seconds than the physics, and slowed 4.5% fewer cycles under static
+    control but 22% fewer under feedback (it loses as much, in fewer cycles of a second or
+    more); over half-hour shifts 14% fewer and 3% more seconds, 21 against 26 and 5 against 5
+    slowed cycles."""
     cfg = load_config(overrides={"safety": {"mode": "ssm"}, "line": {"shift_hours": shift_hours}})
     calibrated = CalibratedBackend(cfg)
     for controller in (lambda: FeedbackController(cfg, calibrated.table), lambda: StaticController(1.0)):
@@ -177,12 +254,12 @@ def _assert_backends_agree_on_the_slowdown(shift_hours, lost_tol, slowed_tol):
 
 
 def test_the_calibrated_backend_reproduces_the_physics_slowdown_over_a_day_of_half_hour_shifts():
-    _assert_backends_agree_on_the_slowdown(0.5, lost_tol=0.4, slowed_tol=0.65)
+    _assert_backends_agree_on_the_slowdown(0.5, lost_tol=0.2, slowed_tol=0.3)
 
 
 @pytest.mark.slow
 def test_the_calibrated_backend_reproduces_the_physics_slowdown_over_full_shifts():
-    _assert_backends_agree_on_the_slowdown(8.0, lost_tol=0.1, slowed_tol=0.5)
+    _assert_backends_agree_on_the_slowdown(8.0, lost_tol=0.1, slowed_tol=0.3)
 
 
 @pytest.mark.parametrize("mode,policy", [("ssm", "feedback"), ("reduced_zone", "feedback"), ("ssm", "static")])

@@ -44,6 +44,7 @@ from twin.errors import TwinError
 from twin.motion.routine import MotionParams
 from twin.robot.energy import EnergyParts, electrical_j
 from twin.robot.physics import PhysicsCell
+from twin.robot.slowdown import PLACE_OFFSETS, PRE_OFFSETS
 from twin.robot.table import CycleTable
 
 __all__ = ["RobotBackend", "PhysicsBackend", "CalibratedBackend", "make_backend", "motion_params", "cycle_table",
@@ -151,9 +152,10 @@ class CalibratedBackend:
         self._sf = 1.0
         self._pre_safety = (0.0, 0, None)
 
-    def _safety(self, t0: float, duration: float, effect, combine) -> tuple[float, int, float | None]:
+    def _safety(self, t0: float, duration: float, effect, combine, before: float) -> tuple[float, int, float | None]:
         """(seconds lost, stops, smallest separation) of a phase that starts at ``t0`` and
-        takes ``duration`` [s] unslowed: the takes near it, from the line's timeline,
+        takes ``duration`` [s] unslowed: the takes near it (from ``before`` [s] before it to its
+        end), from the line's timeline,
         looked up in the swept slowdown; the phase's end moves with its loss, which may
         bring another take in, so it is settled in a few rounds. Each take's operator is
         told (:attr:`human_wait`) the seconds it lost giving way in this phase."""
@@ -163,7 +165,7 @@ class CalibratedBackend:
             end = t0 + duration + loss
             if self.human_feed is not None:
                 self.human_feed(end)
-            lo, hi = bisect.bisect_left(self._take_times, t0 - 12.0), bisect.bisect_right(self._take_times, end)
+            lo, hi = bisect.bisect_left(self._take_times, t0 - before), bisect.bisect_right(self._take_times, end)
             if self._take_times[lo:hi] == window:  # the same takes: the same loss again
                 break
             window = self._take_times[lo:hi]
@@ -194,16 +196,34 @@ class CalibratedBackend:
             sep = min(sep, e[2])
         return lost, stops, sep if sep != math.inf else None
 
-    def _place_effects(self, effects):
-        """The same for the place: the take that costs it most, or the operator at its station."""
-        ct = self._takes[-1][1] if self._takes else 50.0
-        base, best = self.slowdown.place_baseline(self._sf, ct), None
-        for e in effects:
-            if best is None or e[0] > best[0]:
-                best = e
-        if best is None or best[0] < base[0]:
-            best = base
-        return float(best[0]), float(best[1]), float(best[2]) if best[2] != math.inf else None
+    def _place_effects(self, t0: float, slot: int):
+        """The same for a place into ``slot`` from ``t0`` [s]: a function of the takes' effects
+        giving the take that costs it most, or the place with no take near it
+        (:meth:`twin.robot.slowdown.SlowdownTable.place_baseline`): the operator at work if a
+        cycle taken before the place's look-back still runs at ``t0``, else at rest (looked up
+        once the line's takes up to the place are in). A take within the look-back brings its
+        own row, the operator's phase during the place included (at work, putting down or
+        going back: the last two cost the arm less than the work, so the work is no floor)."""
+        baseline = []
+
+        def combine(effects):
+            if not baseline:
+                k = bisect.bisect_right(self._take_times, t0) - 1
+                at_work = False
+                if k >= 0:
+                    t, ct, _ = self._takes[k]
+                    at_work = t < t0 + PLACE_OFFSETS[0] and t0 < t + ct + self._waited.get(t, 0.0)
+                ct = self._takes[-1][1] if self._takes else 50.0
+                baseline.append(self.slowdown.place_baseline(self._sf, ct, self.slowdown.pair_of(slot, slot), at_work))
+            best = None
+            for e in effects:
+                if best is None or e[0] > best[0]:
+                    best = e
+            if best is None or best[0] < baseline[0][0]:
+                best = baseline[0]
+            return float(best[0]), float(best[1]), float(best[2]) if best[2] != math.inf else None
+
+        return combine
 
     def _wait_j(self, seconds: float, hold_w: float) -> float:
         """A wait, as the physics books it: standby and holding power, arm at rest."""
@@ -217,7 +237,7 @@ class CalibratedBackend:
         lost, stops, sep = 0.0, 0, None
         if self.slowdown is not None:
             lost, stops, sep = self._safety(t, s.pre_s, lambda d, ct, _slot: self.slowdown.pre_effect(sf, ct, d),
-                                            self._sum_effects)
+                                            self._sum_effects, -PRE_OFFSETS[0])
             energy += self._wait_j(lost, s.hold_w)  # slowed or stopped, the arm draws about its holding power
         pre = s.pre_s + lost
         if s.scrapped and not s.cured:
@@ -234,7 +254,7 @@ class CalibratedBackend:
             pair_of = self.slowdown.pair_of
             lost, stops, sep = self._safety(
                 t, s.place_s, lambda d, ct, hand: self.slowdown.place_effect(self._sf, ct, d, pair_of(slot, hand)),
-                self._place_effects)
+                self._place_effects(t, slot), -PLACE_OFFSETS[0])
             energy += self._wait_j(lost, s.hold_w)
         self._clock = t + s.place_s + lost
         return Phase(s.place_s + lost, s.scrapped, energy, s.defects, lost, stops, sep)

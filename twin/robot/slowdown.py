@@ -9,8 +9,10 @@ function of
 * the speed factor SF (the controllers' grid, 0.5 .. 1.5 by 0.25);
 * the operator's cycle time ct (its phases scale with it: 40, 50, 60 s);
 * the offset of the take from the start of the robot phase, ``delta`` [s],
-  from before the phase (a reach still under way) to its end, by 1 s (by
-  0.25 s for the place from 3 s before it to 12 s into it);
+  from before the phase (a reach still under way; for the place, from a
+  minute before it, the operator then at work, putting down or going back)
+  to its end, by 1 s (by 0.25 s for the place from 3 s before it to 12 s into
+  it, by 2 s before 12 s before it);
 
 for the two phases of a robot cycle apart: the work before the place
 (pick, join, glue; the cure is a wait and costs nothing) and the place. Each
@@ -37,6 +39,11 @@ The line applies it from the two timelines it already has
 the loss at its offset, summed over takes for the pre-place work and the
 largest one for the place (its baseline otherwise), interpolated in SF,
 offset and ct (the separation: the nearest offset's, the smallest of the SF and ct corners).
+The place looks back a minute, so the last take's row puts the operator at work, putting
+down or going back; a place with no take in that minute gets the row of its own slot with
+the operator at work if a cycle still runs, else at rest (:meth:`SlowdownTable.place_baseline`).
+Before stop 21 the place looked back 12 s and every other place got the row of an
+operator at rest, for slot 0: at SF 1.2, 0.12 s lost against the physics' 0.49 s.
 
 Stored as ``safety_slowdown-<key>.npz`` beside the cycle table (committed for
 the shipped configs, else swept into the user's cache).
@@ -70,14 +77,22 @@ near a place, same-slot takes aside, over 60 calibrated days of static and feedb
 Other pairs are looked up as the nearest of these (:meth:`SlowdownTable.pair_of`)."""
 PRE_SLOT = 0
 """The slot the operator reaches into during the pre-place work."""
-PRE_OFFSETS = tuple(float(x) for x in np.arange(-12.0, 46.0, 2.0))
-"""Take offsets from the start of the pre-place work [s] (2 s apart: the arm works far from
-the operator and loses little)."""
-PLACE_OFFSETS = tuple(float(x) for x in np.concatenate([np.arange(-12.0, -3.0, 1.0), np.arange(-3.0, 12.0, 0.25),
-                                                          np.arange(12.0, 27.0, 1.0)]))
+PRE_OFFSETS = tuple(float(x) for x in np.concatenate([np.arange(-12.0, -8.0, 2.0), np.arange(-8.0, 24.0, 0.5),
+                                                        np.arange(24.0, 46.0, 2.0)]))
+"""Take offsets from the start of the pre-place work [s]: 0.5 s apart from 8 s before it to
+24 s into it, 2 s elsewhere. The loss swings with the offset as the reach meets one or
+another of the arm's moves: at SF 1.2 beside a 45 s operator, between 0.2 and 0.8 s with a
+period of about 3.5 s over the first 17 s, which the 2 s grid of stop 20 smoothed to about
+0.5 s throughout (so the calibrated pre-place losses spread less than the physics')."""
+PLACE_OFFSETS = tuple(float(x) for x in np.concatenate([np.arange(-60.0, -12.0, 2.0), np.arange(-12.0, -3.0, 1.0),
+                                                          np.arange(-3.0, 12.0, 0.25), np.arange(12.0, 27.0, 1.0)]))
 """Take offsets from the start of the place [s]: 0.25 s apart where the loss and the
 operator's wait change fast (whether the operator gives way flips within a second),
-1 s elsewhere."""
+1 s elsewhere, 2 s from a minute before the place (the operator then works at its station,
+puts the product down or goes back, through the longest swept cycle) to 12 s before it."""
+AT_WORK_OFFSET = -20.0
+"""A take this long before the place [s] (in :data:`PLACE_OFFSETS`): its operator is at
+work during the place, 20 s into a cycle whose work runs from 16% to 84% of 40-60 s."""
 _FORMAT = 6
 COLUMNS = ("lost_s", "stops", "min_separation_m", "operator_wait_s")
 """Per row: seconds the arm lost, protective stops, smallest separation [m] (inf where never
@@ -166,13 +181,16 @@ class SlowdownTable:
     the seconds the operator lost giving way to the arm.
     """
 
-    def __init__(self, pre: np.ndarray, place: np.ndarray, key: str) -> None:
+    def __init__(self, pre: np.ndarray, place: np.ndarray, key: str, reach_share: float = 0.08) -> None:
         self.pre = np.asarray(pre, float)
         self.place = np.asarray(place, float)
         shape = (len(SPEEDS), len(CYCLE_TIMES))
         if self.pre.shape != shape + (len(PRE_OFFSETS), 4) or self.place.shape != (len(PAIRS),) + shape + (len(PLACE_OFFSETS), 4):
             raise KeyError("the slowdown table's arrays have the wrong shape")
         self.key = key
+        self.reach_share = float(reach_share)
+        """The operator's reach as a share of its cycle (``human.motion.reach_share``): a take's
+        hand is in its slot that share of its cycle time after the take's offset."""
         self._speeds_l, self._cts_l = [float(x) for x in SPEEDS], [float(x) for x in CYCLE_TIMES]
         self._pre_xl, self._place_xl = list(PRE_OFFSETS), list(PLACE_OFFSETS)
         self._pre_l, self._place_l = self.pre.tolist(), self.place.tolist()
@@ -209,22 +227,59 @@ class SlowdownTable:
         return lost, stops, sep, wait
 
     def pre_effect(self, sf: float, ct: float, delta: float) -> tuple:
-        """The :data:`COLUMNS` of the pre-place work for a take ``delta`` [s] after it began."""
-        return self._interp(self._pre_l, self._pre_xl, sf, ct, delta)
+        """The :data:`COLUMNS` of the pre-place work for a take ``delta`` [s] after it began:
+        like :meth:`_interp`, but each (SF, ct) corner is read where its own arm and hand
+        meet as they do here. The loss swings with when the hand is in its slot (the
+        take's offset plus the reach, ``reach_share`` ct) against the arm's moves, whose
+        times go as 1 / SF: so the corner (SF_a, ct_b) is read at the offset d with
+        (d + reach_share ct_b) SF_a = (delta + reach_share ct) SF. Read at the same offset
+        instead, corners whose swings are out of phase average them away: at SF 1.2 and
+        45 s (off both grids), the table followed the physics' swing with a correlation of
+        0.72 over 23 offsets; read in phase, 1.00."""
+        if sf != self._sf_at[0]:
+            self._sf_at = (sf, _weights(self._speeds_l, sf))
+        if ct != self._ct_at[0]:
+            self._ct_at = (ct, _weights(self._cts_l, ct))
+        (i, wi), (j, wj) = self._sf_at[1], self._ct_at[1]
+        speeds, cts, offsets, grid, f = self._speeds_l, self._cts_l, self._pre_xl, self._pre_l, self.reach_share
+        sf_c = min(max(sf, speeds[0]), speeds[-1])
+        hand = (delta + f * ct) * sf_c
+        lost = stops = wait = 0.0
+        sep = math.inf
+        for a, wa in ((i, 1.0 - wi), (i + 1, wi)):
+            for b, wb in ((j, 1.0 - wj), (j + 1, wj)):
+                w = wa * wb
+                d = hand / speeds[a] - f * cts[b]
+                if w and offsets[0] <= d <= offsets[-1]:
+                    k, wk = _weights(offsets, d)
+                    row = grid[a][b]
+                    r0, r1 = row[k], row[k + 1]
+                    lost += w * ((1.0 - wk) * r0[0] + wk * r1[0])
+                    stops += w * ((1.0 - wk) * r0[1] + wk * r1[1])
+                    wait += w * ((1.0 - wk) * r0[3] + wk * r1[3])
+                    sep = min(sep, row[k + 1 if wk > 0.5 else k][2])
+        return lost, stops, sep, wait
 
     def place_effect(self, sf: float, ct: float, delta: float, pair: int = 0) -> tuple:
         """The :data:`COLUMNS` of the place for a take ``delta`` [s] after it began, arm and
         hand in :data:`PAIRS` ``pair`` (:meth:`pair_of`)."""
         return self._interp(self._place_l[pair], self._place_xl, sf, ct, delta)
 
-    def place_baseline(self, sf: float, ct: float) -> tuple:
-        """The :data:`COLUMNS` of a place with the operator at its station."""
-        key = (sf, ct)
+    def place_baseline(self, sf: float, ct: float, pair: int = 0, at_work: bool = False) -> tuple:
+        """The :data:`COLUMNS` of a place with no take near it, arm and hand in :data:`PAIRS`
+        ``pair``: with the operator at rest (a take long after the place: the last offset's
+        row) or, ``at_work``, still in a cycle taken more than a minute before (the row of a
+        take :data:`AT_WORK_OFFSET` before the place: the operator then works at its station
+        for every swept cycle time). Both rows depend on the arm's slot alone. The operator's hands at the
+        work spot are nearer the front slots than at rest: at SF 1.2 a place into slot 0 lost
+        0.49 s in the physics with the operator 12 s into a 45 s cycle, 0.12 s with it at rest."""
+        key = (sf, ct, pair, at_work)
         found = self._baselines.get(key)
         if found is None:  # a static line asks for a handful of these all day
             if len(self._baselines) > 4096:
                 self._baselines.clear()
-            found = self._baselines[key] = self._interp(self._place_l[0], self._place_xl, sf, ct, self._place_xl[-1])
+            offset = AT_WORK_OFFSET if at_work else self._place_xl[-1]
+            found = self._baselines[key] = self._interp(self._place_l[pair], self._place_xl, sf, ct, offset)
         return found
 
     @staticmethod
@@ -260,7 +315,7 @@ class SlowdownTable:
         if path.is_file():
             try:
                 with np.load(path) as z:
-                    return cls(z["pre"], z["place"], key)
+                    return cls(z["pre"], z["place"], key, cfg.human.motion.reach_share)
             except (OSError, ValueError, KeyError):
                 if path.parent == TABLE_DIR:
                     raise TwinError(f"the committed slowdown table {path} is damaged; restore it with "
@@ -268,7 +323,7 @@ class SlowdownTable:
         if progress:
             progress(f"sweeping the physics for the safety slowdown ({len(SPEEDS)} speeds x {len(CYCLE_TIMES)} "
                      f"operator cycle times x {len(PRE_OFFSETS) + len(PAIRS) * len(PLACE_OFFSETS)} offsets and slot pairs, "
-                     f"about 10 min on two cores; written to {path})")
+                     f"about 40 min on two cores; written to {path})")
         table = cls.build(cfg, mjcf, progress=progress is not None)
         from twin.io import write_bytes_atomic
 
@@ -293,4 +348,4 @@ class SlowdownTable:
             for i, j, p_pre, p_place in map_jobs(_sweep_one, jobs, workers):
                 pre[i, j], place[:, i, j] = p_pre, p_place
                 b.update(1)
-        return cls(pre, place, cls.key_for(cfg, mjcf))
+        return cls(pre, place, cls.key_for(cfg, mjcf), cfg.human.motion.reach_share)
