@@ -32,10 +32,11 @@ test day.
 
 **Separation.** :class:`SeparationMonitor` finds the minimum distance between
 the operator's geoms and the arm's moving geoms (upper arm to tool, and the
-held part). Exact distances (``mj_geomDistance``) are costly, so pairs are
-taken in order of a cheap lower bound, the distance between their bounding
-spheres less their radii, and the search stops once that bound exceeds the
-best exact distance found; most checks then need one or two exact calls.
+held part). Pairs are taken in order of a cheap lower bound, the distance
+between their bounding spheres less their radii, and exact distances
+(``mj_geomDistance``, about 1 us each) are computed only until that bound
+exceeds the best found; a full check of ``twin bench``'s cycles made about
+7.5 of them out of 120 pairs.
 The physics cell asks only for what can change a check's outcome: pairs at or
 beyond the largest of S_p at the arm's speed, the operator's clearance and the
 operation's smallest separation so far are not computed. Each stretch of the

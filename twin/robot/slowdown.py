@@ -323,7 +323,7 @@ class SlowdownTable:
         if progress:
             progress(f"sweeping the physics for the safety slowdown ({len(SPEEDS)} speeds x {len(CYCLE_TIMES)} "
                      f"operator cycle times x {len(PRE_OFFSETS) + len(PAIRS) * len(PLACE_OFFSETS)} offsets and slot pairs, "
-                     f"about 40 min on two cores; written to {path})")
+                     f"about 25-40 min on two cores; written to {path})")
         table = cls.build(cfg, mjcf, progress=progress is not None)
         from twin.io import write_bytes_atomic
 
