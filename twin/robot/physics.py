@@ -582,8 +582,12 @@ class PhysicsCell:
         # Separations are reported up to the cutoff (farther ones as the cutoff). Beyond S_p at
         # the arm's nominal speed nothing restricts it.
         v_nom = max(self._v_nominal, 0.05)
-        cutoff = max(protective_separation(self._v_nominal, cfg), self._cutoff_m)
-        slows = protective_separation(v_nom, cfg) if cfg.mode == "ssm" else rest_distance(cfg)
+        s_p = protective_separation(self._v_nominal, cfg)
+        cutoff = max(s_p, self._cutoff_m)
+        if cfg.mode == "ssm":
+            slows = s_p if self._v_nominal >= 0.05 else protective_separation(v_nom, cfg)
+        else:
+            slows = rest_distance(cfg)
         acc = self._safety_acc
         # A separation of at least this changes nothing the check yields: not the speed, not
         # the operator's giving way, not the operation's smallest separation so far. Pairs

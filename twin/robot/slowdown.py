@@ -181,7 +181,7 @@ class SlowdownTable:
     the seconds the operator lost giving way to the arm.
     """
 
-    def __init__(self, pre: np.ndarray, place: np.ndarray, key: str, reach_share: float = 0.08) -> None:
+    def __init__(self, pre: np.ndarray, place: np.ndarray, key: str, reach_share: float) -> None:
         self.pre = np.asarray(pre, float)
         self.place = np.asarray(place, float)
         shape = (len(SPEEDS), len(CYCLE_TIMES))
@@ -198,58 +198,27 @@ class SlowdownTable:
         self._baselines: dict[tuple[float, float], tuple] = {}
 
     # -- lookup ----------------------------------------------------------------
-    def _interp(self, grid: list, offsets: list, sf: float, ct: float, delta: float) -> tuple:
+    def _interp(self, grid: list, offsets: list, sf: float, ct: float, delta: float,
+                in_phase: bool = False) -> tuple:
         """The :data:`COLUMNS` at an offset, a tuple of 4 floats: bilinear in SF and ct
         (clipped to the grid), linear in the offset; the separation is the nearest offset's,
-        the smallest of the corners'; (0, 0, inf, 0) outside the offsets. It runs for every
-        take near every robot phase, so it works on the table as nested lists of floats."""
-        if not offsets[0] <= delta <= offsets[-1]:
-            return NO_EFFECT
+        the smallest of the corners'; a corner whose offset lies outside the offsets adds
+        (0, 0, inf, 0). ``in_phase`` reads each corner at its own offset (:meth:`pre_effect`).
+        It runs for every take near every robot phase, so it works on the table as nested
+        lists of floats."""
         if sf != self._sf_at[0]:  # a cycle's lookups share its SF, and a take's its ct
             self._sf_at = (sf, _weights(self._speeds_l, sf))
         if ct != self._ct_at[0]:
             self._ct_at = (ct, _weights(self._cts_l, ct))
         (i, wi), (j, wj) = self._sf_at[1], self._ct_at[1]
-        k, wk = _weights(offsets, delta)
-        nearest = k + 1 if wk > 0.5 else k
+        speeds, cts, f = self._speeds_l, self._cts_l, self.reach_share
+        hand = (delta + f * ct) * min(max(sf, speeds[0]), speeds[-1]) if in_phase else 0.0
         lost = stops = wait = 0.0
         sep = math.inf
         for a, wa in ((i, 1.0 - wi), (i + 1, wi)):
             for b, wb in ((j, 1.0 - wj), (j + 1, wj)):
                 w = wa * wb
-                if w:
-                    row = grid[a][b]
-                    r0, r1 = row[k], row[k + 1]
-                    lost += w * ((1.0 - wk) * r0[0] + wk * r1[0])
-                    stops += w * ((1.0 - wk) * r0[1] + wk * r1[1])
-                    wait += w * ((1.0 - wk) * r0[3] + wk * r1[3])
-                    sep = min(sep, row[nearest][2])
-        return lost, stops, sep, wait
-
-    def pre_effect(self, sf: float, ct: float, delta: float) -> tuple:
-        """The :data:`COLUMNS` of the pre-place work for a take ``delta`` [s] after it began:
-        like :meth:`_interp`, but each (SF, ct) corner is read where its own arm and hand
-        meet as they do here. The loss swings with when the hand is in its slot (the
-        take's offset plus the reach, ``reach_share`` ct) against the arm's moves, whose
-        times go as 1 / SF: so the corner (SF_a, ct_b) is read at the offset d with
-        (d + reach_share ct_b) SF_a = (delta + reach_share ct) SF. Read at the same offset
-        instead, corners whose swings are out of phase average them away: at SF 1.2 and
-        45 s (off both grids), the table followed the physics' swing with a correlation of
-        0.72 over 23 offsets; read in phase, 1.00."""
-        if sf != self._sf_at[0]:
-            self._sf_at = (sf, _weights(self._speeds_l, sf))
-        if ct != self._ct_at[0]:
-            self._ct_at = (ct, _weights(self._cts_l, ct))
-        (i, wi), (j, wj) = self._sf_at[1], self._ct_at[1]
-        speeds, cts, offsets, grid, f = self._speeds_l, self._cts_l, self._pre_xl, self._pre_l, self.reach_share
-        sf_c = min(max(sf, speeds[0]), speeds[-1])
-        hand = (delta + f * ct) * sf_c
-        lost = stops = wait = 0.0
-        sep = math.inf
-        for a, wa in ((i, 1.0 - wi), (i + 1, wi)):
-            for b, wb in ((j, 1.0 - wj), (j + 1, wj)):
-                w = wa * wb
-                d = hand / speeds[a] - f * cts[b]
+                d = hand / speeds[a] - f * cts[b] if in_phase else delta
                 if w and offsets[0] <= d <= offsets[-1]:
                     k, wk = _weights(offsets, d)
                     row = grid[a][b]
@@ -259,6 +228,17 @@ class SlowdownTable:
                     wait += w * ((1.0 - wk) * r0[3] + wk * r1[3])
                     sep = min(sep, row[k + 1 if wk > 0.5 else k][2])
         return lost, stops, sep, wait
+
+    def pre_effect(self, sf: float, ct: float, delta: float) -> tuple:
+        """The :data:`COLUMNS` of the pre-place work for a take ``delta`` [s] after it began,
+        each (SF, ct) corner read where its own arm and hand meet as they do here. The loss
+        swings with when the hand is in its slot (the take's offset plus the reach,
+        ``reach_share`` ct) against the arm's moves, whose times go as 1 / SF: so the corner
+        (SF_a, ct_b) is read at the offset d with (d + reach_share ct_b) SF_a = (delta +
+        reach_share ct) SF. Read at the same offset instead, corners whose swings are out of
+        phase average them away: at SF 1.2 and 45 s (off both grids), the table followed the
+        physics' swing with a correlation of 0.72 over 23 offsets; read in phase, 1.00."""
+        return self._interp(self._pre_l, self._pre_xl, sf, ct, delta, in_phase=True)
 
     def place_effect(self, sf: float, ct: float, delta: float, pair: int = 0) -> tuple:
         """The :data:`COLUMNS` of the place for a take ``delta`` [s] after it began, arm and
