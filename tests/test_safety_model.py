@@ -120,3 +120,34 @@ def test_each_stretch_envelope_holds_the_operator_until_the_stretch_ends(scene):
     assert op.stretch_at(1.0) == ("rest", 4.0)
     op.withdraw(4.5)
     assert op.stretch_at(4.6) is None
+
+
+def test_the_tool_speeds_no_more_than_its_reach_bound_allows():
+    """The bound that lets a check skip the tool's speed: the tool moves at most
+    sum_j L_j |dq_j| between two joint configurations, and its speed is at most
+    sum_j L_j |qd_j|; the bound is reached to within a factor of two somewhere, or it
+    would settle little."""
+    from twin.config import SafetyConfig
+    from twin.robot.physics import PhysicsCell
+
+    cell = PhysicsCell(safety=SafetyConfig(mode="ssm"))
+    m, tcp, reach = cell.model, cell._tcp, cell._tcp_reach
+    assert reach is not None
+    a, b = mujoco.MjData(m), mujoco.MjData(m)
+    jac = np.zeros((3, m.nv))
+    rng = np.random.default_rng(0)
+    tightest = 0.0
+    for _ in range(500):
+        q1 = rng.uniform(-np.pi, np.pi, 6)
+        q2 = q1 + rng.normal(0.0, 0.2, 6)
+        for data, q in ((a, q1), (b, q2)):
+            data.qpos[:6] = q
+            mujoco.mj_kinematics(m, data)
+            mujoco.mj_comPos(m, data)
+        assert np.linalg.norm(a.site_xpos[tcp] - b.site_xpos[tcp]) <= reach @ np.abs(q2 - q1)
+        qd = rng.normal(0.0, 1.0, 6)
+        mujoco.mj_jacSite(m, a, jac, None, tcp)
+        speed = float(np.linalg.norm(jac[:, :6] @ qd))
+        assert speed <= reach @ np.abs(qd)
+        tightest = max(tightest, speed / (reach @ np.abs(qd)))
+    assert tightest > 0.5

@@ -125,6 +125,33 @@ class _Fault(NamedTuple):
     reject: bool
 
 
+def _tool_reach(model: mujoco.MjModel, data: mujoco.MjData, arm_qpos: np.ndarray, tcp_site: int) -> np.ndarray | None:
+    """Per arm joint (of qpos addresses ``arm_qpos`` (6,), base first), the length [m] of the
+    chain of joint anchors from it to the tool site ``tcp_site``, from ``data``'s kinematics.
+    The tool lies at most that far from the joint's axis (the distance between two
+    successive anchors of a serial chain of hinges is fixed), so the tool's speed is at most
+    sum_j L_j |qd_j| (:meth:`PhysicsCell._safety_target`). None if the tool moves with a joint
+    other than the arm's six hinges."""
+    order = [int(a) for a in arm_qpos]
+    hinges = {int(j): order.index(int(model.jnt_qposadr[j])) for j in np.flatnonzero(np.isin(model.jnt_qposadr, order))}
+    if len(hinges) != 6 or any(model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE for j in hinges):
+        return None
+    chain, b = [], int(model.site_bodyid[tcp_site])
+    while b > 0:
+        for j in range(model.body_jntadr[b], model.body_jntadr[b] + model.body_jntnum[b]):
+            if j not in hinges:
+                return None
+            chain.append(j)
+        b = int(model.body_parentid[b])
+    chain.reverse()
+    stops = [data.xanchor[j] for j in chain] + [data.site_xpos[tcp_site]]
+    legs = [float(np.linalg.norm(b1 - b0)) for b0, b1 in zip(stops[:-1], stops[1:])]
+    reach = np.zeros(6)
+    for i, j in enumerate(chain):
+        reach[hinges[j]] = sum(legs[i:])
+    return reach
+
+
 class PhysicsCell:
     """The physical robot cell: run robot cycles at a speed factor.
 
@@ -230,6 +257,10 @@ class PhysicsCell:
             before: the product's rounding, and so the physics, stayed the same)."""
             self._pose_data = mujoco.MjData(m)
             """Scratch data in which :meth:`_catch_up_operator` finds the operator's geoms."""
+            mujoco.mj_kinematics(m, self._pose_data)
+            self._tcp_reach = _tool_reach(m, self._pose_data, self._arm_q, self._tcp)
+            """Per arm joint, base first, how far [m] along the arm's chain the tool lies from
+            its axis at most (:func:`_tool_reach`); None where other joints move the tool too."""
         self._cutoff_m = max(_SEPARATION_CUTOFF_M, self.safety.operator_clearance_m)
         self._hooks: dict[str, tuple] = {}
         self._bind()
@@ -499,11 +530,14 @@ class PhysicsCell:
         after_step = hooks["after_step"]
         tau, s, steps, target = 0.0, self._scale, 0, self._scale
         stopped_since = None
+        between = None
         check = self._check_rows
+        # An upper bound on the tool's speed along the path, row by row (see _safety_target).
+        fast = (np.abs(qd_ref) @ self._tcp_reach).tolist() if self._tcp_reach is not None else None
         while True:
             if steps % check == 0:
-                self._v_nominal = self._path_speed(qd_ref[min(int(tau), n - 1)])
-                target = self._safety_target()
+                row = min(int(tau), n - 1)
+                target = self._safety_target(qd_ref[row], fast[row] if fast is not None and s == 1.0 else None)
             if s == 1.0 and target >= 1.0 and tau == int(tau):
                 # Unrestricted: the path's own rows up to the next check, as the plain loop steps them.
                 i = int(tau)
@@ -528,8 +562,12 @@ class PhysicsCell:
             if s == 1.0 and w == 0.0:  # on the path's own clock: its own row
                 ctrl[:6] = rows[i]
             else:
+                if between is None:  # the path's rows as floats, for the rows in between
+                    between = (q_ref.tolist(), qd_ref.tolist(), ff.tolist())
                 j = min(i + 1, n - 1)
-                ctrl[:6] = (1.0 - w) * q_ref[i] + w * q_ref[j] + ff * s * ((1.0 - w) * qd_ref[i] + w * qd_ref[j])
+                u, (q, qd, ffs) = 1.0 - w, between
+                ctrl[:6] = [(u * a + w * b) + (f * s) * (u * c + w * e)
+                            for a, b, c, e, f in zip(q[i], q[j], qd[i], qd[j], ffs)]
             mujoco.mj_step(m, d, nstep=substeps)
             steps += 1
             for hook in after_step:
@@ -563,9 +601,33 @@ class PhysicsCell:
         v = arm @ qd
         return math.sqrt(float(v @ v))
 
-    def _safety_target(self) -> float:
+    def _needed(self, v: float, acc: _SafetyAcc) -> tuple[float, float, float, float]:
+        """For the tool at ``v`` [m/s]: (S_p, the reporting cutoff (separations beyond it are
+        reported as it), the separation below which the arm is slowed, and the separation at
+        or beyond which nothing a check yields changes: not the speed, not the operator's
+        giving way, not the operation's smallest separation so far) [m]. Each grows with ``v``."""
+        cfg = self.safety
+        s_p = protective_separation(v, cfg)
+        cutoff = max(s_p, self._cutoff_m)
+        if cfg.mode == "ssm":
+            slows = s_p if v >= 0.05 else protective_separation(0.05, cfg)
+        else:
+            slows = rest_distance(cfg)
+        needed = max(slows, cfg.operator_clearance_m, min(cutoff, acc.min_sep)) if self._prune_to_outcome else cutoff
+        return s_p, cutoff, slows, needed
+
+    def _safety_target(self, qd: np.ndarray, v_bound: float | None = None) -> float:
         """Bring the operator to the cell's clock, measure the separation, and return
-        the speed scale the safety mode allows.
+        the speed scale the safety mode allows, the path's joint velocities being ``qd``
+        (6,) [rad/s] at this row.
+
+        ``v_bound`` [m/s], given only while the arm runs unslowed, is an upper bound on the
+        tool's speed (:meth:`_path_speed`). The check first tries to settle with it: S_p,
+        the cutoff and so what is needed only grow with the speed, so a check settled by
+        the bound would have been settled by the speed itself, and the speed is then not
+        computed (it steers nothing while the scale stays 1; the next check computes it).
+        That is not done while the operation's smallest separation is still beyond the
+        cutoff, for a settled check reports what is needed as its separation.
 
         Each check poses the operator for the steps that follow, so a check measures the
         pose of the check before it. A check with the whole arm beyond the cutoff from the
@@ -579,24 +641,26 @@ class PhysicsCell:
         self.safety_checks += 1
         if self.human_feed is not None:
             self.human_feed(t)
-        # Separations are reported up to the cutoff (farther ones as the cutoff). Beyond S_p at
-        # the arm's nominal speed nothing restricts it.
-        v_nom = max(self._v_nominal, 0.05)
-        s_p = protective_separation(self._v_nominal, cfg)
-        cutoff = max(s_p, self._cutoff_m)
-        if cfg.mode == "ssm":
-            slows = s_p if self._v_nominal >= 0.05 else protective_separation(v_nom, cfg)
-        else:
-            slows = rest_distance(cfg)
         acc = self._safety_acc
-        # A separation of at least this changes nothing the check yields: not the speed, not
-        # the operator's giving way, not the operation's smallest separation so far. Pairs
-        # beyond it are not computed.
-        needed = max(slows, cfg.operator_clearance_m, min(cutoff, acc.min_sep)) if self._prune_to_outcome else cutoff
         if t >= self._box_until and self._idle_checks:
             self._next_box(t)
-        box = self._box
-        idle = t < self._box_until and box is not None and self.separation.box_bound(*box) >= needed
+        box = self._box if t < self._box_until else None
+        if v_bound is not None and acc.min_sep <= self._cutoff_m and box is not None:
+            at_most = self._needed(v_bound * (1.0 + 1e-6), acc)[3]
+            bound = self.separation.box_bound(*box)
+            if bound >= at_most:
+                self.idle_checks += 1
+                self._pose_stale = self._pose_stale or t >= self._operator_still_until
+                self._last_check_t = t
+                return 1.0
+        else:
+            bound = None
+        self._v_nominal = self._path_speed(qd)
+        v_nom = max(self._v_nominal, 0.05)
+        s_p, cutoff, slows, needed = self._needed(self._v_nominal, acc)
+        if bound is None and box is not None:
+            bound = self.separation.box_bound(*box)
+        idle = bound is not None and bound >= needed
         if idle:
             # The operator stays in the box until _box_until, and all of the arm is beyond
             # `needed` from it. The operator's geoms touch nothing, so their pose can wait for
