@@ -112,3 +112,38 @@ def test_giving_way_retraces_the_reach_waits_at_rest_and_ends_the_cycle_later_by
     assert np.linalg.norm(hand(70.1) - rest) < 1e-9
     with pytest.raises(ValueError, match="no operator cycle runs"):
         op.withdraw(80.0)
+
+
+def test_the_tabled_poses_of_a_move_stay_within_microns_of_the_inverse_kinematics(scene):
+    """In a reach, take, put or return the pose is read from a table of the move and is
+    linear between its samples; every segment's axis ends and the held product must stay
+    within POSE_TABLE_ERROR_M of where the inverse kinematics put them, for every slot."""
+    from twin.human.motion import POSE_TABLE_ERROR_M, PHASES
+
+    m, d, op = scene
+    exact = mujoco.MjData(m)
+    op.clear()
+    for k in range(names.BUFFER_SLOTS):
+        op.schedule(HumanCycle(10.0 + 50.0 * k, 45.0, m.site(names.buffer_slot_site(k)).pos.copy(), k))
+    segments = [g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name.startswith("operator_")]
+    half = np.array([m.geom_size[g][1] if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE else 0.0 for g in segments])
+    worst, phases = 0.0, set()
+    for t in np.random.default_rng(0).uniform(0.0, 10.0 + 50.0 * names.BUFFER_SLOTS, 4000):
+        product, held = op.apply(d, t)
+        body, bend, left, right, product_ik, held_ik = op._pose(t)
+        positions, quats = op._segments(body, bend, left, right)
+        exact.mocap_pos[op._mocap_rows], exact.mocap_quat[op._quat_rows] = positions, quats
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_kinematics(m, exact)
+        ends = []
+        for data in (d, exact):
+            axis = data.geom_xmat[segments].reshape(-1, 3, 3)[:, :, 2] * half[:, None]
+            ends.append(np.concatenate([data.geom_xpos[segments] - axis, data.geom_xpos[segments] + axis]))
+        worst = max(worst, float(np.linalg.norm(ends[0] - ends[1], axis=1).max()))
+        assert product == product_ik and (held is None) == (held_ik is None)
+        if held is not None:
+            assert np.linalg.norm(held - held_ik) < POSE_TABLE_ERROR_M
+        if (phase := op.phase_at(t)) is not None:
+            phases.add(phase[0])
+    assert phases == set(PHASES)
+    assert worst < POSE_TABLE_ERROR_M, worst

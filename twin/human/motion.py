@@ -76,6 +76,16 @@ cycles another. More stretches, tighter boxes, more safety checks settled withou
 the operator."""
 
 
+_POSE_SAMPLES = 1024
+"""Samples of each move's minimum-jerk progress in its pose table (:meth:`OperatorMotion.apply`)."""
+POSE_TABLE_ERROR_M = 2e-5
+"""The most [m] by which a tabled pose's segments stand from the inverse kinematics' (tested)."""
+_QUATS, _HELD = 18, 38
+"""Where a pose table's row holds the rotations, and the held product's centre."""
+_MOVE_TABLES: dict = {}
+"""(phase, slot or None, the cell's geometry) -> (rows, slopes) of :meth:`OperatorMotion._moves`."""
+
+
 @dataclass(frozen=True)
 class HumanCycle:
     """One cycle of the operator: taken at ``t0`` [s], ``ct`` [s] long, from buffer
@@ -166,6 +176,8 @@ class OperatorMotion:
         self.motion = motion
         self._shares = np.cumsum([motion.reach_share, motion.take_share, motion.work_share, motion.put_share,
                                   motion.return_share])
+        self._phase_ends = self._shares.tolist()
+        """Where each phase ends, as a share of the cycle (floats, for :meth:`_phase`)."""
         data = mujoco.MjData(model)
         mujoco.mj_kinematics(model, data)
         self._mocap = {}
@@ -186,6 +198,9 @@ class OperatorMotion:
         self._work_spot_f = tuple(self.work_spot.tolist())
         self._outfeed_f = tuple(self.outfeed.tolist())
         self._out_f = _add(self._outfeed_f, (0.0, 0.0, _GRIP_M))
+        self._geometry = (self._rest_body_f, self._step_f, self._rest_hands_f, self._work_hands_f,
+                          self._work_spot_f, self._outfeed_f)
+        """What the poses depend on besides the phase, the progress and the slot."""
         ids = [self._mocap[name] for name in (BODY, TORSO, *SEGMENTS)]
         consecutive = ids == list(range(ids[0], ids[0] + len(ids)))
         self._mocap_rows = slice(ids[0], ids[-1] + 1) if consecutive else ids
@@ -244,9 +259,10 @@ class OperatorMotion:
 
     def _phase(self, k: int, t: float) -> tuple[str, float]:
         x = self._motion_s(k, t) / self._cycles[k].ct
-        i = min(int(np.searchsorted(self._shares, x, side="right")), len(PHASES) - 1)
-        lo = self._shares[i - 1] if i else 0.0
-        hi = self._shares[i]
+        ends = self._phase_ends
+        i = min(bisect.bisect_right(ends, x), len(PHASES) - 1)
+        lo = ends[i - 1] if i else 0.0
+        hi = ends[i]
         return PHASES[i], (x - lo) / (hi - lo) if hi > lo else 1.0
 
     def phase_at(self, t: float) -> tuple[str, float] | None:
@@ -355,17 +371,23 @@ class OperatorMotion:
         return np.array(body), bend, np.array([left, right]), product, None if held is None else np.array(held)
 
     def _pose(self, t: float):
-        """:meth:`targets` on plain float tuples (it runs at every safety check while the
-        operator moves): (legs, bend, left hand, right hand, product, held or None)."""
-        body, (left, right) = self._rest_body_f, self._rest_hands_f
+        """:meth:`targets` on plain float tuples: (legs, bend, left hand, right hand, product,
+        held or None)."""
         k = self._index_at(t)
         if k is None:
+            body, (left, right) = self._rest_body_f, self._rest_hands_f
             return body, _WORK_BEND_RAD, left, right, None, None
         c = self._cycles[k]
         phase, u = self._phase(k, t)
-        s = _min_jerk(u)
+        body, bend, left, right, held = self._pose_in(phase, _min_jerk(u), c.slot_pos)
+        return body, bend, left, right, c.product, held
+
+    def _pose_in(self, phase: str, s: float, slot_pos: np.ndarray):
+        """(legs, bend, left hand, right hand, held or None) in ``phase`` at ``s`` of the
+        way through its minimum-jerk move, the slot's housing at ``slot_pos`` (3,) [m]."""
+        body, (left, right) = self._rest_body_f, self._rest_hands_f
         r = 1 - s
-        x, y, z = c.slot_pos.tolist()
+        x, y, z = slot_pos.tolist()
         grip = (x, y, z + _GRIP_M)
         work_l, work_r = self._work_hands_f
         held, bend = None, _WORK_BEND_RAD
@@ -389,7 +411,7 @@ class OperatorMotion:
         else:  # return
             right = _add(_scale(r, self._out_f), _scale(s, right))
             held = self._outfeed_f
-        return body, bend, left, right, c.product, held
+        return body, bend, left, right, held
 
     @staticmethod
     def shoulders(body: np.ndarray, bend: float) -> np.ndarray:
@@ -415,8 +437,33 @@ class OperatorMotion:
     def apply(self, data, t: float) -> tuple[int | None, np.ndarray | None]:
         """Write the operator's pose at ``t`` [s] into ``data``'s mocap bodies; returns
         (the product held or on the station, its housing's centre (3,)) or (None, None).
-        Call ``mj_kinematics`` or a step afterwards for the geoms to follow."""
+        Call ``mj_kinematics`` or a step afterwards for the geoms to follow.
+
+        In a move (a reach, take, put or return) the pose comes from :meth:`_moves`' table
+        of that move, linear between its samples (within :data:`POSE_TABLE_ERROR_M` of the
+        inverse kinematics); at rest and at work, from the kinematics themselves."""
+        k = self._index_at(t)
+        if k is not None:
+            phase, u = self._phase(k, t)
+            if phase != "work":
+                c = self._cycles[k]
+                rows, slopes = self._moves(phase, c.slot_pos)
+                x = _min_jerk(u) * _POSE_SAMPLES
+                i = min(int(x), _POSE_SAMPLES - 1)
+                row = rows[i] + (x - i) * slopes[i]
+                data.mocap_pos[self._mocap_rows] = row[:_QUATS].reshape(-1, 3)
+                data.mocap_quat[self._quat_rows] = row[_QUATS:_HELD].reshape(-1, 4)
+                return c.product, None if phase == "reach" else row[_HELD:]
         body, bend, left, right, product, held = self._pose(t)
+        positions, quats = self._segments(body, bend, left, right)
+        data.mocap_pos[self._mocap_rows] = positions
+        data.mocap_quat[self._quat_rows] = quats
+        return product, None if held is None else np.array(held)
+
+    def _segments(self, body, bend: float, left, right) -> tuple[list, list]:
+        """The mocap bodies' positions (legs, torso, then per side upper arm and forearm) and
+        rotations (all but the legs') [m, unit (w, x, y, z)] of a pose (:meth:`_pose`): the
+        shoulders from the torso's pitch, the elbows by inverse kinematics."""
         torso = _add(body, _HIP_F)
         positions, quats = [body, torso], [(float(np.cos(bend / 2)), float(-np.sin(bend / 2)), 0.0, 0.0)]
         c, s = math.cos(bend), math.sin(bend)
@@ -430,6 +477,24 @@ class OperatorMotion:
             ex, ey, ez, wx, wy, wz = _elbow(sx, sy, sz, tx - k * fx, ty - k * fy, tz - k * fz, outward)
             positions += [(sx, sy, sz), (ex, ey, ez)]
             quats += [_quat_z_to((ex - sx, ey - sy, ez - sz)), _quat_z_to((wx - ex, wy - ey, wz - ez))]
-        data.mocap_pos[self._mocap_rows] = positions
-        data.mocap_quat[self._quat_rows] = quats
-        return product, None if held is None else np.array(held)
+        return positions, quats
+
+    def _moves(self, phase: str, slot_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The table of a move: the mocap poses and the held product's centre (rows of
+        positions (18), rotations (20) and held (3; nan in a reach)) at :data:`_POSE_SAMPLES`
+        + 1 even steps of its minimum-jerk progress, and the differences between successive
+        rows. Built on first use and shared by every :class:`OperatorMotion` on the same cell."""
+        slot = tuple(slot_pos.tolist()) if phase in ("reach", "take") else None
+        key = (phase, slot, self._geometry)
+        found = _MOVE_TABLES.get(key)
+        if found is None:
+            where = np.zeros(3) if slot is None else np.asarray(slot, dtype=float)
+            table = []
+            for s in np.linspace(0.0, 1.0, _POSE_SAMPLES + 1).tolist():
+                body, bend, left, right, held = self._pose_in(phase, s, where)
+                positions, quats = self._segments(body, bend, left, right)
+                table.append([*(x for p in positions for x in p), *(x for q in quats for x in q),
+                              *((math.nan,) * 3 if held is None else held)])
+            rows = np.array(table)
+            found = _MOVE_TABLES[key] = (rows, np.diff(rows, axis=0))
+        return found
