@@ -161,6 +161,7 @@ class CalibratedBackend:
         told (:attr:`human_wait`) the seconds it lost giving way in this phase."""
         loss, stops, sep = 0.0, 0, None
         window = None
+        seen: dict[tuple, tuple] = {}  # take -> its effect: a take's effect does not move with the loss
         for _ in range(4):
             end = t0 + duration + loss
             if self.human_feed is not None:
@@ -169,7 +170,12 @@ class CalibratedBackend:
             if self._take_times[lo:hi] == window:  # the same takes: the same loss again
                 break
             window = self._take_times[lo:hi]
-            near = [(t, effect(t - t0, ct, slot)) for t, ct, slot in self._takes[lo:hi]]
+            near = []
+            for take in self._takes[lo:hi]:
+                e = seen.get(take)
+                if e is None:
+                    e = seen[take] = effect(take[0] - t0, take[1], take[2])
+                near.append((take[0], e))
             new_loss, stops, sep = combine([e for _, e in near])
             if abs(new_loss - loss) < 1e-9:
                 break

@@ -215,12 +215,18 @@ class SlowdownTable:
         hand = (delta + f * ct) * min(max(sf, speeds[0]), speeds[-1]) if in_phase else 0.0
         lost = stops = wait = 0.0
         sep = math.inf
+        inside = offsets[0] <= delta <= offsets[-1]
+        if not in_phase and inside:  # every corner reads the same offset
+            k, wk = _weights(offsets, delta)
         for a, wa in ((i, 1.0 - wi), (i + 1, wi)):
             for b, wb in ((j, 1.0 - wj), (j + 1, wj)):
                 w = wa * wb
-                d = hand / speeds[a] - f * cts[b] if in_phase else delta
-                if w and offsets[0] <= d <= offsets[-1]:
-                    k, wk = _weights(offsets, d)
+                if in_phase:
+                    d = hand / speeds[a] - f * cts[b]
+                    inside = offsets[0] <= d <= offsets[-1]
+                    if w and inside:
+                        k, wk = _weights(offsets, d)
+                if w and inside:
                     row = grid[a][b]
                     r0, r1 = row[k], row[k + 1]
                     lost += w * ((1.0 - wk) * r0[0] + wk * r1[0])
