@@ -441,7 +441,8 @@ class OperatorMotion:
 
         In a move (a reach, take, put or return) the pose comes from :meth:`_moves`' table
         of that move, linear between its samples (within :data:`POSE_TABLE_ERROR_M` of the
-        inverse kinematics); at rest and at work, from the kinematics themselves."""
+        inverse kinematics; the rotations, linear too, are a hair off unit length, and MuJoCo
+        normalises mocap rotations); at rest and at work, from the kinematics themselves."""
         k = self._index_at(t)
         if k is not None:
             phase, u = self._phase(k, t)
@@ -488,6 +489,8 @@ class OperatorMotion:
         key = (phase, slot, self._geometry)
         found = _MOVE_TABLES.get(key)
         if found is None:
+            if len(_MOVE_TABLES) > 256:  # cells of many geometries in one process
+                _MOVE_TABLES.clear()
             where = np.zeros(3) if slot is None else np.asarray(slot, dtype=float)
             table = []
             for s in np.linspace(0.0, 1.0, _POSE_SAMPLES + 1).tolist():
