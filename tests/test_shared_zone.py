@@ -148,12 +148,15 @@ def test_the_swept_slowdown_matches_the_physics_between_its_grid_points():
     assert abs(slowed_c - slowed_p) <= 0.10 * slowed_p, (slowed_c, slowed_p)
 
 
-def test_the_swept_pre_place_loss_follows_the_physics_between_its_grid_points():
+@pytest.mark.parametrize("hand", [0, 2])
+def test_the_swept_pre_place_loss_follows_the_physics_between_its_grid_points(hand):
     """The work before the place beside a 45 s operator at SF 1.2 (both off their grids) whose
-    take falls halfway between the sweep's 0.5 s offsets. The loss swings with the offset as
-    the reach meets one or another of the arm's moves; the table follows the swing, not only
-    its mean (the 2 s grid of stop 20 did not: its rows spread less than the physics')."""
-    from twin.robot.slowdown import PRE_SLOT, SlowdownTable
+    take, from slot 0 or 2, falls halfway between the sweep's 0.5 s offsets. The loss swings
+    with the offset as the reach meets one or another of the arm's moves; the table follows
+    the swing, not only its mean (the 2 s grid of stop 20 did not: its rows spread less than
+    the physics'), and each slot's own (stop 21 swept slot 0 alone, which a take from slot 2
+    cost 0.17 s less than the physics on average)."""
+    from twin.robot.slowdown import SlowdownTable
 
     cfg = load_config()
     table = SlowdownTable.load_or_build(cfg)
@@ -162,11 +165,11 @@ def test_the_swept_pre_place_loss_follows_the_physics_between_its_grid_points():
     lost_p, lost_c = [], []
     for delta in np.arange(-5.75, 17.0, 1.0):
         cell.reset()
-        cell.schedule_human(float(delta), ct, PRE_SLOT, cell.pool.size - 1)
+        cell.schedule_human(float(delta), ct, hand, cell.pool.size - 1)
         report = cell.begin_cycle(sf, np.random.default_rng(0))
         ops = report.operations if report is not None else cell.pending_operations
         lost_p.append(sum(op.safety_slowdown_s for op in ops))
-        lost_c.append(table.pre_effect(sf, ct, float(delta))[0])
+        lost_c.append(table.pre_effect(sf, ct, float(delta), hand)[0])
     assert sum(lost_p) > 5.0 and max(lost_p) - min(lost_p) > 0.5
     assert abs(sum(lost_c) - sum(lost_p)) < 0.10 * sum(lost_p), (lost_c, lost_p)
     assert np.corrcoef(lost_p, lost_c)[0, 1] > 0.8, (lost_c, lost_p)
@@ -224,6 +227,20 @@ def test_the_calibrated_place_looks_up_the_operator_at_work_or_at_rest():
     assert place_lost([(130.0, 80.0)]) == pytest.approx(long_cycle) and long_cycle > at_rest
 
 
+def test_a_take_during_the_pre_place_work_is_looked_up_by_its_slot():
+    """Each of the front row's first four slots has its own pre-place rows; a take from
+    another slot reads those of its column's swept slot (or the nearest column's)."""
+    from twin.robot.slowdown import PRE_SLOTS, SlowdownTable
+
+    table = SlowdownTable.load_or_build(load_config())
+    assert [SlowdownTable.pre_slot_of(k) for k in range(10)] == [0, 1, 2, 3, 3, 0, 1, 2, 3, 3]
+    assert table.pre.shape[0] == len(PRE_SLOTS)
+    sf, ct = 1.2, 45.0
+    rows = [[table.pre_effect(sf, ct, d, slot)[0] for d in np.arange(-6.0, 17.0, 0.5)] for slot in range(10)]
+    assert rows[5] == rows[0] and rows[9] == rows[4] == rows[3]
+    assert rows[0] != rows[2]  # the slots' own rows differ
+
+
 def _day(cfg, backend, controller):
     line = Line(cfg, backend, np.random.default_rng(3), days=1)
     line.run(controller)
@@ -243,9 +260,13 @@ def _assert_backends_agree_on_the_slowdown(shift_hours, lost_tol, slowed_tol):
     slowed cycles."""
     cfg = load_config(overrides={"safety": {"mode": "ssm"}, "line": {"shift_hours": shift_hours}})
     calibrated = CalibratedBackend(cfg)
-    for controller in (lambda: FeedbackController(cfg, calibrated.table), lambda: StaticController(1.0)):
-        lost_p, slowed_p, n_p, _ = _day(cfg, PhysicsBackend(cfg, table=calibrated.table), controller())
+    for name, controller in (("feedback", lambda: FeedbackController(cfg, calibrated.table)),
+                             ("static SF 1", lambda: StaticController(1.0))):
+        lost_p, slowed_p, n_p, physics = _day(cfg, PhysicsBackend(cfg, table=calibrated.table), controller())
         lost_c, slowed_c, n_c, totals = _day(cfg, calibrated, controller())
+        print(f"\n{name}, {shift_hours:g} h shifts, physics / calibrated: lost {lost_p:.1f} / {lost_c:.1f} s, "
+              f"slowed {slowed_p} / {slowed_c}, stops {physics['protective_stops']} / {totals['protective_stops']}, "
+              f"operator waited {physics['operator_wait_s']:.1f} / {totals['operator_wait_s']:.1f} s")
         assert lost_p > 10.0 and slowed_p >= 5
         assert abs(lost_c - lost_p) <= lost_tol * lost_p, (lost_c, lost_p)
         assert abs(slowed_c - slowed_p) <= slowed_tol * slowed_p, (slowed_c, slowed_p)

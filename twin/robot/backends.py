@@ -242,7 +242,7 @@ class CalibratedBackend:
         energy = idle + electrical_j(self._energy, s.pre_energy)
         lost, stops, sep = 0.0, 0, None
         if self.slowdown is not None:
-            lost, stops, sep = self._safety(t, s.pre_s, lambda d, ct, _slot: self.slowdown.pre_effect(sf, ct, d),
+            lost, stops, sep = self._safety(t, s.pre_s, lambda d, ct, hand: self.slowdown.pre_effect(sf, ct, d, hand),
                                             self._sum_effects, -PRE_OFFSETS[0])
             energy += self._wait_j(lost, s.hold_w)  # slowed or stopped, the arm draws about its holding power
         pre = s.pre_s + lost

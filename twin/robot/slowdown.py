@@ -30,7 +30,9 @@ operator's hand has its product out, at the end of the reach
 (:meth:`twin.line.Line._slot_to_fill`), so for offsets up to minus the
 reach's length the operator reaches into the arm's own slot (those rows
 depend on the arm's slot alone and are swept once per slot). During the
-pre-place work the operator reaches into :data:`PRE_SLOT`. Every place row
+pre-place work the operator reaches into one of :data:`PRE_SLOTS` (the front
+row's first four; a take from another slot is looked up as the swept slot of its
+column, or the nearest column). Every place row
 starts from a copy of one cell waiting to place, so the work before the
 place is stepped once per (SF, ct), not once per row.
 
@@ -64,7 +66,8 @@ from twin.cell.compose import CELL_XML
 from twin.config import TwinConfig
 from twin.errors import TwinError
 
-__all__ = ["SlowdownTable", "COLUMNS", "NO_EFFECT", "SPEEDS", "CYCLE_TIMES", "PAIRS", "PRE_SLOT", "PRE_OFFSETS", "PLACE_OFFSETS"]
+__all__ = ["SlowdownTable", "COLUMNS", "NO_EFFECT", "SPEEDS", "CYCLE_TIMES", "PAIRS", "PRE_SLOTS", "PRE_OFFSETS",
+           "PLACE_OFFSETS"]
 
 SPEEDS = (0.5, 0.75, 1.0, 1.25, 1.5)
 """Speed factors of the sweep (the controllers' default range)."""
@@ -75,8 +78,13 @@ PAIRS = ((0, 1), (2, 0), (1, 0), (1, 2), (3, 2), (0, 3), (2, 1), (1, 3), (3, 0),
 the buffer's front row that a paced line meets, most often first (they held 94% of the takes
 near a place, same-slot takes aside, over 60 calibrated days of static and feedback control).
 Other pairs are looked up as the nearest of these (:meth:`SlowdownTable.pair_of`)."""
-PRE_SLOT = 0
-"""The slot the operator reaches into during the pre-place work."""
+PRE_SLOTS = (0, 1, 2, 3)
+"""The slots the operator's take is swept from during the pre-place work (each its own rows).
+The reach into a slot meets the arm's pick, join and glue moves differently: over an hour of
+feedback physics (SF 1.2, 44 s operator cycles), takes from slot 2 cost the work before the
+place 0.64 s on average and those from slot 0 0.50 s; fresh runs with each take's own slot
+summed to 108.9 s against the line's 110.0 s, with slot 0 for every take to 94.7 s (the
+table of stop 21, swept for slot 0 alone: 92.4 s)."""
 PRE_OFFSETS = tuple(float(x) for x in np.concatenate([np.arange(-12.0, -8.0, 2.0), np.arange(-8.0, 24.0, 0.5),
                                                         np.arange(24.0, 46.0, 2.0)]))
 """Take offsets from the start of the pre-place work [s]: 0.5 s apart from 8 s before it to
@@ -93,7 +101,7 @@ puts the product down or goes back, through the longest swept cycle) to 12 s bef
 AT_WORK_OFFSET = -20.0
 """A take this long before the place [s] (in :data:`PLACE_OFFSETS`): its operator is at
 work during the place, 20 s into a cycle whose work runs from 16% to 84% of 40-60 s."""
-_FORMAT = 6
+_FORMAT = 7
 COLUMNS = ("lost_s", "stops", "min_separation_m", "operator_wait_s")
 """Per row: seconds the arm lost, protective stops, smallest separation [m] (inf where never
 measured) and seconds the operator lost giving way to the arm."""
@@ -122,11 +130,14 @@ def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
                 min(seps) if seps else np.inf, _waited(cell))
 
     pre = []
-    for delta in PRE_OFFSETS:
-        cell.reset()
-        cell.schedule_human(delta, ct, PRE_SLOT, index)
-        report = cell.begin_cycle(sf, np.random.default_rng(0))
-        pre.append(measured(cell, report.operations if report is not None else cell.pending_operations))
+    for hand in PRE_SLOTS:
+        rows = []
+        for delta in PRE_OFFSETS:
+            cell.reset()
+            cell.schedule_human(delta, ct, hand, index)
+            report = cell.begin_cycle(sf, np.random.default_rng(0))
+            rows.append(measured(cell, report.operations if report is not None else cell.pending_operations))
+        pre.append(rows)
     # Every place row starts from the same cell, waiting to place: copied, not re-run (the
     # same rows to the bit; the model is shared, the data copied whole).
     cell.reset()
@@ -160,6 +171,11 @@ def _pair_index(arm: int, hand: int) -> int:
                                                  abs(PAIRS[k][0] - arm), -(PAIRS[k][1] - PAIRS[k][0])))
 
 
+@functools.lru_cache(maxsize=None)
+def _pre_index(column: int) -> int:
+    return min(range(len(PRE_SLOTS)), key=lambda k: (abs(PRE_SLOTS[k] - column), PRE_SLOTS[k]))
+
+
 def _weights(axis: list, x: float) -> tuple[int, float]:
     """(i, w): ``x`` clipped to ``axis`` (ascending floats) lies at (1 - w) axis[i] + w axis[i + 1]."""
     x = min(max(x, axis[0]), axis[-1])
@@ -175,8 +191,8 @@ def _waited(cell) -> float:
 class SlowdownTable:
     """Seconds lost to the safety function (module docstring).
 
-    Arrays: ``pre`` (n_speeds, n_cts, n_pre_offsets, 4) and ``place`` (n_pairs, n_speeds,
-    n_cts, n_place_offsets, 4): per row the :data:`COLUMNS`: the seconds the arm lost, the
+    Arrays: ``pre`` (n_pre_slots, n_speeds, n_cts, n_pre_offsets, 4) and ``place`` (n_pairs,
+    n_speeds, n_cts, n_place_offsets, 4): per row the :data:`COLUMNS`: the seconds the arm lost, the
     protective stops, the smallest separation [m] (inf where it was never measured) and
     the seconds the operator lost giving way to the arm.
     """
@@ -185,7 +201,7 @@ class SlowdownTable:
         self.pre = np.asarray(pre, float)
         self.place = np.asarray(place, float)
         shape = (len(SPEEDS), len(CYCLE_TIMES))
-        if self.pre.shape != shape + (len(PRE_OFFSETS), 4) or self.place.shape != (len(PAIRS),) + shape + (len(PLACE_OFFSETS), 4):
+        if self.pre.shape != (len(PRE_SLOTS),) + shape + (len(PRE_OFFSETS), 4) or self.place.shape != (len(PAIRS),) + shape + (len(PLACE_OFFSETS), 4):
             raise KeyError("the slowdown table's arrays have the wrong shape")
         self.key = key
         self.reach_share = float(reach_share)
@@ -235,16 +251,23 @@ class SlowdownTable:
                     sep = min(sep, row[k + 1 if wk > 0.5 else k][2])
         return lost, stops, sep, wait
 
-    def pre_effect(self, sf: float, ct: float, delta: float) -> tuple:
-        """The :data:`COLUMNS` of the pre-place work for a take ``delta`` [s] after it began,
-        each (SF, ct) corner read where its own arm and hand meet as they do here. The loss
+    def pre_effect(self, sf: float, ct: float, delta: float, slot: int = 0) -> tuple:
+        """The :data:`COLUMNS` of the pre-place work for a take from buffer ``slot`` ``delta``
+        [s] after it began (the rows of :meth:`pre_slot_of` it), each (SF, ct) corner read
+        where its own arm and hand meet as they do here. The loss
         swings with when the hand is in its slot (the take's offset plus the reach,
         ``reach_share`` ct) against the arm's moves, whose times go as 1 / SF: so the corner
         (SF_a, ct_b) is read at the offset d with (d + reach_share ct_b) SF_a = (delta +
         reach_share ct) SF. Read at the same offset instead, corners whose swings are out of
         phase average them away: at SF 1.2 and 45 s (off both grids), the table followed the
         physics' swing with a correlation of 0.72 over 23 offsets; read in phase, 1.00."""
-        return self._interp(self._pre_l, self._pre_xl, sf, ct, delta, in_phase=True)
+        return self._interp(self._pre_l[self.pre_slot_of(slot)], self._pre_xl, sf, ct, delta, in_phase=True)
+
+    @staticmethod
+    def pre_slot_of(slot: int, columns: int = 5) -> int:
+        """The index in :data:`PRE_SLOTS` for a take from buffer ``slot`` during the pre-place
+        work: the swept slot of its column (``columns`` slots a row), or the nearest column's."""
+        return _pre_index(slot % columns)
 
     def place_effect(self, sf: float, ct: float, delta: float, pair: int = 0) -> tuple:
         """The :data:`COLUMNS` of the place for a take ``delta`` [s] after it began, arm and
@@ -287,7 +310,7 @@ class SlowdownTable:
         h = hashlib.sha256()
         h.update(CycleTable.key_for(mjcf, motion_params(cfg), cfg.energy, cfg.process).encode())
         h.update(repr((dataclasses.astuple(cfg.safety), dataclasses.astuple(cfg.human.motion), SPEEDS,
-                       CYCLE_TIMES, PAIRS, PRE_SLOT, PRE_OFFSETS, PLACE_OFFSETS, _FORMAT)).encode())
+                       CYCLE_TIMES, PAIRS, PRE_SLOTS, PRE_OFFSETS, PLACE_OFFSETS, _FORMAT)).encode())
         return h.hexdigest()[:16]
 
     @classmethod
@@ -308,8 +331,8 @@ class SlowdownTable:
                                     f"`git checkout -- {path}`") from None
         if progress:
             progress(f"sweeping the physics for the safety slowdown ({len(SPEEDS)} speeds x {len(CYCLE_TIMES)} "
-                     f"operator cycle times x {len(PRE_OFFSETS) + len(PAIRS) * len(PLACE_OFFSETS)} offsets and slot pairs, "
-                     f"about 25-40 min on two cores; written to {path})")
+                     f"operator cycle times x {len(PRE_SLOTS) * len(PRE_OFFSETS) + len(PAIRS) * len(PLACE_OFFSETS)} offsets "
+                     f"and slots, about 30-50 min on two cores; written to {path})")
         table = cls.build(cfg, mjcf, progress=progress is not None)
         from twin.io import write_bytes_atomic
 
@@ -328,10 +351,10 @@ class SlowdownTable:
         if cfg.safety.mode == "off":
             raise TwinError("the safety slowdown is swept for a safety mode; [safety] mode is off")
         jobs = [(str(mjcf), config_to_dict(cfg), i, j) for i in range(len(SPEEDS)) for j in range(len(CYCLE_TIMES))]
-        pre = np.zeros((len(SPEEDS), len(CYCLE_TIMES), len(PRE_OFFSETS), len(COLUMNS)))
+        pre = np.zeros((len(PRE_SLOTS), len(SPEEDS), len(CYCLE_TIMES), len(PRE_OFFSETS), len(COLUMNS)))
         place = np.zeros((len(PAIRS), len(SPEEDS), len(CYCLE_TIMES), len(PLACE_OFFSETS), len(COLUMNS)))
         with bar(len(jobs), "slowdown sweep", unit="run", progress=progress) as b:
             for i, j, p_pre, p_place in map_jobs(_sweep_one, jobs, workers):
-                pre[i, j], place[:, i, j] = p_pre, p_place
+                pre[:, i, j], place[:, i, j] = p_pre, p_place
                 b.update(1)
         return cls(pre, place, cls.key_for(cfg, mjcf), cfg.human.motion.reach_share)
