@@ -253,11 +253,11 @@ def _assert_backends_agree_on_the_slowdown(shift_hours, lost_tol, slowed_tol):
     """Both backends over a day, each on its own timeline. Row by row the swept table is within
     10% of the physics (the test above); over a line's day the two timelines drift apart (a loss
     or a wait moves every later overlap), so they meet different overlaps. The tolerances guard
-    the measured level (README): over full 8 h shifts the calibrated lost 1.4% (feedback) and
-    2.8% (static) fewer seconds than the physics, and slowed 4.5% fewer cycles under static
-    control but 22% fewer under feedback (it loses as much, in fewer cycles of a second or
-    more); over half-hour shifts 14% fewer and 3% more seconds, 21 against 26 and 5 against 5
-    slowed cycles."""
+    the measured level (README; with -s the rows are printed): over full 8 h shifts the
+    calibrated lost 7.8% more (feedback) and 2.8% fewer (static) seconds than the physics,
+    and slowed 4.5% fewer cycles under static control but 23.5% fewer under feedback (it
+    loses more, in fewer cycles of a second or more); over half-hour shifts 9.5% fewer and
+    3% more seconds, 24 against 26 and 5 against 5 slowed cycles."""
     cfg = load_config(overrides={"safety": {"mode": "ssm"}, "line": {"shift_hours": shift_hours}})
     calibrated = CalibratedBackend(cfg)
     for name, controller in (("feedback", lambda: FeedbackController(cfg, calibrated.table)),
