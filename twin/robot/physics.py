@@ -657,7 +657,7 @@ class PhysicsCell:
             bound = None
         self._v_nominal = self._path_speed(qd)
         v_nom = max(self._v_nominal, 0.05)
-        s_p, cutoff, slows, needed = self._needed(self._v_nominal, acc)
+        _, _, slows, needed = self._needed(self._v_nominal, acc)
         if bound is None and box is not None:
             bound = self.separation.box_bound(*box)
         idle = bound is not None and bound >= needed

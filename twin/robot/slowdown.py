@@ -253,14 +253,14 @@ class SlowdownTable:
 
     def pre_effect(self, sf: float, ct: float, delta: float, slot: int = 0) -> tuple:
         """The :data:`COLUMNS` of the pre-place work for a take from buffer ``slot`` ``delta``
-        [s] after it began (the rows of :meth:`pre_slot_of` it), each (SF, ct) corner read
-        where its own arm and hand meet as they do here. The loss
-        swings with when the hand is in its slot (the take's offset plus the reach,
-        ``reach_share`` ct) against the arm's moves, whose times go as 1 / SF: so the corner
-        (SF_a, ct_b) is read at the offset d with (d + reach_share ct_b) SF_a = (delta +
-        reach_share ct) SF. Read at the same offset instead, corners whose swings are out of
-        phase average them away: at SF 1.2 and 45 s (off both grids), the table followed the
-        physics' swing with a correlation of 0.72 over 23 offsets; read in phase, 1.00."""
+        [s] after it began (the rows of its swept slot, :meth:`pre_slot_of`), each (SF, ct)
+        corner read where its own arm and hand meet as they do here. The loss swings with
+        when the hand is in its slot (the take's offset plus the reach, ``reach_share`` ct)
+        against the arm's moves, whose times go as 1 / SF: so the corner (SF_a, ct_b) is read
+        at the offset d with (d + reach_share ct_b) SF_a = (delta + reach_share ct) SF. Read
+        at the same offset instead, corners whose swings are out of phase average them away:
+        at SF 1.2 and 45 s (off both grids), the table followed the physics' swing with a
+        correlation of 0.72 over 23 offsets; read in phase, 1.00."""
         return self._interp(self._pre_l[self.pre_slot_of(slot)], self._pre_xl, sf, ct, delta, in_phase=True)
 
     @staticmethod
