@@ -601,11 +601,11 @@ class PhysicsCell:
         v = arm @ qd
         return math.sqrt(float(v @ v))
 
-    def _needed(self, v: float, acc: _SafetyAcc) -> tuple[float, float, float, float]:
-        """For the tool at ``v`` [m/s]: (S_p, the reporting cutoff (separations beyond it are
-        reported as it), the separation below which the arm is slowed, and the separation at
-        or beyond which nothing a check yields changes: not the speed, not the operator's
-        giving way, not the operation's smallest separation so far) [m]. Each grows with ``v``."""
+    def _needed(self, v: float, acc: _SafetyAcc) -> tuple[float, float]:
+        """For the tool at ``v`` [m/s]: (the separation below which the arm is slowed, and the
+        separation at or beyond which nothing a check yields changes: not the speed, not the
+        operator's giving way, not the operation's smallest separation so far) [m]. Both grow
+        with ``v``. Separations are reported up to a cutoff, S_p or :attr:`_cutoff_m` if larger."""
         cfg = self.safety
         s_p = protective_separation(v, cfg)
         cutoff = max(s_p, self._cutoff_m)
@@ -614,7 +614,7 @@ class PhysicsCell:
         else:
             slows = rest_distance(cfg)
         needed = max(slows, cfg.operator_clearance_m, min(cutoff, acc.min_sep)) if self._prune_to_outcome else cutoff
-        return s_p, cutoff, slows, needed
+        return slows, needed
 
     def _safety_target(self, qd: np.ndarray, v_bound: float | None = None) -> float:
         """Bring the operator to the cell's clock, measure the separation, and return
@@ -645,21 +645,17 @@ class PhysicsCell:
         if t >= self._box_until and self._idle_checks:
             self._next_box(t)
         box = self._box if t < self._box_until else None
-        if v_bound is not None and acc.min_sep <= self._cutoff_m and box is not None:
-            at_most = self._needed(v_bound * (1.0 + 1e-6), acc)[3]
-            bound = self.separation.box_bound(*box)
-            if bound >= at_most:
-                self.idle_checks += 1
-                self._pose_stale = self._pose_stale or t >= self._operator_still_until
-                self._last_check_t = t
-                return 1.0
-        else:
-            bound = None
-        self._v_nominal = self._path_speed(qd)
+        bound = self.separation.box_bound(*box) if box is not None else None
+        settled = False
+        if v_bound is not None and bound is not None and acc.min_sep <= self._cutoff_m:
+            # What the bound needs is at least what the speed would: settled by it, the check
+            # is idle below and returns 1 (what it needs is at least the separation that slows).
+            slows, needed = self._needed(v_bound * (1.0 + 1e-6), acc)
+            settled = bound >= needed
+        if not settled:
+            self._v_nominal = self._path_speed(qd)
+            slows, needed = self._needed(self._v_nominal, acc)
         v_nom = max(self._v_nominal, 0.05)
-        _, _, slows, needed = self._needed(self._v_nominal, acc)
-        if bound is None and box is not None:
-            bound = self.separation.box_bound(*box)
         idle = bound is not None and bound >= needed
         if idle:
             # The operator stays in the box until _box_until, and all of the arm is beyond
