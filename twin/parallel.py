@@ -151,9 +151,14 @@ def map_jobs(fn: Callable, jobs: Sequence, workers: int | None = None, serial: b
             fetched += 1
             yield value
     finally:
-        # An error, or a consumer that stopped early, leaves nothing running.
-        if fetched < len(refs) and ray.is_initialized():
-            for ref in refs[fetched:]:
+        # An error, or a consumer that stopped early, leaves nothing running. Only the jobs not
+        # yet done are cancelled: force-cancelling one that has just ended (the job whose error
+        # stopped the map, say) can abort this process inside Ray (a failed check in its task
+        # manager, "Tried to complete task that was not pending", seen in the test suite).
+        rest = refs[fetched:]
+        if rest and ray.is_initialized():
+            _, running = ray.wait(rest, num_returns=len(rest), timeout=0)
+            for ref in running:
                 ray.cancel(ref, force=True)
 
 
