@@ -115,16 +115,17 @@ def test_checks_settled_by_the_operator_envelopes_change_nothing_the_physics_mea
 
 
 def test_the_swept_slowdown_matches_the_physics_between_its_grid_points():
-    """Places at SF 1.2 beside an operator of 45 s cycles whose take falls between the sweep's
+    """Places at SF 1.15 beside an operator of 45 s cycles whose take falls between the sweep's
     offsets (every point off all three of its grids), for four of the swept slot pairs (the
-    most frequent, and two farther along the row): the table's interpolation against fresh
-    physics runs, row by row, with no line in between to let the two timelines drift apart."""
+    most frequent, and two farther along the row): the table's interpolation, read as the
+    calibrated backend reads it (in phase with the operator), against fresh physics runs, row
+    by row, with no line in between to let the two timelines drift apart."""
     from twin.robot.slowdown import PAIRS, SlowdownTable
 
     cfg = load_config()
     table = SlowdownTable.load_or_build(cfg)
     cell = PhysicsBackend(cfg, table=cycle_table(cfg)).cell
-    sf, ct = 1.2, 45.0
+    sf, ct = 1.15, 45.0
     lost_p, lost_c, wait_p, wait_c, slowed_p, slowed_c = [], [], [], [], 0, 0
     for arm, hand in ((0, 1), (2, 0), (2, 3), (3, 1)):
         pair = PAIRS.index((arm, hand))
@@ -135,7 +136,8 @@ def test_the_swept_slowdown_matches_the_physics_between_its_grid_points():
             same = delta <= -cfg.human.motion.reach_share * ct
             cell.schedule_human(cell.time_s + delta, ct, arm if same else hand, cell.pool.size - 1)
             place = cell.finish_cycle(arm).operations[-1]
-            effect = table.place_effect(sf, ct, float(delta), pair)
+            middle = 0.5 * (place.duration_s - place.safety_slowdown_s)
+            effect = table.place_effect(sf, ct, float(delta), pair, middle)
             lost_p.append(place.safety_slowdown_s)
             lost_c.append(effect[0])
             wait_p.append(cell.operator.lost_s(0, cell.time_s))
@@ -150,8 +152,8 @@ def test_the_swept_slowdown_matches_the_physics_between_its_grid_points():
 
 @pytest.mark.parametrize("hand", [0, 2])
 def test_the_swept_pre_place_loss_follows_the_physics_between_its_grid_points(hand):
-    """The work before the place beside a 45 s operator at SF 1.2 (both off their grids) whose
-    take, from slot 0 or 2, falls halfway between the sweep's 0.5 s offsets. The loss swings
+    """The work before the place beside a 45 s operator at SF 1.15 (both off their grids) whose
+    take, from slot 0 or 2, falls halfway between the sweep's 0.25 s offsets. The loss swings
     with the offset as the reach meets one or another of the arm's moves; the table follows
     the swing, not only its mean (the 2 s grid of stop 20 did not: its rows spread less than
     the physics'), and each slot's own (stop 21 swept slot 0 alone, which a take from slot 2
@@ -161,9 +163,9 @@ def test_the_swept_pre_place_loss_follows_the_physics_between_its_grid_points(ha
     cfg = load_config()
     table = SlowdownTable.load_or_build(cfg)
     cell = PhysicsBackend(cfg, table=cycle_table(cfg)).cell
-    sf, ct = 1.2, 45.0
+    sf, ct = 1.15, 45.0
     lost_p, lost_c = [], []
-    for delta in np.arange(-5.75, 17.0, 1.0):
+    for delta in np.arange(-5.875, 17.0, 1.0):
         cell.reset()
         cell.schedule_human(float(delta), ct, hand, cell.pool.size - 1)
         report = cell.begin_cycle(sf, np.random.default_rng(0))
@@ -175,27 +177,53 @@ def test_the_swept_pre_place_loss_follows_the_physics_between_its_grid_points(ha
     assert np.corrcoef(lost_p, lost_c)[0, 1] > 0.8, (lost_c, lost_p)
 
 
+def test_the_place_read_in_phase_with_the_operator_gives_the_swept_rows_on_the_grid():
+    """Read in phase (each corner where the operator's change of motion nearest the place's
+    middle meets it as here), a lookup at a swept (SF, ct, offset) is that row, whichever change
+    is nearest; between cycle times it follows the operator's motion, not the offset: a take
+    33 s before the place has a 40 s operator putting the product down and a 50 s one at work."""
+    from twin.robot.slowdown import CYCLE_TIMES, PLACE_OFFSETS, SPEEDS, SlowdownTable
+
+    table = SlowdownTable.load_or_build(load_config())
+    pair = table.pair_of(0, 1)
+    for i, sf in enumerate(SPEEDS):
+        for j, ct in enumerate(CYCLE_TIMES):
+            for k in range(0, len(PLACE_OFFSETS), 7):
+                for middle in (2.0, 6.0, 15.0):
+                    got = table.place_effect(sf, ct, PLACE_OFFSETS[k], pair, middle)
+                    assert got[0] == pytest.approx(table.place[pair, i, j, k, 0], abs=1e-12)
+                    assert got[3] == pytest.approx(table.place[pair, i, j, k, 3], abs=1e-12)
+    # A take 33 s before the place at 40 s cycles ends its work (84% of the cycle) 0.6 s into
+    # it; at 45 s cycles a take 37.2 s before does, at 50 s one 41.4 s before. With the
+    # place's middle at 1 s, the end of the work is the change nearest it.
+    in_phase = table.place_effect(1.2, 45.0, -37.2, pair, 1.0)[0]
+    put_40, work_50 = table.place_effect(1.2, 40.0, -33.0, pair)[0], table.place_effect(1.2, 50.0, -41.4, pair)[0]
+    assert in_phase == pytest.approx(0.5 * (put_40 + work_50), abs=1e-9)
+
+
 def test_a_place_beside_an_operator_at_its_station_loses_what_the_physics_loses():
     """No take near the place: the operator works at its station (a take 15..57 s before,
-    every offset off the 2 s grid), or rests. Its hands at the work spot are near the front
-    slots, so the arm slows there; the table's rows against fresh physics runs, at SF 1.2
+    every offset off the 1 s grid), or rests. Its hands at the work spot are near the front
+    slots, so the arm slows there; the table's rows against fresh physics runs, at SF 1.15
     and 45 s operator cycles (both off their grids)."""
     from twin.robot.slowdown import SlowdownTable
 
     cfg = load_config()
     table = SlowdownTable.load_or_build(cfg)
     cell = PhysicsBackend(cfg, table=cycle_table(cfg)).cell
-    sf, ct = 1.2, 45.0
+    sf, ct = 1.15, 45.0
     lost_p, lost_c = [], []
     for arm in (0, 1, 2):
         pair = SlowdownTable.pair_of(arm, arm)
-        for delta in (-57.0, -47.0, -37.0, -27.0, -17.0, None):
+        for delta in (-57.5, -47.5, -37.5, -27.5, -17.5, None):
             cell.reset()
             assert cell.begin_cycle(sf, np.random.default_rng(0)) is None
             if delta is not None:
                 cell.schedule_human(cell.time_s + delta, ct, arm, cell.pool.size - 1)
-            lost_p.append(cell.finish_cycle(arm).operations[-1].safety_slowdown_s)
-            lost_c.append((table.place_effect(sf, ct, delta, pair) if delta is not None
+            place = cell.finish_cycle(arm).operations[-1]
+            lost_p.append(place.safety_slowdown_s)
+            middle = 0.5 * (place.duration_s - place.safety_slowdown_s)
+            lost_c.append((table.place_effect(sf, ct, delta, pair, middle) if delta is not None
                            else table.place_baseline(sf, ct, pair))[0])
     assert sum(lost_p) > 1.0  # the operator at its station slows the arm at the front slots
     assert abs(sum(lost_c) - sum(lost_p)) < 0.10 * sum(lost_p), (lost_c, lost_p)
@@ -218,10 +246,11 @@ def test_the_calibrated_place_looks_up_the_operator_at_work_or_at_rest():
             backend.take(t, 0, work_s)
         return backend.place(200.0, 0).safety_slowdown_s
 
+    middle = 0.5 * backend.table.sample(sf, np.random.default_rng(0)).place_s  # the place_lost cycles' own
     at_rest = table.place_baseline(sf, 50.0, pair)[0]
     assert place_lost([]) == pytest.approx(at_rest)
     assert place_lost([(100.0, 45.0)]) == pytest.approx(table.place_baseline(sf, 45.0, pair)[0])  # its cycle is over
-    at_work = table.place_effect(sf, 45.0, -30.0, pair)[0]
+    at_work = table.place_effect(sf, 45.0, -30.0, pair, middle)[0]
     assert place_lost([(170.0, 45.0)]) == pytest.approx(at_work) and at_work > at_rest + 0.2
     long_cycle = table.place_baseline(sf, 80.0, pair, at_work=True)[0]
     assert place_lost([(130.0, 80.0)]) == pytest.approx(long_cycle) and long_cycle > at_rest
@@ -252,12 +281,12 @@ def _day(cfg, backend, controller):
 def _assert_backends_agree_on_the_slowdown(shift_hours, lost_tol, slowed_tol):
     """Both backends over a day, each on its own timeline. Row by row the swept table is within
     10% of the physics (the test above); over a line's day the two timelines drift apart (a loss
-    or a wait moves every later overlap), so they meet different overlaps. The tolerances guard
-    the measured level (README; with -s the rows are printed): over full 8 h shifts the
-    calibrated lost 7.8% more (feedback) and 2.8% fewer (static) seconds than the physics,
-    and slowed 4.5% fewer cycles under static control but 23.5% fewer under feedback (it
-    loses more, in fewer cycles of a second or more); over half-hour shifts 9.5% fewer and
-    3% more seconds, 24 against 26 and 5 against 5 slowed cycles."""
+    or a wait moves every later overlap), so they meet different overlaps. Over full 8 h
+    shifts (the slow test) both are held to the issue's 10%: the calibrated lost 6.7% more
+    (feedback) and 4.8% fewer (static) seconds than the physics and slowed 6.0% and 6.2% fewer
+    cycles (stop 23's table; stop 22's slowed 23.5% fewer under feedback). Half-hour shifts
+    slow 5 to 26 cycles, so their tolerances guard the measured level (README; with -s the rows
+    are printed): 10.7% fewer and 1.1% more seconds, 26 against 26 and 5 against 5 slowed."""
     cfg = load_config(overrides={"safety": {"mode": "ssm"}, "line": {"shift_hours": shift_hours}})
     calibrated = CalibratedBackend(cfg)
     for name, controller in (("feedback", lambda: FeedbackController(cfg, calibrated.table)),
@@ -280,7 +309,7 @@ def test_the_calibrated_backend_reproduces_the_physics_slowdown_over_a_day_of_ha
 
 @pytest.mark.slow
 def test_the_calibrated_backend_reproduces_the_physics_slowdown_over_full_shifts():
-    _assert_backends_agree_on_the_slowdown(8.0, lost_tol=0.1, slowed_tol=0.3)
+    _assert_backends_agree_on_the_slowdown(8.0, lost_tol=0.1, slowed_tol=0.1)
 
 
 @pytest.mark.parametrize("mode,policy", [("ssm", "feedback"), ("reduced_zone", "feedback"), ("ssm", "static")])

@@ -344,7 +344,7 @@ class SafetyConfig:
 
     mode: str = field(default="ssm", metadata={"choices": ("ssm", "reduced_zone", "off")})
     """Which safety function slows the arm; ``ssm`` by default, for this is a collaborative
-    cell. With a mode on, the calibrated backend needs a slowdown sweep (about 4.5 min on
+    cell. With a mode on, the calibrated backend needs a slowdown sweep (about an hour on
     two cores) for every new cell, motion, process or safety key (README)."""
     human_speed_m_s: float = field(default=1.6, metadata=_positive(max=10.0))
     """v_h, ISO 13855 (8.1)."""

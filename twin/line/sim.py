@@ -85,8 +85,10 @@ class TraceRow(NamedTuple):
 
 
 SLOWED_S = 1.0
-"""A robot cycle counts as slowed by the safety function when it lost at least this [s]:
-below it, the loss is within a few control steps of ramping (the physics' own spread)."""
+"""A robot cycle counts as slowed by the safety function when it lost at least this [s].
+It is a reporting threshold: a paced line's cycles can sit close to it (under feedback at
+SF 1.2 beside a 45 s operator, about 1.05 s lost a cycle), and there the count moves 7% for
+0.01 s of the losses (README, "The calibrated backend's surrogate")."""
 
 TRACE_HEADER = TraceRow._fields
 """The CSV header of a trace: the field names of :class:`TraceRow`."""

@@ -257,9 +257,9 @@ class CalibratedBackend:
         energy = self._wait_j(t - self._clock, s.hold_w) + electrical_j(self._energy, s.place_energy)
         lost, stops, sep = 0.0, 0, None
         if self.slowdown is not None and s.place_s > 0.0:
-            pair_of = self.slowdown.pair_of
+            pair_of, middle = self.slowdown.pair_of, 0.5 * s.place_s
             lost, stops, sep = self._safety(
-                t, s.place_s, lambda d, ct, hand: self.slowdown.place_effect(self._sf, ct, d, pair_of(slot, hand)),
+                t, s.place_s, lambda d, ct, hand: self.slowdown.place_effect(self._sf, ct, d, pair_of(slot, hand), middle),
                 self._place_effects(t, slot), -PLACE_OFFSETS[0])
             energy += self._wait_j(lost, s.hold_w)
         self._clock = t + s.place_s + lost

@@ -6,13 +6,14 @@ the seconds lost (with the protective stops, the smallest separation and the
 seconds the operator lost giving way to the arm), measured in MuJoCo, as a
 function of
 
-* the speed factor SF (the controllers' grid, 0.5 .. 1.5 by 0.25);
+* the speed factor SF (the controllers' grid, 0.5 .. 1.5 by 0.25, and 0.9, 1.1, 1.2);
 * the operator's cycle time ct (its phases scale with it: 40, 50, 60 s);
 * the offset of the take from the start of the robot phase, ``delta`` [s],
   from before the phase (a reach still under way; for the place, from a
   minute before it, the operator then at work, putting down or going back)
-  to its end, by 1 s (by 0.25 s for the place from 3 s before it to 12 s into
-  it, by 2 s before 12 s before it);
+  to its end (by 0.25 s for the pre-place work from 8 s before it to 24 s
+  into it and for the place from 3 s before it to 12 s into it, by 1 s for the
+  rest of the place, by 2 s for the rest of the pre-place work);
 
 for the two phases of a robot cycle apart: the work before the place
 (pick, join, glue; the cure is a wait and costs nothing) and the place. Each
@@ -40,7 +41,10 @@ The line applies it from the two timelines it already has
 (:class:`twin.robot.backends.CalibratedBackend`): for each take near a phase,
 the loss at its offset, summed over takes for the pre-place work and the
 largest one for the place (its baseline otherwise), interpolated in SF,
-offset and ct (the separation: the nearest offset's, the smallest of the SF and ct corners).
+offset and ct (the separation: the nearest offset's, the smallest of the SF and ct corners),
+each (SF, ct) corner read where its arm and operator meet as they do at the looked-up point
+(the pre-place work: the hand in its slot; the place: the operator's change of motion nearest
+the place's middle; :meth:`SlowdownTable.pre_effect`, :meth:`SlowdownTable.place_effect`).
 The place looks back a minute, so the last take's row puts the operator at work, putting
 down or going back; a place with no take in that minute gets the row of its own slot with
 the operator at work if a cycle still runs, else at rest (:meth:`SlowdownTable.place_baseline`).
@@ -69,8 +73,13 @@ from twin.errors import TwinError
 __all__ = ["SlowdownTable", "COLUMNS", "NO_EFFECT", "SPEEDS", "CYCLE_TIMES", "PAIRS", "PRE_SLOTS", "PRE_OFFSETS",
            "PLACE_OFFSETS"]
 
-SPEEDS = (0.5, 0.75, 1.0, 1.25, 1.5)
-"""Speed factors of the sweep (the controllers' default range)."""
+SPEEDS = (0.5, 0.75, 0.9, 1.0, 1.1, 1.2, 1.25, 1.5)
+"""Speed factors of the sweep: the controllers' grid (0.5 .. 1.5 by 0.25) and 0.9, 1.1, 1.2,
+where the feedback controllers run (1.2 is the default cell's process-window edge, where a
+feedback day spends half its cycles). The loss is not linear in SF between 1.0 and 1.25: at
+SF 1.2 beside a 45 s operator, the pre-place work lost 0.72-0.75 s in the physics, 0.70-0.72 s
+read between 1.0 and 1.25; and a paced line's cycles sit at about 1 s lost there, where 0.01 s
+of bias moves 7% of them across :data:`twin.line.sim.SLOWED_S` (stop 23)."""
 CYCLE_TIMES = (40.0, 50.0, 60.0)
 """Operator cycle times of the sweep [s]."""
 PAIRS = ((0, 1), (2, 0), (1, 0), (1, 2), (3, 2), (0, 3), (2, 1), (1, 3), (3, 0), (2, 3), (3, 1), (0, 2))
@@ -85,19 +94,21 @@ feedback physics (SF 1.2, 44 s operator cycles), takes from slot 2 cost the work
 place 0.64 s on average and those from slot 0 0.50 s; fresh runs with each take's own slot
 summed to 108.9 s against the line's 110.0 s, with slot 0 for every take to 94.7 s (the
 table of stop 21, swept for slot 0 alone: 92.4 s)."""
-PRE_OFFSETS = tuple(float(x) for x in np.concatenate([np.arange(-12.0, -8.0, 2.0), np.arange(-8.0, 24.0, 0.5),
+PRE_OFFSETS = tuple(float(x) for x in np.concatenate([np.arange(-12.0, -8.0, 2.0), np.arange(-8.0, 24.0, 0.25),
                                                         np.arange(24.0, 46.0, 2.0)]))
-"""Take offsets from the start of the pre-place work [s]: 0.5 s apart from 8 s before it to
+"""Take offsets from the start of the pre-place work [s]: 0.25 s apart from 8 s before it to
 24 s into it, 2 s elsewhere. The loss swings with the offset as the reach meets one or
 another of the arm's moves: at SF 1.2 beside a 45 s operator, between 0.2 and 0.8 s with a
 period of about 3.5 s over the first 17 s, which the 2 s grid of stop 20 smoothed to about
-0.5 s throughout (so the calibrated pre-place losses spread less than the physics')."""
-PLACE_OFFSETS = tuple(float(x) for x in np.concatenate([np.arange(-60.0, -12.0, 2.0), np.arange(-12.0, -3.0, 1.0),
+0.5 s throughout (so the calibrated pre-place losses spread less than the physics'), and
+the 0.5 s grid of stop 22 cut its crests by up to 0.03 s (a line paced at SF 1.2 sits on one:
+0.72-0.75 s lost in the physics, 0.70-0.72 s in that table)."""
+PLACE_OFFSETS = tuple(float(x) for x in np.concatenate([np.arange(-60.0, -12.0, 1.0), np.arange(-12.0, -3.0, 1.0),
                                                           np.arange(-3.0, 12.0, 0.25), np.arange(12.0, 27.0, 1.0)]))
 """Take offsets from the start of the place [s]: 0.25 s apart where the loss and the
 operator's wait change fast (whether the operator gives way flips within a second),
-1 s elsewhere, 2 s from a minute before the place (the operator then works at its station,
-puts the product down or goes back, through the longest swept cycle) to 12 s before it."""
+1 s elsewhere, from a minute before the place (the operator then works at its station,
+puts the product down or goes back, through the longest swept cycle)."""
 AT_WORK_OFFSET = -20.0
 """A take this long before the place [s] (in :data:`PLACE_OFFSETS`): its operator is at
 work during the place, 20 s into a cycle whose work runs from 16% to 84% of 40-60 s."""
@@ -197,16 +208,21 @@ class SlowdownTable:
     the seconds the operator lost giving way to the arm.
     """
 
-    def __init__(self, pre: np.ndarray, place: np.ndarray, key: str, reach_share: float) -> None:
+    def __init__(self, pre: np.ndarray, place: np.ndarray, key: str, motion) -> None:
         self.pre = np.asarray(pre, float)
         self.place = np.asarray(place, float)
         shape = (len(SPEEDS), len(CYCLE_TIMES))
         if self.pre.shape != (len(PRE_SLOTS),) + shape + (len(PRE_OFFSETS), 4) or self.place.shape != (len(PAIRS),) + shape + (len(PLACE_OFFSETS), 4):
             raise KeyError("the slowdown table's arrays have the wrong shape")
         self.key = key
-        self.reach_share = float(reach_share)
+        self.reach_share = float(motion.reach_share)
         """The operator's reach as a share of its cycle (``human.motion.reach_share``): a take's
         hand is in its slot that share of its cycle time after the take's offset."""
+        self.boundaries = (0.0,) + tuple(float(x) for x in np.cumsum(
+            [motion.reach_share, motion.take_share, motion.work_share, motion.put_share, motion.return_share]))
+        """When a take's operator changes motion, as shares of its cycle from the take: it sets off,
+        has its hand in the slot, leaves it, ends its work, has put the product down, is at rest
+        (``cfg.human.motion``, :class:`twin.config.HumanMotion`)."""
         self._speeds_l, self._cts_l = [float(x) for x in SPEEDS], [float(x) for x in CYCLE_TIMES]
         self._pre_xl, self._place_xl = list(PRE_OFFSETS), list(PLACE_OFFSETS)
         self._pre_l, self._place_l = self.pre.tolist(), self.place.tolist()
@@ -215,19 +231,21 @@ class SlowdownTable:
 
     # -- lookup ----------------------------------------------------------------
     def _interp(self, grid: list, offsets: list, sf: float, ct: float, delta: float,
-                in_phase: bool = False) -> tuple:
+                share: float | None = None) -> tuple:
         """The :data:`COLUMNS` at an offset, a tuple of 4 floats: bilinear in SF and ct
         (clipped to the grid), linear in the offset; the separation is the nearest offset's,
         the smallest of the corners'; a corner whose offset lies outside the offsets adds
-        (0, 0, inf, 0). ``in_phase`` reads each corner at its own offset (:meth:`pre_effect`).
-        It runs for every take near every robot phase, so it works on the table as nested
-        lists of floats."""
+        (0, 0, inf, 0). With a ``share`` (of the operator's cycle), each corner is read at its
+        own offset, where the operator's motion that far into its cycle meets the arm as it
+        does here (:meth:`pre_effect`). It runs for every take near every robot phase, so it
+        works on the table as nested lists of floats."""
         if sf != self._sf_at[0]:  # a cycle's lookups share its SF, and a take's its ct
             self._sf_at = (sf, _weights(self._speeds_l, sf))
         if ct != self._ct_at[0]:
             self._ct_at = (ct, _weights(self._cts_l, ct))
         (i, wi), (j, wj) = self._sf_at[1], self._ct_at[1]
-        speeds, cts, f = self._speeds_l, self._cts_l, self.reach_share
+        speeds, cts, f = self._speeds_l, self._cts_l, share
+        in_phase = share is not None
         hand = (delta + f * ct) * min(max(sf, speeds[0]), speeds[-1]) if in_phase else 0.0
         lost = stops = wait = 0.0
         sep = math.inf
@@ -261,7 +279,7 @@ class SlowdownTable:
         at the same offset instead, corners whose swings are out of phase average them away:
         at SF 1.2 and 45 s (off both grids), the table followed the physics' swing with a
         correlation of 0.72 over 23 offsets; read in phase, 1.00."""
-        return self._interp(self._pre_l[self.pre_slot_of(slot)], self._pre_xl, sf, ct, delta, in_phase=True)
+        return self._interp(self._pre_l[self.pre_slot_of(slot)], self._pre_xl, sf, ct, delta, self.reach_share)
 
     @staticmethod
     def pre_slot_of(slot: int, columns: int = 5) -> int:
@@ -269,10 +287,24 @@ class SlowdownTable:
         work: the swept slot of its column (``columns`` slots a row), or the nearest column's."""
         return _pre_index(slot % columns)
 
-    def place_effect(self, sf: float, ct: float, delta: float, pair: int = 0) -> tuple:
+    def place_effect(self, sf: float, ct: float, delta: float, pair: int = 0, middle_s: float | None = None) -> tuple:
         """The :data:`COLUMNS` of the place for a take ``delta`` [s] after it began, arm and
-        hand in :data:`PAIRS` ``pair`` (:meth:`pair_of`)."""
-        return self._interp(self._place_l[pair], self._place_xl, sf, ct, delta)
+        hand in :data:`PAIRS` ``pair`` (:meth:`pair_of`). Given the place's ``middle_s`` [s
+        after it starts], each (SF, ct) corner is read in phase with the operator's change of
+        motion (:attr:`boundaries`) nearest that middle, as :meth:`pre_effect` reads the
+        reach: the change ``b`` ct after the take comes (delta + b ct) SF / SF_a into the
+        corner's place. Read at the same offset instead, corners whose operators are in
+        different motions average them: a take 33 s before a place at SF 1.2 has a 40 s
+        operator putting down and a 50 s one at work (0.17 and 0.46 s lost); over the physics'
+        own 8 h feedback day (seed 3) the places came out within -0.018..0.000 s of the physics
+        (5-95%) read at the same offset, within -0.009..+0.008 s read in phase."""
+        if middle_s is None:
+            return self._interp(self._place_l[pair], self._place_xl, sf, ct, delta)
+        share, gap, to_middle = 0.0, math.inf, middle_s - delta
+        for b in self.boundaries:
+            if abs(b * ct - to_middle) < gap:
+                share, gap = b, abs(b * ct - to_middle)
+        return self._interp(self._place_l[pair], self._place_xl, sf, ct, delta, share)
 
     def place_baseline(self, sf: float, ct: float, pair: int = 0, at_work: bool = False) -> tuple:
         """The :data:`COLUMNS` of a place with no take near it, arm and hand in :data:`PAIRS`
@@ -324,7 +356,7 @@ class SlowdownTable:
         if path.is_file():
             try:
                 with np.load(path) as z:
-                    return cls(z["pre"], z["place"], key, cfg.human.motion.reach_share)
+                    return cls(z["pre"], z["place"], key, cfg.human.motion)
             except (OSError, ValueError, KeyError):
                 if path.parent == TABLE_DIR:
                     raise TwinError(f"the committed slowdown table {path} is damaged; restore it with "
@@ -332,7 +364,7 @@ class SlowdownTable:
         if progress:
             progress(f"sweeping the physics for the safety slowdown ({len(SPEEDS)} speeds x {len(CYCLE_TIMES)} "
                      f"operator cycle times x {len(PRE_SLOTS) * len(PRE_OFFSETS) + len(PAIRS) * len(PLACE_OFFSETS)} offsets "
-                     f"and slots, about 30-50 min on two cores; written to {path})")
+                     f"and slots, about 50-60 min on two cores; written to {path})")
         table = cls.build(cfg, mjcf, progress=progress is not None)
         from twin.io import write_bytes_atomic
 
@@ -357,4 +389,4 @@ class SlowdownTable:
             for i, j, p_pre, p_place in map_jobs(_sweep_one, jobs, workers):
                 pre[:, i, j], place[:, i, j] = p_pre, p_place
                 b.update(1)
-        return cls(pre, place, cls.key_for(cfg, mjcf), cfg.human.motion.reach_share)
+        return cls(pre, place, cls.key_for(cfg, mjcf), cfg.human.motion)
