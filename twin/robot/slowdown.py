@@ -67,7 +67,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.cell.compose import CELL_XML
-from twin.config import TwinConfig
+from twin.config import HumanMotion, TwinConfig
 from twin.errors import TwinError
 
 __all__ = ["SlowdownTable", "COLUMNS", "NO_EFFECT", "SPEEDS", "CYCLE_TIMES", "PAIRS", "PRE_SLOTS", "PRE_OFFSETS",
@@ -208,7 +208,7 @@ class SlowdownTable:
     the seconds the operator lost giving way to the arm.
     """
 
-    def __init__(self, pre: np.ndarray, place: np.ndarray, key: str, motion) -> None:
+    def __init__(self, pre: np.ndarray, place: np.ndarray, key: str, motion: HumanMotion) -> None:
         self.pre = np.asarray(pre, float)
         self.place = np.asarray(place, float)
         shape = (len(SPEEDS), len(CYCLE_TIMES))
@@ -295,9 +295,10 @@ class SlowdownTable:
         reach: the change ``b`` ct after the take comes (delta + b ct) SF / SF_a into the
         corner's place. Read at the same offset instead, corners whose operators are in
         different motions average them: a take 33 s before a place at SF 1.2 has a 40 s
-        operator putting down and a 50 s one at work (0.17 and 0.46 s lost); over the physics'
-        own 8 h feedback day (seed 3) the places came out within -0.018..0.000 s of the physics
-        (5-95%) read at the same offset, within -0.009..+0.008 s read in phase."""
+        operator putting down and a 50 s one at work (0.17 and 0.46 s lost). On the physics'
+        own takes of an 8 h feedback day (seed 3) the places came out within -0.014..+0.016 s
+        of the physics (5-95%) read at the same offset, -0.005..+0.008 s read in phase, and the
+        cycles slowed by a second or more 271 and 349 against the physics' 336."""
         if middle_s is None:
             return self._interp(self._place_l[pair], self._place_xl, sf, ct, delta)
         share, gap, to_middle = 0.0, math.inf, middle_s - delta
