@@ -163,6 +163,16 @@ class HumanMotion:
     return_share: float = field(default=0.08, metadata={"gt": 0.0, "lt": 1.0})
     """Return the hand to rest."""
 
+    @property
+    def phase_ends(self) -> tuple[float, ...]:
+        """Where each phase ends (reach, take, work, put, return), as a share of the cycle:
+        the running sum of the shares (5 floats, the last 1 up to rounding)."""
+        ends, total = [], 0.0
+        for share in (self.reach_share, self.take_share, self.work_share, self.put_share, self.return_share):
+            total += share
+            ends.append(total)
+        return tuple(ends)
+
 
 @dataclass(frozen=True)
 class HumanConfig:

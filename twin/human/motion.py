@@ -174,9 +174,8 @@ class OperatorMotion:
         import mujoco
 
         self.motion = motion
-        self._shares = np.cumsum([motion.reach_share, motion.take_share, motion.work_share, motion.put_share,
-                                  motion.return_share])
-        self._phase_ends = self._shares.tolist()
+        self._shares = np.asarray(motion.phase_ends)
+        self._phase_ends = list(motion.phase_ends)
         """Where each phase ends, as a share of the cycle (floats, for :meth:`_phase`)."""
         data = mujoco.MjData(model)
         mujoco.mj_kinematics(model, data)

@@ -218,8 +218,7 @@ class SlowdownTable:
         self.reach_share = float(motion.reach_share)
         """The operator's reach as a share of its cycle (``human.motion.reach_share``): a take's
         hand is in its slot that share of its cycle time after the take's offset."""
-        self.boundaries = (0.0,) + tuple(float(x) for x in np.cumsum(
-            [motion.reach_share, motion.take_share, motion.work_share, motion.put_share, motion.return_share]))
+        self.boundaries = (0.0,) + motion.phase_ends
         """When a take's operator changes motion, as shares of its cycle from the take: it sets off,
         has its hand in the slot, leaves it, ends its work, has put the product down, is at rest
         (``cfg.human.motion``, :class:`twin.config.HumanMotion`)."""
