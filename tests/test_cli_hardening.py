@@ -238,3 +238,27 @@ def test_sigterm_at_any_moment_of_start_up_is_clean(tmp_path, delay_s):
     assert proc.returncode in (-signal.SIGTERM, 143), (proc.returncode, err)
     assert "Traceback" not in err and err.strip() in ("", "twin: terminated")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_sigterm_during_a_ray_sweep_stops_it_at_once_and_leaves_no_table(tmp_path):
+    """A config with a new slowdown key sweeps for an hour in Ray jobs of minutes each; a
+    SIGTERM while the driver waits on them ends the run within seconds (the driver waits in
+    short slices), the workers' jobs cancelled and no table written."""
+    import signal
+    import time
+
+    config = tmp_path / "c.toml"
+    config.write_text("[human.motion]\nreach_share = 0.1\ntake_share = 0.06\n")
+    cache = tmp_path / "cache"
+    proc = subprocess.Popen([sys.executable, "-m", "twin", "simulate", "--days", "1", "--config", str(config)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, TWIN_CACHE_DIR=str(cache)))
+    assert "sweeping the physics for the safety slowdown" in proc.stderr.readline()
+    time.sleep(15.0)  # Ray up, the first jobs running
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert time.monotonic() - sent < 20.0
+    assert proc.returncode == 143, (proc.returncode, err)
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "twin: terminated", err
+    assert [p for p in cache.rglob("*") if p.is_file()] == []

@@ -45,6 +45,8 @@ __all__ = ["map_jobs", "actor_class", "get", "kill", "use_cluster", "ray_address
 
 RETRIES = 3
 """Times a job is run again after its worker process died (not after it raised)."""
+GET_SLICE_S = 0.25
+"""How long the driver waits on Ray at a time [s] before Python code (a SIGTERM's handler) may run."""
 
 _OBJECT_STORE_BYTES = 256 * 1024**2
 """Ray's shared-memory object store for a local instance [bytes]; the jobs pass
@@ -166,11 +168,24 @@ def _get(ray, ref, fn: Callable):
     from ray import exceptions
 
     try:
-        return ray.get(ref)
+        # Wait in short slices: a ray.get without a timeout holds the main thread in Ray's
+        # C++ until the job ends (minutes for a sweep job), and a SIGTERM's Terminated does not
+        # land before; sliced, it lands within GET_SLICE_S. A job already done costs one call.
+        while True:
+            try:
+                return ray.get(ref, timeout=GET_SLICE_S)
+            except exceptions.GetTimeoutError:
+                continue
     except exceptions.RayTaskError as exc:
         cause = exc.cause
         if isinstance(cause, (TwinError, KeyboardInterrupt)):
             raise cause from None
+        raise
+    except SystemError as exc:
+        # Ray's wait runs the signal handlers inside its C++, and what one raised (the
+        # SIGTERM's Terminated, Ctrl-C's KeyboardInterrupt) comes back as this error's cause.
+        if isinstance(exc.__cause__, BaseException) and not isinstance(exc.__cause__, Exception):
+            raise exc.__cause__ from None
         raise
     except (exceptions.WorkerCrashedError, exceptions.NodeDiedError) as exc:
         raise TwinError(f"a Ray worker running {fn.__name__} died {RETRIES + 1} times "
