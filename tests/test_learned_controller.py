@@ -5,12 +5,10 @@ import struct
 
 import numpy as np
 import pytest
-import torch
 
 from twin.config import load_config
 from twin.control.controllers import FeedbackController
 from twin.control.registry import make_controller
-from twin.dqn.checkpoint import save_atomic
 from twin.dqn.policy import load_policy_controller
 from twin.env.envs import GymWorkCell
 from twin.env.mdp import WorkCellMDP, n_actions
@@ -20,6 +18,8 @@ from twin.line.report import line_report
 from twin.line.sim import Line
 from twin.robot.backends import CalibratedBackend, cycle_table
 from twin.tensorboard import EVENT_FILE, crc32c, read_scalars, write_scalars
+
+from helpers import read_run_state, resave_policy, write_run_state
 
 REALISTIC = "twin/configs/realistic.toml"
 TARGETS = {"rl": {"action": "buffer_target", "buffer_targets": [0.0, 5.0, 10.0]}}
@@ -97,13 +97,11 @@ def test_a_trained_buffer_target_policy_loads_acts_and_refuses_a_tampered_layout
     line = Line(cfg, CalibratedBackend(cfg, table=table), np.random.default_rng(0), days=1, trace=False)
     line.run(policy)
     assert line.counters.finished > 0
-    obj = torch.load(run / "policy.pt", weights_only=True)
     for change, message in [({"buffer_targets": [0.0, 5.0]}, "n_actions must equal the 2 buffer_targets"),
-                            ({"buffer_targets": [0.0, float("nan"), 1.0]}, r"buffer_targets\[1\]"),
+                            ({"buffer_targets": [0.0, "nan", 1.0]}, r"buffer_targets\[1\]"),
                             ({"action": "teleport"}, "field action must be speed_step or buffer_target"),
                             ({"feedback": {"buffer_gain": -1.0, "ct_filter": 0.5}}, "feedback.buffer_gain")]:
-        bad = tmp_path / f"bad_{len(message)}.pt"
-        save_atomic({**obj, **change}, bad)
+        bad = resave_policy(run, tmp_path / f"bad_{len(message)}", manifest=change)
         with pytest.raises(TwinError, match=message):
             load_policy_controller(bad, cfg)
 
@@ -139,6 +137,7 @@ def test_event_files_round_trip_and_damage_is_refused(tmp_path):
         read_scalars(path)
 
 
+@pytest.mark.slow
 def test_training_writes_tensorboard_scalars_equal_to_its_metrics(tmp_path):
     import csv
 
@@ -163,9 +162,9 @@ def test_a_checkpoint_from_before_the_energy_metrics_resumes(tmp_path):
     cfg = load_config(overrides=SHORT)
     run = tmp_path / "run"
     train(cfg, run, seed=5, progress=False, stop_after=1)
-    ck = torch.load(run / "checkpoint.pt", weights_only=False)
+    ck = read_run_state(run)
     ck["metrics"] = [{k: v for k, v in r.items() if k not in ("energy_kwh", "defects")} for r in ck["metrics"]]
-    save_atomic(ck, run / "checkpoint.pt")
+    write_run_state(run, ck)
     train(cfg, run, seed=5, progress=False, resume=True)
     lines = (run / "metrics.csv").read_text().splitlines()
     assert len(lines) == 4 and lines[1].split(",")[5:7] == ["", ""] and lines[2].split(",")[5] != ""
@@ -192,6 +191,7 @@ def test_a_feedback_told_the_breaks_empties_the_buffer_before_them(calibrated):
     assert told[2] == reactive[2] == 0
 
 
+@pytest.mark.ray
 def test_tune_feedback_breaks_searches_the_schedule_keys(tmp_path, monkeypatch):
     from twin.control import tuning
 

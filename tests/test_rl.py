@@ -2,8 +2,6 @@
 
 import json
 import pickle
-import subprocess
-import sys
 
 import dm_env
 import gymnasium
@@ -16,12 +14,13 @@ import twin  # noqa: F401  (registers twin/WorkCell-v0)
 from twin.config import load_config
 from twin.errors import TwinError
 from twin.dqn.agent import DQNAgent
-from twin.dqn.checkpoint import save_atomic
 from twin.env.envs import DmWorkCell, GymWorkCell
 from twin.env.mdp import OBS_NAMES, WorkCellMDP, reward_range
 from twin.dqn.normalize import MinMaxNormalizer
 from twin.dqn.policy import load_policy_controller
 from twin.experiments.train import METRICS_HEADER, train
+
+from helpers import policy_weights, resave_policy, run_twin
 
 SHORT = {"line": {"shift_hours": 0.25}, "dqn": {"episodes": 4, "checkpoint_every": 1, "batch_size": 8,
                                                 "target_sync": 20}}
@@ -120,13 +119,12 @@ def test_resumed_training_equals_an_uninterrupted_run(tmp_path):
     train(cfg, whole, seed=3, progress=False)
     broken = tmp_path / "broken"
     train(cfg, broken, seed=3, progress=False, stop_after=2)
-    assert len(_metrics(broken / "metrics.csv")) == 2 and not (broken / "policy.pt").exists()
+    assert len(_metrics(broken / "metrics.csv")) == 2 and not (broken / "policy.json").exists()
     train(cfg, broken, seed=3, progress=False, resume=True)
     assert _metrics(broken / "metrics.csv") == _metrics(whole / "metrics.csv")
-    a = torch.load(whole / "policy.pt", weights_only=True)["state_dict"]
-    b = torch.load(broken / "policy.pt", weights_only=True)["state_dict"]
-    assert all(torch.equal(a[k], b[k]) for k in a)
-    for name in ("config.toml", "run.json", "checkpoint.pt", "training.png"):
+    a, b = policy_weights(whole), policy_weights(broken)
+    assert set(a) == set(b) and all(torch.equal(a[k], b[k]) for k in a)
+    for name in ("config.toml", "run.json", "checkpoint.safetensors", "training.png", "model.safetensors"):
         assert (whole / name).is_file()
 
 
@@ -134,57 +132,62 @@ def test_bad_checkpoints_and_policies_give_clear_errors(tmp_path):
     cfg = load_config(overrides=SHORT)
     run = tmp_path / "run"
     train(cfg, run, seed=0, progress=False, episodes=1)
-    policy = (run / "policy.pt").read_bytes()
+    manifest = (run / "policy.json").read_bytes()
+    weights = (run / "model.safetensors").read_bytes()
     cases = {
-        "truncated": policy[: len(policy) // 2],
-        "garbage": b"not a checkpoint at all",
+        "truncated": (manifest[: len(manifest) // 2], weights, "not JSON"),
+        "garbage": (b"not a policy at all", weights, "not JSON"),
+        "short weights": (manifest, weights[: len(weights) // 2], "do not match the SHA-256"),
     }
-    for label, data in cases.items():
+    for label, (text, data, message) in cases.items():
         bad = tmp_path / label
         bad.mkdir()
-        (bad / "policy.pt").write_bytes(data)
-        with pytest.raises(TwinError, match="corrupt or truncated"):
+        (bad / "policy.json").write_bytes(text)
+        (bad / "model.safetensors").write_bytes(data)
+        with pytest.raises(TwinError, match=message):
             load_policy_controller(bad, cfg)
     other = tmp_path / "other"
     other.mkdir()
-    torch.save({"kind": "something-else"}, other / "policy.pt")
-    with pytest.raises(TwinError, match="is not a twin-dqn-policy"):
+    (other / "policy.json").write_text('{"format": "something-else"}\n')
+    with pytest.raises(TwinError, match="is not a twin-policy/2 manifest"):
         load_policy_controller(other, cfg)
-    mismatched = torch.load(run / "policy.pt", weights_only=True)
-    mismatched["hidden"] = [7]
-    (tmp_path / "mismatch").mkdir()
-    save_atomic(mismatched, tmp_path / "mismatch" / "policy.pt")  # sealed, so that the shape check is reached
+    # sealed anew, so that the shape check is reached
+    resave_policy(run, tmp_path / "mismatch", manifest={"hidden": [7]})
     with pytest.raises(TwinError, match="does not match its declared network"):
         load_policy_controller(tmp_path / "mismatch", cfg)
     (tmp_path / "empty").mkdir()
-    with pytest.raises(TwinError, match="has no policy.pt"):
+    with pytest.raises(TwinError, match="has no policy.json"):
         load_policy_controller(tmp_path / "empty", cfg)
-    (run / "checkpoint.pt").write_bytes(b"\x00" * 10)
-    with pytest.raises(TwinError, match="corrupt or truncated"):
+    (run / "checkpoint.safetensors").write_bytes(b"\x00" * 10)
+    with pytest.raises(TwinError, match="is damaged or not a twin checkpoint"):
         train(cfg, run, seed=0, progress=False, resume=True)
 
 
-def test_a_policy_directory_refuses_unsafe_pickles(tmp_path):
+def test_a_policy_folder_never_unpickles(tmp_path):
+    """A pickle of the earlier torch format is never loaded, whatever it holds: the folder is
+    refused with the conversion command, and a pickle named as the manifest is not JSON."""
+    import pickle
+
     class Evil:
         def __reduce__(self):
             return (print, ("pwned",))
 
     (tmp_path / "evil").mkdir()
-    torch.save({"kind": "twin-dqn-policy/1", "payload": Evil()}, tmp_path / "evil" / "policy.pt")
-    with pytest.raises(TwinError, match="refusing to unpickle"):
+    (tmp_path / "evil" / "policy.pt").write_bytes(pickle.dumps({"kind": "twin-dqn-policy/1", "payload": Evil()}))
+    with pytest.raises(TwinError, match="earlier torch format .*twin convert"):
+        load_policy_controller(tmp_path / "evil", load_config())
+    (tmp_path / "evil" / "policy.json").write_bytes(pickle.dumps(Evil()))
+    with pytest.raises(TwinError, match="not JSON"):
         load_policy_controller(tmp_path / "evil", load_config())
 
 
 def test_the_shipped_policy_simulates_and_evaluates_from_a_fresh_checkout():
     # Under the config it was trained for: the paper's line, robot alone (the default config's SSM
     # nudges its cycle times, and this DQN, trained without a process window, then speeds up past it).
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "simulate", "--config", "twin/configs/paper.toml",
-                           "--policy", "policies/dqn", "--json"], capture_output=True, text=True, check=True)
+    proc = run_twin("simulate", "--config", "twin/configs/paper.toml", "--policy", "policies/dqn", "--json", check=True)
     sim = json.loads(proc.stdout)
     assert sim["totals"]["products"] > 1500
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "evaluate", "--config", "twin/configs/paper.toml",
-                           "--policy", "policies/dqn", "--weeks", "1", "--json"],
-                          capture_output=True, text=True, check=True)
+    proc = run_twin("evaluate", "--config", "twin/configs/paper.toml", "--policy", "policies/dqn", "--weeks", "1", "--json", check=True)
     out = json.loads(proc.stdout)
     assert set(out["policies"]) == {"policies/dqn", "static", "feedback"}
     for result in out["policies"].values():

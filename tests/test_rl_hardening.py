@@ -25,17 +25,20 @@ import twin.progress
 from twin.config import load_config
 from twin.errors import TwinError
 from twin.experiments import studies
-from twin.dqn.checkpoint import load_checked, save_atomic
+from twin.dqn.checkpoint import canonical_json, load_checkpoint, load_policy_files, save_policy
 from twin.env.envs import DmWorkCell, GymWorkCell
 from twin.experiments.evaluate import evaluate
 from twin.experiments.plots import plt, save_figure
 from twin.dqn.policy import load_policy_controller
 from twin.experiments.train import METRICS_HEADER, train
 
+from helpers import (one_line_error, policy_weights, read_run_state, resave_policy, run_twin,
+                     write_run_state)
+
 SHORT = {"line": {"shift_hours": 0.25}, "dqn": {"episodes": 2, "checkpoint_every": 1, "batch_size": 8,
                                                 "target_sync": 20}}
 ROOT = Path(__file__).resolve().parent.parent
-SHIPPED = sorted(str(p.parent.relative_to(ROOT)) for p in (ROOT / "policies").rglob("policy.pt"))
+SHIPPED = sorted(str(p.parent.relative_to(ROOT)) for p in (ROOT / "policies").rglob("policy.json"))
 
 
 @pytest.fixture(scope="module")
@@ -73,193 +76,287 @@ def _flip(data: bytes, needle: bytes, offset: int) -> bytes:
     return data[:at] + bytes([data[at] ^ 0x40]) + data[at + 1:]
 
 
+def _policy_copy(src: Path, dst: Path) -> Path:
+    dst.mkdir(parents=True, exist_ok=True)
+    for name in ("policy.json", "model.safetensors"):
+        (dst / name).write_bytes((src / name).read_bytes())
+    return dst
+
+
 def test_a_flipped_byte_in_a_weight_is_refused(tmp_path, cfg, finished_run):
-    data = (finished_run / "policy.pt").read_bytes()
-    weight = torch.load(finished_run / "policy.pt", weights_only=True)["state_dict"]["net.0.weight"]
+    from safetensors.numpy import load
+
+    bad = _policy_copy(finished_run, tmp_path / "bad")
+    data = (bad / "model.safetensors").read_bytes()
+    weight = policy_weights(finished_run)["net.0.weight"]
     damaged = _flip(data, weight.numpy().tobytes(), offset=8 * 7 + 6)  # a high byte of the 8th weight
-    (tmp_path / "policy.pt").write_bytes(damaged)
+    (bad / "model.safetensors").write_bytes(damaged)
     # without a check the damage is silent: the file loads and holds another weight
-    other = torch.load(tmp_path / "policy.pt", weights_only=True)["state_dict"]["net.0.weight"]
-    assert not torch.equal(other, weight)
-    with pytest.raises(TwinError, match=r"is corrupt or truncated \(zip archive: member 'archive/data/\d' fails "
-                                        r"its CRC-32\); retrain it or restore the file"):
-        load_policy_controller(tmp_path, cfg)
+    assert not np.array_equal(load(damaged)["net.0.weight"], weight.numpy())
+    with pytest.raises(TwinError, match=r"policy weights .*model\.safetensors do not match the SHA-256 in "
+                                        r".*policy\.json: the file is damaged or from another policy"):
+        load_policy_controller(bad, cfg)
 
 
-def test_changed_contents_in_a_valid_archive_fail_the_checksum(tmp_path, cfg, finished_run):
-    """A file re-saved after an edit has valid zip CRCs; the payload checksum refuses it."""
-    obj = torch.load(finished_run / "policy.pt", weights_only=True)
-    obj["state_dict"]["net.0.weight"][0, 0] += 1e-9
-    torch.save(obj, tmp_path / "policy.pt")
-    with pytest.raises(TwinError, match="checksum does not match its contents: the file is damaged; retrain or "
-                                        "restore it"):
-        load_policy_controller(tmp_path, cfg)
+def test_a_changed_manifest_field_fails_its_seal(tmp_path, cfg, finished_run):
+    """An edit that keeps the manifest valid JSON, in the twin's own layout, changes what it
+    seals: the sha256 refuses it."""
+    bad = _policy_copy(finished_run, tmp_path / "bad")
+    manifest = json.loads((bad / "policy.json").read_text())
+    manifest["speed_step"] = 0.06
+    (bad / "policy.json").write_bytes(canonical_json(manifest))
+    with pytest.raises(TwinError, match=r"is damaged or not a twin policy \(its sha256 does not match its fields\)"):
+        load_policy_controller(bad, cfg)
 
 
-@pytest.mark.parametrize("field", ["norm_high", "speed_step"])
-def test_flipped_bounds_or_speed_step_are_refused(tmp_path, cfg, finished_run, field):
-    data = (finished_run / "policy.pt").read_bytes()
-    obj = torch.load(finished_run / "policy.pt", weights_only=True)
-    if field == "speed_step":  # a pickled float: opcode G, then 8 big-endian bytes
-        damaged = _flip(data, b"G" + struct.pack(">d", obj["speed_step"]), offset=2)
-    else:
-        damaged = _flip(data, obj["norm_high"].numpy().tobytes(), offset=6)
-    (tmp_path / "policy.pt").write_bytes(damaged)
-    assert not np.array_equal(np.asarray(torch.load(tmp_path / "policy.pt", weights_only=True)[field]),
-                              np.asarray(obj[field]))  # it loads, and would act differently
-    with pytest.raises(TwinError, match="fails its CRC-32"):
-        load_policy_controller(tmp_path, cfg)
+def test_a_reformatted_manifest_is_refused(tmp_path, cfg, finished_run):
+    bad = _policy_copy(finished_run, tmp_path / "bad")
+    manifest = json.loads((bad / "policy.json").read_text())
+    (bad / "policy.json").write_text(json.dumps(manifest))  # the same fields, another layout
+    with pytest.raises(TwinError, match="its bytes are not the JSON the twin writes"):
+        load_policy_controller(bad, cfg)
+
+
+EVERY_BYTE = [7, pytest.param(1, marks=pytest.mark.slow)]
+"""Every 7th byte in the fast suite, every byte in the slow one."""
+
+
+@pytest.mark.parametrize("step", EVERY_BYTE)
+@pytest.mark.parametrize("name", ["policy.json", "model.safetensors"])
+def test_every_flipped_byte_of_a_policy_is_refused(tmp_path, finished_run, name, step):
+    """Each byte of either file, changed, is refused: the manifest must be its own canonical
+    JSON and match its seal, the weights must match the manifest's SHA-256."""
+    bad = _policy_copy(finished_run, tmp_path / "bad")
+    data = (finished_run / name).read_bytes()
+    loaded = []
+    for i in range(0, len(data), step):
+        damaged = bytearray(data)
+        damaged[i] ^= 1 << (i % 8)
+        (bad / name).write_bytes(damaged)
+        try:
+            load_policy_files(bad)
+        except TwinError:
+            continue
+        loaded.append(i)
+    assert loaded == []
+
+
+@pytest.mark.parametrize("step", EVERY_BYTE)
+def test_every_flipped_byte_of_a_checkpoint_header_is_refused(tmp_path, cfg, finished_run, step):
+    """The header of the checkpoint (its JSON metadata and tensor table) byte by byte, and a
+    sample of its tensor bytes: the file must be the twin's own serialisation of what it holds,
+    with the SHA-256 of both."""
+    run = _copy_run(finished_run, tmp_path / "run")
+    data = (finished_run / "checkpoint.safetensors").read_bytes()
+    header = 8 + struct.unpack("<Q", data[:8])[0]
+    loaded = []
+    for i in [*range(0, header, step), *range(header, len(data), 97)]:
+        damaged = bytearray(data)
+        damaged[i] ^= 1 << (i % 8)
+        (run / "checkpoint.safetensors").write_bytes(damaged)
+        try:
+            load_checkpoint(run / "checkpoint.safetensors")
+        except TwinError:
+            continue
+        loaded.append(i)
+    assert loaded == []
 
 
 def test_a_flipped_byte_in_a_checkpoint_is_refused_on_resume(tmp_path, cfg, finished_run):
     run = _copy_run(finished_run, tmp_path / "run")
-    ck = torch.load(run / "checkpoint.pt", weights_only=True)
-    needle = ck["replay"]["rewards"].numpy().tobytes()[:16]
-    (run / "checkpoint.pt").write_bytes(_flip((run / "checkpoint.pt").read_bytes(), needle, offset=6))
-    with pytest.raises(TwinError, match="checkpoint .* is corrupt or truncated .*fails its CRC-32"):
+    needle = read_run_state(run)["replay"]["rewards"].numpy().tobytes()[:16]
+    path = run / "checkpoint.safetensors"
+    path.write_bytes(_flip(path.read_bytes(), needle, offset=6))
+    with pytest.raises(TwinError, match=r"checkpoint .* is damaged or not a twin checkpoint \(its sha256 does not "
+                                        r"match its contents\)"):
         train(cfg, run, seed=0, progress=False, resume=True, episodes=3)
 
 
-def test_truncated_and_foreign_files_are_refused(tmp_path, cfg, finished_run):
-    data = (finished_run / "policy.pt").read_bytes()
-    for cut in (len(data) - 10, len(data) // 2, 100, 0):
-        (tmp_path / "policy.pt").write_bytes(data[:cut])
-        with pytest.raises(TwinError, match="corrupt or truncated"):
-            load_policy_controller(tmp_path, cfg)
-    (tmp_path / "policy.pt").write_text("[dqn]\nlr = 0.1\n")
-    with pytest.raises(TwinError, match="corrupt or truncated"):
-        load_policy_controller(tmp_path, cfg)
-    (tmp_path / "policy.pt").write_bytes((finished_run / "checkpoint.pt").read_bytes())
-    with pytest.raises(TwinError, match="is not a twin-dqn-policy/1 file"):
-        load_policy_controller(tmp_path, cfg)
-    torch.save(torch.zeros(3), tmp_path / "policy.pt")
-    with pytest.raises(TwinError, match="is not a twin-dqn-policy/1 file"):
-        load_policy_controller(tmp_path, cfg)
+def test_truncated_swapped_and_foreign_files_are_refused(tmp_path, cfg, finished_run):
+    from safetensors.numpy import save
+
+    bad = _policy_copy(finished_run, tmp_path / "bad")
+    text = (finished_run / "policy.json").read_bytes()
+    for cut in (len(text) - 10, len(text) // 2, 100, 0):
+        (bad / "policy.json").write_bytes(text[:cut])
+        with pytest.raises(TwinError, match="is damaged or not a twin policy"):
+            load_policy_controller(bad, cfg)
+    (bad / "policy.json").write_bytes(text)
+    weights = (finished_run / "model.safetensors").read_bytes()
+    for cut in (len(weights) - 10, len(weights) // 2, 8, 0):
+        (bad / "model.safetensors").write_bytes(weights[:cut])
+        with pytest.raises(TwinError, match="do not match the SHA-256"):
+            load_policy_controller(bad, cfg)
+    # another policy's weights, or a policy's weights under a layout of another network
+    other = train(cfg, tmp_path / "other", seed=1, progress=False).out
+    (bad / "model.safetensors").write_bytes((other / "model.safetensors").read_bytes())
+    with pytest.raises(TwinError, match="from another policy"):
+        load_policy_controller(bad, cfg)
+    swapped = resave_policy(finished_run, tmp_path / "swapped", manifest={"obs_names": list(reversed(
+        json.loads(text)["obs_names"]))})
+    with pytest.raises(TwinError, match="was trained on another observation layout"):
+        load_policy_controller(swapped, cfg)
+    # files of other tools: a model card's config.json, a checkpoint, a Hugging Face safetensors file
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "policy.json").write_text('{"architectures": ["BertModel"], "hidden_size": 768}\n')
+    with pytest.raises(TwinError, match="is not a twin-policy/2 manifest"):
+        load_policy_controller(foreign, cfg)
+    (foreign / "policy.json").write_bytes((finished_run / "checkpoint.safetensors").read_bytes())
+    with pytest.raises(TwinError, match="is damaged or not a twin policy"):
+        load_policy_controller(foreign, cfg)
+    hf = tmp_path / "hf.safetensors"
+    hf.write_bytes(save({"embeddings.weight": np.zeros((4, 4), np.float32)}, metadata={"format": "pt"}))
+    with pytest.raises(TwinError, match="is not a twin-checkpoint/2 file"):
+        load_checkpoint(hf)
+    (foreign / "policy.json").write_bytes(pickle_bytes := __import__("pickle").dumps({"kind": "twin-dqn-policy/1"}))
+    assert pickle_bytes
+    with pytest.raises(TwinError, match="not JSON"):
+        load_policy_controller(foreign, cfg)
 
 
-def test_a_file_without_checksum_is_refused_until_sealed(tmp_path, cfg, finished_run):
-    obj = torch.load(finished_run / "policy.pt", weights_only=True)
-    del obj["sha256"]
-    torch.save(obj, tmp_path / "policy.pt")
-    with pytest.raises(TwinError, match="has no checksum: it was written by an older twin; retrain it, or") as err:
-        load_policy_controller(tmp_path, cfg)
-    assert "python -m twin.dqn.checkpoint" in str(err.value) and "\n" not in str(err.value)
-    proc = subprocess.run([sys.executable, "-m", "twin.dqn.checkpoint", str(tmp_path / "policy.pt")],
-                          capture_output=True, text=True)
-    assert proc.returncode == 0 and "sealed" in proc.stdout
-    sealed = torch.load(tmp_path / "policy.pt", weights_only=True)
-    assert all(torch.equal(sealed["state_dict"][k], v) for k, v in obj["state_dict"].items())
-    load_policy_controller(tmp_path, cfg)
+def test_a_folder_of_the_earlier_torch_format_is_refused_with_the_conversion(tmp_path, cfg, finished_run):
+    legacy = tmp_path / "legacy"
+    legacy.mkdir()
+    (legacy / "policy.pt").write_bytes(b"PK\x03\x04 whatever it holds")
+    with pytest.raises(TwinError, match=rf"policy folder {legacy} holds a policy.pt of the earlier torch format "
+                                        rf"and no policy.json; convert it once with `twin convert {legacy}`"):
+        load_policy_controller(legacy, cfg)
 
 
 def test_the_cli_reports_a_damaged_policy_in_one_line(tmp_path, finished_run):
-    weight = torch.load(finished_run / "policy.pt", weights_only=True)["state_dict"]["net.2.bias"]
-    (tmp_path / "policy.pt").write_bytes(_flip((finished_run / "policy.pt").read_bytes(),
-                                               weight.numpy().tobytes(), offset=7))
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "simulate", "--policy", str(tmp_path), "--json"],
-                          capture_output=True, text=True)
+    bad = _policy_copy(finished_run, tmp_path / "bad")
+    weight = policy_weights(finished_run)["net.2.bias"]
+    (bad / "model.safetensors").write_bytes(_flip((bad / "model.safetensors").read_bytes(),
+                                                  weight.numpy().tobytes(), offset=7))
+    proc = run_twin("simulate", "--policy", str(bad), "--json")
     assert proc.returncode == 2 and proc.stdout == ""
     assert proc.stderr.startswith("twin: error: ") and proc.stderr.count("\n") == 1
-    assert "fails its CRC-32" in proc.stderr
+    assert "do not match the SHA-256" in proc.stderr
 
 
 @pytest.mark.parametrize("path", SHIPPED)
 def test_every_shipped_policy_is_sealed_and_loads(path):
-    assert load_checked(ROOT / path / "policy.pt", "twin-dqn-policy/1", "policy")["sha256"]
+    manifest, tensors, _ = load_policy_files(ROOT / path)
+    assert manifest["sha256"] and manifest["weights_sha256"] and manifest["algo"] == "dqn"
+    assert not (ROOT / path / "policy.pt").exists()
     load_policy_controller(ROOT / path, load_config())
 
 
 # -- 1b. sealed files that lie: every field is checked ----------------------------------------------
-def _nan_weight(o):
-    o["state_dict"]["net.0.weight"][1, 2] = float("nan")
+def _weights(change):
+    """A lie told by the tensors: ``change`` edits a copy of them."""
+    def lie(manifest, tensors):
+        change(tensors)
+    return lie
 
 
-def _float32_weight(o):
-    o["state_dict"]["net.0.weight"] = o["state_dict"]["net.0.weight"].float()
+def _manifest(**fields):
+    """A lie told by the manifest: these fields (None removes one)."""
+    def lie(manifest, tensors):
+        for k, v in fields.items():
+            if v is None:
+                manifest.pop(k)
+            else:
+                manifest[k] = v
+    return lie
 
 
-def _low_above_high(o):
-    o["norm_low"] = o["norm_high"] + 1.0
+def _nan_weight(t):
+    t["net.0.weight"] = t["net.0.weight"].clone()
+    t["net.0.weight"][1, 2] = float("nan")
+
+
+def _inf_high(t):
+    t["norm_high"] = t["norm_high"].clone()
+    t["norm_high"][0] = float("inf")
 
 
 POLICY_LIES = [
-    (lambda o: o.update(hidden=["x"]), r"field hidden\[0\] must be an integer in 1 \.\. 4096, got 'x'"),
-    (lambda o: o.update(hidden=[5, 5]), (r"field state_dict does not match its declared network \[5, 5\] "
-                                         r"\(net\.2\.weight is \[3, 5\], expected \[5, 5\], net\.2\.bias is \[3\], "
-                                         r"expected \[5\], net\.4\.weight missing\)")),
-    (lambda o: o.update(hidden=[10**9]), r"field hidden\[0\] must be an integer in 1 \.\. 4096, got 1000000000"),
-    (lambda o: o.update(hidden=5), r"field hidden must be a list, got 5"),
-    (lambda o: o.update(speed_step=float("nan")), r"field speed_step must be a finite number in \(0, 2\.5\], got nan"),
-    (lambda o: o.update(speed_step="abc"), r"field speed_step must be a finite number in \(0, 2\.5\], got 'abc'"),
-    (lambda o: o.update(speed_step=-0.05), r"field speed_step must be a finite number in \(0, 2\.5\], got -0\.05"),
-    (lambda o: o.update(speed_step=1e300), r"field speed_step must be a finite number in \(0, 2\.5\], got 1e\+300"),
-    (lambda o: o.update(speed_step=True), r"field speed_step must be a finite number"),
-    (lambda o: o.pop("speed_step"), r"field speed_step is missing"),
-    (lambda o: o.pop("state_dict"), r"field state_dict is missing"),
-    (lambda o: o.update(norm_low=o["norm_low"].tolist()),
-     r"field norm_low must be a float64 tensor of shape \[10\], got \[.*\(a list\)"),
-    (lambda o: o.update(norm_low=o["norm_low"][:3]),
+    (_manifest(hidden=["x"]), r"field hidden\[0\] must be an integer in 1 \.\. 4096, got 'x'"),
+    (_manifest(hidden=[5, 5]), (r"field state_dict does not match its declared network \[5, 5\] "
+                                r"\(net\.2\.weight is \[3, 5\], expected \[5, 5\], net\.2\.bias is \[3\], "
+                                r"expected \[5\], net\.4\.weight missing\)")),
+    (_manifest(hidden=[10**9]), r"field hidden\[0\] must be an integer in 1 \.\. 4096, got 1000000000"),
+    (_manifest(hidden=5), r"field hidden must be a list, got 5"),
+    (_manifest(speed_step="nan"), r"field speed_step must be a finite number in \(0, 2\.5\], got 'nan'"),
+    (_manifest(speed_step="abc"), r"field speed_step must be a finite number in \(0, 2\.5\], got 'abc'"),
+    (_manifest(speed_step=-0.05), r"field speed_step must be a finite number in \(0, 2\.5\], got -0\.05"),
+    (_manifest(speed_step=1e300), r"field speed_step must be a finite number in \(0, 2\.5\], got 1e\+300"),
+    (_manifest(speed_step=True), r"field speed_step must be a finite number"),
+    (_manifest(speed_step=None), r"field speed_step is missing"),
+    (_manifest(algo="ppo"), r"field algo must be 'dqn' \(the twin's DQN\), got 'ppo'"),
+    (_manifest(normalization="zscore"), r"field normalization must be 'minmax', got 'zscore'"),
+    (_manifest(config_toml=3), r"field config_toml must be a string, got 3"),
+    (_weights(lambda t: t.update(norm_low=t["norm_low"][:3])),
      r"field norm_low must be a float64 tensor of shape \[10\], got a float64 tensor of shape \[3\]"),
-    (lambda o: o.update(norm_high=o["norm_high"].float()), r"field norm_high must be a float64 tensor"),
-    (_low_above_high, r"field norm_low must not exceed norm_high, but does for"),
-    (lambda o: o["norm_high"].__setitem__(0, float("inf")), r"field norm_high must be finite"),
-    (_nan_weight, r"field state_dict\['net\.0\.weight'\] must be finite, but holds 1 NaN or infinite values"),
-    (_float32_weight, r"field state_dict\['net\.0\.weight'\] must be a float64 tensor of shape \[5, 10\]"),
-    (lambda o: o["state_dict"].pop("net.2.bias"), r"field state_dict does not match .*\(net\.2\.bias missing\)"),
-    (lambda o: o["state_dict"].update(extra=torch.zeros(1)), r"field state_dict does not match .*\(extra unexpected\)"),
-    (lambda o: o.update(config_toml=3), r"field config_toml must be a string, got 3"),
+    (_weights(lambda t: t.update(norm_high=t["norm_high"].float())), r"field norm_high must be a float64 tensor"),
+    (_weights(lambda t: t.update(norm_low=t["norm_high"] + 1.0)), r"field norm_low must not exceed norm_high, but "
+                                                                   r"does for"),
+    (_weights(lambda t: t.pop("norm_low")), r"field norm_low is missing"),
+    (_weights(_inf_high), r"field norm_high must be finite"),
+    (_weights(_nan_weight), r"field state_dict\['net\.0\.weight'\] must be finite, but holds 1 NaN or infinite "
+                            r"values"),
+    (_weights(lambda t: t.update({"net.0.weight": t["net.0.weight"].float()})),
+     r"field state_dict\['net\.0\.weight'\] must be a float64 tensor of shape \[5, 10\]"),
+    (_weights(lambda t: t.pop("net.2.bias")), r"field state_dict does not match .*\(net\.2\.bias missing\)"),
+    (_weights(lambda t: t.update({"net.9.bias": torch.zeros(1, dtype=torch.float64)})),
+     r"field state_dict does not match .*\(net\.9\.bias unexpected\)"),
+    (_weights(lambda t: t.update(extra=torch.zeros(1, dtype=torch.float64))),
+     r"field tensors must hold only the network and norm_low, norm_high; extra unexpected"),
 ]
 
 
 @pytest.mark.parametrize("lie, match", POLICY_LIES)
 def test_a_sealed_policy_with_a_bad_field_is_refused_naming_it(tmp_path, cfg, finished_run, lie, match):
-    obj = torch.load(finished_run / "policy.pt", weights_only=True)
-    lie(obj)
-    save_atomic(obj, tmp_path / "policy.pt")  # a valid checksum: anyone can recompute it
-    with pytest.raises(TwinError, match=f"^policy {tmp_path / 'policy.pt'}: {match}") as err:
+    manifest, tensors, _ = load_policy_files(finished_run)
+    manifest = {k: v for k, v in manifest.items() if k not in ("format", "tensors", "weights_file",
+                                                                "weights_sha256", "sha256")}
+    lie(manifest, tensors)
+    save_policy(tmp_path, manifest, tensors)  # valid checksums: anyone can recompute them
+    with pytest.raises(TwinError, match=f"^policy {tmp_path / 'policy.json'}: {match}") as err:
         load_policy_controller(tmp_path, cfg)
     assert str(err.value).endswith("; retrain it") and "\n" not in str(err.value)
 
 
 def test_equal_normaliser_bounds_are_accepted_and_map_to_zero(tmp_path, cfg, finished_run):
-    obj = torch.load(finished_run / "policy.pt", weights_only=True)
-    obj["norm_low"] = obj["norm_high"].clone()
-    save_atomic(obj, tmp_path / "policy.pt")
+    high = policy_weights(finished_run)["norm_high"]
+    resave_policy(finished_run, tmp_path, tensors={"norm_low": high.clone()})
     ctl = load_policy_controller(tmp_path, cfg)
-    x = obj["norm_high"].numpy()
+    x = high.numpy()
     assert np.all(ctl.norm(x) == 0.0)  # MinMaxNormalizer: a zero span divides by 1, the value seen maps to 0
     assert np.all(np.isin(ctl.norm(np.stack([x - 5.0, x + 5.0])), (0.0, 1.0)))  # and others clip, finite
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "twin.cli", *map(str, args)], capture_output=True, text=True,
-                          env={**os.environ, "PYTHONWARNINGS": "default"})
-
-
-def test_the_cli_reports_a_lying_policy_and_a_plain_pickle_in_one_line(tmp_path, finished_run):
-    obj = torch.load(finished_run / "policy.pt", weights_only=True)
-    obj["speed_step"] = float("nan")
-    save_atomic(obj, tmp_path / "policy.pt")
+def test_the_cli_reports_a_lying_policy_and_a_pickle_in_one_line(tmp_path, finished_run):
+    """In a fresh interpreter with every warning shown: one line each, and nothing unpickled."""
     import pickle
 
-    (tmp_path / "plain.pt").write_bytes(pickle.dumps({"kind": "twin-dqn-policy/1"}, protocol=4))
-    zipped = tmp_path / "zipped.pt"  # torch's own format, but a legacy pickle inside would warn: none shown
-    torch.save({"kind": "twin-dqn-policy/1"}, zipped, _use_new_zipfile_serialization=False)
-    for file, match in ((tmp_path, "field speed_step must be a finite number in (0, 2.5], got nan"),
-                        (tmp_path / "plain.pt", "corrupt or truncated"), (zipped, "corrupt or truncated")):
-        proc = _cli("simulate", "--policy", file, "--json")
-        assert proc.returncode == 2 and proc.stdout == "", proc.stderr
-        assert proc.stderr.startswith("twin: error: ") and proc.stderr.count("\n") == 1, proc.stderr
-        assert match in proc.stderr
-
-
-def test_torch_warnings_are_silenced_while_loading(tmp_path, cfg, recwarn):
-    import pickle
-
-    (tmp_path / "policy.pt").write_bytes(pickle.dumps([1, 2], protocol=4))
-    with pytest.raises(TwinError, match="corrupt or truncated"):
-        load_policy_controller(tmp_path, cfg)
-    assert not [w for w in recwarn if "torch" in str(w.filename) or "pickle" in str(w.message)]
+    resave_policy(finished_run, tmp_path / "lying", manifest={"speed_step": "nan"})
+    (tmp_path / "pickled").mkdir()
+    (tmp_path / "pickled" / "policy.json").write_bytes(pickle.dumps({"kind": "twin-dqn-policy/1"}, protocol=4))
+    (tmp_path / "legacy").mkdir()
+    torch.save({"kind": "twin-dqn-policy/1"}, tmp_path / "legacy" / "policy.pt")
+    cases = ((tmp_path / "lying", "field speed_step must be a finite number in (0, 2.5], got 'nan'"),
+             (tmp_path / "pickled", "is damaged or not a twin policy (not JSON"),
+             (tmp_path / "legacy", "earlier torch format"))
+    driver = textwrap.dedent("""
+        import contextlib, io, json, sys
+        from twin.cli import main
+        for folder in sys.argv[1:]:
+            out, err = io.StringIO(), io.StringIO()
+            with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+                rc = main(["simulate", "--policy", folder, "--json"])
+            print(json.dumps([rc, out.getvalue(), err.getvalue()]))
+        """)
+    proc = subprocess.run([sys.executable, "-c", driver, *(str(f) for f, _ in cases)], capture_output=True,
+                          text=True, env={**os.environ, "PYTHONWARNINGS": "default"})
+    assert proc.stderr == "", proc.stderr  # no warning of torch, pickle or anyone
+    for (folder, match), line in zip(cases, proc.stdout.splitlines(), strict=True):
+        rc, out, err = json.loads(line)
+        assert rc == 2 and out == "", err
+        assert err.startswith("twin: error: ") and err.count("\n") == 1, err
+        assert match in err
 
 
 def _bad_rng(ck):
@@ -286,6 +383,10 @@ def _row_without_loss(ck):
     ck["metrics"][1].pop("loss")
 
 
+def _nan_score(ck):
+    ck["metrics"][0]["score"] = "nan"
+
+
 CHECKPOINT_LIES = [
     (lambda c: c.update(episode=-5), r"field episode must be an integer in 0 \.\. 2, got -5"),
     (lambda c: c.update(episode=3), r"field episode must be an integer in 0 \.\. 2, got 3"),
@@ -293,7 +394,7 @@ CHECKPOINT_LIES = [
     (lambda c: c.update(episode=1), r"field metrics must hold one row per episode done \(1\), holds 2"),
     (lambda c: c.pop("metrics"), r"field metrics is missing"),
     (_row_without_loss, r"field metrics\[1\] must hold exactly the keys episode, .*; loss missing"),
-    (lambda c: c["metrics"][0].update(score=float("nan")), r"field metrics\[0\]\.score must be a finite number"),
+    (_nan_score, r"field metrics\[0\]\.score must be a finite number"),
     (lambda c: c.update(config_toml="[dqn\nlr = "), r"field config_toml is not valid TOML \("),
     (lambda c: c.update(config_toml=c["config_toml"].replace("lr = 0.0025", "lr = -1.0")),
      r"field config_toml does not load as a config \(.*dqn\.lr"),
@@ -316,11 +417,11 @@ CHECKPOINT_LIES = [
 @pytest.mark.parametrize("lie, match", CHECKPOINT_LIES)
 def test_a_sealed_checkpoint_with_a_bad_field_is_refused_on_resume(tmp_path, cfg, finished_run, lie, match):
     run = _copy_run(finished_run, tmp_path / "run")
-    ck = torch.load(run / "checkpoint.pt", weights_only=True)
+    ck = read_run_state(run)
     lie(ck)
-    save_atomic(ck, run / "checkpoint.pt")
+    write_run_state(run, ck)
     before = _snapshot(run)
-    with pytest.raises(TwinError, match=f"^checkpoint {run / 'checkpoint.pt'}: {match}") as err:
+    with pytest.raises(TwinError, match=f"^checkpoint {run / 'checkpoint.safetensors'}: {match}") as err:
         train(cfg, run, seed=0, progress=False, resume=True, episodes=3)
     assert "\n" not in str(err.value) and str(err.value).endswith("start the run afresh with --force")
     assert _snapshot(run) == before
@@ -328,77 +429,64 @@ def test_a_sealed_checkpoint_with_a_bad_field_is_refused_on_resume(tmp_path, cfg
 
 def test_the_cli_reports_a_lying_checkpoint_in_one_line(tmp_path, finished_run):
     run = _copy_run(finished_run, tmp_path / "run")
-    ck = torch.load(run / "checkpoint.pt", weights_only=True)
+    ck = read_run_state(run)
     ck["episode"] = -5
-    save_atomic(ck, run / "checkpoint.pt")
-    proc = _cli("train", "--resume", "--out", run, "--config", run / "config.toml", "--episodes", 3)
+    write_run_state(run, ck)
+    proc = run_twin("train", "--resume", "--out", run, "--config", run / "config.toml", "--episodes", 3)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
     assert proc.stderr.startswith("twin: error: checkpoint ") and "field episode must be an integer" in proc.stderr
 
 
-def _metadata_offsets(data: bytes) -> list[int]:
-    """Offsets of the bytes of a torch zip archive that are not members' contents."""
-    import zipfile
+def test_an_earlier_format_run_converts_to_the_same_weights_and_resumes(tmp_path, cfg, finished_run):
+    """`twin convert` carries a sealed policy.pt and checkpoint.pt of the earlier format over
+    tensor for tensor, and the run then resumes; an unsealed or tampered file is not converted."""
+    from twin.experiments.convert import legacy_digest
 
-    inside = set()
-    with zipfile.ZipFile(io.BytesIO(data)) as z:
-        for info in z.infolist():
-            start = info.header_offset + 30 + len(info.filename) + struct.unpack_from("<H", data,
-                                                                                     info.header_offset + 28)[0]
-            inside.update(range(start, start + info.file_size))
-    return [i for i in range(len(data)) if i not in inside]
-
-
-@pytest.mark.parametrize("name", ["policy.pt", "checkpoint.pt"])
-def test_every_flipped_bit_of_the_zip_structure_is_refused(tmp_path, finished_run, name):
-    """Headers, data descriptors, CRCs, padding, the central directory and the end records:
-    torch itself reads few of them, so each is checked against the others. The one field left
-    out is the zip64 end record's writer versions (4 bytes), which vary between torch releases
-    and which nothing reads."""
-    data = (finished_run / name).read_bytes()
-    kind = "twin-dqn-policy/1" if name == "policy.pt" else "twin-dqn-checkpoint/1"
-    versions_at = data.rindex(b"PK\x06\x06") + 12
-    offsets = [i for i in _metadata_offsets(data) if not versions_at <= i < versions_at + 4]
-    assert len(offsets) > 500
-    target, loaded = tmp_path / name, []
-    for i in offsets:
-        for bit in range(8):
-            damaged = bytearray(data)
-            damaged[i] ^= 1 << bit
-            target.write_bytes(damaged)
-            try:
-                load_checked(target, kind, "file")
-            except TwinError:
-                continue
-            loaded.append((i, bit))
-    assert loaded == []
-
-
-def test_flipped_bits_in_the_pickle_are_refused(tmp_path, finished_run):
-    data = (finished_run / "policy.pt").read_bytes()
-    at = data.index(b"archive/data.pkl") + len("archive/data.pkl")
-    at += struct.unpack_from("<H", data, at - len("archive/data.pkl") - 2)[0]  # skip the padding
-    for i in range(at, at + 400, 3):
-        damaged = bytearray(data)
-        damaged[i] ^= 1 << (i % 8)
-        (tmp_path / "policy.pt").write_bytes(damaged)
-        with pytest.raises(TwinError, match="corrupt or truncated"):
-            load_checked(tmp_path / "policy.pt", "twin-dqn-policy/1", "policy")
+    legacy = _copy_run(finished_run, tmp_path / "legacy")
+    manifest, tensors, _ = load_policy_files(legacy)
+    old_policy = {"kind": "twin-dqn-policy/1", **{k: v for k, v in manifest.items() if k not in (
+        "format", "tensors", "weights_file", "weights_sha256", "sha256", "algo", "normalization")},
+        "state_dict": {k: v for k, v in tensors.items() if k.startswith("net.")},
+        "norm_low": tensors["norm_low"], "norm_high": tensors["norm_high"]}
+    old_policy["sha256"] = legacy_digest(old_policy)
+    state = read_run_state(legacy)
+    state["replay"] = {k: (torch.as_tensor(v) if isinstance(v, np.ndarray) else v) for k, v in state["replay"].items()}
+    old_ck = {"kind": "twin-dqn-checkpoint/1", **state}
+    old_ck["audits"] = {}
+    old_ck["sha256"] = legacy_digest(old_ck)
+    for name in ("policy.json", "model.safetensors", "checkpoint.safetensors"):
+        (legacy / name).unlink()
+    torch.save(old_policy, legacy / "policy.pt")
+    torch.save(old_ck, legacy / "checkpoint.pt")
+    proc = run_twin("convert", legacy)
+    assert proc.returncode == 0 and "converted policy.pt, checkpoint.pt" in proc.stdout, proc.stderr
+    back = policy_weights(legacy)
+    assert set(back) == set(tensors) and all(torch.equal(back[k], tensors[k]) for k in tensors)
+    assert not (legacy / "policy.pt").exists() and not (legacy / "checkpoint.pt").exists()
+    train(cfg, legacy, seed=0, progress=False, resume=True, episodes=3)
+    tampered = tmp_path / "tampered"
+    tampered.mkdir()
+    old_policy["speed_step"] = 0.5
+    torch.save(old_policy, tampered / "policy.pt")
+    one_line_error(run_twin("convert", tampered), "seal is missing or does not match its contents")
+    assert (tampered / "policy.pt").exists() and not (tampered / "policy.json").exists()
 
 
 # -- 2. the run folder ---------------------------------------------------------------------
-@pytest.mark.parametrize("holds", ["run", "policy.pt", "checkpoint.pt", "metrics.csv"])
+@pytest.mark.parametrize("holds", ["run", "policy.json", "model.safetensors", "checkpoint.safetensors",
+                                   "metrics.csv", "policy.pt", "checkpoint.pt"])
 def test_a_folder_holding_a_run_or_policy_is_refused(tmp_path, cfg, finished_run, holds):
     out = tmp_path / "out"
     if holds == "run":
         _copy_run(finished_run, out)
     else:
         out.mkdir()
-        (out / holds).write_bytes((finished_run / holds).read_bytes())
+        source = finished_run / holds
+        (out / holds).write_bytes(source.read_bytes() if source.exists() else b"an earlier torch file")
     before = _snapshot(out)
     with pytest.raises(TwinError, match=r"already holds a training run .*--force to replace it") as err:
         train(cfg, out, seed=1, progress=False)
-    assert ("--resume" in str(err.value)) == (holds in ("run", "checkpoint.pt"))
+    assert ("--resume" in str(err.value)) == (holds in ("run", "checkpoint.safetensors"))
     assert _snapshot(out) == before
 
 
@@ -408,7 +496,7 @@ def test_force_starts_afresh_and_deletes_only_the_runs_files(tmp_path, cfg, fini
     (out / "eval").mkdir()
     train(cfg, out, seed=1, progress=False, force=True, stop_after=1, episodes=3)
     names = {f.name for f in out.iterdir()}
-    assert names == {"notes.txt", "eval", "checkpoint.pt", "metrics.csv", "run.json", "config.toml",
+    assert names == {"notes.txt", "eval", "checkpoint.safetensors", "metrics.csv", "run.json", "config.toml",
                      "events.out.tfevents.twin"}
     assert json.loads((out / "run.json").read_text())["seed"] == 1
     assert len(_metrics(out / "metrics.csv")) == 2  # header + the new run's one episode
@@ -437,6 +525,7 @@ def test_a_second_run_into_a_locked_folder_names_the_holders_pid(tmp_path, cfg):
     assert {f.name for f in out.iterdir()} == {".lock"}  # nothing written; the lock file is the holder's
 
 
+@pytest.mark.slow
 def test_two_runs_started_into_one_folder_do_not_interleave(tmp_path):
     out = tmp_path / "out"
     script = textwrap.dedent(f"""
@@ -458,7 +547,7 @@ def test_two_runs_started_into_one_folder_do_not_interleave(tmp_path):
     refused = next(err for rc, err in results if rc == 2)
     assert "in use by another training run" in refused or "already holds a training run" in refused
     seed = json.loads((out / "run.json").read_text())["seed"]
-    assert torch.load(out / "checkpoint.pt", weights_only=True)["seed"] == seed
+    assert read_run_state(out)["seed"] == seed
     assert not (out / ".lock").exists()
 
 
@@ -551,9 +640,8 @@ def test_a_finished_run_extends_to_more_episodes_as_if_never_stopped(tmp_path, c
     whole = tmp_path / "whole"
     train(cfg, whole, seed=0, progress=False, episodes=4)
     assert _metrics(run / "metrics.csv") == _metrics(whole / "metrics.csv")
-    a = torch.load(run / "policy.pt", weights_only=True)["state_dict"]
-    b = torch.load(whole / "policy.pt", weights_only=True)["state_dict"]
-    assert all(torch.equal(a[k], b[k]) for k in a)
+    a, b = policy_weights(run), policy_weights(whole)
+    assert set(a) == set(b) and all(torch.equal(a[k], b[k]) for k in a)
     assert json.loads((run / "run.json").read_text())["episodes"] == 4
     assert load_config(run / "config.toml").dqn.episodes == 4
 
@@ -562,7 +650,7 @@ def test_an_interrupted_run_resumes_to_its_planned_episodes(tmp_path, cfg):
     run = tmp_path / "run"
     train(cfg, run, seed=0, progress=False, episodes=3, stop_after=1)
     train(cfg, run, seed=0, progress=False, resume=True)  # cfg.dqn.episodes is 2: not a reason to stop early
-    assert len(_metrics(run / "metrics.csv")) == 1 + 3 and (run / "policy.pt").is_file()
+    assert len(_metrics(run / "metrics.csv")) == 1 + 3 and (run / "policy.json").is_file()
     short = tmp_path / "short"
     train(cfg, short, seed=0, progress=False, episodes=3, stop_after=1)
     train(cfg, short, seed=0, progress=False, resume=True, episodes=2)  # asked for explicitly
@@ -641,6 +729,7 @@ def test_gamma_reward_refuses_a_folder_of_an_earlier_study(tmp_path, name):
     assert [f.name for f in (tmp_path / "gr").iterdir()] == [name]
 
 
+@pytest.mark.ray
 def test_a_second_grid_into_one_folder_is_refused_unless_forced(tmp_path, calibrated):
     out = tmp_path / "grid"
     studies.grid(load_config(), calibrated, out, steps=1, sizes=(40,), progress=False)
@@ -743,20 +832,28 @@ def test_our_training_loop_still_bootstraps_at_the_end_of_a_day(tmp_path):
 
 
 # -- 6. atomic writes ------------------------------------------------------------------------------
-def test_a_failed_save_leaves_the_old_file_and_no_temporary_file(tmp_path, monkeypatch, finished_run):
-    target = tmp_path / "policy.pt"
-    target.write_bytes((finished_run / "policy.pt").read_bytes())
-    before = target.read_bytes()
-    obj = torch.load(target, weights_only=True)
+def test_a_failed_save_leaves_the_old_files_and_no_temporary_file(tmp_path, monkeypatch, finished_run):
+    import twin.dqn.checkpoint as store
 
-    def broken_save(o, f):
-        f.write(b"half a file")
-        raise KeyboardInterrupt
+    folder = _policy_copy(finished_run, tmp_path / "policy")
+    run = _copy_run(finished_run, tmp_path / "run")
+    before, ck_before = _snapshot(folder), _snapshot(run)
+    manifest, tensors, _ = load_policy_files(folder)
+    state = read_run_state(run)
+    original = store.write_bytes_atomic
 
-    monkeypatch.setattr(torch, "save", broken_save)
+    def broken_write(path, write):
+        def half(f):
+            f.write(b"half a file")
+            raise KeyboardInterrupt
+        original(path, half)
+
+    monkeypatch.setattr(store, "write_bytes_atomic", broken_write)
     with pytest.raises(KeyboardInterrupt):
-        save_atomic(obj, target)
-    assert [f.name for f in tmp_path.iterdir()] == ["policy.pt"] and target.read_bytes() == before
+        save_policy(folder, manifest, tensors)
+    with pytest.raises(KeyboardInterrupt):
+        write_run_state(run, state)
+    assert _snapshot(folder) == before and _snapshot(run) == ck_before
 
 
 def test_a_failed_figure_leaves_no_temporary_file(tmp_path):
@@ -802,6 +899,7 @@ def test_train_bar_is_silenced_by_quiet(monkeypatch, tmp_path, cfg):
     assert _stderr_of(monkeypatch, lambda: train(cfg, tmp_path / "b", progress=True), enabled=False) == ""
 
 
+@pytest.mark.ray
 def test_grid_shows_runs_done_and_writes_atomically(monkeypatch, tmp_path, calibrated):
     out = tmp_path / "grid"
     shown = _stderr_of(monkeypatch, lambda: studies.grid(load_config(), calibrated, out, steps=3, sizes=(40,)))
@@ -828,5 +926,5 @@ def test_an_interrupted_run_releases_its_folder(tmp_path, cfg, monkeypatch):
     assert not [f.name for f in (tmp_path / "run").iterdir() if f.name.startswith(".")]
     monkeypatch.undo()
     train(cfg, tmp_path / "run", progress=False, force=True)
-    assert (tmp_path / "run" / "policy.pt").is_file() and np.isfinite(
+    assert (tmp_path / "run" / "policy.json").is_file() and np.isfinite(
         float(_metrics(tmp_path / "run" / "metrics.csv")[-1].split(",")[1]))

@@ -12,6 +12,8 @@ from twin.config import load_config
 from twin.errors import TwinError
 from twin.experiments.train import METRICS_HEADER, train
 
+from helpers import policy_weights
+
 SHORT = {"line": {"shift_hours": 0.25}, "dqn": {"episodes": 4, "checkpoint_every": 2, "batch_size": 8,
                                                 "target_sync": 20}}
 
@@ -30,6 +32,7 @@ def _one_env_trace(seed: int, actions: list[int]) -> list[np.ndarray]:
     return obs
 
 
+@pytest.mark.slow
 def test_the_physics_env_runs_under_async_vector_env_with_the_numbers_of_single_envs() -> None:
     actions = [2, 2, 0]
     envs = gymnasium.vector.AsyncVectorEnv([_physics_env(0), _physics_env(1)], context="spawn")
@@ -66,6 +69,8 @@ def _metrics(path) -> list[str]:
     return [line.rsplit(",", 1)[0] for line in lines[1:]]  # wall_s is wall-clock time
 
 
+@pytest.mark.ray
+@pytest.mark.slow
 def test_two_env_copies_on_ray_train_one_learner_and_resume_exactly(tmp_path) -> None:
     cfg = load_config(overrides=SHORT)
     whole = tmp_path / "whole"
@@ -74,16 +79,17 @@ def test_two_env_copies_on_ray_train_one_learner_and_resume_exactly(tmp_path) ->
     assert [int(r.split(",")[0]) for r in rows] == [0, 1, 2, 3]
     broken = tmp_path / "broken"
     train(cfg, broken, seed=2, progress=False, envs=2, stop_after=2)
-    assert len(_metrics(broken / "metrics.csv")) == 2 and not (broken / "policy.pt").exists()
+    assert len(_metrics(broken / "metrics.csv")) == 2 and not (broken / "policy.json").exists()
     with pytest.raises(TwinError, match="trained with --envs 2"):
         train(cfg, broken, seed=2, progress=False, resume=True)
     train(cfg, broken, seed=2, progress=False, resume=True, envs=2)
     assert _metrics(broken / "metrics.csv") == rows
-    a = torch.load(whole / "policy.pt", weights_only=True)["state_dict"]
-    b = torch.load(broken / "policy.pt", weights_only=True)["state_dict"]
-    assert all(torch.equal(a[k], b[k]) for k in a)
+    a, b = policy_weights(whole), policy_weights(broken)
+    assert set(a) == set(b) and all(torch.equal(a[k], b[k]) for k in a)
 
 
+@pytest.mark.ray
+@pytest.mark.slow
 def test_an_episode_is_the_same_on_a_ray_copy_as_in_this_process() -> None:
     from twin.env.workers import LocalEnvs, RayEnvs
 
@@ -101,6 +107,8 @@ def test_an_episode_is_the_same_on_a_ray_copy_as_in_this_process() -> None:
         remote.close()
 
 
+@pytest.mark.ray
+@pytest.mark.slow
 def test_more_copies_than_cpus_are_all_placed() -> None:
     import os
 

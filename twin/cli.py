@@ -701,7 +701,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             print_parallel_bench(result)
             return 0
     elif args.line:
-        result = run_line_bench()
+        result = run_line_bench(days=args.days)
     else:
         result = run_bench(cycles=args.cycles, repeats=args.repeats)
     if args.json:
@@ -749,6 +749,8 @@ def _add_bench(sub) -> None:
     p.add_argument("--cycles", type=_integer(1, 1000), default=2, help="cycles per repeat, 1 to 1000 (default 2)")
     p.add_argument("--repeats", type=_integer(1, 1000), default=5,
                    help="repeats, 1 to 1000; medians are reported (default 5)")
+    p.add_argument("--days", type=_integer(1, 1000), default=20,
+                   help="with --line: one-day runs per controller, 1 to 1000; medians are reported (default 20)")
     kind = p.add_mutually_exclusive_group()
     kind.add_argument("--line", action="store_true", help="time a simulated day of the calibrated line instead")
     kind.add_argument("--rl", action="store_true", help="time the environment and DQN training (vs SB3)")
@@ -756,6 +758,21 @@ def _add_bench(sub) -> None:
                       help="time Ray: its start, a physics sweep on 1 and 2 workers, vectorised physics envs")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_bench)
+
+
+def _cmd_convert(args: argparse.Namespace) -> int:
+    from twin.experiments.convert import convert_folder
+
+    for folder in args.folders:
+        done = convert_folder(Path(folder))
+        print(f"{folder}: {'converted ' + ', '.join(done) if done else 'nothing to convert'}")
+    return 0
+
+
+def _add_convert(sub) -> None:
+    p = sub.add_parser("convert", help="convert policy.pt / checkpoint.pt folders of the earlier torch format")
+    p.add_argument("folders", nargs="+", help="policy or run folders holding policy.pt or checkpoint.pt")
+    p.set_defaults(func=_cmd_convert)
 
 
 def _cmd_build_cell(args: argparse.Namespace) -> int:
@@ -782,7 +799,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for add in (_add_cycle, _add_simulate, _add_train, _add_evaluate, _add_tune, _add_study, _add_render,
-                _add_validate_and_calibrate, _add_bench, _add_build_cell):
+                _add_validate_and_calibrate, _add_bench, _add_build_cell, _add_convert):
         add(sub)
     return parser
 

@@ -1,30 +1,41 @@
-"""Checkpoints and shipped policies: sealed with a checksum, written atomically,
-loaded without unpickling code.
+"""Policies and checkpoints on disk: safetensors and JSON, sealed, written atomically, never unpickled.
 
-Both are ``torch.save`` dicts of tensors, numbers, strings and lists, read back
-with ``torch.load(..., weights_only=True)``, which refuses arbitrary objects.
-Every file carries ``sha256``, the SHA-256 of its other fields in a canonical
-serialisation (:func:`payload_digest`), and loading recomputes it: a flipped
-bit in a weight, a bound or the speed step is refused instead of silently
-running another policy. Before unpickling, the raw zip archive is checked byte
-for byte (:func:`_zip_problem`: CRC-32s, headers, padding, directory, end
-records), so a flipped bit anywhere in the file is refused, even one that would
-not change what loads. The loaded fields are then checked by the caller with
-:class:`Fields` (type, dtype, shape, finiteness, range). A corrupt, truncated,
-foreign, unsealed or mismatched file is a one-line :class:`TwinError`.
+**A policy folder** holds
 
-``python -m twin.dqn.checkpoint FILE...`` seals files written by an older twin
-(no checksum) in place, without changing their contents.
+* ``model.safetensors``: the tensors (the network's weights, the normaliser's bounds);
+* ``policy.json``: the manifest: the format, the learner (``algo``), the observation
+  layout, the network, the normalisation, the action map, the resolved config, the
+  layout of every tensor (dtype and shape), and ``weights_sha256``, the SHA-256 of
+  ``model.safetensors``; its own ``sha256`` seals every other field;
+* beside them, from ``twin train``: ``config.toml``, ``run.json``, ``metrics.csv`` and
+  ``training.png``.
+
+**A checkpoint** is one file, ``checkpoint.safetensors``: the run's tensors (networks,
+Adam moments, replay memory, normaliser bounds, torch's generator state) with the rest
+(episode, seed, config, metrics, numpy's generator state) as JSON in the file's
+``__metadata__``. One file, so that replacing it is one atomic rename even when a run
+is killed mid-write; a policy is written once, the weights first and the manifest last.
+
+Nothing here runs code on load: safetensors holds raw arrays and a JSON header, and JSON
+holds data. Integrity is checked before any field is believed: a manifest must be
+exactly the canonical JSON of what it decodes to (sorted keys, two-space indent) and
+carry the SHA-256 of its own other fields and of the weights file; a checkpoint must be
+exactly the safetensors serialisation of what it decodes to, with the SHA-256 of its
+metadata and tensors. So a flipped byte anywhere, a truncated file, a file of another
+tool or a swapped layout is a one-line :class:`TwinError`. The decoded fields are then
+checked by the caller with :class:`Fields` (type, dtype, shape, finiteness, range).
+
+Policies and checkpoints of the earlier torch format (``policy.pt``, ``checkpoint.pt``)
+are refused with a pointer to ``twin convert``, which converts them once.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import struct
-import sys
-import warnings
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import NoReturn
 
@@ -34,59 +45,214 @@ import torch
 from twin.errors import TwinError
 from twin.io import write_bytes_atomic
 
-__all__ = ["save_atomic", "load_checked", "payload_digest", "seal_file", "Fields", "POLICY_FILE", "CHECKPOINT_FILE",
-           "POLICY_KIND", "CHECKPOINT_KIND", "CHECKSUM_KEY"]
+__all__ = [
+    "save_policy", "load_policy_files", "save_checkpoint", "load_checkpoint", "Fields", "canonical_json",
+    "POLICY_MANIFEST", "POLICY_WEIGHTS", "CHECKPOINT_FILE", "POLICY_FORMAT", "CHECKPOINT_FORMAT",
+    "LEGACY_POLICY_FILE", "LEGACY_CHECKPOINT_FILE", "MAX_MANIFEST_BYTES", "MAX_WEIGHTS_BYTES",
+]
 
-POLICY_FILE = "policy.pt"
-CHECKPOINT_FILE = "checkpoint.pt"
-POLICY_KIND = "twin-dqn-policy/1"
-CHECKPOINT_KIND = "twin-dqn-checkpoint/1"
-CHECKSUM_KEY = "sha256"
-
-
-def _feed(h: "hashlib._Hash", value: object) -> None:
-    """Hash ``value`` canonically: type tags, sorted dict keys, raw tensor bytes."""
-    if isinstance(value, torch.Tensor):
-        t = value.detach().cpu().contiguous()
-        h.update(f"T{t.dtype}{tuple(t.shape)}:".encode())
-        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
-    elif isinstance(value, dict):
-        h.update(f"D{len(value)}:".encode())
-        for key in sorted(value, key=repr):
-            h.update(f"K{key!r}:".encode())
-            _feed(h, value[key])
-    elif isinstance(value, (list, tuple)):  # a tuple may come back as a list; both hash alike
-        h.update(f"L{len(value)}:".encode())
-        for item in value:
-            _feed(h, item)
-    elif isinstance(value, np.generic):  # a numpy scalar may come back as a Python number
-        _feed(h, value.item())
-    elif isinstance(value, bool) or value is None:
-        h.update(f"B{value!r};".encode())
-    elif isinstance(value, int):
-        h.update(f"I{int(value)!r};".encode())
-    elif isinstance(value, float):
-        h.update(f"F{float(value)!r};".encode())
-    elif isinstance(value, (str, bytes)):
-        h.update(f"S{value!r};".encode())
-    else:
-        raise TypeError(f"cannot checksum a {type(value).__name__}")  # a bug in the writer, not the user's
+POLICY_MANIFEST = "policy.json"
+POLICY_WEIGHTS = "model.safetensors"
+CHECKPOINT_FILE = "checkpoint.safetensors"
+POLICY_FORMAT = "twin-policy/2"
+CHECKPOINT_FORMAT = "twin-checkpoint/2"
+LEGACY_POLICY_FILE = "policy.pt"
+LEGACY_CHECKPOINT_FILE = "checkpoint.pt"
+MAX_MANIFEST_BYTES = 4 * 1024**2
+"""Largest ``policy.json`` read [bytes]; the manifest of the paper's DQN is about 4 kB."""
+MAX_WEIGHTS_BYTES = 1024**3
+"""Largest ``model.safetensors`` or checkpoint read [bytes] (a 100,000-transition replay memory is ~16 MB)."""
+_METADATA_KEY = "twin"
 
 
-def payload_digest(obj: dict) -> str:
-    """SHA-256 (hex) of every field of ``obj`` but :data:`CHECKSUM_KEY`, canonically serialised:
-    for each key in sorted order its name, then for a tensor its dtype, shape and raw
-    bytes (contiguous, CPU), for a number or string its type and ``repr``, recursively
-    for dicts and lists."""
+def canonical_json(value: object) -> bytes:
+    """``value`` as the JSON the twin writes: sorted keys, two-space indent, UTF-8, a final newline.
+    NaN and infinities are refused (they are not JSON)."""
+    return (json.dumps(value, sort_keys=True, indent=2, allow_nan=False, ensure_ascii=False) + "\n").encode()
+
+
+def _digest(parts: Iterable[bytes]) -> str:
     h = hashlib.sha256()
-    _feed(h, {k: v for k, v in obj.items() if k != CHECKSUM_KEY})
+    for part in parts:
+        h.update(struct.pack("<Q", len(part)))
+        h.update(part)
     return h.hexdigest()
 
 
-def save_atomic(obj: dict, path: Path) -> None:
-    """``torch.save`` ``obj`` sealed with its checksum, atomically (:mod:`twin.io`)."""
-    sealed = {**{k: v for k, v in obj.items() if k != CHECKSUM_KEY}, CHECKSUM_KEY: payload_digest(obj)}
-    write_bytes_atomic(Path(path), lambda f: torch.save(sealed, f))
+def _array(value: object) -> np.ndarray:
+    if isinstance(value, torch.Tensor):
+        return value.detach().cpu().contiguous().numpy()
+    return np.ascontiguousarray(value)
+
+
+def _layout(tensors: Mapping[str, np.ndarray]) -> dict:
+    return {name: {"dtype": str(a.dtype), "shape": list(a.shape)} for name, a in sorted(tensors.items())}
+
+
+def _read_bounded(path: Path, what: str, limit: int) -> bytes:
+    if not path.is_file():
+        raise TwinError(f"{what} {path} not found" if not path.exists() else f"{what} {path} is not a file")
+    size = path.stat().st_size
+    if size > limit:
+        raise TwinError(f"{what} {path} is {size / 1e6:.1f} MB, more than the {limit / 1e6:.0f} MB a twin file "
+                        "can be; point to a file written by `twin train`")
+    return path.read_bytes()
+
+
+def _safetensors_load(data: bytes) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """The tensors and the ``__metadata__`` of a safetensors file's bytes; ValueError if it is not one."""
+    from safetensors.numpy import load
+
+    if len(data) < 8:
+        raise ValueError("shorter than a safetensors header")
+    n = struct.unpack("<Q", data[:8])[0]
+    if n > len(data) - 8:
+        raise ValueError("its header runs past the end of the file")
+    header = json.loads(data[8:8 + n].decode("utf-8"))
+    if not isinstance(header, dict):
+        raise ValueError("its header is not a JSON object")
+    meta = header.get("__metadata__") or {}
+    if not isinstance(meta, dict) or not all(isinstance(v, str) for v in meta.values()):
+        raise ValueError("its metadata is not a table of strings")
+    try:
+        tensors = load(data)
+    except Exception as exc:  # safetensors raises its own SafetensorError, and others
+        raise ValueError(" ".join(str(exc).split())[:160]) from None
+    return tensors, meta
+
+
+def _tensors_digest(tensors: Mapping[str, np.ndarray]) -> list[bytes]:
+    parts = []
+    for name in sorted(tensors):
+        a = np.ascontiguousarray(tensors[name])
+        parts += [name.encode(), f"{a.dtype}{list(a.shape)}".encode(), a.tobytes()]
+    return parts
+
+
+# -- policies ---------------------------------------------------------------------------------------
+def save_policy(folder: Path, manifest: dict, tensors: Mapping[str, object]) -> None:
+    """Write a policy into ``folder``: ``model.safetensors`` (``tensors``, numpy arrays or torch
+    tensors by name), then ``policy.json`` (``manifest`` with the format, the tensors' layout
+    and the two checksums added), each atomically (:mod:`twin.io`)."""
+    from safetensors.numpy import save
+
+    folder = Path(folder)
+    arrays = {name: _array(t) for name, t in tensors.items()}
+    weights = save(arrays)
+    write_bytes_atomic(folder / POLICY_WEIGHTS, lambda f: f.write(weights))
+    body = {**{k: v for k, v in manifest.items() if k != "sha256"}, "format": POLICY_FORMAT,
+            "tensors": _layout(arrays), "weights_file": POLICY_WEIGHTS,
+            "weights_sha256": hashlib.sha256(weights).hexdigest()}
+    body["sha256"] = hashlib.sha256(canonical_json(body)).hexdigest()
+    text = canonical_json(body)
+    write_bytes_atomic(folder / POLICY_MANIFEST, lambda f: f.write(text))
+
+
+def load_policy_files(path: Path) -> tuple[dict, dict[str, torch.Tensor], Path]:
+    """The manifest, the tensors (torch tensors by name) and the manifest's path of the
+    policy at ``path`` (its folder, or its ``policy.json``), after every integrity check
+    (see the module docstring); the fields themselves are the caller's to check."""
+    path = Path(path)
+    if path.is_dir():
+        folder, file = path, path / POLICY_MANIFEST
+    elif path.name == POLICY_MANIFEST or not path.exists():
+        folder, file = path.parent, path
+    else:
+        raise TwinError(f"policy {path} is not a policy folder or its {POLICY_MANIFEST}; pass the folder `twin "
+                        "train --out` wrote")
+    if not file.exists():
+        if (folder / LEGACY_POLICY_FILE).is_file():
+            raise TwinError(f"policy folder {folder} holds a {LEGACY_POLICY_FILE} of the earlier torch format and "
+                            f"no {POLICY_MANIFEST}; convert it once with `twin convert {folder}`")
+        if path.is_dir():
+            raise TwinError(f"policy folder {folder} has no {POLICY_MANIFEST}; train one with "
+                            f"`twin train --out {folder}`")
+    raw = _read_bounded(file, "policy", MAX_MANIFEST_BYTES)
+
+    def damaged(why: str) -> NoReturn:
+        raise TwinError(f"policy {file} is damaged or not a twin policy ({why}); retrain it or restore the file")
+
+    try:
+        manifest = json.loads(raw.decode("utf-8"), parse_constant=lambda c: damaged(f"it holds {c}"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        damaged(f"not JSON: {' '.join(str(exc).split())[:100]}")
+    if not isinstance(manifest, dict) or manifest.get("format") != POLICY_FORMAT:
+        raise TwinError(f"policy {file} is not a {POLICY_FORMAT} manifest; point to a policy folder written by "
+                        "`twin train`")
+    if canonical_json(manifest) != raw:
+        damaged("its bytes are not the JSON the twin writes")
+    body = {k: v for k, v in manifest.items() if k != "sha256"}
+    if manifest.get("sha256") != hashlib.sha256(canonical_json(body)).hexdigest():
+        damaged("its sha256 does not match its fields")
+    weights_file = manifest.get("weights_file")
+    if weights_file != POLICY_WEIGHTS:
+        damaged(f"weights_file must be {POLICY_WEIGHTS!r}, got {weights_file!r}")
+    weights = _read_bounded(folder / POLICY_WEIGHTS, "policy weights", MAX_WEIGHTS_BYTES)
+    if hashlib.sha256(weights).hexdigest() != manifest.get("weights_sha256"):
+        raise TwinError(f"policy weights {folder / POLICY_WEIGHTS} do not match the SHA-256 in {file}: the file "
+                        "is damaged or from another policy; retrain it or restore the folder")
+    try:
+        arrays, _meta = _safetensors_load(weights)
+    except ValueError as exc:
+        raise TwinError(f"policy weights {folder / POLICY_WEIGHTS} are not a safetensors file ({exc}); retrain "
+                        "it or restore the folder") from None
+    layout = _layout(arrays)
+    if layout != manifest.get("tensors"):
+        damaged("its tensor layout does not match model.safetensors")
+    return manifest, {name: torch.from_numpy(a.copy()) for name, a in arrays.items()}, file
+
+
+# -- checkpoints ------------------------------------------------------------------------------------
+def save_checkpoint(path: Path, meta: dict, tensors: Mapping[str, object]) -> None:
+    """Write a checkpoint: ``tensors`` (numpy arrays or torch tensors by name) and ``meta``
+    (JSON data) in one safetensors file, sealed with the SHA-256 of both, atomically."""
+    from safetensors.numpy import save
+
+    arrays = {name: _array(t) for name, t in tensors.items()}
+    body = {**{k: v for k, v in meta.items() if k != "sha256"}, "format": CHECKPOINT_FORMAT}
+    seal = _digest([canonical_json(body), *_tensors_digest(arrays)])
+    # One metadata key: safetensors writes several in no fixed order, one file must have one form.
+    data = save(arrays, metadata={_METADATA_KEY: canonical_json({"meta": body, "sha256": seal}).decode()})
+    write_bytes_atomic(Path(path), lambda f: f.write(data))
+
+
+def load_checkpoint(path: Path) -> tuple[dict, dict[str, torch.Tensor]]:
+    """The metadata and tensors of the checkpoint at ``path``, after the integrity checks of the
+    module docstring; the fields themselves are the caller's to check."""
+    from safetensors.numpy import save
+
+    path = Path(path)
+    if not path.exists() and (path.parent / LEGACY_CHECKPOINT_FILE).is_file():
+        raise TwinError(f"run folder {path.parent} holds a {LEGACY_CHECKPOINT_FILE} of the earlier torch format; "
+                        f"convert it once with `twin convert {path.parent}`")
+    data = _read_bounded(path, "checkpoint", MAX_WEIGHTS_BYTES)
+
+    def damaged(why: str) -> NoReturn:
+        raise TwinError(f"checkpoint {path} is damaged or not a twin checkpoint ({why}); restore the file, or "
+                        "start the run afresh with --force")
+
+    try:
+        arrays, stored = _safetensors_load(data)
+    except (ValueError, UnicodeDecodeError) as exc:
+        damaged(f"not a safetensors file: {exc}")
+    if set(stored) != {_METADATA_KEY}:
+        raise TwinError(f"checkpoint {path} is not a {CHECKPOINT_FORMAT} file; point to a run folder written by "
+                        "`twin train`")
+    text = stored[_METADATA_KEY]
+    try:
+        sealed = json.loads(text, parse_constant=lambda c: damaged(f"it holds {c}"))
+    except json.JSONDecodeError:
+        damaged("its metadata is not JSON")
+    meta = sealed.get("meta") if isinstance(sealed, dict) else None
+    if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT:
+        raise TwinError(f"checkpoint {path} is not a {CHECKPOINT_FORMAT} file; point to a run folder written by "
+                        "`twin train`")
+    if set(sealed) != {"meta", "sha256"} or canonical_json(sealed).decode() != text or \
+            sealed["sha256"] != _digest([canonical_json(meta), *_tensors_digest(arrays)]):
+        damaged("its sha256 does not match its contents")
+    if save(arrays, metadata=stored) != data:
+        damaged("its bytes are not the safetensors file the twin writes")
+    return meta, {name: torch.from_numpy(a.copy()) for name, a in arrays.items()}
 
 
 # -- the loaded fields: presence, type, dtype, shape, finiteness, range ----------------------------------
@@ -186,199 +352,3 @@ class Fields:
         for key, shape in shapes.items():
             self.tensor(sd[key], f"{name}[{key!r}]", torch.float64, shape)
         return sd
-
-
-# -- the raw file: every byte of torch's zip archive is accounted for -----------------------------
-_LOCAL = struct.Struct("<4sHHHHHIIIHH")  # signature, version needed, flags, method, time, date, crc, sizes, name, extra
-_CENTRAL = struct.Struct("<4sHHHHHHIIIHHHHHII")
-_EOCD64 = struct.Struct("<4sQHHIIQQQQ")
-_LOCATOR = struct.Struct("<4sIQI")
-_EOCD = struct.Struct("<4sHHHHIIH")
-_ZIP64_EXTRA, _PAD_EXTRA = 0x0001, 0x4246  # zip64 sizes; torch's alignment padding "FB", filled with b"Z"
-
-
-def _extras(blob: bytes) -> dict[int, bytes] | None:
-    """The extra-field records of a zip header, or None if they do not tile ``blob`` exactly."""
-    out: dict[int, bytes] = {}
-    i = 0
-    while i < len(blob):
-        if i + 4 > len(blob):
-            return None
-        tag, n = struct.unpack_from("<HH", blob, i)
-        if tag in out or i + 4 + n > len(blob):
-            return None
-        out[tag] = blob[i + 4:i + 4 + n]
-        i += 4 + n
-    return out
-
-
-def _zip_problem(path: Path) -> str | None:
-    """What is wrong with the zip archive torch.save wrote at ``path``, or None.
-
-    Torch's own reader only looks at the central directory and the members' data,
-    and checks no CRC, so a flipped bit in a local header, a data descriptor, the
-    alignment padding or a CRC would load unnoticed. Here every byte is checked:
-    the members' CRC-32s, the local headers and data descriptors against the central
-    directory, the padding, the end records against each other, and that the
-    members, the directory and the end records tile the file with nothing between
-    or after them."""
-    import zlib
-
-    data = Path(path).read_bytes()
-    size = len(data)
-    if not data.startswith(b"PK\x03\x04"):
-        return "not a zip archive, the format torch.save writes"
-    if size < _EOCD.size + _LOCATOR.size + _EOCD64.size:
-        return "too short for a zip archive"
-    eocd_at = size - _EOCD.size  # torch writes no archive comment, so the end record ends the file
-    sig, disk, cd_disk, n_disk, n_total, cd_size32, cd_off32, comment = _EOCD.unpack_from(data, eocd_at)
-    if sig != b"PK\x05\x06" or comment:
-        return "no end-of-archive record at the end of the file"
-    zip64 = data[eocd_at - _LOCATOR.size:eocd_at - _LOCATOR.size + 4] == b"PK\x06\x07"
-    if zip64:
-        sig, l_disk, e64_at, l_disks = _LOCATOR.unpack_from(data, eocd_at - _LOCATOR.size)
-        if (l_disk, l_disks) != (0, 1) or e64_at != eocd_at - _LOCATOR.size - _EOCD64.size:
-            return "bad zip64 locator"
-        (sig, rec, made, need, d64, cdd64, n_disk64, n_total64, cd_size, cd_off) = _EOCD64.unpack_from(data, e64_at)
-        # The "made by" / "needed" versions are the writer's (they may differ between torch
-        # releases) and nothing reads them, so they are the one field not checked.
-        if sig != b"PK\x06\x06" or rec != _EOCD64.size - 12 or d64 or cdd64:
-            return "bad zip64 end record"
-        if n_disk64 != n_total64:
-            return "bad entry count"
-        n_entries, cd_end = n_total64, e64_at
-        for value, actual, full in ((disk, 0, 0xFFFF), (cd_disk, 0, 0xFFFF), (n_disk, n_entries, 0xFFFF),
-                                    (n_total, n_entries, 0xFFFF), (cd_size32, cd_size, 0xFFFFFFFF),
-                                    (cd_off32, cd_off, 0xFFFFFFFF)):
-            if value != actual and value != full:
-                return "end record disagrees with the zip64 end record"
-    else:
-        if disk or cd_disk or n_disk != n_total:
-            return "bad end record"
-        n_entries, cd_size, cd_off, cd_end = n_total, cd_size32, cd_off32, eocd_at
-    if cd_off + cd_size != cd_end:
-        return "the central directory does not end where the end records begin"
-    pos, cd, made_by = 0, cd_off, None
-    for k in range(n_entries):
-        if cd + _CENTRAL.size > cd_end:
-            return "central directory cut short"
-        (sig, made, need, flags, method, mtime, mdate, crc, csize, usize, nlen, xlen, clen, dstart, iattr, eattr,
-         offset) = _CENTRAL.unpack_from(data, cd)
-        name = data[cd + _CENTRAL.size:cd + _CENTRAL.size + nlen]
-        extra = _extras(data[cd + _CENTRAL.size + nlen:cd + _CENTRAL.size + nlen + xlen])
-        cd += _CENTRAL.size + nlen + xlen + clen
-        if sig != b"PK\x01\x02" or extra is None or clen or dstart or iattr or eattr or set(extra) - {_ZIP64_EXTRA}:
-            return f"bad central directory entry {k}"
-        if made_by is None:
-            made_by = made
-        if made != made_by:
-            return f"central directory entry {k} disagrees with the others"
-        if _ZIP64_EXTRA in extra:  # the 8-byte values of the fields set to 0xFFFFFFFF, in this order
-            big = iter(struct.unpack(f"<{len(extra[_ZIP64_EXTRA]) // 8}Q", extra[_ZIP64_EXTRA])), []
-            try:
-                usize = next(big) if usize == 0xFFFFFFFF else usize
-                csize = next(big) if csize == 0xFFFFFFFF else csize
-                offset = next(big) if offset == 0xFFFFFFFF else offset
-            except StopIteration:
-                return f"bad zip64 sizes in entry {k}"
-        if method != 0 or csize != usize or offset != pos:  # torch stores members uncompressed, back to back
-            return f"central directory entry {k} does not describe the member at {pos}"
-        lead = _LOCAL.unpack_from(data, pos) if pos + _LOCAL.size <= size else None
-        if lead is None:
-            return f"member {k} cut short"
-        lsig, lneed, lflags, lmethod, ltime, ldate, lcrc, lcsize, lusize, lnlen, lxlen = lead
-        small = (0, 0, 0) if flags & 8 else (crc, csize & 0xFFFFFFFF, usize & 0xFFFFFFFF)
-        if (lsig, lneed, lflags, lmethod, ltime, ldate, lnlen) != (b"PK\x03\x04", need, flags, method, mtime, mdate,
-                                                                   nlen) or \
-                ((lcrc, lcsize, lusize) != small and not (lcsize == lusize == 0xFFFFFFFF and lcrc == small[0])):
-            return f"local header of member {k} disagrees with the central directory"
-        start = pos + _LOCAL.size
-        lextra = _extras(data[start + nlen:start + nlen + lxlen])
-        if data[start:start + nlen] != name or lextra is None or set(lextra) - {_ZIP64_EXTRA, _PAD_EXTRA} or \
-                lextra.get(_PAD_EXTRA, b"").strip(b"Z"):
-            return f"bad local header of member {k}"
-        body = start + nlen + lxlen
-        if body + usize > cd_off or zlib.crc32(data[body:body + usize]) != crc:
-            return f"member {name.decode(errors='replace')!r} fails its CRC-32"
-        pos = body + usize
-        if flags & 8:
-            wide = _ZIP64_EXTRA in lextra
-            desc = b"PK\x07\x08" + struct.pack("<IQQ" if wide else "<III", crc, csize, usize)
-            if data[pos:pos + len(desc)] != desc:
-                return f"data descriptor of member {k} disagrees with the central directory"
-            pos += len(desc)
-    if pos != cd_off or cd != cd_end:
-        return "bytes outside any member or directory entry"
-    return None
-
-
-def _load_raw(path: Path, what: str) -> object:
-    if not path.is_file():
-        raise TwinError(f"{what} {path} not found")
-    problem = _zip_problem(path)  # twin writes torch's zip format only
-    if problem:
-        raise TwinError(f"{what} {path} is corrupt or truncated (zip archive: {problem}); retrain it or restore "
-                        "the file")
-    try:
-        with warnings.catch_warnings():  # e.g. "Detected pickle protocol 4": the error below is the one line
-            warnings.simplefilter("ignore")
-            return torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for damaged files
-        if "Unsupported global" in str(exc):
-            raise TwinError(f"{what} {path} holds objects other than tensors and numbers; refusing to "
-                            "unpickle it (only files written by `twin train` load)") from None
-        detail = " ".join(str(exc).split())[:160]
-        raise TwinError(f"{what} {path} is corrupt or truncated ({detail}); retrain it or restore the file") from None
-
-
-def load_checked(path: Path, kind: str, what: str) -> dict:
-    """Load a file written by :func:`save_atomic`; check that it is a ``kind`` and that
-    its checksum matches its contents."""
-    path = Path(path)
-    obj = _load_raw(path, what)
-    if not isinstance(obj, dict) or obj.get("kind") != kind:
-        raise TwinError(f"{what} {path} is not a {kind} file; point to a file written by `twin train`")
-    stored = obj.get(CHECKSUM_KEY)
-    if stored is None:
-        raise TwinError(f"{what} {path} has no checksum: it was written by an older twin; retrain it, or if you "
-                        f"trust the file seal it with `python -m twin.dqn.checkpoint {path}`")
-    try:
-        actual = payload_digest(obj)
-    except TypeError:
-        actual = None
-    if stored != actual:
-        raise TwinError(f"{what} {path} checksum does not match its contents: the file is damaged; "
-                        "retrain or restore it")
-    return obj
-
-
-def seal_file(path: Path) -> bool:
-    """Add the checksum to a twin policy or checkpoint written without one, in place;
-    the other fields are saved unchanged. Returns False if it already had a valid one."""
-    path = Path(path)
-    obj = _load_raw(path, "file")
-    if not isinstance(obj, dict) or obj.get("kind") not in (POLICY_KIND, CHECKPOINT_KIND):
-        raise TwinError(f"{path} is neither a {POLICY_KIND} nor a {CHECKPOINT_KIND} file")
-    if CHECKSUM_KEY in obj:
-        load_checked(path, obj["kind"], "file")  # refuses a damaged one
-        return False
-    save_atomic(obj, path)
-    return True
-
-
-def _main(argv: list[str]) -> int:
-    if not argv:
-        print("usage: python -m twin.dqn.checkpoint FILE...  (seal policy.pt / checkpoint.pt files with a checksum)",
-              file=sys.stderr)
-        return 2
-    try:
-        for name in argv:
-            print(f"{name}: {'sealed' if seal_file(Path(name)) else 'already sealed'}")
-    except TwinError as exc:
-        print(f"twin: error: {exc}", file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(_main(sys.argv[1:]))

@@ -1,12 +1,12 @@
-"""Trained policies as controllers: load ``policy.pt`` safely and act greedily.
+"""Trained policies as controllers: load a policy folder safely and act greedily.
 
-A policy directory (``policies/<name>/`` or a ``twin train`` run directory)
-holds ``policy.pt`` (network weights, the normaliser's bounds, the action step)
-and ``config.toml``. Loading checks that the file is a twin DQN policy whose
-checksum matches its contents (:mod:`twin.dqn.checkpoint`), whose observation
-layout and network shape match this twin and whose every field has its type,
-dtype, shape and range (:class:`twin.dqn.checkpoint.Fields`); anything else is
-a one-line :class:`TwinError` naming the file and the field.
+A policy folder (``policies/<name>/`` or a ``twin train`` run folder) holds
+``model.safetensors`` (network weights, the normaliser's bounds) and ``policy.json``
+(the layout, the action map, the config; :mod:`twin.dqn.checkpoint`). Loading
+unpickles nothing; it checks that the folder's files are intact, that the
+observation layout and network shape match this twin and that every field has its
+type, dtype, shape and range (:class:`twin.dqn.checkpoint.Fields`); anything else
+is a one-line :class:`TwinError` naming the file and the field.
 """
 
 from __future__ import annotations
@@ -19,13 +19,16 @@ import torch
 from twin.config import MAX_ACTIONS, DQNConfig, FeedbackConfig, RLConfig, TwinConfig
 from twin.errors import TwinError
 from twin.control.base import Observation
-from twin.dqn.checkpoint import POLICY_FILE, POLICY_KIND, Fields, load_checked
+from twin.dqn.checkpoint import Fields, load_policy_files
 from twin.env.mdp import LAYOUTS, N_ACTIONS, OBS_NAMES, ActionMap, observation_vector
 from twin.dqn.network import QNetwork
 from twin.dqn.normalize import MinMaxNormalizer
 
 __all__ = ["PolicyController", "load_policy_controller", "policy_controller", "network_shapes", "check_hidden",
-           "check_norm_bounds"]
+           "check_norm_bounds", "policy_files", "ALGO"]
+
+ALGO = "dqn"
+"""The ``algo`` of the policies this module writes and reads: the paper's DQN (an MLP of ReLU layers)."""
 
 
 class PolicyController:
@@ -87,8 +90,31 @@ def check_norm_bounds(fields: Fields, low: object, high: object, low_name: str, 
     fields.check(not above, low_name, f"must not exceed {high_name}, but does for {', '.join(above[:3])}")
 
 
+def policy_files(agent_net: torch.nn.Module, norm: MinMaxNormalizer, cfg: TwinConfig) -> tuple[dict, dict]:
+    """The manifest fields and the tensors of the greedy policy of ``agent_net`` trained on ``cfg``,
+    as :func:`twin.dqn.checkpoint.save_policy` writes them."""
+    from twin.config import config_to_toml
+    from twin.env.mdp import n_actions, obs_names
+
+    manifest = {
+        "algo": ALGO,
+        "obs_names": list(obs_names(cfg)),
+        "normalization": "minmax",
+        "hidden": list(cfg.dqn.hidden),
+        "n_actions": n_actions(cfg),
+        "action": cfg.rl.action,
+        "buffer_targets": list(cfg.rl.buffer_targets),
+        "feedback": {"buffer_gain": cfg.feedback.buffer_gain, "ct_filter": cfg.feedback.ct_filter},
+        "action_repeat": cfg.rl.action_repeat,
+        "speed_step": cfg.rl.speed_step,
+        "config_toml": config_to_toml(cfg),
+    }
+    tensors = {**agent_net.state_dict(), "norm_low": norm.low.copy(), "norm_high": norm.high.copy()}
+    return manifest, tensors
+
+
 def load_policy_controller(path: Path, cfg: TwinConfig, cycle_times=None) -> PolicyController:
-    """The policy at ``path`` (a directory holding policy.pt, or the file itself).
+    """The policy at ``path`` (a policy folder, or its ``policy.json``).
 
     Every field is checked (:class:`Fields`): the layout, the network's sizes and
     weights (float64, finite, the declared shapes), the normaliser's bounds, the
@@ -97,11 +123,18 @@ def load_policy_controller(path: Path, cfg: TwinConfig, cycle_times=None) -> Pol
     filter it was trained with; its feedback inverts ``cycle_times``, default the
     config's table) and the cycles each decision holds (``action_repeat``)."""
     path = Path(path)
-    file = path / POLICY_FILE if path.is_dir() else path
-    if path.is_dir() and not file.is_file():
-        raise TwinError(f"policy directory {path} has no {POLICY_FILE}; train one with `twin train --out {path}`")
-    obj = load_checked(file, POLICY_KIND, "policy")
+    manifest, tensors, file = load_policy_files(path)
+    obj = dict(manifest)
+    obj["state_dict"] = {k: v for k, v in tensors.items() if k.startswith("net.")}
+    for key in ("norm_low", "norm_high"):
+        if key in tensors:
+            obj[key] = tensors[key]
     f = Fields("policy", file, "retrain it")
+    algo = f.string(f.get(obj, "algo"), "algo")
+    f.check(algo == ALGO, "algo", f"must be {ALGO!r} (the twin's DQN), got {algo!r}")
+    f.check(obj.get("normalization") == "minmax", "normalization", f"must be 'minmax', got {obj.get('normalization')!r}")
+    extra = sorted(set(tensors) - set(obj["state_dict"]) - {"norm_low", "norm_high"})
+    f.check(not extra, "tensors", f"must hold only the network and norm_low, norm_high; {', '.join(extra[:3])} unexpected")
     names, n_actions = f.get(obj, "obs_names"), f.get(obj, "n_actions")
     if not isinstance(names, (list, tuple)) or tuple(names) not in LAYOUTS:
         raise TwinError(f"policy {file} was trained on another observation layout "

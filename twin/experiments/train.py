@@ -7,14 +7,15 @@ gradient step is taken on a random minibatch (the paper's regime).
 The run directory gets ``config.toml`` (fully resolved), ``run.json`` (seed,
 backend, versions), ``metrics.csv`` (one row per episode) and the same scalars
 as a TensorBoard event file (``events.out.tfevents.twin``, :mod:`twin.tensorboard`;
-``tensorboard --logdir DIR``), ``checkpoint.pt``
+``tensorboard --logdir DIR``), ``checkpoint.safetensors``
 (every ``dqn.checkpoint_every`` episodes and at the end, written atomically),
-``policy.pt`` (the trained greedy policy) and ``training.png`` (Fig. 6 panels).
+the trained greedy policy (``model.safetensors`` and ``policy.json``;
+:mod:`twin.dqn.checkpoint`) and ``training.png`` (Fig. 6 panels).
 
 The run directory is checked before any work (a file where a folder is meant,
 a read-only parent), and held with an exclusive lock (``DIR/.lock``, flock)
 for the whole run, so two runs never write into one folder. A folder that
-already holds a run (``policy.pt``, ``checkpoint.pt`` or ``metrics.csv``) is
+already holds a run (a policy, a checkpoint or ``metrics.csv``) is
 refused unless the call resumes it or ``force`` replaces it.
 
 ``--resume`` continues from the last checkpoint, with the same resolved config
@@ -53,9 +54,9 @@ from twin.io import check_output_dir, write_text_atomic
 from twin.progress import bar
 from twin.robot.backends import BACKENDS, make_backend
 from twin.dqn.agent import DQNAgent
-from twin.dqn.checkpoint import (CHECKPOINT_FILE, CHECKPOINT_KIND, POLICY_FILE, POLICY_KIND, Fields, load_checked,
-                                 save_atomic)
-from twin.dqn.policy import check_norm_bounds, network_shapes
+from twin.dqn.checkpoint import (CHECKPOINT_FILE, LEGACY_CHECKPOINT_FILE, LEGACY_POLICY_FILE, POLICY_MANIFEST,
+                                 POLICY_WEIGHTS, Fields, load_checkpoint, save_checkpoint, save_policy)
+from twin.dqn.policy import check_norm_bounds, network_shapes, policy_files
 from twin.tensorboard import EVENT_FILE, ScalarLog
 from twin.env.mdp import ActionMap, check_count, check_seed, n_actions, obs_names
 from twin.dqn.normalize import MinMaxNormalizer
@@ -71,9 +72,11 @@ METRICS_HEADER = ("episode", "score", "products", "robot_idle_s", "human_idle_s"
                   "loss", "wall_s")
 _NEW_METRICS = ("energy_kwh", "defects")
 """Metrics that checkpoints written before them lack (resumed, their rows show them empty)."""
-RUN_FILES = (CHECKPOINT_FILE, POLICY_FILE, "metrics.csv", "run.json", "config.toml", "training.png", EVENT_FILE)
-"""The files a run writes; ``force`` deletes these, and nothing else."""
-_RUN_MARKERS = (POLICY_FILE, CHECKPOINT_FILE, "metrics.csv")
+RUN_FILES = (CHECKPOINT_FILE, POLICY_WEIGHTS, POLICY_MANIFEST, "metrics.csv", "run.json", "config.toml",
+             "training.png", EVENT_FILE, LEGACY_CHECKPOINT_FILE, LEGACY_POLICY_FILE)
+"""The files a run writes (and those of the earlier torch format); ``force`` deletes these, and nothing else."""
+_RUN_MARKERS = (POLICY_MANIFEST, POLICY_WEIGHTS, CHECKPOINT_FILE, "metrics.csv", LEGACY_POLICY_FILE,
+                LEGACY_CHECKPOINT_FILE)
 LOCK_FILE = ".lock"
 
 
@@ -376,22 +379,49 @@ class _Auditor:
         return drift
 
 
-def policy_payload(agent: DQNAgent, norm: MinMaxNormalizer, cfg: TwinConfig) -> dict:
-    return {
-        "kind": POLICY_KIND,
-        "obs_names": list(obs_names(cfg)),
-        "hidden": list(cfg.dqn.hidden),
-        "n_actions": n_actions(cfg),
-        "action": cfg.rl.action,
-        "buffer_targets": list(cfg.rl.buffer_targets),
-        "feedback": {"buffer_gain": cfg.feedback.buffer_gain, "ct_filter": cfg.feedback.ct_filter},
-        "action_repeat": cfg.rl.action_repeat,
-        "state_dict": agent.online.state_dict(),
-        "norm_low": torch.from_numpy(norm.low.copy()),
-        "norm_high": torch.from_numpy(norm.high.copy()),
-        "speed_step": cfg.rl.speed_step,
-        "config_toml": config_to_toml(cfg),
-    }
+def checkpoint_files(state: dict) -> tuple[dict, dict]:
+    """A run's state (the nested dict :func:`check_checkpoint` checks) as the JSON metadata and the
+    named tensors of :func:`twin.dqn.checkpoint.save_checkpoint`. Every part that is there is
+    written, and nothing else: a part missing here is missing in the file, for the checks to name."""
+    agent, replay, norm = state.get("agent", {}), state.get("replay", {}), state.get("norm", {})
+    tensors: dict[str, object] = {"torch_rng": state["torch_rng"]} if "torch_rng" in state else {}
+    for net in ("online", "target"):
+        tensors.update({f"agent.{net}.{k}": v for k, v in agent.get(net, {}).items()})
+    for moment in ("adam_m", "adam_v"):
+        tensors.update({f"agent.{moment}.{i}": t for i, t in enumerate(agent.get(moment, []))})
+    tensors.update({f"replay.{k}": replay[k] for k in ("obs", "next_obs", "actions", "rewards") if k in replay})
+    tensors.update({f"norm.{k}": v for k, v in norm.items()})
+    meta = {k: v for k, v in state.items() if k not in ("agent", "replay", "norm", "torch_rng")}
+    meta["agent"] = {k: v for k, v in agent.items() if k not in ("online", "target", "adam_m", "adam_v")}
+    meta["replay"] = {k: v for k, v in replay.items() if k in ("size", "pos")}
+    if "audits" in state:
+        meta["audits"] = {str(k): v for k, v in state["audits"].items()}
+    return meta, tensors
+
+
+def checkpoint_state(meta: dict, tensors: dict) -> dict:
+    """The nested run state of a checkpoint's metadata and tensors (the inverse of
+    :func:`checkpoint_files`); a part missing from the file is missing here, for
+    :func:`check_checkpoint` to name."""
+    state = {k: v for k, v in meta.items() if k not in ("agent", "replay", "format")}
+
+    def part(prefix: str) -> dict:
+        return {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}
+
+    def listed(prefix: str) -> list:
+        found = part(prefix)
+        return [found[str(i)] for i in range(len(found))] if set(found) == {str(i) for i in range(len(found))} \
+            else found
+
+    agent = meta.get("agent") if isinstance(meta.get("agent"), dict) else {}
+    replay = meta.get("replay") if isinstance(meta.get("replay"), dict) else {}
+    state["agent"] = {"online": part("agent.online."), "target": part("agent.target."),
+                      "adam_m": listed("agent.adam_m."), "adam_v": listed("agent.adam_v."), **agent}
+    state["replay"] = {**part("replay."), **replay}
+    state["norm"] = part("norm.")
+    if "torch_rng" in tensors:
+        state["torch_rng"] = tensors["torch_rng"]
+    return state
 
 
 def check_learner(cfg: TwinConfig) -> None:
@@ -452,7 +482,7 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
     ck = None
     episodes = cfg.dqn.episodes if asked is None else asked
     if resume:
-        ck = load_checked(ckpt_path, CHECKPOINT_KIND, "checkpoint")
+        ck = checkpoint_state(*load_checkpoint(ckpt_path))
         planned = check_checkpoint(ck, ckpt_path).dqn.episodes
         _check_resume(ck, cfg, seed, backend_name, ckpt_path)
         if int(ck.get("envs", 1)) != envs:
@@ -465,7 +495,7 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
         if episodes < done:
             raise TwinError(f"the run in {out} has {done} episodes done, more than the {episodes} asked for; "
                             f"resume with --episodes N, N > {done}, to extend it")
-        if episodes == done and (out / POLICY_FILE).is_file():
+        if episodes == done and (out / POLICY_MANIFEST).is_file():
             raise TwinError(f"the run in {out} is finished ({done} episodes); resume with --episodes N, "
                             f"N > {done}, to extend it")
     cfg = dataclasses.replace(cfg, dqn=dataclasses.replace(cfg.dqn, episodes=episodes))
@@ -526,16 +556,13 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
     auditor = _Auditor(cfg, seed, agent, norm) if audit_on else None
 
     def checkpoint(next_episode: int) -> None:
-        save_atomic({
-            "kind": CHECKPOINT_KIND, "episode": next_episode, "seed": seed, "backend": backend_name, "envs": envs,
+        save_checkpoint(ckpt_path, *checkpoint_files({
+            "episode": next_episode, "seed": seed, "backend": backend_name, "envs": envs,
             "config_toml": config_to_toml(cfg),
-            "agent": agent.state(),
-            "replay": {k: (torch.from_numpy(v) if isinstance(v, np.ndarray) else v)
-                       for k, v in replay.state().items()},
-            "norm": {k: torch.from_numpy(v) for k, v in norm.state().items()},
+            "agent": agent.state(), "replay": replay.state(), "norm": norm.state(),
             "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
             "metrics": rows, "audits": audits,
-        }, ckpt_path)
+        }))
 
     # -- the loop -----------------------------------------------------------------
     batch = cfg.dqn.batch_size
@@ -607,7 +634,7 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
                 if stop_after is not None and first - start >= stop_after and not last:
                     break
             else:
-                save_atomic(policy_payload(agent, norm, cfg), out / POLICY_FILE)
+                save_policy(out, *policy_files(agent.online, norm, cfg))
                 training_curves(rows, out / "training.png",
                                 title=f"DQN {list(cfg.dqn.hidden)}, {cfg.rl.reward} reward")
     finally:

@@ -55,7 +55,6 @@ check: about half of ``twin bench``'s checks skip it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
