@@ -37,11 +37,12 @@ def calibrated():
     return CalibratedBackend(load_config(PAPER_CONFIG))  # the paper's case study, no defect at any speed
 
 
-@pytest.fixture(autouse=True)
-def _no_ray_between_tests():
-    """A test that started Ray (a sweep, a study, --seeds) stops it when it ends, so that no
-    test sees another's Ray processes among its children (the render tests check that a
-    killed encoder leaves no child behind, and kill children they find)."""
+@pytest.fixture(scope="session", autouse=True)
+def _one_ray_per_session():
+    """Ray starts once, at the first test that fans out (a few seconds), and stays for the
+    rest of the session; it stops when the session ends. Tests that look for their own
+    child processes (the render tests' encoder) look for those by name, so Ray's processes
+    among the children do not count."""
     yield
     import sys
 
@@ -49,3 +50,13 @@ def _no_ray_between_tests():
         from twin.parallel import shutdown
 
         shutdown()
+
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests marked ``ray`` fan out on Ray: under pytest-xdist (``-n 2 --dist loadgroup``, the
+    default run) they all go to one worker, so that one Ray starts for the session, not one
+    per worker on a two-core machine."""
+    for item in items:
+        if item.get_closest_marker("ray") is not None:
+            item.add_marker(pytest.mark.xdist_group("ray"))

@@ -20,6 +20,7 @@ def _rows(path):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_audits_log_small_drifts_and_change_nothing_else(tmp_path, capfd) -> None:
     audited = load_config(overrides={**SHORT, "rl": {"audit_every": 2}})
     plain = load_config(overrides=SHORT)
@@ -37,6 +38,7 @@ def test_audits_log_small_drifts_and_change_nothing_else(tmp_path, capfd) -> Non
     assert abs(drift["audit_defect_drift"]) <= 0.1
 
 
+@pytest.mark.slow
 def test_a_drift_past_the_tolerance_warns_and_a_resumed_run_keeps_its_audits(tmp_path, capfd) -> None:
     cfg = load_config(overrides={**SHORT, "rl": {"audit_every": 1, "audit_tolerance": 1e-9}})
     run = tmp_path / "run"

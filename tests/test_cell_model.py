@@ -1,7 +1,5 @@
 """The composed scene: loads plainly, is current, and steps cleanly."""
 
-import subprocess
-import sys
 
 import mujoco
 import numpy as np
@@ -22,6 +20,8 @@ from twin.cell.compose import (
 )
 from twin.cell.load import load_cell_model
 from twin.errors import TwinError
+
+from helpers import run_twin
 
 
 def test_cell_xml_loads_with_plain_mujoco_and_has_every_component():
@@ -121,7 +121,7 @@ def test_cli_reports_user_mistakes_in_one_line_without_traceback(tmp_path):
         (["cycle", "--mjcf", str(bad)], "does not compile"),
         (["cycle", "--mjcf", str(tmp_path / "missing.xml")], "not found"),
     ]:
-        proc = subprocess.run([sys.executable, "-m", "twin.cli", *argv], capture_output=True, text=True)
+        proc = run_twin(*argv)
         assert proc.returncode == 2
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("twin: error:") and expected in lines[0], proc.stderr

@@ -3,29 +3,17 @@
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from twin.config import load_config
 from twin.errors import TwinError
 
-REPO = Path(__file__).resolve().parents[1]
+from helpers import REPO, one_line_error, run_twin, spawn_twin
 
 
-def _twin(*argv, env=None, cwd=None):
-    full_env = dict(os.environ, **(env or {}))
-    return subprocess.run([sys.executable, "-m", "twin", *map(str, argv)], capture_output=True, text=True,
-                          env=full_env, cwd=cwd, timeout=120)
-
-
-def _one_line_error(proc, *fragments):
-    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("twin: error: "), proc.stderr
-    for f in fragments:
-        assert f in lines[0], (f, lines[0])
-    assert "Traceback" not in proc.stderr
+_twin = run_twin
+_one_line_error = one_line_error
 
 
 @pytest.mark.parametrize("argv, flag", [
@@ -69,7 +57,7 @@ def test_usage_errors_are_one_line_in_the_twins_form():
 
 
 def test_version_and_python_dash_m():
-    proc = _twin("--version")
+    proc = spawn_twin("--version")
     assert proc.returncode == 0 and proc.stdout.strip().startswith("twin ")
 
 
@@ -137,12 +125,12 @@ def test_a_buffer_larger_than_the_mjcf_fails_at_load_on_both_backends(tmp_path):
 
 @pytest.mark.parametrize("argv", [("simulate", "--days", "1"), ("cycle", "--cycles", "1")])
 def test_only_rendering_needs_gl(argv):
-    proc = _twin(*argv, env={"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"})
+    proc = spawn_twin(*argv, env={"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"})
     assert proc.returncode == 0, proc.stderr
 
 
 def test_rendering_without_its_gl_backend_is_one_line(tmp_path):
-    proc = _twin("render", "--still", "--out", tmp_path / "s.png", env={"MUJOCO_GL": "osmesa"})
+    proc = spawn_twin("render", "--still", "--out", tmp_path / "s.png", env={"MUJOCO_GL": "osmesa"})
     _one_line_error(proc, "MUJOCO_GL='osmesa'", "apt-get install")
 
 
@@ -240,6 +228,7 @@ def test_sigterm_at_any_moment_of_start_up_is_clean(tmp_path, delay_s):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_sigterm_during_a_ray_sweep_stops_it_at_once_and_leaves_no_table(tmp_path):
     """A config with a new slowdown key sweeps for an hour in Ray jobs of minutes each; a
     SIGTERM while the driver waits on them ends the run within seconds (the driver waits in

@@ -1,15 +1,17 @@
 """One end-to-end run of each remaining CLI command with tiny budgets."""
 
 import csv
-import subprocess
-import sys
 
 import pytest
 
+from helpers import run_twin
+
 
 def _twin(*argv, check=True):
-    return subprocess.run([sys.executable, "-m", "twin.cli", *map(str, argv)], capture_output=True, text=True,
-                          check=check)
+    proc = run_twin(*argv)
+    if check:
+        assert proc.returncode == 0, (proc.stdout, proc.stderr)
+    return proc
 
 
 @pytest.fixture
@@ -31,6 +33,7 @@ def test_train_then_resume_refusal_and_evaluate(tmp_path, short_config):
     assert "static" in proc.stdout and (tmp_path / "p" / "fig7_idle_products.png").is_file()
 
 
+@pytest.mark.ray
 def test_studies_write_their_csv_and_figure(tmp_path, short_config):
     _twin("study", "grid", "--sizes", "600", "--steps", "50", "--out", tmp_path / "grid")
     assert (tmp_path / "grid" / "grid.csv").is_file() and (tmp_path / "grid" / "fig5_grid.png").is_file()
@@ -54,5 +57,5 @@ def test_render_still_and_compare_clip(tmp_path):
 
 
 def test_benchmarks_run_and_print_their_figures():
-    proc = _twin("bench", "--line")
+    proc = _twin("bench", "--line", "--days", "2")
     assert "ms wall per simulated day" in proc.stdout

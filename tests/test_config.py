@@ -1,13 +1,13 @@
 """Config: data, not code, and every mistake a clear one-line error."""
 
-import subprocess
-import sys
 
 import pytest
 
 from twin.config import config_to_toml, load_config
 from twin.errors import TwinError
 from twin.motion.routine import MotionParams
+
+from helpers import run_twin
 
 
 def _write(tmp_path, text):
@@ -84,7 +84,6 @@ def test_default_config_matches_the_motion_defaults():
 
 def test_cli_bad_config_is_one_line(tmp_path):
     path = _write(tmp_path, "[line]\nbuffer_capacity = -1\n")
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "simulate", "--config", str(path)],
-                          capture_output=True, text=True)
+    proc = run_twin("simulate", "--config", str(path))
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "line.buffer_capacity must be at least 1" in proc.stderr

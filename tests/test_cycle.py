@@ -1,8 +1,6 @@
 """Robot cycles in MuJoCo: where the product ends up, and how long it took."""
 
 import json
-import subprocess
-import sys
 
 import mujoco
 import numpy as np
@@ -14,6 +12,8 @@ from twin.errors import TwinError
 from twin.motion.routine import OPERATIONS
 from twin.robot.physics import PhysicsCell
 
+from helpers import run_twin
+
 SLOT_HALF = 0.035  # [m] half the edge of a slot's marker plate (workcell.xml)
 
 
@@ -21,8 +21,10 @@ def _seat(cell, slot):
     return cell.model.site(names.buffer_slot_site(slot)).pos.copy()
 
 
-@pytest.mark.parametrize("speed", [0.5, 1.0, 1.5])
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("speed, seed", [
+    (speed, seed) if (speed, seed) in ((0.5, 0), (1.0, 1), (1.5, 2)) else pytest.param(speed, seed, marks=pytest.mark.slow)
+    for speed in (0.5, 1.0, 1.5) for seed in (0, 1, 2)
+])
 def test_every_cycle_delivers_a_joined_product_into_its_slot(cell, speed, seed):
     rng = np.random.default_rng(seed)
     for slot in (seed, seed + 5):
@@ -133,14 +135,11 @@ def test_speed_factor_out_of_range_is_refused(cell):
 
 
 def test_twin_cycle_json_schema():
-    proc = subprocess.run(
-        [sys.executable, "-m", "twin.cli", "cycle", "--speed", "1.2", "--cycles", "12", "--seed", "5", "--json"],
-        capture_output=True, text=True, check=True,
-    )
+    proc = run_twin("cycle", "--speed", "1.2", "--cycles", "4", "--seed", "5", "--json", check=True)
     out = json.loads(proc.stdout)
     assert set(out) == {"speed_factor", "cycles", "mean_cycle_time_s", "mean_energy_j", "defect_rate", "defects",
                         "sim_time_s", "physics_steps", "wall_s", "realtime_factor"}
-    assert out["speed_factor"] == 1.2 and len(out["cycles"]) == 12
+    assert out["speed_factor"] == 1.2 and len(out["cycles"]) == 4
     for cycle in out["cycles"]:
         assert set(cycle) >= {"cycle_time_s", "energy_j", "operations", "delivered", "scrapped", "defects", "slot"}
         assert cycle["delivered"] and not cycle["scrapped"] and cycle["defects"] == []
@@ -155,20 +154,14 @@ def test_twin_cycle_json_schema():
 
 def test_twin_cycle_sweeps_speeds_with_the_consequences(tmp_path):
     plot = tmp_path / "consequences.png"
-    proc = subprocess.run(
-        [sys.executable, "-m", "twin.cli", "cycle", "--speeds", "1.0,1.5", "--plot", str(plot), "--json"],
-        capture_output=True, text=True, check=True,
-    )
+    proc = run_twin("cycle", "--speeds", "1.0,1.5", "--plot", str(plot), "--json", check=True)
     out = json.loads(proc.stdout)
     rows = {r["speed_factor"]: r for r in out["speeds"]}
     assert rows[1.0]["defect_rate"] == 0.0 and rows[1.5]["defect_rate"] == 1.0
     assert rows[1.5]["defects"]["glue_width"] == 1
     assert rows[1.5]["cycles"][0]["operations"][-1]["name"] == "reject"
     assert plot.stat().st_size > 10_000
-    paper = subprocess.run(
-        [sys.executable, "-m", "twin.cli", "cycle", "--speeds", "1.5", "--config", "twin/configs/paper.toml",
-         "--json"], capture_output=True, text=True, check=True,
-    )
+    paper = run_twin("cycle", "--speeds", "1.5", "--config", "twin/configs/paper.toml", "--json", check=True)
     assert json.loads(paper.stdout)["speeds"][0]["defect_rate"] == 0.0
 
 

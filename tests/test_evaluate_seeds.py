@@ -12,6 +12,8 @@ from twin.config import PAPER_CONFIG, load_config
 from twin.errors import TwinError
 from twin.experiments.evaluate import SEED_METRICS, evaluate_seeds, mean_ci95
 
+from helpers import run_twin
+
 
 def test_mean_ci95_is_students_t_interval() -> None:
     r = mean_ci95([1.0, 2.0, 3.0])
@@ -19,6 +21,8 @@ def test_mean_ci95_is_students_t_interval() -> None:
     assert mean_ci95([5.0]) == {"mean": 5.0, "ci95": 0.0, "values": [5.0]}
 
 
+@pytest.mark.ray
+@pytest.mark.slow
 def test_seeds_on_ray_equal_a_serial_run_and_the_line_run_by_hand() -> None:
     from twin.control.registry import make_controller
     from twin.line import Line
@@ -64,18 +68,14 @@ def test_bad_seed_evaluations_are_refused() -> None:
         evaluate_seeds(cfg, "calibrated", ["static"], seeds=0, weeks=1, progress=False)
 
 
+@pytest.mark.ray
 def test_the_cli_prints_the_seed_evaluation_as_json(tmp_path) -> None:
-    import subprocess
-    import sys
 
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "evaluate", "--config", str(PAPER_CONFIG), "--policy",
-                           "static,feedback", "--seeds", "2", "--weeks", "1", "--json", "--plots",
-                           str(tmp_path / "plots")], capture_output=True, text=True, check=True)
+    proc = run_twin("evaluate", "--config", str(PAPER_CONFIG), "--policy", "static,feedback", "--seeds", "2", "--weeks", "1", "--json", "--plots", str(tmp_path / "plots"), check=True)
     result = json.loads(proc.stdout)
     assert set(result["policies"]) == {"static", "feedback"}
     assert set(result["policies"]["static"]["cost_per_good_product"]) == {"mean", "ci95", "values"}
     assert (tmp_path / "plots" / "pareto.png").stat().st_size > 1000
     assert (tmp_path / "plots" / "day_sf_buffer.png").stat().st_size > 1000
-    bad = subprocess.run([sys.executable, "-m", "twin.cli", "evaluate", "--policy", "static,,feedback", "--seeds",
-                          "2"], capture_output=True, text=True)
+    bad = run_twin("evaluate", "--policy", "static,,feedback", "--seeds", "2")
     assert bad.returncode == 2 and "must be policies separated by commas" in bad.stderr

@@ -1,8 +1,6 @@
 """The line's event logic: whole traces, invariants, idle accounting, backends."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -11,6 +9,8 @@ from twin.config import PAPER_CONFIG, load_config
 from twin.control import FeedbackController, StaticController
 from twin.line import Line, line_report
 from twin.robot.backends import CalibratedBackend, Phase, PhysicsBackend
+
+from helpers import run_twin
 
 
 class FixedBackend:
@@ -185,11 +185,13 @@ def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return centre - half, centre + half
 
 
+@pytest.mark.slow
 def test_calibrated_agrees_with_physics_over_one_shift(calibrated):
     """Same SF sequence and seed; a 30-minute shift keeps the physics run short."""
     _assert_calibrated_agrees_with_physics(load_config(overrides={"line": {"shift_hours": 0.5}}), calibrated)
 
 
+@pytest.mark.slow
 def test_physics_buffer_matches_the_line(calibrated):
     cfg = load_config(PAPER_CONFIG, overrides={"line": {"shift_hours": 0.1},
                                                "operators": [{"id": k, "base_ct_s": 70.0} for k in (1, 2, 3)]})
@@ -207,11 +209,7 @@ def test_physics_buffer_matches_the_line(calibrated):
 
 def test_simulate_json_and_trace_agree(tmp_path):
     trace = tmp_path / "trace.csv"
-    proc = subprocess.run(
-        [sys.executable, "-m", "twin.cli", "simulate", "--policy", "feedback", "--days", "6",
-         "--start-weekday", "thu", "--trace", str(trace), "--json"],
-        capture_output=True, text=True, check=True,
-    )
+    proc = run_twin("simulate", "--policy", "feedback", "--days", "6", "--start-weekday", "thu", "--trace", str(trace), "--json", check=True)
     out = json.loads(proc.stdout)
     assert set(out) == {"policy", "backend", "days", "totals", "wall_s"}
     assert [d["weekday"] for d in out["days"]] == ["thu", "fri", "mon", "tue", "wed", "thu"]

@@ -38,6 +38,8 @@ def _where(x: int) -> tuple[int, str, int]:
     return x, os.environ.get("MUJOCO_GL", ""), os.getpid()
 
 
+@pytest.mark.ray
+@pytest.mark.slow
 def test_a_small_physics_sweep_on_two_ray_workers_equals_the_serial_sweep() -> None:
     from twin.robot.table import COLUMNS, CycleTable
 
@@ -51,6 +53,7 @@ def test_a_small_physics_sweep_on_two_ray_workers_equals_the_serial_sweep() -> N
     assert (np.diff(fanned.columns["pre_s"].mean(axis=1)) < 0).all()
 
 
+@pytest.mark.ray
 def test_results_come_back_in_the_jobs_order_from_workers_with_mujoco_gl_set() -> None:
     results = list(map_jobs(_where, list(range(12)), workers=2))
     assert [r[0] for r in results] == list(range(12))
@@ -58,12 +61,14 @@ def test_results_come_back_in_the_jobs_order_from_workers_with_mujoco_gl_set() -
     assert os.getpid() not in {r[2] for r in results}
 
 
+@pytest.mark.ray
 def test_a_worker_that_dies_is_retried(tmp_path: Path) -> None:
     marker = str(tmp_path / "died")
     assert list(map_jobs(_die_once, [(marker, 3), (marker, 4)], workers=2)) == [9, 16]
     assert Path(marker).read_text(encoding="utf-8") == "died"  # a worker really died
 
 
+@pytest.mark.ray
 def test_a_job_that_raises_stops_the_map_with_its_own_one_line_error() -> None:
     with pytest.raises(TwinError, match="^job 2 is bad$"):
         list(map_jobs(_fails_on_two, [0, 1, 2, 3], workers=2))
@@ -77,6 +82,8 @@ def test_bad_worker_counts_and_addresses_are_refused() -> None:
     use_cluster(None)
 
 
+@pytest.mark.ray
+@pytest.mark.slow
 def test_train_seeds_writes_one_run_per_seed_equal_to_a_serial_run_and_a_summary(tmp_path: Path) -> None:
     from twin.config import PAPER_CONFIG, load_config
     from twin.experiments.multiseed import SUMMARY_HEADER, train_seeds

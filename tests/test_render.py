@@ -1,8 +1,6 @@
 """Offscreen stills and episode videos."""
 
 import os
-import subprocess
-import sys
 
 import imageio_ffmpeg
 import mujoco
@@ -15,6 +13,8 @@ from twin.render.episode import record, render_video
 from twin.render.hud import HudState, draw_hud
 from twin.render.renderer import STILL, OffscreenRenderer, project
 from twin.robot.physics import PhysicsCell
+
+from helpers import spawn_twin
 
 
 def _robot_body_ids(model):
@@ -103,8 +103,7 @@ def test_hud_text_changes_with_the_state():
 
 def test_a_missing_gl_stack_gives_a_clear_error(tmp_path):
     env = dict(os.environ, MUJOCO_GL="egl", __EGL_VENDOR_LIBRARY_FILENAMES=str(tmp_path / "none.json"))
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "render", "--still", "--out", str(tmp_path / "x.png")],
-                          capture_output=True, text=True, env=env)
+    proc = spawn_twin("render", "--still", "--out", str(tmp_path / "x.png"), env=env)
     assert proc.returncode == 2
     assert "twin: error:" in proc.stderr and "OpenGL" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "x.png").exists()

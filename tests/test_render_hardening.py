@@ -56,14 +56,17 @@ DRIVER = textwrap.dedent("""
 
 
 def _children(pid: int) -> dict[int, str]:
-    """{pid: state letter} of the processes whose parent is ``pid``."""
+    """{pid: state letter} of the encoders (ffmpeg processes) whose parent is ``pid``; other
+    children (the session's Ray) do not count."""
     out = {}
     for d in filter(str.isdigit, os.listdir("/proc")):
         try:
-            fields = Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()
+            text = Path(f"/proc/{d}/stat").read_text()
         except OSError:
             continue
-        if int(fields[1]) == pid:
+        comm, rest = text.split("(", 1)[1].rsplit(")", 1)
+        fields = rest.split()
+        if int(fields[1]) == pid and comm.startswith("ffmpeg"):
             out[int(d)] = fields[0]
     return out
 

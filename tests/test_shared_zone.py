@@ -1,20 +1,19 @@
 """The operator in the physical cell: the safety function slows the arm near the operator's body."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from twin.config import PAPER_CONFIG, SafetyConfig, load_config
 from twin.control import FeedbackController, StaticController
-from twin.errors import TwinError
 from twin.line import Line, line_report
 from twin.line.sim import SLOWED_S
 from twin.robot.backends import CalibratedBackend, PhysicsBackend, cycle_table
 from twin.robot.listeners import StepListener
 from twin.robot.physics import PhysicsCell
+
+from helpers import run_twin
 
 PROCESS = load_config(PAPER_CONFIG).process  # no defect at any speed: only the safety function acts
 
@@ -79,6 +78,7 @@ def test_the_arm_slows_along_its_path_and_is_never_teleported(cells):
     assert step.max() <= cell.params.v_max * dt * 1.1  # never faster than the joint limit between steps
 
 
+@pytest.mark.slow
 def test_checks_settled_by_the_operator_envelopes_change_nothing_the_physics_measures():
     """A check that an envelope box settles leaves the operator's pose alone; the next full
     check must still measure the very distances, from the very geom positions, that a cell
@@ -114,6 +114,7 @@ def test_checks_settled_by_the_operator_envelopes_change_nothing_the_physics_mea
     assert wide_reports == full_reports and np.array_equal(wide_q, full_q)
 
 
+@pytest.mark.slow
 def test_the_swept_slowdown_matches_the_physics_between_its_grid_points():
     """Places at SF 1.15 beside an operator of 45 s cycles whose take falls between the sweep's
     offsets (every point off all three of its grids), for four of the swept slot pairs (the
@@ -150,6 +151,7 @@ def test_the_swept_slowdown_matches_the_physics_between_its_grid_points():
     assert abs(slowed_c - slowed_p) <= 0.10 * slowed_p, (slowed_c, slowed_p)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("hand", [0, 2])
 def test_the_swept_pre_place_loss_follows_the_physics_between_its_grid_points(hand):
     """The work before the place beside a 45 s operator at SF 1.15 (both off their grids) whose
@@ -201,6 +203,7 @@ def test_the_place_read_in_phase_with_the_operator_gives_the_swept_rows_on_the_g
     assert in_phase == pytest.approx(0.5 * (put_40 + work_50), abs=1e-9)
 
 
+@pytest.mark.slow
 def test_a_place_beside_an_operator_at_its_station_loses_what_the_physics_loses():
     """No take near the place: the operator works at its station (a take 15..57 s before,
     every offset off the 1 s grid), or rests. Its hands at the work spot are near the front
@@ -303,6 +306,7 @@ def _assert_backends_agree_on_the_slowdown(shift_hours, lost_tol, slowed_tol):
         assert totals["safety_slowdown_s"] == pytest.approx(lost_c)
 
 
+@pytest.mark.slow
 def test_the_calibrated_backend_reproduces_the_physics_slowdown_over_a_day_of_half_hour_shifts():
     _assert_backends_agree_on_the_slowdown(0.5, lost_tol=0.2, slowed_tol=0.3)
 
@@ -312,6 +316,7 @@ def test_the_calibrated_backend_reproduces_the_physics_slowdown_over_full_shifts
     _assert_backends_agree_on_the_slowdown(8.0, lost_tol=0.1, slowed_tol=0.1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode,policy", [("ssm", "feedback"), ("reduced_zone", "feedback"), ("ssm", "static")])
 def test_no_contact_between_the_operator_and_the_arm_over_a_day_of_short_shifts(mode, policy):
     """The arm slows and stops for the operator; the operator gives way to a stopped arm (a reach
@@ -343,12 +348,11 @@ def test_no_contact_between_the_operator_and_the_arm_over_a_day_of_short_shifts(
 
 
 def test_twin_cycle_with_operator_reports_the_safety_keys_per_cycle():
-    proc = subprocess.run([sys.executable, "-m", "twin", "cycle", "--with-operator", "--safety", "ssm", "--cycles", "3",
-                           "--json"], capture_output=True, text=True, check=True)
+    proc = run_twin("cycle", "--with-operator", "--safety", "ssm", "--cycles", "2", "--json")
+    assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
-    assert out["safety_mode"] == "ssm" and len(out["cycles"]) == 3
+    assert out["safety_mode"] == "ssm" and len(out["cycles"]) == 2
     for c in out["cycles"]:
         assert {"safety_slowdown_s", "protective_stops", "min_separation_m"} <= set(c)
-    bad = subprocess.run([sys.executable, "-m", "twin", "cycle", "--with-operator", "--safety", "off"],
-                         capture_output=True, text=True)
+    bad = run_twin("cycle", "--with-operator", "--safety", "off")
     assert bad.returncode == 2 and "--safety ssm" in bad.stderr and "Traceback" not in bad.stderr

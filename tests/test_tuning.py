@@ -12,6 +12,7 @@ from twin.control.registry import make_controller
 from twin.errors import TwinError
 
 
+@pytest.mark.ray
 def test_tuning_picks_the_cheapest_point_and_the_folder_is_a_controller(tmp_path, monkeypatch) -> None:
     from twin.robot.backends import cycle_table
 

@@ -2,9 +2,7 @@
 
 import dataclasses
 import json
-import subprocess
 from pathlib import Path
-import sys
 from datetime import datetime, timedelta
 
 import numpy as np
@@ -20,6 +18,8 @@ from twin.validate import parse_station_map, robot_time_model
 from twin.validate.calibrate import calibrate
 from twin.validate.compare import conditions, validate
 from twin.validate.logs import read_log
+
+from helpers import run_twin
 
 
 ROBOT_ALONE = Path(__file__).parent / "configs" / "robot_alone.toml"
@@ -150,6 +150,7 @@ def test_completions_log_from_the_twin_validates_and_counts_stoppages(tmp_path, 
     assert "conditions" in result["fallbacks"][0]
 
 
+@pytest.mark.slow
 def test_calibration_recovers_a_physically_slower_robot_within_1_percent(tmp_path, calibrated):
     true_scale = MotionParams().time_scale * 1.06
     paper = load_config(PAPER_CONFIG)
@@ -181,8 +182,7 @@ def test_calibrating_on_a_biased_log_makes_it_validate(tmp_path, calibrated):
     path = _write_cycles(tmp_path / "real.csv", _slow_robot(rows, 1.06))
     assert not _run(path, cfg)["pass"]
     out = tmp_path / "fitted.toml"
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "calibrate", "--config", str(ROBOT_ALONE), "--log", str(path), "--out", str(out)],
-                          capture_output=True, text=True, check=True)
+    proc = run_twin("calibrate", "--config", str(ROBOT_ALONE), "--log", str(path), "--out", str(out), check=True)
     assert "robot.time_scale" in proc.stdout and "+-" in proc.stdout
     fitted = load_config(out)
     assert fitted.operator(2).base_ct_s == pytest.approx(50.0, rel=0.01)
@@ -217,8 +217,7 @@ def test_bad_logs_give_messages_naming_the_line_and_column(tmp_path, text, messa
 def test_a_station_that_never_appears_is_reported(tmp_path, calibrated):
     cfg, rows = _twin_rows(calibrated, days=1)
     path = _write_cycles(tmp_path / "log.csv", rows)
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--config", str(ROBOT_ALONE), "--log", str(path),
-                           "--station-map", "robot=cell1,human=human"], capture_output=True, text=True)
+    proc = run_twin("validate", "--config", str(ROBOT_ALONE), "--log", str(path), "--station-map", "robot=cell1,human=human")
     assert proc.returncode == 2 and "no cycles for station 'cell1'" in proc.stderr
     assert proc.stderr.count("\n") == 1
 
@@ -226,8 +225,7 @@ def test_a_station_that_never_appears_is_reported(tmp_path, calibrated):
 def test_validate_json_schema_and_plots(tmp_path, calibrated):
     cfg, rows = _twin_rows(calibrated, days=1)
     path = _write_cycles(tmp_path / "log.csv", rows)
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--config", str(ROBOT_ALONE), "--log", str(path), "--json",
-                           "--plots", str(tmp_path / "plots")], capture_output=True, text=True, check=True)
+    proc = run_twin("validate", "--config", str(ROBOT_ALONE), "--log", str(path), "--json", "--plots", str(tmp_path / "plots"), check=True)
     out = json.loads(proc.stdout)
     assert {"stations", "takt", "pass"} <= set(out)
     for s in out["stations"].values():

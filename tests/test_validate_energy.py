@@ -4,9 +4,7 @@ on logs the twin itself made under known standby power and drive efficiency."""
 import csv
 import dataclasses
 import json
-import subprocess
 from pathlib import Path
-import sys
 
 import numpy as np
 import pytest
@@ -21,6 +19,8 @@ from twin.validate import parse_station_map, robot_time_model
 from twin.validate.calibrate import calibrate
 from twin.validate.compare import conditions, validate
 from twin.validate.logs import read_log
+
+from helpers import run_twin
 
 
 ROBOT_ALONE = Path(__file__).parent / "configs" / "robot_alone.toml"
@@ -152,8 +152,7 @@ def test_rows_without_a_reading_and_readings_of_other_stations_are_counted(tmp_p
     e = result["energy"]
     assert e["robot_rows_without_energy"] == 50 and e["compared"] == e["robot_rows"] - 50
     assert e["stations"]["robot"]["n"] == e["compared"] and e["readings_of_other_stations"] == 1
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--config", str(ROBOT_ALONE), "--log", str(path)], capture_output=True,
-                          text=True)
+    proc = run_twin("validate", "--config", str(ROBOT_ALONE), "--log", str(path))
     assert f"{e['compared']} of {e['robot_rows']} robot rows compared, 50 without a reading" in proc.stdout
     assert "1 readings of other stations not compared" in proc.stdout
     _, fits, notes = _calibrate(path, _cfg())
@@ -168,8 +167,7 @@ def test_calibrate_recovers_standby_power_and_drive_efficiency_and_the_fitted_co
                                                                                                 calibrated):
     path = _as_wh(*_metered_trace(tmp_path, calibrated)[:1], tmp_path / "meter.csv")
     out = tmp_path / "fitted.toml"
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "calibrate", "--config", str(ROBOT_ALONE), "--log", str(path), "--out", str(out)],
-                          capture_output=True, text=True, check=True)
+    proc = run_twin("calibrate", "--config", str(ROBOT_ALONE), "--log", str(path), "--out", str(out), check=True)
     assert "energy.standby_w" in proc.stdout and "energy.drive_efficiency" in proc.stdout
     fitted = load_config(out)
     assert fitted.energy.standby_w == pytest.approx(TRUE_STANDBY_W, rel=0.01)
@@ -178,8 +176,7 @@ def test_calibrate_recovers_standby_power_and_drive_efficiency_and_the_fitted_co
     eta = fits["energy.drive_efficiency"]
     assert 0 < eta.stderr < 0.02 and abs(eta.value - TRUE_EFFICIENCY) < 3 * eta.stderr + 1e-3
     assert 0 < fits["energy.standby_w"].stderr < 0.1
-    result = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--log", str(path), "--config", str(out),
-                             "--json", "--plots", str(tmp_path / "plots")], capture_output=True, text=True)
+    result = run_twin("validate", "--log", str(path), "--config", str(out), "--json", "--plots", str(tmp_path / "plots"))
     out_json = json.loads(result.stdout)
     assert result.returncode == 0 and out_json["pass"]
     assert abs(out_json["energy"]["stations"]["robot"]["bias_pct"]) < 0.2
@@ -208,8 +205,7 @@ def test_a_fit_outside_the_config_bounds_is_refused_in_one_line(tmp_path, calibr
         _calibrate(path, _cfg())
     assert "\n" not in str(info.value) and "leave it out to calibrate the rest" in str(info.value)
     out = tmp_path / "fitted.toml"
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "calibrate", "--config", str(ROBOT_ALONE), "--log", str(path), "--out", str(out)],
-                          capture_output=True, text=True)
+    proc = run_twin("calibrate", "--config", str(ROBOT_ALONE), "--log", str(path), "--out", str(out))
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "outside the config's bounds" in proc.stderr
     assert not out.exists()
 
@@ -262,8 +258,7 @@ def test_bad_energy_cells_give_one_line_errors_naming_the_line_and_column(tmp_pa
 def test_a_bad_energy_cell_fails_validate_with_exit_2_and_one_line(tmp_path):
     path = tmp_path / "bad.csv"
     path.write_text(HEAD + "human,50,90,\nrobot,50,100,-1\n")
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--config", str(ROBOT_ALONE), "--log", str(path)], capture_output=True,
-                          text=True)
+    proc = run_twin("validate", "--config", str(ROBOT_ALONE), "--log", str(path))
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1
     assert proc.stderr.startswith("twin: error: log ") and "line 4, column energy_wh: -1 is negative" in proc.stderr
 

@@ -27,6 +27,8 @@ from twin.validate.calibrate import Fit, calibrate
 from twin.validate.compare import conditions, ks_distance, replay_human, validate
 from twin.validate.logs import MAX_LOG_SPAN_S, read_log, stoppage_threshold
 
+from helpers import run_twin
+
 
 ROBOT_ALONE = Path(__file__).parent / "configs" / "robot_alone.toml"
 """The validation tests' line: the robot alone, without the safety function (their logs
@@ -113,8 +115,7 @@ def test_bad_numbers_and_times_give_one_line_errors_naming_line_and_column(tmp_p
 def test_a_nan_timestamp_fails_at_once_instead_of_simulating_forever(tmp_path):
     # Today's bug: the span became NaN and the line simulation never ended.
     path = _write(tmp_path, "station,timestamp\nrobot,10\nrobot,nan\nhuman,30\nhuman,80\n")
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--config", str(ROBOT_ALONE), "--log", str(path)], capture_output=True,
-                          text=True, timeout=120, check=False)
+    proc = run_twin("validate", "--config", str(ROBOT_ALONE), "--log", str(path))
     assert proc.returncode == 2
     assert proc.stderr.startswith("twin: error: log ") and "line 3, column timestamp" in proc.stderr
     assert proc.stderr.count("\n") == 1
@@ -590,8 +591,7 @@ def test_weekday_and_shift_cells_must_agree_with_an_iso_timestamp(tmp_path, text
 def test_a_contradicting_cell_fails_validate_and_calibrate_with_exit_2(tmp_path):
     path = _write(tmp_path, COLUMNS_ISO.format(row="human,2026-03-02T06:02:30,2026-03-02T06:03:14,1,fri,am"))
     for command in (["validate"], ["calibrate", "--out", str(tmp_path / "f.toml")]):
-        proc = subprocess.run([sys.executable, "-m", "twin.cli", *command, "--config", str(ROBOT_ALONE), "--log", str(path)], capture_output=True,
-                              text=True, timeout=120, check=False)
+        proc = run_twin(*command, "--config", str(ROBOT_ALONE), "--log", str(path))
         assert proc.returncode == 2, proc.stderr
         assert proc.stderr.startswith("twin: error: log ") and proc.stderr.count("\n") == 1
         assert "line 5, column weekday: 'fri' but the timestamp 2026-03-02T06:02:30 is a Monday" in proc.stderr
@@ -677,8 +677,7 @@ def test_a_break_threshold_that_drops_every_gap_is_named(tmp_path):
     cfg = _cfg()
     _one_line_error(lambda: calibrate(log, cfg, conditions(log, cfg), None, parse_station_map(None), 1.0,
                                       progress=False), "all 4 of its completion gaps .* --break-threshold 10 s")
-    proc = subprocess.run([sys.executable, "-m", "twin.cli", "validate", "--config", str(ROBOT_ALONE), "--log", str(path), "--break-threshold",
-                           "10"], capture_output=True, text=True, timeout=120, check=False)
+    proc = run_twin("validate", "--config", str(ROBOT_ALONE), "--log", str(path), "--break-threshold", "10")
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "--break-threshold 10 s" in proc.stderr
     # A station missing for another reason still blames the map, listing the stations there are.
     _one_line_error(lambda: validate(read_log(path, progress=False), cfg, None, None,
