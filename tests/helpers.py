@@ -108,7 +108,7 @@ def resave_policy(src: Path, dst: Path, manifest: dict | None = None, tensors: d
 def read_run_state(run: Path) -> dict:
     """The nested state of the checkpoint of the run in ``run``."""
     from twin.dqn.checkpoint import CHECKPOINT_FILE, load_checkpoint
-    from twin.experiments.train import checkpoint_state
+    from twin.experiments.runs import checkpoint_state
 
     return checkpoint_state(*load_checkpoint(Path(run) / CHECKPOINT_FILE))
 
@@ -116,6 +116,6 @@ def read_run_state(run: Path) -> dict:
 def write_run_state(run: Path, state: dict) -> None:
     """Write ``state`` as the run's checkpoint, sealed anew."""
     from twin.dqn.checkpoint import CHECKPOINT_FILE, save_checkpoint
-    from twin.experiments.train import checkpoint_files
+    from twin.experiments.runs import checkpoint_files
 
     save_checkpoint(Path(run) / CHECKPOINT_FILE, *checkpoint_files(state))

@@ -193,7 +193,7 @@ def test_a_feedback_told_the_breaks_empties_the_buffer_before_them(calibrated):
 
 @pytest.mark.ray
 def test_tune_feedback_breaks_searches_the_schedule_keys(tmp_path, monkeypatch):
-    from twin.control import tuning
+    from twin.experiments import tuning
 
     monkeypatch.setitem(tuning.GRIDS, "feedback-breaks", {"buffer_target": (9.0,), "break_target": (0.0,),
                                                           "break_lead_min": (0.0, 20.0), "buffer_gain": (0.3,),

@@ -20,7 +20,7 @@ from twin.cell.compose import CELL_XML
 from twin.cell.load import MAX_TIMESTEP_S, load_cell_model
 from twin.errors import TwinError
 from twin.motion.profile import MAX_MOVE_S, JointPath, duration, sample
-from twin.render.episode import PREROLL_RATE, _preroll_notice, check_clip
+from twin.render.record import PREROLL_RATE, _preroll_notice, check_clip
 
 ROOT = Path(__file__).resolve().parents[1]
 OPTION = '<option timestep="0.0025" integrator="implicitfast">'

@@ -163,7 +163,7 @@ def test_a_scrapped_cycle_reports_its_fault_to_listeners_and_the_tolerances_are_
 
 
 def test_the_frame_clock_keeps_frames_across_steps_and_waits():
-    from twin.render.episode import FrameClock
+    from twin.render.record import FrameClock
 
     data = SimpleNamespace(time=0.0, qpos=np.zeros(3))
     cell = SimpleNamespace(data=data)
@@ -272,7 +272,7 @@ def test_one_function_attaches_arm_and_gripper_for_the_cell_and_the_ik():
 
 
 def test_the_bench_trace_replays_the_twins_steps(cell):
-    from twin.bench import StepTrace, _replay
+    from twin.bench.cell import StepTrace, _replay
 
     trace = StepTrace()
     cell.add_listener(trace)

@@ -9,7 +9,8 @@ import pytest
 
 from twin.cell import names
 from twin.config import load_config
-from twin.render.episode import record, render_video
+from twin.render.composite import render_video
+from twin.render.record import record
 from twin.render.hud import HudState, draw_hud
 from twin.render.renderer import STILL, OffscreenRenderer, project
 from twin.robot.physics import PhysicsCell

@@ -16,7 +16,8 @@ from twin.render.bead import (
     bead_runs,
     draw_bead,
 )
-from twin.render.episode import FrameClock, record, render_video
+from twin.render.composite import render_video
+from twin.render.record import FrameClock, record
 from twin.render.hud import HudState, defects_text, draw_hud, energy_text, hud_lines
 from twin.render.renderer import VIDEO, OffscreenRenderer, project
 from twin.robot.physics import PhysicsCell

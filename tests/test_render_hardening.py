@@ -23,7 +23,8 @@ from twin import progress
 from twin.config import load_config
 from twin.errors import TwinError
 from twin.io import Terminated
-from twin.render.episode import record, render_video
+from twin.render.composite import render_video
+from twin.render.record import record
 from twin.render.renderer import check_camera, save_png
 from twin.render.video import Mp4Writer
 

@@ -15,7 +15,8 @@ from twin.errors import TwinError
 from twin.human.calendar import Calendar
 from twin.human.motion import OperatorMotion
 from twin.line.sim import Line
-from twin.render.episode import record, render_video
+from twin.render.composite import render_video
+from twin.render.record import record
 from twin.render.hud import hud_lines
 from twin.render.renderer import (
     STILL,

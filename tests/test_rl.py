@@ -10,7 +10,7 @@ import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
 
-import twin  # noqa: F401  (registers twin/WorkCell-v0)
+import twin.env  # noqa: F401  (registers twin/WorkCell-v0)
 from twin.config import load_config
 from twin.errors import TwinError
 from twin.dqn.agent import DQNAgent

@@ -20,7 +20,7 @@ import pytest
 import torch
 from dm_env import test_utils as dm_env_test_utils
 
-import twin  # noqa: F401  (registers twin/WorkCell-v0)
+import twin.env  # noqa: F401  (registers twin/WorkCell-v0)
 import twin.progress
 from twin.config import load_config
 from twin.errors import TwinError

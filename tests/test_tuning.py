@@ -7,7 +7,7 @@ import csv
 import pytest
 
 from twin.config import PAPER_CONFIG, REALISTIC_CONFIG, load_config
-from twin.control import tuning
+from twin.experiments import tuning
 from twin.control.registry import make_controller
 from twin.errors import TwinError
 

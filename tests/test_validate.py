@@ -16,7 +16,8 @@ from twin.motion.routine import MotionParams
 from twin.robot.physics import PhysicsCell
 from twin.validate import parse_station_map, robot_time_model
 from twin.validate.calibrate import calibrate
-from twin.validate.compare import conditions, validate
+from twin.validate.compare import validate
+from twin.validate.replay import conditions
 from twin.validate.logs import read_log
 
 from helpers import run_twin

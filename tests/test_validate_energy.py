@@ -17,7 +17,8 @@ from twin.line.sim import write_trace
 from twin.robot.backends import CalibratedBackend
 from twin.validate import parse_station_map, robot_time_model
 from twin.validate.calibrate import calibrate
-from twin.validate.compare import conditions, validate
+from twin.validate.compare import validate
+from twin.validate.replay import conditions
 from twin.validate.logs import read_log
 
 from helpers import run_twin

@@ -22,9 +22,11 @@ from twin.human.station import HumanStation
 from twin.line import Line
 from twin.line.sim import write_trace
 from twin.motion.routine import MotionParams
-from twin.validate import compare, logs, parse_station_map, robot_time_model
+from twin.validate import compare, logs, parse_station_map, replay, robot_time_model
 from twin.validate.calibrate import Fit, calibrate
-from twin.validate.compare import conditions, ks_distance, replay_human, validate
+from twin.validate.compare import validate
+from twin.validate.replay import conditions, replay_human
+from twin.validate.stats import ks_distance
 from twin.validate.logs import MAX_LOG_SPAN_S, read_log, stoppage_threshold
 
 from helpers import run_twin
@@ -222,7 +224,7 @@ _READ_SCRIPT = """
 import json, sys, time
 from twin.config import load_config
 from twin.validate.logs import read_log
-from twin.validate.compare import conditions
+from twin.validate.replay import conditions
 assert time.tzname != ("UTC", "UTC") or sys.argv[2] == "UTC", time.tzname
 cfg = load_config(overrides={"safety": {"mode": "off"}})
 log = read_log(sys.argv[1], progress=False)
@@ -466,10 +468,10 @@ def test_reading_and_validating_a_large_log_show_progress(monkeypatch, tmp_path,
     path, _ = _trace(tmp_path, calibrated, cfg, days=1)
     rec = _Recorder()
     monkeypatch.setattr(logs, "bar", rec)
-    monkeypatch.setattr(compare, "bar", rec)
+    monkeypatch.setattr(replay, "bar", rec)
     monkeypatch.setattr(logs, "LARGE_LOG_ROWS", 500)
     monkeypatch.setattr(logs, "_PROGRESS_EVERY", 250)
-    monkeypatch.setattr(compare, "LARGE_LOG_ROWS", 500)
+    monkeypatch.setattr(replay, "LARGE_LOG_ROWS", 500)
     log = read_log(path)
     assert rec.calls and rec.calls[0][:3] == ("reading trace.csv", "rows", True) and rec.updates > 0
     n = int(log.rows_of("robot").sum() + log.rows_of("human").sum())

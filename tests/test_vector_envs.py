@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-import twin  # noqa: F401  (registers twin/WorkCell-v0)
+import twin.env  # noqa: F401  (registers twin/WorkCell-v0)
 from twin.config import load_config
 from twin.errors import TwinError
 from twin.experiments.train import METRICS_HEADER, train
@@ -19,8 +19,8 @@ SHORT = {"line": {"shift_hours": 0.25}, "dqn": {"episodes": 4, "checkpoint_every
 
 
 def _physics_env(seed: int):
-    # "twin:" makes gymnasium import twin (which registers the id) in a fresh worker process
-    return lambda: gymnasium.make("twin:twin/WorkCell-v0", backend="physics", seed=seed)
+    # "twin.env:" makes gymnasium import twin.env (which registers the id) in a fresh worker process
+    return lambda: gymnasium.make("twin.env:twin/WorkCell-v0", backend="physics", seed=seed)
 
 
 def _one_env_trace(seed: int, actions: list[int]) -> list[np.ndarray]:

@@ -15,6 +15,7 @@ before any work starts, with a one-line :class:`TwinError` naming the flag.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import os
 import secrets
 import signal
@@ -34,6 +35,9 @@ __all__ = [
     "check_output_file",
     "check_output_dir",
     "cache_dir",
+    "LOCK_FILE",
+    "FolderLock",
+    "output_folder",
 ]
 
 
@@ -81,9 +85,12 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path to write; on success rename it over ``path``.
 
     On any exception (``Terminated`` and ``KeyboardInterrupt`` included) the
-    temporary file is removed and ``path`` is left as it was.
+    temporary file is removed and ``path`` is left as it was. A ``path`` that is a
+    symbolic link is followed: the file it points to is replaced, the link stays.
     """
     path = Path(path)
+    if path.is_symlink():
+        path = Path(os.path.realpath(path))
     tmp = temp_path(path)
     try:
         yield tmp
@@ -179,3 +186,84 @@ def cache_dir() -> Path:
         raise TwinError(f"cache folder {root} cannot be created ({exc.strerror}); set TWIN_CACHE_DIR to a "
                         "writable folder") from None
     return root
+
+
+LOCK_FILE = ".lock"
+"""The lock file a command holds in its output folder while it writes there."""
+
+
+class FolderLock:
+    """An exclusive, non-blocking ``flock`` on ``folder/.lock`` holding this PID; removed on exit.
+
+    A second command into the same folder is refused at once with the holder's PID, so
+    two runs never interleave their files. ``what`` names the holder in that message.
+    """
+
+    def __init__(self, folder: Path, flag: str = "--out", what: str = "another twin command") -> None:
+        self.folder, self.flag, self.what = Path(folder), flag, what
+        self.path, self.fd = self.folder / LOCK_FILE, -1
+
+    def __enter__(self) -> "FolderLock":
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise TwinError(f"{self.flag} {self.folder}: cannot create the lock file {self.path} "
+                                f"({exc.strerror}); choose a writable folder") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+                os.close(fd)
+                raise TwinError(f"{self.flag} {self.folder} is in use by {self.what} (PID {holder}); wait "
+                                f"for it to finish or choose another {self.flag}") from None
+            except OSError as exc:
+                os.close(fd)
+                raise TwinError(f"{self.flag} {self.folder}: cannot lock {self.path} ({exc.strerror}); choose a "
+                                "folder on a local file system") from None
+            try:  # the holder before us may have removed the file while we waited: lock the one on disk
+                on_disk = os.stat(self.path)
+                mine = os.fstat(fd)
+                if (on_disk.st_dev, on_disk.st_ino) == (mine.st_dev, mine.st_ino):
+                    break
+            except FileNotFoundError:
+                pass
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self.fd = fd
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)
+        os.close(self.fd)
+
+
+@contextlib.contextmanager
+def output_folder(path: str | Path, flag: str, results: tuple[str, ...], force: bool = False,
+                  what: str = "results", holder: str = "another twin command") -> Iterator[Path]:
+    """The output folder ``path``, checked, created and locked for the block, as ``twin train --out`` is.
+
+    It is refused if it holds any of ``results`` (file names of an earlier run) unless
+    ``force``; with ``force`` those files are deleted first, and nothing else. A folder this
+    call created is removed again when the block fails before writing into it (an error,
+    Ctrl-C, SIGTERM), so a failed command leaves no empty folder and no stale lock.
+    """
+    path = Path(path)
+    found = [name for name in results if (path / name).exists()] if path.is_dir() else []
+    if found and not force:
+        raise TwinError(f"{flag} {path} already holds {what} ({', '.join(found)}); pass --force to replace "
+                        f"them, or choose another {flag}")
+    created = not path.exists()
+    path = check_output_dir(path, flag)
+    try:
+        with FolderLock(path, flag, holder):
+            for name in found:
+                with contextlib.suppress(FileNotFoundError):
+                    (path / name).unlink()
+            yield path
+    finally:
+        if created:
+            with contextlib.suppress(OSError):  # only succeeds if nothing was written
+                path.rmdir()

@@ -6,7 +6,7 @@ multi-seed training (``twin train --seeds``). There is no process pool of the
 twin's own.
 
 * **Local by default.** The first fan-out in a process starts Ray on this
-  machine's cores (a few seconds; ``twin bench --sweep`` measures it) and keeps
+  machine's cores (a few seconds; ``twin bench --parallel`` measures it) and keeps
   it for the rest of the process.
 * **A cluster by address.** ``--ray-address ADDRESS`` (commands that fan out)
   or the ``RAY_ADDRESS`` environment variable joins a running cluster

@@ -19,13 +19,14 @@ import torch
 from twin.config import MAX_ACTIONS, DQNConfig, FeedbackConfig, RLConfig, TwinConfig
 from twin.errors import TwinError
 from twin.control.base import Observation
+from twin.control.registry import ControllerKind, is_path
 from twin.dqn.checkpoint import Fields, load_policy_files
 from twin.env.mdp import LAYOUTS, N_ACTIONS, OBS_NAMES, ActionMap, observation_vector
 from twin.dqn.network import QNetwork
 from twin.dqn.normalize import MinMaxNormalizer
 
 __all__ = ["PolicyController", "load_policy_controller", "policy_controller", "network_shapes", "check_hidden",
-           "check_norm_bounds", "policy_files", "ALGO"]
+           "check_norm_bounds", "policy_files", "ALGO", "CONTROLLER_KIND"]
 
 ALGO = "dqn"
 """The ``algo`` of the policies this module writes and reads: the paper's DQN (an MLP of ReLU layers)."""
@@ -206,3 +207,8 @@ def policy_controller(spec: str, cfg: TwinConfig, cycle_times=None) -> PolicyCon
     ``spec`` is the path of a policy directory or file; ``cycle_times`` (the robot's
     measured CT(SF) table) serves a ``buffer_target`` policy's feedback."""
     return load_policy_controller(Path(spec), cfg, cycle_times)
+
+
+CONTROLLER_KIND = ControllerKind("policy", policy_controller, matches=is_path)
+"""The ``policy`` controller kind: any existing path is a trained policy folder. Declared to the
+registry as the ``twin.controllers`` entry point ``policy`` (``pyproject.toml``)."""

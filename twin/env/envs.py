@@ -27,7 +27,8 @@ from dm_env import specs
 
 from twin.config import TwinConfig, load_config
 from twin.robot.backends import make_backend
-from twin.env.mdp import WorkCellMDP, check_seed, n_actions, reward_range
+from twin.env.mdp import WorkCellMDP, n_actions, reward_range
+from twin.errors import check_seed
 
 __all__ = ["GymWorkCell", "DmWorkCell", "OBS_HIGH"]
 

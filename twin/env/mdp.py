@@ -58,7 +58,7 @@ import dataclasses
 
 import numpy as np
 
-from twin.config import SEED_MAX, WEEKDAYS, TwinConfig
+from twin.config import WEEKDAYS, TwinConfig
 from twin.errors import TwinError
 from twin.human.calendar import rotate_order, working_day
 from twin.control.base import Observation
@@ -66,7 +66,7 @@ from twin.line.sim import CycleOutcome, Line
 from twin.robot.backends import RobotBackend
 
 __all__ = ["WorkCellMDP", "OBS_NAMES", "NEXT_BREAK", "LAYOUTS", "obs_names", "N_ACTIONS", "n_actions", "ActionMap",
-           "observation_vector", "reward_of", "reward_range", "SEED_MAX", "check_seed", "check_count", "EpisodeOver"]
+           "observation_vector", "reward_of", "reward_range", "EpisodeOver"]
 
 OBS_NAMES = ("ct", "tct", "cct", "it", "cit", "sf", "bc", "shift_progress", "weekday", "shift")
 NEXT_BREAK = "next_break_s"
@@ -129,24 +129,6 @@ class ActionMap:
 
 class EpisodeOver(TwinError, RuntimeError):
     """``step()`` with no episode running (before the first ``reset()`` or after the day ended)."""
-
-
-def _is_int(value: object) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-
-
-def check_seed(seed: object, flag: str = "--seed") -> int:
-    """``seed`` as an int once it is known to lie in 0 .. :data:`SEED_MAX`; else a TwinError naming ``flag``."""
-    if not _is_int(seed) or not 0 <= int(seed) <= SEED_MAX:
-        raise TwinError(f"{flag} must be an integer in 0 .. {SEED_MAX}, got {seed!r}")
-    return int(seed)
-
-
-def check_count(value: object, flag: str, minimum: int = 1) -> int:
-    """``value`` as an int once it is known to be an integer >= ``minimum``; else a TwinError naming ``flag``."""
-    if not _is_int(value) or int(value) < minimum:
-        raise TwinError(f"{flag} must be an integer of at least {minimum}, got {value!r}")
-    return int(value)
 
 
 def obs_names(cfg: TwinConfig) -> tuple[str, ...]:

@@ -102,7 +102,7 @@ def _convert_policy(folder: Path) -> None:
 
 
 def _convert_checkpoint(folder: Path) -> None:
-    from twin.experiments.train import checkpoint_files, checkpoint_state
+    from twin.experiments.runs import checkpoint_files, checkpoint_state
 
     old = _load_legacy(folder / LEGACY_CHECKPOINT_FILE, _LEGACY_CHECKPOINT_KIND)
     state = {k: v for k, v in old.items() if k not in ("kind", "sha256")}

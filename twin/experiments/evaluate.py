@@ -21,10 +21,11 @@ from twin.errors import TwinError
 from twin.line.report import breakdown, line_report
 from twin.line.sim import Line
 from twin.progress import bar
-from twin.env.mdp import check_count, check_seed, reward_of
+from twin.env.mdp import reward_of
+from twin.errors import check_count, check_seed
 
 __all__ = ["evaluate", "print_evaluation", "RAISED_DEMAND", "evaluate_seeds", "print_evaluation_seeds", "mean_ci95",
-           "SEED_METRICS"]
+           "SEED_METRICS", "seed_job"]
 
 RAISED_DEMAND = 80.0
 """The paper's raised demand [products/h] (45 s)."""
@@ -195,7 +196,7 @@ def mean_ci95(values: list[float]) -> dict:
     return {"mean": mean, "ci95": t * sd / math.sqrt(n), "values": list(values)}
 
 
-def _seed_job(job: tuple) -> dict:
+def seed_job(job: tuple) -> dict:
     """One (policy, seed) run of :func:`evaluate_seeds`, in a Ray worker or here."""
     from twin.config import config_from_dict
     from twin.line.report import cost_per_good_product
@@ -249,7 +250,7 @@ def evaluate_seeds(cfg: TwinConfig, backend_name: str, policies: list[str], seed
     jobs = [(data, backend_name, name, first_seed + k, days) for name in policies for k in range(seeds)]
     runs = []
     with bar(len(jobs), "evaluate", unit="run", progress=progress) as b:
-        for r in map_jobs(_seed_job, jobs, serial=serial):
+        for r in map_jobs(seed_job, jobs, serial=serial):
             runs.append(r)
             b.update(1)
     out: dict = {"backend": backend_name, "weeks": weeks, "target_per_hour": cfg.line.target_per_hour,

@@ -57,8 +57,9 @@ def train_seeds(cfg: TwinConfig, out: Path, seeds: list[int], backend_name: str 
     it) before any training starts, so a clash is reported at once, not after
     the other seeds trained.
     """
-    from twin.env.mdp import check_count, check_seed
-    from twin.experiments.train import check_learner, check_run_dir
+    from twin.errors import check_count, check_seed
+    from twin.experiments.runs import check_run_dir
+    from twin.experiments.train import check_learner
     from twin.parallel import map_jobs
     from twin.robot.backends import BACKENDS, make_backend
 

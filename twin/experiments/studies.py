@@ -26,7 +26,8 @@ from twin.config import TwinConfig, config_to_dict
 from twin.errors import TwinError
 from twin.io import check_output_dir, write_text_atomic
 from twin.progress import bar
-from twin.env.mdp import WorkCellMDP, check_count, check_seed, n_actions, obs_names
+from twin.env.mdp import WorkCellMDP, n_actions, obs_names
+from twin.errors import check_count, check_seed
 
 __all__ = ["gamma_reward", "grid", "random_dataset", "grid_min_size", "GAMMAS", "REWARDS"]
 
@@ -92,7 +93,8 @@ def gamma_reward(cfg: TwinConfig, out: Path, episodes: int | None = None, seed: 
     An ``out`` that holds the study's CSV or figure, or a run folder that holds a
     run, is refused (before any training) unless ``force``.
     """
-    from twin.experiments.train import check_learner, check_run_dir
+    from twin.experiments.runs import check_run_dir
+    from twin.experiments.train import check_learner
 
     seed = check_seed(seed)
     episodes = check_count(cfg.dqn.episodes if episodes is None else episodes, "--episodes")

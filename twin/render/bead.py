@@ -2,7 +2,7 @@
 it is in tolerance and red where it is not.
 
 **Recording.** A :class:`BeadTrail` (owned by the frame clock,
-:class:`twin.render.episode.FrameClock`) keeps, during the move
+:class:`twin.render.record.FrameClock`) keeps, during the move
 :data:`twin.robot.quality.BEAD_MOVE`, the housing's free-joint coordinates (7,)
 before the move and after every control step: the same samples that
 :class:`twin.robot.quality.ProcessMonitor` judges. It only reads the cell,

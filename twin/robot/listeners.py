@@ -4,8 +4,8 @@ In the spirit of dm_control's ``composer.Task.before_step`` / ``after_step``, a
 :class:`~twin.robot.physics.PhysicsCell` keeps one list of listeners
 (``cell.add_listener(l)`` / ``cell.remove_listener(l)``) and calls them around
 each control step and at the boundaries of moves, waits and operations. The
-renderer's frame clock (:class:`twin.render.episode.FrameClock`) and the step
-trace of ``twin bench`` (:class:`twin.bench.StepTrace`) are listeners; checks
+renderer's frame clock (:class:`twin.render.record.FrameClock`) and the step
+trace of ``twin bench`` (:class:`twin.bench.cell.StepTrace`) are listeners; checks
 that need the physics every control step (energy, the glue bead, the press
 force, parts separating) are meant to be listeners too.
 

@@ -17,7 +17,7 @@ def robot_time_model(cfg: TwinConfig):
     from twin.motion.routine import MotionParams
     from twin.robot.backends import motion_params
     from twin.robot.table import CycleTable
-    from twin.validate.compare import RobotTimeModel
+    from twin.validate.replay import RobotTimeModel
 
     params = motion_params(cfg)
     model = {"energy": cfg.energy, "process": cfg.process}

@@ -1,7 +1,7 @@
 """``twin calibrate``: fit the twin's parameters to a real line's log.
 
 * **Robot**: the nominal motion-time scale. With the time model of
-  :class:`~twin.validate.compare.RobotTimeModel`, CT_i - c0(SF_i) =
+  :class:`~twin.validate.replay.RobotTimeModel`, CT_i - c0(SF_i) =
   k x c1(SF_i), linear in k = time_scale / s0, fitted by least squares; its
   standard error comes from the residuals. c0 and c1 are the expectations of a
   table draw at SF_i (:meth:`RobotTimeModel.time_terms`): cure + dwell and the
@@ -63,7 +63,7 @@ import numpy as np
 
 from twin.config import SHIFTS, WEEKDAYS, EnergyConfig, Operator, TwinConfig
 from twin.errors import TwinError
-from twin.validate.compare import Conditions, RobotTimeModel, _Ticker, replay_human
+from twin.validate.replay import Conditions, RobotTimeModel, Ticker, replay_human
 from twin.validate.logs import J_PER_WH, RealLog
 
 __all__ = ["calibrate", "Fit", "FITTED_FATIGUE_MODELS", "MIN_DOF"]
@@ -311,7 +311,7 @@ def calibrate(log: RealLog, cfg: TwinConfig, cond: Conditions, robot: RobotTimeM
     human = np.flatnonzero(human_rows)
     # The fatigue fraction of every human cycle under the config's model (no variability: x does not depend on it).
     quiet = dataclasses.replace(cfg, human=dataclasses.replace(cfg.human, variability_cv=0.0))
-    ticker = _Ticker(len(human), "calibrating", progress)
+    ticker = Ticker(len(human), "calibrating", progress)
     try:
         x = np.empty(len(real))
         x[human] = replay_human(log, cond, quiet, human, np.random.default_rng(0), ticker)[1]

@@ -1,14 +1,7 @@
 """``twin validate``: the twin's cycle times against a real line's, station by station.
 
-Under the same conditions: for a **cycles** log, every real cycle is paired with
-a twin cycle drawn for the same station, speed factor, operator, weekday, shift
-and time in the shift (robot: the calibrated table, i.e. the physics; human:
-the human station's own eq. 4 and fatigue model, :meth:`HumanStation.work_cycle`,
-replaying the log's human cycles in time order per operator shift, so that
-recovery fatigue sees the log's waits). For a **completions** log the twin's
-line runs over the same span (of working days: the twin's calendar has no
-weekends) and its completion gaps are compared with the real ones (the gaps
-include any blocked or starved time, on both sides).
+The twin's side comes from :mod:`twin.validate.replay` (the same conditions, row by row
+or over the same span) and the comparison from :mod:`twin.validate.stats`.
 
 Per station: n, real and twin mean / median / p5 / p95, bias % = (twin - real) /
 real x 100 of the means, MAPE (paired per row for cycles logs; between matched
@@ -18,502 +11,30 @@ twin's throughput of the last station with takt = available time / demand.
 
 **Energy** (a cycles log with an energy column): each robot row with a reading
 is paired with the electrical energy of the very twin cycle drawn for its
-cycle time (:meth:`RobotTimeModel.draw`: the table row's measured drive
-energy, suction and dispensing times, the cure at standby plus holding power,
-and the row's blocked wait, when a trace gives it, at the same), priced with
-the config's ``[energy]`` powers and efficiency
-(:func:`twin.robot.energy.electrical_j`). The same statistics in Wh, under
-the result's ``energy`` key, which also counts the robot rows without a
-reading and the readings on other stations (not compared: the twin meters the
-robot cell only); the energy passes like a station and counts in ``pass``.
-Drawing the energy takes no random numbers, so the cycle times are the same
-with or without an energy column.
+cycle time (:meth:`twin.validate.replay.RobotTimeModel.draw`), priced with the
+config's ``[energy]`` powers and efficiency. The same statistics in Wh, under the
+result's ``energy`` key, which also counts the robot rows without a reading and the
+readings on other stations (not compared: the twin meters the robot cell only); the
+energy passes like a station and counts in ``pass``.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from datetime import date, datetime, timedelta
-from typing import NamedTuple
 
 import numpy as np
 
-from twin.config import SHIFTS, WEEKDAYS, TwinConfig
-from twin.control.controllers import StaticController
+from twin.config import WEEKDAYS, TwinConfig
 from twin.errors import TwinError
-from twin.human.calendar import DAYS_PER_WEEK, SECONDS_PER_DAY, Calendar, civil_weekday, rotate_order
-from twin.human.station import HumanStation
-from twin.line.sim import Line
-from twin.progress import bar
-from twin.robot.energy import EnergyParts
-from twin.robot.table import CycleTable
-from twin.validate.logs import J_PER_WH, LARGE_LOG_ROWS, MAX_LOG_SPAN_S, RealLog, iso_text, stoppage_threshold
+from twin.validate.logs import J_PER_WH, MAX_LOG_SPAN_S, RealLog, stoppage_threshold
+from twin.validate.replay import (STATIONS, EnergyDraws, RobotTimeModel, conditions, replay_cycles, simulate_span,
+                                  station_kinds, working_span)
+from twin.validate.stats import station_stats
 
-__all__ = ["Conditions", "conditions", "RobotTimeModel", "twin_cycle_times", "replay_human", "validate",
-           "ks_distance", "working_span", "station_kinds", "EnergyDraws"]
+__all__ = ["validate"]
 
-STATIONS = ("robot", "human")
-_TICK = 10_000
-"""Rows between progress bar updates."""
-_CHUNK = 65_536
-"""Rows turned into Python numbers at a time."""
-_MEAN_SF_MAX = 4096
-_MEAN_SF_DECIMALS = 4
-"""More distinct speed factors than ``_MEAN_SF_MAX`` are rounded to this many decimals in
-:meth:`RobotTimeModel.mean_parts` (a cycle's energy changes by about 0.01% in 1e-4 of SF)."""
 _ENERGY_RATIO_NOTE = 1e-3
 """A table swept at a time scale more than this (relative) off the config's is noted for energies."""
-COLUMN_SLACK_S = 1.0
-"""An ISO log's weekday or shift cell may name the day or shift of a time this close to its
-timestamp [s], so that a start rounded across a shift boundary is not a contradiction."""
-
-
-@dataclasses.dataclass
-class Conditions:
-    """Per-row conditions (n,) and which of them fell back to defaults."""
-
-    weekday: np.ndarray
-    shift: np.ndarray
-    operator: np.ndarray
-    progress: np.ndarray
-    """Fraction of the shift elapsed at the cycle's start, 0..1."""
-    speed_factor: np.ndarray
-    fallbacks: list[str]
-    shift_index: np.ndarray | None = None
-    """A number per calendar shift the cycle starts in (int64): cycles of one
-    operator with the same number are one stretch of work."""
-    in_shift_s: np.ndarray | None = None
-    """Time from the start of that calendar shift to the cycle's start [s]."""
-
-
-def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
-    """The operator, weekday, shift and SF of each row, from the log or, where a
-    column is missing (or a cell empty), from the calendar and the config.
-
-    ISO logs are placed by their wall clock (``log.clock``) with plain date
-    arithmetic, never the machine's time zone: working day d begins at the
-    epoch's hour on the epoch's date + d days, and is named after that date.
-    There the weekday and shift cells must agree with the timestamp (within
-    :data:`COLUMN_SLACK_S`); a seconds log's cells are taken as they are (its
-    calendar depends on the config's first weekday, which the log may not share)."""
-    shift_s = cfg.line.shift_hours * 3600.0
-    t = log.clock
-    fallbacks = []
-    if log.iso:
-        epoch_day = math.floor(log.epoch / SECONDS_PER_DAY)  # days since 1970-01-01
-        days, wd_cal, time_of_day, sh_cal = _iso_calendar(t, epoch_day, shift_s)
-        weekend = np.flatnonzero(wd_cal > 4)
-        if weekend.size:
-            k = int(weekend[0])
-            day = date(1970, 1, 1) + timedelta(days=int(epoch_day + days[k]))
-            raise TwinError(f"log {log.path} line {int(log.line[k])}: a cycle on {day:%A} {day.isoformat()} (its "
-                            f"working day from {cfg.line.day_start_hour:g} h); the twin's calendar runs Monday to "
-                            "Friday")
-        first_monday = days - wd_cal
-        week = ((first_monday - first_monday.min()) // DAYS_PER_WEEK).astype(np.int32)
-        del first_monday
-        shift_index = days * 3 + sh_cal
-        in_shift = time_of_day - sh_cal * shift_s
-        del days, time_of_day
-        _check_iso_columns(log, epoch_day, wd_cal, sh_cal, shift_s)
-    else:
-        cal = Calendar(cfg.line)
-        shift_index = (t // shift_s).astype(np.int64)
-        unique, inverse = np.unique(shift_index, return_inverse=True)
-        slots = [cal.shift(int(i)) for i in unique]
-        wd_cal = np.array([s.weekday for s in slots], np.int64)[inverse]
-        sh_cal = np.array([s.shift for s in slots], np.int64)[inverse]
-        week = np.array([s.week for s in slots], np.int32)[inverse]
-        in_shift = t - shift_index * shift_s
-    wd_cal, sh_cal = wd_cal.astype(np.int8), sh_cal.astype(np.int8)
-    orders = np.array([[int(c) for c in rotate_order(cfg.line.shift_order, w)]
-                       for w in range(int(week.max()) + 1 if len(week) else 1)], np.int32)
-    op_cal = orders[week, sh_cal]
-    del week
-
-    def pick(column, calendar, name):
-        if column is None:
-            fallbacks.append(f"{name}: no column, taken from the calendar")
-            return calendar
-        missing = column < 0
-        if missing.any():
-            fallbacks.append(f"{name}: {int(missing.sum())} empty cells taken from the calendar")
-        return np.where(missing, calendar, column)
-
-    weekday = pick(log.weekday, wd_cal, "weekday")
-    shift = pick(log.shift, sh_cal, "shift")
-    operator = pick(log.operator, op_cal, "operator")
-    if log.speed_factor is None:
-        fallbacks.append(f"speed_factor: no column, SF = {cfg.robot.initial_speed} assumed")
-        sf = np.full(len(t), cfg.robot.initial_speed)
-    else:
-        sf = np.where(log.speed_factor > 0, log.speed_factor, cfg.robot.initial_speed)
-    known = {op.id for op in cfg.operators}
-    unknown = sorted(set(np.unique(operator).tolist()) - known)
-    if unknown:
-        k = int(np.argmax(operator == unknown[0]))
-        raise TwinError(f"log {log.path} line {int(log.line[k])} names operator {unknown[0]}, which the config "
-                        "lacks; add an [[operators]] entry for it (twin calibrate can fit its base time)")
-    return Conditions(weekday, shift, operator, np.clip(in_shift / shift_s, 0.0, 1.0), sf, fallbacks,
-                      shift_index, in_shift)
-
-
-def _iso_calendar(t: np.ndarray, epoch_day: int, shift_s: float):
-    """(working day from the epoch, its civil weekday 0..6, time in the working day [s], shift 0..2)
-    of ISO wall clocks ``t`` (n,) [s] from the epoch."""
-    days = np.floor(t / SECONDS_PER_DAY).astype(np.int64)
-    time_of_day = t - days * SECONDS_PER_DAY
-    return days, civil_weekday(epoch_day + days), time_of_day, np.minimum((time_of_day // shift_s).astype(np.int64), 2)
-
-
-def _check_iso_columns(log: RealLog, epoch_day: int, wd_cal: np.ndarray, sh_cal: np.ndarray,
-                       shift_s: float) -> None:
-    """Refuse an ISO log's weekday or shift cell that contradicts its row's timestamp (the
-    calendar's value at the start, or within :data:`COLUMN_SLACK_S` of it)."""
-    found = []  # (line, column order, column, row)
-    for rank, (name, column, cal) in enumerate((("weekday", log.weekday, wd_cal), ("shift", log.shift, sh_cal))):
-        if column is None:
-            continue
-        rows = np.flatnonzero((column >= 0) & (column != cal))
-        if rows.size:
-            part = 1 if name == "weekday" else 3
-            near = [_iso_calendar(log.clock[rows] + d, epoch_day, shift_s)[part] for d in (-COLUMN_SLACK_S,
-                                                                                          COLUMN_SLACK_S)]
-            rows = rows[(column[rows] != near[0]) & (column[rows] != near[1])]
-        if rows.size:
-            k = int(rows[np.argmin(log.line[rows])])
-            found.append((int(log.line[k]), rank, name, k))
-    if not found:
-        return
-    line, _, name, k = min(found)
-    wall = datetime(1970, 1, 1) + timedelta(seconds=log.epoch) + timedelta(seconds=float(log.clock[k]))
-    stamp = iso_text(wall)
-    day_start = datetime(1970, 1, 1) + timedelta(seconds=log.epoch)
-    start_text = f"{day_start:%H:%M}" + (f":{day_start:%S}" if day_start.second else "")
-    if name == "weekday":
-        working = date(1970, 1, 1) + timedelta(days=epoch_day + math.floor(log.clock[k] / SECONDS_PER_DAY))
-        if working == wall.date():
-            is_ = f"is a {working:%A} (working day from {start_text})"
-        else:
-            is_ = f"is in {working:%A}'s working day (from {start_text} on {working.isoformat()})"
-        cell = WEEKDAYS[int(log.weekday[k])]
-    else:
-        starts = ", ".join(f"{s} from {day_start + timedelta(seconds=i * shift_s):%H:%M}"
-                           for i, s in enumerate(SHIFTS))
-        is_ = f"is in the {SHIFTS[int(sh_cal[k])]} shift ({starts})"
-        cell = SHIFTS[int(log.shift[k])]
-    raise TwinError(f"log {log.path} line {line}, column {name}: {cell!r} but the timestamp {stamp} {is_}; fix the "
-                    "column or the time")
-
-
-class _Scripted:
-    """Stands in for the generator of one :meth:`CycleTable.sample` call so that it takes a
-    given outcome: ``random()`` gives ``u`` (0: scrapped when the scrap rate is above 0;
-    1: not), ``integers(n)`` the row ``j`` (and records ``n``, the rows to choose from)."""
-
-    def __init__(self, u: float, j: int) -> None:
-        self.u, self.j = u, j
-        self.n: int | None = None
-        self.asked = False
-
-    def random(self) -> float:
-        self.asked = True
-        return self.u
-
-    def integers(self, n) -> int:
-        self.n = int(n)
-        return self.j
-
-
-class EnergyDraws(NamedTuple):
-    """Energy parts of robot cycles, arrays (k,), priced by :meth:`priced_j`.
-
-    Attributes:
-        duration_s: the cycle's working time, cure (and wait) included [s].
-        drive_j: the drives' bus energy of the moves, plus the holding power
-            through the cure (and wait) [J].
-        vacuum_s: time with suction on [s].
-        dispense_s: time the dispenser ran [s].
-        hold_w: the drives' holding power at the cure plate [W] (what a blocked wait adds per second).
-    """
-
-    duration_s: np.ndarray
-    drive_j: np.ndarray
-    vacuum_s: np.ndarray
-    dispense_s: np.ndarray
-    hold_w: np.ndarray
-
-    def with_waits(self, wait_s: np.ndarray | None) -> EnergyDraws:
-        """The parts with a blocked wait ``wait_s`` (k,) [s] added to each cycle (arm at rest, holding)."""
-        if wait_s is None:
-            return self
-        return self._replace(duration_s=self.duration_s + wait_s, drive_j=self.drive_j + self.hold_w * wait_s)
-
-    def aux_j(self, energy) -> np.ndarray:
-        """Pump and dispenser energy (k,) [J] at ``energy``'s (an EnergyConfig) powers."""
-        return energy.vacuum_w * self.vacuum_s + energy.dispenser_w * self.dispense_s
-
-    def priced_j(self, energy) -> np.ndarray:
-        """Electrical energy (k,) [J] with ``energy``'s powers and efficiency
-        (:func:`twin.robot.energy.electrical_j`, elementwise)."""
-        return energy.standby_w * self.duration_s + self.drive_j / energy.drive_efficiency + self.aux_j(energy)
-
-
-class RobotTimeModel:
-    """Robot cycle times for any ``robot.time_scale`` from one physics-swept table.
-
-    Below the joint limits every move's duration is its nominal time x
-    time_scale / SF, while the vacuum and press dwells and the cure are fixed;
-    so CT(SF; s) = cure + dwell + (s / s0) (CT_table(SF) - cure - dwell), s0
-    being the table's scale. (Validating a calibrated config needs no new sweep.)
-
-    The energy parts of a cycle (:meth:`draw`) are those of the same table row,
-    as the calibrated backend books them: the drives' bus energy of the moves,
-    the cure at holding power, suction and dispensing times. For s != s0 the
-    times (duration, suction, dispensing) are rescaled like the cycle time and
-    the drives' energy of the moves is the s0 sweep's (an approximation: the
-    exact table of s has it exactly).
-    """
-
-    def __init__(self, table: CycleTable, table_time_scale: float, cfg: TwinConfig) -> None:
-        from twin.motion.routine import MotionParams
-
-        p = MotionParams()
-        self.table = table
-        self.ratio = cfg.robot.time_scale / table_time_scale
-        self.cure = cfg.robot.cure_s
-        self.dwell = p.fixed_dwell_s
-
-    def _time(self, s) -> float:
-        motion = s.pre_s + s.place_s
-        if s.scrapped:
-            return motion * self.ratio + (self.cure if s.cured else 0.0)
-        return self.cure + self.dwell + self.ratio * (motion - self.dwell)
-
-    def _terms(self, s) -> tuple[float, float]:
-        """(c0, c1) of a table sample ``s``: its cycle time is c0 + ratio x c1 [s] (:meth:`time_terms`)."""
-        motion = s.pre_s + s.place_s
-        if s.scrapped:
-            return (self.cure if s.cured else 0.0), motion
-        return self.cure + self.dwell, motion - self.dwell
-
-    def _outcome(self, s) -> tuple[float, EnergyParts, float]:
-        """(cycle time [s], energy parts, holding power [W]) of a table sample ``s`` (:meth:`draw`)."""
-        ct = self._time(s)
-        e = s.pre_energy + s.place_energy
-        cure = self.cure if (s.cured or not s.scrapped) else 0.0  # as CalibratedBackend.begin books it
-        r = self.ratio
-        return ct, EnergyParts(ct, e.drive_j + s.hold_w * cure, e.vacuum_s * r, e.dispense_s * r), s.hold_w
-
-    def sample(self, sf: float, rng: np.random.Generator) -> float:
-        """One twin cycle time at ``sf`` [s]."""
-        return self._time(self.table.sample(sf, rng))
-
-    def draw(self, sf: float, rng: np.random.Generator) -> tuple[float, EnergyParts, float]:
-        """One twin cycle at ``sf``: (its cycle time [s], exactly :meth:`sample`'s for the same
-        ``rng`` state; its energy parts, :class:`~twin.robot.energy.EnergyParts` with the
-        cure's holding in ``drive_j``; the drives' holding power [W])."""
-        return self._outcome(self.table.sample(sf, rng))
-
-    def draws(self, sf: np.ndarray, rng: np.random.Generator, ticker=None) -> tuple[np.ndarray, EnergyDraws]:
-        """:meth:`draw` for every speed factor of ``sf`` (k,) in order: (cycle times (k,) [s],
-        their :class:`EnergyDraws`); ``ticker``: ticked once per cycle."""
-        sf = np.asarray(sf, float)
-        out = np.empty((len(sf), 6))
-        for chunk in np.array_split(np.arange(len(sf)), max(1, len(sf) // _CHUNK)):  # bounded Python lists
-            for i, v in zip(chunk.tolist(), sf[chunk].tolist()):
-                ct, p, hold = self.draw(v, rng)
-                out[i] = ct, p.duration_s, p.drive_j, p.vacuum_s, p.dispense_s, hold
-                if ticker is not None:
-                    ticker.tick()
-        return out[:, 0].copy(), EnergyDraws(*(out[:, k].copy() for k in range(1, 6)))
-
-    def _expect(self, sf: np.ndarray, fn, width: int) -> np.ndarray:
-        """The expectation (k, width) of ``fn(sample)`` (``width`` floats) over a table draw at
-        each speed factor of ``sf`` (k,), exactly: every outcome :meth:`CycleTable.sample` can
-        draw there (scrapped or not, each swept row) weighted by its probability. (With more
-        than :data:`_MEAN_SF_MAX` distinct speed factors they are rounded to 1e-4 first.)"""
-        sf = np.asarray(sf, float)
-        speeds, inverse = np.unique(sf, return_inverse=True)
-        if len(speeds) > _MEAN_SF_MAX:
-            speeds, inverse = np.unique(np.round(sf, _MEAN_SF_DECIMALS), return_inverse=True)
-        table = self.table
-        u_grid = 1.0 / table.speeds[::-1]  # increasing
-        rate_grid = table.scrapped[::-1].mean(axis=1)
-        means = np.empty((len(speeds), width))
-        for k, v in enumerate(speeds.tolist()):
-            rate = float(np.interp(1.0 / v, u_grid, rate_grid))  # the scrap frequency, as sample interpolates it
-            total = np.zeros(width)
-            for scrapped, weight in ((True, rate), (False, 1.0 - rate)):
-                if weight <= 0.0:
-                    continue
-                rows, j, n = [], 0, 1
-                while j < n:
-                    script = _Scripted(0.0 if scrapped else 1.0, j)
-                    s = table.sample(v, script)
-                    if script.n is None or (rate > 0.0 and not script.asked) or s.scrapped != scrapped:
-                        raise RuntimeError("CycleTable.sample no longer draws as RobotTimeModel._expect expects")
-                    n = script.n
-                    rows.append(fn(s))
-                    j += 1
-                total += weight * np.mean(rows, axis=0)
-            means[k] = total
-        return means[inverse]
-
-    def mean_parts(self, sf: np.ndarray) -> EnergyDraws:
-        """The expected energy parts (:class:`EnergyDraws`, (k,)) of a cycle at each speed
-        factor of ``sf`` (k,) (exact, see :meth:`_expect`)."""
-        def parts(s):
-            _, p, hold = self._outcome(s)
-            return p.duration_s, p.drive_j, p.vacuum_s, p.dispense_s, hold
-
-        means = self._expect(sf, parts, 5)
-        return EnergyDraws(*(means[:, c] for c in range(5)))
-
-    def time_terms(self, sf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(c0, c1), each (k,) [s]: the expected cycle time at each speed factor of ``sf`` (k,)
-        is c0 + (time_scale / s0) x c1 for any time scale. A good cycle has c0 = cure +
-        dwell and c1 = its motion less the dwell; a scrapped one skips the dwells and,
-        scrapped before it, the cure (exact expectations, see :meth:`_expect`)."""
-        terms = self._expect(sf, self._terms, 2)
-        return terms[:, 0], terms[:, 1]
-
-    def motion(self, sf: float) -> float:
-        """Scaled part (s0 units) of the mean cycle time at ``sf`` [s]."""
-        return self.table.mean_cycle_time(sf, 0.0) - self.dwell
-
-
-class _Ticker:
-    """Counts rows done onto a progress bar, for :data:`LARGE_LOG_ROWS` rows or more."""
-
-    def __init__(self, total: int, desc: str, progress: bool) -> None:
-        self.bar = bar(total, desc, "rows", progress and total >= LARGE_LOG_ROWS)
-        self.count = 0
-
-    def tick(self) -> None:
-        self.count += 1
-        if self.count % _TICK == 0:
-            self.bar.update(_TICK)
-
-    def close(self) -> None:
-        self.bar.close()
-
-
-def replay_human(log: RealLog, cond: Conditions, cfg: TwinConfig, rows: np.ndarray, rng: np.random.Generator,
-                 ticker: _Ticker | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The human station's eq. 4 for the log's rows ``rows`` (k,) (indices, human cycles),
-    replayed through :meth:`HumanStation.work_cycle` in time order per operator shift,
-    each cycle working for its real duration: (twin cycle time (k,) [s], fatigue fraction x (k,))."""
-    station = HumanStation(cfg)
-    rows = np.asarray(rows, np.int64)
-    order = np.lexsort((log.start[rows], cond.operator[rows], cond.shift_index[rows]))  # positions in rows
-    ct, x = np.empty(len(rows)), np.empty(len(rows))
-    group, last = -1, None
-    for chunk in np.array_split(order, max(1, len(order) // _CHUNK)):  # bounded memory for Python lists
-        at = rows[chunk]
-        si, op = cond.shift_index[at].tolist(), cond.operator[at].tolist()
-        wd, sh = cond.weekday[at].tolist(), cond.shift[at].tolist()
-        start, end = log.start[at].tolist(), log.end[at].tolist()
-        in_shift = cond.in_shift_s[at].tolist()
-        for i, j in enumerate(chunk.tolist()):
-            key = (si[i], op[i])
-            if key != last:
-                group, last = group + 1, key
-            ct[j], x[j] = station.work_cycle(op[i], wd[i], sh[i], group, start[i] - in_shift[i], start[i], rng,
-                                             end[i] - start[i])
-            if ticker is not None:
-                ticker.tick()
-    return ct, x
-
-
-def _twin_times(log: RealLog, cond: Conditions, cfg: TwinConfig, robot: RobotTimeModel, kind: np.ndarray,
-                rng: np.random.Generator, progress: bool, energy: bool = False):
-    """Twin cycle times (n,) [s] (NaN on unmapped rows); with ``energy``, also the
-    :class:`EnergyDraws` of the robot rows (``kind == 0``, in row order) from the same draws."""
-    out = np.full(len(kind), np.nan)
-    robot_rows = np.flatnonzero(kind == 0)
-    human_rows = np.flatnonzero(kind == 1)
-    ticker = _Ticker(len(robot_rows) + len(human_rows), "validating", progress)
-    parts = None
-    try:
-        if energy:
-            out[robot_rows], parts = robot.draws(cond.speed_factor[robot_rows], rng, ticker)
-        else:
-            for chunk in np.array_split(robot_rows, max(1, len(robot_rows) // _CHUNK)):
-                for i, sf in zip(chunk.tolist(), cond.speed_factor[chunk].tolist()):
-                    out[i] = robot.sample(sf, rng)
-                    ticker.tick()
-        out[human_rows] = replay_human(log, cond, cfg, human_rows, rng, ticker)[0]
-    finally:
-        ticker.close()
-    return (out, parts) if energy else out
-
-
-def twin_cycle_times(log: RealLog, cond: Conditions, cfg: TwinConfig, robot: RobotTimeModel,
-                     station_of: np.ndarray, rng: np.random.Generator, progress: bool = True) -> np.ndarray:
-    """A twin cycle time (n,) [s] for every row of a cycles log, same conditions;
-    ``station_of`` (n,) names each row's twin station ("robot", "human"; "" = none: NaN)."""
-    station_of = np.asarray(station_of)
-    kind = np.where(station_of == "robot", 0, np.where(station_of == "human", 1, -1))
-    return _twin_times(log, cond, cfg, robot, kind, rng, progress)
-
-
-_TIE_RTOL, _TIE_ATOL = 1e-6, 1e-5
-
-
-def ks_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """Two-sample Kolmogorov-Smirnov statistic: max |F_a - F_b| over the pooled values.
-
-    Values within 1e-5 s + 1e-6 x |value| of their pooled neighbour tie (a log's
-    resolution is a millisecond at best, its numbers' formatting noise far
-    below), so the distance does not depend on which side of a rounding
-    boundary a value falls and ks(a, b) == ks(b, a)."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    pooled = np.concatenate([a, b])
-    order = np.argsort(pooled, kind="stable")
-    s = pooled[order]
-    from_a = (order < len(a)).astype(np.int64)
-    # Each run of tied values ends where the next value is clearly larger.
-    ends = np.append(np.flatnonzero(np.diff(s) > _TIE_ATOL + _TIE_RTOL * np.abs(s[1:])), len(s) - 1)
-    ca = np.cumsum(from_a)[ends]
-    cb = (ends + 1) - ca
-    return float(np.max(np.abs(ca / len(a) - cb / len(b))))
-
-
-def _summary(x: np.ndarray, unit: str = "s") -> dict:
-    return {f"mean_{unit}": float(np.mean(x)), f"median_{unit}": float(np.median(x)),
-            f"p5_{unit}": float(np.percentile(x, 5)), f"p95_{unit}": float(np.percentile(x, 95))}
-
-
-def _station_stats(real: np.ndarray, twin: np.ndarray, paired: bool, tolerance: float, unit: str = "s") -> dict:
-    """The comparison of one station's ``real`` and ``twin`` values, keys suffixed with ``unit``
-    ("s": cycle times; "wh": energies). For energies the paired MAPE skips readings of 0
-    (``mape_n``: over how many rows it ran; None when it ran over none)."""
-    r, t = _summary(real, unit), _summary(twin, unit)
-    u = f"_{unit}"
-    bias = (t["mean" + u] - r["mean" + u]) / r["mean" + u] * 100.0
-    extra = {}
-    if paired and unit == "s":
-        mape = float(np.mean(np.abs(twin - real) / real) * 100.0)
-    elif paired:
-        nonzero = real > 0
-        extra["mape_n"] = int(nonzero.sum())
-        mape = float(np.mean(np.abs(twin[nonzero] - real[nonzero]) / real[nonzero]) * 100.0) if nonzero.any() \
-            else None  # every reading 0: no relative error
-    else:
-        q = np.linspace(0.5, 99.5, 100)
-        qr, qt = np.percentile(real, q), np.percentile(twin, q)
-        mape = float(np.mean(np.abs(qt - qr) / qr) * 100.0)
-    return {
-        "n": int(len(real)), "n_twin": int(len(twin)),
-        "real_mean" + u: r["mean" + u], "twin_mean" + u: t["mean" + u],
-        "real_median" + u: r["median" + u], "twin_median" + u: t["median" + u],
-        "real_p5" + u: r["p5" + u], "twin_p5" + u: t["p5" + u], "real_p95" + u: r["p95" + u],
-        "twin_p95" + u: t["p95" + u],
-        "bias_pct": bias, "mape_pct": mape, **extra, "ks": ks_distance(real, twin),
-        "pass": bool(abs(bias) <= tolerance * 100.0),
-    }
 
 
 def _energy_result(log: RealLog, cfg: TwinConfig, kind: np.ndarray, parts: EnergyDraws, robot_name: str,
@@ -532,46 +53,9 @@ def _energy_result(log: RealLog, cfg: TwinConfig, kind: np.ndarray, parts: Energ
         "stations": {},
     }
     if have.any():
-        out["stations"][robot_name] = _station_stats(real[have], twin[have], True, tolerance, unit="wh")
+        out["stations"][robot_name] = station_stats(real[have], twin[have], True, tolerance, unit="wh")
         samples[f"{robot_name}_energy"] = (real[have], twin[have], "energy per cycle [Wh]")
     return out
-
-
-def _simulate_span(cfg: TwinConfig, backend, span_s: float, start_weekday: int, seed: int, trace: bool) -> Line:
-    line_cfg = dataclasses.replace(cfg.line, start_weekday=WEEKDAYS[start_weekday])
-    c = dataclasses.replace(cfg, line=line_cfg)
-    line = Line(c, backend, np.random.default_rng(seed), trace=trace, horizon_s=span_s)
-    line.run(StaticController(cfg.robot.initial_speed))
-    return line
-
-
-def working_span(log: RealLog, cfg: TwinConfig) -> tuple[float, int | None]:
-    """(The line time [s] the log covers, the weekday of its first day or None).
-
-    The twin's calendar has no weekends, so an ISO log's Saturdays and Sundays
-    are left out: its span is its working days before the last end, each of
-    3 x ``shift_hours``, plus the time of day of the last end. A seconds log is
-    on the twin's clock already (first weekday: None, the config's)."""
-    span = float(log.end.max() - min(0.0, float(log.start.min())))
-    if not log.iso:
-        return span, None
-    first = int(civil_weekday(math.floor(log.epoch / SECONDS_PER_DAY)))
-    end = float(np.max(log.clock + (log.end - log.start)))
-    days = math.floor(end / SECONDS_PER_DAY)
-    weeks, rest = divmod(days, DAYS_PER_WEEK)
-    n_week = len(WEEKDAYS)
-    working = n_week * weeks + sum(1 for d in range(rest) if (first + d) % DAYS_PER_WEEK < n_week)
-    day_s = Calendar(cfg.line).day_s
-    return working * day_s + min(end - days * SECONDS_PER_DAY, day_s), (first if first < n_week else None)
-
-
-def station_kinds(log: RealLog, station_map: dict[str, str]) -> np.ndarray:
-    """Each row's twin station (n,) int8: 0 robot, 1 human, -1 a station the map leaves out."""
-    lut = np.full(max(len(log.names), 1), -1, np.int8)
-    for k, st in enumerate(STATIONS):
-        if station_map[st] in log.names:
-            lut[log.names.index(station_map[st])] = k
-    return lut[log.codes]
 
 
 def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, station_map: dict[str, str],
@@ -598,13 +82,13 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
         cond = conditions(log, cfg)
         fallbacks = cond.fallbacks
         if log.energy_j is not None:
-            twin, parts = _twin_times(log, cond, cfg, robot, kind, rng, progress, energy=True)
+            twin, parts = replay_cycles(log, cond, cfg, robot, kind, rng, progress, energy=True)
         else:
-            twin = _twin_times(log, cond, cfg, robot, kind, rng, progress)
+            twin = replay_cycles(log, cond, cfg, robot, kind, rng, progress)
         real = log.duration
         for k, st in enumerate(STATIONS):
             m = kind == k
-            stations[station_map[st]] = _station_stats(real[m], twin[m], True, tolerance)
+            stations[station_map[st]] = station_stats(real[m], twin[m], True, tolerance)
             samples[station_map[st]] = (real[m], twin[m])
         if log.energy_j is not None:
             energy = _energy_result(log, cfg, kind, parts, station_map["robot"], tolerance, samples)
@@ -615,7 +99,7 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
     else:
         fallbacks = [f"conditions: a completions log has none; the twin's line runs with the config's calendar "
                      f"and SF = {cfg.robot.initial_speed}"]
-        line = _simulate_span(cfg, backend, span, start_wd, seed, trace=True)
+        line = simulate_span(cfg, backend, span, start_wd, seed, trace=True)
         for k, st in enumerate(STATIONS):
             ends = np.array(sorted(r.t_end_s for r in line.trace if r.station == st))
             g = np.diff(ends)
@@ -624,11 +108,11 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
                 raise TwinError(f"log {log.path} spans only {span:g} s, in which the twin's line completes fewer "
                                 f"than two products at its {st} station; give a longer log")
             real = log.duration[kind == k]
-            stations[station_map[st]] = _station_stats(real, g, False, tolerance)
+            stations[station_map[st]] = station_stats(real, g, False, tolerance)
             samples[station_map[st]] = (real, g)
     takt = 3600.0 / cfg.line.target_per_hour
     if line is None:  # a completions log already ran the twin's line over this span
-        line = _simulate_span(cfg, backend, span, start_wd, seed, trace=False)
+        line = simulate_span(cfg, backend, span, start_wd, seed, trace=False)
     last = station_map["human"]
     hours = span / 3600.0
     # Products the last station finished: its cycles, or (completions) every completion it logged.

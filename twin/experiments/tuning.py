@@ -11,8 +11,8 @@ evaluation seeds 0, 1, ... of ``twin evaluate --seeds``), one Ray job per (point
   was tuned on (config file, seeds, weeks, its mean cost and good products);
 * ``tuning.csv``: every grid point's mean cost per good product, good products and idle.
 
-Such a folder is a controller spec (:func:`is_tuned`); ``feedback-tuned`` names the shipped
-one, ``policies/feedback-tuned`` (tuned on ``twin/configs/realistic.toml``).
+Such a folder is a controller spec (:mod:`twin.control.tuned` loads it); ``feedback-tuned``
+names the shipped one, ``policies/feedback-tuned`` (tuned on ``twin/configs/realistic.toml``).
 """
 
 from __future__ import annotations
@@ -20,12 +20,12 @@ from __future__ import annotations
 import csv
 import io
 import itertools
-import tomllib
 from pathlib import Path
 
+from twin.control.tuned import CONTROLLER_FILE
 from twin.errors import TwinError
 
-__all__ = ["GRID", "BREAKS_GRID", "GRIDS", "TRAIN_SEED_BASE", "SHIPPED", "tune_feedback", "is_tuned", "tuned_feedback_controller"]
+__all__ = ["GRID", "BREAKS_GRID", "GRIDS", "TRAIN_SEED_BASE", "tune_feedback"]
 
 GRID = {
     "buffer_target": (1.0, 2.0, 3.0, 5.0, 7.0, 9.0),
@@ -48,52 +48,14 @@ breaks is worth, which a learner that sees only the clock would have to find."""
 GRIDS = {"feedback": GRID, "feedback-breaks": BREAKS_GRID}
 TRAIN_SEED_BASE = 1000
 """The tuning's first seed; evaluation's held-out seeds start at 0."""
-CONTROLLER_FILE = "controller.toml"
-SHIPPED = Path(__file__).resolve().parents[2] / "policies" / "feedback-tuned"
-"""The shipped tuned feedback controller, named ``feedback-tuned``."""
-
-
-def is_tuned(spec: str) -> bool:
-    """A spec that is a folder holding a tuned controller's ``controller.toml``."""
-    return (Path(spec) / CONTROLLER_FILE).is_file()
-
-
-def _load(folder: Path, cfg):
-    from twin.config import config_from_dict, config_to_dict
-
-    path = Path(folder) / CONTROLLER_FILE
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise TwinError(f"tuned controller {path} does not load ({' '.join(str(exc).split())}); restore it or tune "
-                        "again with `twin tune feedback`") from None
-    if data.get("kind") != "feedback" or not isinstance(data.get("feedback"), dict):
-        raise TwinError(f"tuned controller {path} has no kind = \"feedback\" with a [feedback] table; tune again with "
-                        "`twin tune feedback`")
-    merged = config_to_dict(cfg)
-    merged["feedback"] = {**merged["feedback"], **data["feedback"]}
-    return config_from_dict(merged, str(path))
-
-
-def tuned_feedback_controller(spec: str, cfg, cycle_times):
-    """The registry's builder for a tuned folder (or ``feedback-tuned``, the shipped one)."""
-    from twin.control.controllers import FeedbackController
-
-    folder = SHIPPED if spec == "feedback-tuned" else Path(spec)
-    if spec == "feedback-tuned" and not is_tuned(str(folder)):
-        raise TwinError(f"the shipped tuned controller {folder / CONTROLLER_FILE} is missing; restore it with "
-                        "`git checkout -- policies/feedback-tuned`")
-    controller = FeedbackController(_load(folder, cfg), cycle_times)
-    controller.name = "feedback-tuned" if spec == "feedback-tuned" else Path(spec).name
-    return controller
 
 
 def _job(job: tuple) -> dict:
-    from twin.experiments.evaluate import _seed_job
+    from twin.experiments.evaluate import seed_job
 
     data, backend_name, seed, days, point = job
     data = {**data, "feedback": {**data["feedback"], **point}}
-    return _seed_job((data, backend_name, "feedback", seed, days))
+    return seed_job((data, backend_name, "feedback", seed, days))
 
 
 def tune_feedback(cfg, out: Path, seeds: int = 3, weeks: int = 1, backend_name: str = "calibrated",
@@ -104,7 +66,7 @@ def tune_feedback(cfg, out: Path, seeds: int = 3, weeks: int = 1, backend_name: 
     import tomli_w
 
     from twin.config import config_to_dict
-    from twin.env.mdp import check_count
+    from twin.errors import check_count
     from twin.io import check_output_dir, write_text_atomic
     from twin.parallel import map_jobs
     from twin.progress import bar

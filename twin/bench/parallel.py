@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-__all__ = ["run_parallel_bench", "print_parallel_bench"]
+__all__ = ["run_parallel_bench"]
 
 
 def _warm(_: int) -> int:
@@ -43,7 +43,7 @@ def _gym_decisions_per_s(n: int, decisions: int) -> float:
     import gymnasium
 
     def make(seed: int):
-        return lambda: gymnasium.make("twin:twin/WorkCell-v0", backend="physics", seed=seed)
+        return lambda: gymnasium.make("twin.env:twin/WorkCell-v0", backend="physics", seed=seed)
 
     envs = gymnasium.vector.AsyncVectorEnv([make(k) for k in range(n)], context="spawn")
     try:
@@ -90,14 +90,3 @@ def run_parallel_bench(seeds: int = 2, decisions: int = 8) -> dict:
         rates[f"async_vector_env_n{n}"] = _gym_decisions_per_s(n, decisions)
     out["decisions_per_s"] = rates
     return out
-
-
-def print_parallel_bench(result: dict) -> None:
-    print(f"Ray start on {result['cpus']} CPUs: {result['ray_start_s']:.1f} s "
-          f"({result['ray_start_first_jobs_s']:.1f} s with the workers' first jobs)")
-    print(f"physics sweep, {result['speeds']} speed factors x {result['seeds_per_speed']} cycles: "
-          f"{result['sweep_serial_s']:.1f} s in this process, {result['sweep_ray1_s']:.1f} s on 1 Ray worker, "
-          f"{result['sweep_ray2_s']:.1f} s on 2 ({result['sweep_speedup']:.2f}x)")
-    r = result["decisions_per_s"]
-    print(f"physics environment decisions/s: Ray actors N=1 {r['ray_n1']:.2f}, N=2 {r['ray_n2']:.2f}; "
-          f"AsyncVectorEnv N=1 {r['async_vector_env_n1']:.2f}, N=2 {r['async_vector_env_n2']:.2f}")

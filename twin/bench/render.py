@@ -15,7 +15,8 @@ from pathlib import Path
 import mujoco
 
 from twin.config import load_config
-from twin.render.episode import record, render_video
+from twin.render.composite import render_video
+from twin.render.record import record
 from twin.render.renderer import VIDEO, OffscreenRenderer
 
 __all__ = ["run_render_bench"]

@@ -1,4 +1,4 @@
-"""``twin bench``: how fast the physics twin runs on this machine.
+"""``twin bench``: how fast the physics cell runs on this machine.
 
 Three figures, each against raw ``mj_step`` measured in the same run:
 
@@ -51,7 +51,7 @@ import numpy as np
 from twin.robot.listeners import StepListener
 from twin.robot.physics import PhysicsCell
 
-__all__ = ["StepTrace", "run_bench", "run_line_bench", "print_bench"]
+__all__ = ["StepTrace", "run_bench"]
 
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -262,65 +262,3 @@ def run_bench(speed_factor: float = 1.0, cycles: int = 2, repeats: int = 5, seed
         "operator_cost_pct": statistics.median(operator_cost) * 100.0,
         "operator_idle_checks_pct": statistics.median(operator_idle) * 100.0,
     }
-
-
-def run_line_bench(days: int = 20, seed: int = 0) -> dict:
-    """Wall time of one simulated day (3 x 8 h) on the calibrated backend [s],
-    median over ``days`` one-day runs, for the static and feedback controllers;
-    with the raw ``mj_step`` rate of cell.xml at rest measured in the same run as
-    the machine's yardstick."""
-    from twin.config import load_config
-    from twin.control import FeedbackController, StaticController
-    from twin.line import Line
-    from twin.robot.backends import CalibratedBackend, cycle_table
-
-    cfg = load_config()
-    table = cycle_table(cfg)
-    backend = CalibratedBackend(cfg, table=table)
-    out: dict = {"days": days}
-    for controller in (StaticController(), FeedbackController(cfg, table)):
-        walls, decisions = [], 0
-        for d in range(days):
-            line = Line(cfg, backend, np.random.default_rng(seed + d), trace=False)
-            controller.reset()
-            t0 = time.perf_counter()
-            line.run(controller)
-            walls.append(time.perf_counter() - t0)
-            decisions += line.counters.made
-        out[controller.name] = {"day_wall_s": statistics.median(walls),
-                                "decisions_per_day": decisions / days}
-    cell = PhysicsCell()
-    t0 = time.perf_counter()
-    mujoco.mj_step(cell.model, cell.data, nstep=5000)
-    out["raw_idle_step_us"] = (time.perf_counter() - t0) / 5000 * 1e6
-    return out
-
-
-def print_bench(result: dict, kind: str) -> None:
-    """Print the figures of ``twin bench`` (``kind`` "cell"), ``--line`` ("line") or ``--rl`` ("rl")."""
-    if kind == "rl":
-        for key, value in result.items():
-            print(f"{key}: {value:.1f}" if isinstance(value, float) else f"{key}: {value}")
-        if result["sb3_cartpole_steps_per_s"] is None:
-            print("(install the bench extra, pip install -e '.[bench]', to time Stable-Baselines3 beside it)")
-    elif kind == "line":
-        for name in ("static", "feedback"):
-            r = result[name]
-            print(f"calibrated line, {name:8s}: {r['day_wall_s'] * 1000:.1f} ms wall per simulated day "
-                  f"({r['decisions_per_day']:.0f} robot cycles a day; median of {result['days']} days)")
-        print(f"raw mj_step of cell.xml at rest, same run: {result['raw_idle_step_us']:.2f} us")
-    else:
-        print(f"raw mj_step of cell.xml (same steps, replayed): {result['raw_step_us']:.2f} us/step (median)")
-        print(f"twin while the arm moves:                       {result['twin_step_us']:.2f} us/step "
-              f"({result['replay_overhead_pct']:+.1f}% over the replay)")
-        print(f"twin overhead over its own mj_step calls:       {result['overhead_pct']:+.1f}% "
-              f"(wall time of the cycles outside mj_step, same run)")
-        print(f"twin wall time per simulated second of motion:  {result['wall_s_per_moving_sim_s'] * 1000:.2f} ms")
-        print(f"full cycle at SF {result['speed_factor']:g}: {result['cycle_wall_s']:.3f} s wall, "
-              f"{result['realtime_factor']:.0f}x real time")
-        print(f"energy, bead and press meters: {result['measure_cost_pct']:.1f}% of the raw stepping of the "
-              f"same moves, timed apart (scattered: whole cycles {result['measure_cycle_pct']:+.1f}%, "
-              f"replays {result['measure_replay_pct']:+.1f}%)")
-        print(f"with the operator and SSM: {result['operator_realtime_factor']:.0f}x real time, "
-              f"{result['operator_cost_pct']:+.1f}% wall time per simulated second over the plain cell "
-              f"({result['operator_idle_checks_pct']:.0f}% of its checks settled by the idle box)")

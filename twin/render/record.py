@@ -1,44 +1,29 @@
-"""Episode videos: the physics episode of the line, sampled at video times, with a HUD.
+"""Episode videos, pass 1: record the physics episode of the line at video times.
 
-Two passes:
-
-1. **Record.** The line runs on the physics backend. A :class:`FrameClock`
-   listens on the physics cell and keeps the state (qpos) each time the clock
-   passes a frame time (``fps`` frames per video second, ``speedup`` sim seconds
-   per video second), so frames come from simulation time, not from physics
-   steps; during the cure or a blocked wait the clock jumps and the held state
-   is kept for every frame in the jump. The clock's :class:`twin.render.bead.BeadTrail`
-   keeps the housing's pose at every control step of a glue bead, and each frame
-   notes the bead it shows. A :class:`RecordingBackend` logs when
-   each product reaches a slot, is taken by the operator and is finished.
-2. **Compose.** Each frame's state is restored, the products in the buffer and
-   at the manual station are put where the line says they are at that instant
-   (the physics applies a take only at its next robot call), the operator is
-   posed for that instant (:class:`twin.human.motion.OperatorMotion`, one
-   :class:`~twin.human.motion.HumanCycle` per take, from the take to the line's
-   done) and the product it works on goes with it: in its slot during the reach,
-   in the hand while taken and put, at the station during the work, on the
-   outfeed during the return (the physics' own take still teleports it to the
-   station: only the frames show the hand), the glue bead laid
-   so far is added to the scene (green in tolerance, red not; :mod:`twin.render.bead`),
-   the scene is rendered (parked pool products hidden, the shared zone coloured by
-   ``safety.mode``: :class:`twin.render.renderer.OffscreenRenderer`), the HUD (energy,
-   defects and the safety mode included) and the operator's progress bar are drawn,
-   and the frame goes to the H.264 encoder.
+The line runs on the physics backend. A :class:`FrameClock` listens on the physics cell
+and keeps the state (qpos) each time the clock passes a frame time (``fps`` frames per
+video second, ``speedup`` sim seconds per video second), so frames come from simulation
+time, not from physics steps; during the cure or a blocked wait the clock jumps and the
+held state is kept for every frame in the jump. The clock's
+:class:`twin.render.bead.BeadTrail` keeps the housing's pose at every control step of a
+glue bead, and each frame notes the bead it shows. A :class:`RecordingBackend` logs when
+each product reaches a slot, is taken by the operator and is finished. The
+:class:`Recording` then poses any frame (:meth:`Recording.apply`): the products where the
+line says they are at that instant (the physics applies a take only at its next robot
+call), the operator for that instant (:class:`twin.human.motion.OperatorMotion`, one
+:class:`~twin.human.motion.HumanCycle` per take) with the product it works on: in its
+slot during the reach, in the hand while taken and put, at the station during the work,
+on the outfeed during the return. Pass 2 is :mod:`twin.render.composite`.
 """
 
 from __future__ import annotations
 
 import bisect
-import contextlib
 import math
 import numbers
-import queue
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -49,18 +34,15 @@ from twin.control.registry import make_controller
 from twin.errors import TwinError
 from twin.human.calendar import Calendar
 from twin.human.motion import HumanCycle, OperatorMotion
-from twin.io import check_output_file
 from twin.line.sim import Line
 from twin.progress import bar
 from twin.render.bead import BeadTrail, draw_bead
-from twin.render.hud import HudState, draw_hud, draw_progress
-from twin.render.renderer import VIDEO, OffscreenRenderer, check_camera, project
-from twin.render.video import Mp4Writer
+from twin.render.hud import HudState
 from twin.robot.backends import PhysicsBackend, cycle_table
 from twin.robot.listeners import StepListener
 from twin.robot.quality import DEFECT_CLASSES
 
-__all__ = ["FrameClock", "RecordingBackend", "Recording", "record", "render_video", "check_clip",
+__all__ = ["FrameClock", "RecordingBackend", "Recording", "record", "check_clip", "check_fps",
            "MAX_VIDEO_S", "MAX_SPEEDUP", "MAX_FPS", "MAX_FRAMES", "MAX_LINE_DAYS", "PREROLL_RATE",
            "PREROLL_NOTICE_S"]
 
@@ -90,7 +72,7 @@ def _real(value, flag: str) -> float:
     return float(value)
 
 
-def _check_fps(fps) -> int:
+def check_fps(fps) -> int:
     if isinstance(fps, bool) or not isinstance(fps, numbers.Integral) or not 1 <= fps <= MAX_FPS:
         raise TwinError(f"--fps must be a whole number of frames per second from 1 to {MAX_FPS}, got {fps!r}")
     return int(fps)
@@ -111,7 +93,7 @@ def check_clip(seconds: float, fps: int, speedup: float, start_s: float, day_s: 
             ``--start``) and the allowed range.
     """
     seconds, speedup, start_s = _real(seconds, "--seconds"), _real(speedup, "--speedup"), _real(start_s, "--start")
-    fps = _check_fps(fps)
+    fps = check_fps(fps)
     if not 0 < seconds <= MAX_VIDEO_S:
         raise TwinError(f"--seconds is the video length [s]: more than 0 and at most {MAX_VIDEO_S:g}, got {seconds:g}")
     if not 0 < speedup <= MAX_SPEEDUP:
@@ -496,106 +478,3 @@ def record(cfg: TwinConfig, policy: str, seconds: float, fps: int, speedup: floa
     title = f"{getattr(controller, 'name', policy)}".split("/")[-1]
     return Recording(cfg, backend, line, clock, title, time.perf_counter() - t0)
 
-
-def render_video(recordings: list[Recording], out: Path, width: int, height: int, fps: int,
-                 camera: str, progress: bool = True) -> dict:
-    """Pass 2: compose the frames of one recording, or several side by side, into the MP4 ``out``.
-
-    ``out`` (checked first: a writable ``.mp4`` path, not a folder) appears only
-    once complete. On any exit before that (an error, Ctrl-C, :class:`twin.io.Terminated`)
-    the HUD thread is stopped, ffmpeg is killed and reaped and the temporary file
-    removed. ``progress`` shows a bar through :func:`twin.progress.bar`.
-    Returns frames, compose_wall_s [s], render_s [s] and physics_wall_s [s].
-    """
-    out = check_output_file(out, "--out", (".mp4",))
-    camera = check_camera(camera)
-    fps = _check_fps(fps)
-    first = recordings[0]
-    model = first.backend.cell.model
-    data = mujoco.MjData(model)
-    t0 = time.perf_counter()
-    renderer = OffscreenRenderer(model, width, height, VIDEO, safety_mode=first.safety_mode)
-    try:
-        writer = Mp4Writer(out, width * len(recordings), height, fps)
-        try:
-            with bar(first.clock.n, "render", unit="frame", progress=progress) as pbar:
-                render_s = _compose(recordings, renderer, writer, data, camera, pbar)
-            writer.close()
-        except BaseException:
-            writer.abort()
-            raise
-    finally:
-        renderer.close()
-    return {"frames": writer.frames, "compose_wall_s": time.perf_counter() - t0, "render_s": render_s,
-            "physics_wall_s": sum(r.physics_wall_s for r in recordings)}
-
-
-def _compose(recordings: list[Recording], renderer: OffscreenRenderer, writer: Mp4Writer, data: mujoco.MjData,
-             camera: str, pbar) -> float:
-    """Render every frame here and hand it to a HUD thread that draws and encodes it;
-    the thread is stopped on every exit. Returns the time spent in ``Renderer.render`` [s]."""
-    first = recordings[0]
-    model = first.backend.cell.model
-    calendar = Calendar(first.cfg.line)
-    human_site = model.site(names.HUMAN_WORK_SITE).id
-    width, height = renderer.width, renderer.height
-    # Drawing the HUD and piping to the encoder run on a second thread while the
-    # next frame renders (MuJoCo's render and the pipe write release the GIL).
-    jobs: queue.Queue = queue.Queue(maxsize=4)
-    stop = threading.Event()
-    failure: list[BaseException] = []
-
-    def finish_frames() -> None:
-        try:
-            while not stop.is_set() and (job := jobs.get()) is not None:
-                panes = [draw_progress(draw_hud(img, hud), uv, done) for img, hud, uv, done in job]
-                writer.write(panes[0] if len(panes) == 1 else np.hstack(panes))
-                pbar.update(1)
-        except BaseException as exc:  # surfaced in the main thread
-            failure.append(exc)
-            stop.set()
-
-    def hand_over(job) -> None:
-        while not stop.is_set():  # never block on a thread that has stopped
-            try:
-                jobs.put(job, timeout=0.1)
-                return
-            except queue.Full:
-                pass
-
-    worker = threading.Thread(target=finish_frames, name="twin-hud", daemon=True)
-    worker.start()
-    render_s = 0.0
-    try:
-        for k in range(first.clock.n):
-            if stop.is_set():
-                break
-            job = []
-            for rec in recordings:
-                if renderer.safety_mode != rec.safety_mode:  # side by side: each pane its own config
-                    renderer.set_safety_mode(rec.safety_mode)
-                buffer, done = rec.apply(k, data)
-                mujoco.mj_kinematics(model, data)
-                mujoco.mj_camlight(model, data)
-                t1 = time.perf_counter()
-                img = renderer.render(data, camera, rec.bead_overlay(k, data)).copy()
-                render_s += time.perf_counter() - t1
-                uv = project(model, data, camera, data.site_xpos[human_site], width, height)
-                job.append((img, rec.hud(k, buffer, calendar), uv, done))
-            hand_over(job)
-        hand_over(None)
-        # Timed joins: a signal (Ctrl-C, SIGTERM) that the kernel hands to another thread
-        # (the HUD thread, Mesa's) does not interrupt a blocking join, and Python runs its
-        # handler only when the main thread gets back to bytecode.
-        while worker.is_alive():
-            worker.join(timeout=0.1)
-    finally:
-        if worker.is_alive():  # interrupted: stop the thread, even from a write to a stalled encoder
-            stop.set()
-            writer.kill()
-            with contextlib.suppress(queue.Full):
-                jobs.put_nowait(None)
-            worker.join(timeout=10.0)
-    if failure:
-        raise failure[0]
-    return render_s

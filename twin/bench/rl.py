@@ -79,7 +79,7 @@ def _sb3_cartpole(steps: int, env_id: str = "CartPole-v1") -> float | None:
     import gymnasium
     import torch
 
-    import twin  # noqa: F401  (registers twin/WorkCell-v0)
+    import twin.env  # noqa: F401  (registers twin/WorkCell-v0)
 
     torch.set_num_threads(1)
     model = DQN("MlpPolicy", gymnasium.make(env_id), learning_starts=32, batch_size=32, train_freq=1, gradient_steps=1,

@@ -1,0 +1,179 @@
+"""The argument types and shared flags of the ``twin`` command.
+
+Every number on the command line is plain ASCII decimal, finite and in range where
+it enters; a bad one is an argparse usage error that the CLI prints as one line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import sys
+import typing
+
+from twin.errors import TwinError
+
+__all__ = [
+    "Parser", "integer", "number", "speed_factor", "speed_list", "shift_order", "seed_arg", "seed_list",
+    "policy_list", "ray_arg", "use_cluster", "progress_message", "parse_size", "LINE_FLAGS", "line_overrides",
+    "add_line_flags", "json_arg", "config_arg",
+]
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line in the twin's form, exit status 2."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        print(f"twin: error: {' '.join(message.split())} (see `{self.prog} --help`)", file=sys.stderr)
+        raise SystemExit(2)
+
+
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+_DECIMAL = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
+"""What a number on the command line may look like: ASCII digits, no ``_``, no hex."""
+
+
+def integer(lo: int, hi: int) -> typing.Callable[[str], int]:
+    """An argparse type: a plain ASCII integer in [lo, hi]."""
+
+    def parse(text: str) -> int:
+        t = text.strip()
+        if not _INTEGER.fullmatch(t) or not lo <= int(t) <= hi:
+            raise argparse.ArgumentTypeError(f"must be an integer from {lo} to {hi}, got {text!r}")
+        return int(t)
+
+    return parse
+
+
+def number(lo: float, hi: float, lo_open: bool = False) -> typing.Callable[[str], float]:
+    """An argparse type: a finite number in [lo, hi] (or (lo, hi] with ``lo_open``)."""
+
+    def parse(text: str) -> float:
+        t = text.strip()
+        v = float(t) if _DECIMAL.fullmatch(t) else math.nan
+        if not math.isfinite(v) or v > hi or v < lo or (lo_open and v == lo):
+            interval = f"{'above' if lo_open else 'from'} {lo:g} {'and at most' if lo_open else 'to'} {hi:g}"
+            raise argparse.ArgumentTypeError(f"must be a finite number {interval}, got {text!r}")
+        return v
+
+    return parse
+
+
+def speed_factor(text: str) -> float:
+    """An argparse type: a speed factor within the cell's physical range."""
+    from twin.motion.params import MotionParams, check_speed_factor
+
+    t = text.strip()
+    try:
+        if not _DECIMAL.fullmatch(t):
+            raise TwinError(f"speed factor must be a number, got {text!r}")
+        return check_speed_factor(t, MotionParams())
+    except TwinError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def speed_list(text: str) -> list[float]:
+    """A comma-separated list of speed factors, each as ``--speed`` takes it."""
+    items = text.split(",")
+    if not all(item.strip() for item in items):
+        raise argparse.ArgumentTypeError(f"must be speed factors separated by commas, e.g. 0.5,1,1.5; got {text!r}")
+    return [speed_factor(item.strip()) for item in items]
+
+
+def shift_order(text: str) -> str:
+    if not (len(text) == 3 and text.isascii() and text.isdigit()):
+        raise argparse.ArgumentTypeError(f"must be three operator digits 0-9 such as 123, got {text!r}")
+    return text
+
+
+def seed_arg(p: argparse.ArgumentParser, what: str) -> None:
+    from twin.errors import SEED_MAX
+
+    p.add_argument("--seed", type=integer(0, SEED_MAX), default=0,
+                   help=f"seed of {what} (0 to 2^32-1; default 0)")
+
+
+def seed_list(text: str) -> list[int]:
+    """An argparse type: comma-separated seeds such as 0,1,2, each once."""
+    from twin.errors import SEED_MAX
+
+    parse = integer(0, SEED_MAX)
+    seeds = [parse(part) for part in text.split(",")] if text.strip() else []
+    if not seeds:
+        raise argparse.ArgumentTypeError(f"must be seeds separated by commas such as 0,1,2, got {text!r}")
+    if len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"repeats a seed: {text!r}; give each seed once")
+    return seeds
+
+
+def policy_list(text: str) -> list[str]:
+    """An argparse type: policies separated by commas, each once."""
+    names = [part.strip() for part in text.split(",")]
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"must be policies separated by commas such as static,feedback,"
+                                         f"policies/dqn, got {text!r}")
+    if len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"names a policy twice: {text!r}; give each once")
+    return names
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``WxH`` in pixels, 16 to 4096 a side."""
+    parts = text.lower().split("x")
+    if len(parts) != 2 or not all(v.isascii() and v.isdigit() for v in parts):
+        raise TwinError(f"--size must look like 640x480, got {text!r}")
+    w, h = (int(v) for v in parts)
+    if not (16 <= w <= 4096 and 16 <= h <= 4096):
+        raise TwinError(f"--size {text} is out of range; use 16..4096 per side")
+    return w, h
+
+
+def ray_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--ray-address", default=None,
+                   help="run the parallel work on the Ray cluster at this address (host:port, ray://host:port "
+                        "or auto); default: $RAY_ADDRESS, else a local Ray on this machine's cores")
+
+
+def use_cluster(args: argparse.Namespace) -> None:
+    from twin.parallel import use_cluster as use
+
+    use(getattr(args, "ray_address", None))
+
+
+def json_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def config_arg(p: argparse.ArgumentParser, what: str = "") -> None:
+    p.add_argument("--config", default=None, help=f"TOML config overlaying the defaults{what}")
+
+
+def progress_message(msg: str) -> None:
+    """A one-line notice of long work on stderr (a sweep and its estimated time)."""
+    print(f"twin: {msg}", file=sys.stderr)
+
+
+LINE_FLAGS = {"line.start_weekday": "--start-weekday", "line.shift_order": "--shift-order",
+              "line.target_per_hour": "--target-per-hour"}
+"""Config keys that line flags override, so that errors name the flag."""
+
+
+def line_overrides(args: argparse.Namespace) -> dict:
+    line = {}
+    for key, flag in LINE_FLAGS.items():
+        value = getattr(args, flag.removeprefix("--").replace("-", "_"), None)
+        if value is not None:
+            line[key.removeprefix("line.")] = value
+    return {"line": line} if line else {}
+
+
+def add_line_flags(p: argparse.ArgumentParser, target_default: str = "the config's, 72") -> None:
+    from twin.config import WEEKDAYS
+
+    p.add_argument("--start-weekday", default=None, choices=WEEKDAYS,
+                   help="weekday of the first simulated day (default from the config: mon)")
+    p.add_argument("--shift-order", type=shift_order, default=None,
+                   help="operators of the AM, midday and PM shifts in the first week, e.g. 123")
+    p.add_argument("--target-per-hour", type=number(0.0, 3600.0, lo_open=True), default=None,
+                   help=f"demand [products/h] (above 0, at most 3600; default {target_default})")

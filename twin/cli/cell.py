@@ -1,0 +1,138 @@
+"""``twin cycle``, ``twin build-cell`` and ``twin convert``: the physical cell and its files."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from twin.cli.args import config_arg, integer, json_arg, progress_message, seed_arg, speed_factor, speed_list
+from twin.errors import TwinError
+
+__all__ = ["add"]
+
+
+def _cell_xml() -> Path:
+    from twin.cell.compose import CELL_XML
+
+    return CELL_XML
+
+
+def _cmd_cycle(args: argparse.Namespace) -> int:
+    from twin.config import load_config
+    from twin.experiments.cycles import cycles_with_operator, run_cycles
+    from twin.io import check_output_file
+
+    plot_path = check_output_file(args.plot, "--plot", (".png",)) if args.plot else None
+    if plot_path and not args.speeds:
+        raise TwinError("--plot draws a sweep; give the speed factors with --speeds, e.g. --speeds 0.5,1,1.5")
+    overrides = {"safety": {"mode": args.safety}} if args.safety else None
+    cfg = load_config(args.config, overrides, flags={"safety.mode": "--safety"})
+    mjcf = Path(args.mjcf or _cell_xml())
+    if args.with_operator:
+        if args.speeds or args.plot:
+            raise TwinError("--with-operator runs one speed; use --speed, not --speeds or --plot")
+        out = cycles_with_operator(cfg, mjcf, args.speed, args.cycles, args.seed, progress=progress_message)
+        if args.json:
+            print(json.dumps(out))
+            return 0
+        for k, c in enumerate(out["cycles"], 1):
+            sep = "-" if c["min_separation_m"] is None else f"{c['min_separation_m']:.3f} m"
+            print(f"cycle {k}: {c['cycle_time_s']:.2f} s, slowed {c['safety_slowdown_s']:.2f} s, "
+                  f"{c['protective_stops']} stops, min separation {sep}")
+        print(f"{len(out['cycles'])} cycles at SF {args.speed} beside the operator ({cfg.safety.mode}): mean cycle "
+              f"time {out['mean_cycle_time_s']:.2f} s, {out['safety_slowdown_s']:.1f} s lost, "
+              f"{out['protective_stops']} stops")
+        return 0
+
+    def show(k: int, report) -> None:
+        if args.json or args.speeds:
+            return
+        ops = ", ".join(f"{op.name} {op.duration_s:.2f} s {op.energy_j:.0f} J" for op in report.operations)
+        outcome = (f"delivered to slot {report.slot}" if report.delivered
+                   else f"SCRAPPED [{', '.join(report.defects)}] ({report.fault})")
+        print(f"cycle {k + 1}: {report.cycle_time_s:.2f} s, {report.energy_j:.0f} J  [{ops}]  {outcome}")
+
+    speeds = args.speeds or [args.speed]  # each checked against the cell's range by the argument's type
+    result = run_cycles(cfg, mjcf, speeds, args.cycles, args.seed, on_cycle=show)
+    sweep = result.pop("sweep")
+    run = result
+    out = {**sweep[0], **run} if not args.speeds else {"config": args.config or "default", "speeds": sweep, **run}
+    if plot_path:
+        from twin.robot.plots import plot_consequences
+
+        plot_consequences(sweep, plot_path, args.config or "twin/configs/default.toml")
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    if args.speeds:
+        print(f"{'SF':>5} {'CT s':>7} {'energy J':>9} {'Wh':>6} {'mean W':>7} {'defect rate':>11}  defects")
+        for row in sweep:
+            counts = ", ".join(f"{c} {n}" for c, n in row["defects"].items() if n) or "-"
+            print(f"{row['speed_factor']:>5.2f} {row['mean_cycle_time_s']:>7.2f} {row['mean_energy_j']:>9.0f} "
+                  f"{row['mean_energy_j'] / 3600:>6.3f} {row['mean_energy_j'] / row['mean_cycle_time_s']:>7.1f} "
+                  f"{row['defect_rate']:>11.2f}  {counts}")
+    else:
+        row = sweep[0]
+        delivered = sum(c["delivered"] for c in row["cycles"])
+        print(
+            f"{args.cycles} cycles at SF {row['speed_factor']}: mean cycle time {row['mean_cycle_time_s']:.2f} s, "
+            f"mean energy {row['mean_energy_j']:.0f} J ({row['mean_energy_j'] / row['mean_cycle_time_s']:.1f} W), "
+            f"{delivered} delivered, {args.cycles - delivered} scrapped"
+        )
+    if plot_path:
+        print(f"wrote {plot_path}")
+    print(f"{run['physics_steps']} physics steps, {run['sim_time_s']:.1f} s simulated in {run['wall_s']:.2f} s wall "
+          f"({run['realtime_factor']:.0f}x real time)", file=sys.stderr if args.json else sys.stdout)
+    return 0
+
+
+def _cmd_build_cell(args: argparse.Namespace) -> int:
+    from twin.cell.compose import cell_xml_text
+    from twin.io import check_output_file, write_text_atomic
+
+    out = check_output_file(args.out, "--out", (".xml",)) if args.out else _cell_xml()
+    write_text_atomic(out, cell_xml_text())
+    print(f"wrote {out}")
+    return 0
+
+
+def _cmd_convert(args: argparse.Namespace) -> int:
+    from twin.experiments.convert import convert_folder
+
+    for folder in args.folders:
+        done = convert_folder(Path(folder))
+        print(f"{folder}: {'converted ' + ', '.join(done) if done else 'nothing to convert'}")
+    return 0
+
+
+def add(sub) -> None:
+    """Add ``cycle``, ``build-cell`` and ``convert`` to the sub-command parsers ``sub``."""
+    from twin.motion.params import CELL_SF_MAX, CELL_SF_MIN
+
+    p = sub.add_parser("cycle", help="run N robot cycles in MuJoCo")
+    p.add_argument("--speed", type=speed_factor, default=1.0,
+                   help=f"speed factor SF, dimensionless ({CELL_SF_MIN:g} to {CELL_SF_MAX:g}; default 1.0)")
+    p.add_argument("--speeds", type=speed_list, default=None,
+                   help="a sweep instead: comma-separated speed factors, --cycles each, one table row each")
+    p.add_argument("--cycles", type=integer(1, 10_000), default=1, help="number of cycles (1 to 10000; default 1)")
+    seed_arg(p, "the infeed pose jitter")
+    config_arg(p, " (energy model, process window)")
+    p.add_argument("--mjcf", default=None, help="cell scene, an MJCF file (default assets/mjcf/cell.xml)")
+    p.add_argument("--plot", default=None, help="with --speeds: write CT, energy and defect rate over SF to this PNG")
+    p.add_argument("--with-operator", action="store_true",
+                   help="run the cycles on the line beside an operator working through eq. 4 cycles, with the "
+                        "safety function on (--safety)")
+    p.add_argument("--safety", default=None, choices=("ssm", "reduced_zone", "off"),
+                   help="safety mode, overriding the config's [safety] mode (default: the config's, ssm)")
+    json_arg(p)
+    p.set_defaults(func=_cmd_cycle)
+
+    p = sub.add_parser("build-cell", help="recompose assets/mjcf/cell.xml")
+    p.add_argument("--out", default=None, help="output .xml path (default assets/mjcf/cell.xml)")
+    p.set_defaults(func=_cmd_build_cell)
+
+    p = sub.add_parser("convert", help="convert policy.pt / checkpoint.pt folders of the earlier torch format")
+    p.add_argument("folders", nargs="+", help="policy or run folders holding policy.pt or checkpoint.pt")
+    p.set_defaults(func=_cmd_convert)

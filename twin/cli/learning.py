@@ -1,0 +1,183 @@
+"""``twin train``, ``twin evaluate``, ``twin tune`` and ``twin study``: learning and its rivals."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from twin.cli.args import (LINE_FLAGS, config_arg, integer, json_arg, number, policy_list, progress_message,
+                           ray_arg, seed_arg, seed_list)
+from twin.errors import TwinError
+
+__all__ = ["add"]
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from twin.config import load_config
+    from twin.experiments.train import train
+
+    overrides = {"dqn": {"episodes": args.episodes}} if args.episodes is not None else None
+    cfg = load_config(args.config, overrides, flags={"dqn.episodes": "--episodes"})
+    out = Path(args.out)
+    if args.seeds is not None:
+        from twin.experiments.multiseed import train_seeds
+
+        if args.envs != 1:
+            raise TwinError("--seeds trains its runs in parallel already; leave --envs out with --seeds")
+        summary = train_seeds(cfg, out, args.seeds, backend_name=args.backend, episodes=args.episodes,
+                              resume=args.resume, force=args.force, message=progress_message)
+        print(f"trained seeds {','.join(map(str, args.seeds))} into {out}/seed_<n>; summary in {summary}")
+        return 0
+    result = train(cfg, out, backend_name=args.backend, seed=args.seed, resume=args.resume, force=args.force,
+                   envs=args.envs)
+    last = result.rows[-1]
+    print(f"trained {len(result.rows)} episodes into {out} ({result.steps} steps this run, "
+          f"{result.wall_s:.1f} s wall, {result.steps / max(result.wall_s, 1e-9):.0f} steps/s); last episode: "
+          f"score {last['score']:.1f}, {last['products']} products, "
+          f"idle {last['robot_idle_s'] + last['human_idle_s']:.0f} s")
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from twin.config import load_config
+    from twin.experiments.evaluate import evaluate, plot_evaluation
+    from twin.io import check_output_dir
+    from twin.robot.backends import cycle_table, make_backend
+
+    plots = check_output_dir(args.plots, "--plots", create=False) if args.plots else None
+    overrides = {"line": {"target_per_hour": args.target_per_hour}} if args.target_per_hour is not None else None
+    cfg = load_config(args.config, overrides, flags=LINE_FLAGS)
+    table = cycle_table(cfg, progress=progress_message)
+    backend = make_backend(args.backend, cfg, table=table, progress=progress_message)
+    if args.seeds is not None:
+        from twin.experiments.evaluate import evaluate_seeds, plot_day, plot_seeds, print_evaluation_seeds
+
+        result = evaluate_seeds(cfg, args.backend, args.policy, seeds=args.seeds, weeks=args.weeks,
+                                first_seed=args.seed)
+        if plots:
+            plot_seeds(result, plots)
+            plot_day(cfg, args.backend, args.policy, plots, seed=args.seed)
+        if args.json:
+            print(json.dumps(result))
+        else:
+            print_evaluation_seeds(result)
+        return 0
+    names = args.policy + [b for b in ("static", "feedback") if b not in args.policy]
+    result = evaluate(cfg, backend, names, weeks=args.weeks, seed=args.seed, cycle_times=table)
+    if plots:
+        plot_evaluation(result, plots)
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    from twin.experiments.evaluate import print_evaluation
+
+    print_evaluation(result, cfg.line.target_per_hour, args.weeks, args.backend, args.seed)
+    return 0
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from twin.config import load_config
+    from twin.experiments.tuning import GRIDS, tune_feedback
+
+    cfg = load_config(args.config)
+    grid = GRIDS[args.controller]
+    result = tune_feedback(cfg, Path(args.out), seeds=args.seeds, weeks=args.weeks, backend_name=args.backend,
+                           config_name=args.config or "", force=args.force, grid=grid)
+    best = result["best"]
+    keys = ", ".join(f"{k} = {best[k]:g}" for k in grid)
+    print(f"tuned the {args.controller} controller over {result['points']} points x {args.seeds} training seeds x "
+          f"{args.weeks} weeks: {keys}; {best['cost_per_good_product']:.4f} EUR per good product, "
+          f"{best['good_products']:.0f} good products per run; wrote {result['out']}/controller.toml")
+    return 0
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from twin.config import load_config
+    from twin.experiments import studies
+
+    out = Path(args.out or f"runs/study-{args.study}")
+    cfg = load_config(args.config)
+    if args.study == "gamma-reward":
+        path = studies.gamma_reward(cfg, out, episodes=args.episodes, seed=args.seed, force=args.force)
+    else:
+        from twin.robot.backends import make_backend
+
+        backend = make_backend("calibrated", cfg, progress=progress_message)
+        sizes = tuple(args.sizes) if args.sizes else studies.GRID_SIZES
+        path = studies.grid(cfg, backend, out, steps=args.steps, seed=args.seed, sizes=sizes, force=args.force)
+    print(f"wrote {path} and its figure in {out}")
+    return 0
+
+
+def add(sub) -> None:
+    """Add ``train``, ``evaluate``, ``tune`` and ``study`` to the sub-command parsers ``sub``."""
+    from twin.robot.backends import BACKENDS
+
+    p = sub.add_parser("train", help="train the DQN that adapts the speed factor")
+    config_arg(p)
+    p.add_argument("--episodes", type=integer(1, 1_000_000), default=None,
+                   help="training episodes of one simulated day each (default: the config's, 500)")
+    p.add_argument("--backend", default="calibrated", choices=BACKENDS, help="robot backend (default calibrated)")
+    p.add_argument("--out", default="runs/dqn", help="run directory (default runs/dqn)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its last checkpoint (also to extend a finished run)")
+    p.add_argument("--force", action="store_true",
+                   help="start afresh in an --out that holds a run or a policy, replacing its files")
+    seeding = p.add_mutually_exclusive_group()
+    seed_arg(seeding, "the training run")
+    seeding.add_argument("--seeds", type=seed_list, default=None,
+                         help="train one run per seed in parallel on Ray, e.g. 0,1,2,3,4, into --out/seed_<n>/ "
+                              "with --out/summary.csv")
+    p.add_argument("--envs", type=integer(1, 64), default=1,
+                   help="environment copies feeding the one learner, more than 1 as Ray workers (e.g. with "
+                        "--backend physics, one MuJoCo cell per core; default 1)")
+    ray_arg(p)
+    p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("evaluate", help="a policy against static and feedback (paper Fig. 7, 9, 10)")
+    p.add_argument("--policy", required=True, type=policy_list,
+                   help="static, feedback, or a policy directory; several separated by commas")
+    p.add_argument("--weeks", type=integer(1, 52), default=3, help="weeks of five working days, 1 to 52 (default 3)")
+    p.add_argument("--seeds", type=integer(1, 100), default=None,
+                   help="evaluate every --policy (and only those) over this many held-out seeds, from --seed on, "
+                        "in parallel on Ray; reports the mean and 95%% interval of cost per good product, good "
+                        "products, idle, energy per good product, defects and OEE")
+    p.add_argument("--target-per-hour", type=number(0.0, 3600.0, lo_open=True), default=None,
+                   help="demand [products/h] (above 0, at most 3600; default the config's, 72)")
+    p.add_argument("--backend", default="calibrated", choices=BACKENDS, help="robot backend (default calibrated)")
+    config_arg(p)
+    seed_arg(p, "the evaluation")
+    p.add_argument("--plots", default=None, help="folder for the figures (created if missing)")
+    json_arg(p)
+    ray_arg(p)
+    p.set_defaults(func=_cmd_evaluate)
+
+    p = sub.add_parser("tune", help="tune a classical controller on training seeds (feedback)")
+    p.add_argument("controller", choices=("feedback", "feedback-breaks"),
+                   help="the controller to tune: feedback (reactive, the learners' rival) or feedback-breaks (told the "
+                        "break schedule: the reference for anticipation)")
+    config_arg(p, " (the scenario to tune for)")
+    p.add_argument("--seeds", type=integer(1, 100), default=3, help="training seeds, from 1000 on (default 3)")
+    p.add_argument("--weeks", type=integer(1, 52), default=1, help="weeks per seed (default 1)")
+    p.add_argument("--backend", default="calibrated", choices=BACKENDS, help="robot backend (default calibrated)")
+    p.add_argument("--out", default="runs/feedback-tuned", help="controller folder (default runs/feedback-tuned)")
+    p.add_argument("--force", action="store_true", help="replace a tuned controller in --out")
+    ray_arg(p)
+    p.set_defaults(func=_cmd_tune)
+
+    p = sub.add_parser("study", help="the paper's studies: gamma-reward (Fig. 8), grid (Fig. 5)")
+    p.add_argument("study", choices=("gamma-reward", "grid"), help="which study")
+    config_arg(p)
+    p.add_argument("--out", default=None, help="output folder (default runs/study-<name>)")
+    p.add_argument("--episodes", type=integer(1, 1_000_000), default=None,
+                   help="gamma-reward: training episodes per run (default: the config's, 500)")
+    p.add_argument("--steps", type=integer(1, 10_000_000), default=5000,
+                   help="grid: gradient steps per network (default 5000)")
+    p.add_argument("--sizes", type=integer(1, 10_000_000), nargs="+", default=None,
+                   help="grid: dataset sizes in transitions (default 10000 25000)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an earlier study's results (and, for gamma-reward, its run folders) in --out")
+    seed_arg(p, "the study")
+    ray_arg(p)
+    p.set_defaults(func=_cmd_study)

@@ -1,0 +1,82 @@
+"""``twin validate`` and ``twin calibrate``: the twin against a real line's log, and fitted to it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from twin.cli.args import config_arg, json_arg, number, seed_arg
+
+__all__ = ["add"]
+
+
+def _load_validation(args: argparse.Namespace):
+    from twin.config import load_config
+    from twin.robot.backends import CalibratedBackend
+    from twin.validate import parse_station_map, robot_time_model
+    from twin.validate.logs import read_log
+
+    cfg = load_config(args.config)
+    station_map = parse_station_map(args.station_map)
+    log = read_log(args.log, break_threshold_s=args.break_threshold, day_start_hour=cfg.line.day_start_hour)
+    model, base_scale = robot_time_model(cfg)
+    return cfg, station_map, log, model, base_scale, CalibratedBackend(cfg, table=model.table)
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from twin.io import check_output_dir
+    from twin.validate.compare import validate
+    from twin.validate.report import print_validation
+
+    plots = check_output_dir(args.plots, "--plots", create=False) if args.plots else None
+    cfg, station_map, log, model, _, backend = _load_validation(args)
+    result, samples = validate(log, cfg, backend, model, station_map, args.tolerance, seed=args.seed)
+    if plots:
+        from twin.validate.plots import plot_validation
+
+        plot_validation(samples, plots)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print_validation(result)
+    return 0 if result["pass"] else 1
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from twin.config import config_to_toml
+    from twin.io import check_output_file, write_text_atomic
+    from twin.validate.calibrate import calibrate
+    from twin.validate.replay import conditions
+
+    out = check_output_file(args.out, "--out", (".toml",))
+    cfg, station_map, log, model, base_scale, _ = _load_validation(args)
+    cond = conditions(log, cfg)
+    fitted, fits = calibrate(log, cfg, cond, model, station_map, base_scale)
+    write_text_atomic(out, "# Fitted by `twin calibrate` to " + str(log.path) + "\n" + config_to_toml(fitted))
+    for f in fits:
+        print(f.describe())
+    for fb in cond.fallbacks:
+        print(f"fallback: {fb}")
+    print(f"wrote {out}")
+    return 0
+
+
+def add(sub) -> None:
+    """Add ``validate`` and ``calibrate`` to the sub-command parsers ``sub``."""
+    for name, helptext, func in (("validate", "compare the twin with a real line's log", _cmd_validate),
+                                 ("calibrate", "fit the twin to a real line's log", _cmd_calibrate)):
+        p = sub.add_parser(name, help=helptext)
+        p.add_argument("--log", required=True, help="CSV log (cycles or completions; docs/validation.md)")
+        config_arg(p)
+        p.add_argument("--station-map", default=None, help="robot=NAME,human=NAME (default robot, human)")
+        p.add_argument("--break-threshold", type=number(0.0, 1e6, lo_open=True), default=None,
+                       help="completions logs: a gap longer than this [s] is a stoppage (default 5 x median)")
+        seed_arg(p, "the twin's draws")
+        if name == "validate":
+            p.add_argument("--tolerance", type=number(0.0, 1.0, lo_open=True), default=0.05,
+                           help="allowed |bias| of a station's mean cycle time, a fraction (default 0.05)")
+            p.add_argument("--plots", default=None, help="folder for histogram and CDF overlays")
+            json_arg(p)
+        else:
+            p.add_argument("--out", required=True, help="the fitted config, a .toml file to write")
+        p.set_defaults(func=func)

@@ -1,0 +1,95 @@
+"""``twin cycle``: robot cycles in MuJoCo, alone or beside the operator, and their sweep over SF.
+
+:func:`run_cycles` runs N cycles at each speed factor from a seeded start, the buffer
+emptied between cycles (no human in the loop), and aggregates each speed's cycle time,
+energy and defects; :func:`cycles_with_operator` runs them on the line beside an
+operator working through eq. 4 cycles, with the config's safety function on. Both
+return the JSON objects that ``twin cycle --json`` prints.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from twin.config import TwinConfig
+from twin.errors import TwinError
+
+__all__ = ["run_cycles", "cycles_with_operator"]
+
+
+def run_cycles(cfg: TwinConfig, mjcf: Path, speeds: Sequence[float], cycles: int, seed: int,
+               on_cycle: Callable | None = None) -> dict:
+    """``cycles`` robot cycles at each of ``speeds`` in the physics, each speed from a generator of
+    ``seed``. ``on_cycle(k, report)`` is called after each (the CLI prints it).
+
+    Returns ``{"sweep": [per speed: speed_factor, cycles (reports as JSON), mean_cycle_time_s,
+    mean_energy_j, defect_rate, defects {class: n}], "sim_time_s", "physics_steps", "wall_s",
+    "realtime_factor"}``."""
+    from twin.cell.names import BUFFER_SLOTS
+    from twin.robot.backends import motion_params
+    from twin.robot.physics import PhysicsCell
+    from twin.robot.quality import DEFECT_CLASSES
+
+    cell = PhysicsCell(mjcf, motion_params(cfg), energy=cfg.energy, process=cfg.process)
+    t0 = time.perf_counter()
+    sweep = []
+    for sf in speeds:
+        rng = np.random.default_rng(seed)
+        reports = []
+        for k in range(cycles):
+            report = cell.run_cycle(sf, rng, k % BUFFER_SLOTS)
+            reports.append(report)
+            cell.clear_buffer()  # no human in the loop: the buffer is emptied between cycles
+            if on_cycle is not None:
+                on_cycle(k, report)
+        sweep.append({
+            "speed_factor": sf,
+            "cycles": [r.to_json() for r in reports],
+            "mean_cycle_time_s": float(np.mean([r.cycle_time_s for r in reports])),
+            "mean_energy_j": float(np.mean([r.energy_j for r in reports])),
+            "defect_rate": sum(r.scrapped for r in reports) / len(reports),
+            "defects": {c: sum(c in r.defects for r in reports) for c in DEFECT_CLASSES},
+        })
+    wall = time.perf_counter() - t0
+    sim = cell.time_s
+    return {"sweep": sweep, "sim_time_s": sim, "physics_steps": cell.physics_steps, "wall_s": wall,
+            "realtime_factor": sim / wall if wall > 0 else float("inf")}
+
+
+def cycles_with_operator(cfg: TwinConfig, mjcf: Path, speed: float, cycles: int, seed: int,
+                         progress: Callable[[str], None] | None = None) -> dict:
+    """The robot's cycles on the line beside an operator who works through eq. 4 cycles (the first
+    shift's), so that places and takes overlap as on the line; each cycle reports the safety
+    function's slowdown, stops and separation.
+
+    Returns ``{"speed_factor", "safety_mode", "cycles", "mean_cycle_time_s", "safety_slowdown_s",
+    "protective_stops", "min_separation_m", "sim_time_s", "wall_s"}``."""
+    from twin.line import Line
+    from twin.robot.backends import PhysicsBackend, cycle_table
+
+    if cfg.safety.mode == "off":
+        raise TwinError("--with-operator shows the safety function; choose one with --safety ssm or "
+                        "--safety reduced_zone (the config's [safety] mode is off)")
+    backend = PhysicsBackend(cfg, mjcf, table=cycle_table(cfg, mjcf, progress=progress))
+    line = Line(cfg, backend, np.random.default_rng(seed), days=1, trace=False)
+    t0 = time.perf_counter()
+    reports = []
+    while len(reports) < cycles and not line.done:
+        line.step(speed)
+        if backend.last_report is not None and not line.done:
+            reports.append(backend.last_report)
+    wall = time.perf_counter() - t0
+    rows = [r.to_json() for r in reports]
+    seps = [c["min_separation_m"] for c in rows if c["min_separation_m"] is not None]
+    return {
+        "speed_factor": speed, "safety_mode": cfg.safety.mode, "cycles": rows,
+        "mean_cycle_time_s": float(np.mean([r.cycle_time_s for r in reports])),
+        "safety_slowdown_s": float(sum(c["safety_slowdown_s"] for c in rows)),
+        "protective_stops": int(sum(c["protective_stops"] for c in rows)),
+        "min_separation_m": min(seps) if seps else None,
+        "sim_time_s": backend.cell.time_s, "wall_s": wall,
+    }
