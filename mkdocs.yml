@@ -54,8 +54,6 @@ plugins:
             docstring_style: google
             docstring_options:
               ignore_init_summary: true
-              warn_unknown_params: false
-              warn_missing_types: false
             docstring_section_style: table
             show_source: false
             show_root_heading: true

@@ -7,7 +7,7 @@ from twin.config import load_config
 from twin.human.calendar import Calendar, rotate_order
 from twin.human.station import HumanStation, eq4_cycle_time
 
-# Table 2 of the paper, as PAPER.md gives it: base, fatigue at shift end,
+# Table 2 of the paper, as docs/paper.md gives it: base, fatigue at shift end,
 # shift modifiers (AM, midday, PM), weekday modifiers (Mon..Fri).
 TABLE2 = {
     1: (40.0, 1.2, (1.1, 1.0, 0.9), (1.0, 1.0, 1.0, 1.0, 1.0)),

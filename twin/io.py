@@ -153,8 +153,9 @@ def check_output_dir(path: str | Path, flag: str, create: bool = True) -> Path:
 
     With ``create``, missing folders are created (with their parents), and only
     if the nearest existing ancestor is a writable folder; without it (a check
-    before the work starts) nothing is created, so an error later leaves no
-    empty folder behind.
+    before the work starts) the missing folders are made and removed again at once,
+    so that a folder that cannot be made (a read-only or special file system) is
+    refused before any work, and an error later leaves no empty folder behind.
     """
     path = Path(path)
     if path.exists():
@@ -166,8 +167,16 @@ def check_output_dir(path: str | Path, flag: str, create: bool = True) -> Path:
     while not ancestor.exists() and ancestor != ancestor.parent:
         ancestor = ancestor.parent
     _writable_dir(ancestor, flag, path)
-    if create:
+    missing = [p for p in [path, *path.parents] if not p.exists()]
+    try:
         path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise TwinError(f"{flag} {path}: the folder cannot be made ({exc.strerror or exc}); choose another "
+                        "path") from None
+    if not create:
+        for p in missing:  # deepest first
+            with contextlib.suppress(OSError):
+                p.rmdir()
     return path
 
 
@@ -241,21 +250,26 @@ class FolderLock:
 
 
 @contextlib.contextmanager
-def output_folder(path: str | Path, flag: str, results: tuple[str, ...], force: bool = False,
-                  what: str = "results", holder: str = "another twin command") -> Iterator[Path]:
+def output_folder(path: str | Path | None, flag: str, results: tuple[str, ...], force: bool = False,
+                  what: str = "results", holder: str = "another twin command") -> Iterator[Path | None]:
     """The output folder ``path``, checked, created and locked for the block, as ``twin train --out`` is.
 
-    It is refused if it holds any of ``results`` (file names of an earlier run) unless
-    ``force``; with ``force`` those files are deleted first, and nothing else. A folder this
-    call created is removed again when the block fails before writing into it (an error,
-    Ctrl-C, SIGTERM), so a failed command leaves no empty folder and no stale lock.
+    It is refused if it holds any of ``results`` (file names or glob patterns of an earlier
+    run's files) unless ``force``; with ``force`` those files are deleted first, and nothing
+    else. A folder this call created is removed again when the block fails before writing into
+    it (an error, Ctrl-C, SIGTERM), so a failed command leaves no empty folder and no stale
+    lock. ``path`` None (no such flag given) yields None and guards nothing.
     """
+    if path is None:
+        yield None
+        return
     path = Path(path)
-    found = [name for name in results if (path / name).exists()] if path.is_dir() else []
+    found = list(dict.fromkeys(p.name for pattern in results for p in sorted(path.glob(pattern)))) \
+        if path.is_dir() else []  # in the order of ``results``
     if found and not force:
-        raise TwinError(f"{flag} {path} already holds {what} ({', '.join(found)}); pass --force to replace "
-                        f"them, or choose another {flag}")
-    created = not path.exists()
+        raise TwinError(f"{flag} {path} already holds {what} ({', '.join(found)}); pass --force to replace it, "
+                        f"or choose another {flag}")
+    created = [p for p in [path, *path.parents] if not p.exists()]  # deepest first
     path = check_output_dir(path, flag)
     try:
         with FolderLock(path, flag, holder):
@@ -264,6 +278,6 @@ def output_folder(path: str | Path, flag: str, results: tuple[str, ...], force: 
                     (path / name).unlink()
             yield path
     finally:
-        if created:
-            with contextlib.suppress(OSError):  # only succeeds if nothing was written
-                path.rmdir()
+        for folder in created:
+            with contextlib.suppress(OSError):  # only succeeds where nothing was written
+                folder.rmdir()

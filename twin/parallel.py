@@ -12,7 +12,10 @@ twin's own.
   or the ``RAY_ADDRESS`` environment variable joins a running cluster
   (``ray start --head`` on one node, ``ray start --address ...`` on the
   others). Every node needs this project installed at the same path, as the
-  jobs name MJCF files by path.
+  jobs name MJCF files by path. An address that nobody serves is refused within
+  :data:`CONNECT_TIMEOUT_S`, in one line naming the flag or the variable.
+* **Session folders** of a local Ray go under the user cache (``<cache>/ray``),
+  the oldest pruned at each start, not into the temporary folder one per fan-out.
 * **Workers** get ``MUJOCO_GL`` (default ``egl``) in their runtime environment,
   so mujoco, imported there for the first time, renders offscreen; a job that
   renders builds its renderer inside the worker.
@@ -31,8 +34,10 @@ replace; this module only distributes those batches.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import sys
 import signal
 import threading
 import time
@@ -41,7 +46,7 @@ from collections.abc import Callable, Iterator, Sequence
 from twin.errors import TwinError
 
 __all__ = ["map_jobs", "actor_class", "get", "kill", "use_cluster", "ray_address", "shutdown", "start_seconds",
-           "RETRIES"]
+           "RETRIES", "CONNECT_TIMEOUT_S", "KEEP_SESSIONS"]
 
 RETRIES = 3
 """Times a job is run again after its worker process died (not after it raised)."""
@@ -53,19 +58,37 @@ _OBJECT_STORE_BYTES = 256 * 1024**2
 configs and small arrays, so 256 MiB is plenty and leaves the machine's memory alone."""
 
 _address: str | None = None
+_address_source = "--ray-address"
+"""Where :data:`_address` came from: the flag, or ``RAY_ADDRESS``."""
 _started_s: float | None = None
+
+CONNECT_TIMEOUT_S = 5.0
+"""How long a cluster's address may take to answer a TCP connection [s] before the command gives up."""
+KEEP_SESSIONS = 8
+"""Ray session folders kept under the user cache (the newest; older ones are pruned at each start)."""
+
+
+def _checked(address: str, source: str) -> str:
+    address = address.strip()
+    if not address or any(c.isspace() for c in address):
+        raise TwinError(f"{source} must be a Ray address such as 10.0.0.5:6379, ray://host:10001 or auto, "
+                        f"got {address!r}")
+    return address
 
 
 def use_cluster(address: str | None) -> None:
     """Run later fan-outs on the Ray cluster at ``address`` (``host:port``,
-    ``ray://host:port`` or ``auto``); None: ``RAY_ADDRESS`` if set, else local."""
-    global _address
+    ``ray://host:port`` or ``auto``); None: ``RAY_ADDRESS`` if set, else local. Either
+    is checked here, and the messages name where the value came from."""
+    global _address, _address_source
     if address is not None:
-        address = address.strip()
-        if not address or any(c.isspace() for c in address):
-            raise TwinError(f"--ray-address must be a Ray address such as 10.0.0.5:6379, ray://host:10001 or "
-                            f"auto, got {address!r}")
-    _address = address
+        _address, _address_source = _checked(address, "--ray-address"), "--ray-address"
+        return
+    env = os.environ.get("RAY_ADDRESS")
+    if env is not None and env != "":
+        _address, _address_source = _checked(env, "RAY_ADDRESS (from the environment)"), "RAY_ADDRESS"
+    else:
+        _address, _address_source = None, "--ray-address"
 
 
 def ray_address() -> str | None:
@@ -76,6 +99,82 @@ def ray_address() -> str | None:
 def start_seconds() -> float | None:
     """Wall time [s] that starting (or joining) Ray took in this process, None before."""
     return _started_s
+
+
+def _where(address: str) -> str:
+    """The address as the user gave it: the flag, or the environment variable."""
+    if address == _address and _address_source == "--ray-address":
+        return f"--ray-address {address}"
+    return f"RAY_ADDRESS={address} (from the environment)"
+
+
+def _probe(address: str) -> None:
+    """Refuse an address that nobody serves within :data:`CONNECT_TIMEOUT_S`, before Ray retries
+    it for minutes: a TCP connection to its host and port (``auto`` is Ray's own to find)."""
+    import socket
+
+    if address == "auto":
+        return
+    hostport = address.split("://", 1)[-1]
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        raise TwinError(f"{_where(address)} must look like host:port, ray://host:port or auto")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT_S):
+            pass
+    except OSError as exc:
+        reason = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or type(exc).__name__)
+        raise TwinError(f"{_where(address)}: nobody answers at {host}:{port} ({reason} within "
+                        f"{CONNECT_TIMEOUT_S:g} s); start the cluster there (ray start --head) or leave the address "
+                        "out for a local Ray") from None
+
+
+_SOCKET_ROOM = 48
+"""Longest folder [characters] for Ray's sessions: Ray puts Unix sockets 60 characters below it,
+and a socket's path may not exceed 107."""
+
+
+@contextlib.contextmanager
+def _stderr_kept_back():
+    """Hold what is written to file descriptor 2 (C++ code included) during the block; pass it on
+    to stderr if the block succeeds, drop it if it fails (the failure is then one line of ours)."""
+    import tempfile
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        ok = False
+        try:
+            yield
+            ok = True
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            if ok:
+                held.seek(0)
+                sys.stderr.write(held.read().decode(errors="replace"))
+
+
+def _session_root() -> str:
+    """Where a local Ray keeps its session folders: ``<user cache>/ray``, or, where that path is
+    too long for Ray's sockets, ``<temp>/twin-ray-<uid>``; the oldest sessions are pruned."""
+    import shutil
+    import tempfile
+
+    from twin.io import cache_dir
+
+    root = cache_dir() / "ray"
+    if len(str(root)) > _SOCKET_ROOM:
+        from pathlib import Path
+
+        root = Path(tempfile.gettempdir()) / f"twin-ray-{os.getuid()}"
+    root.mkdir(parents=True, exist_ok=True)
+    sessions = sorted((p for p in root.glob("session_*") if p.is_dir() and not p.is_symlink()),
+                      key=lambda p: p.stat().st_mtime)
+    for old in sessions[:max(0, len(sessions) - KEEP_SESSIONS + 1)]:
+        shutil.rmtree(old, ignore_errors=True)
+    return str(root)
 
 
 def _ray():
@@ -89,6 +188,8 @@ def _ray():
         return ray
     runtime_env = {"env_vars": {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}}
     address = ray_address()
+    if address:
+        _probe(address)
     t0 = time.perf_counter()
     # ray.init installs its own SIGTERM handler in the driver (sys.exit); the twin's
     # (Terminated, exit 143, temporary files removed) must stay.
@@ -96,14 +197,19 @@ def _ray():
     sigterm = signal.getsignal(signal.SIGTERM) if main_thread else None
     try:
         if address:
-            ray.init(address=address, runtime_env=runtime_env, logging_level=logging.WARNING)
+            # Ray retries an address that answers but is no Ray for about 20 s (one try a second);
+            # its own setting caps the tries, and its C++ client's warning per try is kept off stderr.
+            os.environ.setdefault("RAY_gcs_server_port_wait_time_s", str(int(CONNECT_TIMEOUT_S)))
+            with _stderr_kept_back():
+                ray.init(address=address, runtime_env=runtime_env, logging_level=logging.WARNING)
         else:
             ray.init(address="local", num_cpus=os.cpu_count() or 1, object_store_memory=_OBJECT_STORE_BYTES,
-                     include_dashboard=False, runtime_env=runtime_env, logging_level=logging.WARNING)
+                     include_dashboard=False, runtime_env=runtime_env, logging_level=logging.WARNING,
+                     _temp_dir=_session_root())
     except (ConnectionError, RuntimeError, ValueError) as exc:
-        where = f"the Ray cluster at {address}" if address else "a local Ray"
+        where = f"the Ray cluster at {_where(address)}" if address else "a local Ray"
         raise TwinError(f"could not start {where}: {' '.join(str(exc).split())[:300]}; "
-                        f"{'check the address (ray status on the head node)' if address else 'check /tmp has space'}"
+                        f"{'check the address (ray status on the head node)' if address else 'check the cache folder has space'}"
                         ) from None
     finally:
         if main_thread and sigterm is not None:

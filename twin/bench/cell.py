@@ -176,7 +176,7 @@ class _TimedStep:
     """``mujoco.mj_step`` with the wall time spent inside it summed, installed for the
     duration of a ``with`` block, so that a cycle's time in MuJoCo is measured on the
     twin's own steps (the replay below cannot restore MuJoCo's sleep state, so its
-    steps have fewer bodies awake than the twin's; README, "A cheaper step")."""
+    steps have fewer bodies awake than the twin's; docs/benchmarks.md, "A cheaper step")."""
 
     def __init__(self) -> None:
         self.inside_s = 0.0

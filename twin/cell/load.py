@@ -28,7 +28,7 @@ MAX_TIMESTEP_S = 0.01
 """Largest physics timestep [s] a cell may use. The arm's servos and the suction
 and contact settings are tuned for the 2.5 ms step of ``assets/mjcf/cell.xml``
 (its contacts' 4.4 ms time constant with it: a coarser step with the same
-contacts lets a held part slip, see the README); 10 ms is the control step, so a
+contacts lets a held part slip, docs/findings.md); 10 ms is the control step, so a
 coarser step would not even step once per control step."""
 MIN_TIMESTEP_S = 1e-5
 """Smallest physics timestep [s]: 1000 physics steps per 10 ms control step; finer

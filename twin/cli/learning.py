@@ -40,12 +40,19 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from twin.experiments.evaluate import PLOT_FILES
+    from twin.io import output_folder
+
+    with output_folder(args.plots, "--plots", PLOT_FILES, args.force, "the figures of an earlier evaluation",
+                       "another twin evaluate") as plots:
+        return _evaluate(args, plots)
+
+
+def _evaluate(args: argparse.Namespace, plots: Path | None) -> int:
     from twin.config import load_config
     from twin.experiments.evaluate import evaluate, plot_evaluation
-    from twin.io import check_output_dir
     from twin.robot.backends import cycle_table, make_backend
 
-    plots = check_output_dir(args.plots, "--plots", create=False) if args.plots else None
     overrides = {"line": {"target_per_hour": args.target_per_hour}} if args.target_per_hour is not None else None
     cfg = load_config(args.config, overrides, flags=LINE_FLAGS)
     table = cycle_table(cfg, progress=progress_message)
@@ -149,6 +156,7 @@ def add(sub) -> None:
     config_arg(p)
     seed_arg(p, "the evaluation")
     p.add_argument("--plots", default=None, help="folder for the figures (created if missing)")
+    p.add_argument("--force", action="store_true", help="replace the figures of an earlier evaluation in --plots")
     json_arg(p)
     ray_arg(p)
     p.set_defaults(func=_cmd_evaluate)

@@ -24,11 +24,18 @@ def _load_validation(args: argparse.Namespace):
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from twin.io import check_output_dir
+    from twin.io import output_folder
+    from twin.validate.plots import PLOT_FILES
+
+    with output_folder(args.plots, "--plots", PLOT_FILES, args.force, "the figures of an earlier validation",
+                       "another twin validate") as plots:
+        return _validate(args, plots)
+
+
+def _validate(args: argparse.Namespace, plots) -> int:
     from twin.validate.compare import validate
     from twin.validate.report import print_validation
 
-    plots = check_output_dir(args.plots, "--plots", create=False) if args.plots else None
     cfg, station_map, log, model, _, backend = _load_validation(args)
     result, samples = validate(log, cfg, backend, model, station_map, args.tolerance, seed=args.seed)
     if plots:
@@ -76,6 +83,7 @@ def add(sub) -> None:
             p.add_argument("--tolerance", type=number(0.0, 1.0, lo_open=True), default=0.05,
                            help="allowed |bias| of a station's mean cycle time, a fraction (default 0.05)")
             p.add_argument("--plots", default=None, help="folder for histogram and CDF overlays")
+            p.add_argument("--force", action="store_true", help="replace the figures of an earlier validation")
             json_arg(p)
         else:
             p.add_argument("--out", required=True, help="the fitted config, a .toml file to write")

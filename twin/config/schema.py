@@ -29,7 +29,7 @@ DEFAULT_CONFIG = CONFIGS / "default.toml"
 PAPER_CONFIG = CONFIGS / "paper.toml"
 """The paper's case study: the default cell with a process window no speed fails."""
 REALISTIC_CONFIG = CONFIGS / "realistic.toml"
-"""A realistic day: breaks, a varying operator, upstream stoppages, SSM (issue 11)."""
+"""A realistic day: breaks, a varying operator, upstream stoppages, SSM."""
 
 
 def _positive(**extra: Any) -> dict:
@@ -177,7 +177,7 @@ MAX_ACTIONS = 16
 
 @dataclass(frozen=True)
 class RLConfig:
-    """The MDP (paper §3, PAPER.md)."""
+    """The MDP (paper §3, docs/paper.md)."""
 
     speed_step: float = field(default=0.05, metadata=_positive(max=2.5))
     """SF change of the increase / decrease actions."""
@@ -320,13 +320,13 @@ class SafetyConfig:
 
     ``mode``: ``ssm`` (speed and separation monitoring, ISO/TS 15066), ``reduced_zone``
     (UR-style reduced mode while a hand is in the shared zone) or ``off``. The other keys
-    are the model's parameters; [A] marks an assumption (see the README's safety table).
+    are the model's parameters; [A] marks an assumption (docs/safety.md lists each with its source).
     """
 
     mode: str = field(default="ssm", metadata={"choices": ("ssm", "reduced_zone", "off")})
     """Which safety function slows the arm; ``ssm`` by default, for this is a collaborative
     cell. With a mode on, the calibrated backend needs a slowdown sweep (about an hour on
-    two cores) for every new cell, motion, process or safety key (README)."""
+    two cores) for every new cell, motion, process or safety key (docs/safety.md)."""
     human_speed_m_s: float = field(default=1.6, metadata=_positive(max=10.0))
     """v_h, ISO 13855 (8.1)."""
     reaction_time_s: float = field(default=0.1, metadata={"min": 0.0, "max": 10.0})
@@ -341,8 +341,10 @@ class SafetyConfig:
     """Z_r: the robot's position uncertainty [A]."""
     reduced_speed_m_s: float = field(default=0.25, metadata=_positive(max=10.0))
     """The tool's speed limit in reduced mode, ISO 10218-1 (5.6): 250 mm/s."""
-    check_period_s: float = field(default=0.05, metadata={"gt": 0.0, "max": 1.0})
-    """How often the separation is measured and the speed decided [s]; within T_r."""
+    check_period_s: float = field(default=0.05, metadata={"min": 0.01, "max": 1.0})
+    """How often the separation is measured and the speed decided [s]; within T_r. At least one
+    control step (10 ms: checks happen between control steps, a shorter period would check as
+    often and only key a new slowdown sweep), rounded to whole control steps."""
     operator_clearance_m: float = field(default=0.1, metadata={"gt": 0.0, "max": 1.0})
     """The operator gives way to the arm: a reach that comes this close to it [m] is
     withdrawn to rest, and begun again once the arm's tool has left the shared zone [A]."""

@@ -3,7 +3,7 @@
 * **Decision point**: the start of each robot cycle.
 * **Observation** (10,), raw units (seconds, products):
   ``[CT, TCT, CCT, IT, CIT, SF, BC, shift_progress, weekday, shift]``, the
-  paper's seven plus time features (PAPER.md: "the ability to conceptualize time");
+  paper's seven plus time features (docs/paper.md: "the ability to conceptualize time");
   (11,) with ``rl.observe_next_break``, which appends ``next_break_s``, the seconds
   to the next scheduled break (:func:`obs_names`).
 * **Actions** (``rl.action``):
@@ -55,6 +55,7 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -64,6 +65,9 @@ from twin.human.calendar import rotate_order, working_day
 from twin.control.base import Observation
 from twin.line.sim import CycleOutcome, Line
 from twin.robot.backends import RobotBackend
+
+if TYPE_CHECKING:
+    from twin.control.controllers import FeedbackController
 
 __all__ = ["WorkCellMDP", "OBS_NAMES", "NEXT_BREAK", "LAYOUTS", "obs_names", "N_ACTIONS", "n_actions", "ActionMap",
            "observation_vector", "reward_of", "reward_range", "EpisodeOver"]
@@ -89,7 +93,8 @@ class ActionMap:
     Args:
         action: ``rl.action``: ``"speed_step"`` or ``"buffer_target"``.
         speed_step: the SF change of ``speed_step``'s actions.
-        speed_min, speed_max: the SF bounds.
+        speed_min: the SF's lower bound.
+        speed_max: the SF's upper bound.
         buffer_targets: ``buffer_target``'s targets [products], one per action.
         feedback: ``buffer_target``'s feedback controller (it keeps its CT
             estimate, so call :meth:`reset` at each run's start and
@@ -97,7 +102,7 @@ class ActionMap:
     """
 
     def __init__(self, action: str, speed_step: float, speed_min: float, speed_max: float,
-                 buffer_targets: tuple[float, ...] = (), feedback=None) -> None:
+                 buffer_targets: tuple[float, ...] = (), feedback: "FeedbackController | None" = None) -> None:
         self.action, self.step, self.lo, self.hi = action, speed_step, speed_min, speed_max
         self.targets, self.feedback = tuple(buffer_targets), feedback
         self.n = N_ACTIONS if action == "speed_step" else len(self.targets)

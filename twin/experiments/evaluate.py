@@ -24,7 +24,11 @@ from twin.progress import bar
 from twin.env.mdp import reward_of
 from twin.errors import check_count, check_seed
 
-__all__ = ["evaluate", "print_evaluation", "RAISED_DEMAND", "evaluate_seeds", "print_evaluation_seeds", "mean_ci95",
+PLOT_FILES = ("fig7_idle_products.png", "fig9_weekday_shift_order.png", "fig10_raised_demand.png", "pareto.png",
+              "day_sf_buffer.png")
+"""The figures ``twin evaluate --plots`` writes; a folder holding any is refused unless --force."""
+
+__all__ = ["PLOT_FILES", "evaluate", "print_evaluation", "RAISED_DEMAND", "evaluate_seeds", "print_evaluation_seeds", "mean_ci95",
            "SEED_METRICS", "seed_job"]
 
 RAISED_DEMAND = 80.0

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from twin.config import TwinConfig, config_from_dict, config_to_dict
 from twin.errors import TwinError
-from twin.io import check_output_dir, write_text_atomic
+from twin.io import check_output_dir, output_folder, write_text_atomic
 from twin.progress import bar
 
 __all__ = ["train_seeds", "SUMMARY_FILE", "SUMMARY_HEADER", "seed_dir"]
@@ -60,8 +60,7 @@ def train_seeds(cfg: TwinConfig, out: Path, seeds: list[int], backend_name: str 
     from twin.errors import check_count, check_seed
     from twin.experiments.runs import check_run_dir
     from twin.experiments.train import check_learner
-    from twin.parallel import map_jobs
-    from twin.robot.backends import BACKENDS, make_backend
+    from twin.robot.backends import BACKENDS
 
     if not seeds:
         raise TwinError("--seeds is empty; give seeds such as 0,1,2,3,4")
@@ -85,7 +84,15 @@ def train_seeds(cfg: TwinConfig, out: Path, seeds: list[int], backend_name: str 
             check_output_dir(run, "--out", create=False)
         if run.exists() or resume:
             check_run_dir(run, resume=resume, force=force)
-    out = check_output_dir(out, "--out")
+    with output_folder(out, "--out", (), what="a multi-seed run", holder="another twin train --seeds") as out:
+        return _train_seeds_into(cfg, out, seeds, backend_name, episodes, resume, force, progress, message)
+
+
+def _train_seeds_into(cfg: TwinConfig, out: Path, seeds: list[int], backend_name: str, episodes: int | None,
+                      resume: bool, force: bool, progress: bool, message) -> Path:
+    from twin.parallel import map_jobs
+    from twin.robot.backends import make_backend
+
     make_backend(backend_name, cfg, progress=message)  # sweeps any table the runs need, once, here
     data = config_to_dict(cfg)
     jobs = [(data, str(seed_dir(out, s)), backend_name, s, episodes, resume, force) for s in seeds]

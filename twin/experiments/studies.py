@@ -24,7 +24,7 @@ import numpy as np
 
 from twin.config import TwinConfig, config_to_dict
 from twin.errors import TwinError
-from twin.io import check_output_dir, write_text_atomic
+from twin.io import check_output_dir, output_folder, write_text_atomic
 from twin.progress import bar
 from twin.env.mdp import WorkCellMDP, n_actions, obs_names
 from twin.errors import check_count, check_seed
@@ -77,14 +77,6 @@ def _train_one(args: tuple[dict, str, int, int, bool]) -> tuple[str, float, list
     return cfg.rl.reward, cfg.dqn.gamma, result.rows
 
 
-def _check_study_dir(out: Path, names: tuple[str, ...], what: str, force: bool) -> None:
-    """Refuse an ``out`` that holds a study's results (``names``) unless ``force``; touches nothing."""
-    found = [name for name in names if (Path(out) / name).exists()]
-    if found and not force:
-        raise TwinError(f"--out {out} already holds {what} ({', '.join(found)}); pass --force to replace it, or "
-                        "choose another --out")
-
-
 def gamma_reward(cfg: TwinConfig, out: Path, episodes: int | None = None, seed: int = 0,
                  force: bool = False, progress: bool = True) -> Path:
     """Train the 3 x 2 grid of (gamma, reward) for ``episodes`` each (default
@@ -101,12 +93,16 @@ def gamma_reward(cfg: TwinConfig, out: Path, episodes: int | None = None, seed: 
     check_learner(cfg)
     out = Path(out)
     runs = [(reward, gamma, out / f"{reward}_gamma{gamma}") for reward, gamma in itertools.product(REWARDS, GAMMAS)]
-    _check_study_dir(out, GAMMA_REWARD_FILES, "a gamma-reward study", force)
     for *_, run in runs:
         if run.exists():
             check_output_dir(run, "--out")
             check_run_dir(run, force=force, resumable=False)  # `twin study` has no --resume
-    out = check_output_dir(out, "--out")
+    with output_folder(out, "--out", GAMMA_REWARD_FILES, force, "a gamma-reward study", "another twin study") as out:
+        return _gamma_reward_into(cfg, out, runs, seed, episodes, force, progress)
+
+
+def _gamma_reward_into(cfg: TwinConfig, out: Path, runs: list, seed: int, episodes: int, force: bool,
+                       progress: bool) -> Path:
     jobs = []
     for reward, gamma, run in runs:
         c = dataclasses.replace(cfg, rl=dataclasses.replace(cfg.rl, reward=reward),
@@ -218,8 +214,12 @@ def grid(cfg: TwinConfig, backend, out: Path, steps: int = 5000, seed: int = 0,
         if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < low:
             raise TwinError(f"--sizes must be integers of at least {low} (the train split, 10 of 11 parts, must "
                             f"hold one dqn.batch_size = {cfg.dqn.batch_size} minibatch), got {s!r}")
-    _check_study_dir(Path(out), GRID_FILES, "a grid study", force)
-    out = check_output_dir(out, "--out")
+    with output_folder(out, "--out", GRID_FILES, force, "a grid study", "another twin study") as out:
+        return _grid_into(cfg, backend, out, steps, seed, sizes, progress)
+
+
+def _grid_into(cfg: TwinConfig, backend, out: Path, steps: int, seed: int, sizes: tuple[int, ...],
+               progress: bool) -> Path:
     datasets = {s: random_dataset(cfg, backend, s, seed + s) for s in sizes}
     data_cfg = config_to_dict(cfg)
     jobs = [(data_cfg, s, layers, nodes, lr, datasets[s], steps, seed)

@@ -90,7 +90,7 @@ class _Auditor:
         past = [f"{k[6:]} {v:+.3f}" for k, v in drift.items() if not np.isfinite(v) or abs(v) > tol]
         if past:
             print(f"twin: warning: the physics audit after episode {episode} finds the calibrated backend off "
-                  f"the physics beyond {tol:g}: {', '.join(past)} (rl.audit_tolerance; README, \"Physics "
+                  f"the physics beyond {tol:g}: {', '.join(past)} (rl.audit_tolerance; docs/learning.md, \"Physics "
                   "audits\")", file=sys.stderr, flush=True)
         return drift
 

@@ -23,7 +23,6 @@ import itertools
 from pathlib import Path
 
 from twin.control.tuned import CONTROLLER_FILE
-from twin.errors import TwinError
 
 __all__ = ["GRID", "BREAKS_GRID", "GRIDS", "TRAIN_SEED_BASE", "tune_feedback"]
 
@@ -46,6 +45,8 @@ BREAKS_GRID = {
 ``feedback.break_target``; 36 points). Not the rival: the reference for what anticipating the
 breaks is worth, which a learner that sees only the clock would have to find."""
 GRIDS = {"feedback": GRID, "feedback-breaks": BREAKS_GRID}
+TUNING_FILES = (CONTROLLER_FILE, "tuning.csv")
+"""What a tuning writes; an --out holding either is refused unless --force."""
 TRAIN_SEED_BASE = 1000
 """The tuning's first seed; evaluation's held-out seeds start at 0."""
 
@@ -61,23 +62,27 @@ def _job(job: tuple) -> dict:
 def tune_feedback(cfg, out: Path, seeds: int = 3, weeks: int = 1, backend_name: str = "calibrated",
                   config_name: str = "", force: bool = False, progress: bool = True, grid: dict | None = None) -> dict:
     """Search ``grid`` (default :data:`GRID`; module docstring); writes ``out/controller.toml``
-    and ``out/tuning.csv`` and returns the winning point with its scores."""
+    and ``out/tuning.csv`` and returns the winning point with its scores. ``out`` is guarded
+    as ``twin train --out`` is (:func:`twin.io.output_folder`)."""
+    from twin.errors import check_count
+    from twin.io import output_folder
+
     grid = GRID if grid is None else grid
+    seeds, weeks = check_count(seeds, "--seeds"), check_count(weeks, "--weeks")
+    with output_folder(out, "--out", TUNING_FILES, force, "a tuned controller", "another twin tune") as folder:
+        return _tune_into(cfg, folder, seeds, weeks, backend_name, config_name, progress, grid)
+
+
+def _tune_into(cfg, out: Path, seeds: int, weeks: int, backend_name: str, config_name: str, progress: bool,
+               grid: dict) -> dict:
     import tomli_w
 
     from twin.config import config_to_dict
-    from twin.errors import check_count
-    from twin.io import check_output_dir, write_text_atomic
+    from twin.io import write_text_atomic
     from twin.parallel import map_jobs
     from twin.progress import bar
     from twin.robot.backends import cycle_table, make_backend
 
-    seeds, weeks = check_count(seeds, "--seeds"), check_count(weeks, "--weeks")
-    out = Path(out)
-    if (out / CONTROLLER_FILE).exists() and not force:
-        raise TwinError(f"--out {out} already holds a tuned controller; pass --force to replace it, or choose "
-                        "another --out")
-    out = check_output_dir(out, "--out")
     make_backend(backend_name, cfg, table=cycle_table(cfg))  # any sweep the workers need, once, here
     points = [dict(zip(grid, values)) for values in itertools.product(*grid.values())]
     data, days = config_to_dict(cfg), weeks * 5

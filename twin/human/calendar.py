@@ -3,7 +3,7 @@
 A working day is three shifts (AM, midday, PM) of ``shift_hours`` each, run back
 to back; a week is Monday to Friday. Each shift is staffed by one operator;
 the order of operators over the day's shifts rotates weekly through
-123 -> 231 -> 312 (PAPER.md). Line time t = 0 is the start of the first day's
+123 -> 231 -> 312 (docs/paper.md). Line time t = 0 is the start of the first day's
 AM shift; the weekend is a pause, so day d spans [d, d + 1) x 3 x shift_hours.
 """
 

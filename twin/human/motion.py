@@ -38,10 +38,14 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from twin.config import HumanMotion
+
+if TYPE_CHECKING:
+    import mujoco
 
 __all__ = ["OperatorMotion", "HumanCycle", "PHASES", "BODY", "TORSO", "SEGMENTS", "UPPER_ARM_M", "FOREARM_M",
            "HAND_M", "elbow"]
@@ -170,7 +174,7 @@ class OperatorMotion:
         motion: the phase shares.
     """
 
-    def __init__(self, model, motion: HumanMotion) -> None:
+    def __init__(self, model: "mujoco.MjModel", motion: HumanMotion) -> None:
         import mujoco
 
         self.motion = motion

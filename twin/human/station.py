@@ -2,7 +2,7 @@
 
     CT(n, weekday, shift, t) = CT_n x WM_n(weekday) x SM_n(shift) x FM_n(t)
 
-* ``linear`` fatigue (the paper, PAPER.md): FM rises linearly from 1 at the
+* ``linear`` fatigue (the paper, docs/paper.md): FM rises linearly from 1 at the
   start of the shift to the table's end-of-shift value.
 * ``recovery`` fatigue (Jaber & Neumann 2010, "Modelling worker fatigue and
   recovery in dual-resource constrained systems", Computers & Industrial

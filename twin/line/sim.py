@@ -31,6 +31,7 @@ import heapq
 import io
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 from pathlib import Path
@@ -47,7 +48,7 @@ from twin.robot.backends import RobotBackend
 __all__ = ["Line", "Observation", "CycleOutcome", "TraceRow", "TRACE_HEADER", "write_trace", "SLOWED_S"]
 
 class TraceRow(NamedTuple):
-    """One completed station cycle (a row of ``twin simulate --trace``; see the README's "Booking")."""
+    """One completed station cycle (a row of ``twin simulate --trace``; docs/line.md, "Booking")."""
 
     t_start_s: float
     """Start of the cycle [s]: the robot's cycle start, or the human's take."""
@@ -88,7 +89,7 @@ SLOWED_S = 1.0
 """A robot cycle counts as slowed by the safety function when it lost at least this [s].
 It is a reporting threshold: a paced line's cycles can sit close to it (under feedback at
 SF 1.2 beside a 45 s operator, about 1.05 s lost a cycle), and there the count moves 7% for
-0.01 s of the losses (README, "The calibrated backend's surrogate")."""
+0.01 s of the losses (docs/safety.md, "The calibrated backend's surrogate")."""
 
 TRACE_HEADER = TraceRow._fields
 """The CSV header of a trace: the field names of :class:`TraceRow`."""
@@ -163,8 +164,8 @@ class Line:
     """
 
     def __init__(self, cfg: TwinConfig, backend: RobotBackend, rng: np.random.Generator,
-                 days: int = 1, trace: bool = True, events: bool = False, on_event=None,
-                 horizon_s: float | None = None) -> None:
+                 days: int = 1, trace: bool = True, events: bool = False,
+                 on_event: "Callable[[Line], None] | None" = None, horizon_s: float | None = None) -> None:
         self.cfg = cfg
         self.backend = backend
         self.rng = rng

@@ -41,7 +41,7 @@ class MotionParams:
 
     time_scale: float = 1.489
     """Multiplies every nominal move duration; calibrated so that CT(SF=1) is the
-    case study's 50 s (PAPER.md) with the cure below. `twin cycle --speed 1` checks it.
+    case study's 50 s (docs/paper.md) with the cure below. `twin cycle --speed 1` checks it.
     The config's default ``robot.time_scale`` is this value."""
     cure_s: float = 12.0
     """Cure delay after gluing [s]; a fixed process time, not scaled by SF. The
@@ -66,7 +66,7 @@ class MotionParams:
     """Joint acceleration limit [rad/s^2]; UR publishes none, this is a common
     conservative setting of the UR controller."""
     control_dt: float = 0.01
-    """Period of the trajectory setpoints [s] (5 physics steps of 2 ms)."""
+    """Period of the trajectory setpoints [s] (4 physics steps of 2.5 ms)."""
     settle_q_tol: float = 2e-3
     """An operation has settled when every joint is within this of its goal [rad]...
     (the settle tolerances live here, in the routine's parameters, beside the

@@ -38,7 +38,7 @@ from twin.line.sim import Line
 from twin.progress import bar
 from twin.render.bead import BeadTrail, draw_bead
 from twin.render.hud import HudState
-from twin.robot.backends import PhysicsBackend, cycle_table
+from twin.robot.backends import PhysicsBackend, cycle_table, forwarded
 from twin.robot.listeners import StepListener
 from twin.robot.quality import DEFECT_CLASSES
 
@@ -241,21 +241,9 @@ class RecordingBackend:
             self._add(t + phase.duration_s, "parked", index)
         return phase
 
-    @property
-    def human_feed(self):
-        return self.inner.human_feed  # AttributeError (hasattr False) where the inner has none
-
-    @human_feed.setter
-    def human_feed(self, feed) -> None:
-        self.inner.human_feed = feed
-
-    @property
-    def human_wait(self):
-        return self.inner.human_wait  # AttributeError (hasattr False) where the inner has none
-
-    @human_wait.setter
-    def human_wait(self, callback) -> None:
-        self.inner.human_wait = callback
+    # AttributeError (hasattr False) where the inner backend has none
+    human_feed = forwarded("inner", "human_feed")
+    human_wait = forwarded("inner", "human_wait")
 
     def take(self, t: float, slot: int, work_s: float | None = None) -> None:
         index = self.cell.slots.get(slot)

@@ -48,7 +48,7 @@ from twin.robot.slowdown import PLACE_OFFSETS, PRE_OFFSETS
 from twin.robot.table import CycleTable
 
 __all__ = ["RobotBackend", "PhysicsBackend", "CalibratedBackend", "make_backend", "motion_params", "cycle_table",
-           "BACKENDS", "Phase"]
+           "BACKENDS", "Phase", "forwarded"]
 
 BACKENDS = ("physics", "calibrated")
 
@@ -86,6 +86,14 @@ class Phase(NamedTuple):
     """Protective stops in the phase."""
     min_separation_m: float | None = None
     """Smallest operator-arm separation in the phase [m]; None with safety off."""
+
+
+def forwarded(holder: str, name: str) -> property:
+    """A read-write property that reads and sets ``name`` on the instance's attribute ``holder``
+    (a backend wrapping another passes the line's ``human_feed`` and ``human_wait`` on)."""
+    return property(lambda self: getattr(getattr(self, holder), name),
+                    lambda self, value: setattr(getattr(self, holder), name, value),
+                    doc=f"The {holder}'s ``{name}``.")
 
 
 class RobotBackend(Protocol):
@@ -308,21 +316,8 @@ class PhysicsBackend:
             raise TwinError(f"the line asked the physics to act at t = {t:.3f} s, before its clock {self.cell.time_s:.3f} s")
         self.cell.wait(max(lag, 0.0))
 
-    @property
-    def human_feed(self):
-        return self.cell.human_feed
-
-    @human_feed.setter
-    def human_feed(self, feed) -> None:
-        self.cell.human_feed = feed
-
-    @property
-    def human_wait(self):
-        return self.cell.human_wait
-
-    @human_wait.setter
-    def human_wait(self, callback) -> None:
-        self.cell.human_wait = callback
+    human_feed = forwarded("cell", "human_feed")
+    human_wait = forwarded("cell", "human_wait")
 
     def begin(self, t: float, sf: float, rng: np.random.Generator) -> Phase:
         self._sync(t)

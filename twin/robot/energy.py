@@ -32,10 +32,14 @@ the wait, plus the pump if suction is on.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from twin.config import EnergyConfig
+
+if TYPE_CHECKING:
+    import mujoco
 from twin.robot.listeners import StepListener
 
 __all__ = ["EnergyParts", "EnergyMeter", "electrical_j", "joule_coefficients", "bus_power", "DISPENSE_MOVE"]
@@ -98,7 +102,7 @@ class EnergyMeter(StepListener):
         suction_actuator: actuator id of the suction cup.
     """
 
-    def __init__(self, energy: EnergyConfig, data, arm_dofs: np.ndarray, control_dt: float,
+    def __init__(self, energy: EnergyConfig, data: "mujoco.MjData", arm_dofs: np.ndarray, control_dt: float,
                  suction_actuator: int) -> None:
         self.energy = energy
         self._coeff = joule_coefficients(energy)

@@ -253,8 +253,8 @@ class PhysicsCell:
             the reporting cutoff): the two give the same reports."""
             self._jac_tcp = np.zeros((3, m.nv))
             self._jac_arm = np.zeros((3, 6), order="F")
-            """The arm's columns of :attr:`_jac_tcp` (column-major, as a fancy index gave them
-            before: the product's rounding, and so the physics, stayed the same)."""
+            """The arm's columns of :attr:`_jac_tcp`, column-major: the order in which the product
+            J qd is summed, and so its rounding and the physics, are those the tables were swept with."""
             self._pose_data = mujoco.MjData(m)
             """Scratch data in which :meth:`_catch_up_operator` finds the operator's geoms."""
             mujoco.mj_kinematics(m, self._pose_data)

@@ -156,9 +156,11 @@ class ProcessMonitor(StepListener):
     measurements once its glue and join operations are over.
 
     Args:
-        model, data: the cell's.
+        model: the cell's model.
+        data: the cell's data.
         process: the process window.
-        bead_start, bead_end: the bead path (3,) [m], where the housing's centre should pass.
+        bead_start: the bead path's start (3,) [m], where the housing's centre should pass.
+        bead_end: the bead path's end (3,) [m].
         control_dt: the period of a control step [s].
     """
 

@@ -30,6 +30,11 @@ class Operation:
     when the operation measured none (the cure: nothing moves)."""
 
 
+def _sum_of(field_name: str, kind: type, doc: str) -> property:
+    """A read-only property: the sum of ``field_name`` over the report's operations, as ``kind``."""
+    return property(lambda self: kind(sum(getattr(op, field_name) for op in self.operations)), doc=doc)
+
+
 @dataclass(frozen=True)
 class CycleReport:
     """One robot cycle.
@@ -56,25 +61,10 @@ class CycleReport:
     fault: str | None = None
     defects: tuple[str, ...] = ()
 
-    @property
-    def cycle_time_s(self) -> float:
-        """Working time of the cycle [s]: the sum of its operations."""
-        return float(sum(op.duration_s for op in self.operations))
-
-    @property
-    def energy_j(self) -> float:
-        """Electrical energy of the cycle [J]: the sum of its operations."""
-        return float(sum(op.energy_j for op in self.operations))
-
-    @property
-    def safety_slowdown_s(self) -> float:
-        """Seconds the safety function added to the cycle."""
-        return float(sum(op.safety_slowdown_s for op in self.operations))
-
-    @property
-    def protective_stops(self) -> int:
-        """Protective stops in the cycle."""
-        return int(sum(op.protective_stops for op in self.operations))
+    cycle_time_s = _sum_of("duration_s", float, "Working time of the cycle [s]: the sum of its operations.")
+    energy_j = _sum_of("energy_j", float, "Electrical energy of the cycle [J]: the sum of its operations.")
+    safety_slowdown_s = _sum_of("safety_slowdown_s", float, "Seconds the safety function added to the cycle.")
+    protective_stops = _sum_of("protective_stops", int, "Protective stops in the cycle.")
 
     @property
     def min_separation_m(self) -> float | None:

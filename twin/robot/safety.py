@@ -108,12 +108,13 @@ class SeparationMonitor:
     """The minimum distance between two sets of geoms, pruned by bounding spheres.
 
     Args:
-        model, data: the cell's.
+        model: the cell's model.
+        data: the cell's data.
         people: geom ids of the operator.
         robot: geom ids of the arm's moving parts (and any held part).
     """
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, people, robot) -> None:
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, people: "list[int]", robot: "list[int]") -> None:
         self.model, self.data = model, data
         self.people = np.asarray(people, dtype=int)
         self.robot = np.asarray(robot, dtype=int)

@@ -48,8 +48,8 @@ the place's middle; :meth:`SlowdownTable.pre_effect`, :meth:`SlowdownTable.place
 The place looks back a minute, so the last take's row puts the operator at work, putting
 down or going back; a place with no take in that minute gets the row of its own slot with
 the operator at work if a cycle still runs, else at rest (:meth:`SlowdownTable.place_baseline`).
-Before stop 21 the place looked back 12 s and every other place got the row of an
-operator at rest, for slot 0: at SF 1.2, 0.12 s lost against the physics' 0.49 s.
+A place that looked back only 12 s, every other place given the row of an operator at rest
+beside slot 0, lost 0.12 s at SF 1.2 against the physics' 0.49 s.
 
 Stored as ``safety_slowdown-<key>.npz`` beside the cycle table (committed for
 the shipped configs, else swept into the user's cache).
@@ -79,7 +79,7 @@ where the feedback controllers run (1.2 is the default cell's process-window edg
 feedback day spends half its cycles). The loss is not linear in SF between 1.0 and 1.25: at
 SF 1.2 beside a 45 s operator, the pre-place work lost 0.72-0.75 s in the physics, 0.70-0.72 s
 read between 1.0 and 1.25; and a paced line's cycles sit at about 1 s lost there, where 0.01 s
-of bias moves 7% of them across :data:`twin.line.sim.SLOWED_S` (stop 23)."""
+of bias moves 7% of them across :data:`twin.line.sim.SLOWED_S`."""
 CYCLE_TIMES = (40.0, 50.0, 60.0)
 """Operator cycle times of the sweep [s]."""
 PAIRS = ((0, 1), (2, 0), (1, 0), (1, 2), (3, 2), (0, 3), (2, 1), (1, 3), (3, 0), (2, 3), (3, 1), (0, 2))
@@ -92,16 +92,16 @@ PRE_SLOTS = (0, 1, 2, 3)
 The reach into a slot meets the arm's pick, join and glue moves differently: over an hour of
 feedback physics (SF 1.2, 44 s operator cycles), takes from slot 2 cost the work before the
 place 0.64 s on average and those from slot 0 0.50 s; fresh runs with each take's own slot
-summed to 108.9 s against the line's 110.0 s, with slot 0 for every take to 94.7 s (the
-table of stop 21, swept for slot 0 alone: 92.4 s)."""
+summed to 108.9 s against the line's 110.0 s, with slot 0 for every take to 94.7 s (a
+table swept for slot 0 alone: 92.4 s)."""
 PRE_OFFSETS = tuple(float(x) for x in np.concatenate([np.arange(-12.0, -8.0, 2.0), np.arange(-8.0, 24.0, 0.25),
                                                         np.arange(24.0, 46.0, 2.0)]))
 """Take offsets from the start of the pre-place work [s]: 0.25 s apart from 8 s before it to
 24 s into it, 2 s elsewhere. The loss swings with the offset as the reach meets one or
 another of the arm's moves: at SF 1.2 beside a 45 s operator, between 0.2 and 0.8 s with a
-period of about 3.5 s over the first 17 s, which the 2 s grid of stop 20 smoothed to about
-0.5 s throughout (so the calibrated pre-place losses spread less than the physics'), and
-the 0.5 s grid of stop 22 cut its crests by up to 0.03 s (a line paced at SF 1.2 sits on one:
+period of about 3.5 s over the first 17 s, which a 2 s grid smoothed to about 0.5 s
+throughout (so the calibrated pre-place losses spread less than the physics'), and a 0.5 s
+grid cut its crests by up to 0.03 s (a line paced at SF 1.2 sits on one:
 0.72-0.75 s lost in the physics, 0.70-0.72 s in that table)."""
 PLACE_OFFSETS = tuple(float(x) for x in np.concatenate([np.arange(-60.0, -12.0, 1.0), np.arange(-12.0, -3.0, 1.0),
                                                           np.arange(-3.0, 12.0, 0.25), np.arange(12.0, 27.0, 1.0)]))

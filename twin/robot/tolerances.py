@@ -53,7 +53,7 @@ class SuccessTolerances:
     """After ``place`` the housing is within this of its buffer slot's seat,
     horizontally [m]. The held product creeps across the pad under the
     centripetal load of the 4.4 rad cure-to-buffer transit, about 3 mm at SF 1
-    and 9 mm at SF 3, whatever the friction or solver settings (README
+    and 9 mm at SF 3, whatever the friction or solver settings (docs/findings.md
     "Findings", soft-contact creep); 10 mm keeps the 50 mm housing on its 70 mm
     slot marker. Measured: 3.9 mm at SF 1, 8.6 mm at SF 2.5."""
     rest_z_m: float = 0.002

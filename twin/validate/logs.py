@@ -1,6 +1,6 @@
 """Real line logs: reading, format detection and checking.
 
-Two formats, detected from the header (see the README for examples):
+Two formats, detected from the header (docs/validation.md has examples):
 
 (a) **cycles**: one row per station cycle,
     ``station,start,end[,operator,weekday,shift,speed_factor,product_id,energy_wh]``

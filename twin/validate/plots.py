@@ -6,7 +6,11 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_validation"]
+__all__ = ["plot_validation", "PLOT_FILES"]
+
+PLOT_FILES = ("validate_*.png",)
+"""The figures ``twin validate --plots`` writes (one per station); a folder holding any is refused
+unless --force."""
 
 
 def plot_validation(samples: dict, directory: Path) -> list[Path]:

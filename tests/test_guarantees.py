@@ -1,0 +1,158 @@
+"""The same guarantees from every command: bounded waits on a cluster, guarded output folders,
+outputs checked before work, files that say more than they mean refused, inputs bounded before
+they are read, Ray's leftovers kept in the cache, symlinks followed, sweeps bounded by their cost."""
+
+import os
+import socket
+import time
+from pathlib import Path
+
+import pytest
+
+from twin.config import load_config
+from twin.errors import TwinError
+from twin.io import LOCK_FILE, output_folder, write_text_atomic
+
+from helpers import one_line_error, run_twin
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+# -- a cluster that does not answer -------------------------------------------------------------
+def test_an_address_nobody_serves_is_one_line_within_seconds():
+    port = _closed_port()
+    t0 = time.monotonic()
+    proc = run_twin("evaluate", "--policy", "static", "--seeds", "2", "--weeks", "1", "--ray-address",
+                    f"127.0.0.1:{port}")
+    one_line_error(proc, f"--ray-address 127.0.0.1:{port}: nobody answers at 127.0.0.1:{port}")
+    assert time.monotonic() - t0 < 10.0
+
+
+def test_ray_address_in_the_environment_is_checked_as_the_flag_and_named_as_such():
+    port = _closed_port()
+    proc = run_twin("evaluate", "--policy", "static", "--seeds", "2", "--weeks", "1",
+                    env={"RAY_ADDRESS": f"127.0.0.1:{port}"})
+    one_line_error(proc, f"RAY_ADDRESS=127.0.0.1:{port} (from the environment): nobody answers")
+    proc = run_twin("evaluate", "--policy", "static", "--seeds", "2", env={"RAY_ADDRESS": "not an address"})
+    one_line_error(proc, "RAY_ADDRESS (from the environment) must be a Ray address", "'not an address'")
+
+
+def test_ray_sessions_go_to_the_cache_and_the_oldest_are_pruned(tmp_path, monkeypatch):
+    import shutil
+    import tempfile
+
+    from twin import parallel
+
+    cache = Path(tempfile.mkdtemp(prefix="tc", dir="/tmp"))  # short: Ray's sockets go 60 characters below
+    monkeypatch.setenv("TWIN_CACHE_DIR", str(cache))
+    root = cache / "ray"
+    root.mkdir(parents=True)
+    for k in range(12):
+        session = root / f"session_{k:02d}"
+        session.mkdir()
+        os.utime(session, (1000 + k, 1000 + k))
+    assert parallel._session_root() == str(root)
+    kept = sorted(p.name for p in root.iterdir())
+    shutil.rmtree(cache)
+    assert kept == [f"session_{k:02d}" for k in range(12 - parallel.KEEP_SESSIONS + 1, 12)]
+    monkeypatch.setenv("TWIN_CACHE_DIR", str(tmp_path / ("long" * 20)))  # too long for a socket: the temp folder
+    assert parallel._session_root() == str(Path(tempfile.gettempdir()) / f"twin-ray-{os.getuid()}")
+
+
+# -- every output folder is guarded as train --out is ---------------------------------------------------
+def test_a_tuning_folder_holding_an_earlier_result_is_refused_unless_forced(tmp_path):
+    out = tmp_path / "tuned"
+    out.mkdir()
+    (out / "tuning.csv").write_text("buffer_target\n")
+    one_line_error(run_twin("tune", "feedback", "--out", out), f"--out {out} already holds a tuned controller "
+                   "(tuning.csv); pass --force to replace it")
+    assert sorted(p.name for p in out.iterdir()) == ["tuning.csv"]
+
+
+def test_a_guarded_folder_is_locked_and_leaves_nothing_when_the_work_fails(tmp_path):
+    out = tmp_path / "new" / "deeper"
+    with pytest.raises(KeyboardInterrupt):
+        with output_folder(out, "--out", ("result.csv",)) as folder:
+            assert (folder / LOCK_FILE).is_file()
+            with pytest.raises(TwinError, match=r"is in use by another twin command \(PID \d+\)"):
+                with output_folder(out, "--out", ("result.csv",)):
+                    pass
+            raise KeyboardInterrupt  # what SIGTERM's Terminated does too
+    assert not (tmp_path / "new").exists()
+    with output_folder(out, "--out", ("result.csv",)) as folder:
+        (folder / "result.csv").write_text("x")
+    assert sorted(p.name for p in out.iterdir()) == ["result.csv"]  # no stale lock
+
+
+def test_figures_of_an_earlier_evaluation_are_not_overwritten_unless_forced(tmp_path):
+    plots = tmp_path / "plots"
+    plots.mkdir()
+    (plots / "pareto.png").write_bytes(b"an earlier figure")
+    one_line_error(run_twin("evaluate", "--policy", "static", "--plots", plots), "already holds the figures of an "
+                   "earlier evaluation (pareto.png); pass --force")
+
+
+# -- every output is checked before any work -----------------------------------------------------------
+def test_a_plots_folder_that_cannot_be_made_is_refused_before_the_evaluation():
+    t0 = time.monotonic()
+    one_line_error(run_twin("evaluate", "--policy", "static", "--plots", "/proc/twin-plots"),
+                   "--plots /proc/twin-plots: the folder cannot be made")
+    assert time.monotonic() - t0 < 5.0  # refused before three weeks of evaluation
+
+
+# -- a folder or file that says more than it means ------------------------------------------------------
+_TUNED = 'kind = "feedback"\n\n[feedback]\nbuffer_target = 5.0\nbuffer_gain = 1.0\n'
+
+
+@pytest.mark.parametrize("text, message", [
+    (_TUNED + "extra_gain = 1.0\n", "feedback.extra_gain is not a known key"),
+    ('kind = "feedback"\nmood = "calm"\n' + _TUNED.split("\n", 1)[1], "mood is not a key of a controller.toml"),
+    (_TUNED + "\n[tuned_on]\nseeds = [1000]\nvibe = 1\n", "tuned_on.vibe is not a key of [tuned_on]"),
+    ('kind = "feedback"\n\n[feedback]\n', "its [feedback] table is empty"),
+    (_TUNED.replace("5.0", "12.0"), "feedback.buffer_target = 12 products is more than the buffer's 10"),
+    (_TUNED + "\n[extra]\nx = 1\n", "extra is not a key of a controller.toml"),
+])
+def test_a_tuned_controller_that_says_more_than_it_means_is_refused(tmp_path, text, message):
+    folder = tmp_path / "tuned"
+    folder.mkdir()
+    (folder / "controller.toml").write_text(text)
+    one_line_error(run_twin("simulate", "--policy", folder), message)
+
+
+def test_a_controller_toml_that_is_a_folder_is_named_as_such(tmp_path):
+    (tmp_path / "tuned" / "controller.toml").mkdir(parents=True)
+    one_line_error(run_twin("simulate", "--policy", tmp_path / "tuned"), "controller.toml is not a file")
+
+
+# -- inputs are bounded before they are read ----------------------------------------------------------------
+def test_a_config_of_megabytes_is_refused_by_its_size_before_it_is_read(tmp_path):
+    huge = tmp_path / "huge.toml"
+    with open(huge, "wb") as f:
+        f.write(b"# " + b"x" * (2 * 1024**2) + b"\n")
+    one_line_error(run_twin("simulate", "--config", huge), "is 2.1 MB, more than the 1024 kB a twin config can be")
+    child = tmp_path / "child.toml"
+    child.write_text('extends = "huge.toml"\n')
+    one_line_error(run_twin("simulate", "--config", child), "huge.toml is 2.1 MB")
+
+
+# -- writing onto a symlink follows it ---------------------------------------------------------------------
+def test_writing_onto_a_symlink_replaces_its_target_and_keeps_the_link(tmp_path):
+    target = tmp_path / "real.csv"
+    target.write_text("old")
+    link = tmp_path / "link.csv"
+    link.symlink_to(target)
+    write_text_atomic(link, "new")
+    assert link.is_symlink() and Path(os.readlink(link)) == target
+    assert target.read_text() == "new"
+
+
+# -- the key that makes a sweep is bounded by its cost ------------------------------------------------------
+def test_a_safety_check_period_below_one_control_step_is_refused(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text("[safety]\ncheck_period_s = 1e-6\n")
+    with pytest.raises(TwinError, match="safety.check_period_s must be at least 0.01"):
+        load_config(path)
