@@ -251,3 +251,16 @@ def test_sigterm_during_a_ray_sweep_stops_it_at_once_and_leaves_no_table(tmp_pat
     assert proc.returncode == 143, (proc.returncode, err)
     assert "Traceback" not in err and err.strip().splitlines()[-1] == "twin: terminated", err
     assert [p for p in cache.rglob("*") if p.is_file()] == []
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly():
+    """`twin simulate | head -1`, the reader gone before the output: no BrokenPipeError
+    traceback, the exit status of a command ended by SIGPIPE (141)."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # every write to stdout now fails with EPIPE
+    try:
+        proc = subprocess.run([sys.executable, "-m", "twin", "--quiet", "simulate", "--days", "1"],
+                              stdout=write_end, stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write_end)
+    assert proc.returncode == 141 and proc.stderr == "", proc.stderr

@@ -251,3 +251,24 @@ def test_the_next_break_observation_counts_down_to_each_break(tmp_path, calibrat
         line.run(policy)
         assert line.counters.made > 0
     assert make_controller(str(tmp_path / "run"), plain, calibrated.table).names[-1] == "next_break_s"
+
+
+def test_a_finished_run_logs_its_hyper_parameters_and_its_training_plot(tmp_path):
+    """TensorBoard's HPARAMS tab (the session's hyper-parameters and final metrics) and IMAGES
+    tab (training.png) from the run's one event file, which still rewrites whole."""
+    from tensorboardX.proto.event_pb2 import Event
+
+    run = tmp_path / "run"
+    train(load_config(overrides=SHORT), run, seed=1, progress=False)
+    buf, i, events = (run / EVENT_FILE).read_bytes(), 0, []
+    while i < len(buf):
+        (n,) = struct.unpack("<Q", buf[i:i + 8])
+        events.append(Event.FromString(buf[i + 12:i + 12 + n]))
+        i += 16 + n
+    tags = [v.tag for e in events for v in e.summary.value]
+    assert "_hparams_/experiment" in tags and "_hparams_/session_start_info" in tags
+    images = [v.image for e in events for v in e.summary.value if v.tag == "training"]
+    assert len(images) == 1 and images[0].encoded_image_string == (run / "training.png").read_bytes()
+    scalars = read_scalars(run / EVENT_FILE)
+    assert set(scalars["final/products"][0]) and scalars["final/products"][0][1] > 0
+    assert [s for s, _ in scalars["train/score"]] == [0, 1, 2]

@@ -1,4 +1,4 @@
-"""TensorBoard event files of scalars, written without TensorBoard or TensorFlow installed.
+"""TensorBoard event files of a run: its scalars, hyper-parameters and training plot, rewritten whole.
 
 An event file is a TFRecord stream of ``Event`` protocol buffers
 (tensorflow/core/util/event.proto). Each record is::
@@ -15,10 +15,20 @@ little-endian, with ``masked(crc) = ((crc >> 15) | (crc << 17)) + 0xa282ead8``
 
 :class:`ScalarLog` (and :func:`write_scalars`, all at once) writes a whole file,
 atomically (a run rewrites it whenever it rewrites ``metrics.csv``, so a stopped
-run never leaves half a record, and encodes each point once); :func:`read_scalars`
-reads one back, checking every CRC.
+run never leaves half a record, a resumed run writes the very file an uninterrupted
+one would, and each point is encoded once); :func:`read_scalars` reads one back,
+checking every CRC. Scalars are encoded here; the hyper-parameters (TensorBoard's
+HPARAMS tab, :meth:`ScalarLog.set_hparams`) and the training plot (IMAGES,
+:meth:`ScalarLog.add_image`) use tensorboardX's maintained message definitions.
 TensorBoard finds a file whose name holds ``tfevents`` (:data:`EVENT_FILE`):
-``tensorboard --logdir RUN_DIR``.
+``tensorboard --logdir RUN_DIR``, or the folder of ``twin train --seeds`` to see
+the seeds' runs side by side.
+
+Why a writer of the twin's own rather than tensorboardX's ``SummaryWriter``: that
+appends to a new, time-stamped file as it goes, so a run stopped mid-write leaves a
+torn record and a resumed run a second file with the episodes since its checkpoint
+twice; rewriting one named file atomically from ``metrics.csv`` keeps the run folder
+a pure function of the run.
 """
 
 from __future__ import annotations
@@ -112,7 +122,32 @@ class ScalarLog:
 
     def __init__(self, path: str | Path, start_time: float) -> None:
         self.path = Path(path)
+        self.start_time = start_time
         self._chunks = [_record(encode_event(start_time, 0, file_version=FILE_VERSION))]
+        self._hparams: list[bytes] = []
+        self._images: list[bytes] = []
+
+    def set_hparams(self, hparams: dict[str, float | int | str | bool], metrics: dict[str, float],
+                    step: int, wall_time: float) -> None:
+        """The run's hyper-parameters and its final ``metrics`` (tag -> value, also written as
+        scalars at ``step``), for TensorBoard's HPARAMS tab; replaces any set before."""
+        from tensorboardX.proto.event_pb2 import Event
+        from tensorboardX.summary import hparams as hparams_summaries
+
+        clean = {k: (v if isinstance(v, (bool, str)) else float(v)) for k, v in hparams.items()}
+        kept = {t: float(v) for t, v in metrics.items() if v is not None and math.isfinite(float(v))}
+        self._hparams = [_record(Event(wall_time=self.start_time, step=0, summary=summary).SerializeToString())
+                         for summary in hparams_summaries(clean, kept)]
+        self._hparams.append(_record(encode_event(wall_time, step, kept)))
+
+    def add_image(self, tag: str, step: int, wall_time: float, png: bytes, height: int, width: int) -> None:
+        """A PNG image (``png``, ``height`` x ``width`` pixels, RGBA) under ``tag`` at ``step``."""
+        from tensorboardX.proto.event_pb2 import Event
+        from tensorboardX.proto.summary_pb2 import Summary
+
+        image = Summary.Image(height=height, width=width, colorspace=4, encoded_image_string=png)
+        summary = Summary(value=[Summary.Value(tag=tag, image=image)])
+        self._images.append(_record(Event(wall_time=wall_time, step=step, summary=summary).SerializeToString()))
 
     def add(self, step: int, wall_time: float, scalars: dict[str, float | None]) -> None:
         """One event of ``scalars`` (tag -> value); a value that is None or not finite is
@@ -121,7 +156,7 @@ class ScalarLog:
         self._chunks.append(_record(encode_event(wall_time, step, kept)))
 
     def flush(self) -> Path:
-        write_bytes_atomic(self.path, b"".join(self._chunks))
+        write_bytes_atomic(self.path, b"".join(self._chunks + self._hparams + self._images))
         return self.path
 
 

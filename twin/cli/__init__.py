@@ -107,6 +107,13 @@ def main(argv: list[str] | None = None) -> int:
     except Terminated:
         print("twin: terminated", file=sys.stderr)
         return 143
+    except BrokenPipeError:
+        # The reader of stdout went away (`twin validate ... | head -3`): stop quietly, as a
+        # command killed by SIGPIPE does, with nothing more to flush at exit.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return 141
     except ImportError:
         if terminated():  # the SIGTERM landed inside an extension's initialisation
             print("twin: terminated", file=sys.stderr)

@@ -104,6 +104,27 @@ class RunEvents:
         self.done = len(rows)
         self.log.flush()
 
+    def finish(self, cfg: TwinConfig, seed: int, backend_name: str, rows: list[dict], plot: Path) -> None:
+        """At the end of the run: its hyper-parameters with its final figures (the mean of the
+        last tenth of the episodes: ``final/score``, ``final/products``, ``final/idle_s``) for
+        TensorBoard's HPARAMS tab, and the training plot ``plot`` as the image ``training``."""
+        from PIL import Image
+
+        tail = rows[-max(1, len(rows) // 10):]
+        final = {f"final/{k}": float(np.mean([r[k] for r in tail])) for k in ("score", "products")}
+        final["final/idle_s"] = float(np.mean([r["robot_idle_s"] + r["human_idle_s"] for r in tail]))
+        hparams = {"seed": seed, "backend": backend_name, "reward": cfg.rl.reward, "action": cfg.rl.action,
+                   "hidden": str(list(cfg.dqn.hidden)), "lr": cfg.dqn.lr, "gamma": cfg.dqn.gamma,
+                   "epsilon_decay": cfg.dqn.epsilon_decay, "batch_size": cfg.dqn.batch_size,
+                   "target_sync": cfg.dqn.target_sync, "episodes": cfg.dqn.episodes,
+                   "action_repeat": cfg.rl.action_repeat}
+        step = int(rows[-1]["episode"]) if rows else 0
+        self.log.set_hparams(hparams, final, step, self.clock)
+        with Image.open(plot) as img:
+            width, height = img.size
+        self.log.add_image("training", step, self.clock, plot.read_bytes(), height, width)
+        self.log.flush()
+
 
 def started_unix(out: Path) -> float:
     """When the run in ``out`` began [s since the epoch]: run.json's ``started_unix``

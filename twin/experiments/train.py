@@ -308,6 +308,7 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
                 save_policy(out, *policy_files(agent.online, norm, cfg))
                 training_curves(rows, out / "training.png",
                                 title=f"DQN {list(cfg.dqn.hidden)}, {cfg.rl.reward} reward")
+                events.finish(cfg, seed, backend_name, rows, out / "training.png")
     finally:
         collector.close()
     return TrainResult(rows, out, steps, time.perf_counter() - t_run)
