@@ -119,3 +119,21 @@ def write_run_state(run: Path, state: dict) -> None:
     from twin.experiments.runs import checkpoint_files
 
     save_checkpoint(Path(run) / CHECKPOINT_FILE, *checkpoint_files(state))
+
+
+def cell_variant(cell=None, **changes):
+    """The default cell (or ``cell``) with top-level fields changed (``dataclasses.replace``)."""
+    import dataclasses
+
+    from twin.cell.spec import load_cell
+
+    return dataclasses.replace(cell or load_cell(), **changes)
+
+
+def with_check(cell, operation: str, **changes):
+    """``cell`` with the check of its operation ``operation`` changed (e.g. ``xy_tolerance_m=1e-6``)."""
+    import dataclasses
+
+    ops = tuple(dataclasses.replace(op, check=dataclasses.replace(op.check, **changes)) if op.name == operation
+                else op for op in cell.operation)
+    return dataclasses.replace(cell, operation=ops)

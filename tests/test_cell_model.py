@@ -6,20 +6,13 @@ import numpy as np
 import pytest
 
 from twin.cell import names
-from twin.cell.compose import (
-    ASSETS,
-    BUFFER_COLUMNS,
-    BUFFER_MARKER_HALF,
-    BUFFER_MARKER_Z,
-    BUFFER_PITCH,
-    BUFFER_SLOT_0,
-    CELL_XML,
-    POOL_SIZE,
-    buffer_slot_positions,
-    cell_xml_text,
-)
-from twin.cell.load import load_cell_model
+from twin.cell.compose import ASSETS, CELL_XML, buffer_slot_positions, cell_xml_text
+from twin.cell.load import check_cell_model, load_cell_model
+from twin.cell.spec import load_cell
 from twin.errors import TwinError
+
+CELL = load_cell()
+NAMES = names.cell_names(CELL)
 
 from helpers import run_twin
 
@@ -32,48 +25,49 @@ def test_cell_xml_loads_with_plain_mujoco_and_has_every_component():
     for camera in names.CAMERAS:
         assert model.camera(camera).id >= 0
     assert model.nu == 7  # six servos + suction
-    assert model.neq == POOL_SIZE
+    assert model.neq == CELL.pool_size == 12
     free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
-    assert len(free) == 2 * POOL_SIZE
+    assert len(free) == 2 * CELL.pool_size
 
 
 def test_committed_cell_xml_is_what_the_components_compose_to():
-    assert CELL_XML.read_text() == cell_xml_text(), "run `twin build-cell` and commit assets/mjcf/cell.xml"
+    assert CELL_XML.read_text() == cell_xml_text(), "run `twin build-cell --cell glue-join --out assets/mjcf/cell.xml` and commit it"
 
 
 def test_buffer_slots_are_a_2_by_5_grid_generated_from_one_definition():
     workcell = (ASSETS / "workcell" / "workcell.xml").read_text()
     assert 'name="buffer_slot' not in workcell and 'material="slot"' not in workcell, "slots are generated"
     model = mujoco.MjModel.from_xml_path(str(CELL_XML))
-    slots = [model.site(names.buffer_slot_site(k)) for k in range(names.BUFFER_SLOTS)]
+    b = CELL.buffer
+    slots = [model.site(names.buffer_slot_site(k)) for k in range(b.slots)]
     # In slot order, one after the other, between cell 1's sites and cell 2's (workcell.xml's order).
-    assert [s.id for s in slots] == list(range(slots[0].id, slots[0].id + names.BUFFER_SLOTS))
-    assert model.site(names.CURE_SITE).id < slots[0].id < slots[-1].id < model.site(names.HUMAN_WORK_SITE).id
+    assert [s.id for s in slots] == list(range(slots[0].id, slots[0].id + b.slots))
+    assert model.site(NAMES.site("cure")).id < slots[0].id < slots[-1].id < model.site(NAMES.site("human_work")).id
     pos = np.array([s.pos for s in slots])
-    np.testing.assert_allclose(pos, buffer_slot_positions(), atol=1e-12)
-    np.testing.assert_allclose(pos[0], BUFFER_SLOT_0)
-    grid = pos.reshape(names.BUFFER_SLOTS // BUFFER_COLUMNS, BUFFER_COLUMNS, 3)
-    np.testing.assert_allclose(np.diff(grid[..., 0], axis=1), BUFFER_PITCH[0], atol=1e-9)
-    np.testing.assert_allclose(np.diff(grid[..., 1], axis=0), BUFFER_PITCH[1], atol=1e-9)
+    np.testing.assert_allclose(pos, buffer_slot_positions(CELL), atol=1e-12)
+    np.testing.assert_allclose(pos[0], b.first_slot_m)
+    grid = pos.reshape(b.slots // b.columns, b.columns, 3)
+    np.testing.assert_allclose(np.diff(grid[..., 0], axis=1), b.pitch_m[0], atol=1e-9)
+    np.testing.assert_allclose(np.diff(grid[..., 1], axis=0), b.pitch_m[1], atol=1e-9)
     assert grid.shape == (2, 5, 3) and np.all(pos[:, 2] == pos[0, 2])
     # Every slot lies on the tray and has its marker, a decor plate, right under it.
     tray = model.geom("buffer_tray")
-    assert np.all(np.abs(pos[:, :2] - tray.pos[:2]) + BUFFER_MARKER_HALF[:2] <= tray.size[:2])
+    assert np.all(np.abs(pos[:, :2] - tray.pos[:2]) + np.asarray(b.marker_half_m[:2]) <= tray.size[:2])
     markers = [g for g in range(model.ngeom) if model.geom_matid[g] == model.material("slot").id]
-    assert len(markers) == names.BUFFER_SLOTS
+    assert len(markers) == b.slots
     for k, g in enumerate(markers):
-        np.testing.assert_allclose(model.geom_pos[g], [*pos[k, :2], BUFFER_MARKER_Z], atol=1e-12)
-        np.testing.assert_allclose(model.geom_size[g], BUFFER_MARKER_HALF)
+        np.testing.assert_allclose(model.geom_pos[g], [*pos[k, :2], b.marker_z_m], atol=1e-12)
+        np.testing.assert_allclose(model.geom_size[g], b.marker_half_m)
         assert model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0
-    assert markers == list(range(tray.id + 1, tray.id + 1 + names.BUFFER_SLOTS))  # right after the tray
+    assert markers == list(range(tray.id + 1, tray.id + 1 + b.slots))  # right after the tray
 
 
 def test_the_gripper_holds_by_contact_not_by_a_weld():
     model = load_cell_model()
     for i in range(model.neq):
         bodies = {model.body(model.eq_obj1id[i]).name, model.body(model.eq_obj2id[i]).name}
-        assert not any(b.startswith(names.GRIPPER_PREFIX) or b.startswith(names.ARM_PREFIX) for b in bodies)
-    assert model.actuator(names.SUCTION_ACTUATOR).trntype == mujoco.mjtTrn.mjTRN_BODY
+        assert not any(b.startswith(NAMES.tool_prefix) or b.startswith(NAMES.arm_prefix) for b in bodies)
+    assert model.actuator(NAMES.tool_actuator).trntype == mujoco.mjtTrn.mjTRN_BODY
 
 
 def test_scene_steps_10_s_of_noisy_control_without_warnings():
@@ -109,7 +103,7 @@ def test_bad_mjcf_gives_a_clear_error(tmp_path, content, expected):
     if content is not None:
         path.write_text(content)
     with pytest.raises(TwinError, match=expected):
-        load_cell_model(path)
+        check_cell_model(load_cell_model(path), CELL, path)
 
 
 def test_cli_reports_user_mistakes_in_one_line_without_traceback(tmp_path):

@@ -99,7 +99,7 @@ def test_flag_values_are_named_as_flags_not_as_the_default_config():
     ("[line]\ntarget_per_hour = 1e300\n", "line.target_per_hour must be at most 3600"),
     ("[line]\ntarget_per_hour = nan\n", "must be finite"),
     ("[line]\nshift_order = \"1\u0661" + "3\"\n", "line.shift_order must be three operator digits"),
-    ("[robot]\nspeed_max = 3.5\n", "within the cell's physical range 0.5 .. 3"),
+    ("[robot]\nspeed_max = 3.5\n", "within the cell glue-join's physical range 0.5 .. 3"),
     ("[line]\nday_start_hour = 24.0\n", "line.day_start_hour must be less than 24"),
 ])
 def test_config_numbers_and_invariants_against_the_cell(tmp_path, text, message):
@@ -142,10 +142,10 @@ def test_a_new_table_goes_to_the_cache_never_the_source_tree(tmp_path, monkeypat
     assert path.parent == tmp_path / "cache" / "calibration"
     assert REPO not in path.parents
     # The committed default table is still found where it is shipped.
-    from twin.cell.compose import CELL_XML
-    from twin.motion.routine import MotionParams
+    from twin.cell.spec import load_cell
+    from twin.motion.params import MotionParams
 
-    assert CycleTable.path_for(CycleTable.key_for(CELL_XML, MotionParams())).parent == TABLE_DIR
+    assert CycleTable.path_for(CycleTable.key_for(load_cell(), MotionParams())).parent == TABLE_DIR
 
 
 def test_commands_write_nothing_into_the_source_tree(tmp_path):

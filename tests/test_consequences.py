@@ -16,7 +16,12 @@ from twin.robot.physics import PhysicsCell
 from twin.robot.quality import DEFECT_CLASSES
 from twin.robot.table import CycleTable
 from twin.robot.backends import motion_params
-from twin.robot.tolerances import SuccessTolerances
+from twin.cell.spec import load_cell
+
+from helpers import cell_variant
+
+CELL = load_cell()
+NAMES = names.cell_names(CELL)
 
 WIDE = ProcessConfig(dispenser_max_flow_mm3_s=1e6, bead_offset_tolerance_mm=100.0, join_force_limit_n=1e6)
 
@@ -51,7 +56,7 @@ class _InBin(StepListener):
 
 
 def _inside_bin(cell, housing) -> bool:
-    floor = cell.model.site(names.REJECT_FLOOR_SITE).pos
+    floor = cell.model.site("reject_floor").pos
     return bool(np.all(np.abs(housing[:2] - floor[:2]) < 0.07) and abs(housing[2] - floor[2]) < 0.03)
 
 
@@ -69,7 +74,7 @@ def test_energy_of_a_cycle_matches_inverse_dynamics_of_its_trajectory():
     m = cell.model
     m.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_INVDISCRETE)  # exact inverse of implicitfast
     d = mujoco.MjData(m)
-    dofs = np.array([m.joint(j).dofadr[0] for j in names.ARM_JOINTS])
+    dofs = np.array([m.joint(j).dofadr[0] for j in NAMES.arm_joints])
     tau = np.empty((len(rec.qpos), 6))
     for k, (q, v, v1) in enumerate(zip(rec.qpos, rec.qvel, rec.qvel_next)):
         d.qpos[:], d.qvel[:] = q, v
@@ -156,14 +161,15 @@ def test_a_hard_press_cracks_the_housing(cell):
 
 
 def test_a_cap_off_its_seat_is_a_seat_defect():
-    cell = PhysicsCell(tolerances=SuccessTolerances(seat_xy_m=1e-5), process=WIDE)
+    tight = cell_variant(tolerances=dataclasses.replace(CELL.tolerances, seat_xy_m=1e-5))
+    cell = PhysicsCell(cell=tight, process=WIDE)
     report = cell.run_cycle(1.0, np.random.default_rng(0), 0)
     assert report.defects == ("seat",) and report.operations[-1].name == "recover"
 
 
 def test_a_weak_cup_drops_the_part_as_a_drop_defect(tmp_path):
     spec = mujoco.MjSpec.from_file(str(CELL_XML))
-    spec.actuator(names.SUCTION_ACTUATOR).gainprm[0] = 3.0  # [N], instead of 40
+    spec.actuator(NAMES.tool_actuator).gainprm[0] = 3.0  # [N], instead of 40
     weak = tmp_path / "weak_cup.xml"
     weak.write_text(spec.to_xml())
     report = PhysicsCell(weak, process=WIDE).run_cycle(3.0, np.random.default_rng(0), 0)
@@ -172,7 +178,7 @@ def test_a_weak_cup_drops_the_part_as_a_drop_defect(tmp_path):
 
 def test_the_paper_config_makes_no_defect_at_any_speed_the_controllers_use():
     cfg = load_config("twin/configs/paper.toml")
-    table = CycleTable.load_or_build(CELL_XML, motion_params(cfg), energy=cfg.energy, process=cfg.process)
+    table = CycleTable.load_or_build(CELL, motion_params(cfg), energy=cfg.energy, process=cfg.process)
     in_range = table.speeds <= 1.5 + 1e-9
     assert table.scrapped[in_range].sum() == 0
     cell = PhysicsCell(params=motion_params(cfg), energy=cfg.energy, process=cfg.process)
@@ -183,7 +189,7 @@ def test_the_paper_config_makes_no_defect_at_any_speed_the_controllers_use():
 
 def test_the_default_window_edge_lies_inside_the_controllers_range_with_margin_at_sf_1():
     cfg = load_config()
-    table = CycleTable.load_or_build(CELL_XML, motion_params(cfg), energy=cfg.energy, process=cfg.process)
+    table = CycleTable.load_or_build(CELL, motion_params(cfg), energy=cfg.energy, process=cfg.process)
     rate = dict(zip(np.round(table.speeds, 2).tolist(), table.scrapped.mean(axis=1).tolist()))
     assert rate[0.5] == rate[1.0] == rate[1.1] == rate[1.2] == 0.0
     assert rate[1.5] == 1.0
@@ -196,7 +202,7 @@ def test_the_default_window_edge_lies_inside_the_controllers_range_with_margin_a
 
 def test_a_sampled_cycle_keeps_time_energy_and_defects_of_one_swept_row():
     cfg = load_config()
-    table = CycleTable.load_or_build(CELL_XML, motion_params(cfg), energy=cfg.energy, process=cfg.process)
+    table = CycleTable.load_or_build(CELL, motion_params(cfg), energy=cfg.energy, process=cfg.process)
     rng = np.random.default_rng(0)
     for sf in (1.0, 1.5):
         i = int(np.argmin(np.abs(table.speeds - sf)))
@@ -223,4 +229,9 @@ def test_energy_config_numbers_are_checked():
         load_config(overrides={"process": {"bead_width_tolerance": 1.0}})
     with pytest.raises(TwinError, match="process.join_force_limit_n must be finite"):
         load_config(overrides={"process": {"join_force_limit_n": float("inf")}})
-    assert EnergyConfig() == load_config().energy
+    from twin.cell import catalogue
+
+    drives = catalogue.robot("ur5e").drives  # the catalogue's drives, filled in on loading
+    assert dataclasses.replace(EnergyConfig(), gear_ratio=drives.gear_ratio,
+                               torque_constant_nm_per_a=drives.torque_constant_nm_per_a,
+                               winding_resistance_ohm=drives.winding_resistance_ohm) == load_config().energy

@@ -8,9 +8,12 @@ import pytest
 
 from twin.cell import names
 from twin.cell.compose import CELL_XML
+from twin.cell.spec import load_cell
 from twin.errors import TwinError
-from twin.motion.routine import OPERATIONS
 from twin.robot.physics import PhysicsCell
+
+CELL = load_cell()
+OPERATIONS = tuple(op.name for op in CELL.operation)
 
 from helpers import run_twin
 
@@ -48,7 +51,7 @@ def test_every_cycle_delivers_a_joined_product_into_its_slot(cell, speed, seed):
 def test_cycle_time_is_the_case_study_50_s_at_sf_1(cell):
     rng = np.random.default_rng(3)
     times = []
-    for slot in range(names.BUFFER_SLOTS):
+    for slot in range(CELL.buffer.slots):
         times.append(cell.run_cycle(1.0, rng, slot).cycle_time_s)
     assert all(abs(t - 50.0) <= 1.0 for t in times), times
     assert abs(np.mean(times) - 50.0) <= 0.5
@@ -104,7 +107,8 @@ def test_the_infeed_pose_jitters_with_the_seed(cell):
     poses = []
     for seed in (0, 1):
         cell.reset()
-        index, pos, yaw = cell._spawn(np.random.default_rng(seed))
+        index, spawn = cell._spawn(np.random.default_rng(seed))
+        pos, yaw = spawn["housing"]
         poses.append((pos.copy(), yaw))
         cell.pool.park(index)
     (p0, y0), (p1, y1) = poses
@@ -113,7 +117,7 @@ def test_the_infeed_pose_jitters_with_the_seed(cell):
 
 def test_a_weak_cup_drops_the_part_at_high_speed_and_the_cycle_is_scrapped(tmp_path):
     spec = mujoco.MjSpec.from_file(str(CELL_XML))
-    spec.actuator(names.SUCTION_ACTUATOR).gainprm[0] = 3.0  # [N], instead of 40
+    spec.actuator(names.cell_names(CELL).tool_actuator).gainprm[0] = 3.0  # [N], instead of 40
     weak = tmp_path / "weak_cup.xml"
     weak.write_text(spec.to_xml())
     cell = PhysicsCell(weak)
@@ -170,8 +174,7 @@ def test_the_fixed_dwells_counted_by_the_time_model_are_the_routines(cell):
     unscaled moves the routine actually makes."""
     from twin.motion.profile import duration
 
-    r = cell.routine
-    paths = (r.pick_upstream(r.sites[names.INFEED_SITE], 0.0) + r.pick_component() + r.join() + r.glue()
-             + r.place(0))
+    plans, _ = cell.routine.plans(slot=0)
+    paths = [path for plan in plans for path in plan.paths]
     fixed = sum(duration(p, 1.0, cell.params.v_max, cell.params.a_max) for p in paths if not p.scaled)
     assert fixed == pytest.approx(cell.params.fixed_dwell_s)

@@ -9,7 +9,7 @@ import pytest
 from twin.cli import build_parser
 from twin.config import config_to_dict, load_config
 
-CONFIG_KEYS = {"--safety": "safety.mode", "--start-weekday": "line.start_weekday",
+CONFIG_KEYS = {"--safety": "safety.mode", "--cell": "cell", "--start-weekday": "line.start_weekday",
                "--target-per-hour": "line.target_per_hour", "--episodes": "dqn.episodes"}
 """Options whose default is the config's, and the key they override."""
 
@@ -23,6 +23,7 @@ def _described_defaults():
     return {
         "assets/mjcf/cell.xml": lambda: CELL_XML.relative_to(CELL_XML.parents[2]).as_posix() == "assets/mjcf/cell.xml",
         "runs/study-<name>": lambda: True,  # the CLI builds it from the study's name
+        "composed from the cell file": lambda: True,  # twin.cell.load.cell_model_of without an mjcf
         "10000 25000": lambda: tuple(GRID_SIZES) == (10000, 25000),
         "robot, human": lambda: parse_station_map(None) == {"robot": "robot", "human": "human"},
         "5 x median": lambda: True,  # twin.validate.logs.stoppage_threshold, tested there

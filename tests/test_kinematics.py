@@ -3,15 +3,18 @@
 import mujoco
 import numpy as np
 
-from twin.cell import names
-from twin.cell.compose import ASSETS
-from twin.cell.dh import UR5E_COM, UR5E_MASSES, dh_forward
+from twin.cell import catalogue, names
+from twin.cell.dh import dh_forward
 from twin.cell.load import load_cell_model
+from twin.cell.spec import load_cell
 
-ARM_XML = ASSETS / "ur5e" / "ur5e.xml"
-ARM_JOINTS = [j.removeprefix(names.ARM_PREFIX) for j in names.ARM_JOINTS]
+UR5E = catalogue.robot("ur5e")
+ARM_XML = UR5E.mjcf_path
+NAMES = names.cell_names(load_cell())
+ARM_JOINTS = [j.removeprefix(UR5E.prefix) for j in UR5E.joints]
 """Joint names in ur5e.xml itself, base to flange."""
-ARM_SERVOS = [a.removeprefix(names.ARM_PREFIX) for a in names.ARM_ACTUATORS]
+ARM_SERVOS = list(UR5E.axes)
+UR5E_MASSES, UR5E_COM = np.array(UR5E.dh.masses_kg), np.array(UR5E.dh.com_m)
 
 
 def _frame(data, site):
@@ -29,7 +32,7 @@ def test_flange_matches_dh_anywhere_in_the_joint_range():
         mujoco.mj_kinematics(model, data)
         base_p, base_r = _frame(data, "base")
         flange_p, flange_r = _frame(data, "flange")
-        expected = dh_forward(q)
+        expected = dh_forward(q, UR5E.dh)
         p = base_r.T @ (flange_p - base_p)
         r = base_r.T @ flange_r
         assert np.linalg.norm(p - expected[:3, 3]) < 1e-3
@@ -41,14 +44,14 @@ def test_flange_matches_dh_in_the_composed_cell():
     model = load_cell_model()
     data = mujoco.MjData(model)
     rng = np.random.default_rng(1)
-    qadr = [model.joint(j).qposadr[0] for j in names.ARM_JOINTS]
+    qadr = [model.joint(j).qposadr[0] for j in NAMES.arm_joints]
     for _ in range(100):
         q = rng.uniform(-np.pi, np.pi, 6)
         data.qpos[qadr] = q
         mujoco.mj_kinematics(model, data)
-        base_p, base_r = _frame(data, names.BASE_SITE)
-        flange_p, _ = _frame(data, names.FLANGE_SITE)
-        assert np.linalg.norm(base_r.T @ (flange_p - base_p) - dh_forward(q)[:3, 3]) < 1e-3
+        base_p, base_r = _frame(data, NAMES.base_site)
+        flange_p, _ = _frame(data, NAMES.flange_site)
+        assert np.linalg.norm(base_r.T @ (flange_p - base_p) - dh_forward(q, UR5E.dh)[:3, 3]) < 1e-3
 
 
 def test_link_masses_and_centres_of_mass_follow_the_dh_table():
@@ -63,14 +66,14 @@ def test_link_masses_and_centres_of_mass_follow_the_dh_table():
     for i, link in enumerate(links):
         body = model.body(link)
         assert np.isclose(body.mass[0], UR5E_MASSES[i])
-        frame_i = dh_forward(q, upto=i + 1)
+        frame_i = dh_forward(q, UR5E.dh, upto=i + 1)
         expected = frame_i[:3, :3] @ UR5E_COM[i] + frame_i[:3, 3]
         com = base_r.T @ (data.xipos[body.id] - base_p)
         assert np.linalg.norm(com - expected) < 1e-6
 
 
 def test_joint_ranges_and_speed_limit_are_the_ur5e_datasheet_values():
-    from twin.motion.routine import MotionParams
+    from twin.motion.params import MotionParams
 
     model = mujoco.MjModel.from_xml_path(str(ARM_XML))
     for joint in ("shoulder_pan_joint", "shoulder_lift_joint", "wrist_1_joint", "wrist_2_joint",
@@ -79,7 +82,7 @@ def test_joint_ranges_and_speed_limit_are_the_ur5e_datasheet_values():
     assert np.allclose(model.joint("elbow_joint").range, [-np.pi, np.pi], atol=1e-5)
     for servo, joint in zip(ARM_SERVOS, ARM_JOINTS):  # a servo's range is its joint's
         assert np.allclose(model.actuator(servo).ctrlrange, model.joint(joint).range)
-    assert np.isclose(MotionParams().v_max, np.radians(180.0))
+    assert np.allclose(MotionParams().v_max, np.radians(180.0)) and len(MotionParams().v_max) == 6
 
 
 def test_servo_force_limits_are_the_ur5e_joint_torques():
@@ -92,7 +95,7 @@ def test_joints_and_servos_are_named_as_in_menagerie_and_as_names_py_says():
     assert ARM_JOINTS == [f"{s}_joint" for s in ARM_SERVOS]
     assert len(set(ARM_JOINTS) | set(ARM_SERVOS)) == 12  # no joint shares its servo's name
     arm, cell = mujoco.MjModel.from_xml_path(str(ARM_XML)), load_cell_model()
-    for model, prefix in ((arm, ""), (cell, names.ARM_PREFIX)):
+    for model, prefix in ((arm, ""), (cell, UR5E.prefix)):
         for k, (joint, servo) in enumerate(zip(ARM_JOINTS, ARM_SERVOS)):
             assert model.actuator(prefix + servo).trnid[0] == model.joint(prefix + joint).id
             assert model.actuator(prefix + servo).id == k  # base to flange, first in the model

@@ -73,7 +73,7 @@ def test_the_shares_must_add_up_to_one():
 def test_the_hand_reaches_every_buffer_slot_and_the_outfeed(scene):
     m, d, op = scene
     shares = load_config().human.motion
-    for k in range(names.BUFFER_SLOTS):
+    for k in range(10):
         op.clear()
         slot = m.site(names.buffer_slot_site(k)).pos.copy()
         op.schedule(HumanCycle(0.0, 50.0, slot, k))
@@ -123,12 +123,12 @@ def test_the_tabled_poses_of_a_move_stay_within_microns_of_the_inverse_kinematic
     m, d, op = scene
     exact = mujoco.MjData(m)
     op.clear()
-    for k in range(names.BUFFER_SLOTS):
+    for k in range(10):
         op.schedule(HumanCycle(10.0 + 50.0 * k, 45.0, m.site(names.buffer_slot_site(k)).pos.copy(), k))
     segments = [g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name.startswith("operator_")]
     half = np.array([m.geom_size[g][1] if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE else 0.0 for g in segments])
     worst, phases = 0.0, set()
-    for t in np.random.default_rng(0).uniform(0.0, 10.0 + 50.0 * names.BUFFER_SLOTS, 4000):
+    for t in np.random.default_rng(0).uniform(0.0, 10.0 + 50.0 * 10, 4000):
         product, held = op.apply(d, t)
         body, bend, left, right, product_ik, held_ik = op._pose(t)
         positions, quats = op._segments(body, bend, left, right)

@@ -41,11 +41,12 @@ def _where(x: int) -> tuple[int, str, int]:
 @pytest.mark.ray
 @pytest.mark.slow
 def test_a_small_physics_sweep_on_two_ray_workers_equals_the_serial_sweep() -> None:
+    from twin.cell.spec import load_cell
     from twin.robot.table import COLUMNS, CycleTable
 
     speeds = (0.5, 1.0, 1.5, 2.5)
-    fanned = CycleTable.build(speeds=speeds, seeds=2, workers=2)
-    serial = CycleTable.build(speeds=speeds, seeds=2, serial=True)
+    fanned = CycleTable.build(load_cell(), speeds=speeds, seeds=2, workers=2)
+    serial = CycleTable.build(load_cell(), speeds=speeds, seeds=2, serial=True)
     assert fanned.speeds.tolist() == list(speeds)
     for c in COLUMNS:
         np.testing.assert_array_equal(fanned.columns[c], serial.columns[c], err_msg=c)

@@ -1,4 +1,4 @@
-"""The physics cell's seams: listeners, the product pool, the success tolerances,
+"""The physics cell's seams: listeners, the product pool, the success checks,
 the read-only state view, and the defaults that live in one place."""
 
 import ast
@@ -13,23 +13,19 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin.cell import names
-from twin.cell.compose import POOL_SIZE, PRODUCTS_IN_FLIGHT
+from twin.cell import catalogue, names
+from twin.cell.spec import ToleranceSpec, load_cell
 from twin.errors import TwinError
 from twin.motion.params import CELL_SF_MAX, CELL_SF_MIN, MotionParams
-from twin.motion.routine import (
-    OP_CURE,
-    OP_GLUE,
-    OP_JOIN,
-    OP_PICK_COMPONENT,
-    OP_PICK_UPSTREAM,
-    OP_PLACE,
-    OP_RECOVER,
-    OPERATIONS,
-)
+from twin.motion.routine import RECOVER
 from twin.robot.listeners import HOOKS, StepListener, bound_hooks
 from twin.robot.physics import CellState, PhysicsCell
-from twin.robot.tolerances import SuccessTolerances
+
+from helpers import with_check
+
+CELL = load_cell()
+OPERATIONS = tuple(op.name for op in CELL.operation)
+NAMES = names.cell_names(CELL)
 
 
 class Recorder(StepListener):
@@ -86,10 +82,10 @@ def test_listeners_see_every_control_step_move_wait_and_operation(listened):
     assert all(c[3] is None for c in ops)
     # The cure is a clock jump: on_wait before the clock moves, during the cure.
     (wait,) = [c for c in rec.calls if c[0] == "on_wait"]
-    assert wait[2] - wait[1] == pytest.approx(cell.params.cure_s) and wait[3] == wait[1] and wait[4] == OP_CURE
+    assert wait[2] - wait[1] == pytest.approx(cell.params.cure_s) and wait[3] == wait[1] and wait[4] == "cure"
     # Moves carry their operation's name while they run; nothing runs afterwards.
-    assert {c[4] for c in moves if c[0] == "before_move"} == {OP_PICK_UPSTREAM, OP_PICK_COMPONENT, OP_JOIN,
-                                                              OP_GLUE, OP_PLACE}
+    assert {c[4] for c in moves if c[0] == "before_move"} == {"pick_upstream", "pick_component", "join",
+                                                              "glue", "place"}
     assert cell.operation is None and cell.move is None
 
 
@@ -149,15 +145,15 @@ def test_the_same_listener_is_refused_twice(cell):
         cell.remove_listener(rec)
 
 
-def test_a_scrapped_cycle_reports_its_fault_to_listeners_and_the_tolerances_are_used():
+def test_a_scrapped_cycle_reports_its_fault_to_listeners_and_the_cell_files_checks_are_used():
     # A slot tolerance of 1 um cannot be met: the place check fails, and the cycle is scrapped.
-    cell = PhysicsCell(tolerances=SuccessTolerances(slot_xy_m=1e-6))
+    cell = PhysicsCell(cell=with_check(CELL, "place", xy_tolerance_m=1e-6))
     rec = Recorder()
     cell.add_listener(rec)
     report = cell.run_cycle(1.0, np.random.default_rng(0), 3)
     assert report.scrapped and "buffer slot 3" in report.fault
     ops = [c for c in rec.calls if c[0] == "after_operation"]
-    assert [c[1] for c in ops] == list(OPERATIONS) + [OP_RECOVER]
+    assert [c[1] for c in ops] == list(OPERATIONS) + [RECOVER]
     assert ops[-2][3] == report.fault and ops[-1][3] is None
     assert len(cell.pool.free) == cell.pool.size
 
@@ -199,57 +195,63 @@ def test_the_state_is_a_read_only_snapshot(cell):
 
 def test_the_pool_takes_parks_and_poses_products(cell):
     pool = cell.pool
-    assert pool.size == POOL_SIZE == names.BUFFER_SLOTS + PRODUCTS_IN_FLIGHT
-    assert pool.free == tuple(range(POOL_SIZE))
+    size = CELL.pool_size
+    assert pool.size == size == CELL.buffer.slots + CELL.product.in_flight
+    assert pool.free == tuple(range(size))
     index = pool.take()
-    assert index == 0 and pool.free == tuple(range(1, POOL_SIZE))
-    pool.put(index, [0.1, 0.2, 0.9], np.pi / 2, [0.3, 0.4, 0.9])
+    assert index == 0 and pool.free == tuple(range(1, size))
+    pool.put(index, {"housing": ([0.1, 0.2, 0.9], np.pi / 2), "cap": ([0.3, 0.4, 0.9], 0.0)})
     housing, cap = pool.positions(index)
     assert np.allclose(housing, [0.1, 0.2, 0.9]) and np.allclose(cap, [0.3, 0.4, 0.9])
-    assert np.allclose(pool.housing_quat(index), [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)])
+    assert np.allclose(pool.quat(index), [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)])
     q = pool.qpos(index)
     other = mujoco.MjData(cell.model)
     pool.set_qpos(index, q, other)
     assert np.array_equal(pool.qpos(index, other), q)
-    pool.engage_join(index)
-    assert pool.join_engaged(index)
+    pool.engage(index, "join")
+    assert pool.engaged(index)
     pool.park(index)
-    assert not pool.join_engaged(index) and np.array_equal(pool.qpos(index), pool.parked_qpos(index))
+    assert not pool.engaged(index) and np.array_equal(pool.qpos(index), pool.parked_qpos(index))
     assert pool.free[-1] == index
-    for _ in range(POOL_SIZE):
+    for _ in range(size):
         pool.take()
-    with pytest.raises(TwinError, match=f"all {POOL_SIZE} pool products are in use"):
+    with pytest.raises(TwinError, match=f"all {size} pool products are in use"):
         pool.take()
 
 
-def test_every_success_tolerance_is_a_documented_frozen_field():
-    tree = ast.parse(inspect.getsource(SuccessTolerances))
+def test_every_success_tolerance_is_a_documented_frozen_field_and_the_cell_file_gives_them():
+    tree = ast.parse(inspect.getsource(ToleranceSpec))
     body = tree.body[0].body
     documented = {
         stmt.target.id
         for stmt, nxt in itertools.pairwise(body)
         if isinstance(stmt, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)
     }
-    fields = {f.name for f in dataclasses.fields(SuccessTolerances)}
-    assert fields == documented and len(fields) >= 9
-    tol = SuccessTolerances()
-    assert (tol.seat_xy_m, tol.seat_z_m, tol.jig_xy_m, tol.slot_xy_m, tol.rest_z_m, tol.upright_deg,
-            tol.cap_in_cup_m) == (0.002, 0.0015, 0.003, 0.010, 0.002, 5.0, 0.003)
+    fields = {f.name for f in dataclasses.fields(ToleranceSpec)}
+    assert fields == documented and len(fields) >= 6
+    tol = CELL.tolerances
+    checks = {op.name: op.check for op in CELL.operation}
+    assert (tol.seat_xy_m, tol.seat_z_m, checks["pick_upstream"].xy_tolerance_m, checks["place"].xy_tolerance_m,
+            tol.rest_z_m, tol.upright_deg, tol.held_m) == (0.002, 0.0015, 0.003, 0.010, 0.002, 5.0, 0.003)
     with pytest.raises(dataclasses.FrozenInstanceError):
-        tol.slot_xy_m = 1.0
+        tol.seat_xy_m = 1.0
 
 
-def test_defaults_live_in_motion_params():
+def test_defaults_live_in_the_cell_file():
     from twin.config import RobotConfig, load_config
-    from twin.robot.table import SPEED_GRID
+    from twin.robot.table import speed_grid
 
-    params = MotionParams()
-    assert RobotConfig().time_scale == params.time_scale and RobotConfig().cure_s == params.cure_s
-    assert load_config().robot.time_scale == params.time_scale
+    params = MotionParams.of(CELL)
+    assert params == MotionParams()  # MotionParams' defaults are the default cell's
+    assert RobotConfig().time_scale is None and RobotConfig().cure_s is None  # the cell's, filled in on loading
+    cfg = load_config()
+    assert cfg.robot.time_scale == params.time_scale == CELL.motion.time_scale
+    assert cfg.robot.cure_s == params.cure_s == 12.0
     assert (params.cell_sf_min, params.cell_sf_max) == (CELL_SF_MIN, CELL_SF_MAX) == (0.5, 3.0)
-    assert SPEED_GRID[0] == CELL_SF_MIN and SPEED_GRID[-1] == CELL_SF_MAX and len(SPEED_GRID) == 26
+    grid = speed_grid(params)
+    assert grid[0] == CELL_SF_MIN and grid[-1] == CELL_SF_MAX and len(grid) == 26
     assert not hasattr(params, "speed_min")  # the controller's range is the config's robot.speed_min
-    assert OPERATIONS == (OP_PICK_UPSTREAM, OP_PICK_COMPONENT, OP_JOIN, OP_GLUE, OP_CURE, OP_PLACE)
+    assert OPERATIONS == ("pick_upstream", "pick_component", "join", "glue", "cure", "place")
 
 
 def test_the_config_loads_without_mujoco():
@@ -259,16 +261,17 @@ def test_the_config_loads_without_mujoco():
 
 
 def test_one_function_attaches_arm_and_gripper_for_the_cell_and_the_ik():
-    from twin.cell.compose import ASSETS, attach_arm_and_gripper
+    from twin.cell.compose import attach_arm_and_gripper
     from twin.motion.ik import _arm_model
 
+    robot, tool = catalogue.robot("ur5e"), catalogue.tool("vacuum_cup")
     spec = mujoco.MjSpec.from_string("<mujoco><worldbody><site name='mount'/></worldbody></mujoco>")
-    attach_arm_and_gripper(spec, "mount")
-    mine, ik = spec.compile(), _arm_model(ASSETS)
+    attach_arm_and_gripper(spec, "mount", robot, tool)
+    mine, ik = spec.compile(), _arm_model(robot, tool)
     assert (mine.nq, mine.nbody, mine.ngeom, mine.nu) == (ik.nq, ik.nbody, ik.ngeom, ik.nu)
-    for j in names.ARM_JOINTS:
+    for j in NAMES.arm_joints:
         assert mine.joint(j).id == ik.joint(j).id
-    assert mine.site(names.TCP_SITE).id == ik.site(names.TCP_SITE).id
+    assert mine.site(NAMES.tcp_site).id == ik.site(NAMES.tcp_site).id
 
 
 def test_the_bench_trace_replays_the_twins_steps(cell):

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from twin.cell import names
+from twin.cell.spec import load_cell
 from twin.config import load_config
 from twin.render.composite import render_video
 from twin.render.record import record
@@ -17,11 +18,13 @@ from twin.robot.physics import PhysicsCell
 
 from helpers import spawn_twin
 
+NAMES = names.cell_names(load_cell())
+
 
 def _robot_body_ids(model):
     ids = set()
     for b in range(model.nbody):
-        if model.body(b).name.startswith((names.ARM_PREFIX, names.GRIPPER_PREFIX)):
+        if model.body(b).name.startswith((NAMES.arm_prefix, NAMES.tool_prefix)):
             ids.add(b)
     return ids
 
@@ -43,7 +46,7 @@ def test_still_shows_the_arm_where_the_model_says_it_is(camera):
     seg.close()
     robot = _robot_body_ids(model)
     hits = 0
-    for site in (names.FLANGE_SITE, names.TCP_SITE):
+    for site in (NAMES.flange_site, NAMES.tcp_site):
         u, v = project(model, data, camera, data.site(site).xpos, 640, 480)
         assert 0 <= u < 640 and 0 <= v < 480
         window = ids[int(v) - 4 : int(v) + 5, int(u) - 4 : int(u) + 5].reshape(-1, 2)

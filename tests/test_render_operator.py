@@ -51,12 +51,12 @@ def _frames(rec, model, data):
 
 
 def _housing(model, data, index):
-    q = model.joint(names.pool_prefix(index) + names.HOUSING).qposadr[0]
+    q = model.joint(names.pool_prefix(index) + "housing").qposadr[0]
     return data.qpos[q : q + 7].copy()
 
 
 def _cap(model, data, index):
-    q = model.joint(names.pool_prefix(index) + names.CAP).qposadr[0]
+    q = model.joint(names.pool_prefix(index) + "cap").qposadr[0]
     return data.qpos[q : q + 7].copy()
 
 
@@ -99,7 +99,7 @@ def test_the_hand_reaches_into_the_slot_and_the_product_follows_it_when_taken(cl
     assert u > 0.8 and gap < 0.03  # late in the reach the hand is on the product in its slot
     # The recorded physics still has the product at the station from the take on (only the frames move it).
     k = next(k for k in range(rec.clock.n) if rec.clock.times[k] > cycle.t0)
-    q = model.joint(names.pool_prefix(cycle.product) + names.HOUSING).qposadr[0]
+    q = model.joint(names.pool_prefix(cycle.product) + "housing").qposadr[0]
     assert np.allclose(rec.clock.states[k][q : q + 2], rec.backend.cell.human_qpos()[:2], atol=1e-3)
 
 
@@ -120,7 +120,7 @@ def test_parked_products_are_not_drawn_and_the_physics_model_is_left_alone(clip)
         drawn = {renderer.scene.geoms[i].objid for i in range(renderer.scene.ngeom)
                  if renderer.scene.geoms[i].objtype == mujoco.mjtObj.mjOBJ_GEOM}
         for index in range(12):
-            geoms = [model.geom(names.pool_prefix(index) + part).id for part in (names.HOUSING, names.CAP)]
+            geoms = [model.geom(names.pool_prefix(index) + part).id for part in ("housing", "cap")]
             at_park = np.allclose(_housing(model, data, index)[:3], rec.backend.cell.parked_qpos(index)[:3],
                                   atol=0.01)
             assert (index in parked) == at_park

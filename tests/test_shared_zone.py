@@ -73,9 +73,9 @@ def test_the_arm_slows_along_its_path_and_is_never_teleported(cells):
     finally:
         cell.remove_listener(arm)
     assert report.protective_stops >= 1
-    step = np.abs(np.diff(np.array(arm.q), axis=0)).max(axis=1)
+    step = np.abs(np.diff(np.array(arm.q), axis=0))  # (steps, joints)
     dt = cell.params.control_dt
-    assert step.max() <= cell.params.v_max * dt * 1.1  # never faster than the joint limit between steps
+    assert np.all(step <= np.array(cell.params.v_max) * dt * 1.1)  # never faster than a joint's limit between steps
 
 
 @pytest.mark.slow
@@ -130,7 +130,7 @@ def test_the_swept_slowdown_matches_the_physics_between_its_grid_points():
     lost_p, lost_c, wait_p, wait_c, slowed_p, slowed_c = [], [], [], [], 0, 0
     for arm, hand in ((0, 1), (2, 0), (2, 3), (3, 1)):
         pair = PAIRS.index((arm, hand))
-        assert SlowdownTable.pair_of(arm, hand) == pair
+        assert table.pair_of(arm, hand) == pair
         for delta in np.arange(-3.125, 12.0, 0.5):
             cell.reset()
             assert cell.begin_cycle(sf, np.random.default_rng(0)) is None
@@ -217,7 +217,7 @@ def test_a_place_beside_an_operator_at_its_station_loses_what_the_physics_loses(
     sf, ct = 1.15, 45.0
     lost_p, lost_c = [], []
     for arm in (0, 1, 2):
-        pair = SlowdownTable.pair_of(arm, arm)
+        pair = table.pair_of(arm, arm)
         for delta in (-57.5, -47.5, -37.5, -27.5, -17.5, None):
             cell.reset()
             assert cell.begin_cycle(sf, np.random.default_rng(0)) is None
@@ -265,7 +265,7 @@ def test_a_take_during_the_pre_place_work_is_looked_up_by_its_slot():
     from twin.robot.slowdown import PRE_SLOTS, SlowdownTable
 
     table = SlowdownTable.load_or_build(load_config())
-    assert [SlowdownTable.pre_slot_of(k) for k in range(10)] == [0, 1, 2, 3, 3, 0, 1, 2, 3, 3]
+    assert [table.pre_slot_of(k) for k in range(10)] == [0, 1, 2, 3, 3, 0, 1, 2, 3, 3]
     assert table.pre.shape[0] == len(PRE_SLOTS)
     sf, ct = 1.2, 45.0
     rows = [[table.pre_effect(sf, ct, d, slot)[0] for d in np.arange(-6.0, 17.0, 0.5)] for slot in range(10)]

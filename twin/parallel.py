@@ -232,6 +232,14 @@ def _cluster_cpus(ray) -> float:
     return float(ray.cluster_resources().get("CPU", 1.0))
 
 
+def worker_count() -> int:
+    """How many jobs :func:`map_jobs` runs at once by default: the CPUs of the running Ray (or of
+    the cluster of :func:`use_cluster`), else this machine's; starts nothing."""
+    if "ray" in sys.modules and sys.modules["ray"].is_initialized():
+        return max(1, int(_cluster_cpus(sys.modules["ray"])))
+    return max(1, os.cpu_count() or 1)
+
+
 def map_jobs(fn: Callable, jobs: Sequence, workers: int | None = None, serial: bool = False) -> Iterator:
     """``fn(job)`` for every job, yielded in the jobs' order as each becomes ready.
 

@@ -2,7 +2,7 @@
 
 * ``ray_start_s``: wall time to start a local Ray (or join the cluster) [s];
 * ``sweep_serial_s``, ``sweep_ray1_s``, ``sweep_ray2_s``: one physics sweep of the
-  calibrated table's speed grid (:data:`twin.robot.table.SPEED_GRID`, ``seeds``
+  calibrated table's speed grid (:func:`twin.robot.table.speed_grid`, ``seeds``
   cycles per speed) in this process, and on Ray with 1 and with 2 workers [s];
   ``sweep_speedup`` is ray1 / ray2;
 * ``decisions_per_s``: physics-backed environment decisions per second with
@@ -62,20 +62,24 @@ def run_parallel_bench(seeds: int = 2, decisions: int = 8) -> dict:
     from twin import parallel
     from twin.config import load_config
     from twin.env.workers import RayEnvs
-    from twin.robot.table import SPEED_GRID, CycleTable
+    from twin.cell.spec import load_cell
+    from twin.motion.params import MotionParams
+    from twin.robot.table import CycleTable, speed_grid
 
+    cell = load_cell()
+    grid = speed_grid(MotionParams.of(cell))
     parallel.shutdown()
     t0 = time.perf_counter()
     list(parallel.map_jobs(_warm, [0, 1], workers=2))
     out: dict = {"ray_start_s": parallel.start_seconds(), "ray_start_first_jobs_s": time.perf_counter() - t0,
-                 "cpus": os.cpu_count(), "speeds": len(SPEED_GRID), "seeds_per_speed": seeds}
+                 "cpus": os.cpu_count(), "speeds": len(grid), "seeds_per_speed": seeds}
     list(parallel.map_jobs(_warm, list(range(8)), workers=2))
     t0 = time.perf_counter()
-    CycleTable.build(speeds=SPEED_GRID, seeds=seeds, serial=True)
+    CycleTable.build(cell, speeds=grid, seeds=seeds, serial=True)
     out["sweep_serial_s"] = time.perf_counter() - t0
     for workers in (1, 2):
         t0 = time.perf_counter()
-        CycleTable.build(speeds=SPEED_GRID, seeds=seeds, workers=workers)
+        CycleTable.build(cell, speeds=grid, seeds=seeds, workers=workers)
         out[f"sweep_ray{workers}_s"] = time.perf_counter() - t0
     out["sweep_speedup"] = out["sweep_ray1_s"] / out["sweep_ray2_s"]
     cfg = load_config()

@@ -1,155 +1,181 @@
-"""Compose the whole cell scene from its component MJCF files with ``MjSpec``.
+"""Compose a cell's scene from its cell file with ``MjSpec``: scene, stations, slots, parts, robot, tool.
 
-``assets/mjcf/cell.xml`` is the output of :func:`compose_cell` and is committed,
-so that the scene loads with plain ``mujoco.MjModel.from_xml_path``. Rebuild it
-after editing a component with ``twin build-cell`` (a test fails while the
-committed file is stale).
+The same composition feeds the physics, the IK, the renderer and ``twin cell check``;
+``twin build-cell --cell DIR --out FILE.xml`` writes it as MJCF that plain MuJoCo loads
+(``assets/mjcf/cell.xml`` is the default cell's, committed; a test fails while it is stale).
 
-Composition:
-  * ``workcell/workcell.xml``  - floor, tables, fixtures, buffer tray, cameras,
-    lights; the ``names.BUFFER_SLOTS`` buffer slots (a site and a marker each) are
-    generated from :data:`BUFFER_SLOT_0`, :data:`BUFFER_PITCH`,
-    :data:`BUFFER_COLUMNS` and :data:`BUFFER_MARKER_HALF` / :data:`BUFFER_MARKER_Z`
-    and put in where the file says ``<!-- @buffer_slots -->``;
-  * ``ur5e/ur5e.xml``          - the arm, attached at the ``robot_mount`` site;
-  * ``vacuum_gripper/vacuum_gripper.xml`` - the cup, attached at the arm's
-    ``flange`` site (both by :func:`attach_arm_and_gripper`, which the IK's
-    arm-only model uses too);
-  * ``parts/product.xml``      - ``POOL_SIZE`` products (housing + cap + join
-    weld), parked on the floor behind the cell and recycled cycle to cycle, so
-    the model never changes size.
+Composition of :class:`twin.cell.spec.CellSpec`:
+
+* the **scene**: the cell's ``[scene] mjcf`` (the default cell's ``workcell/workcell.xml``:
+  floor, tables, fixtures, lights, cameras, the operator), or the bare arena
+  ``arena/arena.xml`` to which the cell's ``[[station]]`` geoms and frames, its buffer tray,
+  human station, operator, shared zone and cameras are added. What is generated goes in as
+  text where the scene says ``<!-- @buffer_slots -->`` (and ``<!-- @cell -->``), not appended
+  to the parsed spec: ``MjSpec`` only appends, which would change the compiled model's element
+  order (and so the physics and the calibrated tables' keys);
+* the **buffer**: one site and one marker plate per slot, row after row;
+* the **robot** from the catalogue, attached at the mount site, and the **tool** at its flange
+  (:func:`attach_arm_and_gripper`, which the IK's arm-only model uses too);
+* the **pool**: ``buffer.slots + product.in_flight`` products (one body with a free joint per
+  part, the joins' welds), parked on the floor behind the cell and recycled cycle to cycle, so
+  the model never changes size.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import mujoco
 
-from twin.cell import names
+from twin.cell import catalogue, names
+from twin.cell.arena import arena_mjcf, buffer_slot_positions
+from twin.cell.arena import num as _num
+from twin.cell.arena import vec as _vec
+from twin.cell.spec import DEFAULT_CELL, CellSpec, load_cell
 from twin.errors import TwinError
 
-__all__ = [
-    "ASSETS",
-    "CELL_XML",
-    "POOL_SIZE",
-    "PRODUCTS_IN_FLIGHT",
-    "PARK_HOUSING",
-    "BUFFER_COLUMNS",
-    "BUFFER_SLOT_0",
-    "BUFFER_PITCH",
-    "BUFFER_MARKER_HALF",
-    "BUFFER_MARKER_Z",
-    "buffer_slot_positions",
-    "attach_arm_and_gripper",
-    "compose_cell",
-    "cell_xml_text",
-]
+__all__ = ["ASSETS", "CELL_XML", "ARENA_XML", "buffer_slot_positions", "attach_arm_and_gripper", "compose_cell",
+           "cell_xml_text", "cell_model", "product_mjcf"]
 
-ASSETS = Path(__file__).resolve().parents[2] / "assets" / "mjcf"
+ASSETS = catalogue.ASSETS
 CELL_XML = ASSETS / "cell.xml"
-
-PRODUCTS_IN_FLIGHT = 2
-"""Products outside the buffer at any one time: one in the robot cell (from the
-pick on the infeed until it is placed in a slot) and one at the human station
-(from the take until the operator finishes it)."""
-POOL_SIZE = names.BUFFER_SLOTS + PRODUCTS_IN_FLIGHT
-"""Products in the recycled pool: a full buffer plus :data:`PRODUCTS_IN_FLIGHT`
-(10 + 2 = 12), so that a cycle always finds a parked product."""
-
-PARK_HOUSING = ((-0.6, 0.95, 0.025), (0.1, 0.0, 0.0))
-"""Parking spot of pool product 0's housing (x, y, z) [m] and the step per
-index [m]; caps park 0.1 m further in +y. Parked parts rest on the floor."""
-
-BUFFER_COLUMNS = 5
-"""Slots per row of the buffer tray; ``names.BUFFER_SLOTS`` = 10 makes two rows."""
-BUFFER_SLOT_0 = (-0.23, -0.45, 0.795)
-"""Site of buffer slot 0 (x, y, z) [m]: the centre of a housing resting on the
-tray (tray top 0.77 m + half the 50 mm housing). The project's own layout."""
-BUFFER_PITCH = (0.09, -0.10)
-"""Step from one slot to the next in a row (+x) and from row to row (-y) [m]."""
-BUFFER_MARKER_HALF = (0.035, 0.035, 0.001)
-"""Half sizes [m] of a slot's marker, a 70 mm square decor plate on the tray."""
-BUFFER_MARKER_Z = 0.7705
-"""Centre z [m] of a slot's marker."""
+"""The default cell's composed scene, committed (``twin build-cell``)."""
+ARENA_XML = ASSETS / "arena" / "arena.xml"
+"""The bare scene of a cell without a ``[scene] mjcf``: options, materials, floor, lights."""
 _BUFFER_PLACEHOLDER = "<!-- @buffer_slots -->"
+_CELL_PLACEHOLDER = "<!-- @cell -->"
 
 
-def buffer_slot_positions() -> list[tuple[float, float, float]]:
-    """Site positions (x, y, z) [m] of buffer slots 0 .. ``names.BUFFER_SLOTS`` - 1:
-    row after row of :data:`BUFFER_COLUMNS`, from :data:`BUFFER_SLOT_0` by
-    :data:`BUFFER_PITCH`."""
-    (x0, y0, z), (dx, dy) = BUFFER_SLOT_0, BUFFER_PITCH
-    return [
-        (round(x0 + (k % BUFFER_COLUMNS) * dx, 6), round(y0 + (k // BUFFER_COLUMNS) * dy, 6), z)
-        for k in range(names.BUFFER_SLOTS)
-    ]
-
-
-def _buffer_mjcf() -> str:
+def _buffer_mjcf(cell: CellSpec) -> str:
     """MJCF of the buffer slots: every slot's site, then every slot's marker."""
-    size = " ".join(f"{v:g}" for v in BUFFER_MARKER_HALF)
-    slots = buffer_slot_positions()
-    sites = [
-        f'<site name="{names.buffer_slot_site(k)}" pos="{x:g} {y:g} {z:g}"/>'
-        for k, (x, y, z) in enumerate(slots)
-    ]
-    markers = [
-        f'<geom type="box" size="{size}" pos="{x:g} {y:g} {BUFFER_MARKER_Z:g}" material="slot" class="decor"/>'
-        for x, y, _z in slots
-    ]
+    b = cell.buffer
+    size = " ".join(f"{v:g}" for v in b.marker_half_m)
+    slots = buffer_slot_positions(cell)
+    sites = [f'<site name="{names.buffer_slot_site(k)}" pos="{x:g} {y:g} {z:g}"/>' for k, (x, y, z) in enumerate(slots)]
+    markers = [f'<geom type="box" size="{size}" pos="{x:g} {y:g} {b.marker_z_m:g}" material="slot" class="decor"/>'
+               for x, y, _z in slots]
     return "\n    ".join(sites + markers)
 
 
-def _workcell(assets: Path) -> mujoco.MjSpec:
-    """``workcell.xml`` with the buffer slots put in at its placeholder.
-
-    The slots go into the text, not onto the parsed spec: ``MjSpec`` only appends
-    elements, which would put them after cell 2's table and site and so change the
-    element order of the compiled model (and with it the calibrated table's key).
-    """
-    path = assets / "workcell" / "workcell.xml"
-    text = path.read_text()
+def _scene(cell: CellSpec) -> mujoco.MjSpec:
+    """The scene MJCF with the generated parts put in at its placeholders."""
+    path = cell.scene_path() or ARENA_XML
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise TwinError(f"cell {cell.path}: its scene {path} cannot be read ({exc.strerror})") from None
     if text.count(_BUFFER_PLACEHOLDER) != 1:
-        raise TwinError(f"{path} must hold the placeholder {_BUFFER_PLACEHOLDER} exactly once")
-    spec = mujoco.MjSpec.from_string(text.replace(_BUFFER_PLACEHOLDER, _buffer_mjcf()))
+        raise TwinError(f"scene {path} must hold the placeholder {_BUFFER_PLACEHOLDER} exactly once (where the "
+                        "buffer's slots go)")
+    text = text.replace(_BUFFER_PLACEHOLDER, _buffer_mjcf(cell))
+    if _CELL_PLACEHOLDER in text:
+        text = text.replace(_CELL_PLACEHOLDER, arena_mjcf(cell))
+    elif cell.station or cell.cameras or cell.human.table_m:
+        raise TwinError(f"cell {cell.path}: its [[station]], [cameras] or human.table_m need a scene with the "
+                        f"placeholder {_CELL_PLACEHOLDER}; {path} has none (leave [scene] mjcf out for the bare arena)")
+    try:
+        spec = mujoco.MjSpec.from_string(text)
+    except ValueError as exc:
+        raise TwinError(f"scene {path} does not parse: {' '.join(str(exc).split())}") from None
     spec.modelfiledir = str(path.parent) + "/"  # as from_file sets it, for relative asset paths
     return spec
 
 
-def attach_arm_and_gripper(spec: mujoco.MjSpec, mount_site: str, assets: Path = ASSETS) -> None:
-    """Attach the UR5e (``ur5e/ur5e.xml``, prefix :data:`names.ARM_PREFIX`) at the
-    site ``mount_site`` of ``spec``, and the vacuum gripper
-    (``vacuum_gripper/vacuum_gripper.xml``, prefix :data:`names.GRIPPER_PREFIX`) at
-    the arm's flange. The one way the robot is put into a model: the cell and the
-    IK's arm-only model both use it."""
-    arm = mujoco.MjSpec.from_file(str(assets / "ur5e" / "ur5e.xml"))
-    gripper = mujoco.MjSpec.from_file(str(assets / "vacuum_gripper" / "vacuum_gripper.xml"))
-    spec.site(mount_site).attach_body(arm.body("base_link"), names.ARM_PREFIX, "")
-    spec.site(names.FLANGE_SITE).attach_body(gripper.body("vacuum_gripper"), names.GRIPPER_PREFIX, "")
+def attach_arm_and_gripper(spec: mujoco.MjSpec, mount_site: str, robot: catalogue.RobotSpec,
+                           tool: catalogue.ToolSpec) -> None:
+    """Attach the catalogue's arm ``robot`` (prefix ``<name>_``) at the site ``mount_site`` of
+    ``spec``, and the tool ``tool`` (prefix ``gripper_``) at the arm's flange. The one way the
+    robot is put into a model: the cell and the IK's arm-only model both use it."""
+    arm = mujoco.MjSpec.from_file(str(robot.mjcf_path))
+    gripper = mujoco.MjSpec.from_file(str(tool.mjcf_path))
+    spec.site(mount_site).attach_body(arm.body(robot.root_body), robot.prefix, "")
+    spec.site(robot.prefix + robot.flange_site).attach_body(gripper.body(tool.root_body), tool.prefix, "")
 
 
-def compose_cell(assets: Path = ASSETS) -> mujoco.MjSpec:
-    """Return the cell as one ``MjSpec`` (not yet compiled)."""
-    cell = _workcell(assets)
-    cell.modelname = "twin_cell"
-    attach_arm_and_gripper(cell, "robot_mount", assets)
-    (x0, y0, z0), (dx, dy, _dz) = PARK_HOUSING
-    for k in range(POOL_SIZE):
-        product = mujoco.MjSpec.from_file(str(assets / "parts" / "product.xml"))
-        product.body(names.HOUSING).pos = [x0 + k * dx, y0 + k * dy, z0]
-        product.body(names.CAP).pos = [x0 + k * dx, y0 + 0.1 + k * dy, 0.01]
-        frame = cell.worldbody.add_frame()
-        cell.attach(product, frame=frame, prefix=names.pool_prefix(k))
-    return cell
+def product_mjcf(cell: CellSpec) -> str:
+    """One pool product as MJCF: a body with a free joint per part (named as the part), the
+    joins' welds (off until the physics seats the part)."""
+    p = cell.product
+    bodies = []
+    for k, name in enumerate(p.parts):
+        part = cell.parts[name]
+        half = [s / 2.0 for s in part.size_m]
+        pos = "" if k == 0 else ' pos="0 0 0.2"'
+        bodies.append(
+            f'<body name="{name}"{pos} childclass="product"><freejoint name="{name}"/>'
+            f'<geom name="{name}" size="{_vec(half)}" mass="{_num(part.mass_kg)}" friction="{_vec(part.friction)}" '
+            f'rgba="{_vec(part.rgba)}"/></body>')
+    welds = [f'<weld name="{j.name}" body1="{j.onto}" body2="{j.part}" relpose="{_vec(j.offset_m)} 1 0 0 0" '
+             f'active="false" solref="{_vec(j.solref)}"/>' for j in p.joins]
+    equality = f"<equality>{''.join(welds)}</equality>" if welds else ""
+    return (f'<mujoco model="product"><default><default class="product"><geom type="box" condim="{p.condim}" '
+            f'solref="{_vec(p.solref)}"/></default></default><worldbody>{"".join(bodies)}</worldbody>'
+            f'{equality}</mujoco>')
 
 
-def cell_xml_text(assets: Path = ASSETS) -> str:
-    """The composed cell as MJCF text, as written to ``cell.xml``."""
-    spec = compose_cell(assets)
+def _mount(spec: mujoco.MjSpec, cell: CellSpec) -> str:
+    """The site the arm is attached at: the cell's mount, or one made at its base pose."""
+    if cell.robot.mount:
+        return cell.robot.mount
+    import math
+
+    yaw = math.radians(cell.robot.base_yaw_deg)
+    spec.worldbody.add_site(name="robot_mount", pos=list(cell.robot.base_pos_m),
+                            quat=[math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+    return "robot_mount"
+
+
+def compose_cell(cell: CellSpec) -> mujoco.MjSpec:
+    """The cell as one ``MjSpec`` (not yet compiled)."""
+    spec = _scene(cell)
+    spec.modelname = "twin_cell"
+    robot, tool = cell.arm(), cell.end_effector()
+    mount = _mount(spec, cell)
+    try:
+        spec.site(mount)
+    except KeyError:
+        raise TwinError(f"cell {cell.path}: robot.mount names the site {mount!r}, which its scene does not have") \
+            from None
+    attach_arm_and_gripper(spec, mount, robot, tool)
+    text = product_mjcf(cell)
+    x0, y0 = cell.product.park_m
+    dx, dy = cell.product.park_step_m
+    for k in range(cell.pool_size):
+        product = mujoco.MjSpec.from_string(text)
+        for j, name in enumerate(cell.product.parts):  # each further part 0.1 m further in +y
+            y = y0 + k * dy if j == 0 else y0 + 0.1 * j + k * dy
+            product.body(name).pos = [x0 + k * dx, y, cell.parts[name].half_height_m]
+        frame = spec.worldbody.add_frame()
+        spec.attach(product, frame=frame, prefix=names.pool_prefix(k))
+    return spec
+
+
+def cell_xml_text(cell: CellSpec | None = None) -> str:
+    """The composed cell (default: the default cell) as MJCF text, as ``twin build-cell`` writes it."""
+    cell = cell or load_cell(DEFAULT_CELL)
+    spec = compose_cell(cell)
     spec.compile()
-    header = (
-        "<!-- Generated by `twin build-cell` from the component files under assets/mjcf/;"
-        " do not edit by hand. -->\n"
-    )
+    header = (f"<!-- Generated by `twin build-cell --cell {cell.name}` from its cell file and the component "
+              "files under assets/mjcf/; do not edit by hand. -->\n")
     return header + spec.to_xml()
+
+
+_MODELS: dict[tuple[str, str], mujoco.MjModel] = {}
+_MODELS_KEPT = 8
+
+
+def cell_model(cell: CellSpec) -> mujoco.MjModel:
+    """The cell's compiled model, composed once per process and cell (its folder and digest).
+    It is compiled from the MJCF text ``twin build-cell`` writes, not from the spec in memory:
+    the text rounds some numbers, and the physics (and the calibrated tables swept from it) is
+    that of the text, the model plain MuJoCo loads. Callers must not change the model."""
+    key = (cell.folder, cell.digest())
+    model = _MODELS.get(key)
+    if model is None:
+        try:
+            model = mujoco.MjModel.from_xml_string(cell_xml_text(cell))
+        except ValueError as exc:
+            raise TwinError(f"cell {cell.path} does not compile: {' '.join(str(exc).split())}") from None
+        if len(_MODELS) >= _MODELS_KEPT:
+            _MODELS.pop(next(iter(_MODELS)))
+        _MODELS[key] = model
+    return model

@@ -17,10 +17,10 @@ import mujoco
 import numpy as np
 
 from twin.cell import names
-from twin.cell.compose import CELL_XML, POOL_SIZE
+from twin.cell.compose import CELL_XML
 from twin.errors import TwinError
 
-__all__ = ["load_cell_model", "required_names", "check_physics",
+__all__ = ["load_cell_model", "cell_model_of", "required_names", "check_cell_model", "check_physics",
            "install_warning_handler", "mark_warnings", "first_warning",
            "MIN_TIMESTEP_S", "MAX_TIMESTEP_S", "MAX_GRAVITY"]
 
@@ -65,23 +65,39 @@ def install_warning_handler() -> None:
         _HANDLER.append(_record_warning)
 
 
-def required_names() -> dict[mujoco.mjtObj, list[str]]:
-    """Every named element the routine and backends look up, by object type."""
-    sites = [
-        names.BASE_SITE, names.FLANGE_SITE, names.TCP_SITE, names.HOME_SITE,
-        names.INFEED_SITE, names.STOCKPILE_SITE, names.JIG_SITE, names.GLUE_START_SITE,
-        names.GLUE_END_SITE, names.CURE_SITE, names.HUMAN_WORK_SITE, names.REJECT_DROP_SITE,
-    ] + [names.buffer_slot_site(k) for k in range(names.BUFFER_SLOTS)]
-    bodies = [names.pool_prefix(k) + n for k in range(POOL_SIZE) for n in (names.HOUSING, names.CAP)]
+def required_names(cell) -> dict[mujoco.mjtObj, list[str]]:
+    """Every named element the routine and backends look up in the model of ``cell`` (a
+    :class:`twin.cell.spec.CellSpec`), by object type."""
+    n = names.cell_names(cell)
+    sites = [n.base_site, n.flange_site, n.tcp_site, *sorted(set(n.frame_sites.values()))]
+    sites += [names.buffer_slot_site(k) for k in range(n.slots)]
+    pool = [names.pool_prefix(k) for k in range(cell.pool_size)]
+    bodies = [prefix + part for prefix in pool for part in n.parts]
     return {
         mujoco.mjtObj.mjOBJ_SITE: sites,
-        mujoco.mjtObj.mjOBJ_JOINT: list(names.ARM_JOINTS),
-        mujoco.mjtObj.mjOBJ_ACTUATOR: list(names.ARM_ACTUATORS) + [names.SUCTION_ACTUATOR],
+        mujoco.mjtObj.mjOBJ_JOINT: list(n.arm_joints),
+        mujoco.mjtObj.mjOBJ_ACTUATOR: list(n.arm_actuators) + [n.tool_actuator],
         mujoco.mjtObj.mjOBJ_BODY: bodies,
         mujoco.mjtObj.mjOBJ_GEOM: bodies,
-        mujoco.mjtObj.mjOBJ_EQUALITY: [names.pool_prefix(k) + names.JOIN for k in range(POOL_SIZE)],
+        mujoco.mjtObj.mjOBJ_EQUALITY: [prefix + join for prefix in pool for join in n.joins],
         mujoco.mjtObj.mjOBJ_CAMERA: list(names.CAMERAS),
     }
+
+
+def check_cell_model(model: mujoco.MjModel, cell, path: str | Path) -> None:
+    """Check that ``model`` (compiled from ``path``) has every element ``cell`` names.
+
+    Raises:
+        TwinError: one line naming the MJCF file and the first missing element.
+    """
+    for obj, wanted in required_names(cell).items():
+        for name in wanted:
+            if mujoco.mj_name2id(model, obj, name) < 0:
+                kind = obj.name.removeprefix("mjOBJ_").lower()
+                raise TwinError(
+                    f"MJCF file {path} has no {kind} named {name!r}, which the cell {cell.name} needs; "
+                    "compose the cell with `twin build-cell --cell DIR` or add the element"
+                )
 
 
 def _bad(values: np.ndarray, negative_ok: bool = True) -> np.ndarray:
@@ -155,8 +171,8 @@ def load_cell_model(path: str | Path = CELL_XML) -> mujoco.MjModel:
     Also installs the twin's MuJoCo warning handler (:func:`install_warning_handler`).
 
     Raises:
-        TwinError: the file is missing, does not compile, has unusable physical
-            options, or lacks an element the twin needs (the message names it).
+        TwinError: the file is missing, does not compile, or has unusable physical
+            options (:func:`check_cell_model` then checks it against the cell).
     """
     install_warning_handler()
     path = Path(path)
@@ -168,12 +184,21 @@ def load_cell_model(path: str | Path = CELL_XML) -> mujoco.MjModel:
         detail = " ".join(str(exc).split())
         raise TwinError(f"MJCF file {path} does not compile: {detail}") from None
     check_physics(model, path)
-    for obj, wanted in required_names().items():
-        for name in wanted:
-            if mujoco.mj_name2id(model, obj, name) < 0:
-                kind = obj.name.removeprefix("mjOBJ_").lower()
-                raise TwinError(
-                    f"MJCF file {path} has no {kind} named {name!r}, which the twin needs; "
-                    "compose the cell with `twin build-cell` or add the element"
-                )
     return model
+
+
+def cell_model_of(cell, mjcf: str | Path | None = None) -> tuple[mujoco.MjModel, Path]:
+    """The model of ``cell`` and where it came from: composed from its cell file, or, given
+    ``mjcf``, compiled from that file (``--mjcf``); either way checked (:func:`check_physics`,
+    :func:`check_cell_model`) with the warning handler installed."""
+    from twin.cell.compose import cell_model
+
+    install_warning_handler()
+    if mjcf is None:
+        model, path = cell_model(cell), cell.path
+        check_physics(model, path)
+    else:
+        path = Path(mjcf)
+        model = load_cell_model(path)
+    check_cell_model(model, cell, path)
+    return model, path

@@ -1,71 +1,26 @@
-"""Every model element name the code uses, in one place.
+"""Every model element name the code uses, in one place: the naming scheme, and a cell's names.
 
-The MJCF under ``assets/mjcf/`` defines these names; code never refers to a
-model element by index.
+The scheme is the same for every cell: buffer slots ``buffer_slot_<k>``, pool products'
+parts under ``pool<kk>_``, the arm under ``<robot>_`` and its tool under ``gripper_``, the
+operator's bodies ``operator_*``, the cameras. :class:`CellNames` gives one cell's names
+(its arm's joints and servos, its frames' sites, its parts). Code never refers to a model
+element by index.
 """
 
 from __future__ import annotations
 
-__all__ = [
-    "ARM_PREFIX",
-    "GRIPPER_PREFIX",
-    "ARM_JOINTS",
-    "ARM_ACTUATORS",
-    "BASE_SITE",
-    "FLANGE_SITE",
-    "TCP_SITE",
-    "SUCTION_ACTUATOR",
-    "HOME_SITE",
-    "INFEED_SITE",
-    "STOCKPILE_SITE",
-    "JIG_SITE",
-    "GLUE_START_SITE",
-    "GLUE_END_SITE",
-    "CURE_SITE",
-    "REJECT_DROP_SITE",
-    "REJECT_FLOOR_SITE",
-    "HUMAN_WORK_SITE",
-    "BUFFER_SLOTS",
-    "buffer_slot_site",
-    "pool_prefix",
-    "HOUSING",
-    "CAP",
-    "JOIN",
-    "CAMERAS",
-]
+from dataclasses import dataclass
 
-ARM_PREFIX = "ur5e_"
-"""Prefix under which the arm (and its gripper) is attached in the cell."""
+from twin.cell.spec import BUFFER, HOME, HUMAN_WORK, OUTFEED, CellSpec
 
-_AXES = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
-ARM_JOINTS = tuple(f"{ARM_PREFIX}{axis}_joint" for axis in _AXES)
-"""The six revolute joints, base to flange (``ur5e_shoulder_pan_joint`` ...)."""
-ARM_ACTUATORS = tuple(ARM_PREFIX + axis for axis in _AXES)
-"""One position servo per joint, base to flange; as in MuJoCo Menagerie, a servo
-is named like its joint without the ``_joint`` suffix (``ur5e_shoulder_pan`` ...)."""
+__all__ = ["buffer_slot_site", "pool_prefix", "CAMERAS", "SHARED_ZONE", "OPERATOR_PREFIX", "OPERATOR_HANDS",
+           "CellNames", "cell_names"]
 
-BASE_SITE = ARM_PREFIX + "base"
-FLANGE_SITE = ARM_PREFIX + "flange"
-GRIPPER_PREFIX = "gripper_"
-"""Prefix under which the vacuum gripper is attached at the flange."""
-TCP_SITE = GRIPPER_PREFIX + "tcp"
-SUCTION_ACTUATOR = GRIPPER_PREFIX + "suction"
-
-HOME_SITE = "home"
-INFEED_SITE = "infeed_seat"
-STOCKPILE_SITE = "stockpile_seat"
-JIG_SITE = "jig_seat"
-GLUE_START_SITE = "glue_start"
-GLUE_END_SITE = "glue_end"
-CURE_SITE = "cure_seat"
-REJECT_DROP_SITE = "reject_drop"
-"""Where a rejected product's housing centre is when the cup releases it over the reject bin."""
-REJECT_FLOOR_SITE = "reject_floor"
-"""Centre of a housing resting on the reject bin's floor."""
-HUMAN_WORK_SITE = "human_work"
-
-BUFFER_SLOTS = 10
-"""Physical slots in the buffer between cell 1 and cell 2 (paper: 10)."""
+CAMERAS = ("overview", "closeup")
+SHARED_ZONE = "shared_zone"
+"""The box over the buffer that both the arm and the operator's hands enter (decor)."""
+OPERATOR_PREFIX = "operator_"
+OPERATOR_HANDS = ("operator_hand_l", "operator_hand_r")
 
 
 def buffer_slot_site(slot: int) -> str:
@@ -74,15 +29,63 @@ def buffer_slot_site(slot: int) -> str:
 
 
 def pool_prefix(index: int) -> str:
-    """Prefix of product ``index`` of the recycled pool (housing, cap, join weld)."""
+    """Prefix of product ``index`` of the recycled pool (its parts' bodies, joints and geoms, its welds)."""
     return f"pool{index:02d}_"
 
 
-HOUSING = "housing"
-"""Body, free joint and geom name of a product's upstream part, after its pool prefix."""
-CAP = "cap"
-"""Body, free joint and geom name of a product's component, after its pool prefix."""
-JOIN = "join"
-"""Weld equality (the snap-fit) between a housing and its cap, after the pool prefix."""
+@dataclass(frozen=True)
+class CellNames:
+    """The element names of one cell's compiled model."""
 
-CAMERAS = ("overview", "closeup")
+    arm_prefix: str
+    arm_joints: tuple[str, ...]
+    """The arm's joints, base to flange."""
+    arm_actuators: tuple[str, ...]
+    """One position servo per joint, base to flange."""
+    base_site: str
+    """DH frame 0 of the arm."""
+    flange_site: str
+    tool_prefix: str
+    tcp_site: str
+    tool_actuator: str
+    """The tool's hold command (suction)."""
+    frame_sites: dict[str, str]
+    """Routine frame -> site (the buffer's slots are :func:`buffer_slot_site`)."""
+    parts: tuple[str, ...]
+    """The product's parts, in body order; each is a body, free joint and geom name after its pool prefix."""
+    base_part: str
+    joins: tuple[str, ...]
+    slots: int
+
+    def site(self, frame: str) -> str:
+        """The site of routine frame ``frame``."""
+        return self.frame_sites[frame]
+
+
+_CACHE: dict[tuple[str, str], CellNames] = {}
+
+
+def _names(cell: CellSpec) -> CellNames:
+    robot, tool = cell.arm(), cell.end_effector()
+    frames = dict(cell.frames)
+    for station in cell.station:
+        frames.update({f: f for f in station.frames})
+    if cell.human.table_m:
+        frames.update({HUMAN_WORK: HUMAN_WORK, OUTFEED: OUTFEED})
+    frames.setdefault(HOME, HOME)
+    frames.pop(BUFFER, None)
+    return CellNames(
+        arm_prefix=robot.prefix, arm_joints=robot.joints, arm_actuators=robot.actuators,
+        base_site=robot.prefix + robot.base_site, flange_site=robot.prefix + robot.flange_site,
+        tool_prefix=tool.prefix, tcp_site=tool.prefix + tool.tcp_site, tool_actuator=tool.prefix + tool.actuator,
+        frame_sites=frames, parts=cell.product.parts, base_part=cell.product.base,
+        joins=tuple(j.name for j in cell.product.joins), slots=cell.buffer.slots,
+    )
+
+
+def cell_names(cell: CellSpec) -> CellNames:
+    """The names of ``cell``'s elements in its compiled model (computed once per cell file)."""
+    key = (cell.folder, cell.digest())
+    if key not in _CACHE:
+        _CACHE[key] = _names(cell)
+    return _CACHE[key]

@@ -146,7 +146,23 @@ def json_arg(p: argparse.ArgumentParser) -> None:
 
 
 def config_arg(p: argparse.ArgumentParser, what: str = "") -> None:
+    """``--config FILE`` and ``--cell DIR``, which :func:`args_config` reads."""
     p.add_argument("--config", default=None, help=f"TOML config overlaying the defaults{what}")
+    p.add_argument("--cell", default=None,
+                   help="the robot cell: a shipped cell (glue-join, machine-tending) or a folder holding a "
+                        "cell.toml (default: the config's, glue-join)")
+
+
+def args_config(args: argparse.Namespace, overrides: dict | None = None, flags: dict[str, str] | None = None):
+    """The config of ``--config`` with ``overrides`` and ``--cell`` (errors name the flags in ``flags``)."""
+    from twin.config import load_config
+
+    overrides = dict(overrides or {})
+    flags = dict(flags or {})
+    if getattr(args, "cell", None) is not None:
+        overrides["cell"] = args.cell
+        flags["cell"] = "--cell"
+    return load_config(args.config, overrides or None, flags=flags)
 
 
 def progress_message(msg: str) -> None:

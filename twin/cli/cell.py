@@ -1,4 +1,5 @@
-"""``twin cycle``, ``twin build-cell`` and ``twin convert``: the physical cell and its files."""
+"""``twin cycle``, ``twin build-cell``, ``twin cell``, ``twin export`` and ``twin convert``: the
+physical cell and its files."""
 
 from __future__ import annotations
 
@@ -7,20 +8,13 @@ import json
 import sys
 from pathlib import Path
 
-from twin.cli.args import config_arg, integer, json_arg, progress_message, seed_arg, speed_factor, speed_list
+from twin.cli.args import args_config, config_arg, integer, json_arg, progress_message, seed_arg, speed_factor, speed_list
 from twin.errors import TwinError
 
 __all__ = ["add"]
 
 
-def _cell_xml() -> Path:
-    from twin.cell.compose import CELL_XML
-
-    return CELL_XML
-
-
 def _cmd_cycle(args: argparse.Namespace) -> int:
-    from twin.config import load_config
     from twin.experiments.cycles import cycles_with_operator, run_cycles
     from twin.io import check_output_file
 
@@ -28,8 +22,8 @@ def _cmd_cycle(args: argparse.Namespace) -> int:
     if plot_path and not args.speeds:
         raise TwinError("--plot draws a sweep; give the speed factors with --speeds, e.g. --speeds 0.5,1,1.5")
     overrides = {"safety": {"mode": args.safety}} if args.safety else None
-    cfg = load_config(args.config, overrides, flags={"safety.mode": "--safety"})
-    mjcf = Path(args.mjcf or _cell_xml())
+    cfg = args_config(args, overrides, {"safety.mode": "--safety"})
+    mjcf = Path(args.mjcf) if args.mjcf else None
     if args.with_operator:
         if args.speeds or args.plot:
             raise TwinError("--with-operator runs one speed; use --speed, not --speeds or --plot")
@@ -90,11 +84,81 @@ def _cmd_cycle(args: argparse.Namespace) -> int:
 
 def _cmd_build_cell(args: argparse.Namespace) -> int:
     from twin.cell.compose import cell_xml_text
+    from twin.config import config_cell
     from twin.io import check_output_file, write_text_atomic
 
-    out = check_output_file(args.out, "--out", (".xml",)) if args.out else _cell_xml()
-    write_text_atomic(out, cell_xml_text())
-    print(f"wrote {out}")
+    out = check_output_file(args.out, "--out", (".xml",))
+    cell = config_cell(args_config(args))
+    write_text_atomic(out, cell_xml_text(cell))
+    print(f"wrote {out} (the cell {cell.name}, composed; plain MuJoCo loads it)")
+    return 0
+
+
+def _cmd_cell_check(args: argparse.Namespace) -> int:
+    from twin.cell.spec import load_cell
+    from twin.robot.cellcheck import check_cell
+
+    cell = load_cell(args.file, flag="twin cell check")
+    found = check_cell(cell)
+    for problem in found.problems:
+        print(f"{cell.name}: {problem}")
+    if found.nominal_ct_s is not None:
+        print(f"{cell.name}: nominal cycle time at SF 1: {found.nominal_ct_s:.2f} s (timed paths and waits; the "
+              "physics adds the settling)")
+    if found.ok:
+        print(f"{cell.name}: ok; sweeps for its calibrated tables: {found.sweep_eta}, the safety slowdown by "
+              "kinematic replay a few minutes more")
+        return 0
+    print(f"{cell.name}: {len(found.problems)} problem{'s' if len(found.problems) > 1 else ''}", file=sys.stderr)
+    return 1
+
+
+def _cmd_cell_new(args: argparse.Namespace) -> int:
+    import re
+
+    from twin.cell.spec import CELLS
+    from twin.io import write_text_atomic
+
+    name = args.name.strip()
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}", name):
+        raise TwinError(f"cell name {args.name!r}: use letters, digits, - and _ (up to 64), starting with a letter "
+                        "or digit")
+    folder = Path(args.dir) / name
+    path = folder / "cell.toml"
+    if path.exists():
+        raise TwinError(f"{path} exists; choose another name or --dir (nothing was overwritten)")
+    folder.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(path, (CELLS / "starter.toml").read_text(encoding="utf-8").replace("{name}", name))
+    print(f"wrote {path}; check it with `twin cell check {folder}` and run it with `twin cycle --cell {folder}`")
+    return 0
+
+
+def _cmd_cell_arm(args: argparse.Namespace) -> int:
+    from twin.cell import catalogue
+    from twin.cell.arm_mjcf import arm_mjcf
+    from twin.io import check_output_file, write_text_atomic
+
+    robot = catalogue.robot(args.name)
+    if not robot.generated:
+        raise TwinError(f"robot {robot.name}: its MJCF ({robot.mjcf_path}) is written by hand; only an entry with "
+                        "a [links] table is generated")
+    out = check_output_file(args.out, "--out", (".xml",))
+    write_text_atomic(out, arm_mjcf(robot))
+    print(f"wrote {out} (the {robot.name}, from {Path(robot.folder) / 'robot.toml'})")
+    return 0
+
+
+def _cmd_export_urscript(args: argparse.Namespace) -> int:
+    from twin.config import config_cell
+    from twin.experiments.urscript import export_urscript
+    from twin.io import check_output_file, write_text_atomic
+    from twin.robot.backends import motion_params
+
+    out = check_output_file(args.out, "--out", (".script", ".urscript"))
+    cfg = args_config(args)
+    cell = config_cell(cfg)
+    write_text_atomic(out, export_urscript(cell, args.speed, motion_params(cfg, cell)))
+    print(f"wrote {out}: the cell {cell.name}'s routine at SF {args.speed:g}, one cycle per buffer slot")
     return 0
 
 
@@ -119,7 +183,8 @@ def add(sub) -> None:
     p.add_argument("--cycles", type=integer(1, 10_000), default=1, help="number of cycles (1 to 10000; default 1)")
     seed_arg(p, "the infeed pose jitter")
     config_arg(p, " (energy model, process window)")
-    p.add_argument("--mjcf", default=None, help="cell scene, an MJCF file (default assets/mjcf/cell.xml)")
+    p.add_argument("--mjcf", default=None, help="the cell's compiled scene, an MJCF file (default: composed from "
+                                               "the cell file; `twin build-cell` writes one)")
     p.add_argument("--plot", default=None, help="with --speeds: write CT, energy and defect rate over SF to this PNG")
     p.add_argument("--with-operator", action="store_true",
                    help="run the cycles on the line beside an operator working through eq. 4 cycles, with the "
@@ -129,9 +194,35 @@ def add(sub) -> None:
     json_arg(p)
     p.set_defaults(func=_cmd_cycle)
 
-    p = sub.add_parser("build-cell", help="recompose assets/mjcf/cell.xml")
-    p.add_argument("--out", default=None, help="output .xml path (default assets/mjcf/cell.xml)")
+    p = sub.add_parser("build-cell", help="write a cell's composed scene as MJCF that plain MuJoCo loads")
+    config_arg(p, " (its cell)")
+    p.add_argument("--out", required=True, help="the .xml file to write (assets/mjcf/cell.xml is glue-join's, "
+                                                "committed)")
     p.set_defaults(func=_cmd_build_cell)
+
+    p = sub.add_parser("cell", help="check a cell file, start a new one, or generate a catalogue arm's MJCF")
+    cell_sub = p.add_subparsers(dest="cell_command", required=True, metavar="{check,new,arm}")
+    q = cell_sub.add_parser("check", help="check a cell file before running it: reach, joint limits, collisions "
+                                          "with fixtures, payload, the buffer's slots; one line per problem")
+    q.add_argument("file", help="a cell.toml, its folder, or a shipped cell's name")
+    q.set_defaults(func=_cmd_cell_check)
+    q = cell_sub.add_parser("new", help="write a commented starter cell file that passes the check")
+    q.add_argument("name", help="the cell's name (its folder's)")
+    q.add_argument("--dir", default="cells", help="where its folder goes (default cells)")
+    q.set_defaults(func=_cmd_cell_new)
+    q = cell_sub.add_parser("arm", help="generate a catalogue arm's MJCF from its robot.toml (DH table, masses, limits)")
+    q.add_argument("name", help="the catalogue arm, e.g. ur10e")
+    q.add_argument("--out", required=True, help="the .xml file to write")
+    q.set_defaults(func=_cmd_cell_arm)
+
+    p = sub.add_parser("export", help="export the cell's routine for a real robot")
+    export_sub = p.add_subparsers(dest="export_command", required=True, metavar="{urscript}")
+    q = export_sub.add_parser("urscript", help="the routine as a URScript program: movej/movel with the twin's "
+                                               "waypoints and timing at one SF, the vacuum's output, the waits")
+    config_arg(q, " (its cell and robot settings)")
+    q.add_argument("--speed", type=speed_factor, default=1.0, help="speed factor SF (default 1.0)")
+    q.add_argument("--out", required=True, help="the .script file to write")
+    q.set_defaults(func=_cmd_export_urscript)
 
     p = sub.add_parser("convert", help="convert policy.pt / checkpoint.pt folders of the earlier torch format")
     p.add_argument("folders", nargs="+", help="policy or run folders holding policy.pt or checkpoint.pt")

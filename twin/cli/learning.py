@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from twin.cli.args import (LINE_FLAGS, config_arg, integer, json_arg, number, policy_list, progress_message,
+from twin.cli.args import (args_config, LINE_FLAGS, config_arg, integer, json_arg, number, policy_list, progress_message,
                            ray_arg, seed_arg, seed_list)
 from twin.errors import TwinError
 
@@ -14,11 +14,10 @@ __all__ = ["add"]
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from twin.config import load_config
     from twin.experiments.train import train
 
     overrides = {"dqn": {"episodes": args.episodes}} if args.episodes is not None else None
-    cfg = load_config(args.config, overrides, flags={"dqn.episodes": "--episodes"})
+    cfg = args_config(args, overrides, {"dqn.episodes": "--episodes"})
     out = Path(args.out)
     if args.seeds is not None:
         from twin.experiments.multiseed import train_seeds
@@ -49,12 +48,11 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace, plots: Path | None) -> int:
-    from twin.config import load_config
     from twin.experiments.evaluate import evaluate, plot_evaluation
     from twin.robot.backends import cycle_table, make_backend
 
     overrides = {"line": {"target_per_hour": args.target_per_hour}} if args.target_per_hour is not None else None
-    cfg = load_config(args.config, overrides, flags=LINE_FLAGS)
+    cfg = args_config(args, overrides, LINE_FLAGS)
     table = cycle_table(cfg, progress=progress_message)
     backend = make_backend(args.backend, cfg, table=table, progress=progress_message)
     if args.seeds is not None:
@@ -84,10 +82,9 @@ def _evaluate(args: argparse.Namespace, plots: Path | None) -> int:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    from twin.config import load_config
     from twin.experiments.tuning import GRIDS, tune_feedback
 
-    cfg = load_config(args.config)
+    cfg = args_config(args)
     grid = GRIDS[args.controller]
     result = tune_feedback(cfg, Path(args.out), seeds=args.seeds, weeks=args.weeks, backend_name=args.backend,
                            config_name=args.config or "", force=args.force, grid=grid)
@@ -100,11 +97,10 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
-    from twin.config import load_config
     from twin.experiments import studies
 
     out = Path(args.out or f"runs/study-{args.study}")
-    cfg = load_config(args.config)
+    cfg = args_config(args)
     if args.study == "gamma-reward":
         path = studies.gamma_reward(cfg, out, episodes=args.episodes, seed=args.seed, force=args.force)
     else:

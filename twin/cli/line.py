@@ -7,7 +7,7 @@ import json
 import time
 from pathlib import Path
 
-from twin.cli.args import (LINE_FLAGS, add_line_flags, config_arg, integer, json_arg, line_overrides,
+from twin.cli.args import (args_config, LINE_FLAGS, add_line_flags, config_arg, integer, json_arg, line_overrides,
                            progress_message, ray_arg, seed_arg)
 
 __all__ = ["add"]
@@ -16,8 +16,6 @@ __all__ = ["add"]
 def _cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from twin.cell.compose import CELL_XML
-    from twin.config import load_config
     from twin.control.registry import make_controller
     from twin.io import check_output_file
     from twin.line import Line, line_report, write_trace
@@ -27,8 +25,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     overrides = line_overrides(args)
     if args.safety:
         overrides["safety"] = {"mode": args.safety}
-    cfg = load_config(args.config, overrides, flags={**LINE_FLAGS, "safety.mode": "--safety"})
-    mjcf = Path(args.mjcf or CELL_XML)
+    cfg = args_config(args, overrides, {**LINE_FLAGS, "safety.mode": "--safety"})
+    mjcf = Path(args.mjcf) if args.mjcf else None
     table = cycle_table(cfg, mjcf, progress=progress_message)
     backend = make_backend(args.backend, cfg, mjcf, table=table, progress=progress_message)
     controller = make_controller(args.policy, cfg, table)
@@ -62,7 +60,8 @@ def add(sub) -> None:
     config_arg(p)
     seed_arg(p, "the run")
     p.add_argument("--trace", default=None, help="write one CSV row per completed station cycle to this .csv file")
-    p.add_argument("--mjcf", default=None, help="cell scene, an MJCF file (default assets/mjcf/cell.xml)")
+    p.add_argument("--mjcf", default=None, help="the cell's compiled scene, an MJCF file (default: composed from "
+                                               "the cell file)")
     json_arg(p)
     p.add_argument("--safety", default=None, choices=("ssm", "reduced_zone", "off"),
                    help="safety mode near the operator, overriding the config's [safety] mode (default: the "

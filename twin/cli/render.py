@@ -6,7 +6,7 @@ import argparse
 import json
 import time
 
-from twin.cli.args import config_arg, integer, number, parse_size, ray_arg, seed_arg
+from twin.cli.args import args_config, config_arg, integer, number, parse_size, ray_arg, seed_arg
 from twin.errors import TwinError
 
 __all__ = ["add"]
@@ -38,11 +38,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
         print(f"wrote {out} ({width}x{height}, camera {args.camera})")
         return 0
     out = check_output_file(args.out, "--out", (".mp4",))
-    from twin.config import load_config
     from twin.render.composite import render_video
     from twin.render.record import record
 
-    cfg = load_config(args.config)
+    cfg = args_config(args)
     policies = args.compare.split(",") if args.compare else [args.policy]
     if args.compare and (len(policies) != 2 or not all(policies)):
         raise TwinError(f"--compare takes two policies separated by a comma, got {args.compare!r}")

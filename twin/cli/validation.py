@@ -5,18 +5,17 @@ from __future__ import annotations
 import argparse
 import json
 
-from twin.cli.args import config_arg, json_arg, number, seed_arg
+from twin.cli.args import args_config, config_arg, json_arg, number, seed_arg
 
 __all__ = ["add"]
 
 
 def _load_validation(args: argparse.Namespace):
-    from twin.config import load_config
     from twin.robot.backends import CalibratedBackend
     from twin.validate import parse_station_map, robot_time_model
     from twin.validate.logs import read_log
 
-    cfg = load_config(args.config)
+    cfg = args_config(args)
     station_map = parse_station_map(args.station_map)
     log = read_log(args.log, break_threshold_s=args.break_threshold, day_start_hour=cfg.line.day_start_hour)
     model, base_scale = robot_time_model(cfg)

@@ -18,28 +18,10 @@ import tomli_w
 
 from twin.config.schema import DEFAULT_CONFIG, MAX_ACTIONS, LineConfig, TwinConfig
 from twin.errors import TwinError
-from twin.motion.params import CELL_SF_MAX, CELL_SF_MIN
+from twin.schema import MAX_TOML_BYTES, Source, build, fail, merge, read_toml
 
 __all__ = ["Source", "load_config", "config_from_dict", "config_to_dict", "config_to_toml", "check_fits_cell",
-           "RETIRED_KEYS", "MAX_EXTENDS", "MAX_CONFIG_BYTES"]
-
-
-class Source:
-    """Where config values came from, for error messages: a file, and the
-    command-line flags that override some dotted keys (``{"line.target_per_hour":
-    "--target-per-hour"}``), so that an error names the flag the user typed."""
-
-    def __init__(self, file: str, flags: dict[str, str] | None = None) -> None:
-        self.file = file
-        self.flags = dict(flags or {})
-
-    def describe(self, key: str, message: str) -> str:
-        flag = self.flags.get(key)
-        if flag is None:
-            flag = next((f for k, f in self.flags.items() if key.startswith(k + "[")), None)
-        if flag is not None:
-            return f"{flag} {message}"
-        return f"config {self.file}: {key} {message}"
+           "config_cell", "RETIRED_KEYS", "MAX_EXTENDS", "MAX_CONFIG_BYTES"]
 
 
 RETIRED_KEYS = {
@@ -49,90 +31,14 @@ RETIRED_KEYS = {
 
 
 def _fail(source: "Source | str", key: str, message: str) -> typing.NoReturn:
-    if isinstance(source, str):
-        source = Source(source)
-    raise TwinError(source.describe(key, message))
-
-
-def _check_number(value: Any, meta: dict, source: "Source | str", key: str) -> None:
-    if "gt" in meta and not value > meta["gt"]:
-        _fail(source, key, f"must be greater than {meta['gt']:g}, got {value}")
-    if "lt" in meta and not value < meta["lt"]:
-        _fail(source, key, f"must be less than {meta['lt']:g}, got {value}")
-    if "min" in meta and value < meta["min"]:
-        _fail(source, key, f"must be at least {meta['min']:g}, got {value}")
-    if "max" in meta and value > meta["max"]:
-        _fail(source, key, f"must be at most {meta['max']:g}, got {value}")
-
-
-def _convert(tp: Any, value: Any, meta: dict, source: "Source | str", key: str) -> Any:
-    if dataclasses.is_dataclass(tp):
-        if not isinstance(value, dict):
-            _fail(source, key, f"must be a table, got {value!r}")
-        return _build(tp, value, source, key + ".")
-    origin = typing.get_origin(tp)
-    if origin is tuple:
-        (item_tp, _) = typing.get_args(tp)
-        if not isinstance(value, list):
-            _fail(source, key, f"must be a list, got {value!r}")
-        if "len" in meta and len(value) != meta["len"]:
-            _fail(source, key, f"must have {meta['len']} entries, got {len(value)}")
-        item_meta = {k: v for k, v in meta.items() if k != "len"}
-        return tuple(_convert(item_tp, v, item_meta, source, f"{key}[{i}]") for i, v in enumerate(value))
-    if tp is bool:
-        if not isinstance(value, bool):
-            _fail(source, key, f"must be true or false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            _fail(source, key, f"must be an integer, got {value!r}")
-        _check_number(value, meta, source, key)
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            _fail(source, key, f"must be a number, got {value!r}")
-        value = float(value)
-        if value != value or value in (float("inf"), float("-inf")):
-            _fail(source, key, f"must be finite, got {value}")
-        _check_number(value, meta, source, key)
-        return value
-    if tp is str:
-        if not isinstance(value, str):
-            _fail(source, key, f"must be a string, got {value!r}")
-        if "choices" in meta and value not in meta["choices"]:
-            _fail(source, key, f"must be one of {', '.join(meta['choices'])}, got {value!r}")
-        if meta.get("shift_order") and not (len(value) == 3 and value.isascii() and value.isdigit()):
-            _fail(source, key, f"must be three operator digits such as \"123\", got {value!r}")
-        return value
-    raise TypeError(f"unsupported config type {tp!r}")  # a bug in this module, not the user's
+    fail(source, key, message)
 
 
 def _build(cls: type, data: dict, source: "Source | str", prefix: str = "") -> Any:
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - set(fields))
-    for key in unknown:
-        if prefix + key in RETIRED_KEYS:
-            _fail(source, prefix + key, f"is no longer a key ({RETIRED_KEYS[prefix + key]}); delete it")
-    if unknown:
-        _fail(source, prefix + unknown[0], f"is not a known key; known keys here: {', '.join(fields)}")
-    kwargs = {}
-    for name, f in fields.items():
-        if name in data:
-            kwargs[name] = _convert(hints[name], data[name], dict(f.metadata), source, prefix + name)
-        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-            _fail(source, prefix + name, "is required")
-    return cls(**kwargs)
+    return build(cls, data, source, prefix, RETIRED_KEYS)
 
 
-def _merge(base: dict, overlay: dict) -> dict:
-    out = dict(base)
-    for key, value in overlay.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = value
-    return out
+_merge = merge
 
 
 MAX_EXTENDS = 8
@@ -143,6 +49,7 @@ def _read_config_file(path: Path, chain: tuple[Path, ...] = ()) -> dict:
     """A config file's table, over the file its top-level ``extends`` names (a path
     relative to this file; that file may extend another, up to :data:`MAX_EXTENDS`)."""
     data = _read_toml(path)
+    _resolve_cell(data, path.parent)
     base = data.pop("extends", None)
     if base is None:
         return data
@@ -160,28 +67,29 @@ def _read_config_file(path: Path, chain: tuple[Path, ...] = ()) -> dict:
     return _merge(_read_config_file(parent, here), data)
 
 
-MAX_CONFIG_BYTES = 1024**2
+MAX_CONFIG_BYTES = MAX_TOML_BYTES
 """Largest config (or ``extends``) file read [bytes]; the shipped ones are a few kB."""
 
 
 def _read_toml(path: Path) -> dict:
-    if not path.is_file():
-        if path.exists():
-            raise TwinError(f"config {path} is not a file; pass a TOML file to --config")
-        raise TwinError(f"config file {path} not found; pass an existing TOML file to --config")
-    size = path.stat().st_size
-    if size > MAX_CONFIG_BYTES:
-        raise TwinError(f"config {path} is {size / 1e6:.1f} MB, more than the {MAX_CONFIG_BYTES // 1024} kB a twin "
-                        "config can be; pass a TOML file like twin/configs/default.toml")
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8-sig"))
-    except tomllib.TOMLDecodeError as exc:
-        raise TwinError(f"config {path}: not valid TOML ({exc})") from None
-    except UnicodeDecodeError:
-        raise TwinError(f"config {path}: not a text file; pass a TOML file to --config") from None
-    except RecursionError:
-        raise TwinError(f"config {path}: nested too deeply to be a twin config; pass a TOML file like "
-                        "twin/configs/default.toml") from None
+    return read_toml(path, "config", "--config")
+
+
+def _resolve_cell(data: dict, folder: Path) -> None:
+    """A ``cell`` that is a folder (not a shipped cell's name) is relative to ``folder``; store it resolved."""
+    value = data.get("cell")
+    if isinstance(value, str) and value.strip():
+        from twin.cell.spec import find_cell, shipped_cells
+
+        if value.strip() not in shipped_cells():
+            data["cell"] = str(find_cell(value, folder, flag="cell"))
+
+
+def config_cell(cfg: TwinConfig):
+    """The cell file of ``cfg`` (:class:`twin.cell.spec.CellSpec`), loaded and checked."""
+    from twin.cell.spec import load_cell
+
+    return load_cell(cfg.cell, flag="cell")
 
 
 def _validate(cfg: TwinConfig, source: "Source | str") -> TwinConfig:
@@ -201,9 +109,6 @@ def _validate(cfg: TwinConfig, source: "Source | str") -> TwinConfig:
         _fail(source, "robot.speed_min", f"({cfg.robot.speed_min}) is above robot.speed_max ({cfg.robot.speed_max})")
     if not cfg.robot.speed_min <= cfg.robot.initial_speed <= cfg.robot.speed_max:
         _fail(source, "robot.initial_speed", "must lie within robot.speed_min .. robot.speed_max")
-    if not (CELL_SF_MIN <= cfg.robot.speed_min and cfg.robot.speed_max <= CELL_SF_MAX):
-        _fail(source, "robot.speed_min/speed_max",
-              f"must lie within the cell's physical range {CELL_SF_MIN:g} .. {CELL_SF_MAX:g}")
     m = cfg.human.motion
     shares = (m.reach_share, m.take_share, m.work_share, m.put_share, m.return_share)
     if abs(sum(shares) - 1.0) > 1e-6:
@@ -215,8 +120,7 @@ def _validate(cfg: TwinConfig, source: "Source | str") -> TwinConfig:
     if cfg.dqn.batch_size > cfg.dqn.replay_size:
         _fail(source, "dqn.batch_size", f"({cfg.dqn.batch_size}) is larger than dqn.replay_size "
               f"({cfg.dqn.replay_size}); no minibatch could ever be drawn")
-    check_fits_cell(cfg, source)
-    return cfg
+    return check_fits_cell(cfg, source)
 
 
 def _check_breaks(line: LineConfig, source: "Source | str") -> None:
@@ -235,19 +139,50 @@ def _check_breaks(line: LineConfig, source: "Source | str") -> None:
                   f"{line.shift_hours:g} h shift; every break lies within its shift")
 
 
-def check_fits_cell(cfg: TwinConfig, source: "Source | str" = "", buffer_slots: int | None = None) -> None:
-    """Refuse a config that describes a cell the MJCF cannot be.
+def check_fits_cell(cfg: TwinConfig, source: "Source | str" = "", buffer_slots: int | None = None) -> TwinConfig:
+    """Refuse a config that its cell cannot be, and return it with the cell's defaults filled in.
 
-    ``buffer_slots`` is the number of buffer slot sites of the cell model in use
-    (default: the twin's cell, :data:`twin.cell.names.BUFFER_SLOTS`, which
-    :func:`twin.cell.load.load_cell_model` requires of every MJCF).
+    The cell is ``cfg.cell`` (:func:`config_cell`): the controller's speed range lies within
+    the cell's physical range, the buffer holds at most the cell's slots (``buffer_slots``,
+    when given, those of the cell model in use), a given per-joint drive key has one entry
+    per joint of the cell's robot, and a ``robot.cure_s`` needs a wait named ``cure``.
+    ``robot.time_scale`` and ``robot.cure_s`` left out become the cell file's, and the
+    per-joint drive keys of ``[energy]`` left out the catalogue's for the cell's robot.
     """
-    from twin.cell.names import BUFFER_SLOTS
 
-    slots = BUFFER_SLOTS if buffer_slots is None else buffer_slots
+    try:
+        cell = config_cell(cfg)
+    except TwinError as exc:
+        _fail(source, "cell", f"({cfg.cell!r}): {exc}")
+    m = cell.motion
+    if not (m.speed_factor_min <= cfg.robot.speed_min and cfg.robot.speed_max <= m.speed_factor_max):
+        _fail(source, "robot.speed_min/speed_max", f"must lie within the cell {cell.name}'s physical range "
+              f"{m.speed_factor_min:g} .. {m.speed_factor_max:g}")
+    slots = cell.buffer.slots if buffer_slots is None else buffer_slots
     if cfg.line.buffer_capacity > slots:
         _fail(source, "line.buffer_capacity", f"({cfg.line.buffer_capacity}) is more than the cell's "
-              f"{slots} buffer slots in the MJCF; use at most {slots}")
+              f"{slots} buffer slots; use at most {slots}")
+    robot = cell.arm()
+    for key in ("gear_ratio", "torque_constant_nm_per_a", "winding_resistance_ohm"):
+        given = getattr(cfg.energy, key)
+        if given and len(given) != robot.n_joints:
+            _fail(source, f"energy.{key}", f"must have {robot.n_joints} entries, one per joint of the cell's "
+                  f"{robot.name}, got {len(given)}; leave it out to use the catalogue's")
+    cures = [s for name, s in cell.waits() if name == "cure"]
+    if cfg.robot.cure_s is not None and not cures:
+        _fail(source, "robot.cure_s", f"is given, but the cell {cell.name} has no wait operation named cure; "
+              "leave it out")
+    robot_cfg = cfg.robot
+    if robot_cfg.time_scale is None:
+        robot_cfg = dataclasses.replace(robot_cfg, time_scale=m.time_scale)
+    if robot_cfg.cure_s is None and cures:
+        robot_cfg = dataclasses.replace(robot_cfg, cure_s=cures[0])
+    drives = {key: tuple(getattr(robot.drives, key)) for key in ("gear_ratio", "torque_constant_nm_per_a",
+                                                                "winding_resistance_ohm") if not getattr(cfg.energy, key)}
+    energy = dataclasses.replace(cfg.energy, **drives) if drives else cfg.energy
+    if robot_cfg is cfg.robot and energy is cfg.energy:
+        return cfg
+    return dataclasses.replace(cfg, robot=robot_cfg, energy=energy)
 
 
 def load_config(path: str | Path | None = None, overrides: dict | None = None,
@@ -266,6 +201,8 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None,
         data = _merge(data, _read_config_file(Path(path)))
         file = str(path)
     if overrides:
+        overrides = dict(overrides)
+        _resolve_cell(overrides, Path.cwd())
         data = _merge(data, overrides)
     given = set(_dotted_keys(overrides or {}))
     source = Source(file, {k: f for k, f in (flags or {}).items() if k in given})
@@ -287,8 +224,10 @@ def config_from_dict(data: dict, source: str = "<dict>") -> TwinConfig:
 
 
 def config_to_dict(cfg: Any) -> Any:
+    """``cfg`` as a nested dict of TOML values (a key whose value is None is left out)."""
     if dataclasses.is_dataclass(cfg):
-        return {f.name: config_to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}
+        return {f.name: config_to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)
+                if getattr(cfg, f.name) is not None}
     if isinstance(cfg, tuple):
         return [config_to_dict(v) for v in cfg]
     return cfg

@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Any
 
 from twin.errors import TwinError
-from twin.motion.params import MotionParams
 
 __all__ = [
     "WEEKDAYS", "SHIFTS", "Operator", "LineConfig", "RobotConfig", "RecoveryFatigue", "HumanConfig", "HumanMotion",
@@ -87,11 +86,10 @@ class RobotConfig:
     """The robot as the line and its controllers see it.
 
     ``speed_min`` .. ``speed_max`` is the **controller's** range, what a controller
-    or policy may choose; it must lie within the **cell's physical range**,
-    :data:`twin.motion.params.CELL_SF_MIN` .. ``CELL_SF_MAX`` (0.5 .. 3.0,
-    ``MotionParams.cell_sf_min`` / ``cell_sf_max``), which the physics accepts and
-    the calibrated table is swept over. The routine's defaults (``time_scale``,
-    ``cure_s``) are :class:`~twin.motion.params.MotionParams`'s.
+    or policy may choose; it must lie within the **cell's physical range**, the cell
+    file's ``[motion] speed_factor_min`` .. ``speed_factor_max`` (0.5 .. 3.0 for the
+    shipped cells), which the physics accepts and the calibrated table is swept over.
+    The routine's defaults (``time_scale``, ``cure_s``) are the cell file's.
     """
 
     speed_min: float = field(default=0.5, metadata=_positive(max=100.0))
@@ -102,11 +100,12 @@ class RobotConfig:
     most the cell's ``MotionParams.cell_sf_max``)."""
     initial_speed: float = field(default=1.0, metadata=_positive(max=100.0))
     """Speed factor of the first cycle."""
-    time_scale: float = field(default=MotionParams.time_scale, metadata=_positive(max=100.0))
-    """Nominal motion-time scale of the routine; default MotionParams.time_scale
-    (CT(1) = 50 s); `twin calibrate` fits it."""
-    cure_s: float = field(default=MotionParams.cure_s, metadata={"min": 0.0, "max": 3600.0})
-    """Cure delay [s], not scaled by speed; default MotionParams.cure_s."""
+    time_scale: float | None = field(default=None, metadata=_positive(max=100.0))
+    """Nominal motion-time scale of the routine; default (and filled in on loading) the cell
+    file's ``[motion] time_scale`` (the default cell's makes CT(1) = 50 s); `twin calibrate` fits it."""
+    cure_s: float | None = field(default=None, metadata={"min": 0.0, "max": 3600.0})
+    """Seconds of the cell's wait operation named ``cure``, not scaled by speed; default (and
+    filled in on loading) the cell file's. None for a cell without a cure."""
 
 
 @dataclass(frozen=True)
@@ -270,18 +269,17 @@ class EnergyConfig:
     (negative) is recovered only in the share ``regen_fraction``. The drives'
     total is divided by ``drive_efficiency``; the controller's standby power
     runs all the time, the vacuum pump while suction is on, the dispenser while
-    it lays the bead. Joints are ordered base, shoulder, elbow, wrist 1-3
-    (UR5e sizes 3, 3, 3, 1, 1, 1). Sources per key in twin/configs/default.toml.
+    it lays the bead. The per-joint drives, base to flange, are the cell's robot's from the
+    catalogue unless given here (:func:`twin.robot.energy.resolved_energy`). Sources per key
+    in twin/configs/default.toml and assets/mjcf/<robot>/robot.toml.
     """
 
-    gear_ratio: tuple[float, ...] = field(default=(101.0,) * 6, metadata={"len": 6, "gt": 0.0, "max": 1e4})
-    """N per joint: the harmonic drives' reduction."""
-    torque_constant_nm_per_a: tuple[float, ...] = field(
-        default=(0.125, 0.125, 0.125, 0.092, 0.092, 0.092), metadata={"len": 6, "gt": 0.0, "max": 100.0})
-    """k_t per joint, on the motor side [N m/A]."""
-    winding_resistance_ohm: tuple[float, ...] = field(
-        default=(0.35, 0.35, 0.35, 0.9, 0.9, 0.9), metadata={"len": 6, "min": 0.0, "max": 1000.0})
-    """R per joint: phase-to-phase winding resistance of each motor [ohm]."""
+    gear_ratio: tuple[float, ...] = field(default=(), metadata={"gt": 0.0, "max": 1e4})
+    """N per joint: the harmonic drives' reduction; empty: the catalogue's, for the cell's robot."""
+    torque_constant_nm_per_a: tuple[float, ...] = field(default=(), metadata={"gt": 0.0, "max": 100.0})
+    """k_t per joint, on the motor side [N m/A]; empty: the catalogue's."""
+    winding_resistance_ohm: tuple[float, ...] = field(default=(), metadata={"min": 0.0, "max": 1000.0})
+    """R per joint: phase-to-phase winding resistance of each motor [ohm]; empty: the catalogue's."""
     regen_fraction: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0})
     """Share of braking (negative) drive power fed back; 0 = burnt in the braking resistor."""
     drive_efficiency: float = field(default=0.9, metadata={"min": 0.05, "max": 1.0})
@@ -368,6 +366,9 @@ class CostConfig:
 
 @dataclass(frozen=True)
 class TwinConfig:
+    cell: str = "glue-join"
+    """The robot cell (:mod:`twin.cell.spec`): a shipped cell's name, or a cell folder; a path
+    in a config file is relative to that file (and stored resolved)."""
     line: LineConfig = field(default_factory=LineConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     human: HumanConfig = field(default_factory=HumanConfig)

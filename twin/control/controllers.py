@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from twin.config import TwinConfig
 from twin.control.base import Observation
+from twin.robot.backends import motion_params
 from twin.robot.table import CycleTable
 
 __all__ = ["StaticController", "FeedbackController", "static_controller", "feedback_controller"]
@@ -57,7 +58,8 @@ class FeedbackController:
         self._before_breaks = [(max(h - lead_h, 0.0), h) for h in cfg.line.break_starts_h] if lead_h > 0 else []
         self._lo = cfg.robot.speed_min
         self._hi = max(self._lo, min(cfg.robot.speed_max, table.window_edge_sf))
-        self._cure = cfg.robot.cure_s
+        self._cure = motion_params(cfg).cure_s
+        """The cell's waits [s] (the default cell: its cure), which SF does not scale."""
         self._table = table
         self.reset()
 

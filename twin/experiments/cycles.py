@@ -21,27 +21,30 @@ from twin.errors import TwinError
 __all__ = ["run_cycles", "cycles_with_operator"]
 
 
-def run_cycles(cfg: TwinConfig, mjcf: Path, speeds: Sequence[float], cycles: int, seed: int,
+def run_cycles(cfg: TwinConfig, mjcf: Path | None, speeds: Sequence[float], cycles: int, seed: int,
                on_cycle: Callable | None = None) -> dict:
-    """``cycles`` robot cycles at each of ``speeds`` in the physics, each speed from a generator of
-    ``seed``. ``on_cycle(k, report)`` is called after each (the CLI prints it).
+    """``cycles`` robot cycles of the config's cell (its model from ``mjcf`` when given) at each of
+    ``speeds`` in the physics, each speed from a generator of ``seed``. ``on_cycle(k, report)`` is
+    called after each (the CLI prints it).
 
     Returns ``{"sweep": [per speed: speed_factor, cycles (reports as JSON), mean_cycle_time_s,
     mean_energy_j, defect_rate, defects {class: n}], "sim_time_s", "physics_steps", "wall_s",
     "realtime_factor"}``."""
-    from twin.cell.names import BUFFER_SLOTS
+    from twin.config import config_cell
     from twin.robot.backends import motion_params
     from twin.robot.physics import PhysicsCell
     from twin.robot.quality import DEFECT_CLASSES
 
-    cell = PhysicsCell(mjcf, motion_params(cfg), energy=cfg.energy, process=cfg.process)
+    spec = config_cell(cfg)
+    cell = PhysicsCell(mjcf, motion_params(cfg, spec), energy=cfg.energy, process=cfg.process, cell=spec)
+    slots = spec.buffer.slots
     t0 = time.perf_counter()
     sweep = []
     for sf in speeds:
         rng = np.random.default_rng(seed)
         reports = []
         for k in range(cycles):
-            report = cell.run_cycle(sf, rng, k % BUFFER_SLOTS)
+            report = cell.run_cycle(sf, rng, k % slots)
             reports.append(report)
             cell.clear_buffer()  # no human in the loop: the buffer is emptied between cycles
             if on_cycle is not None:
@@ -60,7 +63,7 @@ def run_cycles(cfg: TwinConfig, mjcf: Path, speeds: Sequence[float], cycles: int
             "realtime_factor": sim / wall if wall > 0 else float("inf")}
 
 
-def cycles_with_operator(cfg: TwinConfig, mjcf: Path, speed: float, cycles: int, seed: int,
+def cycles_with_operator(cfg: TwinConfig, mjcf: Path | None, speed: float, cycles: int, seed: int,
                          progress: Callable[[str], None] | None = None) -> dict:
     """The robot's cycles on the line beside an operator who works through eq. 4 cycles (the first
     shift's), so that places and takes overlap as on the line; each cycle reports the safety

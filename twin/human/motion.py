@@ -169,12 +169,15 @@ class OperatorMotion:
     """The operator's pose over time from a schedule of cycles.
 
     Args:
-        model: the compiled cell (its operator mocap bodies, the ``human_work`` and
-            ``outfeed`` sites).
+        model: the compiled cell (its operator mocap bodies, the work spot's and the
+            outfeed's sites).
         motion: the phase shares.
+        work_site: the site of the manual station's work spot (the cell file's ``human.work``).
+        outfeed_site: the site where a finished product is put (``human.outfeed``).
     """
 
-    def __init__(self, model: "mujoco.MjModel", motion: HumanMotion) -> None:
+    def __init__(self, model: "mujoco.MjModel", motion: HumanMotion, work_site: str = "human_work",
+                 outfeed_site: str = "outfeed") -> None:
         import mujoco
 
         self.motion = motion
@@ -188,8 +191,9 @@ class OperatorMotion:
             body = model.body(name)
             self._mocap[name] = int(model.body_mocapid[body.id])
         self.rest_body = model.body_pos[model.body(BODY).id].copy()
-        self.work_spot = data.site("human_work").xpos.copy()
-        self.outfeed = data.site("outfeed").xpos.copy()
+        self._sites = (work_site, outfeed_site)
+        self.work_spot = data.site(work_site).xpos.copy()
+        self.outfeed = data.site(outfeed_site).xpos.copy()
         toward = np.array([0.0, 1.0, 0.0])
         self._step = _STEP_M * toward
         self._rest_hands = self.work_spot + np.array([[-0.16, -0.12, 0.12], [0.16, -0.12, 0.12]])
@@ -348,7 +352,7 @@ class OperatorMotion:
             slot, i = key
             slot_pos = np.zeros(3) if slot is None else np.array(slot, dtype=float)
             instants = np.linspace(self._stretch_edges[i], self._stretch_edges[i + 1], samples).tolist()
-        probe = OperatorMotion(model, self.motion)
+        probe = OperatorMotion(model, self.motion, *self._sites)
         probe.schedule(HumanCycle(0.0, 1.0, slot_pos, -1))
         data = mujoco.MjData(model)
         geoms = np.asarray(geoms, dtype=int)

@@ -1,23 +1,22 @@
 """Differential IK for the arm's tool centre point with mink.
 
-The IK runs on an arm-only model (the UR5e with its vacuum gripper, base at the
-origin) rather than on the whole cell: the cell has 24 free bodies whose 144
-degrees of freedom the IK must not touch, and a 6-dof QP is an order of
-magnitude faster. Targets are given in world coordinates and mapped into the
-base frame with the mount pose read from the cell model.
+The IK runs on an arm-only model (the cell's arm from the catalogue with its tool,
+base at the origin) rather than on the whole cell: the cell has dozens of free
+bodies whose degrees of freedom the IK must not touch, and a QP of the arm's joints
+alone is an order of magnitude faster. Targets are given in world coordinates and
+mapped into the base frame with the mount pose read from the cell model. Nothing
+here assumes six joints: the arm's joint count is the catalogue entry's.
 """
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import mink
 import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from twin.cell import names
-from twin.cell.compose import ASSETS, attach_arm_and_gripper
+from twin.cell.catalogue import RobotSpec, ToolSpec
+from twin.cell.compose import attach_arm_and_gripper
 from twin.errors import TwinError
 
 __all__ = ["ArmIK", "tool_down_rotation"]
@@ -31,19 +30,20 @@ def tool_down_rotation(yaw: float) -> np.ndarray:
     return rz @ rx_pi
 
 
-def _arm_model(assets: Path) -> mujoco.MjModel:
+def _arm_model(robot: RobotSpec, tool: ToolSpec) -> mujoco.MjModel:
     spec = mujoco.MjSpec.from_string("<mujoco><worldbody><site name='mount'/></worldbody></mujoco>")
-    attach_arm_and_gripper(spec, "mount", assets)
+    attach_arm_and_gripper(spec, "mount", robot, tool)
     return spec.compile()
 
 
 class ArmIK:
-    """Solve joint angles (6,) [rad] that put the TCP at a world pose.
+    """Solve joint angles (n,) [rad] that put the TCP at a world pose.
 
     Args:
         base_pos: world position (3,) [m] of the arm's base site in the cell.
         base_rot: world rotation (3, 3) of the arm's base site in the cell.
-        assets: folder of the component MJCF files.
+        robot: the arm (its joints, home posture).
+        tool: the tool (its TCP site).
     """
 
     POSITION_TOL = 1e-4
@@ -55,15 +55,19 @@ class ArmIK:
         self,
         base_pos: npt.ArrayLike,
         base_rot: npt.ArrayLike,
-        assets: Path = ASSETS,
+        robot: RobotSpec,
+        tool: ToolSpec,
         max_iterations: int = 200,
     ) -> None:
-        self.model = _arm_model(assets)
+        self.model = _arm_model(robot, tool)
+        self.robot, self.tcp_site = robot, tool.prefix + tool.tcp_site
+        self.HOME = np.array(robot.home_rad)
+        """The home posture (n,) [rad] (the catalogue's; UR's: elbow up, tool down, facing UR's Base +x)."""
         self._base_pos = np.asarray(base_pos, dtype=float)
         self._base_rot = np.asarray(base_rot, dtype=float).reshape(3, 3)
         self._config = mink.Configuration(self.model)
         self._task = mink.FrameTask(
-            frame_name=names.TCP_SITE,
+            frame_name=self.tcp_site,
             frame_type="site",
             position_cost=1.0,
             orientation_cost=0.5,
@@ -73,19 +77,16 @@ class ArmIK:
         self._limits = [mink.ConfigurationLimit(self.model)]
         self._max_iterations = max_iterations
         self._joint_qpos = np.array(
-            [self.model.joint(j).qposadr[0] for j in names.ARM_JOINTS], dtype=int
+            [self.model.joint(j).qposadr[0] for j in robot.joints], dtype=int
         )
         data = self._scratch = mujoco.MjData(self.model)
         data.qpos[self._joint_qpos] = self.HOME
         mujoco.mj_kinematics(self.model, data)
-        tcp = data.site(names.TCP_SITE).xpos
+        tcp = data.site(self.tcp_site).xpos
         self._home_azimuth = float(np.arctan2(-tcp[1], -tcp[0]))
 
-    HOME = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
-    """UR's home posture (6,) [rad]: elbow up, tool down, facing UR's Base +x."""
-
     def aimed_seed(self, position: npt.ArrayLike) -> np.ndarray:
-        """The home posture (6,) [rad] with the base turned to face world ``position``.
+        """The home posture (n,) [rad] with the base turned to face world ``position``.
 
         Seeding every IK solve from a posture that faces its target keeps all
         solutions on the elbow-up, wrist-down branch, so that joint-space moves
@@ -107,7 +108,7 @@ class ArmIK:
         data = self._scratch
         data.qpos[self._joint_qpos] = self.aimed_seed(position)
         mujoco.mj_kinematics(self.model, data)
-        x_axis = self._base_rot @ data.site(names.TCP_SITE).xmat.reshape(3, 3)[:, 0]
+        x_axis = self._base_rot @ data.site(self.tcp_site).xmat.reshape(3, 3)[:, 0]
         return float(np.arctan2(x_axis[1], x_axis[0]))
 
     def grip_yaw(self, position: npt.ArrayLike, part_yaw: float) -> float:
@@ -125,13 +126,26 @@ class ArmIK:
         seed: npt.ArrayLike | None = None,
         label: str = "target",
     ) -> np.ndarray:
-        """Joint angles (6,) [rad] putting the TCP at world ``position`` (3,) [m],
-        tool down and turned by ``yaw`` [rad], starting from ``seed`` (6,) [rad]
+        """Joint angles (n,) [rad] putting the TCP at world ``position`` (3,) [m],
+        tool down and turned by ``yaw`` [rad], starting from ``seed`` (n,) [rad]
         (default: :meth:`aimed_seed`).
 
         Raises:
             TwinError: if the pose is out of reach of the arm.
         """
+        q, residual = self.solve_nearest(position, yaw, seed)
+        if residual is None:
+            return q
+        raise TwinError(
+            f"IK could not reach {label} at {np.round(position, 4).tolist()} m "
+            f"(residual {residual * 1000:.1f} mm); move the fixture within "
+            f"the arm's reach (about {self.robot.reach_m:g} m from the shoulder) in the cell file"
+        )
+
+    def solve_nearest(self, position: npt.ArrayLike, yaw: float, seed: npt.ArrayLike | None = None
+                      ) -> tuple[np.ndarray, float | None]:
+        """(joint angles (n,) [rad], None) as :meth:`solve` gives them, or, where the pose is out
+        of reach, (the nearest the solver came, its position residual [m])."""
         p_base = self._base_rot.T @ (np.asarray(position, dtype=float) - self._base_pos)
         r_base = self._base_rot.T @ tool_down_rotation(yaw)
         target = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(r_base), p_base)
@@ -146,15 +160,11 @@ class ArmIK:
         for _ in range(self._max_iterations):
             err = self._task.compute_error(self._config)
             if np.linalg.norm(err[:3]) < self.POSITION_TOL and np.linalg.norm(err[3:]) < self.ROTATION_TOL:
-                return self._config.q[self._joint_qpos].copy()
+                return self._config.q[self._joint_qpos].copy(), None
             vel = mink.solve_ik(
                 self._config, [self._task, self._posture], dt, solver="daqp",
                 damping=1e-6, limits=self._limits,
             )
             self._config.integrate_inplace(vel, dt)
         err = self._task.compute_error(self._config)
-        raise TwinError(
-            f"IK could not reach {label} at {np.round(position, 4).tolist()} m "
-            f"(residual {np.linalg.norm(err[:3]) * 1000:.1f} mm); move the fixture within "
-            "the arm's reach (about 0.85 m from the shoulder) in the cell MJCF"
-        )
+        return self._config.q[self._joint_qpos].copy(), float(max(np.linalg.norm(err[:3]), 1e-4))

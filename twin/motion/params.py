@@ -1,16 +1,16 @@
-"""The routine's parameters, free of MuJoCo so that the config can take its defaults.
+"""The routine's parameters, resolved for one cell, free of MuJoCo so that the config can read them.
 
-:class:`MotionParams` is re-exported by :mod:`twin.motion.routine`, where the
-routine uses it; :mod:`twin.config` reads its defaults (``RobotConfig.time_scale``,
-``RobotConfig.cure_s``) and the cell's physical speed-factor range from here
-without importing MuJoCo.
+:class:`MotionParams` gathers what timing the routine needs: the cell file's ``[motion]``
+(nominal speeds, dwells, settle tolerances, the physical SF range), the arm's joint limits
+from the catalogue, and the config's overrides (``robot.time_scale``, ``robot.cure_s``).
+Its defaults are the default cell's (``cells/glue-join``; a test checks that
+:meth:`MotionParams.of` gives them back).
 
 Two speed-factor ranges exist and must not be confused:
 
 * the **cell's physical range**, ``MotionParams.cell_sf_min`` ..
-  ``cell_sf_max`` (0.5 .. 3.0; :data:`CELL_SF_MIN` .. :data:`CELL_SF_MAX` for
-  the default cell): what the physics accepts and the calibrated table is
-  swept over;
+  ``cell_sf_max`` (0.5 .. 3.0 for the shipped cells; :data:`CELL_SF_MIN` ..
+  :data:`CELL_SF_MAX`): what the physics accepts and the calibrated table is swept over;
 * the **controller's range**, the config's ``robot.speed_min`` ..
   ``robot.speed_max`` (0.5 .. 1.5 by default), within the cell's: what a
   controller or policy may choose.
@@ -24,75 +24,84 @@ import json
 import math
 from dataclasses import dataclass
 
-__all__ = ["MotionParams", "VACUUM_DWELLS_PER_CYCLE", "CELL_SF_MIN", "CELL_SF_MAX", "check_speed_factor"]
-
-VACUUM_DWELLS_PER_CYCLE = 6
-"""Suction on/off dwells in one cycle of the routine (a test counts them in the paths)."""
+__all__ = ["MotionParams", "CELL_SF_MIN", "CELL_SF_MAX", "check_speed_factor"]
 
 
 @dataclass(frozen=True)
 class MotionParams:
-    """Parameters of the routine. Their hash (with the MJCF's) keys cached tables.
+    """Parameters of a cell's routine. Their hash (with the cell's) keys the calibrated tables.
 
-    Renaming or adding a field changes :meth:`digest`, and so the key of the
-    committed calibrated table (a new 40 s sweep); read-only aliases are
-    properties, which the digest leaves out.
+    Renaming or adding a field changes :meth:`digest`, and so the tables' keys (a new sweep).
     """
 
     time_scale: float = 1.489
-    """Multiplies every nominal move duration; calibrated so that CT(SF=1) is the
-    case study's 50 s (docs/paper.md) with the cure below. `twin cycle --speed 1` checks it.
-    The config's default ``robot.time_scale`` is this value."""
-    cure_s: float = 12.0
-    """Cure delay after gluing [s]; a fixed process time, not scaled by SF. The
-    config's default ``robot.cure_s`` is this value."""
+    """Multiplies every nominal move duration; the default cell's makes CT(SF=1) the case
+    study's 50 s with its 12 s cure. `twin cycle --speed 1` checks it."""
+    waits_s: tuple[float, ...] = (12.0,)
+    """The routine's wait operations [s], in order (the default cell's cure); fixed process
+    times, not scaled by SF."""
     vacuum_s: float = 0.25
     """Suction build-up or release dwell [s]; a pneumatic time, not scaled by SF."""
-    press_hold_s: float = 0.4
-    """Dwell holding the press force on the snap-fit [s]; not scaled by SF."""
     clearance_m: float = 0.08
     """Height of approach and lift above a grip or release pose [m]."""
     transit_speed: float = 1.0
-    """Nominal mean joint speed of transits at SF = 1 [rad/s]."""
+    """Nominal largest joint speed of transits at SF = 1 [rad/s]."""
     linear_speed: float = 0.1
     """Nominal TCP speed of approaches and lifts at SF = 1 [m/s]."""
-    bead_speed: float = 0.06
-    """Nominal TCP speed along the glue bead at SF = 1 [m/s]."""
     min_move_s: float = 0.6
     """Shortest nominal move [s]."""
-    v_max: float = math.pi
-    """Joint speed limit [rad/s]: 180 deg/s, the UR5e datasheet value for all joints."""
-    a_max: float = 8.0
-    """Joint acceleration limit [rad/s^2]; UR publishes none, this is a common
-    conservative setting of the UR controller."""
+    v_max: tuple[float, ...] = (math.pi,) * 6
+    """Joint speed limits (n,) [rad/s]: the catalogue's (UR5e: 180 deg/s, every joint)."""
+    a_max: tuple[float, ...] = (8.0,) * 6
+    """Joint acceleration limits (n,) [rad/s^2]: the catalogue's."""
     control_dt: float = 0.01
     """Period of the trajectory setpoints [s] (4 physics steps of 2.5 ms)."""
     settle_q_tol: float = 2e-3
-    """An operation has settled when every joint is within this of its goal [rad]...
-    (the settle tolerances live here, in the routine's parameters, beside the
-    success checks' tolerances in :class:`twin.robot.tolerances.SuccessTolerances`)"""
+    """An operation has settled when every joint is within this of its goal [rad]..."""
     settle_qd_tol: float = 0.05
     """...and slower than this [rad/s]."""
     settle_timeout_s: float = 3.0
     """Longest wait for settling before the operation counts as a fault [s]."""
     jitter_m: float = 0.003
-    """Half-range of the housing's position jitter on the infeed [m]."""
+    """Half-range of a jittered part's position on its spawn frame [m]."""
     jitter_rad: float = math.radians(3.0)
-    """Half-range of the housing's yaw jitter on the infeed [rad]."""
+    """Half-range of its yaw [rad]."""
     cell_sf_min: float = 0.5
     """Smallest speed factor of the cell's physical range; a controller's
     ``robot.speed_min`` must not be below it."""
     cell_sf_max: float = 3.0
     """Largest speed factor of the cell's physical range; a controller's
     ``robot.speed_max`` must not be above it."""
+    fixed_dwell_s: float = 1.9
+    """Time of a cycle's moves that neither SF nor time_scale scales [s]: the routine's
+    dwells (suction on and off, press holds), counted from its steps (:meth:`of`)."""
 
     @property
-    def fixed_dwell_s(self) -> float:
-        """Time of a cycle's moves that neither SF nor time_scale scales [s]: the
-        routine's vacuum dwells (on at the infeed, off in the jig, on at the
-        stockpile, off on the cure plate, on there again, off in the slot) and
-        the press hold."""
-        return VACUUM_DWELLS_PER_CYCLE * self.vacuum_s + self.press_hold_s
+    def cure_s(self) -> float:
+        """The routine's waits in all [s] (the default cell: its cure)."""
+        return float(sum(self.waits_s))
+
+    @classmethod
+    def of(cls, cell, time_scale: float | None = None, cure_s: float | None = None) -> "MotionParams":
+        """The parameters of ``cell`` (a :class:`twin.cell.spec.CellSpec`) with its arm's limits;
+        ``time_scale`` and ``cure_s`` (the config's) override the cell's time scale and its
+        wait operation named ``cure``."""
+
+        robot = cell.arm()
+        m = cell.motion
+        waits = tuple(cure_s if (name == "cure" and cure_s is not None) else s for name, s in cell.waits())
+        steps = [step for op in cell.operation for step in op.steps]
+        suction = sum(1 for s in steps if s.kind == "pick" or (s.kind == "place" and s.release))
+        holds = sum(s.hold_s for s in steps if s.kind == "press")
+        dwells = suction * m.vacuum_s + holds
+        return cls(
+            time_scale=m.time_scale if time_scale is None else time_scale, waits_s=waits, vacuum_s=m.vacuum_s,
+            clearance_m=m.clearance_m, transit_speed=m.transit_speed_rad_s, linear_speed=m.linear_speed_m_s,
+            min_move_s=m.min_move_s, v_max=robot.v_max_rad_s, a_max=tuple(robot.a_max_rad_s2),
+            control_dt=m.control_dt_s, settle_q_tol=m.settle_q_tol_rad, settle_qd_tol=m.settle_qd_tol_rad_s,
+            settle_timeout_s=m.settle_timeout_s, jitter_m=m.jitter_m, jitter_rad=math.radians(m.jitter_deg),
+            cell_sf_min=m.speed_factor_min, cell_sf_max=m.speed_factor_max, fixed_dwell_s=dwells,
+        )
 
     def digest(self) -> str:
         """A short hash of every parameter (field names and values)."""
@@ -101,9 +110,10 @@ class MotionParams:
 
 
 CELL_SF_MIN: float = MotionParams.cell_sf_min
-"""The cell's physical speed-factor range, lower end (the default MotionParams')."""
+"""The default cell's physical speed-factor range, lower end (a flag's first check; the cell's
+own range is checked where the cell is known)."""
 CELL_SF_MAX: float = MotionParams.cell_sf_max
-"""The cell's physical speed-factor range, upper end (the default MotionParams')."""
+"""The default cell's physical speed-factor range, upper end."""
 
 
 def check_speed_factor(speed_factor: float, params: MotionParams) -> float:

@@ -1,6 +1,6 @@
 """Time scaling of joint paths by the speed factor.
 
-A joint path is a polyline of knots ``q[k]`` (K, 6) [rad], evenly spaced in a
+A joint path is a polyline of knots ``q[k]`` (K, n) [rad], evenly spaced in a
 path parameter ``s`` in [0, 1]. It is timed with the minimum-jerk profile
 
     s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5,   tau = t / T,
@@ -9,7 +9,7 @@ whose peak rate is ``15/8 / T`` and peak acceleration ``10 / sqrt(3) / T^2``.
 The duration is the nominal duration divided by the speed factor, then
 stretched until no joint exceeds its velocity or acceleration limit:
 
-    T = max(T_nom / SF,  15/8 * max|dq/ds| / v_max,  sqrt(10/sqrt(3) * max|dq/ds| / a_max))
+    T = max(T_nom / SF,  max_j 15/8 * max|dq_j/ds| / v_max_j,  max_j sqrt(10/sqrt(3) * max|dq_j/ds| / a_max_j))
 
 so that the cycle time saturates at high SF instead of going to zero.
 (The acceleration bound neglects the polyline's kinks, which are small for the
@@ -52,10 +52,12 @@ class JointPath:
 
     Attributes:
         name: what the move does, e.g. ``"descend to housing"``.
-        knots: joint positions (K, 6) [rad], K >= 2, evenly spaced in s.
+        knots: joint positions (K, n) [rad], K >= 2, evenly spaced in s.
         nominal_s: duration at SF = 1 [s], before the limits stretch it.
         suction: suction command held during the move, 0 (off) to 1 (full).
         scaled: whether the speed factor scales it; a vacuum dwell is not.
+        role: what the cell's meters watch it for: ``"dispense"`` (the glue bead is laid),
+            ``"press"`` (a part is pressed onto another), or ``""``.
     """
 
     name: str
@@ -63,6 +65,7 @@ class JointPath:
     nominal_s: float
     suction: float
     scaled: bool = True
+    role: str = ""
 
     @property
     def max_slope(self) -> float:
@@ -70,19 +73,28 @@ class JointPath:
         steps = np.abs(np.diff(self.knots, axis=0))
         return float(steps.max() * (len(self.knots) - 1)) if steps.size else 0.0
 
+    @property
+    def joint_slopes(self) -> np.ndarray:
+        """Per joint, max over pieces of |dq/ds| (n,) [rad per unit s]."""
+        steps = np.abs(np.diff(self.knots, axis=0))
+        return steps.max(axis=0) * (len(self.knots) - 1) if steps.size else np.zeros(self.knots.shape[1])
 
-def duration(path: JointPath, speed_factor: float, v_max: float, a_max: float) -> float:
+
+def duration(path: JointPath, speed_factor: float, v_max, a_max) -> float:
     """Duration [s] of ``path`` at ``speed_factor``, with joint limits v_max [rad/s]
-    and a_max [rad/s^2]."""
+    and a_max [rad/s^2], each one number or one per joint (n,)."""
     if not path.scaled:
         _check_duration(path, path.nominal_s)
         return path.nominal_s
     slope = path.max_slope
-    total_s = max(
-        path.nominal_s / speed_factor,
-        PEAK_RATE * slope / v_max,
-        float(np.sqrt(PEAK_ACCEL * slope / a_max)),
-    )
+    if np.ndim(v_max) == 0 and np.ndim(a_max) == 0:
+        by_speed, by_accel = PEAK_RATE * slope / v_max, float(np.sqrt(PEAK_ACCEL * slope / a_max))
+    else:
+        slopes = path.joint_slopes
+        by_speed = max(PEAK_RATE * s / v for s, v in zip(slopes.tolist(), np.broadcast_to(v_max, slopes.shape)))
+        by_accel = max(float(np.sqrt(PEAK_ACCEL * s / a)) for s, a in
+                       zip(slopes.tolist(), np.broadcast_to(a_max, slopes.shape)))
+    total_s = max(path.nominal_s / speed_factor, by_speed, by_accel)
     if not math.isfinite(slope):  # max() hides a NaN slope if the nominal term comes first
         total_s = math.nan
     _check_duration(path, total_s)
@@ -93,7 +105,7 @@ def sample(path: JointPath, total_s: float, dt: float) -> tuple[np.ndarray, np.n
     """Reference positions and velocities along ``path`` at t = dt, 2 dt, ... >= total_s.
 
     Returns:
-        (q_ref (N, 6) [rad], qd_ref (N, 6) [rad/s]); the last row is the path's end
+        (q_ref (N, n) [rad], qd_ref (N, n) [rad/s]); the last row is the path's end
         at rest.
 
     Raises:

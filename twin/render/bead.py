@@ -2,8 +2,8 @@
 it is in tolerance and red where it is not.
 
 **Recording.** A :class:`BeadTrail` (owned by the frame clock,
-:class:`twin.render.record.FrameClock`) keeps, during the move
-:data:`twin.robot.quality.BEAD_MOVE`, the housing's free-joint coordinates (7,)
+:class:`twin.render.record.FrameClock`) keeps, during the cell's dispense move (role
+:data:`twin.motion.routine.DISPENSE`), the base part's free-joint coordinates (7,)
 before the move and after every control step: the same samples that
 :class:`twin.robot.quality.ProcessMonitor` judges. It only reads the cell,
 so a cycle comes out the same with or without it. Each frame then notes which
@@ -17,8 +17,8 @@ long pre-roll keeps no traces.
 **Tolerance.** Per control step, as :func:`twin.robot.quality.judge_bead` does:
 the part's speed past the nozzle v gives the width ratio sqrt(min(1, v_sat / v)),
 v_sat = Q_max / (pi w^2 / 8), in tolerance at ``1 - bead_width_tolerance`` or
-more; the larger lateral deviation of the housing's centre from the
-``glue_start`` -> ``glue_end`` line at the step's two ends must be at most
+more; the larger lateral deviation of the base part's centre from the
+dispense step's line (the default cell: ``glue_start`` -> ``glue_end``) at the step's two ends must be at most
 ``bead_offset_tolerance_mm``.
 
 **Drawing.** The bead is drawn on the housing, in its own frame, so that it
@@ -45,10 +45,9 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from twin.cell import names
 from twin.config import ProcessConfig
-from twin.motion.routine import HOUSING_HALF, OP_PLACE, OP_RECOVER, OP_REJECT
-from twin.robot.quality import BEAD_MOVE, bead_area_mm2
+from twin.motion.routine import DISPENSE, RECOVER, REJECT
+from twin.robot.quality import bead_area_mm2
 
 __all__ = ["BAD_RGBA", "DRAW_RADIUS_M", "EMISSION", "GOOD_RGBA", "MAX_SEGMENTS", "NOZZLE_SITE", "SEAM_SHARE",
            "BeadTrace", "BeadTrail", "bead_runs", "draw_bead"]
@@ -69,8 +68,6 @@ GOOD_RGBA = np.array([0.15, 0.85, 0.25, 1.0], dtype=np.float32)
 """Colour of the bead in tolerance (green)."""
 BAD_RGBA = np.array([0.95, 0.12, 0.1, 1.0], dtype=np.float32)
 """Colour of the bead out of tolerance, in width or offset (red)."""
-_END_OPERATIONS = (OP_PLACE, OP_REJECT, OP_RECOVER)
-"""Operations after which the product has left the robot: its bead is no longer shown."""
 
 
 def _rotations(quat: np.ndarray) -> np.ndarray:
@@ -148,8 +145,12 @@ class BeadTrail:
         model = cell.model
         self.process: ProcessConfig = cell.process
         self._dt = float(cell.params.control_dt)
-        a = np.asarray(cell.routine.sites[names.GLUE_START_SITE], float)
-        b = np.asarray(cell.routine.sites[names.GLUE_END_SITE], float)
+        self._end_operations = (cell.cell.place.name, REJECT, RECOVER)
+        """Operations after which the product has left the robot: its bead is no longer shown."""
+        spec = cell.cell
+        self._half = np.asarray(spec.parts[spec.product.base].size_m, float) / 2.0
+        """The base part's half sizes (3,) [m]: the bead is drawn on its box."""
+        a, b = (np.asarray(x, float) for x in cell.bead_path) if cell.bead_path else (np.zeros(3), np.ones(3))
         self._start = a
         self.length_m = float(np.linalg.norm(b - a))
         """Length of the bead path [m]."""
@@ -164,7 +165,7 @@ class BeadTrail:
             rel = data.site_xpos[site] - a
             self._offset = rel - (rel @ self._axis) * self._axis
         else:
-            self._offset = np.array([0.0, 0.0, HOUSING_HALF])
+            self._offset = np.array([0.0, 0.0, self._half[2]])
         self._v_sat = self.process.dispenser_max_flow_mm3_s / bead_area_mm2(self.process) * 1e-3  # [m/s]
         self.traces: list[BeadTrace] = []
         self._shown = False
@@ -178,12 +179,12 @@ class BeadTrail:
     def before_move(self, cell, rows: int) -> None:
         """A move of ``rows`` control steps starts; a bead move starts a trace."""
         self._laying = False
-        if cell.move != BEAD_MOVE or cell.current is None:
+        if cell.move_role != DISPENSE or cell.current is None:
             return
         if self.traces and not self._shown:
             self.traces.pop()  # no frame showed it: keep nothing of it
         index = int(cell.current)
-        self._adr = cell.pool.housing_qposadr(index)
+        self._adr = cell.pool.qposadr(index)
         body = int(cell.model.geom_bodyid[cell.pool.geoms(index)[0]])
         self._buf = np.empty((max(int(rows), 1) + 1, 7))
         self._buf[0] = cell.data.qpos[self._adr:self._adr + 7]
@@ -206,7 +207,7 @@ class BeadTrail:
             self._laying = False
 
     def after_operation(self, cell, name: str) -> None:
-        if name in _END_OPERATIONS:
+        if name in self._end_operations:
             self._live = None
 
     def showing(self, cell) -> tuple[int, int] | None:
@@ -236,11 +237,12 @@ class BeadTrail:
         s = rel @ u
         lateral = rel - np.outer(s, u)
         s_clipped = np.clip(s, 0.0, L)
-        k = SEAM_SHARE * 2.0 * HOUSING_HALF / L
+        half = self._half
+        k = SEAM_SHARE * 2.0 * float(half[:2].min()) / L
         # The nozzle relative to the housing, the path compressed by k along its axis.
         r = self._offset - lateral + np.outer(k * (0.5 * L - s_clipped), u)
         rot = _rotations(np.asarray(qpos[:, 3:7], float))
-        local = np.clip(np.einsum("nji,nj->ni", rot, r), -HOUSING_HALF, HOUSING_HALF)
+        local = np.clip(np.einsum("nji,nj->ni", rot, r), -half, half)
         speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / self._dt
         width = np.where(speed > self._v_sat, np.sqrt(self._v_sat / np.maximum(speed, 1e-12)), 1.0)
         lat = np.linalg.norm(lateral, axis=1)

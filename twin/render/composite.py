@@ -72,7 +72,8 @@ def _compose(recordings: list[Recording], renderer: OffscreenRenderer, writer: M
     first = recordings[0]
     model = first.backend.cell.model
     calendar = Calendar(first.cfg.line)
-    human_site = model.site(names.HUMAN_WORK_SITE).id
+    spec = first.backend.cell.cell
+    human_site = model.site(names.cell_names(spec).site(spec.human.work)).id
     width, height = renderer.width, renderer.height
     # Drawing the HUD and piping to the encoder run on a second thread while the
     # next frame renders (MuJoCo's render and the pipe write release the GIL).

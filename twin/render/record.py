@@ -330,8 +330,13 @@ class Recording:
     def _operator_cycles(self) -> OperatorMotion:
         """The operator's motion: with a safety mode on, the physics' own (its cycles are the
         takes logged, and it gave way to the arm where it did); else rebuilt from the log."""
-        own = self.backend.cell.operator
-        operator = own if own is not None else OperatorMotion(self.backend.cell.model, self.cfg.human.motion)
+        cell = self.backend.cell
+        own = cell.operator
+        operator = own
+        if own is None:
+            human = cell.cell.human
+            operator = OperatorMotion(cell.model, self.cfg.human.motion, cell.names.site(human.work),
+                                      cell.names.site(human.outfeed))
         self._in_slot = {}
         for cycle, in_slot in self.human_cycles():
             if own is None:

@@ -220,23 +220,24 @@ class OffscreenRenderer:
             self.model.geom_rgba[self._zone] = self._zone_own if mode is None else rgba
 
     def _find_pool(self, model) -> None:
+        """The pool's products (:func:`twin.cell.names.pool_prefix`): per product the base part's
+        free joint (the first of its free joints) and every geom of its parts."""
         from twin.cell import names
-        from twin.cell.compose import POOL_SIZE
 
         qadr, geoms = [], []
-        for k in range(POOL_SIZE):
+        free = [j for j in range(model.njnt) if model.jnt_type[j] == 0]  # mjJNT_FREE
+        named_geoms = [(g, model.geom(g).name) for g in range(model.ngeom)]
+        for k in range(1000):
             prefix = names.pool_prefix(k)
-            housing, cap = _geom_id(model, prefix + names.HOUSING), _geom_id(model, prefix + names.CAP)
-            try:
-                q = int(model.joint(prefix + names.HOUSING).qposadr[0])
-            except KeyError:
+            joints = [j for j in free if model.joint(j).name.startswith(prefix)]
+            own = [g for g, name in named_geoms if name.startswith(prefix)]
+            if not joints or not own:
                 break
-            if housing is None or cap is None:
-                break
-            qadr.append(q)
-            geoms.append((housing, cap))
+            qadr.append(int(model.jnt_qposadr[joints[0]]))
+            geoms.append(own)
+        width = min((len(g) for g in geoms), default=0)
         self._pool_q = np.array(qadr, dtype=int)
-        self._pool_geoms = np.array(geoms, dtype=int).reshape(-1, 2)
+        self._pool_geoms = np.array([g[:width] for g in geoms], dtype=int).reshape(-1, width)
         self._park = model.qpos0[self._pool_q[:, None] + np.arange(3)] if qadr else np.zeros((0, 3))
         self._pool_alpha = model.geom_rgba[self._pool_geoms, 3].copy()
 

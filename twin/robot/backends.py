@@ -38,10 +38,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from twin.cell.compose import CELL_XML
-from twin.config import TwinConfig
+from twin.cell.spec import CellSpec
+from twin.config import TwinConfig, config_cell
 from twin.errors import TwinError
-from twin.motion.routine import MotionParams
+from twin.motion.params import MotionParams
 from twin.robot.energy import EnergyParts, electrical_j
 from twin.robot.physics import PhysicsCell
 from twin.robot.slowdown import PLACE_OFFSETS, PRE_OFFSETS
@@ -53,17 +53,19 @@ __all__ = ["RobotBackend", "PhysicsBackend", "CalibratedBackend", "make_backend"
 BACKENDS = ("physics", "calibrated")
 
 
-def motion_params(cfg: TwinConfig) -> MotionParams:
-    """The routine's parameters with the config's robot settings."""
-    return MotionParams(time_scale=cfg.robot.time_scale, cure_s=cfg.robot.cure_s)
+def motion_params(cfg: TwinConfig, cell: CellSpec | None = None) -> MotionParams:
+    """The routine's parameters of the config's cell (or ``cell``) with the config's robot settings."""
+    return MotionParams.of(cell or config_cell(cfg), cfg.robot.time_scale, cfg.robot.cure_s)
 
 
-def cycle_table(cfg: TwinConfig, mjcf: Path = CELL_XML, progress=None) -> CycleTable:
-    """The robot's measured cycle table for this config's motion parameters, drive model,
-    process window and cell (committed, cached, or swept; see :mod:`twin.robot.table`).
-    The calibrated backend samples it; controllers that invert CT(SF) are given it explicitly."""
-    return CycleTable.load_or_build(mjcf, motion_params(cfg), progress=progress, energy=cfg.energy,
-                                    process=cfg.process)
+def cycle_table(cfg: TwinConfig, mjcf: Path | None = None, progress=None) -> CycleTable:
+    """The robot's measured cycle table for this config's cell, motion parameters, drive model
+    and process window (committed, cached, or swept; see :mod:`twin.robot.table`); ``mjcf``:
+    the cell's model from that file instead of composed. The calibrated backend samples it;
+    controllers that invert CT(SF) are given it explicitly."""
+    cell = config_cell(cfg)
+    return CycleTable.load_or_build(cell, motion_params(cfg, cell), progress=progress, energy=cfg.energy,
+                                    process=cfg.process, mjcf=mjcf)
 
 
 class Phase(NamedTuple):
@@ -132,12 +134,16 @@ class CalibratedBackend:
 
     name = "calibrated"
 
-    def __init__(self, cfg: TwinConfig, mjcf: Path = CELL_XML, table: CycleTable | None = None,
+    def __init__(self, cfg: TwinConfig, mjcf: Path | None = None, table: CycleTable | None = None,
                  progress=None) -> None:
-        self._params = motion_params(cfg)
+        from twin.robot.energy import resolved_energy
+
+        cell = config_cell(cfg)
+        self._params = motion_params(cfg, cell)
         self.table = table or cycle_table(cfg, mjcf, progress)
-        self._cure = cfg.robot.cure_s
-        self._energy = cfg.energy
+        self._waits = self._params.waits_s
+        self._cure = self._params.cure_s
+        self._energy = resolved_energy(cfg.energy, cell.arm())
         self.slowdown = None
         """The swept safety slowdown (:class:`twin.robot.slowdown.SlowdownTable`), with safety on."""
         if cfg.safety.mode != "off":
@@ -254,11 +260,12 @@ class CalibratedBackend:
                                             self._sum_effects, -PRE_OFFSETS[0])
             energy += self._wait_j(lost, s.hold_w)  # slowed or stopped, the arm draws about its holding power
         pre = s.pre_s + lost
-        if s.scrapped and not s.cured:
-            self._clock = t + pre
-            return Phase(pre, True, energy, s.defects, lost, stops, sep)
-        self._clock = t + pre + self._cure
-        return Phase(pre + self._cure, False, energy + self._wait_j(self._cure, s.hold_w), (), lost, stops, sep)
+        waited = sum(self._waits[:s.waits_run])
+        energy += self._wait_j(waited, s.hold_w)
+        self._clock = t + pre + waited
+        if s.scrapped and not s.reached_place:
+            return Phase(pre + waited, True, energy, s.defects, lost, stops, sep)
+        return Phase(pre + waited, False, energy, (), lost, stops, sep)
 
     def place(self, t: float, slot: int) -> Phase:
         s = self._sample
@@ -297,11 +304,12 @@ class PhysicsBackend:
 
     name = "physics"
 
-    def __init__(self, cfg: TwinConfig, mjcf: Path = CELL_XML, table: CycleTable | None = None,
+    def __init__(self, cfg: TwinConfig, mjcf: Path | None = None, table: CycleTable | None = None,
                  progress=None) -> None:
-        params = motion_params(cfg)
+        cell = config_cell(cfg)
+        params = motion_params(cfg, cell)
         self.cell = PhysicsCell(mjcf, params, energy=cfg.energy, process=cfg.process, safety=cfg.safety,
-                                human_motion=cfg.human.motion)
+                                human_motion=cfg.human.motion, cell=cell)
         self.last_report = None
         """The report of the last cycle that ended (:class:`~twin.robot.report.CycleReport`), or None."""
         # Only expected_cycle_time reads the table; the physics itself never does.
@@ -363,11 +371,11 @@ def _phase(duration_s: float, scrapped: bool, idle_j: float, ops, defects) -> Ph
                  min(seps) if seps else None)
 
 
-def make_backend(name: str, cfg: TwinConfig, mjcf: Path = CELL_XML, table: CycleTable | None = None,
+def make_backend(name: str, cfg: TwinConfig, mjcf: Path | None = None, table: CycleTable | None = None,
                  progress=None) -> RobotBackend:
-    """The backend called ``name`` ("physics" or "calibrated"). (A loaded config already fits
-    the cell: :func:`twin.config.check_fits_cell` checks it against the buffer slots that
-    :func:`twin.cell.load.load_cell_model` requires of every MJCF.)"""
+    """The backend called ``name`` ("physics" or "calibrated") for the config's cell (its model
+    from ``mjcf`` instead of composed, when given). (A loaded config already fits its cell:
+    :func:`twin.config.check_fits_cell`.)"""
     if name == "physics":
         return PhysicsBackend(cfg, mjcf, table=table, progress=progress)
     if name == "calibrated":

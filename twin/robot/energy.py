@@ -1,11 +1,12 @@
 """Electrical energy of the robot cell, measured in the physics.
 
 The :class:`EnergyMeter` is a listener on the physics cell
-(:mod:`twin.robot.listeners`). After every control step it records the six arm
+(:mod:`twin.robot.listeners`). After every control step it records the arm
 joints' actuator torques ``qfrc_actuator`` [N m] (servo force plus the gravity
 compensation the servos carry, ``actuatorgravcomp``) and velocities ``qvel``
 [rad/s]; at the end of each move it turns them into the drives' power on the
-arm's DC bus with a UR5e-class drive model (:func:`bus_power`):
+arm's DC bus with the arm's drive model (:func:`bus_power`; the catalogue's ``[drives]``
+of the cell's robot, or the config's ``[energy]`` where it gives them):
 
     P_bus = sum_j  tau_j qd_j + R_j (tau_j / (k_t,j N_j))^2
 
@@ -31,21 +32,46 @@ the wait, plus the pump if suction is on.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from twin.config import EnergyConfig
+from twin.errors import TwinError
+from twin.motion.routine import DISPENSE
+from twin.robot.listeners import StepListener
 
 if TYPE_CHECKING:
     import mujoco
-from twin.robot.listeners import StepListener
 
-__all__ = ["EnergyParts", "EnergyMeter", "electrical_j", "joule_coefficients", "bus_power", "DISPENSE_MOVE"]
+    from twin.cell.catalogue import RobotSpec
 
-DISPENSE_MOVE = "glue bead"
-"""The move during which the dispenser runs (a move name of the routine's glue operation)."""
+__all__ = ["EnergyParts", "EnergyMeter", "electrical_j", "joule_coefficients", "bus_power", "resolved_energy",
+           "DRIVE_KEYS"]
+
+DRIVE_KEYS = ("gear_ratio", "torque_constant_nm_per_a", "winding_resistance_ohm")
+"""The per-joint keys of the drive model: the catalogue's ``[drives]``, which ``[energy]`` may override."""
+
+
+def resolved_energy(energy: EnergyConfig, robot: "RobotSpec") -> EnergyConfig:
+    """``energy`` with every per-joint drive key it leaves empty taken from the catalogue's
+    ``robot``; one that it gives must have one entry per joint of the robot.
+
+    Raises:
+        TwinError: a drive key with another number of entries than the robot has joints.
+    """
+    changes = {}
+    for key in DRIVE_KEYS:
+        given = tuple(getattr(energy, key))
+        if not given:
+            changes[key] = tuple(getattr(robot.drives, key))
+        elif len(given) != robot.n_joints:
+            raise TwinError(f"energy.{key} must have {robot.n_joints} entries, one per joint of the cell's "
+                            f"{robot.name}, got {len(given)}; leave it out to use the catalogue's "
+                            f"(assets/mjcf/{robot.name}/robot.toml)")
+    return dataclasses.replace(energy, **changes) if changes else energy
 
 
 @dataclass(frozen=True)
@@ -76,7 +102,8 @@ def electrical_j(energy: EnergyConfig, parts: EnergyParts) -> float:
 
 
 def joule_coefficients(energy: EnergyConfig) -> np.ndarray:
-    """R / (k_t N)^2 per joint (6,) [W / (N m)^2]: Joule loss per squared joint torque."""
+    """R / (k_t N)^2 per joint (n,) [W / (N m)^2]: Joule loss per squared joint torque
+    (``energy`` resolved for the robot, :func:`resolved_energy`)."""
     r = np.asarray(energy.winding_resistance_ohm, dtype=float)
     kt = np.asarray(energy.torque_constant_nm_per_a, dtype=float)
     n = np.asarray(energy.gear_ratio, dtype=float)
@@ -84,8 +111,8 @@ def joule_coefficients(energy: EnergyConfig) -> np.ndarray:
 
 
 def bus_power(tau: np.ndarray, qd: np.ndarray, coeff: np.ndarray, regen_fraction: float) -> np.ndarray:
-    """The drives' power on the DC bus [W], (n,), for joint torques ``tau`` and
-    velocities ``qd`` (n, 6) [N m, rad/s]; negative (braking) power counts only
+    """The drives' power on the DC bus [W], (k,), for joint torques ``tau`` and
+    velocities ``qd`` (k, n) [N m, rad/s]; negative (braking) power counts only
     in the share ``regen_fraction``."""
     p = (tau * qd + coeff * tau * tau).sum(axis=-1)
     return np.where(p > 0.0, p, regen_fraction * p)
@@ -95,9 +122,9 @@ class EnergyMeter(StepListener):
     """Measures :class:`EnergyParts` per operation, and for waits outside any operation.
 
     Args:
-        energy: the drive model's parameters.
+        energy: the drive model's parameters (resolved for the arm, :func:`resolved_energy`).
         data: the cell's ``MjData``.
-        arm_dofs: the arm's six dof addresses, base to flange.
+        arm_dofs: the arm's dof addresses (n,), base to flange.
         control_dt: the period of a control step [s].
         suction_actuator: actuator id of the suction cup.
     """
@@ -109,16 +136,19 @@ class EnergyMeter(StepListener):
         self._regen = float(energy.regen_fraction)
         self._data = data
         dofs = np.asarray(arm_dofs, dtype=int)
-        if np.array_equal(dofs, np.arange(dofs[0], dofs[0] + 6)):
+        self._dof = n = len(dofs)
+        if len(self._coeff) != n:
+            raise TwinError(f"the energy model has {len(self._coeff)} joints, the arm {n}")
+        if np.array_equal(dofs, np.arange(dofs[0], dofs[0] + n)):
             a = int(dofs[0])
             # Views into MjData's fixed buffers: reading them costs no indexing per step.
-            self._tau, self._qd = data.qfrc_actuator[a:a + 6], data.qvel[a:a + 6]
+            self._tau, self._qd = data.qfrc_actuator[a:a + n], data.qvel[a:a + n]
         else:
             self._tau, self._qd = None, None
         self._dofs = dofs
         self._dt = float(control_dt)
         self._suction = int(suction_actuator)
-        self._buf = np.empty((0, 12))
+        self._buf = np.empty((0, 2 * n))
         self.reset()
 
     def reset(self) -> None:
@@ -139,18 +169,18 @@ class EnergyMeter(StepListener):
     # -- hooks -------------------------------------------------------------
     def before_move(self, cell, ctrl_rows, suction, substeps) -> None:
         if len(self._buf) < len(ctrl_rows):
-            self._buf = np.empty((max(len(ctrl_rows), 2 * len(self._buf)), 12))
+            self._buf = np.empty((max(len(ctrl_rows), 2 * len(self._buf)), 2 * self._dof))
         self._n = 0
         self._suction_on = suction > 0.5
-        self._dispensing = cell.move == DISPENSE_MOVE
+        self._dispensing = cell.move_role == DISPENSE
 
     def after_step(self, cell) -> None:
         if self._n == len(self._buf):  # a move slowed by the safety function runs more steps than rows
             self._flush(cell)
-        row = self._buf[self._n]
+        row, n = self._buf[self._n], self._dof
         tau, qd = self._arm()
-        row[:6] = tau
-        row[6:] = qd
+        row[:n] = tau
+        row[n:] = qd
         self._n += 1
 
     def after_move(self, cell, rows_stepped) -> None:
@@ -161,8 +191,8 @@ class EnergyMeter(StepListener):
         n = self._n
         acc = self._op if cell.operation is not None else self._idle
         if n:
-            b = self._buf[:n]
-            acc.drive_j += float(bus_power(b[:, :6], b[:, 6:], self._coeff, self._regen).sum()) * self._dt
+            b, dof = self._buf[:n], self._dof
+            acc.drive_j += float(bus_power(b[:, :dof], b[:, dof:], self._coeff, self._regen).sum()) * self._dt
             seconds = n * self._dt
             if self._suction_on:
                 acc.vacuum_s += seconds
@@ -175,7 +205,7 @@ class EnergyMeter(StepListener):
         if seconds <= 0.0:
             return
         tau = np.array(self._arm()[0], dtype=float)
-        hold = float(bus_power(tau[None, :], np.zeros((1, 6)), self._coeff, self._regen)[0])
+        hold = float(bus_power(tau[None, :], np.zeros((1, self._dof)), self._coeff, self._regen)[0])
         self.last_hold_w = hold
         acc = self._op if cell.operation is not None else self._idle
         acc.drive_j += hold * seconds

@@ -1,25 +1,26 @@
 """The ``physics`` robot backend: every robot cycle runs in MuJoCo.
 
-The arm's position servos track the timed joint paths of the routine; a cycle's
+The cell is its cell file (:mod:`twin.cell.spec`): the composed scene, the arm from the
+catalogue with any number of joints, the routine's operations (:mod:`twin.motion.routine`).
+The arm's position servos track the timed joint paths of each operation; a cycle's
 operation durations are the simulated time the physics took, including the
 settling at the end of each operation. An operation ends when the arm has
-settled within tolerance *and* the product is where it should be
-(:class:`~twin.robot.tolerances.SuccessTolerances`); if the product is not (it
-slipped off the cup, fell, or the cap did not seat), the cycle is scrapped: the
-arm releases, returns home, and the product is not delivered. A product that
-arrives but is defective (a glue bead out of tolerance, a housing cracked by
-the press; :mod:`twin.robot.quality`) is carried to the reject bin and
-dropped there. While the arm waits (the cure, or blocked by a full buffer)
-nothing moves, so the clock jumps without stepping.
+settled within tolerance *and* its check holds (:mod:`twin.robot.operations`: the
+part where it should be, still on the tool, seated); if not (it slipped off the cup,
+fell, or did not seat), the cycle is scrapped: the arm releases, returns home, and
+the product is not delivered. A product that arrives but is defective (the
+operation's judge: a glue bead out of tolerance, a part cracked by the press;
+:mod:`twin.robot.quality`) is carried to the reject frame and dropped there.
+While the arm waits (a wait operation, or blocked by a full buffer) nothing moves,
+so the clock jumps without stepping.
 
 Every operation reports its electrical energy (:mod:`twin.robot.energy`) and
 every scrapped cycle its defect classes.
 
-Parts are a fixed pool of products (housing + cap) parked on the floor
-(:class:`~twin.robot.pool.ProductPool`). A cycle takes a parked product, puts
-its housing on the infeed at a seeded, jittered pose and its cap on the
-stockpile; the human station later takes products out of the buffer and they
-return to the pool.
+Parts are a fixed pool of products parked on the floor
+(:class:`~twin.robot.pool.ProductPool`). A cycle takes a parked product and puts
+its parts at their spawn frames, a jittered one at a seeded, jittered pose; the
+human station later takes products out of the buffer and they return to the pool.
 
 Listeners (:mod:`twin.robot.listeners`) watch the stepping: the cell's own
 meters (energy, bead and press), called first, then the renderer's frame
@@ -39,39 +40,23 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from twin.cell import names
-from twin.cell.compose import CELL_XML
-from twin.cell.load import first_warning, load_cell_model, mark_warnings
+from twin.cell.load import cell_model_of, first_warning, mark_warnings
+from twin.cell.names import OPERATOR_HANDS, OPERATOR_PREFIX, SHARED_ZONE, cell_names
+from twin.cell.spec import DEFAULT_CELL, CellSpec, load_cell
 from twin.config import EnergyConfig, HumanMotion, ProcessConfig, SafetyConfig
 from twin.errors import TwinError
-from twin.motion.params import check_speed_factor
+from twin.motion.params import MotionParams, check_speed_factor
 from twin.motion.profile import JointPath, duration, sample
-from twin.motion.routine import (
-    CAP_HALF,
-    HOUSING_HALF,
-    OP_CURE,
-    OP_GLUE,
-    OP_JOIN,
-    OP_PICK_COMPONENT,
-    OP_PICK_UPSTREAM,
-    OP_PLACE,
-    OP_RECOVER,
-    OP_REJECT,
-    MotionParams,
-    Routine,
-)
-from twin.robot.energy import EnergyMeter, EnergyParts, electrical_j
+from twin.motion.routine import RECOVER, REJECT, OperationPlan, Routine
+from twin.robot.energy import EnergyMeter, EnergyParts, electrical_j, resolved_energy
 from twin.robot.safety import SeparationMonitor, allowed_speed, in_box, protective_separation, rest_distance
 from twin.robot.listeners import HOOKS, bound_hooks
+from twin.robot.operations import CHECKS, JUDGES
 from twin.robot.pool import ProductPool
-from twin.robot.quality import DROP, JOIN_FORCE, SEAT, ProcessMonitor
+from twin.robot.quality import DROP, ProcessMonitor
 from twin.robot.report import CycleReport, Operation
-from twin.robot.tolerances import SuccessTolerances
 
 __all__ = ["PhysicsCell", "CellState", "check_speed_factor"]
-
-_SEAT = np.array([0.0, 0.0, HOUSING_HALF + CAP_HALF[1]])
-"""Cap centre relative to its housing's centre when seated [m]."""
 
 _SETTLE = "settle"
 """:attr:`PhysicsCell.move` while the arm settles at the end of an operation."""
@@ -126,15 +111,15 @@ class _Fault(NamedTuple):
 
 
 def _tool_reach(model: mujoco.MjModel, data: mujoco.MjData, arm_qpos: np.ndarray, tcp_site: int) -> np.ndarray | None:
-    """Per arm joint (of qpos addresses ``arm_qpos`` (6,), base first), the length [m] of the
+    """Per arm joint (of qpos addresses ``arm_qpos`` (n,), base first), the length [m] of the
     chain of joint anchors from it to the tool site ``tcp_site``, from ``data``'s kinematics.
     The tool lies at most that far from the joint's axis (the distance between two
     successive anchors of a serial chain of hinges is fixed), so the tool's speed is at most
     sum_j L_j |qd_j| (:meth:`PhysicsCell._safety_target`). None if the tool moves with a joint
-    other than the arm's six hinges."""
+    other than the arm's hinges."""
     order = [int(a) for a in arm_qpos]
     hinges = {int(j): order.index(int(model.jnt_qposadr[j])) for j in np.flatnonzero(np.isin(model.jnt_qposadr, order))}
-    if len(hinges) != 6 or any(model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE for j in hinges):
+    if len(hinges) != len(order) or any(model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE for j in hinges):
         return None
     chain, b = [], int(model.site_bodyid[tcp_site])
     while b > 0:
@@ -146,7 +131,7 @@ def _tool_reach(model: mujoco.MjModel, data: mujoco.MjData, arm_qpos: np.ndarray
     chain.reverse()
     stops = [data.xanchor[j] for j in chain] + [data.site_xpos[tcp_site]]
     legs = [float(np.linalg.norm(b1 - b0)) for b0, b1 in zip(stops[:-1], stops[1:])]
-    reach = np.zeros(6)
+    reach = np.zeros(len(order))
     for i, j in enumerate(chain):
         reach[hinges[j]] = sum(legs[i:])
     return reach
@@ -156,9 +141,9 @@ class PhysicsCell:
     """The physical robot cell: run robot cycles at a speed factor.
 
     Args:
-        mjcf: the cell scene (default ``assets/mjcf/cell.xml``).
-        params: motion parameters of the routine.
-        tolerances: tolerances of the success checks (default: the cell's).
+        mjcf: an MJCF file of the cell's composed scene to load instead of composing it from
+            the cell file (``twin cycle --mjcf``; it must have every element the cell names).
+        params: motion parameters of the routine (default: the cell's).
         energy: the energy model (default: the config's defaults).
         process: the process window of the bead and the press (default: the config's defaults).
         measure: run the energy, bead and press meters; off only to time the bare
@@ -170,55 +155,65 @@ class PhysicsCell:
             measured every ``safety.check_period_s``, and the arm's trajectory is
             time-scaled along its path when the mode asks it to slow or stop.
         human_motion: the phase shares of the operator's cycles.
+        cell: the cell file (default: the default cell, ``cells/glue-join``).
     """
 
-    def __init__(self, mjcf: str | Path = CELL_XML, params: MotionParams | None = None,
-                 tolerances: SuccessTolerances | None = None, energy: EnergyConfig | None = None,
-                 process: ProcessConfig | None = None, measure: bool = True,
-                 safety: SafetyConfig | None = None, human_motion: HumanMotion | None = None) -> None:
-        self.params = params or MotionParams()
-        self.tolerances = tolerances or SuccessTolerances()
-        self.energy = energy or EnergyConfig()
+    def __init__(self, mjcf: str | Path | None = None, params: MotionParams | None = None,
+                 energy: EnergyConfig | None = None, process: ProcessConfig | None = None, measure: bool = True,
+                 safety: SafetyConfig | None = None, human_motion: HumanMotion | None = None,
+                 cell: CellSpec | None = None) -> None:
+        self.cell = cell or load_cell(DEFAULT_CELL)
+        self.robot = self.cell.arm()
+        self.params = params or MotionParams.of(self.cell)
+        self.tolerances = self.cell.tolerances
+        self.energy = resolved_energy(energy or EnergyConfig(), self.robot)
         self.process = process or ProcessConfig()
-        self.mjcf = Path(mjcf)
-        self.model = load_cell_model(self.mjcf)
+        self.names = n = cell_names(self.cell)
+        self.model, self.mjcf = cell_model_of(self.cell, mjcf)
         self.data = mujoco.MjData(self.model)
-        self.routine = Routine(self.model, self.params)
+        self.routine = Routine(self.model, self.params, self.cell)
         self.routine.warm()
         m = self.model
-        self._arm_q = np.array([m.joint(j).qposadr[0] for j in names.ARM_JOINTS])
-        self._arm_v = np.array([m.joint(j).dofadr[0] for j in names.ARM_JOINTS])
+        self._arm_q = np.array([m.joint(j).qposadr[0] for j in n.arm_joints])
+        self._arm_v = np.array([m.joint(j).dofadr[0] for j in n.arm_joints])
+        dof = len(n.arm_joints)
         first = int(self._arm_v[0])
-        self._arm_cols = slice(first, first + 6) if np.array_equal(self._arm_v, np.arange(first, first + 6)) else self._arm_v
-        arm_act = np.array([m.actuator(a).id for a in names.ARM_ACTUATORS])
-        if not np.array_equal(arm_act, np.arange(6)):
-            raise TwinError("the cell's first six actuators must be the arm's servos, base to flange")
-        self._suction = int(m.actuator(names.SUCTION_ACTUATOR).id)
-        kp = m.actuator_gainprm[:6, 0]
-        kv = -m.actuator_biasprm[:6, 2]
+        self._arm_cols = slice(first, first + dof) if np.array_equal(self._arm_v, np.arange(first, first + dof)) \
+            else self._arm_v
+        arm_act = np.array([m.actuator(a).id for a in n.arm_actuators])
+        if not np.array_equal(arm_act, np.arange(dof)):
+            raise TwinError(f"the cell's first {dof} actuators must be the arm's servos, base to flange")
+        self._ctrl = slice(0, dof)
+        """The arm's servos' columns of ``ctrl``."""
+        self._suction = int(m.actuator(n.tool_actuator).id)
+        kp = m.actuator_gainprm[:dof, 0]
+        kv = -m.actuator_biasprm[:dof, 2]
         if not (kp > 0).all():
             j = int(np.flatnonzero(~(kp > 0))[0])
-            raise TwinError(f"MJCF file {self.mjcf}: the arm's servo {names.ARM_ACTUATORS[j]!r} has gain "
+            raise TwinError(f"MJCF file {self.mjcf}: the arm's servo {n.arm_actuators[j]!r} has gain "
                             f"{kp[j]:g}; it must be more than 0")
         # Velocity feed-forward through the position servo: ctrl = q + kv/kp * qd gives
         # force kp (q_ref - q) + kv (qd_ref - qd), so the arm tracks without lag.
         self._feedforward = kv / kp
         self._substeps = max(1, int(round(self.params.control_dt / m.opt.timestep)))
-        self._tcp = int(m.site(names.TCP_SITE).id)
-        self.pool = ProductPool(m, self.data)
+        self._tcp = self.tcp_site = int(m.site(n.tcp_site).id)
+        self.pool = ProductPool(m, self.data, self.cell.pool_size, n.parts, n.joins)
         """The product pool: indices, parking, poses (:class:`~twin.robot.pool.ProductPool`)."""
-        self._seats = {k: self.routine.sites[names.buffer_slot_site(k)] for k in range(names.BUFFER_SLOTS)}
-        self._human_site = m.site(names.HUMAN_WORK_SITE).id
-        self._cos_upright = float(np.cos(np.radians(self.tolerances.upright_deg)))
+        self._seats = {k: self.routine.sites[f"buffer:{k}"] for k in range(self.cell.buffer.slots)}
+        self._human_site = m.site(n.site(self.cell.human.work)).id
+        self.cos_upright = float(np.cos(np.radians(self.tolerances.upright_deg)))
         self._listeners: list = []
+        self.bead_path = next(((self.routine.sites[s.at], self.routine.sites[s.to]) for op in self.cell.operation
+                               for s in op.steps if s.kind == "dispense"), None)
+        """The dispense step's path, (start, end) (3,) [m] of the base part's centre, or None."""
         self.meter: EnergyMeter | None = None
         """The cell's energy meter (None with ``measure`` off)."""
         self.monitor: ProcessMonitor | None = None
         """The cell's bead and press monitor (None with ``measure`` off)."""
         if measure:
             self.meter = EnergyMeter(self.energy, self.data, self._arm_v, self.params.control_dt, self._suction)
-            self.monitor = ProcessMonitor(m, self.data, self.process, self.routine.sites[names.GLUE_START_SITE],
-                                          self.routine.sites[names.GLUE_END_SITE], self.params.control_dt)
+            bead = self.bead_path or (np.zeros(3), np.ones(3))
+            self.monitor = ProcessMonitor(m, self.data, self.process, *bead, self.params.control_dt)
         self._meters = [x for x in (self.meter, self.monitor) if x is not None]
         self.safety = safety or SafetyConfig(mode="off")
         self.operator = None
@@ -233,13 +228,15 @@ class PhysicsCell:
         if self.safety.mode != "off":
             from twin.human.motion import OperatorMotion
 
-            self.operator = OperatorMotion(m, human_motion or HumanMotion())
-            people = [g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name.startswith("operator_")]
+            self.operator = OperatorMotion(m, human_motion or HumanMotion(), n.site(self.cell.human.work),
+                                           n.site(self.cell.human.outfeed))
+            people = [g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name.startswith(OPERATOR_PREFIX)]
+            base_link = n.arm_prefix + self.robot.root_body
             robot = [g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name.startswith(
-                (names.ARM_PREFIX, names.GRIPPER_PREFIX)) and m.body(m.geom_bodyid[g]).name != names.ARM_PREFIX + "base_link"]
+                (n.arm_prefix, n.tool_prefix)) and m.body(m.geom_bodyid[g]).name != base_link]
             self.separation = SeparationMonitor(m, self.data, people, robot)
-            self._hands = np.array([m.geom(f"operator_hand_{side}").id for side in "lr"])
-            zone = m.geom("shared_zone")
+            self._hands = np.array([m.geom(h).id for h in OPERATOR_HANDS])
+            zone = m.geom(SHARED_ZONE)
             self._zone = (m.geom_pos[zone.id].copy(), m.geom_size[zone.id].copy())
             self._check_rows = max(1, int(round(self.safety.check_period_s / self.params.control_dt)))
             self._envelopes: dict = {}
@@ -252,7 +249,7 @@ class PhysicsCell:
             """Whether a check skips the pairs too far to change its outcome (else those beyond
             the reporting cutoff): the two give the same reports."""
             self._jac_tcp = np.zeros((3, m.nv))
-            self._jac_arm = np.zeros((3, 6), order="F")
+            self._jac_arm = np.zeros((3, dof), order="F")
             """The arm's columns of :attr:`_jac_tcp`, column-major: the order in which the product
             J qd is summed, and so its rounding and the physics, are those the tables were swept with."""
             self._pose_data = mujoco.MjData(m)
@@ -302,16 +299,17 @@ class PhysicsCell:
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         d.qpos[self._arm_q] = self.routine.home_q
-        d.ctrl[:6] = self.routine.home_q
+        d.ctrl[self._ctrl] = self.routine.home_q
         d.eq_active[:] = 0
         mujoco.mj_forward(m, d)
         self.pool.reset()
         self._slots: dict[int, int] = {}
         self._at_human: int | None = None
-        self._pending: tuple[int, list[Operation], float] | None = None
+        self._pending: tuple[int, list[Operation], float, tuple] | None = None
         self._current: int | None = None
         self._operation_name: str | None = None
         self._move_name: str | None = None
+        self._move_role = ""
         self.physics_steps = 0
         self.safety_checks = 0
         """Safety checks since the reset (one every ``safety.check_period_s`` while the arm moves)."""
@@ -373,6 +371,12 @@ class PhysicsCell:
         return self._move_name
 
     @property
+    def move_role(self) -> str:
+        """The role of the move being stepped (:attr:`twin.motion.profile.JointPath.role`:
+        ``dispense``, ``press``, ``insert``), or "" for any other move and while settling."""
+        return self._move_role
+
+    @property
     def suction_actuator(self) -> int:
         """Actuator id of the suction cup (its ctrl is the suction command, 0..1)."""
         return self._suction
@@ -386,80 +390,78 @@ class PhysicsCell:
         self.data.time = t_to
 
     # -- products ------------------------------------------------------------
-    def _spawn(self, rng: np.random.Generator) -> tuple[int, np.ndarray, float]:
-        """Take a parked product; its housing on the infeed at a jittered pose, its cap
-        on the stockpile. Returns (pool index, housing position (3,) [m], yaw [rad])."""
+    def _spawn(self, rng: np.random.Generator) -> tuple[int, dict]:
+        """Take a parked product and put its parts at their spawn frames, each jittered one at a
+        seeded, jittered pose (x, y, then yaw drawn in that order). Returns (pool index, the
+        jittered parts' poses: part -> (position (3,) [m], yaw [rad]))."""
         index = self.pool.take()
-        jitter = self.params.jitter_m
-        pos = self.routine.sites[names.INFEED_SITE] + np.array(
-            [rng.uniform(-jitter, jitter), rng.uniform(-jitter, jitter), 0.0]
-        )
-        yaw = float(rng.uniform(-self.params.jitter_rad, self.params.jitter_rad))
-        self.pool.put(index, pos, yaw, self.routine.sites[names.STOCKPILE_SITE])
+        jitter, poses, spawn = self.params.jitter_m, {}, {}
+        for name in self.cell.product.parts:
+            part = self.cell.parts[name]
+            if not part.spawn:
+                continue
+            pos, yaw = self.routine.sites[part.spawn], 0.0
+            if part.jitter:
+                pos = pos + np.array([rng.uniform(-jitter, jitter), rng.uniform(-jitter, jitter), 0.0])
+                yaw = float(rng.uniform(-self.params.jitter_rad, self.params.jitter_rad))
+                spawn[name] = (pos, yaw)
+            poses[name] = (pos, yaw)
+        self.pool.put(index, poses)
         if self.monitor is not None:
-            self.monitor.watch(self.pool.housing_qposadr(index), *self.pool.geoms(index))
-        return index, pos, yaw
+            self.monitor.watch(self.pool.qposadr(index, self.cell.product.base), *self._press_geoms(index))
+        return index, spawn
+
+    def _press_geoms(self, index: int) -> tuple[int, int]:
+        """The geoms (pressed onto, pressed) the press monitor measures: the press step's parts."""
+        press = next((s for op in self.cell.operation for s in op.steps if s.kind == "press"), None)
+        geoms = dict(zip(self.cell.product.parts, self.pool.geoms(index)))
+        if press is None:
+            return -1, -1
+        return geoms[press.onto], geoms[press.part]
 
     def product_qpos(self, index: int) -> np.ndarray:
-        """Free-joint coordinates (14,) of product ``index``: housing (7,), cap (7,)."""
+        """Free-joint coordinates (7 n_parts,) of product ``index``, its parts in order."""
         return self.pool.qpos(index)
 
     def set_product_qpos(self, index: int, qpos: np.ndarray, data: mujoco.MjData | None = None) -> None:
-        """Put product ``index`` at free-joint coordinates (14,), in the cell's data or in
+        """Put product ``index`` at free-joint coordinates (7 n_parts,), in the cell's data or in
         another ``data`` of the same model (rendering replays)."""
         self.pool.set_qpos(index, qpos, data)
 
     def parked_qpos(self, index: int) -> np.ndarray:
-        """Free-joint coordinates (14,) of product ``index`` in its parking spot."""
+        """Free-joint coordinates (7 n_parts,) of product ``index`` in its parking spot."""
         return self.pool.parked_qpos(index)
 
-    def human_qpos(self) -> np.ndarray:
-        """Free-joint coordinates (14,) of a product on the human station's work spot."""
-        housing = self.data.site_xpos[self._human_site].copy()
+    def assembled_qpos(self, base: np.ndarray) -> np.ndarray:
+        """Free-joint coordinates (7 n_parts,) of a finished product whose base part's centre is
+        at ``base`` (3,) [m], upright: every joined part at its seat."""
         unit = np.array([1.0, 0.0, 0.0, 0.0])
-        return np.concatenate([housing, unit, housing + _SEAT, unit])
+        offsets = {j.part: np.asarray(j.offset_m) for j in self.cell.product.joins}
+        return np.concatenate([np.concatenate([base + offsets[p] if p in offsets else base, unit])
+                               for p in self.cell.product.parts])
 
-    def product_pose(self, index: int) -> tuple[np.ndarray, np.ndarray]:
-        """World positions (3,), (3,) [m] of pool product ``index``'s housing and cap."""
+    def human_qpos(self) -> np.ndarray:
+        """Free-joint coordinates (7 n_parts,) of a product on the human station's work spot."""
+        return self.assembled_qpos(self.data.site_xpos[self._human_site].copy())
+
+    def product_pose(self, index: int) -> tuple[np.ndarray, ...]:
+        """World positions (3,) [m] of pool product ``index``'s parts, in part order."""
         return self.pool.positions(index)
 
     # -- success checks --------------------------------------------------------
     def is_joined(self, index: int) -> bool:
-        """The cap sits on the housing, seated within ``tolerances.joined_m``, and the
-        snap-fit is engaged."""
-        housing, cap = self.pool.positions(index)
-        rot = np.empty(9)
-        mujoco.mju_quat2Mat(rot, self.pool.housing_quat(index))
-        offset = rot.reshape(3, 3).T @ (cap - housing)
-        return self.pool.join_engaged(index) and float(np.linalg.norm(offset - _SEAT)) < self.tolerances.joined_m
-
-    def _upright(self, index: int) -> bool:
-        q = self.pool.housing_quat(index)
-        # z axis of the housing: cos of its tilt = 1 - 2 (qx^2 + qy^2)
-        return 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2) > self._cos_upright
-
-    def _housing_at(self, index: int, seat: np.ndarray, xy_tol: float) -> bool:
-        housing, _ = self.pool.positions(index)
-        return (
-            float(np.linalg.norm(housing[:2] - seat[:2])) < xy_tol
-            and abs(housing[2] - seat[2]) < self.tolerances.rest_z_m
-            and self._upright(index)
-        )
-
-    def _cap_in_cup(self, index: int) -> bool:
-        _, cap = self.pool.positions(index)
-        expected = self.data.site_xpos[self._tcp] - np.array([0.0, 0.0, CAP_HALF[1]])
-        return float(np.linalg.norm(cap - expected)) < self.tolerances.cap_in_cup_m
-
-    def _try_seat(self, index: int) -> bool:
-        """The snap-fit: engage the join weld if the physics has seated the cap."""
-        housing, cap = self.pool.positions(index)
-        offset = cap - housing
-        tol = self.tolerances
-        seated = float(np.linalg.norm(offset[:2])) < tol.seat_xy_m and abs(offset[2] - _SEAT[2]) < tol.seat_z_m
-        if seated:
-            self.pool.engage_join(index)
-        return seated
+        """Every joined part sits on its base, seated within ``tolerances.joined_m`` in the
+        base's frame, and its weld is engaged (a product without joins is always joined)."""
+        joins = self.cell.product.joins
+        for join in joins:
+            onto, part = self.pool.position(index, join.onto), self.pool.position(index, join.part)
+            rot = np.empty(9)
+            mujoco.mju_quat2Mat(rot, self.pool.quat(index, join.onto))
+            offset = rot.reshape(3, 3).T @ (part - onto)
+            if not (self.pool.engaged(index, join.name)
+                    and float(np.linalg.norm(offset - np.asarray(join.offset_m))) < self.tolerances.joined_m):
+                return False
+        return True
 
     # -- motion --------------------------------------------------------------
     def _execute(self, paths: list[JointPath], sf: float) -> None:
@@ -469,7 +471,7 @@ class PhysicsCell:
             q_ref, qd_ref = sample(path, duration(path, sf, p.v_max, p.a_max), p.control_dt)
             u = q_ref + self._feedforward * qd_ref
             ctrl[self._suction] = path.suction
-            self._move_name = path.name
+            self._move_name, self._move_role = path.name, path.role
             t_start = d.time
             mark_warnings()
             if self.operator is not None:
@@ -479,8 +481,9 @@ class PhysicsCell:
             if self._listened:
                 self._step_listened(u, path.suction)
             else:
+                arm = self._ctrl
                 for row in u:
-                    ctrl[:6] = row
+                    ctrl[arm] = row
                     mujoco.mj_step(m, d, nstep=substeps)
             self.physics_steps += len(u) * substeps
             self._check_stable(t_start)
@@ -520,7 +523,7 @@ class PhysicsCell:
         the separation to the operator and ramped at the stop deceleration, so the arm
         slows, stops and resumes along its path. With s = 1 throughout, the steps are
         those of the plain loop. The steps beyond the path's own are the seconds lost."""
-        m, d, substeps, hooks = self.model, self.data, self._substeps, self._hooks
+        d, substeps, hooks = self.data, self._substeps, self._hooks
         ctrl, ff, dt = d.ctrl, self._feedforward, self.params.control_dt
         acc, cfg = self._safety_acc, self.safety
         n = len(q_ref)
@@ -532,6 +535,7 @@ class PhysicsCell:
         stopped_since = None
         between = None
         check = self._check_rows
+        advance, advance_between, advance_rows = self._advance, self._advance_between, self._advance_rows
         # An upper bound on the tool's speed along the path, row by row (see _safety_target).
         fast = (np.abs(qd_ref) @ self._tcp_reach).tolist() if self._tcp_reach is not None else None
         while True:
@@ -542,11 +546,15 @@ class PhysicsCell:
                 # Unrestricted: the path's own rows up to the next check, as the plain loop steps them.
                 i = int(tau)
                 k_end = min(check - steps % check, n - i)
-                for k in range(k_end):
-                    ctrl[:6] = rows[i + k]
-                    mujoco.mj_step(m, d, nstep=substeps)
-                    for hook in after_step:
-                        hook(self)
+                if not after_step:
+                    k_end += self._idle_rows(i + k_end, n, check, fast)
+                if after_step:
+                    for k in range(k_end):
+                        advance(rows, i + k)
+                        for hook in after_step:
+                            hook(self)
+                else:
+                    advance_rows(rows, i, k_end)
                 steps += k_end
                 if i + k_end >= n:
                     break
@@ -560,15 +568,11 @@ class PhysicsCell:
             i = min(int(tau), n - 1)
             w = tau - i
             if s == 1.0 and w == 0.0:  # on the path's own clock: its own row
-                ctrl[:6] = rows[i]
+                advance(rows, i)
             else:
                 if between is None:  # the path's rows as floats, for the rows in between
                     between = (q_ref.tolist(), qd_ref.tolist(), ff.tolist())
-                j = min(i + 1, n - 1)
-                u, (q, qd, ffs) = 1.0 - w, between
-                ctrl[:6] = [(u * a + w * b) + (f * s) * (u * c + w * e)
-                            for a, b, c, e, f in zip(q[i], q[j], qd[i], qd[j], ffs)]
-            mujoco.mj_step(m, d, nstep=substeps)
+                advance_between(between, i, min(i + 1, n - 1), w, s)
             steps += 1
             for hook in after_step:
                 hook(self)
@@ -589,6 +593,34 @@ class PhysicsCell:
         self.physics_steps += steps * substeps
         for hook in hooks["after_move"]:
             hook(self, steps)
+
+    def _advance(self, rows: np.ndarray, i: int) -> None:
+        """One control step of :meth:`_step_safe` on the path's own row ``i`` of ``rows`` (servo targets)."""
+        self.data.ctrl[self._ctrl] = rows[i]
+        mujoco.mj_step(self.model, self.data, nstep=self._substeps)
+
+    def _idle_rows(self, i: int, n: int, check: int, fast: list | None) -> int:
+        """Rows from ``i`` (of ``n``) that :meth:`_step_safe` may step without a check of its own,
+        every check among them known idle beforehand (their effects booked here): none in the
+        physics, whose checks cost little beside its steps (:class:`twin.robot.replay.ReplayCell`
+        skips those)."""
+        return 0
+
+    def _advance_rows(self, rows: np.ndarray, i: int, k: int) -> None:
+        """``k`` control steps of :meth:`_step_safe` on the path's own rows ``i`` .. ``i + k - 1``."""
+        m, d, arm, substeps = self.model, self.data, self._ctrl, self._substeps
+        for row in rows[i:i + k]:
+            d.ctrl[arm] = row
+            mujoco.mj_step(m, d, nstep=substeps)
+
+    def _advance_between(self, between: tuple, i: int, j: int, w: float, s: float) -> None:
+        """One control step of :meth:`_step_safe` between the path's rows ``i`` and ``j`` (share
+        ``w`` of the way), the path's speed scaled by ``s``; ``between`` is the path's (q, qd,
+        feed-forward) as lists of floats."""
+        u, (q, qd, ffs) = 1.0 - w, between
+        self.data.ctrl[self._ctrl] = [(u * a + w * b) + (f * s) * (u * c + w * e)
+                                      for a, b, c, e, f in zip(q[i], q[j], qd[i], qd[j], ffs)]
+        mujoco.mj_step(self.model, self.data, nstep=self._substeps)
 
     def _path_speed(self, qd: np.ndarray) -> float:
         """The tool's speed [m/s] where the arm is, were it to follow its path unslowed at
@@ -772,8 +804,9 @@ class PhysicsCell:
         for hook in hooks["before_move"]:
             hook(self, rows, suction, substeps)
         after_step = hooks["after_step"]
+        arm = self._ctrl
         for row in rows:
-            ctrl[:6] = row
+            ctrl[arm] = row
             mujoco.mj_step(m, d, nstep=substeps)
             for hook in after_step:
                 hook(self)
@@ -784,15 +817,15 @@ class PhysicsCell:
         """Step until the arm is within tolerance of ``goal`` and at rest. A press
         holds the arm short of its goal on purpose, so it settles on rest alone."""
         m, d, p = self.model, self.data, self.params
-        d.ctrl[:6] = goal
+        d.ctrl[self._ctrl] = goal
         q_tol = np.inf if pressing else p.settle_q_tol
         substeps, limit = self._substeps, int(p.settle_timeout_s / p.control_dt)
-        self._move_name = _SETTLE
+        self._move_name, self._move_role = _SETTLE, ""
         hooks = self._hooks
         listened = self._listened
         if listened:
             for hook in hooks["before_move"]:
-                hook(self, np.broadcast_to(goal, (limit, 6)), float(d.ctrl[self._suction]), substeps)
+                hook(self, np.broadcast_to(goal, (limit, len(goal))), float(d.ctrl[self._suction]), substeps)
         after_step = hooks["after_step"]
         settled, chunks = False, 0
         t_start = d.time
@@ -826,6 +859,7 @@ class PhysicsCell:
                        acc.lost_s, acc.reduced_s, acc.stops,
                        acc.min_sep if acc.min_sep < float("inf") else None)
         self._operation_name = self._move_name = None
+        self._move_role = ""
         for hook in self._hooks["after_operation"]:
             hook(self, name, op.duration_s, fault)
         return op
@@ -838,122 +872,83 @@ class PhysicsCell:
         parts = self.meter.take_idle()
         return electrical_j(self.energy, parts), parts
 
-    def _operation(
-        self, name: str, paths: list[JointPath], sf: float, check, pressing: bool = False, judge=None
-    ) -> tuple[Operation, "_Fault | None"]:
-        """Run operation ``name``. ``check`` returns None or (defect class, reason) for a
-        product that is lost; ``judge`` returns the defect classes and a reason for a
-        product that arrived but is defective (the meters' verdict)."""
+    def _operation(self, plan: OperationPlan, sf: float, index: int, slot: int | None = None
+                   ) -> tuple[Operation, "_Fault | None"]:
+        """Run ``plan``'s moves (or its wait), settle, and apply its check (a lost product) and
+        judge (a defective one) from :mod:`twin.robot.operations`."""
+        op = plan.spec
         t0 = self.data.time
-        self._operation_name = name
-        self._execute(paths, sf)
+        self._operation_name = op.name
+        if op.is_wait:
+            self.wait(plan.wait_s)
+            return self._ended(op.name, t0), None
+        self._execute(list(plan.paths), sf)
         fault = None
-        if not self._settle(paths[-1].knots[-1], pressing):
-            fault = _Fault((SEAT if name == OP_JOIN else DROP,),
-                           f"{name}: the arm did not settle within {self.params.settle_timeout_s} s", False)
-        elif check is not None and (found := check()) is not None:
-            fault = _Fault((found[0],), f"{name}: {found[1]}", False)
-        elif judge is not None and (found := judge()) is not None:
-            fault = _Fault(found[0], f"{name}: {found[1]}", True)
-        return self._ended(name, t0, fault.text if fault else None), fault
-
-    def _judge_join(self):
-        monitor = self.monitor
-        if monitor is None or monitor.peak_press_n <= self.process.join_force_limit_n:
-            return None
-        return (JOIN_FORCE,), (f"the peak press force {monitor.peak_press_n:.1f} N is above the housing's "
-                               f"{self.process.join_force_limit_n:g} N limit; it cracked")
-
-    def _judge_glue(self):
-        monitor = self.monitor
-        if monitor is None:
-            return None
-        bead = monitor.bead
-        if bead is None:
-            return None
-        if not bead.defects:
-            return None
-        return bead.defects, (f"the glue bead is out of tolerance ({bead.width_ok_fraction:.0%} of its length "
-                              f"wide enough, {bead.offset_ok_fraction:.0%} on its path, "
-                              f"{self.process.bead_good_fraction:.0%} required)")
+        if not self._settle(plan.paths[-1].knots[-1], op.presses):
+            fault = _Fault((op.check.defect if op.check.kind == "seated" else DROP,),
+                           f"{op.name}: the arm did not settle within {self.params.settle_timeout_s} s", False)
+        elif op.check.kind != "none" and (why := CHECKS[op.check.kind](self, index, op.check, slot)) is not None:
+            fault = _Fault((op.check.defect,), f"{op.name}: {why}", False)
+        elif op.judge.kind != "none" and (found := JUDGES[op.judge.kind](self)) is not None:
+            fault = _Fault(found[0], f"{op.name}: {found[1]}", True)
+        return self._ended(op.name, t0, fault.text if fault else None), fault
 
     # -- cycles --------------------------------------------------------------
-    def _scrap(self, index: int, ops: list[Operation], sf: float, fault: "_Fault", after: str) -> CycleReport:
+    def _scrap(self, index: int, ops: list[Operation], sf: float, fault: "_Fault", state: tuple) -> CycleReport:
         """End the cycle of product ``index``: a lost product is released where it is and
-        the arm goes home (``recover``); a defective one is dropped into the reject bin
-        (``reject``), from the jig ``after`` the join or the cure plate after the glue."""
+        the arm goes home (``recover``); a defective one is dropped at the reject frame
+        (``reject``), leaving from where its operation ended (``state``, :meth:`Routine.plans`)."""
         t0 = self.data.time
         if fault.reject:
-            self._operation_name = OP_REJECT
-            self._execute(self.routine.reject(after), sf)
+            self._operation_name = REJECT
+            self._execute(self.routine.reject(state), sf)
         else:
-            self._operation_name = OP_RECOVER
+            self._operation_name = RECOVER
             self._execute(self.routine.recover(self.data.qpos[self._arm_q].copy()), sf)
         self._settle(self.routine.home_q)
-        ops.append(self._ended(OP_REJECT if fault.reject else OP_RECOVER, t0))
+        ops.append(self._ended(REJECT if fault.reject else RECOVER, t0))
         self.pool.park(index)
         self._current = None
         return CycleReport(sf, tuple(ops), delivered=False, scrapped=True, slot=None, fault=fault.text,
                            defects=fault.defects)
 
     def begin_cycle(self, speed_factor: float, rng: np.random.Generator) -> CycleReport | None:
-        """Run a cycle up to its place step (pick, join, glue, cure).
+        """Run a cycle up to its place step: every operation before the routine's last.
 
-        Returns a scrapped report if the product was lost on the way, else None:
-        the product waits at the cure station for :meth:`finish_cycle`.
+        Returns a scrapped report if the product was lost or rejected on the way, else None:
+        the product waits, held, for :meth:`finish_cycle`.
         """
         sf = check_speed_factor(speed_factor, self.params)
         if self._pending is not None:
             raise TwinError("a cycle is already waiting to place its product; call finish_cycle first")
-        index, pos, yaw = self._spawn(rng)
+        index, spawn = self._spawn(rng)
+        self.last_spawn = spawn
+        """The jittered parts' spawn poses of the last cycle begun (:meth:`_spawn`)."""
         self._current = index
-        r, s, tol = self.routine, self.routine.sites, self.tolerances
-        jig, cure = s[names.JIG_SITE], s[names.CURE_SITE]
-        steps = [
-            (OP_PICK_UPSTREAM, r.pick_upstream(pos, yaw),
-             lambda: None if self._housing_at(index, jig, tol.jig_xy_m) else (DROP, "the housing is not in the jig"),
-             None),
-            (OP_PICK_COMPONENT, r.pick_component(),
-             lambda: None if self._cap_in_cup(index) else (DROP, "the cap slipped off the cup"), None),
-            (OP_JOIN, r.join(),
-             lambda: None if self._try_seat(index) else (SEAT, "the cap did not seat on the housing"),
-             self._judge_join),
-            (OP_GLUE, r.glue(),
-             lambda: None if self._housing_at(index, cure, tol.cure_xy_m) and self.is_joined(index)
-             else (DROP, "the product did not arrive joined on the cure plate"), self._judge_glue),
-        ]
+        plans, states = self.routine.plans(spawn)
         ops: list[Operation] = []
-        for name, paths, check, judge in steps:
-            op, fault = self._operation(name, paths, sf, check, pressing=name == OP_JOIN, judge=judge)
+        for plan, state in zip(plans[:-1], states):
+            op, fault = self._operation(plan, sf, index)
             ops.append(op)
             if fault:
-                return self._scrap(index, ops, sf, fault, name)
-        t0 = self.data.time
-        self._operation_name = OP_CURE
-        self.wait(self.params.cure_s)
-        ops.append(self._ended(OP_CURE, t0))
-        self._pending = (index, ops, sf)
+                return self._scrap(index, ops, sf, fault, state)
+        self._pending = (index, ops, sf, spawn)
         return None
 
     def finish_cycle(self, slot: int) -> CycleReport:
         """Place the waiting product into buffer ``slot`` and return the whole cycle."""
         if self._pending is None:
             raise TwinError("no cycle is waiting to place; call begin_cycle first")
-        if slot in self._slots or not 0 <= slot < names.BUFFER_SLOTS:
-            raise TwinError(f"buffer slot {slot} is not a free slot (0-{names.BUFFER_SLOTS - 1})")
-        index, ops, sf = self._pending
+        slots = self.cell.buffer.slots
+        if slot in self._slots or not 0 <= slot < slots:
+            raise TwinError(f"buffer slot {slot} is not a free slot (0-{slots - 1})")
+        index, ops, sf, spawn = self._pending
         self._pending = None
-        seat = self._seats[slot]
-
-        def in_slot() -> tuple[str, str] | None:
-            if self._housing_at(index, seat, self.tolerances.slot_xy_m) and self.is_joined(index):
-                return None
-            return DROP, f"the product did not arrive joined in buffer slot {slot}"
-
-        op, fault = self._operation(OP_PLACE, self.routine.place(slot), sf, in_slot)
+        plans, states = self.routine.plans(spawn, slot)
+        op, fault = self._operation(plans[-1], sf, index, slot)
         ops.append(op)
         if fault:
-            return self._scrap(index, ops, sf, fault, OP_PLACE)
+            return self._scrap(index, ops, sf, fault, states[-1])
         self._slots[slot] = index
         self._current = None
         return CycleReport(sf, tuple(ops), delivered=True, scrapped=False, slot=slot)

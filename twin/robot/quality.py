@@ -10,18 +10,19 @@ Every defect has one of the classes of :data:`DEFECT_CLASSES`:
   where the width is below (1 - ``bead_width_tolerance``) w.
 * ``glue_offset``: the bead left its path. A point is out of tolerance where
   the part's lateral deviation from the bead path (the straight line between
-  the ``glue_start`` and ``glue_end`` sites, followed by the housing's centre)
+  the dispense step's two frames, followed by the base part's centre)
   exceeds ``bead_offset_tolerance_mm``: servo lag at speed, and the part
   creeping on the cup's pad.
-* ``join_force``: the peak contact force between cap and housing during the
-  press (the sum of the normal forces of their contacts, ``mj_contactForce``)
-  exceeded the housing's limit; it cracked.
-* ``seat``: the cap did not seat (the snap-fit check of the physics cell).
+* ``join_force``: the peak contact force between the pressed part and the one
+  it is pressed onto (the default cell: cap and housing) during the press (the
+  sum of the normal forces of their contacts, ``mj_contactForce``) exceeded the
+  part's limit; it cracked.
+* ``seat``: the pressed part did not seat (the operation's ``seated`` check).
 * ``drop``: the part slipped off the cup, fell, or did not arrive where it
   should (the physics cell's placement checks).
 
 The bead is judged from the simulated positions of the part during the
-``glue bead`` move, sampled every control step: its speed past the fixed
+dispense move (role ``dispense``, :data:`twin.motion.routine.DISPENSE`), sampled every control step: its speed past the fixed
 nozzle is the distance between samples over the step, its progress and
 lateral deviation come from the projection on the path; each sample stands
 for the path length it advanced. The bead is good when at least
@@ -41,19 +42,15 @@ import mujoco
 import numpy as np
 
 from twin.config import ProcessConfig
+from twin.motion.routine import DISPENSE, PRESS
 from twin.robot.listeners import StepListener
 
 __all__ = ["DEFECT_CLASSES", "GLUE_WIDTH", "GLUE_OFFSET", "JOIN_FORCE", "SEAT", "DROP", "BeadResult",
-           "judge_bead", "ProcessMonitor", "BEAD_MOVE", "PRESS_MOVES", "defect_mask", "defects_of_mask"]
+           "judge_bead", "ProcessMonitor", "defect_mask", "defects_of_mask"]
 
 GLUE_WIDTH, GLUE_OFFSET, JOIN_FORCE, SEAT, DROP = "glue_width", "glue_offset", "join_force", "seat", "drop"
 DEFECT_CLASSES = (GLUE_WIDTH, GLUE_OFFSET, JOIN_FORCE, SEAT, DROP)
 """Every defect class, in the order reports list them."""
-
-BEAD_MOVE = "glue bead"
-"""The move of the glue operation that lays the bead."""
-PRESS_MOVES = ("press cap", "hold press")
-"""The moves of the join operation during which cap and housing are pressed together."""
 
 
 def defect_mask(defects) -> int:
@@ -159,7 +156,7 @@ class ProcessMonitor(StepListener):
         model: the cell's model.
         data: the cell's data.
         process: the process window.
-        bead_start: the bead path's start (3,) [m], where the housing's centre should pass.
+        bead_start: the bead path's start (3,) [m], where the base part's centre should pass.
         bead_end: the bead path's end (3,) [m].
         control_dt: the period of a control step [s].
     """
@@ -172,7 +169,7 @@ class ProcessMonitor(StepListener):
         self._buf = np.empty((0, 3))
         self._force = np.zeros(6)
         self._mode = 0
-        self._housing_pos: np.ndarray | None = None
+        self._base_pos: np.ndarray | None = None
         self._pair = (-1, -1)
         self.reset()
 
@@ -182,12 +179,13 @@ class ProcessMonitor(StepListener):
         self.peak_press_n = 0.0
         self._n = 0
 
-    def watch(self, housing_qposadr: int, housing_geom: int, cap_geom: int) -> None:
-        """Measure the product whose housing free joint starts at ``housing_qposadr``
-        and whose housing and cap are the geoms ``housing_geom``, ``cap_geom``."""
+    def watch(self, base_qposadr: int, onto_geom: int, pressed_geom: int) -> None:
+        """Measure the product whose base part's free joint starts at ``base_qposadr``: its bead
+        along the base part's path, and the press between the geoms ``onto_geom`` and
+        ``pressed_geom`` (-1, -1: the routine presses nothing)."""
         self.reset()
-        self._housing_pos = self.data.qpos[housing_qposadr:housing_qposadr + 3]
-        self._pair = (int(housing_geom), int(cap_geom))
+        self._base_pos = self.data.qpos[base_qposadr:base_qposadr + 3]
+        self._pair = (int(onto_geom), int(pressed_geom))
 
     def judge_bead(self, positions: np.ndarray) -> BeadResult:
         """:func:`judge_bead` along this cell's bead path."""
@@ -195,15 +193,15 @@ class ProcessMonitor(StepListener):
 
     # -- hooks -------------------------------------------------------------
     def before_move(self, cell, ctrl_rows, suction, substeps) -> None:
-        move = cell.move
+        role = cell.move_role
         self._n = 0
-        if move == BEAD_MOVE and self._housing_pos is not None:
+        if role == DISPENSE and self._base_pos is not None:
             self._mode = 1
             if len(self._buf) < len(ctrl_rows) + 1:
                 self._buf = np.empty((len(ctrl_rows) + 1, 3))
-            self._buf[0] = self._housing_pos
+            self._buf[0] = self._base_pos
             self._n = 1
-        elif move in PRESS_MOVES and self._housing_pos is not None:
+        elif role == PRESS and self._base_pos is not None:
             self._mode = 2
         else:
             self._mode = 0
@@ -215,7 +213,7 @@ class ProcessMonitor(StepListener):
         if mode == 1:
             if self._n == len(self._buf):  # slowed by the safety function: more steps than rows
                 self._buf = np.concatenate([self._buf, np.empty_like(self._buf)])
-            self._buf[self._n] = self._housing_pos
+            self._buf[self._n] = self._base_pos
             self._n += 1
             return
         force = self.press_force()
@@ -228,7 +226,8 @@ class ProcessMonitor(StepListener):
         self._mode = 0
 
     def press_force(self) -> float:
-        """Sum of the normal forces of the contacts between the watched cap and housing now [N]."""
+        """Sum of the normal forces of the contacts between the watched pressed part and the one
+        it is pressed onto now [N]."""
         d = self.data
         ncon = d.ncon
         if not ncon:

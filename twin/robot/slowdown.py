@@ -66,12 +66,12 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.cell.compose import CELL_XML
-from twin.config import HumanMotion, TwinConfig
+from twin.cell.spec import CellSpec
+from twin.config import HumanMotion, TwinConfig, config_cell
 from twin.errors import TwinError
 
 __all__ = ["SlowdownTable", "COLUMNS", "NO_EFFECT", "SPEEDS", "CYCLE_TIMES", "PAIRS", "PRE_SLOTS", "PRE_OFFSETS",
-           "PLACE_OFFSETS"]
+           "PLACE_OFFSETS", "METHODS", "pairs_for", "pre_slots_for"]
 
 SPEEDS = (0.5, 0.75, 0.9, 1.0, 1.1, 1.2, 1.25, 1.5)
 """Speed factors of the sweep: the controllers' grid (0.5 .. 1.5 by 0.25) and 0.9, 1.1, 1.2,
@@ -86,14 +86,27 @@ PAIRS = ((0, 1), (2, 0), (1, 0), (1, 2), (3, 2), (0, 3), (2, 1), (1, 3), (3, 0),
 """The place's sweeps: (the slot the arm places into, the slot a take is from), the pairs of
 the buffer's front row that a paced line meets, most often first (they held 94% of the takes
 near a place, same-slot takes aside, over 60 calibrated days of static and feedback control).
-Other pairs are looked up as the nearest of these (:meth:`SlowdownTable.pair_of`)."""
+Other pairs are looked up as the nearest of these (:meth:`SlowdownTable.pair_of`). A cell whose
+rows are narrower sweeps those of its front row (:func:`pairs_for`)."""
 PRE_SLOTS = (0, 1, 2, 3)
 """The slots the operator's take is swept from during the pre-place work (each its own rows).
 The reach into a slot meets the arm's pick, join and glue moves differently: over an hour of
 feedback physics (SF 1.2, 44 s operator cycles), takes from slot 2 cost the work before the
 place 0.64 s on average and those from slot 0 0.50 s; fresh runs with each take's own slot
 summed to 108.9 s against the line's 110.0 s, with slot 0 for every take to 94.7 s (a
-table swept for slot 0 alone: 92.4 s)."""
+table swept for slot 0 alone: 92.4 s). A narrower row sweeps its own (:func:`pre_slots_for`)."""
+
+
+def pairs_for(columns: int) -> tuple[tuple[int, int], ...]:
+    """The :data:`PAIRS` a cell with ``columns`` slots a row sweeps: those of its front row
+    (all twelve from four columns on)."""
+    found = tuple(p for p in PAIRS if max(p) < columns)
+    return found or ((0, 0),)
+
+
+def pre_slots_for(columns: int) -> tuple[int, ...]:
+    """The :data:`PRE_SLOTS` a cell with ``columns`` slots a row sweeps."""
+    return tuple(k for k in PRE_SLOTS if k < columns)
 PRE_OFFSETS = tuple(float(x) for x in np.concatenate([np.arange(-12.0, -8.0, 2.0), np.arange(-8.0, 24.0, 0.25),
                                                         np.arange(24.0, 46.0, 2.0)]))
 """Take offsets from the start of the pre-place work [s]: 0.25 s apart from 8 s before it to
@@ -113,6 +126,11 @@ AT_WORK_OFFSET = -20.0
 """A take this long before the place [s] (in :data:`PLACE_OFFSETS`): its operator is at
 work during the place, 20 s into a cycle whose work runs from 16% to 84% of 40-60 s."""
 _FORMAT = 7
+_REPLAY_FORMAT = 1
+METHODS = ("physics", "replay")
+"""How the slowdown is swept: every row in the full physics, or the arm's paths replayed
+kinematically beside the operator (:mod:`twin.robot.replay`)."""
+METHOD_WORDS = {"physics": "the full physics", "replay": "kinematic replay of the arm's paths"}
 COLUMNS = ("lost_s", "stops", "min_separation_m", "operator_wait_s")
 """Per row: seconds the arm lost, protective stops, smallest separation [m] (inf where never
 measured) and seconds the operator lost giving way to the arm."""
@@ -127,11 +145,21 @@ def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
     from twin.robot.backends import motion_params
     from twin.robot.physics import PhysicsCell
 
-    mjcf, cfg_dict, i_sf, i_ct = args
+    spec, mjcf, cfg_dict, i_sf, i_ct, method = args
     cfg = config_from_dict(cfg_dict)
-    cell = PhysicsCell(mjcf, motion_params(cfg), energy=cfg.energy, process=cfg.process, safety=cfg.safety,
-                       human_motion=cfg.human.motion)
+    params = motion_params(cfg, spec)
+    columns = spec.buffer.columns
     sf, ct = SPEEDS[i_sf], CYCLE_TIMES[i_ct]
+    if method == "replay":
+        from twin.robot.replay import ReplayCell, settle_times
+
+        alone = PhysicsCell(mjcf, params, energy=cfg.energy, process=cfg.process, cell=spec)
+        settle = settle_times(alone, sf, tuple(sorted({arm for arm, _ in pairs_for(columns)})))
+        cell = ReplayCell(mjcf, params, energy=cfg.energy, process=cfg.process, safety=cfg.safety,
+                          human_motion=cfg.human.motion, cell=spec, settle_s=settle)
+    else:
+        cell = PhysicsCell(mjcf, params, energy=cfg.energy, process=cfg.process, safety=cfg.safety,
+                           human_motion=cfg.human.motion, cell=spec)
     index = cell.pool.size - 1
     reach_s = cfg.human.motion.reach_share * ct
 
@@ -141,7 +169,7 @@ def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
                 min(seps) if seps else np.inf, _waited(cell))
 
     pre = []
-    for hand in PRE_SLOTS:
+    for hand in pre_slots_for(columns):
         rows = []
         for delta in PRE_OFFSETS:
             cell.reset()
@@ -153,7 +181,7 @@ def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
     # same rows to the bit; the model is shared, the data copied whole).
     cell.reset()
     if cell.begin_cycle(sf, np.random.default_rng(0)) is not None:  # scrapped before the place: nothing to slow
-        return i_sf, i_ct, pre, [[NO_EFFECT] * len(PLACE_OFFSETS) for _ in PAIRS]
+        return i_sf, i_ct, pre, [[NO_EFFECT] * len(PLACE_OFFSETS) for _ in pairs_for(columns)]
 
     def place_row(arm: int, hand: int, delta: float) -> tuple[float, float, float, float]:
         row = copy.deepcopy(cell, {id(cell.model): cell.model})
@@ -162,7 +190,7 @@ def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
 
     own_slot: dict[tuple[int, float], tuple] = {}  # a reach done before the place: into the arm's own slot
     place = []
-    for arm, hand in PAIRS:
+    for arm, hand in pairs_for(columns):
         rows = []
         for delta in PLACE_OFFSETS:
             if delta <= -reach_s:
@@ -176,15 +204,15 @@ def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
 
 
 @functools.lru_cache(maxsize=None)
-def _pair_index(arm: int, hand: int) -> int:
+def _pair_index(pairs: tuple, arm: int, hand: int) -> int:
     step = hand - arm
-    return min(range(len(PAIRS)), key=lambda k: (abs((PAIRS[k][1] - PAIRS[k][0]) - step),
-                                                 abs(PAIRS[k][0] - arm), -(PAIRS[k][1] - PAIRS[k][0])))
+    return min(range(len(pairs)), key=lambda k: (abs((pairs[k][1] - pairs[k][0]) - step),
+                                                 abs(pairs[k][0] - arm), -(pairs[k][1] - pairs[k][0])))
 
 
 @functools.lru_cache(maxsize=None)
-def _pre_index(column: int) -> int:
-    return min(range(len(PRE_SLOTS)), key=lambda k: (abs(PRE_SLOTS[k] - column), PRE_SLOTS[k]))
+def _pre_index(slots: tuple, column: int) -> int:
+    return min(range(len(slots)), key=lambda k: (abs(slots[k] - column), slots[k]))
 
 
 def _weights(axis: list, x: float) -> tuple[int, float]:
@@ -205,14 +233,18 @@ class SlowdownTable:
     Arrays: ``pre`` (n_pre_slots, n_speeds, n_cts, n_pre_offsets, 4) and ``place`` (n_pairs,
     n_speeds, n_cts, n_place_offsets, 4): per row the :data:`COLUMNS`: the seconds the arm lost, the
     protective stops, the smallest separation [m] (inf where it was never measured) and
-    the seconds the operator lost giving way to the arm.
+    the seconds the operator lost giving way to the arm. ``columns`` is the cell's slots a
+    row: it sets the swept slots and pairs (:func:`pre_slots_for`, :func:`pairs_for`).
     """
 
-    def __init__(self, pre: np.ndarray, place: np.ndarray, key: str, motion: HumanMotion) -> None:
+    def __init__(self, pre: np.ndarray, place: np.ndarray, key: str, motion: HumanMotion, columns: int = 5) -> None:
         self.pre = np.asarray(pre, float)
         self.place = np.asarray(place, float)
+        self.columns = int(columns)
+        self.pairs, self.pre_slots = pairs_for(self.columns), pre_slots_for(self.columns)
         shape = (len(SPEEDS), len(CYCLE_TIMES))
-        if self.pre.shape != (len(PRE_SLOTS),) + shape + (len(PRE_OFFSETS), 4) or self.place.shape != (len(PAIRS),) + shape + (len(PLACE_OFFSETS), 4):
+        if (self.pre.shape != (len(self.pre_slots),) + shape + (len(PRE_OFFSETS), 4)
+                or self.place.shape != (len(self.pairs),) + shape + (len(PLACE_OFFSETS), 4)):
             raise KeyError("the slowdown table's arrays have the wrong shape")
         self.key = key
         self.reach_share = float(motion.reach_share)
@@ -280,11 +312,10 @@ class SlowdownTable:
         correlation of 0.72 over 23 offsets; read in phase, 1.00."""
         return self._interp(self._pre_l[self.pre_slot_of(slot)], self._pre_xl, sf, ct, delta, self.reach_share)
 
-    @staticmethod
-    def pre_slot_of(slot: int, columns: int = 5) -> int:
-        """The index in :data:`PRE_SLOTS` for a take from buffer ``slot`` during the pre-place
-        work: the swept slot of its column (``columns`` slots a row), or the nearest column's."""
-        return _pre_index(slot % columns)
+    def pre_slot_of(self, slot: int) -> int:
+        """The index in :attr:`pre_slots` for a take from buffer ``slot`` during the pre-place
+        work: the swept slot of its column, or the nearest column's."""
+        return _pre_index(self.pre_slots, slot % self.columns)
 
     def place_effect(self, sf: float, ct: float, delta: float, pair: int = 0, middle_s: float | None = None) -> tuple:
         """The :data:`COLUMNS` of the place for a take ``delta`` [s] after it began, arm and
@@ -323,49 +354,74 @@ class SlowdownTable:
             found = self._baselines[key] = self._interp(self._place_l[pair], self._place_xl, sf, ct, offset)
         return found
 
-    @staticmethod
-    def pair_of(arm_slot: int, hand_slot: int, columns: int = 5) -> int:
-        """The index in :data:`PAIRS` for a place into ``arm_slot`` and a take from
-        ``hand_slot``, by their columns (``columns`` slots a row): the pair itself, else the
-        nearest one, the hand as far and on the same side of the arm first, then the arm's
-        column nearest."""
-        return _pair_index(arm_slot % columns, hand_slot % columns)
+    def pair_of(self, arm_slot: int, hand_slot: int) -> int:
+        """The index in :attr:`pairs` for a place into ``arm_slot`` and a take from
+        ``hand_slot``, by their columns: the pair itself, else the nearest one, the hand as far
+        and on the same side of the arm first, then the arm's column nearest."""
+        return _pair_index(self.pairs, arm_slot % self.columns, hand_slot % self.columns)
 
     # -- storage -----------------------------------------------------------------
     @staticmethod
-    def key_for(cfg: TwinConfig, mjcf: Path = CELL_XML) -> str:
-        """Hash of the cycle table's key (physics, motion, drive, process), the safety
-        parameters, the operator's phase shares and the sweep."""
+    def key_for(cfg: TwinConfig, mjcf: Path | None = None, cell: CellSpec | None = None,
+                method: str = "physics") -> str:
+        """Hash of the cycle table's key (physics, cell, motion, drive, process), the safety
+        parameters, the operator's phase shares, the sweep and its method (:data:`METHODS`)."""
         from twin.robot.backends import motion_params
         from twin.robot.table import CycleTable
 
+        if method not in METHODS:
+            raise TwinError(f"unknown sweep method {method!r}; use one of {', '.join(METHODS)}")
+        cell = cell or config_cell(cfg)
         h = hashlib.sha256()
-        h.update(CycleTable.key_for(mjcf, motion_params(cfg), cfg.energy, cfg.process).encode())
+        h.update(CycleTable.key_for(cell, motion_params(cfg, cell), cfg.energy, cfg.process, mjcf).encode())
         h.update(repr((dataclasses.astuple(cfg.safety), dataclasses.astuple(cfg.human.motion), SPEEDS,
-                       CYCLE_TIMES, PAIRS, PRE_SLOTS, PRE_OFFSETS, PLACE_OFFSETS, _FORMAT)).encode())
+                       CYCLE_TIMES, pairs_for(cell.buffer.columns), pre_slots_for(cell.buffer.columns),
+                       PRE_OFFSETS, PLACE_OFFSETS, _FORMAT)).encode())
+        if method != "physics":
+            h.update(f"{method}:{_REPLAY_FORMAT}".encode())
         return h.hexdigest()[:16]
 
     @classmethod
-    def load_or_build(cls, cfg: TwinConfig, mjcf: Path = CELL_XML, directory: Path | None = None,
-                      progress=None) -> "SlowdownTable":
-        """The table for this config, from disk (committed, or the user's cache) or swept anew."""
-        from twin.robot.table import TABLE_DIR, calibration_path
+    def path_for(cls, key: str, directory: Path | None = None) -> Path:
+        """Where the table ``key`` lies (committed, the user's cache, or ``directory``)."""
+        from twin.robot.table import calibration_path
 
-        key = cls.key_for(cfg, mjcf)
-        path = calibration_path(f"safety_slowdown-{key}.npz", directory)
+        return calibration_path(f"safety_slowdown-{key}.npz", directory)
+
+    @classmethod
+    def load_or_build(cls, cfg: TwinConfig, mjcf: Path | None = None, directory: Path | None = None,
+                      progress=None, cell: CellSpec | None = None, method: str | None = None) -> "SlowdownTable":
+        """The table for this config, from disk (committed, or the user's cache) or swept anew;
+        ``progress`` is a callable given a one-line message (its size and ETA) before a sweep.
+
+        ``method`` None takes the physics' table where one is on disk, else the kinematic
+        replay's, swept if need be (:mod:`twin.robot.replay`: minutes, not the physics' hour);
+        ``physics`` or ``replay`` asks for that one."""
+        from twin.robot.table import TABLE_DIR
+
+        cell = cell or config_cell(cfg)
+        if method is None:
+            physics = cls.path_for(cls.key_for(cfg, mjcf, cell, "physics"), directory)
+            method = "physics" if physics.is_file() else "replay"
+        key = cls.key_for(cfg, mjcf, cell, method)
+        path = cls.path_for(key, directory)
+        columns = cell.buffer.columns
         if path.is_file():
             try:
                 with np.load(path) as z:
-                    return cls(z["pre"], z["place"], key, cfg.human.motion)
+                    return cls(z["pre"], z["place"], key, cfg.human.motion, columns)
             except (OSError, ValueError, KeyError):
                 if path.parent == TABLE_DIR:
                     raise TwinError(f"the committed slowdown table {path} is damaged; restore it with "
                                     f"`git checkout -- {path}`") from None
         if progress:
-            progress(f"sweeping the physics for the safety slowdown ({len(SPEEDS)} speeds x {len(CYCLE_TIMES)} "
-                     f"operator cycle times x {len(PRE_SLOTS) * len(PRE_OFFSETS) + len(PAIRS) * len(PLACE_OFFSETS)} offsets "
-                     f"and slots, about 50-60 min on two cores; written to {path})")
-        table = cls.build(cfg, mjcf, progress=progress is not None)
+            from twin.robot.sweeps import slowdown_sweep_eta
+
+            rows = len(pre_slots_for(columns)) * len(PRE_OFFSETS) + len(pairs_for(columns)) * len(PLACE_OFFSETS)
+            progress(f"sweeping the cell {cell.name}'s safety slowdown by {METHOD_WORDS[method]} ({len(SPEEDS)} "
+                     f"speeds x {len(CYCLE_TIMES)} operator cycle times x {rows} offsets and slots, "
+                     f"{slowdown_sweep_eta(cfg, cell, method)}; written to {path})")
+        table = cls.build(cfg, mjcf, progress=progress is not None, cell=cell, method=method)
         from twin.io import write_bytes_atomic
 
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -373,20 +429,27 @@ class SlowdownTable:
         return table
 
     @classmethod
-    def build(cls, cfg: TwinConfig, mjcf: Path = CELL_XML, workers: int | None = None,
-              progress: bool = False) -> "SlowdownTable":
-        """Sweep the physics, one job per (SF, operator cycle time) on Ray (:func:`twin.parallel.map_jobs`)."""
+    def build(cls, cfg: TwinConfig, mjcf: Path | None = None, workers: int | None = None,
+              progress: bool = False, cell: CellSpec | None = None, method: str = "physics") -> "SlowdownTable":
+        """Sweep the physics (or replay it kinematically, ``method = "replay"``), one job per (SF,
+        operator cycle time) on Ray (:func:`twin.parallel.map_jobs`), a bar with its ETA on a terminal."""
         from twin.config import config_to_dict
         from twin.parallel import map_jobs
         from twin.progress import bar
 
         if cfg.safety.mode == "off":
             raise TwinError("the safety slowdown is swept for a safety mode; [safety] mode is off")
-        jobs = [(str(mjcf), config_to_dict(cfg), i, j) for i in range(len(SPEEDS)) for j in range(len(CYCLE_TIMES))]
-        pre = np.zeros((len(PRE_SLOTS), len(SPEEDS), len(CYCLE_TIMES), len(PRE_OFFSETS), len(COLUMNS)))
-        place = np.zeros((len(PAIRS), len(SPEEDS), len(CYCLE_TIMES), len(PLACE_OFFSETS), len(COLUMNS)))
-        with bar(len(jobs), "slowdown sweep", unit="run", progress=progress) as b:
+        if method not in METHODS:
+            raise TwinError(f"unknown sweep method {method!r}; use one of {', '.join(METHODS)}")
+        cell = cell or config_cell(cfg)
+        columns = cell.buffer.columns
+        n_pre, n_pairs = len(pre_slots_for(columns)), len(pairs_for(columns))
+        jobs = [(cell, None if mjcf is None else str(mjcf), config_to_dict(cfg), i, j, method)
+                for i in range(len(SPEEDS)) for j in range(len(CYCLE_TIMES))]
+        pre = np.zeros((n_pre, len(SPEEDS), len(CYCLE_TIMES), len(PRE_OFFSETS), len(COLUMNS)))
+        place = np.zeros((n_pairs, len(SPEEDS), len(CYCLE_TIMES), len(PLACE_OFFSETS), len(COLUMNS)))
+        with bar(len(jobs), f"slowdown sweep ({method})", unit="run", progress=progress) as b:
             for i, j, p_pre, p_place in map_jobs(_sweep_one, jobs, workers):
                 pre[:, i, j], place[:, i, j] = p_pre, p_place
                 b.update(1)
-        return cls(pre, place, cls.key_for(cfg, mjcf), cfg.human.motion)
+        return cls(pre, place, cls.key_for(cfg, mjcf, cell, method), cfg.human.motion, columns)

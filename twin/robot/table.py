@@ -1,15 +1,18 @@
 """The calibrated cycle table: the physics backend swept over speed factors and seeds.
 
-For each speed factor of a grid and each seed (which jitters the housing on
-the infeed and picks the buffer slot), one cycle is run in MuJoCo and one row
-is stored, everything the physics measured of that cycle together: the
-working time before the place step (pick, join, glue; the cure is added from
-the config when sampling, so changing it needs no rebuild), the place step,
-whether the product was scrapped and its defect classes, and the energy the
-physics measured of each phase (:class:`~twin.robot.energy.EnergyParts`: the
-drives' bus energy, the time with suction on, the time the dispenser ran),
-and the holding power of the drives at the cure plate, where the cure and a
-blocked robot wait.
+For each speed factor of a grid and each seed (which jitters the cell's jittered
+part on its spawn frame and picks the buffer slot), one cycle is run in MuJoCo
+and one row is stored, everything the physics measured of that cycle together:
+the working time of the operations before the place (the cell's routine but its
+last operation; the default cell: pick, join, glue), without its wait operations
+(the cure, a machine's cycle: added from the config when sampling, so changing
+one needs no rebuild), the place, whether the cycle reached the place and how
+many waits it ran, whether the product was scrapped and its defect classes, and
+the energy the physics measured of each phase
+(:class:`~twin.robot.energy.EnergyParts`: the drives' bus energy, the time with
+suction on, the time the dispenser ran), and the holding power of the drives at
+the routine's last wait (the default cell: the cure plate), where the waits and
+a blocked robot hold.
 
 Sampling a cycle at speed factor SF draws one seed's row and interpolates it
 linearly in 1/SF between the two neighbouring grid points (motion time is
@@ -22,10 +25,10 @@ sampling (:func:`twin.robot.energy.electrical_j`), so `twin calibrate` can
 refit them without a new sweep.
 
 The table is stored as ``robot_cycles-<key>.npz``, where the key hashes the
-cell MJCF, the motion parameters, the drive model, the process window and
-the sweep. The default cell's table is
-committed in ``assets/calibration/``; any other key is swept automatically
-(about a minute on two cores) and written atomically to the user's cache
+cell's compiled physics, its cell file (the waits' seconds aside), the motion
+parameters, the drive model, the process window and the sweep. The shipped
+cells' tables are committed in ``assets/calibration/``; any other key is swept
+automatically (about a minute on two cores) and written atomically to the user's cache
 (``$TWIN_CACHE_DIR``, else ``$XDG_CACHE_HOME/twin``, else ``~/.cache/twin``),
 never into the source tree.
 """
@@ -40,54 +43,56 @@ from typing import NamedTuple
 
 import numpy as np
 
-from twin.cell.compose import ASSETS, CELL_XML
+from twin.cell.compose import ASSETS
+from twin.cell.spec import CellSpec
 from twin.config import EnergyConfig, ProcessConfig
 from twin.errors import TwinError
-from twin.motion.routine import (
-    CELL_SF_MAX,
-    CELL_SF_MIN,
-    OP_CURE,
-    OP_PLACE,
-    OP_RECOVER,
-    OP_REJECT,
-    MotionParams,
-)
-from twin.robot.energy import EnergyParts
+from twin.motion.params import MotionParams
+from twin.motion.routine import RECOVER, REJECT
+from twin.robot.energy import EnergyParts, resolved_energy
 from twin.robot.quality import defect_mask, defects_of_mask
 
-__all__ = ["CycleTable", "CycleSample", "calibration_path", "TABLE_DIR", "SPEED_GRID", "SPEED_STEP", "SEEDS", "COLUMNS"]
+__all__ = ["CycleTable", "CycleSample", "calibration_path", "speed_grid", "TABLE_DIR", "SPEED_STEP", "SEEDS",
+           "COLUMNS"]
 
 TABLE_DIR = ASSETS.parent / "calibration"
 SPEED_STEP = 0.1
 """Step of the sweep's speed factors."""
-SPEED_GRID = tuple(float(x) for x in np.round(np.arange(CELL_SF_MIN, CELL_SF_MAX + 1e-4, SPEED_STEP), 3))
-"""Speed factors of the sweep: the cell's physical range (``MotionParams.cell_sf_min``
-.. ``cell_sf_max``, 0.5 .. 3.0) in steps of :data:`SPEED_STEP`, both ends included."""
 SEEDS = 8
-"""Cycles per speed factor; seed k also places into buffer slot k % 10."""
-_FORMAT = 2
+"""Cycles per speed factor; seed k also places into buffer slot k % the cell's slots."""
+_FORMAT = 3
 
-COLUMNS = ("pre_s", "place_s", "scrapped", "cured", "defects", "pre_drive_j", "pre_vacuum_s", "pre_dispense_s",
-           "place_drive_j", "place_vacuum_s", "place_dispense_s", "hold_w")
-"""The table's arrays, each (n_speeds, n_seeds): the phases' durations [s]; scrapped
-and cured (0/1); the defect classes as a bit mask (:func:`twin.robot.quality.defect_mask`);
-each phase's energy parts (drives' bus energy [J], suction-on and dispensing time [s]);
-the drives' holding power at the cure plate [W]."""
-_END_OPS = (OP_RECOVER, OP_REJECT)
+COLUMNS = ("pre_s", "place_s", "scrapped", "reached_place", "waits_run", "defects", "pre_drive_j", "pre_vacuum_s",
+           "pre_dispense_s", "place_drive_j", "place_vacuum_s", "place_dispense_s", "hold_w")
+"""The table's arrays, each (n_speeds, n_seeds): the phases' durations [s] (waits left out);
+scrapped and reached the place (0/1); the wait operations run (0 .. the routine's waits);
+the defect classes as a bit mask (:func:`twin.robot.quality.defect_mask`); each phase's
+energy parts (drives' bus energy [J], suction-on and dispensing time [s]); the drives'
+holding power at the routine's last wait [W]."""
+_END_OPS = (RECOVER, REJECT)
+_ENERGY_COLUMNS = COLUMNS[6:12]
+
+
+def speed_grid(params: MotionParams) -> tuple[float, ...]:
+    """Speed factors of the sweep: the cell's physical range (``params.cell_sf_min`` ..
+    ``cell_sf_max``; 0.5 .. 3.0 for the shipped cells) in steps of :data:`SPEED_STEP`, both
+    ends included."""
+    return tuple(float(x) for x in np.round(np.arange(params.cell_sf_min, params.cell_sf_max + 1e-4, SPEED_STEP), 3))
 
 
 class CycleSample(NamedTuple):
     """One cycle drawn from the table: one swept row, interpolated in 1/SF.
 
     ``pre_s`` and ``pre_energy`` are the working time and energy parts before the
-    place step without the cure; ``place_s`` / ``place_energy`` the place step
-    (0 / empty when scrapped before it); ``hold_w`` the drives' holding power at
-    the cure plate [W]."""
+    place without the waits (``waits_run`` of them ran); ``place_s`` / ``place_energy``
+    the place (0 / empty when scrapped before it, ``reached_place`` false); ``hold_w``
+    the drives' holding power at the routine's last wait [W]."""
 
     pre_s: float
     place_s: float
     scrapped: bool
-    cured: bool
+    reached_place: bool
+    waits_run: int
     defects: tuple[str, ...]
     pre_energy: EnergyParts
     place_energy: EnergyParts
@@ -101,39 +106,46 @@ def _parts(ops) -> EnergyParts:
     return total
 
 
-def _sweep_chunk(args: tuple[str, dict, dict, dict, list[float], int]) -> list[tuple[float, list]]:
+def cycle_row(cell, report) -> tuple[float, ...]:
+    """One table row (:data:`COLUMNS`) of the physics cycle ``report`` of ``cell`` (a
+    :class:`twin.robot.physics.PhysicsCell`): its operations split into the phase before the
+    place and the place, the recover or reject with the phase it ended."""
+    routine = cell.cell
+    waits = {op.name for op in routine.operation if op.is_wait}
+    place_name = routine.place.name
+    ops = report.operations
+    names = [op.name for op in ops]
+    pre_ops = [op for op in ops if op.name not in (place_name, *waits, *_END_OPS)]
+    end_ops = [op for op in ops if op.name in _END_OPS]
+    place_ops = [op for op in ops if op.name == place_name]
+    reached = len([n for n in names if n not in _END_OPS]) > len(routine.before_place)
+    waits_run = sum(1 for n in names if n in waits)
+    if not reached:
+        pre_ops += end_ops
+    else:
+        place_ops += end_ops
+    pre, place = _parts(pre_ops), _parts(place_ops)
+    hold = cell.meter.last_hold_w if waits_run else float("nan")
+    return (pre.duration_s, place.duration_s, float(report.scrapped), float(reached), float(waits_run),
+            float(defect_mask(report.defects)), pre.drive_j, pre.vacuum_s, pre.dispense_s,
+            place.drive_j, place.vacuum_s, place.dispense_s, hold)
+
+
+def _sweep_chunk(args: tuple) -> list[tuple[float, list]]:
     from twin.robot.physics import PhysicsCell
 
-    mjcf, params, energy, process, speeds, seeds = args
-    cell = PhysicsCell(mjcf, MotionParams(**params), energy=EnergyConfig(**_tuples(energy)),
-                       process=ProcessConfig(**process))
+    spec, mjcf, params, energy, process, speeds, seeds = args
+    cell = PhysicsCell(mjcf, params, energy=energy, process=process, cell=spec)
+    slots = spec.buffer.slots
     out = []
     for sf in speeds:
         rows = []
         for seed in range(seeds):
             cell.reset()
-            report = cell.run_cycle(sf, np.random.default_rng(seed), seed % 10)
-            ops = report.operations
-            names = [op.name for op in ops]
-            pre_ops = [op for op in ops if op.name not in (OP_CURE, OP_PLACE, *_END_OPS)]
-            end_ops = [op for op in ops if op.name in _END_OPS]
-            place_ops = [op for op in ops if op.name == OP_PLACE]
-            cured = OP_CURE in names
-            if not cured:
-                pre_ops += end_ops
-            else:
-                place_ops += end_ops
-            pre, place = _parts(pre_ops), _parts(place_ops)
-            hold = cell.meter.last_hold_w if cured else float("nan")
-            rows.append((pre.duration_s, place.duration_s, float(report.scrapped), float(cured),
-                         float(defect_mask(report.defects)), pre.drive_j, pre.vacuum_s, pre.dispense_s,
-                         place.drive_j, place.vacuum_s, place.dispense_s, hold))
+            report = cell.run_cycle(sf, np.random.default_rng(seed), seed % slots)
+            rows.append(cycle_row(cell, report))
         out.append((sf, rows))
     return out
-
-
-def _tuples(d: dict) -> dict:
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
 
 
 _PHYSICS_FIELDS = (
@@ -192,17 +204,19 @@ class CycleTable:
             raise KeyError(f"the cycle table lacks {', '.join(missing)}")
         self.columns = {c: np.asarray(columns[c], float) for c in COLUMNS}
         self.pre_s, self.place_s = self.columns["pre_s"], self.columns["place_s"]
-        self.scrapped, self.cured = self.columns["scrapped"], self.columns["cured"]
+        self.scrapped, self.reached_place = self.columns["scrapped"], self.columns["reached_place"]
+        self.waits_run = self.columns["waits_run"].astype(int)
         self.defects = self.columns["defects"].astype(int)
         self.key = key
         # Plain Python lists: sampling is on the hot path of the calibrated line.
         self._u = [1.0 / s for s in self.speeds[::-1].tolist()]  # increasing
         self._pre = self.pre_s[::-1].tolist()
         self._place = self.place_s[::-1].tolist()
-        self._cured = self.cured[::-1].tolist()
+        self._reached = self.reached_place[::-1].tolist()
+        self._waits_run = self.waits_run[::-1].tolist()
         self._scrapped = self.scrapped[::-1].tolist()
         self._defects = [[defects_of_mask(m) for m in row] for row in self.defects[::-1].tolist()]
-        self._energy = {c: self.columns[c][::-1].tolist() for c in COLUMNS[5:11]}
+        self._energy = {c: self.columns[c][::-1].tolist() for c in _ENERGY_COLUMNS}
         hold = self.columns["hold_w"]
         mean_hold = float(np.nanmean(hold)) if np.isfinite(hold).any() else 0.0
         self._hold = np.where(np.isfinite(hold), hold, mean_hold)[::-1].tolist()
@@ -211,7 +225,7 @@ class CycleTable:
         self._ok_rows = [np.flatnonzero(r == 0).tolist() for r in self.scrapped[::-1]]
         self._n = self.pre_s.shape[1]
         # The CT(SF) curve is that of a good cycle: a scrapped one ran another routine
-        # (recover or reject, no cure, no place), so it says nothing of the robot's pace.
+        # (recover or reject, perhaps no wait, no place), so it says nothing of the robot's pace.
         motion = self.pre_s + self.place_s
         good = self.scrapped == 0
         any_good = good.any(axis=1)
@@ -257,7 +271,7 @@ class CycleTable:
         e = {c: a * v[i][j] + b * v[i + 1][j] for c, v in self._energy.items()}
         hold = a * self._hold[i][j] + b * self._hold[i + 1][j]
         return CycleSample(
-            pre, place, scrapped, self._cured[k][j] > 0.5,
+            pre, place, scrapped, self._reached[k][j] > 0.5, int(self._waits_run[k][j]),
             self._defects[k][j] if scrapped else (),
             EnergyParts(pre, e["pre_drive_j"], e["pre_vacuum_s"], e["pre_dispense_s"]),
             EnergyParts(place, e["place_drive_j"], e["place_vacuum_s"], e["place_dispense_s"]),
@@ -265,13 +279,15 @@ class CycleTable:
         )
 
     def mean_cycle_time(self, sf: float, cure_s: float) -> float:
-        """Mean cycle time [s] of a good robot cycle at ``sf`` (working time, cure included)."""
+        """Mean cycle time [s] of a good robot cycle at ``sf`` (working time, its waits'
+        ``cure_s`` [s] included)."""
         i, w = self._bracket(sf)
         m = self._mean_ct[::-1]
         return float((1.0 - w) * m[i] + w * m[i + 1]) + cure_s
 
     def speed_for_cycle_time(self, ct: float, cure_s: float) -> float:
-        """The speed factor whose mean good-cycle time is ``ct`` [s], clipped to the grid."""
+        """The speed factor whose mean good-cycle time is ``ct`` [s] (its waits' ``cure_s`` [s]
+        included), clipped to the grid."""
         motion = np.asarray(self._mean_ct[::-1])  # by increasing 1/SF: increasing CT
         target = ct - cure_s
         if target <= motion[0]:
@@ -285,20 +301,23 @@ class CycleTable:
 
     # -- storage ---------------------------------------------------------------
     @staticmethod
-    def key_for(mjcf: Path, params: MotionParams, energy: EnergyConfig | None = None,
-                process: ProcessConfig | None = None) -> str:
-        """Hash of the cell's physics (see :func:`physics_fingerprint`), the motion
-        parameters (less the cure), the drive model (less the powers and the
+    def key_for(cell: CellSpec, params: MotionParams, energy: EnergyConfig | None = None,
+                process: ProcessConfig | None = None, mjcf: Path | None = None) -> str:
+        """Hash of the cell's physics (:func:`physics_fingerprint` of its model, composed or
+        ``mjcf``), its cell file (:meth:`CellSpec.digest`, the waits' seconds aside), the
+        motion parameters (less the waits), the drive model (less the powers and the
         efficiency applied at sampling), the process window and the sweep."""
-        from twin.cell.load import load_cell_model
+        from twin.cell.load import cell_model_of
 
-        energy, process = energy or EnergyConfig(), process or ProcessConfig()
+        energy = resolved_energy(energy or EnergyConfig(), cell.arm())
+        process = process or ProcessConfig()
         drive = (energy.gear_ratio, energy.torque_constant_nm_per_a, energy.winding_resistance_ohm,
                  energy.regen_fraction)
         h = hashlib.sha256()
-        h.update(physics_fingerprint(load_cell_model(mjcf)).encode())
-        h.update(dataclasses.replace(params, cure_s=0.0).digest().encode())
-        h.update(repr((SPEED_GRID, SEEDS, _FORMAT, drive, dataclasses.astuple(process))).encode())
+        h.update(physics_fingerprint(cell_model_of(cell, mjcf)[0]).encode())
+        h.update(cell.digest(waits=False).encode())
+        h.update(dataclasses.replace(params, waits_s=(0.0,) * len(params.waits_s)).digest().encode())
+        h.update(repr((speed_grid(params), SEEDS, _FORMAT, drive, dataclasses.astuple(process))).encode())
         return h.hexdigest()[:16]
 
     @classmethod
@@ -309,17 +328,17 @@ class CycleTable:
         return calibration_path(f"robot_cycles-{key}.npz", directory)
 
     @classmethod
-    def load_or_build(cls, mjcf: Path = CELL_XML, params: MotionParams | None = None,
-                      directory: Path | None = None, progress=None, energy: EnergyConfig | None = None,
-                      process: ProcessConfig | None = None) -> "CycleTable":
+    def load_or_build(cls, cell: CellSpec, params: MotionParams | None = None, directory: Path | None = None,
+                      progress=None, energy: EnergyConfig | None = None, process: ProcessConfig | None = None,
+                      mjcf: Path | None = None) -> "CycleTable":
         """The table for this cell and these parameters, from disk or swept anew.
 
         A new sweep is written (atomically) to ``directory``, by default the
         user's cache folder, never into the source tree; ``progress`` is a
-        callable given a one-line message before a sweep starts.
+        callable given a one-line message before a sweep starts (its size and ETA).
         """
-        params = params or MotionParams()
-        key = cls.key_for(mjcf, params, energy, process)
+        params = params or MotionParams.of(cell)
+        key = cls.key_for(cell, params, energy, process, mjcf)
         path = cls.path_for(key, directory)
         if path.is_file():
             try:
@@ -331,9 +350,13 @@ class CycleTable:
                                     f"`git checkout -- {path}`") from None
                 # a damaged cache file is swept again below
         if progress:
-            progress(f"sweeping the physics over {len(SPEED_GRID)} speed factors x {SEEDS} seeds for the "
-                     f"calibrated backend's table (written to {path})")
-        table = cls.build(mjcf, params, progress=progress is not None, energy=energy, process=process)
+            from twin.robot.sweeps import cycle_sweep_eta
+
+            grid = speed_grid(params)
+            progress(f"sweeping the physics over {len(grid)} speed factors x {SEEDS} seeds for the cell "
+                     f"{cell.name}'s calibrated table, {cycle_sweep_eta(cell, params, len(grid) * SEEDS)} "
+                     f"(written to {path})")
+        table = cls.build(cell, params, progress=progress is not None, energy=energy, process=process, mjcf=mjcf)
         from twin.io import write_bytes_atomic
 
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -341,15 +364,15 @@ class CycleTable:
         return table
 
     @classmethod
-    def build(cls, mjcf: Path = CELL_XML, params: MotionParams | None = None,
-              workers: int | None = None, progress: bool = False, energy: EnergyConfig | None = None,
-              process: ProcessConfig | None = None, speeds: tuple[float, ...] = SPEED_GRID, seeds: int = SEEDS,
-              serial: bool = False) -> "CycleTable":
-        """Sweep the physics over ``speeds`` (default ``SPEED_GRID``) x ``seeds`` (default
+    def build(cls, cell: CellSpec, params: MotionParams | None = None, workers: int | None = None,
+              progress: bool = False, energy: EnergyConfig | None = None, process: ProcessConfig | None = None,
+              speeds: tuple[float, ...] | None = None, seeds: int = SEEDS, serial: bool = False,
+              mjcf: Path | None = None) -> "CycleTable":
+        """Sweep the physics over ``speeds`` (default :func:`speed_grid`) x ``seeds`` (default
         ``SEEDS``), one job per speed factor on Ray (:func:`twin.parallel.map_jobs`; at most
         ``workers`` at once, default every CPU; ``serial``: in this process); ``progress``
-        shows a bar of speed factors done on a terminal. Only the default grid is ever
-        written as the key's table (:meth:`load_or_build`).
+        shows a bar of speed factors done, with its ETA, on a terminal. Only the default grid
+        is ever written as the key's table (:meth:`load_or_build`).
 
         Each job is :func:`_sweep_chunk`, a function from a batch of (SF, seed) for one
         cell to a batch of cycle rows: the seam a batched backend (many cells in one
@@ -357,11 +380,10 @@ class CycleTable:
         from twin.parallel import map_jobs
         from twin.progress import bar
 
-        params = params or MotionParams()
+        params = params or MotionParams.of(cell)
         energy, process = energy or EnergyConfig(), process or ProcessConfig()
-        speeds = tuple(float(sf) for sf in speeds)
-        jobs = [(str(mjcf), dataclasses.asdict(params), dataclasses.asdict(energy), dataclasses.asdict(process),
-                 [sf], seeds) for sf in speeds]
+        speeds = speed_grid(params) if speeds is None else tuple(float(sf) for sf in speeds)
+        jobs = [(cell, None if mjcf is None else str(mjcf), params, energy, process, [sf], seeds) for sf in speeds]
         results = []
         with bar(len(jobs), "physics sweep", unit="SF", progress=progress) as b:
             for r in map_jobs(_sweep_chunk, jobs, workers, serial=serial):
@@ -372,4 +394,4 @@ class CycleTable:
         if rows.shape != (len(speeds), seeds, len(COLUMNS)):
             raise TwinError("the physics sweep for the calibrated table came back incomplete")
         return cls(np.array(speeds), {c: rows[..., k] for k, c in enumerate(COLUMNS)},
-                   cls.key_for(mjcf, params, energy, process))
+                   cls.key_for(cell, params, energy, process, mjcf))

@@ -13,19 +13,20 @@ def robot_time_model(cfg: TwinConfig):
     motion parameters if it is on disk, else the default one rescaled; both for the
     config's drive model and process window (``[energy]``, ``[process]``: the table's
     energies and scrap depend on them; its powers and efficiency are applied when sampling)."""
-    from twin.cell.compose import CELL_XML
-    from twin.motion.routine import MotionParams
+    from twin.config import config_cell
+    from twin.motion.params import MotionParams
     from twin.robot.backends import motion_params
     from twin.robot.table import CycleTable
     from twin.validate.replay import RobotTimeModel
 
-    params = motion_params(cfg)
+    cell = config_cell(cfg)
+    params = motion_params(cfg, cell)
     model = {"energy": cfg.energy, "process": cfg.process}
-    if CycleTable.path_for(CycleTable.key_for(CELL_XML, params, **model)).is_file():
-        return (RobotTimeModel(CycleTable.load_or_build(CELL_XML, params, **model), params.time_scale, cfg),
+    if CycleTable.path_for(CycleTable.key_for(cell, params, **model)).is_file():
+        return (RobotTimeModel(CycleTable.load_or_build(cell, params, **model), params.time_scale, cfg),
                 params.time_scale)
-    base = MotionParams()
-    table = CycleTable.load_or_build(CELL_XML, base, **model)
+    base = MotionParams.of(cell)
+    table = CycleTable.load_or_build(cell, base, **model)
     return RobotTimeModel(table, base.time_scale, cfg), base.time_scale
 
 

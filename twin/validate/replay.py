@@ -260,32 +260,38 @@ class RobotTimeModel:
     """
 
     def __init__(self, table: CycleTable, table_time_scale: float, cfg: TwinConfig) -> None:
-        from twin.motion.routine import MotionParams
+        from twin.robot.backends import motion_params
 
-        p = MotionParams()
+        p = motion_params(cfg)
         self.table = table
         self.ratio = cfg.robot.time_scale / table_time_scale
-        self.cure = cfg.robot.cure_s
+        self.cure = p.cure_s
+        """The routine's waits [s] (the default cell: its cure)."""
+        self._waits = p.waits_s
         self.dwell = p.fixed_dwell_s
+
+    def _waited(self, s) -> float:
+        """The waits [s] a table sample ``s`` ran (all of them unless it was scrapped on the way)."""
+        return self.cure if not s.scrapped else float(sum(self._waits[:s.waits_run]))
 
     def _time(self, s) -> float:
         motion = s.pre_s + s.place_s
         if s.scrapped:
-            return motion * self.ratio + (self.cure if s.cured else 0.0)
+            return motion * self.ratio + self._waited(s)
         return self.cure + self.dwell + self.ratio * (motion - self.dwell)
 
     def _terms(self, s) -> tuple[float, float]:
         """(c0, c1) of a table sample ``s``: its cycle time is c0 + ratio x c1 [s] (:meth:`time_terms`)."""
         motion = s.pre_s + s.place_s
         if s.scrapped:
-            return (self.cure if s.cured else 0.0), motion
+            return self._waited(s), motion
         return self.cure + self.dwell, motion - self.dwell
 
     def _outcome(self, s) -> tuple[float, EnergyParts, float]:
         """(cycle time [s], energy parts, holding power [W]) of a table sample ``s`` (:meth:`draw`)."""
         ct = self._time(s)
         e = s.pre_energy + s.place_energy
-        cure = self.cure if (s.cured or not s.scrapped) else 0.0  # as CalibratedBackend.begin books it
+        cure = self._waited(s)  # as CalibratedBackend.begin books it
         r = self.ratio
         return ct, EnergyParts(ct, e.drive_j + s.hold_w * cure, e.vacuum_s * r, e.dispense_s * r), s.hold_w
 

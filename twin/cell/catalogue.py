@@ -1,0 +1,227 @@
+"""The catalogue of robots and tools a cell file chooses from, by name.
+
+A catalogue entry is a folder under ``assets/mjcf/`` holding the component's MJCF and a
+``robot.toml`` (an arm) or ``tool.toml`` (an end effector) with what the code asks of it:
+element names, joint limits and speeds, payload, drive sizes, the Denavit-Hartenberg table,
+each number with its source. The code asks the entry for its joint count; nothing assumes
+six, so a seven-axis arm is a new entry, not a rewrite.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+from twin.errors import TwinError
+from twin.schema import Source, build, read_toml
+
+__all__ = ["ASSETS", "RobotSpec", "ToolSpec", "DHTable", "Drives", "LinkTable", "robot", "tool", "robots", "tools"]
+
+ASSETS = Path(__file__).resolve().parents[2] / "assets" / "mjcf"
+"""The component folders: one per robot, tool, part or scene."""
+
+
+@dataclass(frozen=True)
+class DHTable:
+    """Standard (distal) Denavit-Hartenberg parameters, T_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i),
+    and the links' masses and centres of mass (each in its DH frame i); one entry per joint."""
+
+    d_m: tuple[float, ...]
+    a_m: tuple[float, ...]
+    alpha_rad: tuple[float, ...]
+    masses_kg: tuple[float, ...] = field(default=(), metadata={"min": 0.0, "max": 1000.0})
+    com_m: tuple[tuple[float, ...], ...] = ()
+
+
+@dataclass(frozen=True)
+class Drives:
+    """The joint drives of the energy model (:mod:`twin.robot.energy`), one entry per joint."""
+
+    gear_ratio: tuple[float, ...] = field(metadata={"gt": 0.0, "max": 1e4})
+    torque_constant_nm_per_a: tuple[float, ...] = field(metadata={"gt": 0.0, "max": 100.0})
+    winding_resistance_ohm: tuple[float, ...] = field(metadata={"min": 0.0, "max": 1000.0})
+
+
+@dataclass(frozen=True)
+class LinkTable:
+    """``[links]``: what a generated arm MJCF (:mod:`twin.cell.arm_mjcf`) gives each joint and
+    its position servo, one entry per joint; empty for an arm whose MJCF is written by hand."""
+
+    range_deg: tuple[float, ...] = field(default=(), metadata={"gt": 0.0, "max": 720.0})
+    """The joint's range, +- [deg]."""
+    torque_nm: tuple[float, ...] = field(default=(), metadata={"gt": 0.0, "max": 1e5})
+    """The servo's force limit [N m]."""
+    kp_nm_per_rad: tuple[float, ...] = field(default=(), metadata={"gt": 0.0, "max": 1e7})
+    armature_kg_m2: tuple[float, ...] = field(default=(), metadata={"min": 0.0, "max": 100.0})
+    damping_nm_s_per_rad: tuple[float, ...] = field(default=(), metadata={"min": 0.0, "max": 1e4})
+    link_radius_m: tuple[float, ...] = field(default=(), metadata={"gt": 0.0, "max": 1.0})
+    """Each link's cylinder: its visual geoms and its rotational inertia."""
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """An arm of the catalogue (``assets/mjcf/<name>/robot.toml``)."""
+
+    name: str
+    """Catalogue name; the arm's elements get the prefix ``<name>_`` in a cell."""
+    maker: str
+    mjcf: str
+    """The arm's MJCF, relative to its folder."""
+    root_body: str
+    """The body attached at the cell's mount."""
+    base_site: str
+    """DH frame 0."""
+    flange_site: str
+    """Where the tool is attached."""
+    axes: tuple[str, ...]
+    """One per joint, base to flange: joint ``<axis>_joint``, position servo ``<axis>``."""
+    home_deg: tuple[float, ...]
+    """The home posture [deg]: the IK's seed, facing the target."""
+    v_max_deg_s: tuple[float, ...] = field(metadata={"gt": 0.0, "max": 3600.0})
+    """Joint speed limits [deg/s], enforced by the trajectory timing."""
+    a_max_rad_s2: tuple[float, ...] = field(metadata={"gt": 0.0, "max": 1000.0})
+    """Joint acceleration limits [rad/s^2]."""
+    payload_kg: float = field(metadata={"gt": 0.0, "max": 1000.0})
+    reach_m: float = field(metadata={"gt": 0.0, "max": 10.0})
+    dh: DHTable = field(default_factory=lambda: DHTable((), (), ()))
+    drives: Drives = field(default_factory=lambda: Drives((), (), ()))
+    links: LinkTable = field(default_factory=LinkTable)
+    """Present when the arm's MJCF is generated from this entry (:attr:`generated`)."""
+    folder: str = ""
+    """The entry's folder (filled in by :func:`robot`)."""
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.axes)
+
+    @property
+    def prefix(self) -> str:
+        """The prefix of the arm's elements in a cell: ``ur5e_``."""
+        return f"{self.name}_"
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        """The joints' names in a cell, base to flange (``ur5e_shoulder_pan_joint`` ...)."""
+        return tuple(f"{self.prefix}{axis}_joint" for axis in self.axes)
+
+    @property
+    def actuators(self) -> tuple[str, ...]:
+        """The servos' names in a cell, base to flange (``ur5e_shoulder_pan`` ...)."""
+        return tuple(self.prefix + axis for axis in self.axes)
+
+    @property
+    def v_max_rad_s(self) -> tuple[float, ...]:
+        return tuple(math.radians(v) for v in self.v_max_deg_s)
+
+    @property
+    def home_rad(self) -> tuple[float, ...]:
+        return tuple(math.radians(v) for v in self.home_deg)
+
+    @property
+    def mjcf_path(self) -> Path:
+        return Path(self.folder) / self.mjcf
+
+    @property
+    def generated(self) -> bool:
+        """Whether the arm's MJCF is generated from this entry (it has a ``[links]`` table)."""
+        return bool(self.links.range_deg)
+
+
+@dataclass(frozen=True)
+class ToolSpec:
+    """An end effector of the catalogue (``assets/mjcf/<name>/tool.toml``)."""
+
+    name: str
+    kind: str = field(metadata={"choices": ("vacuum",)})
+    """``vacuum``: holds a part by suction on one face. A fingered gripper is the seam left open."""
+    mjcf: str
+    root_body: str
+    tcp_site: str
+    actuator: str
+    """The actuator whose control is the hold command, 0 (open) .. 1 (full)."""
+    hold_force_n: float = field(metadata={"gt": 0.0, "max": 1e5})
+    """The hold at full command [N]: the heaviest part the tool can carry weighs less."""
+    mass_kg: float = field(metadata={"min": 0.0, "max": 100.0})
+    folder: str = ""
+
+    @property
+    def prefix(self) -> str:
+        return "gripper_"
+
+    @property
+    def mjcf_path(self) -> Path:
+        return Path(self.folder) / self.mjcf
+
+
+def _entries(kind: str) -> dict[str, Path]:
+    return {p.parent.name: p for p in sorted(ASSETS.glob(f"*/{kind}.toml"))}
+
+
+def robots() -> tuple[str, ...]:
+    """The catalogue's arms, by name."""
+    return tuple(sorted(_entries("robot")))
+
+
+def tools() -> tuple[str, ...]:
+    """The catalogue's tools, by name (a tool's name may differ from its folder's)."""
+    return tuple(sorted(_load_tool(p).name for p in _entries("tool").values()))
+
+
+def _check_lengths(spec: RobotSpec, path: Path) -> None:
+    n = spec.n_joints
+    if n < 1:
+        raise TwinError(f"robot {path}: axes must name at least one joint")
+    for key in ("home_deg", "v_max_deg_s", "a_max_rad_s2"):
+        if len(getattr(spec, key)) != n:
+            raise TwinError(f"robot {path}: {key} must have one entry per joint ({n}), got {len(getattr(spec, key))}")
+    for key in ("gear_ratio", "torque_constant_nm_per_a", "winding_resistance_ohm"):
+        if len(getattr(spec.drives, key)) != n:
+            raise TwinError(f"robot {path}: drives.{key} must have one entry per joint ({n})")
+    for key in ("d_m", "a_m", "alpha_rad", "masses_kg"):
+        if getattr(spec.dh, key) and len(getattr(spec.dh, key)) != n:
+            raise TwinError(f"robot {path}: dh.{key} must have one entry per joint ({n})")
+
+
+@lru_cache(maxsize=None)
+def _load_robot(path: Path) -> RobotSpec:
+    spec = build(RobotSpec, read_toml(path, "robot", "the cell's [robot] model"), Source(str(path), kind="robot"))
+    spec = RobotSpec(**{**spec.__dict__, "folder": str(path.parent)})
+    _check_lengths(spec, path)
+    if spec.name != path.parent.name:
+        raise TwinError(f"robot {path}: name must be its folder's, {path.parent.name!r}, got {spec.name!r}")
+    return spec
+
+
+@lru_cache(maxsize=None)
+def _load_tool(path: Path) -> ToolSpec:
+    spec = build(ToolSpec, read_toml(path, "tool", "the cell's [tool] model"), Source(str(path), kind="tool"))
+    return ToolSpec(**{**spec.__dict__, "folder": str(path.parent)})
+
+
+def robot(name: str, relative_to: str | Path | None = None) -> RobotSpec:
+    """The catalogue's arm ``name`` (a one-line error listing the catalogue if there is none);
+    a ``name`` with a ``/`` is an arm's folder of its own (a ``robot.toml`` and its MJCF),
+    relative to ``relative_to`` (a cell's folder), outside the shipped catalogue."""
+    if "/" in name:
+        folder = Path(name) if relative_to is None else Path(relative_to) / name
+        path = (folder / "robot.toml").resolve()
+        if not path.is_file():
+            raise TwinError(f"robot {name!r}: no robot.toml in {folder}; give a catalogue arm "
+                            f"({', '.join(robots())}) or a folder holding a robot.toml")
+        return _load_robot(path)
+    entries = _entries("robot")
+    if name not in entries:
+        raise TwinError(f"no robot {name!r} in the catalogue; choose one of {', '.join(sorted(entries))} "
+                        f"(assets/mjcf/<name>/robot.toml)")
+    return _load_robot(entries[name])
+
+
+def tool(name: str) -> ToolSpec:
+    """The catalogue's tool ``name``."""
+    found = {_load_tool(p).name: p for p in _entries("tool").values()}
+    if name not in found:
+        raise TwinError(f"no tool {name!r} in the catalogue; choose one of {', '.join(sorted(found))} "
+                        f"(assets/mjcf/<name>/tool.toml)")
+    return _load_tool(found[name])

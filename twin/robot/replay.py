@@ -1,0 +1,186 @@
+"""The arm's path replayed kinematically beside the operator: the safety slowdown without contact physics.
+
+The safety function (:mod:`twin.robot.safety`, run by :meth:`PhysicsCell._step_safe
+<twin.robot.physics.PhysicsCell._step_safe>`) is kinematic: it acts on the separation
+between the operator's kinematic body and the arm, and on the arm's path speed. Neither needs
+the contact physics of the parts, the servos' dynamics or the integrator. A
+:class:`ReplayCell` is a physics cell whose control steps put the arm where its path says
+(the joint angles and speeds of the timed path at the safety function's time scale) instead
+of stepping MuJoCo, and whose settling at the end of an operation takes the seconds the
+physics took for it (measured once per speed factor and slot on the robot alone,
+:func:`settle_times`). Everything else, the operator's motion, the separation checks, the
+slowing, stopping and resuming, the operator giving way, is the physics cell's own code, so
+the two can only differ by the servos' tracking error and by what contact does to the arm
+(nothing, for a held part).
+
+The safety slowdown's sweep (:mod:`twin.robot.slowdown`) runs on replay cells for a new or
+edited cell (``method = "replay"``): tests/test_replay.py and docs/cell.md hold it against the
+physics, row by row and over a day on the line.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from twin.robot.physics import PhysicsCell
+
+__all__ = ["ReplayCell", "settle_times"]
+
+
+def settle_times(cell: PhysicsCell, sf: float, slots: tuple[int, ...]) -> dict[tuple[str, int | None], float]:
+    """Seconds each operation of a robot-alone physics cycle at ``sf`` (seed 0) settled, per
+    (operation, buffer slot of the place; None before the place): its duration less its timed
+    paths. ``cell`` is a physics cell of the cell (safety off); it is reset."""
+    from twin.motion.profile import duration
+
+    p = cell.params
+    out: dict[tuple[str, int | None], float] = {}
+    for slot in slots:
+        cell.reset()
+        report = cell.run_cycle(sf, np.random.default_rng(0), slot)
+        if report.scrapped:
+            raise RuntimeError(f"the robot-alone cycle at SF {sf} into slot {slot} was scrapped ({report.fault}); "
+                               "the safety slowdown is swept on a cycle that completes")
+        plans, _ = cell.routine.plans(cell.last_spawn, slot)
+        last = len(plans) - 1
+        for k, (plan, op) in enumerate(zip(plans, report.operations)):
+            if plan.spec.is_wait:
+                continue
+            moves = sum(duration(path, sf, p.v_max, p.a_max) for path in plan.paths)
+            out[(plan.name, slot if k == last else None)] = max(0.0, op.duration_s - moves)
+    cell.reset()
+    return out
+
+
+class ReplayCell(PhysicsCell):
+    """A physics cell whose arm follows its paths kinematically (module docstring).
+
+    Args:
+        settle_s: (operation, slot of the place or None) -> seconds its settling took in the
+            physics (:func:`settle_times`); an operation not in it settles at once.
+        Every other argument is :class:`~twin.robot.physics.PhysicsCell`'s (``measure`` is off:
+        replay measures no energy, bead or press; a safety mode must be on).
+    """
+
+    def __init__(self, *args, settle_s: dict | None = None, **kwargs) -> None:
+        kwargs["measure"] = False
+        super().__init__(*args, **kwargs)
+        if self.operator is None:
+            raise ValueError("a replay cell replays the safety function; give it a safety mode")
+        self.settle_s = dict(settle_s or {})
+        self._settle_key: tuple[str, int | None] = ("", None)
+        self._scratch = mujoco.MjData(self.model)
+        self._along: dict = {}
+        self._path_geoms = np.zeros((0, 0, 3))
+        first, n = int(self._arm_q[0]), len(self._arm_q)
+        self._q_cols = slice(first, first + n) if np.array_equal(self._arm_q, np.arange(first, first + n)) \
+            else self._arm_q
+
+    # -- what replaces the physics ------------------------------------------------------------
+    def _pose_arm(self, q, qd) -> None:
+        d = self.data
+        d.qpos[self._q_cols] = q
+        d.qvel[self._arm_cols] = qd
+        d.time += self.params.control_dt
+
+    def _advance(self, rows: np.ndarray, i: int) -> None:
+        self._pose_arm(self._rows_q[i], self._rows_qd[i])
+
+    def _advance_rows(self, rows: np.ndarray, i: int, k: int) -> None:
+        """No step in between needs the arm's pose: jump to the last of the ``k`` rows."""
+        self._pose_arm(self._rows_q[i + k - 1], self._rows_qd[i + k - 1])
+        self.data.time += (k - 1) * self.params.control_dt
+
+    def _advance_between(self, between: tuple, i: int, j: int, w: float, s: float) -> None:
+        u, (q, qd, _ff) = 1.0 - w, between
+        self._pose_arm([u * a + w * b for a, b in zip(q[i], q[j])],
+                       [s * (u * c + w * e) for c, e in zip(qd[i], qd[j])])
+
+    def _step_safe(self, q_ref: np.ndarray, qd_ref: np.ndarray, rows: np.ndarray) -> None:
+        self._rows_q, self._rows_qd = q_ref, qd_ref
+        self._path_geoms = self._geoms_along(q_ref)
+        super()._step_safe(q_ref, qd_ref, rows)
+        self._kinematics()
+
+    def _geoms_along(self, q_ref: np.ndarray) -> np.ndarray:
+        """The arm's geoms' centres (n_rows, n_geoms, 3) [m] with the arm at each row of
+        ``q_ref`` (kept for the paths of the last cycles: the sweep replays the same ones)."""
+        key = (q_ref.shape, hash(q_ref.tobytes()))
+        found = self._along.get(key)
+        if found is None:
+            data, robot = self._scratch, self.separation.robot
+            found = np.empty((len(q_ref), len(robot), 3))
+            for r, q in enumerate(q_ref):
+                data.qpos[self._q_cols] = q
+                mujoco.mj_kinematics(self.model, data)
+                found[r] = data.geom_xpos[robot]
+            if len(self._along) > 256:
+                self._along.clear()
+            self._along[key] = found
+        return found
+
+    def _idle_rows(self, i: int, n: int, check: int, fast: list | None) -> int:
+        """The checks from row ``i`` on that are idle, found without the operator's pose or the
+        arm's kinematics: while the operator stays in the box of its motion's stretch, each
+        check's bound is the arm's bounding spheres' distance to that box at the check's row
+        (from :meth:`_geoms_along`), and the check is idle when it covers what the path's speed
+        bound needs, exactly as :meth:`PhysicsCell._safety_target` settles it. Their effects
+        (counts, the smallest separation reported) are booked as those checks book them."""
+        acc, box = self._safety_acc, self._box
+        if (self.human_feed is not None or fast is None or box is None or not self._idle_checks
+                or acc.min_sep > self._cutoff_m or i >= n):
+            return 0
+        low, high = box
+        geoms, rb, dt = self._path_geoms, self.separation._rb_robot, self.params.control_dt
+        t0, until, still = float(self.data.time), self._box_until, self._operator_still_until
+        done = 0
+        while i + done < n:
+            r = i + done
+            t = t0 + done * dt
+            if t >= until:
+                break
+            x = geoms[r - 1]
+            gap = np.maximum(np.maximum(low - x, x - high), 0.0)
+            bound = float((np.sqrt((gap * gap).sum(axis=1)) - rb).min())
+            _, needed = self._needed(fast[r] * (1.0 + 1e-6), acc)
+            if bound < needed:
+                break
+            self.safety_checks += 1
+            self.idle_checks += 1
+            self._pose_stale = self._pose_stale or t >= still
+            self._last_check_t = t
+            acc.min_sep = min(acc.min_sep, needed)
+            done += min(check, n - r)
+        return done
+
+    def _kinematics(self) -> None:
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+
+    def _safety_target(self, qd: np.ndarray, v_bound: float | None = None) -> float:
+        self._kinematics()  # the arm and the operator where the last step left them, as mj_step's forward pass
+        return super()._safety_target(qd, v_bound)
+
+    def _settle(self, goal: np.ndarray, pressing: bool = False) -> bool:
+        d = self.data
+        d.qpos[self._arm_q] = goal
+        d.qvel[self._arm_v] = 0.0
+        d.time += self.settle_s.get(self._settle_key, 0.0)
+        self._kinematics()
+        return True
+
+    def _operation(self, plan, sf: float, index: int, slot: int | None = None):
+        self._settle_key = (plan.name, slot)
+        op = plan.spec
+        t0 = self.data.time
+        self._operation_name = op.name
+        if op.is_wait:
+            self.wait(plan.wait_s)
+            return self._ended(op.name, t0), None
+        self._execute(list(plan.paths), sf)
+        self._settle(plan.paths[-1].knots[-1], op.presses)
+        return self._ended(op.name, t0), None  # no part moves in a replay: nothing to check or judge
+
+    def _check_stable(self, t_start: float) -> None:
+        pass  # nothing is integrated
