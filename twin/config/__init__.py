@@ -9,14 +9,14 @@ from twin.config.load import (MAX_CONFIG_BYTES, MAX_EXTENDS, RETIRED_KEYS, Sourc
                               config_from_dict, config_to_dict, config_to_toml, load_config)
 from twin.config.schema import (CONFIGS, DEFAULT_CONFIG, MAX_ACTIONS, PAPER_CONFIG, REALISTIC_CONFIG, SHIFTS,
                                 WEEKDAYS, CostConfig, DQNConfig, EnergyConfig, FeedbackConfig, HumanConfig,
-                                HumanMotion, LineConfig, Operator, ProcessConfig, RecoveryFatigue, RLConfig,
-                                RobotConfig, SafetyConfig, TwinConfig)
+                                HumanMotion, LineConfig, LogConfig, Operator, ProcessConfig, RecoveryFatigue, RLConfig,
+                                RobotConfig, SafetyConfig, SHIFT_BY, TwinConfig)
 from twin.errors import SEED_MAX
 
 __all__ = [
     "WEEKDAYS", "SHIFTS", "Operator", "LineConfig", "RobotConfig", "RecoveryFatigue", "HumanConfig", "HumanMotion",
     "FeedbackConfig", "RLConfig", "DQNConfig", "EnergyConfig", "ProcessConfig", "SafetyConfig", "CostConfig",
-    "TwinConfig", "MAX_ACTIONS", "DEFAULT_CONFIG", "PAPER_CONFIG", "REALISTIC_CONFIG", "CONFIGS", "SEED_MAX",
+    "LogConfig", "SHIFT_BY", "TwinConfig", "MAX_ACTIONS", "DEFAULT_CONFIG", "PAPER_CONFIG", "REALISTIC_CONFIG", "CONFIGS", "SEED_MAX",
     "Source", "load_config", "config_from_dict", "config_to_dict", "config_to_toml", "check_fits_cell",
     "RETIRED_KEYS", "MAX_EXTENDS", "MAX_CONFIG_BYTES",
 ]

@@ -71,6 +71,11 @@ def _convert(tp: Any, value: Any, meta: dict, source: "Source | str", key: str) 
             _fail(source, key, f"must be a table, got {value!r}")
         return _build(tp, value, source, key + ".")
     origin = typing.get_origin(tp)
+    if origin is dict:
+        (key_tp, item_tp) = typing.get_args(tp)
+        if not isinstance(value, dict):
+            _fail(source, key, f"must be a table such as {{name = value}}, got {value!r}")
+        return {k: _convert(item_tp, v, meta, source, f"{key}.{k}") for k, v in value.items()}
     if origin is tuple:
         (item_tp, _) = typing.get_args(tp)
         if not isinstance(value, list):
@@ -289,6 +294,8 @@ def config_from_dict(data: dict, source: str = "<dict>") -> TwinConfig:
 def config_to_dict(cfg: Any) -> Any:
     if dataclasses.is_dataclass(cfg):
         return {f.name: config_to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}
+    if isinstance(cfg, dict):
+        return {k: config_to_dict(v) for k, v in cfg.items()}
     if isinstance(cfg, tuple):
         return [config_to_dict(v) for v in cfg]
     return cfg

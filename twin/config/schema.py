@@ -18,7 +18,7 @@ from twin.motion.params import MotionParams
 __all__ = [
     "WEEKDAYS", "SHIFTS", "Operator", "LineConfig", "RobotConfig", "RecoveryFatigue", "HumanConfig", "HumanMotion",
     "FeedbackConfig", "RLConfig", "DQNConfig", "EnergyConfig", "ProcessConfig", "SafetyConfig", "CostConfig",
-    "TwinConfig", "MAX_ACTIONS", "DEFAULT_CONFIG", "PAPER_CONFIG", "REALISTIC_CONFIG", "CONFIGS",
+    "LogConfig", "SHIFT_BY", "TwinConfig", "MAX_ACTIONS", "DEFAULT_CONFIG", "PAPER_CONFIG", "REALISTIC_CONFIG", "CONFIGS",
 ]
 
 WEEKDAYS = ("mon", "tue", "wed", "thu", "fri")
@@ -367,6 +367,42 @@ class CostConfig:
 
 
 @dataclass(frozen=True)
+class LogConfig:
+    """How a plant's log reads (``twin validate`` and ``twin calibrate --log``), written
+    once in the config so that the command line need not repeat it; each key has a flag of
+    the same name that overrides it (docs/validation.md, "Logs from where plants keep them")."""
+
+    columns: dict[str, str] = field(default_factory=dict)
+    """The plant's column for each of the twin's column names, e.g. ``{station = "Station",
+    start = "StartTime"}`` (headers match case-insensitively)."""
+    ignore: tuple[str, ...] = ()
+    """The plant's columns that are not read (an ``id`` key, a comment)."""
+    separator: str = ""
+    """A CSV's field separator, one character (``\\t`` a tab); "" = sniffed from the file."""
+    decimal: str = ""
+    """A CSV's decimal mark, ``.`` or ``,``; "" = sniffed (a comma only where the separator is not one)."""
+    encoding: str = ""
+    """A CSV's text encoding (e.g. ``cp1252``); "" = UTF-8, or what a byte order mark says."""
+    time_format: str = ""
+    """A ``strptime`` format for the timestamps (e.g. ``%d/%m/%Y %H:%M:%S``); "" = the
+    common formats (ISO 8601, ``02.03.2026 06:00:53``, ``2026/03/02 06:00:53``) or seconds."""
+    timezone: str = ""
+    """The plant's IANA time zone (e.g. ``Europe/Berlin``): timestamps with a zone are put
+    on its wall clock, plain ones read as its local time; "" = as written."""
+    shift_by: str = field(default="either", metadata={"choices": ("either", "start", "end", "majority")})
+    """Which time of a cycle its shift label names: its start, its end, the shift that holds
+    most of it, or ``either`` end."""
+    operators: dict[str, int] = field(default_factory=dict, metadata={"min": 0, "max": 9})
+    """The plant's operator ids for the config's operators, e.g. ``{"OP-1117" = 1}``."""
+    sheet: str = ""
+    """An Excel workbook's sheet; "" = its first."""
+
+
+SHIFT_BY = ("either", "start", "end", "majority")
+"""The rules ``log.shift_by`` (``--shift-by``) names."""
+
+
+@dataclass(frozen=True)
 class TwinConfig:
     line: LineConfig = field(default_factory=LineConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
@@ -378,6 +414,7 @@ class TwinConfig:
     process: ProcessConfig = field(default_factory=ProcessConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     cost: CostConfig = field(default_factory=CostConfig)
+    log: LogConfig = field(default_factory=LogConfig)
     operators: tuple[Operator, ...] = ()
 
     def operator(self, operator_id: int) -> Operator:
