@@ -10,7 +10,7 @@ from twin.cli import build_parser
 from twin.config import config_to_dict, load_config
 
 CONFIG_KEYS = {"--safety": "safety.mode", "--start-weekday": "line.start_weekday",
-               "--target-per-hour": "line.target_per_hour", "--episodes": "dqn.episodes"}
+               "--target-per-hour": "line.target_per_hour", "--episodes": "dqn.episodes", "--shift-by": "log.shift_by"}
 """Options whose default is the config's, and the key they override."""
 
 

@@ -22,7 +22,7 @@ from twin.human.station import HumanStation
 from twin.line import Line
 from twin.line.sim import write_trace
 from twin.motion.routine import MotionParams
-from twin.validate import compare, logs, parse_station_map, replay, robot_time_model
+from twin.validate import compare, logs, parse_station_map, replay, robot_time_model, sources
 from twin.validate.calibrate import Fit, calibrate
 from twin.validate.compare import validate
 from twin.validate.replay import conditions, replay_human
@@ -98,9 +98,9 @@ CYCLES = "station,start,end\nrobot,0,50\n"
         ("station,start,end,idle_before_s\nrobot,0,50,-1\n", "line 2, column idle_before_s: -1 is negative"),
         ("station,start,end,idle_before_s\nrobot,0,50,50\n",
          "line 2, column idle_before_s: the wait 50 s is not shorter than the row's duration 50 s"),
-        ("station,start,end,operator\nrobot,0,50,١\n", "line 2, column operator: '١' is not an operator number"),
-        ("station,start,end,operator\nrobot,0,50,+1\n", "line 2, column operator: '\\+1' is not an operator"),
-        ("station,start,end,operator\nrobot,0,50,1.0\n", "line 2, column operator: '1.0' is not an operator"),
+        ("station,start,end,operator\nrobot,0,50,١\n", "line 2, column operator: '١' names no operator of the config"),
+        ("station,start,end,operator\nrobot,0,50,+1\n", "line 2, column operator: '\\+1' names no operator"),
+        ("station,start,end,operator\nrobot,0,50,1.0\n", "line 2, column operator: '1.0' names no operator"),
         ("station,start,end,weekday\nrobot,0,50,monkey\n", "line 2, column weekday: 'monkey' is not mon..fri"),
         ("station,start,end,weekday\nrobot,0,50,sat\n", "line 2, column weekday: 'sat' is not mon..fri; the twin's"),
         ("station,start,end\n,0,50\n", "line 2, column station: the station name is empty"),
@@ -441,6 +441,10 @@ def test_the_streaming_reader_gives_the_old_readers_columns(tmp_path, calibrated
 def test_the_reader_streams_the_file(monkeypatch, tmp_path):
     src = inspect.getsource(logs)
     assert "read_text" not in src and "splitlines" not in src
+    # The sources read the rows as a stream; only a CSV file's first SNIFF_BYTES are read whole (to sniff).
+    src = inspect.getsource(sources)
+    assert "read_text" not in src and "readlines" not in src and "fetchall" not in src
+    assert src.count(".read(") == 1 and "f.read(SNIFF_BYTES)" in src
 
 
 # -- 7. progress -------------------------------------------------------------------------------
@@ -467,10 +471,10 @@ def test_reading_and_validating_a_large_log_show_progress(monkeypatch, tmp_path,
     cfg = _cfg()
     path, _ = _trace(tmp_path, calibrated, cfg, days=1)
     rec = _Recorder()
-    monkeypatch.setattr(logs, "bar", rec)
+    monkeypatch.setattr(sources, "bar", rec)
     monkeypatch.setattr(replay, "bar", rec)
-    monkeypatch.setattr(logs, "LARGE_LOG_ROWS", 500)
-    monkeypatch.setattr(logs, "_PROGRESS_EVERY", 250)
+    monkeypatch.setattr(sources, "LARGE_LOG_ROWS", 500)
+    monkeypatch.setattr(sources, "_PROGRESS_EVERY", 250)
     monkeypatch.setattr(replay, "LARGE_LOG_ROWS", 500)
     log = read_log(path)
     assert rec.calls and rec.calls[0][:3] == ("reading trace.csv", "rows", True) and rec.updates > 0
@@ -547,10 +551,15 @@ def test_a_bad_byte_far_into_a_large_log_is_found_at_its_line(tmp_path):
                                                           r"character 21: byte 0x93 is not UTF-8")
 
 
-def test_a_utf16_file_is_named_as_such(tmp_path):
+def test_a_utf16_file_is_read_by_its_byte_order_mark_and_named_without_one(tmp_path):
+    # With its byte order mark (as Excel's "Unicode text" writes it) a UTF-16 file reads as UTF-8 does.
     path = _write(tmp_path, "station,start,end\nrobot,0,50\n", encoding="utf-16")
-    _one_line_error(lambda: read_log(path, progress=False), r"line 1, character 1: byte 0xff \(the file looks like "
-                                                          r"UTF-16\) is not UTF-8")
+    log = read_log(path, progress=False)
+    assert log.names == ("robot",) and log.duration.tolist() == [50.0]
+    # Without one, its first byte is named, with the flag that reads it.
+    bare = _write(tmp_path, "station,start,end\nrobot,0,50\n", name="bare.csv", encoding="utf-16-le")
+    _one_line_error(lambda: read_log(bare, progress=False), r"byte 2 is 0x00: the file looks like UTF-16 without a "
+                                                            r"byte order mark.*give --encoding utf-16-le")
 
 
 COLUMNS_ISO = """station,start,end,operator,weekday,shift

@@ -18,9 +18,50 @@ def _load_validation(args: argparse.Namespace):
 
     cfg = load_config(args.config)
     station_map = parse_station_map(args.station_map)
-    log = read_log(args.log, break_threshold_s=args.break_threshold, day_start_hour=cfg.line.day_start_hour)
+    log = read_log(args.log, break_threshold_s=args.break_threshold, day_start_hour=cfg.line.day_start_hour,
+                   options=_log_options(args, cfg), profiles={op.name.lower(): op.id for op in cfg.operators if op.name})
     model, base_scale = robot_time_model(cfg)
     return cfg, station_map, log, model, base_scale, CalibratedBackend(cfg, table=model.table)
+
+
+def _log_options(args: argparse.Namespace, cfg):
+    from twin.validate.sources import log_options
+
+    return log_options(cfg.log, args.config, **{k: getattr(args, k) for k in _LOG_FLAGS})
+
+
+_LOG_FLAGS = ("columns", "ignore_columns", "separator", "decimal", "encoding", "sheet", "table", "query",
+              "time_format", "timezone", "shift_by")
+"""The flags of :func:`_add_log_flags`, as ``args`` attributes (:func:`twin.validate.sources.log_options`)."""
+
+
+def _add_log_flags(p: argparse.ArgumentParser) -> None:
+    """How a plant's log reads; each flag overrides the config's ``[log]`` key of its name."""
+    from twin.config import SHIFT_BY
+
+    g = p.add_argument_group("the log's form (each overrides the config's [log] key of its name; "
+                             "docs/validation.md)")
+    g.add_argument("--columns", default=None, help="the plant's column names: station=Station,start=StartTime,"
+                   "end=EndTime,operator=Operator,... (headers match case-insensitively)")
+    g.add_argument("--ignore-columns", default=None, help="the plant's columns not to read, e.g. id,Comment")
+    g.add_argument("--separator", default=None, help="a CSV's separator: , ; | or \\t (sniffed when left out)")
+    g.add_argument("--decimal", default=None,
+                   help="a CSV's decimal mark, . or , (sniffed when left out: a comma only if the separator is none)")
+    g.add_argument("--encoding", default=None,
+                   help="a CSV's text encoding, e.g. cp1252 or utf-16 (UTF-8 or what a byte order mark says when "
+                        "left out)")
+    g.add_argument("--sheet", default=None, help="an Excel workbook's sheet (its first when left out)")
+    g.add_argument("--table", default=None, help="with a database URL as --log: the table to read")
+    g.add_argument("--query", default=None, help="with a database URL as --log: a SELECT giving the rows")
+    g.add_argument("--time-format", default=None,
+                   help="a strptime format of the timestamps, e.g. '%%d/%%m/%%Y %%H:%%M:%%S' (ISO 8601, "
+                        "02.03.2026 06:00:53 and seconds are read without one)")
+    g.add_argument("--timezone", default=None,
+                   help="the plant's IANA time zone, e.g. Europe/Berlin: timestamps are put on its wall clock "
+                        "(needed for a database's timestamps with a time zone)")
+    g.add_argument("--shift-by", default=None, choices=SHIFT_BY,
+                   help="which time of a cycle its shift label names: start, end, majority (most of it) or either "
+                        "end (default: the config's, either)")
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -73,12 +114,15 @@ def add(sub) -> None:
     for name, helptext, func in (("validate", "compare the twin with a real line's log", _cmd_validate),
                                  ("calibrate", "fit the twin to a real line's log", _cmd_calibrate)):
         p = sub.add_parser(name, help=helptext)
-        p.add_argument("--log", required=True, help="CSV log (cycles or completions; docs/validation.md)")
+        p.add_argument("--log", required=True,
+                       help="the real line's log (cycles or completions; docs/validation.md): a CSV, .xlsx or "
+                            ".parquet file, or a database URL such as sqlite:///plant.db with --table or --query")
         config_arg(p)
         p.add_argument("--station-map", default=None, help="robot=NAME,human=NAME (default robot, human)")
         p.add_argument("--break-threshold", type=number(0.0, 1e6, lo_open=True), default=None,
                        help="completions logs: a gap longer than this [s] is a stoppage (default 5 x median)")
         seed_arg(p, "the twin's draws")
+        _add_log_flags(p)
         if name == "validate":
             p.add_argument("--tolerance", type=number(0.0, 1.0, lo_open=True), default=0.05,
                            help="allowed |bias| of a station's mean cycle time, a fraction (default 0.05)")

@@ -78,9 +78,11 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
     start_wd = WEEKDAYS.index(cfg.line.start_weekday) if first_weekday is None else first_weekday
     line = None
     energy = None
+    line_check = None
     if log.format == "cycles":
         cond = conditions(log, cfg)
         fallbacks = cond.fallbacks
+        line_check = cond.shift_check
         if log.energy_j is not None:
             twin, parts = replay_cycles(log, cond, cfg, robot, kind, rng, progress, energy=True)
         else:
@@ -135,6 +137,8 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
     }
     if energy is not None:
         result["energy"] = energy
+    if line_check is not None:
+        result["shift_labels"] = line_check
     result["takt"]["real_meets_takt"] = result["takt"]["real_throughput_per_h"] >= cfg.line.target_per_hour
     result["takt"]["twin_meets_takt"] = result["takt"]["twin_throughput_per_h"] >= cfg.line.target_per_hour
     result["pass"] = all(s["pass"] for s in stations.values()) and (

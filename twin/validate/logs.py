@@ -16,32 +16,42 @@ Two formats, detected from the header (docs/validation.md has examples):
     of a station; a gap longer than the break threshold (default
     :func:`stoppage_threshold`) is a stoppage, not a cycle.
 
+The log comes from a CSV file, an Excel sheet, a Parquet file or a database table
+(:mod:`twin.validate.sources`). Headers match the twin's names case-insensitively, and
+``--columns`` (or the config's ``[log] columns``) maps a plant's own names onto them
+(:class:`twin.validate.sources.LogOptions`).
+
 Timestamps are seconds (from the start of the first AM shift, as the twin's own
-clock: 0 .. :data:`MAX_LOG_SPAN_S`) or ISO 8601 (``2026-03-02T06:00:12``,
-optionally with a UTC offset ``+01:00`` within :data:`UTC_OFFSET_RANGE_S`; the same kind in every
-row). For ISO logs
+clock: 0 .. :data:`MAX_LOG_SPAN_S`), ISO 8601 (``2026-03-02T06:00:12`` or with a
+space, optionally with a UTC offset ``+01:00`` within :data:`UTC_OFFSET_RANGE_S`),
+``02.03.2026 06:00:12``, ``2026/03/02 06:00:12``, a ``--time-format`` (strptime), or a
+typed source's datetimes; the same kind in every row. With ``--timezone`` every
+timestamp is put on that zone's wall clock (one with an offset converted, one without
+read as its local time). A typed source's datetime that carries a zone (a database's
+``timestamp with time zone``) is refused without ``--timezone``: the zone the server
+returns it in need not be the plant's. For ISO logs
 the weekday, shift and time in the shift come from the wall clock as written
 (never the machine's time zone), the first shift starting at
 ``line.day_start_hour``; durations and order come from the real instants when
 offsets are given, else from the wall clock. A completions log gives the
 completions of each station in time order (a part counter cannot count
-backwards). Every problem is a one-line :class:`TwinError` naming the line and
-the column (a byte that is not UTF-8: its line, column and character).
+backwards). Operators are the log's labels (any text, e.g. ``OP-1117``), resolved to
+the config's operator numbers by :func:`operator_ids`. Every problem is a one-line
+:class:`TwinError` naming the line (or row) and the column.
 
-The file is streamed (UTF-8, a byte-order mark allowed) and stored in columns:
-float64 times, small integer codes for stations and categories, about 40 bytes
-a row (8 more for an energy column, 8 more for a trace's waits).
+The rows are streamed and stored in columns: float64 times, small integer codes for
+stations and categories, about 40 bytes a row (8 more for an energy column, 8 more for a
+trace's waits).
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import re
 from array import array
 from dataclasses import dataclass, field
-from datetime import datetime, timedelta
+from datetime import date, datetime, timedelta
+from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
@@ -50,11 +60,12 @@ from twin.config import SHIFTS, WEEKDAYS
 from twin.errors import TwinError
 from twin.human.calendar import SECONDS_PER_DAY
 from twin.motion.params import CELL_SF_MAX, CELL_SF_MIN
-from twin.progress import bar
+from twin.validate.sources import LARGE_LOG_ROWS, LogOptions, Source, open_source
 
 __all__ = ["RealLog", "read_log", "stoppage_threshold", "CYCLE_COLUMNS", "COMPLETION_COLUMNS",
            "STOPPAGE_FACTOR", "MAX_LOG_SPAN_S", "ISO_YEARS", "LARGE_LOG_ROWS", "UTC_OFFSET_RANGE_S",
-           "iso_text", "ENERGY_COLUMNS", "MAX_CYCLE_ENERGY_WH", "J_PER_WH"]
+           "iso_text", "ENERGY_COLUMNS", "MAX_CYCLE_ENERGY_WH", "J_PER_WH", "TWIN_COLUMNS", "operator_ids",
+           "shift_code"]
 
 CYCLE_COLUMNS = ("station", "start", "end", "operator", "weekday", "shift", "speed_factor", "product_id",
                  "energy_wh")
@@ -62,6 +73,8 @@ COMPLETION_COLUMNS = ("station", "timestamp")
 _ALIASES = {"t_start_s": "start", "t_end_s": "end"}
 _TRACE_EXTRA = {"cycle_time_s", "idle_before_s", "buffer_after", "energy_j", "defects", "safety_slowdown_s",
                 "protective_stops", "min_separation_m"}
+TWIN_COLUMNS = tuple(dict.fromkeys(CYCLE_COLUMNS + COMPLETION_COLUMNS + ("energy_j", "idle_before_s")))
+"""The twin's column names that ``--columns`` may map a plant's columns onto."""
 J_PER_WH = 3600.0
 """Joules in a watt hour."""
 ENERGY_COLUMNS = {"energy_wh": J_PER_WH, "energy_j": 1.0}
@@ -79,14 +92,16 @@ ISO_YEARS = (1900, 2999)
 """Years an ISO 8601 timestamp may carry."""
 UTC_OFFSET_RANGE_S = (-12 * 3600.0, 14 * 3600.0)
 """UTC offsets a timestamp may carry, -12:00 .. +14:00 (the range of the world's time zones) [s]."""
-LARGE_LOG_ROWS = 200_000
-"""From this many rows on, reading and validating show a progress bar (on a terminal)."""
-_PROGRESS_EVERY = 50_000
-"""Rows read between updates of the reading bar."""
 
 _NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 _NOT_FINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
-_OPERATOR = re.compile(r"[0-9]{1,9}")
+_DIGITS = re.compile(r"[0-9]{1,9}")
+_DOTTED = re.compile(r"([0-9]{1,2})\.([0-9]{1,2})\.([0-9]{4})[ T]([0-9]{1,2}):([0-9]{2})"
+                     r"(?::([0-9]{2})(?:[.,]([0-9]{1,6}))?)?")
+"""``02.03.2026 06:00:53`` (day, month, year: the dotted form of Central Europe)."""
+_SLASHED_YMD = re.compile(r"([0-9]{4})/([0-9]{1,2})/([0-9]{1,2})[ T]([0-9]{1,2}):([0-9]{2})"
+                          r"(?::([0-9]{2})(?:[.,]([0-9]{1,6}))?)?")
+_SLASHED_AMBIGUOUS = re.compile(r"[0-9]{1,2}/[0-9]{1,2}/[0-9]{4}\b.*")
 _DAY_NAMES = {**{d: i for i, d in enumerate(WEEKDAYS)},
               **{d: i for i, d in enumerate(("monday", "tuesday", "wednesday", "thursday", "friday"))}}
 _EPOCH_ORDINAL = datetime(1970, 1, 1).toordinal()
@@ -114,6 +129,37 @@ def stoppage_threshold(gaps: np.ndarray) -> float:
     return STOPPAGE_FACTOR * float(np.median(gaps)) if len(gaps) else math.inf
 
 
+def shift_code(label: str) -> int | None:
+    """The shift a log's label names, 0 = AM, 1 = midday, 2 = PM (any case); None for
+    anything else. The one place a shift label is read (a shift calendar plugs in here)."""
+    t = label.strip().lower()
+    return SHIFTS.index(t) if t in SHIFTS else None
+
+
+def operator_ids(labels: tuple[str, ...], mapping: dict[str, int] | None = None,
+                 profiles: dict[str, int] | None = None) -> list[int | None]:
+    """The config's operator number for each of a log's operator ``labels``: the config's
+    ``[log] operators`` ``mapping`` (the plant's id -> number), else an operator profile of
+    that ``name`` (``profiles``: lower-case name -> number), else the label's digits
+    (``1``, ``07``); None where none applies. The one place an operator label is resolved."""
+    mapping = {k.strip(): v for k, v in (mapping or {}).items()}
+    lower = {k.lower(): v for k, v in mapping.items()}
+    profiles = profiles or {}
+    out: list[int | None] = []
+    for label in labels:
+        if label in mapping:
+            out.append(mapping[label])
+        elif label.lower() in lower:
+            out.append(lower[label.lower()])
+        elif label.lower() in profiles:
+            out.append(profiles[label.lower()])
+        elif _DIGITS.fullmatch(label):
+            out.append(int(label))
+        else:
+            out.append(None)
+    return out
+
+
 @dataclass
 class RealLog:
     """A parsed log; arrays (n,) per cycle, times in seconds.
@@ -126,7 +172,8 @@ class RealLog:
     completion of the station (stoppages already removed and counted).
     """
 
-    path: Path
+    path: Path | str
+    """The log's name in messages: its file, or its database URL (without a password) and table."""
     format: str
     """"cycles" or "completions"."""
     names: tuple[str, ...]
@@ -137,7 +184,7 @@ class RealLog:
     end: np.ndarray
     clock: np.ndarray
     line: np.ndarray
-    """Line of the file each cycle comes from (a completions cycle: its second completion), int32."""
+    """Line (or row) of the source each cycle comes from (a completions cycle: its second completion), int32."""
     operator: np.ndarray | None
     """Operator number, -1 for an empty cell (int32); None without the column."""
     weekday: np.ndarray | None
@@ -164,6 +211,16 @@ class RealLog:
     wait_s: np.ndarray | None = None
     """A trace's blocked wait of each robot row (``idle_before_s``, taken off its
     duration) [s], 0 on other rows; None without the column (no waits known)."""
+    word: str = "line"
+    """What messages call a row: ``line`` (a CSV file) or ``row`` (a sheet, a Parquet file, a table)."""
+    source: str = "CSV"
+    """The kind of source: CSV, Excel, Parquet or database."""
+    operator_labels: tuple[str, ...] = ()
+    """The log's operator labels as written (``OP-1117``), one per operator number in
+    ``operator_label_ids``; empty without an operator column."""
+    operator_label_ids: tuple[int, ...] = ()
+    shift_by: str = "either"
+    """Which time of a cycle its shift label names (``--shift-by``; :mod:`twin.validate.replay`)."""
 
     @property
     def duration(self) -> np.ndarray:
@@ -173,6 +230,10 @@ class RealLog:
     def station(self) -> np.ndarray:
         """Station name of each cycle (n,); built on each call, prefer ``codes`` and :meth:`rows_of`."""
         return np.array(self.names, dtype=object)[self.codes].astype(str) if self.names else np.array([], str)
+
+    def at(self, number: int) -> str:
+        """``line 7`` (or ``row 7``): how messages name the source's row ``number``."""
+        return f"{self.word} {int(number)}"
 
     def rows_of(self, name: str) -> np.ndarray:
         """Mask (n,) of the cycles of station ``name`` (all False if the log lacks it)."""
@@ -204,65 +265,178 @@ class RealLog:
                          "the log")
 
 
-class _Reader:
-    """Parses the cells of one log; every error names the file, line and column."""
+def _plain(v) -> str:
+    """A typed cell as text: None empty, a whole float without its ``.0`` (Excel keeps
+    numbers as floats), text as it is."""
+    if v is None:
+        return ""
+    if type(v) is str:
+        return v
+    if isinstance(v, float) and v.is_integer():
+        return str(int(v))
+    if isinstance(v, Decimal) and v == v.to_integral_value():
+        return str(int(v))
+    return str(v)
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
+
+def _type_name(v) -> str:
+    if isinstance(v, bool):
+        return "a boolean"
+    if isinstance(v, datetime):
+        return "a timestamp"
+    if isinstance(v, date):
+        return "a date without a time of day"
+    if isinstance(v, timedelta):
+        return "a duration"
+    if isinstance(v, (bytes, bytearray, memoryview)):
+        return "binary data"
+    return f"a {type(v).__name__}"
+
+
+class _Reader:
+    """Parses the cells of one log; every error names the source, its line (or row) and
+    the column (the plant's name for it, when ``--columns`` mapped it)."""
+
+    def __init__(self, source: Source, options: LogOptions) -> None:
+        self.path = source.name
+        self.source = source
+        self.word = source.word
+        self.typed = source.typed
         self.kind: str | None = None  # "seconds", "naive" or "aware"
         self.kind_at = (0, "")
         self.ref_ordinal: int | None = None  # the day ISO wall clocks count from
+        self.comma = source.decimal == ","
+        self.decimal_named = options.named("decimal") if "decimal" in options.origin else "sniffed from the file"
+        self.time_format = options.time_format
+        self.format_named = options.named("time_format")
+        self.display: dict[str, str] = {}
+        self.zone = None
+        self.zone_name = options.timezone
+        if options.timezone is not None:
+            from zoneinfo import ZoneInfo
+
+            self.zone = ZoneInfo(options.timezone)
 
     def fail(self, line: int, column: str | None, message: str) -> TwinError:
-        where = f"line {line}, column {column}" if column else f"line {line}"
+        if column:
+            shown = self.display.get(column)
+            column = f"{shown} ({column})" if shown else column
+        where = f"{self.word} {line}, column {column}" if column else f"{self.word} {line}"
         return TwinError(f"log {self.path} {where}: {message}")
 
-    def number(self, text: str, line: int, column: str) -> float:
-        """A finite plain (ASCII) decimal number."""
+    def _typed_number(self, v, line: int, column: str) -> float:
+        if isinstance(v, bool) or not isinstance(v, (int, float, Decimal)):
+            raise self.fail(line, column, f"holds {_type_name(v)} ({_plain(v)[:40]!r}) where a number belongs; "
+                            "the column's type is wrong (map another column with --columns, or cast it in --query)")
+        x = float(v)
+        if not math.isfinite(x):
+            raise self.fail(line, column, f"{_plain(v)!r} is not a finite number")
+        return x
+
+    def number(self, text, line: int, column: str) -> float:
+        """A finite plain (ASCII) decimal number (or a typed source's number)."""
+        if type(text) is not str:
+            return self._typed_number(text, line, column)
         t = text.strip()
+        if self.comma:
+            if "." in t and _NUMBER.fullmatch(t):
+                raise self.fail(line, column, f"{t!r} has a decimal point, but the log's decimal mark is a comma "
+                                f"({self.decimal_named}); give --decimal . if points are decimals")
+            t = t.replace(",", ".")
         if _NUMBER.fullmatch(t):
             v = float(t)
             if math.isfinite(v):
                 return v
         elif t.lower() not in _NOT_FINITE:
-            raise self.fail(line, column, f"{t!r} is not a number")
+            hint = (" (with a decimal comma, give --decimal ,)"
+                    if not self.comma and re.fullmatch(r"[+-]?[0-9]+,[0-9]+", t) else "")
+            raise self.fail(line, column, f"{t!r} is not a number{hint}")
         raise self.fail(line, column, f"{t!r} is not a finite number")
 
     def _kind(self, kind: str, line: int, column: str, text: str) -> None:
         if self.kind is None:
             self.kind, self.kind_at = kind, (line, column)
         elif kind != self.kind:
-            first = f"line {self.kind_at[0]}, column {self.kind_at[1]}"
+            first = f"{self.word} {self.kind_at[0]}, column {self.kind_at[1]}"
             if "seconds" in (kind, self.kind):
                 raise self.fail(line, column, f"{text!r}: timestamps mix ISO 8601 and seconds ({first} has "
-                                f"{'seconds' if self.kind == 'seconds' else 'ISO 8601'}); use one kind throughout")
+                                f"{'seconds' if self.kind == 'seconds' else 'a date'}); use one kind throughout")
             has = "has a UTC offset" if kind == "aware" else "has no UTC offset"
             raise self.fail(line, column, f"{text!r} {has} but {first} "
                             f"{'does' if self.kind == 'aware' else 'does not'}; give every timestamp an "
-                            "offset (e.g. +01:00) or none")
+                            "offset (e.g. +01:00) or none (or the plant's zone with --timezone)")
 
-    def time(self, text: str, line: int, column: str) -> tuple[float, float]:
-        """(wall clock, real instant) [s]: seconds as they are, ISO 8601 from the log's first day."""
-        t = text.strip()
-        if _NUMBER.fullmatch(t):
-            v = float(t)
-            if not 0.0 <= v <= MAX_LOG_SPAN_S:
-                if v < 0:
-                    raise self.fail(line, column, f"{t} is negative; times in seconds count from the start of "
-                                    "the first AM shift, so they are >= 0")
-                raise self.fail(line, column, f"{t} s is out of range: a log may span at most 10 years "
-                                f"({MAX_LOG_SPAN_S:.4g} s)")
-            self._kind("seconds", line, column, t)
-            return v, v
-        if t.lower() in _NOT_FINITE:
-            raise self.fail(line, column, f"{t!r} is not a finite time")
+    def _seconds(self, v: float, t: str, line: int, column: str) -> tuple[float, float]:
+        if not 0.0 <= v <= MAX_LOG_SPAN_S:
+            if v < 0:
+                raise self.fail(line, column, f"{t} is negative; times in seconds count from the start of "
+                                "the first AM shift, so they are >= 0")
+            raise self.fail(line, column, f"{t} s is out of range: a log may span at most 10 years "
+                            f"({MAX_LOG_SPAN_S:.4g} s)")
+        self._kind("seconds", line, column, t)
+        return v, v
+
+    def _parse_text_time(self, t: str, line: int, column: str) -> datetime:
+        if self.time_format is not None:
+            try:
+                return datetime.strptime(t, self.time_format)
+            except ValueError:
+                raise self.fail(line, column, f"{t!r} does not match {self.format_named} "
+                                f"{self.time_format!r}") from None
         try:
-            d = datetime.fromisoformat(t)
+            return datetime.fromisoformat(t)
         except ValueError:
-            raise self.fail(line, column, f"{t!r} is neither seconds nor an ISO 8601 timestamp "
-                            "(e.g. 2026-03-02T06:00:12)") from None
+            pass
+        m = _DOTTED.fullmatch(t) or _SLASHED_YMD.fullmatch(t)
+        if m:
+            a, b, c, hh, mm, ss, frac = m.groups()
+            day, month, year = (int(a), int(b), int(c)) if m.re is _DOTTED else (int(c), int(b), int(a))
+            try:
+                return datetime(year, month, day, int(hh), int(mm), int(ss or 0),
+                                int((frac or "0").ljust(6, "0")))
+            except ValueError as exc:
+                raise self.fail(line, column, f"{t!r} is no real time ({exc})") from None
+        if _SLASHED_AMBIGUOUS.fullmatch(t):
+            raise self.fail(line, column, f"{t!r} could be day/month or month/day; give the format with "
+                            "--time-format (e.g. '%d/%m/%Y %H:%M:%S' or '%m/%d/%Y %H:%M:%S')")
+        raise self.fail(line, column, f"{t!r} is neither seconds nor a timestamp the twin reads "
+                        "(e.g. 2026-03-02T06:00:12, 2026-03-02 06:00:12 or 02.03.2026 06:00:12); give its format "
+                        "with --time-format")
+
+    def time(self, text, line: int, column: str) -> tuple[float, float]:
+        """(wall clock, real instant) [s]: seconds as they are, timestamps from the log's first day."""
+        if type(text) is str:
+            t = text.strip()
+            if self.comma and "," in t and _NUMBER.fullmatch(t.replace(",", ".")):
+                t = t.replace(",", ".")
+            if _NUMBER.fullmatch(t):
+                return self._seconds(float(t), t, line, column)
+            if t.lower() in _NOT_FINITE:
+                raise self.fail(line, column, f"{t!r} is not a finite time")
+            if not t:
+                raise self.fail(line, column, "the time is empty")
+            d = self._parse_text_time(t, line, column)
+            typed = False
+        elif isinstance(text, datetime):
+            d, t, typed = text, text.isoformat(), True
+        elif isinstance(text, (int, float, Decimal)) and not isinstance(text, bool):
+            v = self._typed_number(text, line, column)
+            return self._seconds(v, f"{v:g}", line, column)
+        elif text is None:
+            raise self.fail(line, column, "the time is empty")
+        else:
+            raise self.fail(line, column, f"holds {_type_name(text)} ({_plain(text)[:40]!r}) where a timestamp or "
+                            "seconds belong; the column's type is wrong")
         if not ISO_YEARS[0] <= d.year <= ISO_YEARS[1]:
             raise self.fail(line, column, f"{t!r}: year {d.year} is out of range {ISO_YEARS[0]}..{ISO_YEARS[1]}")
+        if self.zone is not None:
+            d = self._in_zone(d, t, line, column)
+        elif typed and d.tzinfo is not None:
+            off = d.utcoffset()
+            raise self.fail(line, column, f"the {self.source.kind} returned {t!r}, a timestamp with a time zone "
+                            f"(UTC{_offset_text(off.total_seconds()) if off is not None else ''}); the zone it is "
+                            "returned in need not be the plant's: give the plant's zone with --timezone (e.g. "
+                            "--timezone Europe/Berlin), or store the plant's local times without a zone")
         offset = d.utcoffset()
         if offset is not None and not UTC_OFFSET_RANGE_S[0] <= offset.total_seconds() <= UTC_OFFSET_RANGE_S[1]:
             lo, hi = (_offset_text(v) for v in UTC_OFFSET_RANGE_S)
@@ -276,6 +450,19 @@ class _Reader:
             + d.microsecond * 1e-6
         return wall, wall if offset is None else wall - offset.total_seconds()
 
+    def _in_zone(self, d: datetime, t: str, line: int, column: str) -> datetime:
+        """``d`` on the wall clock of ``--timezone``: converted when it has a zone, else read as
+        that zone's local time (a time the clocks skipped is refused)."""
+        from datetime import timezone
+
+        if d.tzinfo is not None:
+            return d.astimezone(self.zone)
+        local = d.replace(tzinfo=self.zone)
+        if local.astimezone(timezone.utc).astimezone(self.zone).replace(tzinfo=None) != d:
+            raise self.fail(line, column, f"{t!r} does not exist in {self.zone_name} (the clocks went forward "
+                            "over it); fix the time")
+        return local
+
     def render(self, wall: float, instant: float) -> str:
         """A time read by :meth:`time` as the log wrote it: seconds, or ISO 8601 with its offset."""
         if self.kind == "seconds" or self.ref_ordinal is None:
@@ -283,36 +470,29 @@ class _Reader:
         d = datetime.fromordinal(self.ref_ordinal) + timedelta(seconds=wall)
         return iso_text(d) + (_offset_text(wall - instant) if self.kind == "aware" else "")
 
-    def operator(self, text: str, line: int) -> int:
-        t = text.strip()
-        if not t:
-            return -1
-        if not _OPERATOR.fullmatch(t):
-            raise self.fail(line, "operator", f"{t!r} is not an operator number (plain digits 0-9)")
-        return int(t)
-
-    def weekday(self, text: str, line: int) -> int:
-        t = text.strip().lower()
+    def weekday(self, text, line: int) -> int:
+        t = _plain(text).strip().lower()
         if not t:
             return -1
         day = _DAY_NAMES.get(t)
         if day is None:
             weekend = t in ("sat", "sun", "saturday", "sunday")
-            raise self.fail(line, "weekday", f"{text.strip()!r} is not mon..fri"
+            raise self.fail(line, "weekday", f"{_plain(text).strip()!r} is not mon..fri"
                             + ("; the twin's calendar runs Monday to Friday" if weekend else ""))
         return day
 
-    def shift(self, text: str, line: int) -> int:
-        t = text.strip().lower()
+    def shift(self, text, line: int) -> int:
+        t = _plain(text).strip()
         if not t:
             return -1
-        if t not in SHIFTS:
-            raise self.fail(line, "shift", f"{text.strip()!r} is not am, midday or pm")
-        return SHIFTS.index(t)
+        code = shift_code(t)
+        if code is None:
+            raise self.fail(line, "shift", f"{t!r} is not am, midday or pm")
+        return code
 
-    def energy(self, text: str, line: int, column: str) -> float:
+    def energy(self, text, line: int, column: str) -> float:
         """A cycle's energy [J] from a cell of ``column`` (:data:`ENERGY_COLUMNS`); NaN when empty."""
-        if not text.strip():
+        if text is None or (type(text) is str and not text.strip()):
             return math.nan
         v = self.number(text, line, column)
         if v < 0:
@@ -327,8 +507,8 @@ class _Reader:
                             f"({MAX_CYCLE_ENERGY_WH * J_PER_WH:g} J) for one cycle; a cell is one cycle's energy in J")
         return j
 
-    def speed(self, text: str, line: int) -> float:
-        if not text.strip():
+    def speed(self, text, line: int) -> float:
+        if text is None or (type(text) is str and not text.strip()):
             return -1.0
         v = self.number(text, line, "speed_factor")
         lo, hi = CELL_SF_MIN, CELL_SF_MAX
@@ -337,155 +517,125 @@ class _Reader:
         return v
 
 
-def _rows(path: Path, reader: _Reader, progress: bool):
-    """Yield (line, cells) of every record after the header; first the header itself.
-
-    A file is streamed; blank records at the end are dropped, blank ones
-    before a record are an error."""
-    try:
-        raw = open(path, "rb")
-    except OSError as exc:
-        raise TwinError(f"log {path} cannot be read ({exc.strerror})") from None
-    size = max(path.stat().st_size, 1)
-    line = 0
-    with raw, io.TextIOWrapper(raw, encoding="utf-8-sig", newline="") as text:
-        records = csv.reader(text)
-        pbar = None
-        try:
-            blank = 0
-            for k, cells in enumerate(records):
-                line = records.line_num
-                if not any(c.strip() for c in cells):
-                    if k == 0:
-                        raise TwinError(f"log {path} line 1: the header is blank; it names the columns, "
-                                        "e.g. station,start,end")
-                    blank = blank or line
-                    continue
-                if blank:
-                    raise reader.fail(blank, None, "a blank line before more rows (mixed formats or a "
-                                      "broken row)")
-                yield line, cells
-                if k % _PROGRESS_EVERY == 0 and k:
-                    if pbar is None and k >= LARGE_LOG_ROWS:
-                        estimate = int(k * size / max(raw.tell(), 1))  # rows, from the bytes read so far
-                        pbar = bar(estimate, f"reading {path.name}", "rows", progress, initial=k)
-                    elif pbar is not None:
-                        pbar.update(_PROGRESS_EVERY)
-        except UnicodeDecodeError:
-            raise _not_utf8(path, line + 1) from None
-        except csv.Error as exc:
-            raise TwinError(f"log {path} line {records.line_num}: not valid CSV ({exc})") from None
-        finally:
-            if pbar is not None:
-                pbar.close()
+def _header(source: Source, reader: _Reader, line: int, raw: list, options: LogOptions) -> tuple[list[str], set[int]]:
+    """The header as the twin's names (lower case, aliases and ``--columns`` applied) and the
+    positions of the ignored columns."""
+    plant = {v.strip().lower(): k for k, v in options.columns.items()}
+    for twin_name in options.columns:
+        if twin_name not in TWIN_COLUMNS:
+            raise TwinError(f"{options.named('columns')}: {twin_name!r} is not one of the twin's columns; map onto "
+                            f"{', '.join(TWIN_COLUMNS)}")
+    names = [_plain(c).strip() for c in raw]
+    lower = [n.lower() for n in names]
+    for twin_name, col in options.columns.items():
+        if col.strip().lower() not in lower:
+            raise TwinError(f"log {source.name} {_header_at(source, line)}: {options.named('columns')} maps {twin_name} "
+                            f"onto {col!r}, which the log lacks; its columns are {', '.join(names)}")
+    ignored = {c.strip().lower() for c in options.ignore}
+    out, skip = [], set()
+    for k, (name, low) in enumerate(zip(names, lower)):
+        if low in ignored:
+            skip.add(k)
+            out.append("")
+            continue
+        twin = plant.get(low) or _ALIASES.get(low, low)
+        if twin != low or name != twin:
+            reader.display[twin] = name
+        out.append(twin)
+    if names and all(k in skip for k in range(len(names))):
+        raise TwinError(f"log {source.name}: every column is ignored ({options.named('ignore')})")
+    return out, skip
 
 
-_UTF16_BOMS = (b"\xff\xfe", b"\xfe\xff")
-
-
-def _not_utf8(path: Path, fallback_line: int) -> TwinError:
-    """The error for the first byte of ``path`` that is not UTF-8: its line (as the csv
-    reader counts them: ``\n``, ``\r\n`` or a lone ``\r`` end one), its column (the
-    header's name, when the header is text) and its character in the line. (The text
-    decoder reads ahead in blocks, so the file is scanned again, as bytes.)"""
-    header = None
-    with open(path, "rb") as raw:
-        line = 0
-        for chunk in raw:  # up to and including a b"\n"
-            for piece in re.split(rb"\r(?!\n)", chunk) if b"\r" in chunk else (chunk,):
-                line += 1
-                if line == 1 and piece.startswith(b"\xef\xbb\xbf"):
-                    piece = piece[3:]
-                try:
-                    text = piece.decode("utf-8")
-                except UnicodeDecodeError as exc:
-                    return _not_utf8_at(path, header, line, piece, exc.start)
-                if line == 1:
-                    header = [_ALIASES.get(c.strip(), c.strip()) for c in next(csv.reader([text]), [])]
-    return TwinError(f"log {path} line {fallback_line}: not UTF-8 text; a log is a CSV text file in UTF-8")
-
-
-def _not_utf8_at(path: Path, header: list[str] | None, line: int, piece: bytes, at: int) -> TwinError:
-    before = piece[:at].decode("utf-8")
-    char = len(before) + 1
-    byte = piece[at]
-    where = f"line {line}, character {char}"
-    if header is not None and line > 1:
-        field_no = max(len(next(csv.reader([before]), [])), 1) - 1  # fields begun before the byte
-        name = header[field_no] if field_no < len(header) else f"{field_no + 1} (past the header's {len(header)})"
-        where = f"line {line}, column {name}, character {char}"
-    latin = bytes([byte]).decode("latin-1")
-    hint = f" ({latin!r} in Latin-1)" if byte >= 0xA1 and latin.isprintable() else ""
-    if line == 1 and at == 0 and piece[:2] in _UTF16_BOMS:
-        hint = " (the file looks like UTF-16)"
-    return TwinError(f"log {path} {where}: byte 0x{byte:02x}{hint} is not UTF-8 text; a log is a CSV text file "
-                     "in UTF-8 (save it as UTF-8)")
+def _header_at(source: Source, number: int) -> str:
+    """Where a source's header is, as messages name it: ``line 1`` (CSV), ``row 3`` (a sheet), ``header``."""
+    return f"{source.word} {number}" if number > 0 else "header"
 
 
 def read_log(path: str | Path, break_threshold_s: float | None = None, day_start_hour: float = 6.0,
-             progress: bool = True) -> RealLog:
+             progress: bool = True, options: LogOptions | None = None,
+             profiles: dict[str, int] | None = None) -> RealLog:
     """Read and check a log; see the module docstring for the formats.
 
     Args:
+        path: a file (CSV, ``.xlsx``, ``.parquet``) or a database URL (``options``
+            names its table or query).
         break_threshold_s: completions logs: a gap longer than this [s] is a
             stoppage (the CLI's ``--break-threshold``); None: :func:`stoppage_threshold`.
         day_start_hour: wall-clock hour of the AM shift start, for ISO timestamps.
         progress: a bar on a terminal for logs of :data:`LARGE_LOG_ROWS` rows or more.
+        options: how the log reads (:class:`twin.validate.sources.LogOptions`); None: a
+            CSV as the twin writes it, every option sniffed.
+        profiles: the config's operator profiles, lower-case name -> number, for
+            operator labels that name them (:func:`operator_ids`).
     """
-    path = Path(path)
+    options = options or LogOptions()
     if break_threshold_s is not None and not (math.isfinite(break_threshold_s) and break_threshold_s > 0):
         raise TwinError(f"--break-threshold must be a finite number of seconds > 0, got {break_threshold_s}")
-    if not path.is_file():
-        raise TwinError(f"log file {path} not found" if not path.exists() else f"log {path} is not a file")
-    reader = _Reader(path)
-    rows = _rows(path, reader, progress)
+    source = open_source(path, options)
+    reader = _Reader(source, options)
+    rows = source.rows(progress)
     first = next(rows, None)
+    name = source.name
     if first is None:
-        raise TwinError(f"log {path} is empty; it needs a header line and at least one row")
-    header = [_ALIASES.get(c.strip(), c.strip()) for c in first[1]]
-    cols = set(header)
+        raise TwinError(f"log {name} is empty; it needs a header line and at least one row")
+    header, skip = _header(source, reader, first[0], first[1], options)
+    kept = [c for k, c in enumerate(header) if k not in skip]
+    cols = set(kept)
+    at = _header_at(source, first[0])
     if cols == set(COMPLETION_COLUMNS):
         fmt = "completions"
     elif set(COMPLETION_COLUMNS) <= cols and cols & set(ENERGY_COLUMNS) and not {"start", "end"} & cols:
-        column = next(c for c in header if c in ENERGY_COLUMNS)
-        raise TwinError(f"log {path} line 1: column {column!r} needs a cycles log (station,start,end,{column}): "
+        column = next(c for c in kept if c in ENERGY_COLUMNS)
+        raise TwinError(f"log {name} {at}: column {column!r} needs a cycles log (station,start,end,{column}): "
                         "a completions log's gaps are not the metered cycles")
     elif {"station", "start", "end"} <= cols:
         fmt = "cycles"
-        unknown = [c for c in header if c not in CYCLE_COLUMNS and c not in _TRACE_EXTRA]
+        unknown = [c for c in kept if c not in CYCLE_COLUMNS and c not in _TRACE_EXTRA]
         if unknown:
-            raise TwinError(f"log {path} line 1: unknown column {unknown[0]!r}; a cycles log has "
-                            f"{', '.join(CYCLE_COLUMNS)} (the first three required)")
+            shown = reader.display.get(unknown[0], unknown[0])
+            raise TwinError(f"log {name} {at}: unknown column {shown!r}; a cycles log has "
+                            f"{', '.join(CYCLE_COLUMNS)} (the first three required); map a plant's column with "
+                            f"--columns (e.g. --columns operator={shown}) or skip it with --ignore-columns {shown}")
     else:
-        unknown = [c for c in header if c not in CYCLE_COLUMNS + COMPLETION_COLUMNS]
-        hint = f"unknown column {unknown[0]!r}" if unknown else f"columns {', '.join(header)} fit neither format"
-        raise TwinError(f"log {path} line 1: {hint}; use station,start,end[,...] or station,timestamp")
-    if len(cols) != len(header):
-        twice = next(c for c in header if header.count(c) > 1)
-        raise TwinError(f"log {path} line 1: column {twice!r} appears twice")
-    energy = [c for c in header if c in ENERGY_COLUMNS]
+        unknown = [c for c in kept if c not in CYCLE_COLUMNS + COMPLETION_COLUMNS]
+        shown = reader.display.get(unknown[0], unknown[0]) if unknown else ""
+        hint = (f"unknown column {shown!r}" if unknown else
+                f"columns {', '.join(reader.display.get(c, c) for c in kept)} fit neither format")
+        raise TwinError(f"log {name} {at}: {hint}; use station,start,end[,...] or station,timestamp, or map the "
+                        "plant's names onto them with --columns (e.g. --columns station=Station,start=StartTime,"
+                        "end=EndTime)")
+    if len(cols) != len(kept):
+        twice = next(c for c in kept if kept.count(c) > 1)
+        raise TwinError(f"log {name} {at}: column {twice!r} appears twice")
+    energy = [c for c in kept if c in ENERGY_COLUMNS]
     if len(energy) > 1:
-        raise TwinError(f"log {path} line 1: columns {energy[0]!r} and {energy[1]!r} both give the energy; "
+        raise TwinError(f"log {name} {at}: columns {energy[0]!r} and {energy[1]!r} both give the energy; "
                         "keep one")
-    index = {c: i for i, c in enumerate(header)}
+    index = {c: i for i, c in enumerate(header) if i not in skip}
+    width = len(header)
     if fmt == "cycles":
-        log = _read_cycles(path, rows, index, reader, day_start_hour)
+        log = _read_cycles(name, rows, index, width, reader, day_start_hour, options, profiles)
     else:
-        log = _read_completions(path, rows, index, reader, break_threshold_s, day_start_hour)
+        log = _read_completions(name, rows, index, width, reader, break_threshold_s, day_start_hour)
         log.break_threshold_s = break_threshold_s
     if log.rows_read == 0:
-        raise TwinError(f"log {path} has a header but no rows")
+        raise TwinError(f"log {name} has a header but no rows")
+    log.word, log.source, log.shift_by = source.word, source.kind, options.shift_by
     return log
 
 
-def _checked_width(reader: _Reader, line: int, cells: list[str], width: int) -> None:
+def _checked_width(reader: _Reader, line: int, cells: list, width: int) -> None:
     if len(cells) != width:
-        raise reader.fail(line, None, f"{len(cells)} fields where the header has {width} "
-                          "(mixed formats or a broken row)")
+        sep = reader.source.separator
+        named = f" with separator {sep!r}" if sep is not None else ""
+        raise reader.fail(line, None, f"{len(cells)} fields where the header has {width}{named} "
+                          "(mixed formats, a broken row or the wrong --separator)")
 
 
-def _station(cells: list[str], i: int, codes: dict[str, int], reader: _Reader, line: int) -> int:
-    name = cells[i].strip()
+def _station(cells: list, i: int, codes: dict[str, int], reader: _Reader, line: int) -> int:
+    v = cells[i]
+    name = (v if type(v) is str else _plain(v)).strip()
     code = codes.get(name)
     if code is None:
         if not name:
@@ -496,6 +646,34 @@ def _station(cells: list[str], i: int, codes: dict[str, int], reader: _Reader, l
     return code
 
 
+def _label(cells: list, i: int, labels: dict[str, int]) -> int:
+    """The code of an operator label (-1 for an empty cell), new labels numbered as they come."""
+    v = cells[i]
+    t = (v if type(v) is str else _plain(v)).strip()
+    if not t:
+        return -1
+    code = labels.get(t)
+    if code is None:
+        code = labels[t] = len(labels)
+    return code
+
+
+def _resolve_operators(path, codes: np.ndarray, labels: dict[str, int], line: np.ndarray, word: str,
+                       options: LogOptions, profiles: dict[str, int] | None) -> tuple[np.ndarray, tuple, tuple]:
+    """Operator numbers (n,) from the labels' ``codes`` through :func:`operator_ids`; a label
+    that names no operator is one line naming its first row."""
+    names = tuple(labels)
+    ids = operator_ids(names, options.operators, profiles)
+    for k, (label, op) in enumerate(zip(names, ids)):
+        if op is None:
+            first = int(line[int(np.argmax(codes == k))])
+            raise TwinError(f"log {path} {word} {first}, column operator: {label!r} names no operator of the config; "
+                            f"map it in the config's [log] table (operators = {{\"{label}\" = 1}}) or name an "
+                            f"[[operators]] entry name = \"{label}\"")
+    lookup = np.array([*ids, -1], np.int32)  # code -1 (empty) -> -1
+    return lookup[codes], names, tuple(int(v) for v in ids)
+
+
 def _epochs(reader: _Reader, wall_min: float, instant_at_min: float, day_start_hour: float) -> tuple[float, float, float]:
     """(epoch as RealLog.epoch, its wall clock and its instant on the reader's scale) for ISO logs."""
     day = math.floor(wall_min / SECONDS_PER_DAY) * SECONDS_PER_DAY + day_start_hour * 3600.0
@@ -504,22 +682,23 @@ def _epochs(reader: _Reader, wall_min: float, instant_at_min: float, day_start_h
     return (reader.ref_ordinal - _EPOCH_ORDINAL) * SECONDS_PER_DAY + wall0, wall0, wall0 - offset
 
 
-def _check_span(path: Path, start: np.ndarray, end: np.ndarray, line: np.ndarray) -> None:
+def _check_span(path, word: str, start: np.ndarray, end: np.ndarray, line: np.ndarray) -> None:
     lo, hi = int(np.argmin(start)), int(np.argmax(end))
     span = float(end[hi] - start[lo])
     if span > MAX_LOG_SPAN_S:
-        raise TwinError(f"log {path} line {int(line[hi])}: the log spans {span / 86400 / 365.25:.1f} years from "
-                        f"line {int(line[lo])}; a log may span at most 10 years")
+        raise TwinError(f"log {path} {word} {int(line[hi])}: the log spans {span / 86400 / 365.25:.1f} years from "
+                        f"{word} {int(line[lo])}; a log may span at most 10 years")
 
 
-def _read_cycles(path, rows, index, reader: _Reader, day_start_hour) -> RealLog:
-    width = len(index)
+def _read_cycles(path, rows, index, width, reader: _Reader, day_start_hour, options: LogOptions,
+                 profiles) -> RealLog:
     i_st, i_start, i_end = index["station"], index["start"], index["end"]
     i_idle = index.get("idle_before_s")
     energy_column = next((c for c in index if c in ENERGY_COLUMNS), None)
     i_energy = index.get(energy_column)
     optional = {name: index.get(name) for name in ("operator", "weekday", "shift", "speed_factor")}
     codes: dict[str, int] = {}
+    labels: dict[str, int] = {}
     st, lines = array("h"), array("i")
     wall_s, start, end = array("d"), array("d"), array("d")
     op, wd, sh, sf = array("i"), array("b"), array("b"), array("d")
@@ -554,7 +733,7 @@ def _read_cycles(path, rows, index, reader: _Reader, day_start_hour) -> RealLog:
         start.append(t0)
         end.append(t1)
         if optional["operator"] is not None:
-            op.append(reader.operator(cells[optional["operator"]], line))
+            op.append(_label(cells, optional["operator"], labels))
         if optional["weekday"] is not None:
             wd.append(reader.weekday(cells[optional["weekday"]], line))
         if optional["shift"] is not None:
@@ -570,7 +749,7 @@ def _read_cycles(path, rows, index, reader: _Reader, day_start_hour) -> RealLog:
     # Views of the arrays' buffers (no copies), shifted in place.
     s, e, w = np.frombuffer(start), np.frombuffer(end), np.frombuffer(wall_s)
     line_arr, code_arr = np.frombuffer(lines, np.int32), np.frombuffer(st, np.int16)
-    _check_span(path, s, e, line_arr)
+    _check_span(path, reader.word, s, e, line_arr)
     iso = reader.kind != "seconds"
     epoch = 0.0
     clock = s
@@ -583,19 +762,24 @@ def _read_cycles(path, rows, index, reader: _Reader, day_start_hour) -> RealLog:
             w -= wall0
             clock = w
     del w, wall_s
-    _check_overlaps(path, names, code_arr, s, e, line_arr)
+    _check_overlaps(path, reader.word, names, code_arr, s, e, line_arr)
+    operator, op_labels, op_ids = None, (), ()
+    if optional["operator"] is not None:
+        operator, op_labels, op_ids = _resolve_operators(path, np.frombuffer(op, np.int32), labels, line_arr,
+                                                         reader.word, options, profiles)
 
     def col(a: array, dtype, name: str) -> np.ndarray | None:
         return np.frombuffer(a, dtype) if optional[name] is not None else None
 
-    return RealLog(path, "cycles", names, code_arr, s, e, clock, line_arr, col(op, np.int32, "operator"),
+    return RealLog(path, "cycles", names, code_arr, s, e, clock, line_arr, operator,
                    col(wd, np.int8, "weekday"), col(sh, np.int8, "shift"), col(sf, np.float64, "speed_factor"),
                    iso, epoch, rows_read=n,
                    energy_j=np.frombuffer(energy) if i_energy is not None else None, energy_column=energy_column,
-                   wait_s=np.frombuffer(waits) if i_idle is not None else None)
+                   wait_s=np.frombuffer(waits) if i_idle is not None else None, operator_labels=op_labels,
+                   operator_label_ids=op_ids)
 
 
-def _check_overlaps(path: Path, names, codes: np.ndarray, start: np.ndarray, end: np.ndarray,
+def _check_overlaps(path, word: str, names, codes: np.ndarray, start: np.ndarray, end: np.ndarray,
                     line: np.ndarray) -> None:
     """Refuse a cycle that starts before the previous cycle of its station ended."""
     order = np.lexsort((start, codes))
@@ -604,12 +788,12 @@ def _check_overlaps(path: Path, names, codes: np.ndarray, start: np.ndarray, end
     bad = np.flatnonzero(same & (start[order][1:] < end[order][:-1] - _TOUCHING_S))
     if bad.size:
         a, b = order[bad[0]], order[bad[0] + 1]
-        raise TwinError(f"log {path} line {int(line[b])}, column start: station {names[int(codes[b])]!r} starts a "
-                        f"cycle {float(end[a] - start[b]):g} s before its previous cycle (line {int(line[a])}) "
+        raise TwinError(f"log {path} {word} {int(line[b])}, column start: station {names[int(codes[b])]!r} starts a "
+                        f"cycle {float(end[a] - start[b]):g} s before its previous cycle ({word} {int(line[a])}) "
                         "ends; cycles of one station cannot overlap (two machines need two station names)")
 
 
-def _check_completion_order(path: Path, names, codes: np.ndarray, instant: np.ndarray, wall: np.ndarray,
+def _check_completion_order(path, names, codes: np.ndarray, instant: np.ndarray, wall: np.ndarray,
                              line: np.ndarray, reader: _Reader) -> None:
     """Refuse a completion earlier than the previous completion (in the file) of its station."""
     order = np.lexsort((np.arange(len(codes)), codes))  # by station, each in file order
@@ -620,17 +804,17 @@ def _check_completion_order(path: Path, names, codes: np.ndarray, instant: np.nd
     # The first backward step in the file (the earliest second line of a pair).
     j = back[np.argmin(line[order[back + 1]])]
     a, b = int(order[j]), int(order[j + 1])
-    hint = ("; if the clock was set back (daylight saving), give the timestamps UTC offsets"
-            if reader.kind == "naive" else "")
-    raise TwinError(f"log {path} line {int(line[b])}, column timestamp: station {str(names[int(codes[b])])!r} "
+    word = reader.word
+    hint = ("; if the clock was set back (daylight saving), give the timestamps UTC offsets or the plant's zone "
+            "with --timezone" if reader.kind == "naive" else "")
+    raise TwinError(f"log {path} {word} {int(line[b])}, column timestamp: station {str(names[int(codes[b])])!r} "
                     f"completes at {reader.render(float(wall[b]), float(instant[b]))}, "
                     f"{float(instant[a] - instant[b]):g} s before its previous completion at "
-                    f"{reader.render(float(wall[a]), float(instant[a]))} (line {int(line[a])}); a part "
+                    f"{reader.render(float(wall[a]), float(instant[a]))} ({word} {int(line[a])}); a part "
                     f"counter's completions of one station come in time order: sort them or fix the time{hint}")
 
 
-def _read_completions(path, rows, index, reader: _Reader, break_threshold_s, day_start_hour) -> RealLog:
-    width = len(index)
+def _read_completions(path, rows, index, width, reader: _Reader, break_threshold_s, day_start_hour) -> RealLog:
     i_st, i_ts = index["station"], index["timestamp"]
     codes: dict[str, int] = {}
     st, lines, wall_s, ts = array("h"), array("i"), array("d"), array("d")
@@ -649,7 +833,7 @@ def _read_completions(path, rows, index, reader: _Reader, break_threshold_s, day
         empty = np.empty(0)
         return RealLog(path, "completions", names, code_arr, empty, empty, empty, line_arr, None, None, None,
                        None, False)
-    _check_span(path, t, t, line_arr)
+    _check_span(path, reader.word, t, t, line_arr)
     _check_completion_order(path, names, code_arr, t, w, line_arr, reader)
     iso = reader.kind != "seconds"
     epoch = 0.0
@@ -667,9 +851,9 @@ def _read_completions(path, rows, index, reader: _Reader, break_threshold_s, day
         gaps = np.diff(tk)
         if gaps.size and np.any(gaps <= 0):
             j = int(np.flatnonzero(gaps <= 0)[0])
-            raise TwinError(f"log {path} line {int(line_arr[order[j + 1]])}, column timestamp: station {str(name)!r} "
-                            f"completes twice at the same instant (also line {int(line_arr[order[j]])}); "
-                            "completion gaps must be positive")
+            raise TwinError(f"log {path} {reader.word} {int(line_arr[order[j + 1]])}, column timestamp: station "
+                            f"{str(name)!r} completes twice at the same instant (also {reader.word} "
+                            f"{int(line_arr[order[j]])}); completion gaps must be positive")
         threshold = break_threshold_s if break_threshold_s is not None else stoppage_threshold(gaps)
         keep = gaps <= threshold
         stoppages[name] = int((~keep).sum())

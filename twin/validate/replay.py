@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from datetime import date, datetime, timedelta
+from datetime import date, timedelta
 from typing import NamedTuple
 
 import numpy as np
@@ -33,7 +33,8 @@ from twin.line.sim import Line
 from twin.progress import bar
 from twin.robot.energy import EnergyParts
 from twin.robot.table import CycleTable
-from twin.validate.logs import LARGE_LOG_ROWS, RealLog, iso_text
+from twin.validate.logs import LARGE_LOG_ROWS, RealLog
+from twin.validate.shifts import check_calendar_labels
 
 __all__ = ["Conditions", "conditions", "RobotTimeModel", "twin_cycle_times", "replay_human", "working_span",
            "station_kinds", "simulate_span", "replay_cycles", "EnergyDraws", "STATIONS", "Ticker"]
@@ -47,9 +48,6 @@ _MEAN_SF_MAX = 4096
 _MEAN_SF_DECIMALS = 4
 """More distinct speed factors than ``_MEAN_SF_MAX`` are rounded to this many decimals in
 :meth:`RobotTimeModel.mean_parts` (a cycle's energy changes by about 0.01% in 1e-4 of SF)."""
-COLUMN_SLACK_S = 1.0
-"""An ISO log's weekday or shift cell may name the day or shift of a time this close to its
-timestamp [s], so that a start rounded across a shift boundary is not a contradiction."""
 
 
 @dataclasses.dataclass
@@ -68,6 +66,9 @@ class Conditions:
     operator with the same number are one stretch of work."""
     in_shift_s: np.ndarray | None = None
     """Time from the start of that calendar shift to the cycle's start [s]."""
+    shift_check: dict | None = None
+    """An ISO log's shift labels against its timestamps (:func:`twin.validate.shifts.check_calendar_labels`):
+    the ``--shift-by`` rule, the cycles that straddle a shift change, those labelled by their end."""
 
 
 def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
@@ -77,12 +78,13 @@ def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
     ISO logs are placed by their wall clock (``log.clock``) with plain date
     arithmetic, never the machine's time zone: working day d begins at the
     epoch's hour on the epoch's date + d days, and is named after that date.
-    There the weekday and shift cells must agree with the timestamp (within
-    :data:`COLUMN_SLACK_S`); a seconds log's cells are taken as they are (its
+    There the weekday and shift cells must agree with the timestamps by the log's
+    ``--shift-by`` rule (:func:`twin.validate.shifts.check_calendar_labels`); a seconds log's cells are taken as they are (its
     calendar depends on the config's first weekday, which the log may not share)."""
     shift_s = cfg.line.shift_hours * 3600.0
     t = log.clock
     fallbacks = []
+    shift_check = None
     if log.iso:
         epoch_day = math.floor(log.epoch / SECONDS_PER_DAY)  # days since 1970-01-01
         days, wd_cal, time_of_day, sh_cal = _iso_calendar(t, epoch_day, shift_s)
@@ -90,7 +92,7 @@ def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
         if weekend.size:
             k = int(weekend[0])
             day = date(1970, 1, 1) + timedelta(days=int(epoch_day + days[k]))
-            raise TwinError(f"log {log.path} line {int(log.line[k])}: a cycle on {day:%A} {day.isoformat()} (its "
+            raise TwinError(f"log {log.path} {log.at(log.line[k])}: a cycle on {day:%A} {day.isoformat()} (its "
                             f"working day from {cfg.line.day_start_hour:g} h); the twin's calendar runs Monday to "
                             "Friday")
         first_monday = days - wd_cal
@@ -99,7 +101,7 @@ def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
         shift_index = days * 3 + sh_cal
         in_shift = time_of_day - sh_cal * shift_s
         del days, time_of_day
-        _check_iso_columns(log, epoch_day, wd_cal, sh_cal, shift_s)
+        shift_check = check_calendar_labels(log, epoch_day, shift_s, _iso_calendar)
     else:
         cal = Calendar(cfg.line)
         shift_index = (t // shift_s).astype(np.int64)
@@ -136,10 +138,18 @@ def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
     unknown = sorted(set(np.unique(operator).tolist()) - known)
     if unknown:
         k = int(np.argmax(operator == unknown[0]))
-        raise TwinError(f"log {log.path} line {int(log.line[k])} names operator {unknown[0]}, which the config "
-                        "lacks; add an [[operators]] entry for it (twin calibrate can fit its base time)")
+        label = _label_of(log, unknown[0])
+        raise TwinError(f"log {log.path} {log.at(log.line[k])} names operator {label}, which the config "
+                        "lacks; add an [[operators]] entry for it (twin calibrate can fit its base time), or map "
+                        "the log's label onto one in the config's [log] operators")
     return Conditions(weekday, shift, operator, np.clip(in_shift / shift_s, 0.0, 1.0), sf, fallbacks,
-                      shift_index, in_shift)
+                      shift_index, in_shift, shift_check)
+
+
+def _label_of(log: RealLog, operator: int) -> str:
+    """Operator ``operator`` as the log names it: its number, with the log's label when that differs."""
+    labels = [lab for lab, i in zip(log.operator_labels, log.operator_label_ids) if i == operator]
+    return f"{operator} ({labels[0]!r})" if labels and labels[0] != str(operator) else str(operator)
 
 
 def _iso_calendar(t: np.ndarray, epoch_day: int, shift_s: float):
@@ -148,46 +158,6 @@ def _iso_calendar(t: np.ndarray, epoch_day: int, shift_s: float):
     days = np.floor(t / SECONDS_PER_DAY).astype(np.int64)
     time_of_day = t - days * SECONDS_PER_DAY
     return days, civil_weekday(epoch_day + days), time_of_day, np.minimum((time_of_day // shift_s).astype(np.int64), 2)
-
-
-def _check_iso_columns(log: RealLog, epoch_day: int, wd_cal: np.ndarray, sh_cal: np.ndarray,
-                       shift_s: float) -> None:
-    """Refuse an ISO log's weekday or shift cell that contradicts its row's timestamp (the
-    calendar's value at the start, or within :data:`COLUMN_SLACK_S` of it)."""
-    found = []  # (line, column order, column, row)
-    for rank, (name, column, cal) in enumerate((("weekday", log.weekday, wd_cal), ("shift", log.shift, sh_cal))):
-        if column is None:
-            continue
-        rows = np.flatnonzero((column >= 0) & (column != cal))
-        if rows.size:
-            part = 1 if name == "weekday" else 3
-            near = [_iso_calendar(log.clock[rows] + d, epoch_day, shift_s)[part] for d in (-COLUMN_SLACK_S,
-                                                                                          COLUMN_SLACK_S)]
-            rows = rows[(column[rows] != near[0]) & (column[rows] != near[1])]
-        if rows.size:
-            k = int(rows[np.argmin(log.line[rows])])
-            found.append((int(log.line[k]), rank, name, k))
-    if not found:
-        return
-    line, _, name, k = min(found)
-    wall = datetime(1970, 1, 1) + timedelta(seconds=log.epoch) + timedelta(seconds=float(log.clock[k]))
-    stamp = iso_text(wall)
-    day_start = datetime(1970, 1, 1) + timedelta(seconds=log.epoch)
-    start_text = f"{day_start:%H:%M}" + (f":{day_start:%S}" if day_start.second else "")
-    if name == "weekday":
-        working = date(1970, 1, 1) + timedelta(days=epoch_day + math.floor(log.clock[k] / SECONDS_PER_DAY))
-        if working == wall.date():
-            is_ = f"is a {working:%A} (working day from {start_text})"
-        else:
-            is_ = f"is in {working:%A}'s working day (from {start_text} on {working.isoformat()})"
-        cell = WEEKDAYS[int(log.weekday[k])]
-    else:
-        starts = ", ".join(f"{s} from {day_start + timedelta(seconds=i * shift_s):%H:%M}"
-                           for i, s in enumerate(SHIFTS))
-        is_ = f"is in the {SHIFTS[int(sh_cal[k])]} shift ({starts})"
-        cell = SHIFTS[int(log.shift[k])]
-    raise TwinError(f"log {log.path} line {line}, column {name}: {cell!r} but the timestamp {stamp} {is_}; fix the "
-                    "column or the time")
 
 
 class _Scripted:

@@ -33,6 +33,10 @@ def print_validation(result: dict) -> None:
     t = result["takt"]
     print(f"  takt {t['takt_s']:.1f} s ({t['demand_per_h']:.0f}/h): real {t['real_throughput_per_h']:.1f}/h, "
           f"twin {t['twin_throughput_per_h']:.1f}/h over {t['available_h']:.1f} h")
+    labels = result.get("shift_labels")
+    if labels is not None and labels["straddling"]:
+        print(f"  shift labels (--shift-by {labels['rule']}): {labels['straddling']} cycles straddle a shift change, "
+              f"{labels['labelled_by_end']} of them labelled with the shift they end in")
     for f in result["fallbacks"]:
         print(f"  fallback: {f}")
     d = result["dropped"]

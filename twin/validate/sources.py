@@ -1,0 +1,645 @@
+"""Where a plant keeps its log: a CSV file, an Excel sheet, a Parquet file or a database table.
+
+Every source is read as one stream: first the header (the column names), then the rows,
+each with the number that errors name (:attr:`Source.word` and the number: ``line 7`` of a
+CSV file as an editor counts it, ``row 7`` of a sheet as the spreadsheet numbers it, or the
+7th row of a Parquet file or a database's result, the header not counted). Nothing is held
+but the row being read: a CSV file is streamed, a sheet is read in openpyxl's read-only mode,
+a Parquet file batch by batch, a database's result through a server-side cursor in chunks of
+:data:`FETCH_ROWS` (SQLAlchemy's ``stream_results``).
+
+* **CSV**: any separator of ``, ; tab |``, sniffed from the header and the first lines
+  (:func:`sniff_separator`) unless given; a decimal comma where the separator is not a comma,
+  sniffed likewise (:func:`sniff_decimal`) unless given; UTF-8 unless a byte order mark
+  (UTF-8, UTF-16, UTF-32) or ``--encoding`` says otherwise.
+* **Excel** ``.xlsx`` (openpyxl), its first sheet or ``--sheet``; **Parquet** (pyarrow);
+  a **database** by SQLAlchemy URL (``sqlite:///plant.db``, ``postgresql://user@host/db``,
+  the latter through psycopg 3) with ``--table`` or ``--query``.
+
+These come with the ``plant`` extra (``pip install 'twin[plant]'``); without it, opening
+such a source is a one-line error with the command. The cells of a typed source keep their
+types (numbers, datetimes, text, None for an empty cell); :mod:`twin.validate.logs` reads
+them and refuses a wrong type in one line.
+"""
+
+from __future__ import annotations
+
+import codecs
+import csv
+import io
+import re
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from twin.errors import TwinError
+from twin.progress import bar
+
+__all__ = ["LogOptions", "Source", "open_source", "log_options", "parse_columns", "sniff_separator",
+           "sniff_decimal", "is_url", "SEPARATORS", "FETCH_ROWS", "PLANT_EXTRA", "SNIFF_BYTES"]
+
+SEPARATORS = {",": "comma", ";": "semicolon", "\t": "tab", "|": "bar"}
+"""The separators a CSV log may use, and their names in messages."""
+FETCH_ROWS = 20_000
+"""Rows fetched from a database (or a Parquet batch) at a time."""
+SNIFF_BYTES = 64 * 1024
+"""Bytes of a CSV file's beginning read to sniff its separator and decimal mark."""
+PLANT_EXTRA = "pip install 'twin[plant]' (in a checkout: .venv/bin/pip install -e '.[plant]')"
+"""The command that installs the readers of Excel, Parquet and databases."""
+LARGE_LOG_ROWS = 200_000
+"""From this many rows on, reading shows a progress bar (on a terminal)."""
+_PROGRESS_EVERY = 50_000
+_URL = re.compile(r"[A-Za-z][A-Za-z0-9+.-]*://")
+_BOMS = ((codecs.BOM_UTF32_LE, "utf-32"), (codecs.BOM_UTF32_BE, "utf-32"), (codecs.BOM_UTF8, "utf-8-sig"),
+         (codecs.BOM_UTF16_LE, "utf-16"), (codecs.BOM_UTF16_BE, "utf-16"))
+"""Byte order marks and the codec that reads past them (UTF-32's first: its LE mark starts as UTF-16's)."""
+_COMMA_NUMBER = re.compile(r"[+-]?[0-9]+,[0-9]+")
+_POINT_NUMBER = re.compile(r"[+-]?[0-9]*\.[0-9]+(?:[eE][+-]?[0-9]+)?")
+
+
+@dataclass
+class LogOptions:
+    """How to read a log: where it is and what its columns, numbers and times look like.
+    Each option comes from a flag or from the config's ``[log]`` table (:func:`log_options`);
+    ``origin`` names where, for the messages."""
+
+    columns: dict[str, str] = field(default_factory=dict)
+    """The twin's column name -> the plant's."""
+    ignore: tuple[str, ...] = ()
+    separator: str | None = None
+    decimal: str | None = None
+    encoding: str | None = None
+    time_format: str | None = None
+    timezone: str | None = None
+    shift_by: str = "either"
+    operators: dict[str, int] = field(default_factory=dict)
+    """The plant's operator id -> the config's operator number."""
+    sheet: str | None = None
+    table: str | None = None
+    query: str | None = None
+    origin: dict[str, str] = field(default_factory=dict)
+
+    def named(self, key: str) -> str:
+        """The flag or config key that set option ``key``, as a message names it."""
+        return self.origin.get(key, "--" + key.replace("_", "-"))
+
+
+def parse_columns(text: str, flag: str = "--columns") -> dict[str, str]:
+    """``station=Station,start=StartTime`` -> {"station": "Station", "start": "StartTime"}."""
+    out: dict[str, str] = {}
+    for part in text.split(","):
+        key, sep, value = part.partition("=")
+        key, value = key.strip().lower(), value.strip()
+        if not sep or not key or not value:
+            raise TwinError(f"{flag} must look like station=Station,start=StartTime (the twin's name = the plant's "
+                            f"column), got {text!r}")
+        if key in out:
+            raise TwinError(f"{flag} maps {key} twice in {text!r}; give each of the twin's columns once")
+        out[key] = value
+    return out
+
+
+def _check_zone(name: str, where: str) -> str:
+    from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
+
+    try:
+        ZoneInfo(name)
+    except (ZoneInfoNotFoundError, ValueError):
+        raise TwinError(f"{where} {name!r} is not a time zone this machine knows; give an IANA name such as "
+                        "Europe/Berlin or America/Chicago") from None
+    return name
+
+
+def log_options(cfg, config_file: str | None, **flags) -> LogOptions:
+    """The :class:`LogOptions` of the config's ``[log]`` table (a :class:`twin.config.LogConfig`,
+    from ``config_file``), each overridden by the flag of the same name when it is given
+    (not None). ``flags`` may also carry ``table``, ``query`` and ``columns`` (the text of
+    ``--columns``, whose pairs replace the config's of the same twin name)."""
+    where = f"config {config_file or 'twin/configs/default.toml'}:"
+    opts = LogOptions()
+    origin = {}
+    columns = {k.lower(): v for k, v in cfg.columns.items()}
+    if cfg.columns:
+        origin["columns"] = f"{where} log.columns"
+    if flags.get("columns") is not None:
+        columns.update(parse_columns(flags["columns"]))
+        origin["columns"] = "--columns"
+    opts.columns = columns
+    opts.ignore = tuple(cfg.ignore)
+    if flags.get("ignore_columns") is not None:
+        items = [c.strip() for c in flags["ignore_columns"].split(",")]
+        if not all(items):
+            raise TwinError(f"--ignore-columns must be the plant's column names separated by commas, got "
+                            f"{flags['ignore_columns']!r}")
+        opts.ignore = tuple(items)
+    for key in ("separator", "decimal", "encoding", "time_format", "timezone", "sheet"):
+        value = flags.get(key)
+        if value is not None:
+            origin[key] = "--" + key.replace("_", "-")
+        elif getattr(cfg, key):
+            value = getattr(cfg, key)
+            origin[key] = f"{where} log.{key}"
+        setattr(opts, key, value)
+    opts.origin = origin
+    if opts.separator is not None:
+        sep = "\t" if opts.separator in ("\\t", "tab") else opts.separator
+        if sep not in SEPARATORS:
+            raise TwinError(f"{opts.named('separator')} must be one of , ; | or \\t (a tab), got {opts.separator!r}")
+        opts.separator = sep
+    if opts.decimal is not None and opts.decimal not in (".", ","):
+        raise TwinError(f"{opts.named('decimal')} must be . or , (the decimal mark), got {opts.decimal!r}")
+    if opts.decimal == "," and opts.separator == ",":
+        raise TwinError(f"{opts.named('decimal')} , needs a separator other than a comma "
+                        f"({opts.named('separator')} is one); give --separator ';'")
+    if opts.encoding is not None:
+        try:
+            codecs.lookup(opts.encoding)
+        except LookupError:
+            raise TwinError(f"{opts.named('encoding')} {opts.encoding!r} is not an encoding Python knows; give one "
+                            "such as utf-8, cp1252, latin-1 or utf-16") from None
+    if opts.time_format is not None and "%" not in opts.time_format:
+        raise TwinError(f"{opts.named('time_format')} {opts.time_format!r} is no strptime format; give one such as "
+                        "'%d/%m/%Y %H:%M:%S'")
+    if opts.timezone is not None:
+        _check_zone(opts.timezone, opts.named("timezone"))
+    opts.shift_by = flags.get("shift_by") or cfg.shift_by
+    opts.operators = dict(cfg.operators)
+    opts.table, opts.query = flags.get("table"), flags.get("query")
+    return opts
+
+
+def is_url(spec: str) -> bool:
+    """Whether ``--log`` names a database by URL (``scheme://...``) rather than a file."""
+    return bool(_URL.match(str(spec)))
+
+
+class Source:
+    """A log's rows (module docstring). ``name`` is how messages name the source (a database
+    URL without its password), ``word`` what they call a row (``line`` or ``row``), ``typed``
+    whether its cells keep their types (all but CSV)."""
+
+    kind = "CSV"
+    word = "line"
+    typed = False
+    separator: str | None = None
+    decimal = "."
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def fail(self, message: str) -> TwinError:
+        return TwinError(f"log {self.name} {message}")
+
+    def rows(self, progress: bool) -> Iterator[tuple[int, list]]:
+        """(number, cells) of the header, then of every row; blank rows dropped at the end."""
+        raise NotImplementedError
+
+
+def open_source(spec: str | Path, options: LogOptions) -> Source:
+    """The source ``--log`` names: a database URL, else a file by its suffix (``.xlsx``,
+    ``.parquet``, anything else a CSV). Options that do not fit the source are refused."""
+    if is_url(str(spec)):
+        if options.sheet is not None and options.origin.get("sheet") == "--sheet":
+            raise TwinError(f"--sheet picks a sheet of an Excel workbook; --log {_masked(str(spec))} is a database")
+        return SqlSource(str(spec), options)
+    path = Path(spec)
+    if options.table is not None or options.query is not None:
+        flag = "--table" if options.table is not None else "--query"
+        raise TwinError(f"{flag} reads a database table; --log {path} is a file (give a database URL such as "
+                        "sqlite:///plant.db)")
+    if not path.is_file():
+        raise TwinError(f"log file {path} not found" if not path.exists() else f"log {path} is not a file")
+    suffix = path.suffix.lower()
+    if suffix in (".xls", ".xlsb", ".ods"):
+        raise TwinError(f"log {path}: {suffix} workbooks are not read; save the sheet as .xlsx or CSV")
+    if suffix in (".xlsx", ".xlsm"):
+        return ExcelSource(path, options)
+    if options.sheet is not None and options.origin.get("sheet") == "--sheet":
+        raise TwinError(f"--sheet picks a sheet of an Excel workbook; --log {path} is no .xlsx file")
+    if suffix in (".parquet", ".pq"):
+        return ParquetSource(path, options)
+    return CsvSource(path, options)
+
+
+def _need(module: str, what: str):
+    """Import ``module`` of the plant extra, or a one-line error with the install command."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise TwinError(f"reading {what} needs the {module.split('.')[0]} package of the plant extra: "
+                        f"{PLANT_EXTRA}") from None
+
+
+def _blank(cells) -> bool:
+    return not any((c.strip() if isinstance(c, str) else c is not None) for c in cells)
+
+
+def _filtered(source: Source, numbered: Iterator[tuple[int, list]], blank_header: str) -> Iterator[tuple[int, list]]:
+    """Drop blank rows at the end; a blank header, or a blank row before more rows, is an error."""
+    blank = 0
+    first = True
+    for number, cells in numbered:
+        if _blank(cells):
+            if first:
+                raise source.fail(f"{source.word} {number}: {blank_header}")
+            blank = blank or number
+            continue
+        if blank:
+            raise source.fail(f"{source.word} {blank}: a blank {source.word} before more rows (mixed formats or a "
+                              "broken row)")
+        first = False
+        yield number, cells
+
+
+# -- CSV ---------------------------------------------------------------------------------
+
+def sniff_separator(lines: list[str]) -> str | None:
+    """The separator of ``lines`` (the header first): of :data:`SEPARATORS`, the one that
+    splits every line into the same number of fields, two or more, the most fields first;
+    None when none does."""
+    best, score = None, (False, 0)
+    for sep in SEPARATORS:
+        try:
+            widths = [len(r) for r in csv.reader(lines, delimiter=sep) if any(c.strip() for c in r)]
+        except csv.Error:
+            continue
+        if not widths or widths[0] < 2:
+            continue
+        s = (all(w == widths[0] for w in widths), widths[0])
+        if s > score:
+            best, score = sep, s
+    return best
+
+
+def sniff_decimal(lines: list[str], separator: str) -> tuple[str, str | None]:
+    """(the decimal mark of ``lines`` after the header, a conflict): ``,`` where the separator is
+    not a comma and a cell is a number with a decimal comma (``49,97``), else ``.``. A conflict
+    (cells of both kinds) is named as "line N 'cell' and line M 'cell'"."""
+    if separator == ",":
+        return ".", None
+    comma = point = None
+    reader = csv.reader(lines[1:], delimiter=separator)
+    for k, cells in enumerate(reader, 2):
+        for c in cells:
+            c = c.strip()
+            if comma is None and _COMMA_NUMBER.fullmatch(c):
+                comma = (k, c)
+            elif point is None and _POINT_NUMBER.fullmatch(c):
+                point = (k, c)
+    if comma and point:
+        return ",", f"line {comma[0]} has {comma[1]!r} and line {point[0]} {point[1]!r}"
+    return ("," if comma else "."), None
+
+
+class CsvSource(Source):
+    """A CSV text file (module docstring)."""
+
+    def __init__(self, path: Path, options: LogOptions) -> None:
+        super().__init__(str(path))
+        self.path = path
+        try:
+            with open(path, "rb") as f:
+                head = f.read(SNIFF_BYTES)
+        except OSError as exc:
+            raise TwinError(f"log {path} cannot be read ({exc.strerror})") from None
+        self.encoding, self.declared = options.encoding, options.encoding is not None
+        if self.encoding is None:
+            self.encoding = next((enc for bom, enc in _BOMS if head.startswith(bom)), "utf-8-sig")
+        elif self.encoding.lower().replace("-", "").replace("_", "") in ("utf8", "utf8sig"):
+            self.encoding = "utf-8-sig"
+        if not self.declared and self.encoding == "utf-8-sig" and b"\x00" in head:
+            at = head.index(b"\x00")
+            even = head[0:200:2].count(0) > head[1:200:2].count(0)
+            raise TwinError(f"log {path}: byte {at + 1} is 0x00: the file looks like UTF-16 without a byte order "
+                            f"mark, not text in UTF-8; give --encoding {'utf-16-be' if even else 'utf-16-le'}")
+        text = head.decode(self.encoding, errors="replace")
+        lines = text.splitlines()
+        if len(head) == SNIFF_BYTES and len(lines) > 1:
+            lines = lines[:-1]  # the last line may be cut off
+        lines = lines[:200]
+        self.header_text = lines[0] if lines else ""
+        sep = options.separator
+        if sep is None:
+            sep = sniff_separator(lines) if lines else ","
+            if sep is None:
+                if len(lines) > 0 and self.header_text.strip():
+                    raise TwinError(f"log {path} line 1: cannot tell the field separator of the header "
+                                    f"{self.header_text[:80]!r} (tried comma, semicolon, tab and bar); give it with "
+                                    "--separator (e.g. --separator ';')")
+                sep = ","
+        else:
+            fields = next(csv.reader([self.header_text], delimiter=sep), [])
+            if len(fields) < 2 and self.header_text.strip():
+                found = sniff_separator(lines)
+                hint = (f"; the file's separator looks like {found!r} ({SEPARATORS[found]}): give --separator "
+                        f"{found!r}, or leave it out to sniff it" if found else "")
+                raise TwinError(f"log {path} line 1: with {options.named('separator')} {sep!r} ({SEPARATORS[sep]}) "
+                                f"the header is one column, {self.header_text[:80]!r}{hint}")
+        self.separator = sep
+        decimal = options.decimal
+        if decimal is None:
+            decimal, conflict = sniff_decimal(lines, sep)
+            if conflict:
+                raise TwinError(f"log {path}: numbers with a decimal comma and with a decimal point ({conflict}); "
+                                "give the decimal mark with --decimal , or --decimal .")
+        elif decimal == "," and sep == ",":
+            raise TwinError(f"log {path}: {options.named('decimal')} , needs a separator other than a comma; the "
+                            "file's is a comma")
+        self.decimal = decimal
+        self.decimal_origin = options.origin.get("decimal", "sniffed")
+
+    def rows(self, progress: bool) -> Iterator[tuple[int, list]]:
+        path = self.path
+        try:
+            raw = open(path, "rb")
+        except OSError as exc:
+            raise TwinError(f"log {path} cannot be read ({exc.strerror})") from None
+        size = max(path.stat().st_size, 1)
+        line = 0
+        with raw, io.TextIOWrapper(raw, encoding=self.encoding, newline="") as text:
+            records = csv.reader(text, delimiter=self.separator)
+            pbar = None
+            numbered = ((records.line_num, cells) for cells in records)
+            try:
+                for k, (line, cells) in enumerate(_filtered(self, numbered, "the header is blank; it names the "
+                                                             "columns, e.g. station,start,end")):
+                    yield line, cells
+                    if k % _PROGRESS_EVERY == 0 and k:
+                        if pbar is None and k >= LARGE_LOG_ROWS:
+                            estimate = int(k * size / max(raw.tell(), 1))  # rows, from the bytes read so far
+                            pbar = bar(estimate, f"reading {path.name}", "rows", progress, initial=k)
+                        elif pbar is not None:
+                            pbar.update(_PROGRESS_EVERY)
+            except UnicodeDecodeError as exc:
+                if self.declared or self.encoding != "utf-8-sig":
+                    raise TwinError(f"log {path} line {records.line_num + 1}: not {self.encoding} text (byte "
+                                    f"0x{exc.object[exc.start]:02x}); check --encoding") from None
+                raise _not_utf8(path, records.line_num + 1, self.separator) from None
+            except csv.Error as exc:
+                raise TwinError(f"log {path} line {records.line_num}: not valid CSV ({exc})") from None
+            finally:
+                if pbar is not None:
+                    pbar.close()
+
+
+_UTF16_BOMS = (b"\xff\xfe", b"\xfe\xff")
+
+
+def _not_utf8(path: Path, fallback_line: int, separator: str = ",") -> TwinError:
+    """The error for the first byte of ``path`` that is not UTF-8: its line (as the csv
+    reader counts them: ``\\n``, ``\\r\\n`` or a lone ``\\r`` end one), its column (the
+    header's name, when the header is text) and its character in the line. (The text
+    decoder reads ahead in blocks, so the file is scanned again, as bytes.)"""
+    header = None
+    with open(path, "rb") as raw:
+        line = 0
+        for chunk in raw:  # up to and including a b"\n"
+            for piece in re.split(rb"\r(?!\n)", chunk) if b"\r" in chunk else (chunk,):
+                line += 1
+                if line == 1 and piece.startswith(codecs.BOM_UTF8):
+                    piece = piece[3:]
+                try:
+                    text = piece.decode("utf-8")
+                except UnicodeDecodeError as exc:
+                    return _not_utf8_at(path, header, line, piece, exc.start, separator)
+                if line == 1:
+                    header = [c.strip() for c in next(csv.reader([text], delimiter=separator), [])]
+    return TwinError(f"log {path} line {fallback_line}: not UTF-8 text; a CSV log is read as UTF-8 unless "
+                     "--encoding names its encoding")
+
+
+def _not_utf8_at(path: Path, header: list[str] | None, line: int, piece: bytes, at: int, separator: str) -> TwinError:
+    before = piece[:at].decode("utf-8")
+    char = len(before) + 1
+    byte = piece[at]
+    where = f"line {line}, character {char}"
+    if header is not None and line > 1:
+        field_no = max(len(next(csv.reader([before], delimiter=separator), [])), 1) - 1  # fields begun before the byte
+        name = header[field_no] if field_no < len(header) else f"{field_no + 1} (past the header's {len(header)})"
+        where = f"line {line}, column {name}, character {char}"
+    latin = bytes([byte]).decode("latin-1")
+    hint = f" ({latin!r} in Latin-1)" if byte >= 0xA1 and latin.isprintable() else ""
+    if line == 1 and at == 0 and piece[:2] in _UTF16_BOMS:
+        hint = " (the file looks like UTF-16)"
+    return TwinError(f"log {path} {where}: byte 0x{byte:02x}{hint} is not UTF-8 text; a CSV log is read as UTF-8: "
+                     "give its encoding with --encoding (e.g. --encoding cp1252) or save it as UTF-8")
+
+
+# -- Excel -------------------------------------------------------------------------------
+
+class ExcelSource(Source):
+    """A sheet of an ``.xlsx`` workbook, read in openpyxl's read-only mode (a row at a time)."""
+
+    kind = "Excel"
+    word = "row"
+    typed = True
+
+    def __init__(self, path: Path, options: LogOptions) -> None:
+        self.sheet_name = options.sheet
+        super().__init__(str(path) + (f" (sheet {options.sheet})" if options.sheet else ""))
+        self.path = path
+        self._sheet_flag = options.named("sheet")
+
+    def rows(self, progress: bool) -> Iterator[tuple[int, list]]:
+        openpyxl = _need("openpyxl", "an Excel workbook")
+        import zipfile
+
+        try:
+            book = openpyxl.load_workbook(self.path, read_only=True, data_only=True)
+        except (zipfile.BadZipFile, KeyError, OSError, ValueError) as exc:
+            raise TwinError(f"log {self.path} is not an .xlsx workbook openpyxl can read "
+                            f"({' '.join(str(exc).split())[:120]}); save it from Excel as .xlsx, or as CSV") from None
+        try:
+            if self.sheet_name is None:
+                sheet = book.worksheets[0]
+            elif self.sheet_name in book.sheetnames:
+                sheet = book[self.sheet_name]
+            else:
+                raise TwinError(f"log {self.path}: {self._sheet_flag} {self.sheet_name!r} is not a sheet of the "
+                                f"workbook; its sheets are {', '.join(book.sheetnames)}")
+            numbered = ((k, list(cells)) for k, cells in enumerate(sheet.iter_rows(values_only=True), 1))
+            # Rows before the header that are blank are skipped (a sheet may start lower down).
+            numbered = _skip_leading_blank(numbered)
+            width = None
+            with bar(None, f"reading {self.path.name}", "rows", progress) as b:
+                for k, (number, cells) in enumerate(_filtered(self, numbered, "the header is blank")):
+                    if width is None:
+                        while cells and cells[-1] is None:
+                            cells.pop()
+                        width = len(cells)
+                    elif len(cells) != width:
+                        cells = cells[:width] + [None] * (width - len(cells)) if all(
+                            c is None for c in cells[width:]) else cells
+                    yield number, cells
+                    if k % _PROGRESS_EVERY == 0 and k:
+                        b.update(_PROGRESS_EVERY)
+        finally:
+            book.close()
+
+
+def _skip_leading_blank(numbered):
+    for number, cells in numbered:
+        if not _blank(cells):
+            yield number, cells
+            break
+    yield from numbered
+
+
+# -- Parquet -----------------------------------------------------------------------------
+
+class ParquetSource(Source):
+    """A Parquet file, read a batch of :data:`FETCH_ROWS` rows at a time (pyarrow)."""
+
+    kind = "Parquet"
+    word = "row"
+    typed = True
+
+    def __init__(self, path: Path, options: LogOptions) -> None:
+        super().__init__(str(path))
+        self.path = path
+
+    def rows(self, progress: bool) -> Iterator[tuple[int, list]]:
+        _need("pyarrow", "a Parquet file")
+        import pyarrow
+        import pyarrow.parquet as pq
+
+        try:
+            f = pq.ParquetFile(self.path)
+        except (pyarrow.ArrowException, OSError) as exc:
+            raise TwinError(f"log {self.path} is not a Parquet file pyarrow can read "
+                            f"({' '.join(str(exc).split())[:120]})") from None
+        with f, bar(f.metadata.num_rows, f"reading {self.path.name}", "rows", progress) as b:
+            yield 0, list(f.schema_arrow.names)
+            number = 0
+            try:
+                for batch in f.iter_batches(batch_size=FETCH_ROWS):
+                    columns = [batch.column(i).to_pylist() for i in range(batch.num_columns)]
+                    for cells in zip(*columns):
+                        number += 1
+                        yield number, list(cells)
+                    b.update(batch.num_rows)
+            except (pyarrow.ArrowException, ValueError, OverflowError) as exc:
+                raise TwinError(f"log {self.path} row {number + 1}: cannot be read "
+                                f"({' '.join(str(exc).split())[:160]})") from None
+
+
+# -- Databases ---------------------------------------------------------------------------
+
+class SqlSource(Source):
+    """A database table or query by SQLAlchemy URL, streamed through a server-side cursor."""
+
+    kind = "database"
+    word = "row"
+    typed = True
+
+    def __init__(self, url: str, options: LogOptions) -> None:
+        if (options.table is None) == (options.query is None):
+            raise TwinError(f"--log {_masked(url)} is a database: give the table with --table NAME or the rows "
+                            "with --query 'SELECT ...' (one of them)")
+        self.url, self.table, self.query = url, options.table, options.query
+        what = f"table {self.table}" if self.table is not None else "query"
+        super().__init__(f"{_masked(url)} ({what})")
+        if options.query is not None and not options.query.strip():
+            raise TwinError("--query is empty; give a SELECT statement")
+
+    def _engine(self):
+        sa = _need("sqlalchemy", "a database")
+        from sqlalchemy.exc import ArgumentError, NoSuchModuleError
+
+        try:
+            url = sa.engine.make_url(self.url)
+        except ArgumentError:
+            raise TwinError(f"--log {_masked(self.url)} is not a database URL SQLAlchemy reads; give one such as "
+                            "sqlite:///plant.db or postgresql://user@host:5432/plant") from None
+        if url.get_backend_name() == "postgresql" and url.drivername == "postgresql":
+            url = url.set(drivername="postgresql+psycopg")  # psycopg 3, of the plant extra
+        if url.get_backend_name() == "sqlite" and url.database and url.database != ":memory:" and \
+                not Path(url.database).is_file():
+            raise TwinError(f"--log {_masked(self.url)}: the SQLite file {url.database} does not exist")
+        try:
+            return sa.create_engine(url, connect_args=_connect_args(url))
+        except (NoSuchModuleError, ImportError) as exc:
+            driver = "psycopg" if url.get_backend_name() == "postgresql" else url.drivername
+            raise TwinError(f"--log {_masked(self.url)} needs the database driver {driver} "
+                            f"({' '.join(str(exc).split())[:80]}): {PLANT_EXTRA}") from None
+
+    def _statement(self, sa, conn) -> str:
+        if self.query is not None:
+            return self.query
+        schema, _, name = self.table.rpartition(".")
+        inspector = sa.inspect(conn)
+        if not inspector.has_table(name, schema=schema or None):
+            tables = inspector.get_table_names(schema=schema or None)
+            listed = f"its tables are {', '.join(tables)}" if tables else "it has no tables"
+            raise TwinError(f"log {self.name}: no table {self.table!r} in the database; {listed}")
+        prep = conn.dialect.identifier_preparer
+        return f"SELECT * FROM {(prep.quote(schema) + '.') if schema else ''}{prep.quote(name)}"
+
+    def rows(self, progress: bool) -> Iterator[tuple[int, list]]:
+        sa = _need("sqlalchemy", "a database")
+        from sqlalchemy import exc as sa_exc
+
+        engine = self._engine()
+        number = 0
+        try:
+            with engine.connect() as conn:
+                statement = self._statement(sa, conn)
+                result = conn.execution_options(stream_results=True, max_row_buffer=FETCH_ROWS).exec_driver_sql(
+                    statement)
+                if not result.returns_rows:
+                    raise TwinError(f"log {self.name}: the query returns no rows (it is no SELECT); give a "
+                                    "SELECT statement")
+                yield 0, list(result.keys())
+                with bar(None, "reading the database", "rows", progress) as b:
+                    while True:
+                        chunk = result.fetchmany(FETCH_ROWS)
+                        if not chunk:
+                            break
+                        for row in chunk:
+                            number += 1
+                            yield number, list(row)
+                        b.update(len(chunk))
+                result.close()
+        except sa_exc.DBAPIError as exc:
+            raise _database_error(self, exc, number) from None
+        except sa_exc.SQLAlchemyError as exc:
+            raise TwinError(f"log {self.name}: {' '.join(str(exc).split())[:200]}") from None
+        finally:
+            engine.dispose()
+        if number == 0:
+            raise TwinError(f"log {self.name}: the {'table' if self.table is not None else 'query'} returned no "
+                            "rows; a log needs at least one")
+
+
+def _connect_args(url) -> dict:
+    """Fail fast: a database that does not answer is refused within seconds."""
+    if url.get_backend_name() == "postgresql":
+        return {"connect_timeout": 10}
+    if url.get_backend_name() == "sqlite":
+        return {"timeout": 10}
+    return {}
+
+
+def _masked(url: str) -> str:
+    """``url`` with its password, if any, hidden (messages never show it)."""
+    return re.sub(r"(://[^/:@]*:)[^@/]*@", r"\1***@", url)
+
+
+def _database_error(source: SqlSource, exc, number: int) -> TwinError:
+    """One line for a driver's error: a refused connection, a bad query, a row that cannot be read."""
+    text = str(exc.orig) if exc.orig is not None else str(exc)
+    lines = [x.strip() for x in text.strip().splitlines() if x.strip()]
+    first = (lines[0] if lines else type(exc.orig).__name__)[:240]
+    if first.lower().startswith("connection failed") and len(lines) > 1:  # psycopg: the reason is on the next line
+        first = " ".join(lines[:2])[:240]
+    low = first.lower()
+    if any(s in low for s in ("connection refused", "could not connect", "connection failed", "timeout expired",
+                              "could not translate host", "no such host", "unable to open database")):
+        return TwinError(f"log {source.name}: cannot connect to the database ({first}); check that the server runs "
+                         "and the URL's host, port, user and database")
+    if number:
+        return TwinError(f"log {source.name} row {number + 1}: the database failed reading it ({first})")
+    what = "--query" if source.query is not None else f"--table {source.table}"
+    return TwinError(f"log {source.name}: the database refused {what} ({first})")
