@@ -53,6 +53,27 @@ def _one_ray_per_session():
 
 
 
+@pytest.fixture(scope="session")
+def postgres_url():
+    """The URL of a real PostgreSQL server: ``$TWIN_TEST_POSTGRES_URL`` (``.ci/run`` starts one), else one
+    started here for the session (tests/pg_server.py). Without a server the test fails, unless
+    ``TWIN_TEST_NO_POSTGRES=1`` says that none is expected (never in CI), where it skips."""
+    from pg_server import NO_SERVER_VAR, URL_VAR, start, stop
+
+    url = os.environ.get(URL_VAR)
+    if url:
+        yield url
+        return
+    if os.environ.get(NO_SERVER_VAR) == "1":
+        pytest.skip(f"{NO_SERVER_VAR}=1: no PostgreSQL server expected")
+    try:
+        url, folder = start()
+    except RuntimeError as exc:
+        pytest.fail(f"{exc}; set {URL_VAR} to a server's URL, or {NO_SERVER_VAR}=1 where no server is expected")
+    yield url
+    stop(folder)
+
+
 def pytest_collection_modifyitems(config, items):
     """Tests marked ``ray`` fan out on Ray: under pytest-xdist (``-n 2 --dist loadgroup``, the
     default run) they all go to one worker, so that one Ray starts for the session, not one
