@@ -11,12 +11,16 @@ for the robot cell as the work unit (ISO 22400-2):
 * ``oee``: availability = APT / PBT, performance = PRI x PQ / APT,
   quality = GQ / PQ, oee = their product; PBT (planned busy time) is the
   shift's time in the run, APT (actual production time) PBT less the robot's
-  blocked time, PRI (planned run time per item) the robot's mean good-cycle
-  time at the fastest speed factor it may run without scrap (the controller's
-  ``robot.speed_max`` or the process window's edge, whichever is lower), PQ
-  the robot cycles, GQ the good products. All fractions; performance can
-  exceed 1 when scrapped cycles (which skip the cure and the place) are
-  counted, since they are shorter than PRI.
+  blocked and starved time, PQ the robot cycles, GQ the good products. PRI
+  (planned run time per item) is the fastest the cell can make an item
+  (:func:`ideal_cycle_times`): for a good product the fastest good cycle the
+  physics sweep of the calibrated table measured over the cell's whole SF range
+  (0.5 .. 3.0), cure included; for a scrapped one the fastest scrapped cycle (a
+  reject skips the cure and the place). So PRI x PQ is PRI_good x GQ + PRI_scrap
+  x (PQ - GQ). Performance divides it by the working time of the PQ cycles (APT
+  as those cycles spent it: a cycle is booked whole to the shift it starts in,
+  though it may end in the next), so, no cycle being shorter than its PRI,
+  performance is at most 1. All fractions.
 """
 
 from __future__ import annotations
@@ -24,16 +28,43 @@ from __future__ import annotations
 from twin.line.sim import Line
 from twin.robot.quality import DEFECT_CLASSES
 
-__all__ = ["line_report", "breakdown", "print_simulation", "consequences", "cost_per_good_product"]
+__all__ = ["line_report", "breakdown", "print_simulation", "consequences", "cost_per_good_product",
+           "ideal_cycle_times"]
+
+
+def ideal_cycle_times(backend, cure_s: float) -> tuple[float, float]:
+    """(PRI of a good product, PRI of a scrapped one) [s]: the fastest good and the fastest
+    scrapped cycle in the backend's swept table (:class:`twin.robot.table.CycleTable`, every
+    SF of the cell's range and every seed), as the line books a cycle's working time: a good
+    one and a reject that was cured run pre + cure + place, a reject before the cure its pre
+    alone. A kind the sweep never made gets 0 (no cycle of it is booked either)."""
+    import numpy as np
+
+    table = getattr(backend, "table", None)
+    if table is None:
+        table = getattr(backend, "_table", None)  # the physics backend's (and a recording of it)
+    if table is None:  # a backend without a swept table: its expected cycle at the process window's edge
+        return backend.expected_cycle_time(backend.window_edge_sf), 0.0
+    scrapped = table.scrapped > 0.5
+    full = table.pre_s + cure_s + table.place_s
+    ct = np.where(scrapped & (table.cured < 0.5), table.pre_s, full)
+    good = ct[~scrapped]
+    bad = ct[scrapped]
+    return (float(good.min()) if good.size else 0.0), (float(bad.min()) if bad.size else 0.0)
 
 
 def consequences(cycles: int, scrapped: int, energy_j: float, defects: dict, planned_s: float,
-                 robot_idle_s: float, ideal_ct_s: float) -> dict:
-    """The consequence keys of a shift or a run (module docstring)."""
+                 robot_idle_s: float, ideal_ct_s: float | tuple[float, float],
+                 working_s: float | None = None) -> dict:
+    """The consequence keys of a shift or a run (module docstring); ``ideal_ct_s`` is PRI
+    [s], or (PRI of a good product, PRI of a scrapped one) as :func:`ideal_cycle_times` gives;
+    ``working_s`` the working time of the ``cycles`` [s] (None: APT)."""
     good = cycles - scrapped
     apt = max(planned_s - robot_idle_s, 0.0)
     availability = apt / planned_s if planned_s > 0 else 0.0
-    performance = ideal_ct_s * cycles / apt if apt > 0 else 0.0
+    pri_good, pri_scrap = ideal_ct_s if isinstance(ideal_ct_s, tuple) else (ideal_ct_s, ideal_ct_s)
+    spent = apt if working_s is None else working_s
+    performance = (pri_good * good + pri_scrap * scrapped) / spent if spent > 0 else 0.0
     quality = good / cycles if cycles else 0.0
     return {
         "good_products": good,
@@ -81,8 +112,8 @@ def line_report(line: Line) -> dict:
     totals = {"products": 0, "scrapped": 0, "robot_idle_s": 0.0, "human_idle_s": 0.0, "robot_starved_s": 0.0,
               "human_break_s": 0.0}
     run = {"cycles": 0, "energy_j": 0.0, "defects": {}, "planned_s": 0.0, "lost": 0.0, "stops": 0, "slowed": 0,
-           "sep": None, "wait": 0.0}
-    ideal_ct = line.backend.expected_cycle_time(min(line.cfg.robot.speed_max, line.backend.window_edge_sf))
+           "sep": None, "wait": 0.0, "working": 0.0}
+    ideal_ct = ideal_cycle_times(line.backend, line.cfg.robot.cure_s)
     n_shifts = line.days * 3
     for index in range(n_shifts):
         slot = line.calendar.shift(index)
@@ -101,6 +132,7 @@ def line_report(line: Line) -> dict:
         run["energy_j"] += energy
         run["planned_s"] += planned
         if t:
+            run["working"] += t.robot_ct_sum
             run["lost"] += t.safety_slowdown_s
             run["stops"] += t.protective_stops
             run["slowed"] += t.slowed_cycles
@@ -120,7 +152,8 @@ def line_report(line: Line) -> dict:
             "human_break_s": t.human_break_s if t else 0.0,
             "mean_robot_ct_s": t.robot_ct_sum / t.robot_cycles if t and t.robot_cycles else None,
             "mean_human_ct_s": t.human_ct_sum / t.human_cycles if t and t.human_cycles else None,
-            **consequences(cycles, scrapped, energy, defects, planned, robot_idle, ideal_ct),
+            **consequences(cycles, scrapped, energy, defects, planned, robot_idle, ideal_ct,
+                           t.robot_ct_sum if t else 0.0),
             **safety(t.safety_slowdown_s if t else 0.0, t.protective_stops if t else 0, t.slowed_cycles if t else 0,
                      t.min_separation_m if t else None, t.operator_wait_s if t else 0.0),
         })
@@ -132,7 +165,7 @@ def line_report(line: Line) -> dict:
         totals["human_break_s"] += t.human_break_s if t else 0.0
     totals["idle_s"] = totals["robot_idle_s"] + totals["human_idle_s"]
     totals.update(consequences(run["cycles"], totals["scrapped"], run["energy_j"], run["defects"],
-                               run["planned_s"], totals["robot_idle_s"], ideal_ct))
+                               run["planned_s"], totals["robot_idle_s"], ideal_ct, run["working"]))
     totals.update(safety(run["lost"], run["stops"], run["slowed"], run["sep"], run["wait"]))
     return {"days": days, "totals": totals}
 
