@@ -26,7 +26,8 @@ __all__ = ["main", "build_parser"]
 
 DESCRIPTION = "A physical digital twin of a human-robot manufacturing cell."
 _GL_COMMANDS = {"render"}
-"""Sub-commands that open an OpenGL context; the others import MuJoCo without GL."""
+"""Sub-commands that open an OpenGL context; the others import MuJoCo without GL (unless
+``--report-still`` asks for a rendered still)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -90,10 +91,11 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     install_sigterm_handler()
     try:
-        if not _import_mujoco(_command_of(argv) in _GL_COMMANDS):
+        if not _import_mujoco(_command_of(argv) in _GL_COMMANDS or "--report-still" in argv):
             return 2
         parser = build_parser()
         args = parser.parse_args(argv)
+        args.command_line = list(argv)  # for reports that name the command that made them
         _refuse_empty_values(parser, args)
         progress.set_enabled(not args.quiet)
         use_cluster(args)

@@ -17,7 +17,7 @@ from twin.errors import TwinError
 __all__ = [
     "Parser", "integer", "number", "speed_factor", "speed_list", "shift_order", "seed_arg", "seed_list",
     "policy_list", "ray_arg", "use_cluster", "progress_message", "parse_size", "LINE_FLAGS", "line_overrides",
-    "add_line_flags", "json_arg", "config_arg",
+    "add_line_flags", "json_arg", "config_arg", "report_args", "write_html_report",
 ]
 
 
@@ -177,3 +177,36 @@ def add_line_flags(p: argparse.ArgumentParser, target_default: str = "the config
                    help="operators of the AM, midday and PM shifts in the first week, e.g. 123")
     p.add_argument("--target-per-hour", type=number(0.0, 3600.0, lo_open=True), default=None,
                    help=f"demand [products/h] (above 0, at most 3600; default {target_default})")
+
+
+def report_args(p: argparse.ArgumentParser) -> None:
+    """``--report FILE.html`` and ``--report-still``: the run as one self-contained page (twin.report)."""
+    p.add_argument("--report", default=None,
+                   help="write the run as one self-contained HTML page to this .html file (verdict, KPIs, figures, "
+                        "config; no network, no script)")
+    p.add_argument("--report-still", action="store_true",
+                   help="render a fresh still of the cell for --report through EGL (a few seconds) instead of the "
+                        "checkout's renders/cell.png")
+
+
+def write_html_report(args: argparse.Namespace, build) -> None:
+    """If ``--report`` was given: ``build(still)`` -> a :class:`twin.report.html.Report`, written
+    to it (the still as ``--report-still`` asks), and a line naming the file on stderr."""
+    if not getattr(args, "report", None):
+        return
+    from twin.report.html import write_report
+    from twin.report.pages import cell_still
+
+    path = write_report(args.report, build(cell_still(render=args.report_still, seed=getattr(args, "seed", 0))))
+    print(f"twin: wrote the report {path}", file=sys.stderr)
+
+
+def check_report(args: argparse.Namespace):
+    """``--report``'s path, checked before any work (None without the flag)."""
+    from twin.io import check_output_file
+
+    if getattr(args, "report", None) is None:
+        if getattr(args, "report_still", False):
+            raise TwinError("--report-still renders the still of --report; give --report FILE.html too")
+        return None
+    return check_output_file(args.report, "--report", (".html",))

@@ -6,8 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
-from twin.cli.args import (LINE_FLAGS, config_arg, integer, json_arg, number, policy_list, progress_message,
-                           ray_arg, seed_arg, seed_list)
+from twin.cli.args import (LINE_FLAGS, check_report, config_arg, integer, json_arg, number, policy_list,
+                           progress_message, ray_arg, report_args, seed_arg, seed_list, write_html_report)
 from twin.errors import TwinError
 
 __all__ = ["add"]
@@ -43,6 +43,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from twin.experiments.evaluate import PLOT_FILES
     from twin.io import output_folder
 
+    check_report(args)
     with output_folder(args.plots, "--plots", PLOT_FILES, args.force, "the figures of an earlier evaluation",
                        "another twin evaluate") as plots:
         return _evaluate(args, plots)
@@ -69,6 +70,7 @@ def _evaluate(args: argparse.Namespace, plots: Path | None) -> int:
             print(json.dumps(result))
         else:
             print_evaluation_seeds(result)
+        _evaluate_report(args, result, cfg)
         return 0
     names = args.policy + [b for b in ("static", "feedback") if b not in args.policy]
     result = evaluate(cfg, backend, names, weeks=args.weeks, seed=args.seed, cycle_times=table)
@@ -76,11 +78,21 @@ def _evaluate(args: argparse.Namespace, plots: Path | None) -> int:
         plot_evaluation(result, plots)
     if args.json:
         print(json.dumps(result))
-        return 0
-    from twin.experiments.evaluate import print_evaluation
+    else:
+        from twin.experiments.evaluate import print_evaluation
 
-    print_evaluation(result, cfg.line.target_per_hour, args.weeks, args.backend, args.seed)
+        print_evaluation(result, cfg.line.target_per_hour, args.weeks, args.backend, args.seed)
+    _evaluate_report(args, result, cfg)
     return 0
+
+
+def _evaluate_report(args: argparse.Namespace, result: dict, cfg) -> None:
+    def build(still):
+        from twin.report.pages import evaluate_report
+
+        return evaluate_report(result, cfg, args.backend, args.seed, args.command_line, still)
+
+    write_html_report(args, build)
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
@@ -158,6 +170,7 @@ def add(sub) -> None:
     p.add_argument("--plots", default=None, help="folder for the figures (created if missing)")
     p.add_argument("--force", action="store_true", help="replace the figures of an earlier evaluation in --plots")
     json_arg(p)
+    report_args(p)
     ray_arg(p)
     p.set_defaults(func=_cmd_evaluate)
 

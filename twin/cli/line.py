@@ -7,8 +7,8 @@ import json
 import time
 from pathlib import Path
 
-from twin.cli.args import (LINE_FLAGS, add_line_flags, config_arg, integer, json_arg, line_overrides,
-                           progress_message, ray_arg, seed_arg)
+from twin.cli.args import (LINE_FLAGS, add_line_flags, check_report, config_arg, integer, json_arg, line_overrides,
+                           progress_message, ray_arg, report_args, seed_arg, write_html_report)
 
 __all__ = ["add"]
 
@@ -24,6 +24,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from twin.robot.backends import cycle_table, make_backend
 
     trace_path = check_output_file(args.trace, "--trace", (".csv",)) if args.trace else None
+    check_report(args)
     overrides = line_overrides(args)
     if args.safety:
         overrides["safety"] = {"mode": args.safety}
@@ -32,7 +33,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     table = cycle_table(cfg, mjcf, progress=progress_message)
     backend = make_backend(args.backend, cfg, mjcf, table=table, progress=progress_message)
     controller = make_controller(args.policy, cfg, table)
-    line = Line(cfg, backend, np.random.default_rng(args.seed), days=args.days, trace=bool(args.trace))
+    line = Line(cfg, backend, np.random.default_rng(args.seed), days=args.days, trace=bool(args.trace or args.report))
     t0 = time.perf_counter()
     line.run(controller, progress=True)
     wall = time.perf_counter() - t0
@@ -42,10 +43,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         write_trace(trace_path, line.trace)
     if args.json:
         print(json.dumps(out))
-        return 0
-    from twin.line.report import print_simulation
+    else:
+        from twin.line.report import print_simulation
 
-    print_simulation(out, args.days, args.seed)
+        print_simulation(out, args.days, args.seed)
+
+    def build(still):
+        from twin.report.pages import simulate_report
+
+        return simulate_report(out, line, cfg, args.command_line, still)
+
+    write_html_report(args, build)
     return 0
 
 
@@ -64,6 +72,7 @@ def add(sub) -> None:
     p.add_argument("--trace", default=None, help="write one CSV row per completed station cycle to this .csv file")
     p.add_argument("--mjcf", default=None, help="cell scene, an MJCF file (default assets/mjcf/cell.xml)")
     json_arg(p)
+    report_args(p)
     p.add_argument("--safety", default=None, choices=("ssm", "reduced_zone", "off"),
                    help="safety mode near the operator, overriding the config's [safety] mode (default: the "
                         "config's, ssm)")

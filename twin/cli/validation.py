@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from twin.cli.args import config_arg, json_arg, number, seed_arg
+from twin.cli.args import check_report, config_arg, json_arg, number, report_args, seed_arg, write_html_report
 
 __all__ = ["add"]
 
@@ -68,6 +68,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from twin.io import output_folder
     from twin.validate.plots import PLOT_FILES
 
+    check_report(args)
     with output_folder(args.plots, "--plots", PLOT_FILES, args.force, "the figures of an earlier validation",
                        "another twin validate") as plots:
         return _validate(args, plots)
@@ -87,7 +88,26 @@ def _validate(args: argparse.Namespace, plots) -> int:
         print(json.dumps(result))
     else:
         print_validation(result)
+
+    def build(still):
+        from twin.report.pages import validate_report
+
+        return validate_report(result, samples, cfg, _twin_totals(log, cfg, backend, args.seed), args.command_line,
+                               still, str(log.path))
+
+    write_html_report(args, build)
     return 0 if result["pass"] else 1
+
+
+def _twin_totals(log, cfg, backend, seed: int) -> dict:
+    """The twin's line over the log's span, as ``line_report``'s totals (for the report's KPIs)."""
+    from twin.config import WEEKDAYS
+    from twin.line import line_report
+    from twin.validate.replay import simulate_span, working_span
+
+    span, first_weekday = working_span(log, cfg)
+    start = WEEKDAYS.index(cfg.line.start_weekday) if first_weekday is None else first_weekday
+    return line_report(simulate_span(cfg, backend, span, start, seed, trace=False))["totals"]
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
@@ -129,6 +149,7 @@ def add(sub) -> None:
             p.add_argument("--plots", default=None, help="folder for histogram and CDF overlays")
             p.add_argument("--force", action="store_true", help="replace the figures of an earlier validation")
             json_arg(p)
+            report_args(p)
         else:
             p.add_argument("--out", required=True, help="the fitted config, a .toml file to write")
         p.set_defaults(func=func)

@@ -29,7 +29,7 @@ PLOT_FILES = ("fig7_idle_products.png", "fig9_weekday_shift_order.png", "fig10_r
 """The figures ``twin evaluate --plots`` writes; a folder holding any is refused unless --force."""
 
 __all__ = ["PLOT_FILES", "evaluate", "print_evaluation", "RAISED_DEMAND", "evaluate_seeds", "print_evaluation_seeds", "mean_ci95",
-           "SEED_METRICS", "seed_job"]
+           "SEED_METRICS", "seed_job", "day_traces"]
 
 RAISED_DEMAND = 80.0
 """The paper's raised demand [products/h] (45 s)."""
@@ -311,26 +311,37 @@ def plot_seeds(result: dict, directory: Path) -> list[Path]:
     return [path]
 
 
+def day_traces(cfg: TwinConfig, backend_name: str, policies: list[str], seed: int = 0) -> tuple[dict, list]:
+    """({policy's label: the trace of one working day under it, from ``seed``}, the day's
+    scheduled breaks (start, length) [s], the same under every policy)."""
+    from twin.robot.backends import cycle_table, make_backend
+
+    table = cycle_table(cfg)
+    backend = make_backend(backend_name, cfg, table=table)
+    traces, breaks = {}, []
+    for name in policies:
+        line = Line(cfg, backend, np.random.default_rng(seed), days=1, trace=True)
+        line.run(make_controller(name, cfg, table))
+        traces[Path(name).name if "/" in name else name] = line.trace
+        breaks = line.breaks
+    return traces, breaks
+
+
 def plot_day(cfg: TwinConfig, backend_name: str, policies: list[str], directory: Path, seed: int = 0) -> Path:
     """The speed factor and the buffer level through one working day (three shifts) under
     each policy, from ``seed``, as ``day_sf_buffer.png`` in ``directory``."""
     from twin.io import check_output_dir
     from twin.plotting import plt, save_figure
-    from twin.robot.backends import cycle_table, make_backend
 
     directory = check_output_dir(directory, "--plots")
-    table = cycle_table(cfg)
-    backend = make_backend(backend_name, cfg, table=table)
+    traces, breaks = day_traces(cfg, backend_name, policies, seed)
     fig, axes = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
-    for name in policies:
-        line = Line(cfg, backend, np.random.default_rng(seed), days=1, trace=True)
-        line.run(make_controller(name, cfg, table))
-        robot = [r for r in line.trace if r.station == "robot"]
-        rows = sorted(line.trace, key=lambda r: r.t_end_s)
-        label = Path(name).name if "/" in name else name
+    for label, trace in traces.items():
+        robot = [r for r in trace if r.station == "robot"]
+        rows = sorted(trace, key=lambda r: r.t_end_s)
         axes[0].step([r.t_start_s / 3600 for r in robot], [r.speed_factor for r in robot], where="post", label=label)
         axes[1].step([r.t_end_s / 3600 for r in rows], [r.buffer_after for r in rows], where="post", label=label)
-    for start, length in line.breaks:  # the same schedule under every policy
+    for start, length in breaks:  # the same schedule under every policy
         for ax in axes:
             ax.axvspan(start / 3600, (start + length) / 3600, color="0.85", lw=0)
     axes[0].set_ylabel("speed factor")
