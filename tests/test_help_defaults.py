@@ -28,6 +28,8 @@ def _described_defaults():
         "5 x median": lambda: True,  # twin.validate.logs.stoppage_threshold, tested there
         "1280x720 stills, 640x480 videos": lambda: True,  # twin.cli.render picks by --still
         "$RAY_ADDRESS, else a local Ray on this machine's cores": lambda: True,
+        "every CPU Ray has": lambda: __import__("inspect").signature(
+            __import__("twin.parallel", fromlist=["map_jobs"]).map_jobs).parameters["workers"].default is None,
     }
 
 

@@ -7,6 +7,7 @@ Sub-commands, one module per group:
   render                             (:mod:`twin.cli.render`)
   validate, calibrate                (:mod:`twin.cli.validation`)
   bench                              (:mod:`twin.cli.bench`)
+  whatif                             (:mod:`twin.cli.whatif`)
 The argument types and shared flags are :mod:`twin.cli.args`.
 
 A user's mistake (a bad speed factor, a missing MJCF) prints one line on stderr
@@ -33,13 +34,13 @@ _GL_COMMANDS = {"render"}
 def build_parser() -> argparse.ArgumentParser:
     """The whole ``twin`` parser, every sub-command added by its group's module."""
     from twin import __version__
-    from twin.cli import bench, cell, learning, line, render, validation
+    from twin.cli import bench, cell, learning, line, render, validation, whatif
 
     parser = Parser(prog="twin", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"twin {__version__}")
     parser.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for group in (cell, line, learning, render, validation, bench):
+    for group in (cell, line, learning, render, validation, bench, whatif):
         group.add(sub)
     return parser
 

@@ -1,0 +1,130 @@
+"""``twin whatif``: grids of config values over seeds on Ray; the keys that need physics sweeps; static:SF."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from twin.config import load_config
+from twin.control.registry import make_controller
+from twin.errors import TwinError
+from twin.experiments.whatif import METRICS, parse_set, plan, run_whatif, whatif_job
+from twin.line import Line, line_report
+from twin.line.report import cost_per_good_product
+from twin.robot.backends import cycle_table, make_backend
+
+from helpers import one_line_error, run_twin
+
+ALONE = {"safety": {"mode": "off"}}
+
+
+@pytest.mark.parametrize("text, message", [
+    ("robot.speed_max", "--set must look like KEY=V1,V2"),
+    ("robots.speed_max=1", "'robots' is not a table of the config; its tables are line, robot"),
+    ("robot.speedmax=1", "'speedmax' is not a key of [robot]; its number keys are speed_min, speed_max"),
+    ("line.shift_order=1", "'shift_order' is not a number; a what-if sweeps number keys"),
+    ("line.break_minutes=1", "'break_minutes' is not a number"),
+    ("human.motion=1", "'motion' is a table"),
+    ("operators.7.base_ct_s=40", "the config has no operator 7; its operators are 1, 2, 3"),
+    ("operators.x.base_ct_s=40", "an operator's key is operators.ID.KEY"),
+    ("robot.speed_max=1.0,fast", "'fast' is not a number"),
+    ("robot.speed_max=1.0,1.0", "gives a value twice"),
+    ("robot.speed_max=1.0,inf", "'inf' is not a number"),
+])
+def test_a_bad_key_or_value_is_one_line_naming_it(text, message):
+    with pytest.raises(TwinError, match=None) as info:
+        parse_set(text, load_config())
+    assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_values_are_checked_by_the_config_loader_and_name_the_flag_or_the_point():
+    one_line_error(run_twin("whatif", "--set", "operators.1.base_ct_s=0"),
+                   "--set operators.1.base_ct_s must be greater than 0, got 0.0")
+    one_line_error(run_twin("whatif", "--set", "feedback.buffer_gain=-1"), "--set feedback.buffer_gain must be at least 0")
+    one_line_error(run_twin("whatif", "--set", "line.buffer_capacity=8.5"), "--set line.buffer_capacity must be an integer")
+    one_line_error(run_twin("whatif", "--set", "robot.speed_max=2,3.5"),
+                   "the what-if's point robot.speed_max=3.5 is no valid config: robot.speed_min/speed_max must lie "
+                   "within the cell's physical range 0.5 .. 3")
+    one_line_error(run_twin("whatif", "--set", "line.buffer_capacity=8,12"),
+                   "--set line.buffer_capacity=12: the cell's tray has 10 buffer slots; a larger buffer needs a cell "
+                   "with more slots, which is the cell-file work")
+    one_line_error(run_twin("whatif", "--set", "robot.speed_max=1,2", "--set", "robot.speed_max=3"),
+                   "--set robot.speed_max is given twice")
+    one_line_error(run_twin("whatif", "--set", "robot.speed_max=1.0,1.2", "--policy", "static:1.1"),
+                   "at the what-if's point speed_max=1.0: policy 'static:1.1': SF 1.1 is above robot.speed_max 1")
+
+
+def test_a_key_that_needs_new_tables_says_so_with_its_time_before_running(tmp_path, monkeypatch):
+    monkeypatch.setenv("TWIN_CACHE_DIR", str(tmp_path))  # an empty cache: nothing swept before
+    line = one_line_error(run_twin("whatif", "--set", "robot.time_scale=1.6,1.7"),
+                          "--set robot.time_scale needs new physics sweeps: 2 calibrated cycle tables (about 30 s "
+                          "each) and 2 safety slowdown tables (about 60 min each), about 2 h 01 min on two cores",
+                          "pass --allow-sweeps")
+    assert "what-if:" not in line
+    one_line_error(run_twin("whatif", "--set", "process.bead_width_mm=2.2", "--config", "tests/configs/robot_alone.toml"),
+                   "--set process.bead_width_mm needs new physics sweeps: 1 calibrated cycle table (about 30 s each)")
+    assert list(tmp_path.glob("robot_cycles-*")) == []  # refused before any sweep
+    # Keys that keep the physics need no table: prices, the line, the controller, an operator, standby power.
+    base = load_config()
+    configs = [load_config(overrides=o) for o in ({"cost": {"scrap_eur_per_part": 5.0}}, {"line": {"buffer_capacity": 6}},
+                                                  {"feedback": {"buffer_gain": 0.2}}, {"energy": {"standby_w": 80.0}},
+                                                  {"robot": {"cure_s": base.robot.cure_s}})]
+    assert plan(configs, "calibrated") == {"cycle": 0, "slowdown": 0, "seconds": 0.0, "configs": []}
+
+
+def test_a_job_is_the_line_run_of_its_point_and_seed():
+    cfg = load_config(overrides={**ALONE, "robot": {"speed_max": 1.2}})
+    from twin.config import config_to_dict
+
+    got = whatif_job((config_to_dict(cfg), "calibrated", "feedback", 4, 2))
+    table = cycle_table(cfg)
+    line = Line(cfg, make_backend("calibrated", cfg, table=table), np.random.default_rng(4), days=2)
+    line.run(make_controller("feedback", cfg, table))
+    t = line_report(line)["totals"]
+    assert got["good_per_shift"] == t["good_products"] / 6 and got["oee"] == t["oee"]["oee"]
+    assert got["cost_per_good_eur"] == cost_per_good_product(t, cfg.cost)
+    assert got["human_idle_min_per_shift"] == t["human_idle_s"] / 60 / 6 and set(got) == set(METRICS)
+
+
+def test_static_sf_holds_the_speed_on_every_robot_cycle(tmp_path):
+    trace = tmp_path / "t.csv"
+    run_twin("simulate", "--policy", "static:1.15", "--config", "tests/configs/robot_alone.toml", "--trace", trace,
+             check=True)
+    sf = {line.split(",")[6] for line in trace.read_text().splitlines()[1:] if line.split(",")[2] == "robot"}
+    assert sf == {"1.15"}
+    one_line_error(run_twin("simulate", "--policy", "static:fast"), "static:SF takes a speed factor such as static:1.1")
+    one_line_error(run_twin("simulate", "--policy", "static:3.5"), "SF 3.5 is outside the cell's physical range")
+
+
+@pytest.mark.ray
+def test_the_grid_on_ray_gives_what_a_serial_run_gives_and_faster_robots_make_more(tmp_path):
+    sets = ["robot.speed_max=1.0,1.2", "feedback.buffer_target=2,4"]
+    kw = dict(config="tests/configs/robot_alone.toml", policy="feedback", days=1, seeds=2, progress=False)
+    ray = run_whatif(sets, **kw)
+    serial = run_whatif(sets, serial=True, **kw)
+    for a, b in zip(ray["points"], serial["points"]):
+        assert a == b
+    assert [p["label"] for p in ray["points"]] == ["speed_max=1.0, buffer_target=2", "speed_max=1.0, buffer_target=4",
+                                                   "speed_max=1.2, buffer_target=2", "speed_max=1.2, buffer_target=4"]
+    good = {p["label"]: p["good_per_shift"]["mean"] for p in ray["points"]}
+    assert good["speed_max=1.2, buffer_target=2"] > good["speed_max=1.0, buffer_target=2"] + 10
+    for p in ray["points"]:
+        assert len(p["oee"]["values"]) == 2 and p["oee"]["ci95"] >= 0 and 0 < p["performance"]["mean"] <= 1
+    # The command: the table, the JSON, the files of --out and the figure of --plot.
+    out, plot = tmp_path / "out", tmp_path / "tradeoff.png"
+    proc = run_twin("whatif", "--set", sets[0], "--set", sets[1], "--config", "tests/configs/robot_alone.toml",
+                    "--days", "1", "--seeds", "2", "--out", out, "--plot", plot, "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["points"] == ray["points"]
+    assert sorted(p.name for p in out.iterdir()) == ["tradeoff.png", "whatif.csv", "whatif.json"]
+    assert json.loads((out / "whatif.json").read_text())["points"] == ray["points"]
+    assert (out / "whatif.csv").read_text().splitlines()[0].startswith("robot.speed_max,feedback.buffer_target,"
+                                                                       "good_per_shift_mean,good_per_shift_ci95")
+    assert plot.read_bytes().startswith(b"\x89PNG")
+    one_line_error(run_twin("whatif", "--set", sets[0], "--days", "1", "--seeds", "1", "--out", out),
+                   "--out", "already holds an earlier what-if", "--force")
+    proc = run_twin("whatif", "--set", "robot.speed_max=1.0,1.2", "--config", "tests/configs/robot_alone.toml",
+                    "--days", "1", "--seeds", "2")
+    assert "speed_max=1.2" in proc.stdout and "lowest cost per good product: speed_max=1.2" in proc.stdout

@@ -1,0 +1,427 @@
+"""``twin whatif``: a grid of config changes, each run over seeds, on Ray.
+
+``--set robot.speed_max=1.0,1.1,1.2 --set line.buffer_capacity=8,10`` is a grid of 3 x 2
+points; every point runs the line for ``days`` working days under one policy from each of
+``seeds`` seeds, one Ray job per (point, seed) (:func:`twin.parallel.map_jobs`; a job,
+:func:`whatif_job`, is a pure function of its arguments, so a fan-out gives what a serial
+run gives). Per point the table reports the mean and the 95% interval over the seeds
+(:func:`twin.experiments.evaluate.mean_ci95`) of :data:`METRICS`.
+
+**Any numeric config key** may be swept: a dotted key of the config's tables
+(``line.buffer_capacity``, ``feedback.buffer_gain``, ``cost.scrap_eur_per_part``), or an
+operator's, ``operators.ID.KEY`` (``operators.1.base_ct_s``). Each point's config is built
+by the config loader (:func:`twin.config.load_config`), so a bad value is its one-line
+error naming ``--set KEY``.
+
+**Keys that need new tables.** A change of the robot's physics (``robot.time_scale``, the
+drive model of ``[energy]``, ``[process]``) needs a new calibrated cycle table, and with a
+safety mode on any of those or ``[safety]`` or ``human.motion`` a new slowdown table: a
+physics sweep each, minutes to an hour. :func:`plan` finds the tables that are on disk for
+no point's config and :func:`run_whatif` refuses to start unless ``allow_sweeps``, naming
+the keys and the estimated time (:data:`SWEEP_ESTIMATE_S`). A ``line.buffer_capacity``
+above the tray's :data:`twin.cell.names.BUFFER_SLOTS` slots needs a cell with more slots
+(the cell-file work, docs/design.md), and says so.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import re
+import typing
+from pathlib import Path
+
+from twin.config import TwinConfig, config_to_dict, load_config
+from twin.errors import TwinError, check_count, check_seed
+from twin.progress import bar
+
+__all__ = ["parse_set", "SweepKey", "plan", "PHYSICS_KEYS", "tradeoff_figure", "whatif_csv", "run_whatif", "whatif_job", "print_whatif", "plot_tradeoff",
+           "write_whatif", "METRICS", "SWEEP_ESTIMATE_S", "MAX_RUNS", "RESULT_FILES", "point_label"]
+
+METRICS = {
+    "good_per_shift": ("good products per shift", "", 1),
+    "robot_idle_min_per_shift": ("robot idle per shift", "min", 1),
+    "human_idle_min_per_shift": ("operator idle per shift", "min", 1),
+    "energy_per_good_wh": ("energy per good product", "Wh", 3),
+    "scrap_per_shift": ("scrapped per shift", "", 1),
+    "first_pass_yield": ("first-pass yield", "", 4),
+    "oee": ("OEE", "", 4),
+    "availability": ("availability", "", 4),
+    "performance": ("performance", "", 4),
+    "quality": ("quality", "", 4),
+    "cost_per_good_eur": ("cost per good product", "EUR", 4),
+}
+"""Each point's figures (key -> label, unit, digits): good products per shift (the robot cell's),
+robot and operator idle per shift [min], energy per good product [Wh], scrapped products per
+shift, first-pass yield, OEE and its three factors (fractions), cost per good product [EUR]
+(:func:`twin.line.report.cost_per_good_product`, the config's ``[cost]``)."""
+SWEEP_ESTIMATE_S = {"cycle": 30.0, "slowdown": 3600.0}
+"""Estimated wall time of one physics sweep on two cores [s]: the calibrated cycle table
+(25.6-29.6 s measured, docs/benchmarks.md, Ray) and the safety slowdown table (about an hour)."""
+PHYSICS_KEYS = ("robot.time_scale", "robot.cure_s", "energy", "process", "safety", "human.motion")
+"""Keys (and tables) whose change may key new calibrated tables: the robot's motion, its drive model,
+the process window, the safety function, the operator's motion (what :func:`plan` checks)."""
+MAX_RUNS = 10_000
+"""The most runs (points x seeds) one what-if may ask for."""
+RESULT_FILES = ("whatif.json", "whatif.csv", "tradeoff.png")
+"""What ``--out DIR`` holds: the result, its table, the trade-off figure."""
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+_DECIMAL = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepKey:
+    """One ``--set``: the key as given, the config path it names and its values."""
+
+    text: str
+    path: tuple
+    """("robot", "speed_max") or ("operators", ID, "base_ct_s")."""
+    values: tuple
+
+
+def _numeric_fields(cls) -> dict[str, type]:
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+
+
+def _resolve(key: str, cfg: TwinConfig) -> tuple:
+    """The config path ``key`` names, once it is a number key of the config."""
+    parts = key.split(".")
+    if parts[0] == "operators":
+        if len(parts) != 3 or not parts[1].isdigit():
+            raise TwinError(f"--set {key}: an operator's key is operators.ID.KEY, e.g. operators.1.base_ct_s")
+        op_id = int(parts[1])
+        ids = [op.id for op in cfg.operators]
+        if op_id not in ids:
+            raise TwinError(f"--set {key}: the config has no operator {op_id}; its operators are "
+                            f"{', '.join(map(str, ids))}")
+        from twin.config import Operator
+
+        fields, name, where = _numeric_fields(Operator), parts[2], "an operator"
+        path = ("operators", op_id, name)
+    else:
+        cls, where = TwinConfig, "the config"
+        for depth, part in enumerate(parts[:-1]):
+            fields = _numeric_fields(cls)
+            if part not in fields or not dataclasses.is_dataclass(fields[part]):
+                tables = [k for k, t in fields.items() if dataclasses.is_dataclass(t)]
+                raise TwinError(f"--set {key}: {'.'.join(parts[:depth + 1])!r} is not a table of the config; its "
+                                f"tables are {', '.join(tables)}, and operators.ID")
+            cls, where = fields[part], f"[{'.'.join(parts[:depth + 1])}]"
+        fields, name = _numeric_fields(cls), parts[-1]
+        path = tuple(parts)
+        if len(parts) < 2:
+            raise TwinError(f"--set {key}: give a table and a key, e.g. robot.speed_max=1.0,1.2")
+    if name not in fields:
+        numbers = [k for k, t in fields.items() if t in (int, float)]
+        raise TwinError(f"--set {key}: {name!r} is not a key of {where}; its number keys are {', '.join(numbers)}")
+    if fields[name] not in (int, float):
+        kind = "a table" if dataclasses.is_dataclass(fields[name]) else "not a number"
+        raise TwinError(f"--set {key}: {name!r} is {kind}; a what-if sweeps number keys")
+    return path
+
+
+def parse_set(text: str, cfg: TwinConfig) -> SweepKey:
+    """``KEY=V1,V2,...`` as a :class:`SweepKey` of ``cfg``'s number keys (values plain decimals, each once)."""
+    key, sep, values = text.partition("=")
+    key = key.strip()
+    if not sep or not key or not values.strip():
+        raise TwinError(f"--set must look like KEY=V1,V2 (e.g. robot.speed_max=1.0,1.1,1.2), got {text!r}")
+    path = _resolve(key, cfg)
+    out = []
+    for item in values.split(","):
+        t = item.strip()
+        if _INTEGER.fullmatch(t):
+            out.append(int(t))
+        elif _DECIMAL.fullmatch(t) and math.isfinite(float(t)):
+            out.append(float(t))
+        else:
+            raise TwinError(f"--set {key}: {t!r} is not a number; give plain decimals separated by commas")
+    if len(set(out)) != len(out):
+        raise TwinError(f"--set {key} gives a value twice ({values.strip()}); give each once")
+    return SweepKey(key, path, tuple(out))
+
+
+def _overrides(point: dict, base: TwinConfig) -> dict:
+    """The nested overrides of one grid point (an operator's key rewrites the operators list)."""
+    out: dict = {}
+    operators = None
+    for key, value in point.items():
+        path = key.path
+        if path[0] == "operators":
+            if operators is None:
+                operators = config_to_dict(base)["operators"]
+            for op in operators:
+                if op["id"] == path[1]:
+                    op[path[2]] = value
+        else:
+            node = out
+            for part in path[:-1]:
+                node = node.setdefault(part, {})
+            node[path[-1]] = value
+    if operators is not None:
+        out["operators"] = operators
+    return out
+
+
+def point_label(values: dict) -> str:
+    """``speed_max=1.1, buffer_capacity=8``: a point as its keys' last parts and values."""
+    return ", ".join(f"{k.rsplit('.', 1)[-1] if not k.startswith('operators') else k}={v}" for k, v in values.items())
+
+
+def _point_configs(config: str | None, keys: list[SweepKey], base: TwinConfig) -> list[tuple[dict, TwinConfig]]:
+    """(values by key, config) of every grid point, each config checked by the loader."""
+    from twin.cell.names import BUFFER_SLOTS
+
+    for k in keys:
+        if k.path == ("line", "buffer_capacity"):
+            big = [v for v in k.values if isinstance(v, (int, float)) and v > BUFFER_SLOTS]
+            if big:
+                raise TwinError(f"--set line.buffer_capacity={big[0]:g}: the cell's tray has {BUFFER_SLOTS} buffer "
+                                "slots; a larger buffer needs a cell with more slots, which is the cell-file work "
+                                "still to come (docs/design.md, \"a cell is data\"); sweep values up to "
+                                f"{BUFFER_SLOTS}")
+    out = []
+    for combo in itertools.product(*(k.values for k in keys)):
+        point = dict(zip(keys, combo))
+        flags = {}
+        for k in keys:
+            flags[".".join(map(str, k.path)) if k.path[0] != "operators" else "operators"] = f"--set {k.text}"
+        try:
+            cfg = load_config(config, _overrides(point, base), flags=flags)
+        except TwinError as exc:
+            if "--set" in str(exc):
+                raise
+            where = ", ".join(f"{k.text}={v}" for k, v in point.items())
+            reason = re.sub(r"^config [^:]+: ", "", str(exc))
+            raise TwinError(f"the what-if's point {where} is no valid config: {reason}") from None
+        out.append(({k.text: v for k, v in point.items()}, cfg))
+    return out
+
+
+def plan(configs: list[TwinConfig], backend_name: str) -> dict:
+    """The physics sweeps the points need: ``{"cycle": n, "slowdown": n, "seconds": estimate,
+    "configs": [the first config needing each new table]}`` (tables on disk are not counted)."""
+    from twin.cell.compose import CELL_XML
+    from twin.robot.backends import motion_params
+    from twin.robot.slowdown import SlowdownTable
+    from twin.robot.table import CycleTable, calibration_path
+
+    cycle, slowdown = {}, {}
+    for cfg in configs:
+        key = CycleTable.key_for(CELL_XML, motion_params(cfg), cfg.energy, cfg.process)
+        if key not in cycle and not CycleTable.path_for(key).is_file():
+            cycle[key] = cfg
+        if backend_name == "calibrated" and cfg.safety.mode != "off":
+            skey = SlowdownTable.key_for(cfg, CELL_XML)
+            if skey not in slowdown and not calibration_path(f"safety_slowdown-{skey}.npz").is_file():
+                slowdown[skey] = cfg
+    seconds = len(cycle) * SWEEP_ESTIMATE_S["cycle"] + len(slowdown) * SWEEP_ESTIMATE_S["slowdown"]
+    return {"cycle": len(cycle), "slowdown": len(slowdown), "seconds": seconds,
+            "configs": list(cycle.values()) + [c for c in slowdown.values() if c not in cycle.values()]}
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    h, m = divmod(round(seconds / 60), 60)
+    return f"{h} h {m:02d} min"
+
+
+def _sweep_message(needed: dict, keys: list[SweepKey]) -> str:
+    parts = []
+    if needed["cycle"]:
+        parts.append(f"{needed['cycle']} calibrated cycle table{'s' * (needed['cycle'] > 1)} (about "
+                     f"{_duration(SWEEP_ESTIMATE_S['cycle'])} each)")
+    if needed["slowdown"]:
+        parts.append(f"{needed['slowdown']} safety slowdown table{'s' * (needed['slowdown'] > 1)} (about "
+                     f"{_duration(SWEEP_ESTIMATE_S['slowdown'])} each)")
+    physics = [k for k in keys if any(k.text == p or k.text.startswith(p + ".") for p in PHYSICS_KEYS)]
+    names = ", ".join(f"--set {k.text}" for k in physics) if physics else "the config"
+    return (f"{names} needs new physics sweeps: {' and '.join(parts)}, about {_duration(needed['seconds'])} on two "
+            "cores before the what-if runs")
+
+
+def whatif_job(job: tuple) -> dict:
+    """One (point, seed) run, in a Ray worker or here: the run's :data:`METRICS`."""
+    from twin.config import config_from_dict
+    from twin.control.registry import make_controller
+    from twin.line import Line, line_report
+    from twin.line.report import cost_per_good_product
+    from twin.robot.backends import cycle_table, make_backend
+
+    import numpy as np
+
+    data, backend_name, policy, seed, days = job
+    cfg = config_from_dict(data, "<whatif>")
+    table = cycle_table(cfg)
+    backend = make_backend(backend_name, cfg, table=table)
+    line = Line(cfg, backend, np.random.default_rng(seed), days=days, trace=False)
+    line.run(make_controller(policy, cfg, table))
+    t = line_report(line)["totals"]
+    shifts = days * 3
+    oee = t["oee"]
+    return {"good_per_shift": t["good_products"] / shifts, "robot_idle_min_per_shift": t["robot_idle_s"] / 60 / shifts,
+            "human_idle_min_per_shift": t["human_idle_s"] / 60 / shifts,
+            "energy_per_good_wh": t["energy_per_good_product_wh"], "scrap_per_shift": t["scrapped"] / shifts,
+            "first_pass_yield": t["first_pass_yield"], "oee": oee["oee"], "availability": oee["availability"],
+            "performance": oee["performance"], "quality": oee["quality"],
+            "cost_per_good_eur": cost_per_good_product(t, cfg.cost)}
+
+
+def run_whatif(sets: list[str], config: str | None = None, policy: str = "feedback", days: int = 5, seeds: int = 3,
+               first_seed: int = 0, backend_name: str = "calibrated", allow_sweeps: bool = False,
+               workers: int | None = None, serial: bool = False, progress: bool = True, message=None) -> dict:
+    """The what-if (module docstring): ``{"keys", "policy", "backend", "days", "seeds",
+    "points": [{"values": {KEY: v}, "label", METRIC: {"mean", "ci95", "values"}}], "best",
+    "sweeps", "wall_s"}``. ``message(text)`` is told of physics sweeps before they start."""
+    import time
+
+    from twin.control.registry import make_controller
+    from twin.experiments.evaluate import mean_ci95
+    from twin.parallel import map_jobs
+    from twin.robot.backends import BACKENDS, cycle_table, make_backend
+
+    days = check_count(days, "--days")
+    seeds = check_count(seeds, "--seeds")
+    first_seed = check_seed(first_seed)
+    check_seed(first_seed + seeds - 1, "--seed + --seeds - 1")
+    if backend_name not in BACKENDS:
+        raise TwinError(f"unknown backend {backend_name!r}; use one of {', '.join(BACKENDS)}")
+    if not sets:
+        raise TwinError("name what to change with --set KEY=V1,V2 (e.g. --set robot.speed_max=1.0,1.1,1.2)")
+    base = load_config(config)
+    keys = [parse_set(s, base) for s in sets]
+    texts = [k.text for k in keys]
+    if len(set(texts)) != len(texts):
+        twice = next(t for t in texts if texts.count(t) > 1)
+        raise TwinError(f"--set {twice} is given twice; give each key once, with all its values")
+    n_points = math.prod(len(k.values) for k in keys)
+    if n_points * seeds > MAX_RUNS:
+        raise TwinError(f"the what-if asks for {n_points} points x {seeds} seeds = {n_points * seeds} runs, more than "
+                        f"{MAX_RUNS}; sweep fewer values")
+    points = _point_configs(config, keys, base)
+    needed = plan([cfg for _, cfg in points], backend_name)
+    if needed["cycle"] or needed["slowdown"]:
+        text = _sweep_message(needed, keys)
+        if not allow_sweeps:
+            raise TwinError(f"{text}; pass --allow-sweeps to sweep them (into the user cache, reused after), or sweep "
+                            "keys that keep the robot's physics")
+        if message:
+            message(f"{text} (--allow-sweeps)")
+    t0 = time.perf_counter()
+    for values, cfg in points:  # the tables every job loads, swept here once; a bad policy refused before any run
+        table = cycle_table(cfg, progress=message)
+        make_backend(backend_name, cfg, table=table, progress=message)
+        try:
+            make_controller(policy, cfg, table)
+        except TwinError as exc:
+            raise TwinError(f"at the what-if's point {point_label(values)}: {exc}") from None
+    jobs = [(config_to_dict(cfg), backend_name, policy, first_seed + s, days) for _, cfg in points
+            for s in range(seeds)]
+    runs = []
+    with bar(len(jobs), "what-if", unit="run", progress=progress) as b:
+        for r in map_jobs(whatif_job, jobs, workers=workers, serial=serial):
+            runs.append(r)
+            b.update(1)
+    out_points = []
+    for i, (values, _) in enumerate(points):
+        mine = runs[i * seeds:(i + 1) * seeds]
+        entry = {"values": values, "label": point_label(values)}
+        for m in METRICS:
+            vals = [r[m] for r in mine]
+            entry[m] = mean_ci95(vals) if all(v is not None for v in vals) else {"mean": None, "ci95": None,
+                                                                                  "values": vals}
+        out_points.append(entry)
+    scored = [p for p in out_points if p["cost_per_good_eur"]["mean"] is not None]
+    best = min(scored, key=lambda p: p["cost_per_good_eur"]["mean"])["label"] if scored else None
+    return {"keys": {k.text: list(k.values) for k in keys}, "policy": policy, "backend": backend_name, "days": days,
+            "seeds": list(range(first_seed, first_seed + seeds)), "config": config, "points": out_points,
+            "best": best, "sweeps": {k: needed[k] for k in ("cycle", "slowdown")},
+            "wall_s": time.perf_counter() - t0}
+
+
+def _cell(v: dict, digits: int, scale: float = 1.0) -> str:
+    if v["mean"] is None:
+        return "-"
+    return f"{v['mean'] * scale:.{digits}f} +- {v['ci95'] * scale:.{digits}f}"
+
+
+_COLUMNS = (("good_per_shift", "good/shift", 1, 1.0), ("robot_idle_min_per_shift", "robot idle min", 1, 1.0),
+            ("human_idle_min_per_shift", "human idle min", 1, 1.0), ("energy_per_good_wh", "Wh/good", 3, 1.0),
+            ("scrap_per_shift", "scrap/shift", 1, 1.0), ("oee", "OEE %", 1, 100.0),
+            ("cost_per_good_eur", "EUR/good", 4, 1.0))
+
+
+def print_whatif(result: dict) -> None:
+    """The what-if's table: one row per point, mean +- 95% interval over the seeds."""
+    n = len(result["seeds"])
+    print(f"what-if: {len(result['points'])} points x {n} seeds x {result['days']} days, policy {result['policy']}, "
+          f"backend {result['backend']} (mean +- 95% interval over the seeds)")
+    width = max(len(p["label"]) for p in result["points"])
+    head = "".join(f" {title:>17}" for _, title, _, _ in _COLUMNS)
+    print(f"{'point':<{width}}{head}")
+    for p in result["points"]:
+        cells = "".join(f" {_cell(p[m], d, s):>17}" for m, _, d, s in _COLUMNS)
+        print(f"{p['label']:<{width}}{cells}")
+    if result["best"] is not None:
+        print(f"lowest cost per good product: {result['best']}")
+    print(f"{len(result['points']) * n} runs in {result['wall_s']:.1f} s wall")
+
+
+def plot_tradeoff(result: dict, path: Path) -> Path:
+    """:func:`tradeoff_figure` as a PNG at ``path``, written atomically."""
+    from twin.plotting import save_figure
+
+    save_figure(tradeoff_figure(result), path)
+    return path
+
+
+def tradeoff_figure(result: dict):
+    """Good products per shift against cost per good product, one marker per point with its 95%
+    intervals as bars, labelled (a matplotlib figure)."""
+    from twin.plotting import plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 5.0))
+    for p in result["points"]:
+        x, y = p["good_per_shift"], p["cost_per_good_eur"]
+        if x["mean"] is None or y["mean"] is None:
+            continue
+        ax.errorbar(x["mean"], y["mean"], xerr=x["ci95"], yerr=y["ci95"], fmt="o", capsize=3)
+        ax.annotate(p["label"], (x["mean"], y["mean"]), textcoords="offset points", xytext=(5, 5), fontsize=7)
+    ax.set_xlabel("good products per shift")
+    ax.set_ylabel("cost per good product [EUR]")
+    ax.set_title(f"what-if, policy {result['policy']}: {len(result['seeds'])} seeds x {result['days']} days per "
+                 "point (95% intervals)", fontsize=9)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def whatif_csv(result: dict) -> str:
+    """The table as CSV: the point's values, then mean and ci95 of every metric."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    keys = list(result["keys"])
+    w.writerow(keys + [f"{m}_{s}" for m in METRICS for s in ("mean", "ci95")])
+    for p in result["points"]:
+        w.writerow([p["values"][k] for k in keys] + [p[m][s] if p[m][s] is not None else "" for m in METRICS
+                                                     for s in ("mean", "ci95")])
+    return buf.getvalue()
+
+
+def write_whatif(result: dict, folder: Path) -> list[Path]:
+    """:data:`RESULT_FILES` in ``folder``, each written atomically."""
+    import json
+
+    from twin.io import write_text_atomic
+
+    write_text_atomic(folder / "whatif.json", json.dumps(result, indent=1))
+    write_text_atomic(folder / "whatif.csv", whatif_csv(result))
+    plot_tradeoff(result, folder / "tradeoff.png")
+    return [folder / name for name in RESULT_FILES]
