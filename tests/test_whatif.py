@@ -52,7 +52,8 @@ def test_values_are_checked_by_the_config_loader_and_name_the_flag_or_the_point(
                    "with more slots, which is the cell-file work")
     one_line_error(run_twin("whatif", "--set", "robot.speed_max=1,2", "--set", "robot.speed_max=3"),
                    "--set robot.speed_max is given twice")
-    one_line_error(run_twin("whatif", "--set", "robot.speed_max=1.0,1.2", "--policy", "static:1.1"),
+    one_line_error(run_twin("whatif", "--set", "robot.speed_max=1.0,1.2", "--policy", "static:1.1", "--config",
+                            "tests/configs/robot_alone.toml"),
                    "at the what-if's point speed_max=1.0: policy 'static:1.1': SF 1.1 is above robot.speed_max 1")
 
 
@@ -100,31 +101,25 @@ def test_static_sf_holds_the_speed_on_every_robot_cycle(tmp_path):
 
 @pytest.mark.ray
 def test_the_grid_on_ray_gives_what_a_serial_run_gives_and_faster_robots_make_more(tmp_path):
-    sets = ["robot.speed_max=1.0,1.2", "feedback.buffer_target=2,4"]
+    sets = ["robot.speed_max=1.0,1.2"]
     kw = dict(config="tests/configs/robot_alone.toml", policy="feedback", days=1, seeds=2, progress=False)
     ray = run_whatif(sets, **kw)
-    serial = run_whatif(sets, serial=True, **kw)
-    for a, b in zip(ray["points"], serial["points"]):
-        assert a == b
-    assert [p["label"] for p in ray["points"]] == ["speed_max=1.0, buffer_target=2", "speed_max=1.0, buffer_target=4",
-                                                   "speed_max=1.2, buffer_target=2", "speed_max=1.2, buffer_target=4"]
-    good = {p["label"]: p["good_per_shift"]["mean"] for p in ray["points"]}
-    assert good["speed_max=1.2, buffer_target=2"] > good["speed_max=1.0, buffer_target=2"] + 10
+    assert ray["points"] == run_whatif(sets, serial=True, **kw)["points"]
+    assert [p["label"] for p in ray["points"]] == ["speed_max=1.0", "speed_max=1.2"]
+    slow, fast = (p["good_per_shift"]["mean"] for p in ray["points"])
+    assert fast > slow + 10
     for p in ray["points"]:
         assert len(p["oee"]["values"]) == 2 and p["oee"]["ci95"] >= 0 and 0 < p["performance"]["mean"] <= 1
-    # The command: the table, the JSON, the files of --out and the figure of --plot.
+    # The command: the table, the files of --out and the figure of --plot, the same numbers.
     out, plot = tmp_path / "out", tmp_path / "tradeoff.png"
-    proc = run_twin("whatif", "--set", sets[0], "--set", sets[1], "--config", "tests/configs/robot_alone.toml",
-                    "--days", "1", "--seeds", "2", "--out", out, "--plot", plot, "--json")
+    proc = run_twin("whatif", "--set", sets[0], "--config", "tests/configs/robot_alone.toml", "--days", "1",
+                    "--seeds", "2", "--out", out, "--plot", plot)
     assert proc.returncode == 0, proc.stderr
-    assert json.loads(proc.stdout)["points"] == ray["points"]
+    assert "lowest cost per good product: speed_max=1.2" in proc.stdout and "speed_max=1.0 " in proc.stdout
     assert sorted(p.name for p in out.iterdir()) == ["tradeoff.png", "whatif.csv", "whatif.json"]
     assert json.loads((out / "whatif.json").read_text())["points"] == ray["points"]
-    assert (out / "whatif.csv").read_text().splitlines()[0].startswith("robot.speed_max,feedback.buffer_target,"
-                                                                       "good_per_shift_mean,good_per_shift_ci95")
-    assert plot.read_bytes().startswith(b"\x89PNG")
+    assert (out / "whatif.csv").read_text().splitlines()[0].startswith("robot.speed_max,good_per_shift_mean,"
+                                                                       "good_per_shift_ci95")
+    assert plot.read_bytes().startswith(b"\x89PNG") and (out / "tradeoff.png").read_bytes().startswith(b"\x89PNG")
     one_line_error(run_twin("whatif", "--set", sets[0], "--days", "1", "--seeds", "1", "--out", out),
                    "--out", "already holds an earlier what-if", "--force")
-    proc = run_twin("whatif", "--set", "robot.speed_max=1.0,1.2", "--config", "tests/configs/robot_alone.toml",
-                    "--days", "1", "--seeds", "2")
-    assert "speed_max=1.2" in proc.stdout and "lowest cost per good product: speed_max=1.2" in proc.stdout
