@@ -80,6 +80,7 @@ nav:
   - Parallel work (Ray): parallel.md
   - Rendering: rendering.md
   - Validation and calibration: validation.md
+  - What-if: whatif.md
   - Benchmarks: benchmarks.md
   - Findings: findings.md
   - Design: design.md
