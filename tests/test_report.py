@@ -135,3 +135,15 @@ def test_each_report_shows_its_verdict_and_kpis_above_the_fold_in_a_real_browser
     shot = seen["screenshot"]
     assert shot.startswith(b"\x89PNG") and struct.unpack(">II", shot[16:24]) == (1280, 800)
     (tmp_path / f"report-{kind}.png").write_bytes(shot)
+
+
+@pytest.mark.slow
+def test_report_still_renders_a_fresh_still_of_the_cell(tmp_path):
+    out = tmp_path / "day.html"
+    run_twin("simulate", "--days", "1", "--config", ROBOT_ALONE, "--report", out, "--report-still", check=True)
+    page = out.read_text()
+    assert "the cell mid-routine, rendered for this report (seed 0)" in page
+    stills = re.findall(r'<section id="still">.*?src="data:image/png;base64,([^"]+)"', page)
+    png = base64.b64decode(stills[0])
+    assert png.startswith(b"\x89PNG") and struct.unpack(">II", png[16:24]) == (1280, 720)
+    assert png != (Path(__file__).resolve().parents[1] / "renders" / "cell.png").read_bytes()

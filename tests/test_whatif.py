@@ -123,3 +123,24 @@ def test_the_grid_on_ray_gives_what_a_serial_run_gives_and_faster_robots_make_mo
     assert plot.read_bytes().startswith(b"\x89PNG") and (out / "tradeoff.png").read_bytes().startswith(b"\x89PNG")
     one_line_error(run_twin("whatif", "--set", sets[0], "--days", "1", "--seeds", "1", "--out", out),
                    "--out", "already holds an earlier what-if", "--force")
+
+
+@pytest.mark.slow
+@pytest.mark.ray
+def test_allow_sweeps_sweeps_the_new_table_once_and_runs(tmp_path, monkeypatch):
+    # A wider bead keys a new calibrated cycle table (the robot alone: no slowdown table): swept once into
+    # the user cache, announced with its time first, then every point's runs load it.
+    monkeypatch.setenv("TWIN_CACHE_DIR", str(tmp_path))
+    proc = run_twin("whatif", "--set", "process.bead_width_mm=2.2", "--config", "tests/configs/robot_alone.toml",
+                    "--days", "1", "--seeds", "2", "--allow-sweeps", "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert "--set process.bead_width_mm needs new physics sweeps: 1 calibrated cycle table (about 30 s each)" in \
+        proc.stderr and "(--allow-sweeps)" in proc.stderr
+    assert len(list(tmp_path.glob("calibration/robot_cycles-*.npz"))) == 1
+    result = json.loads(proc.stdout)
+    assert result["sweeps"] == {"cycle": 1, "slowdown": 0} and result["points"][0]["good_per_shift"]["mean"] > 0
+    # Swept once: a second what-if of the same point needs no sweep.
+    again = run_twin("whatif", "--set", "process.bead_width_mm=2.2", "--config", "tests/configs/robot_alone.toml",
+                     "--days", "1", "--seeds", "2", "--json")
+    assert again.returncode == 0, again.stderr
+    assert json.loads(again.stdout)["points"] == result["points"]
