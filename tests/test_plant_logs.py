@@ -12,7 +12,7 @@ import os
 import sqlite3
 import subprocess
 import sys
-from datetime import datetime, timedelta, timezone
+from datetime import datetime, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -123,8 +123,8 @@ def _parquet(path: Path, rows) -> Path:
 def _sqlite(path: Path, rows) -> str:
     con = sqlite3.connect(path)
     cols = ", ".join(f'"{PLANT_NAMES[c]}"' for c in COLUMNS)
-    con.execute(f'CREATE TABLE cycles (id INTEGER PRIMARY KEY, "Station" TEXT, "Start Time" TEXT, "End Time" TEXT, '
-                f'"Operator" TEXT, "Day" TEXT, "Shift" TEXT, "SF" REAL, "Energy Wh" REAL)')
+    con.execute('CREATE TABLE cycles (id INTEGER PRIMARY KEY, "Station" TEXT, "Start Time" TEXT, "End Time" TEXT, '
+                '"Operator" TEXT, "Day" TEXT, "Shift" TEXT, "SF" REAL, "Energy Wh" REAL)')
     con.executemany(f"INSERT INTO cycles ({cols}) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
                     [(st, a.isoformat(" ", "milliseconds"), b.isoformat(" ", "milliseconds"), op, wd, sh, sf, wh)
                      for st, a, b, op, wd, sh, sf, wh in _plant_rows(rows)])

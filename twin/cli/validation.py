@@ -19,7 +19,8 @@ def _load_validation(args: argparse.Namespace):
     cfg = load_config(args.config)
     station_map = parse_station_map(args.station_map)
     log = read_log(args.log, break_threshold_s=args.break_threshold, day_start_hour=cfg.line.day_start_hour,
-                   options=_log_options(args, cfg), profiles={op.name.lower(): op.id for op in cfg.operators if op.name})
+                   options=_log_options(args, cfg),
+                   profiles={op.name.lower(): op.id for op in cfg.operators if op.name})
     model, base_scale = robot_time_model(cfg)
     return cfg, station_map, log, model, base_scale, CalibratedBackend(cfg, table=model.table)
 

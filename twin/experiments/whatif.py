@@ -36,7 +36,8 @@ from twin.config import TwinConfig, config_to_dict, load_config
 from twin.errors import TwinError, check_count, check_seed
 from twin.progress import bar
 
-__all__ = ["parse_set", "SweepKey", "plan", "PHYSICS_KEYS", "tradeoff_figure", "whatif_csv", "run_whatif", "whatif_job", "print_whatif", "plot_tradeoff",
+__all__ = ["parse_set", "SweepKey", "plan", "PHYSICS_KEYS", "tradeoff_figure", "whatif_csv", "run_whatif",
+           "whatif_job", "print_whatif", "plot_tradeoff",
            "write_whatif", "METRICS", "SWEEP_ESTIMATE_S", "MAX_RUNS", "RESULT_FILES", "point_label"]
 
 METRICS = {

@@ -529,8 +529,8 @@ def _header(source: Source, reader: _Reader, line: int, raw: list, options: LogO
     lower = [n.lower() for n in names]
     for twin_name, col in options.columns.items():
         if col.strip().lower() not in lower:
-            raise TwinError(f"log {source.name} {_header_at(source, line)}: {options.named('columns')} maps {twin_name} "
-                            f"onto {col!r}, which the log lacks; its columns are {', '.join(names)}")
+            raise TwinError(f"log {source.name} {_header_at(source, line)}: {options.named('columns')} maps "
+                            f"{twin_name} onto {col!r}, which the log lacks; its columns are {', '.join(names)}")
     ignored = {c.strip().lower() for c in options.ignore}
     out, skip = [], set()
     for k, (name, low) in enumerate(zip(names, lower)):
@@ -674,7 +674,8 @@ def _resolve_operators(path, codes: np.ndarray, labels: dict[str, int], line: np
     return lookup[codes], names, tuple(int(v) for v in ids)
 
 
-def _epochs(reader: _Reader, wall_min: float, instant_at_min: float, day_start_hour: float) -> tuple[float, float, float]:
+def _epochs(reader: _Reader, wall_min: float, instant_at_min: float,
+            day_start_hour: float) -> tuple[float, float, float]:
     """(epoch as RealLog.epoch, its wall clock and its instant on the reader's scale) for ISO logs."""
     day = math.floor(wall_min / SECONDS_PER_DAY) * SECONDS_PER_DAY + day_start_hour * 3600.0
     wall0 = day if day <= wall_min else day - SECONDS_PER_DAY

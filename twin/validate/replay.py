@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from twin.config import SHIFTS, WEEKDAYS, TwinConfig
+from twin.config import WEEKDAYS, TwinConfig
 from twin.control.controllers import StaticController
 from twin.errors import TwinError
 from twin.human.calendar import DAYS_PER_WEEK, SECONDS_PER_DAY, Calendar, civil_weekday, rotate_order

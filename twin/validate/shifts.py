@@ -101,7 +101,8 @@ def _mismatch(log: RealLog, name: str, k: int, rule: str, epoch_day: int, shift_
     else:
         ref, what = start, f"the timestamp {stamp_of(start)}"
     days, _, _, sh = calendar(np.array([ref]), epoch_day, shift_s)
-    tail = "; fix the column or the time" + ("" if rule == "either" else ", or choose another --shift-by (either, start, end, majority)")
+    tail = "; fix the column or the time" + (
+        "" if rule == "either" else ", or choose another --shift-by (either, start, end, majority)")
     if name == "weekday":
         cell = WEEKDAYS[int(log.weekday[k])]
         working = date(1970, 1, 1) + timedelta(days=epoch_day + int(days[0]))

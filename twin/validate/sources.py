@@ -348,7 +348,6 @@ class CsvSource(Source):
             raise TwinError(f"log {path}: {options.named('decimal')} , needs a separator other than a comma; the "
                             "file's is a comma")
         self.decimal = decimal
-        self.decimal_origin = options.origin.get("decimal", "sniffed")
 
     def rows(self, progress: bool) -> Iterator[tuple[int, list]]:
         path = self.path
