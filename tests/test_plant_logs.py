@@ -12,7 +12,7 @@ import os
 import sqlite3
 import subprocess
 import sys
-from datetime import datetime, timedelta
+from datetime import datetime, timedelta, timezone
 from pathlib import Path
 
 import numpy as np
@@ -517,3 +517,21 @@ def test_sniffing_separators_and_decimal_marks():
     assert sniff_decimal(["a;b", "1;49,97"], ";") == (",", None)
     assert sniff_decimal(["a;b", "1;49.97"], ";") == (".", None)
     assert sniff_decimal(["a,b", "1,49"], ",") == (".", None)
+
+
+def test_a_parquet_timestamp_with_a_zone_needs_the_plants_zone(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    utc = timezone.utc
+    stamps = [datetime(2026, 3, 2, 5, 0, 0, tzinfo=utc), datetime(2026, 3, 2, 5, 0, 50, tzinfo=utc),
+              datetime(2026, 3, 2, 5, 1, 40, tzinfo=utc)]
+    path = tmp_path / "zoned.parquet"
+    pq.write_table(pa.table({"station": ["robot", "robot"], "start": pa.array(stamps[:2], pa.timestamp("ms", "UTC")),
+                             "end": pa.array(stamps[1:], pa.timestamp("ms", "UTC"))}), path)
+    one_line_error(run_twin("validate", "--log", path, "--config", ROBOT_ALONE),
+                   "row 1, column start: the Parquet file returned '2026-03-02T05:00:00+00:00', a timestamp with a "
+                   "time zone (UTC+00:00)", "--timezone")
+    log = read_log(path, options=LogOptions(timezone="Europe/Berlin"), progress=False)
+    assert log.epoch == (datetime(2026, 3, 2, 6) - datetime(1970, 1, 1)).total_seconds()
+    assert log.clock.tolist() == [0.0, 50.0] and log.duration.tolist() == [50.0, 50.0]

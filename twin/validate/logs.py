@@ -214,7 +214,7 @@ class RealLog:
     word: str = "line"
     """What messages call a row: ``line`` (a CSV file) or ``row`` (a sheet, a Parquet file, a table)."""
     source: str = "CSV"
-    """The kind of source: CSV, Excel, Parquet or database."""
+    """The kind of source: CSV, Excel sheet, Parquet file or database."""
     operator_labels: tuple[str, ...] = ()
     """The log's operator labels as written (``OP-1117``), one per operator number in
     ``operator_label_ids``; empty without an operator column."""

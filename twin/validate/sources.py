@@ -431,7 +431,7 @@ def _not_utf8_at(path: Path, header: list[str] | None, line: int, piece: bytes, 
 class ExcelSource(Source):
     """A sheet of an ``.xlsx`` workbook, read in openpyxl's read-only mode (a row at a time)."""
 
-    kind = "Excel"
+    kind = "Excel sheet"
     word = "row"
     typed = True
 
@@ -491,7 +491,7 @@ def _skip_leading_blank(numbered):
 class ParquetSource(Source):
     """A Parquet file, read a batch of :data:`FETCH_ROWS` rows at a time (pyarrow)."""
 
-    kind = "Parquet"
+    kind = "Parquet file"
     word = "row"
     typed = True
 
