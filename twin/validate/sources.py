@@ -585,8 +585,10 @@ class SqlSource(Source):
         try:
             with engine.connect() as conn:
                 statement = self._statement(sa, conn)
-                result = conn.execution_options(stream_results=True, max_row_buffer=FETCH_ROWS).exec_driver_sql(
-                    statement)
+                # no_parameters: the statement goes to the driver as written, so that a % in it (LIKE 'rob%')
+                # is no placeholder.
+                result = conn.execution_options(stream_results=True, max_row_buffer=FETCH_ROWS,
+                                                no_parameters=True).exec_driver_sql(statement)
                 if not result.returns_rows:
                     raise TwinError(f"log {self.name}: the query returns no rows (it is no SELECT); give a "
                                     "SELECT statement")
