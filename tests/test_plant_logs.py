@@ -239,7 +239,7 @@ def test_a_sqlite_table_validates_to_the_same_json(twin_json, day_rows, plant_co
 def test_a_postgresql_table_validates_to_the_same_json(twin_json, day_rows, plant_config, postgres_url):
     _postgres(postgres_url, day_rows)
     # A % in the query is the query's (LIKE), not a placeholder of the driver's.
-    query = """SELECT * FROM cycles WHERE "Station" LIKE '%o%' ORDER BY id"""
+    query = """SELECT * FROM cycles WHERE "Station" LIKE 'Rob%' OR "Station" LIKE '%man' ORDER BY id"""
     assert _validate_json("--log", postgres_url, "--query", query, "--config", plant_config) == _renamed(twin_json)
     assert _validate_json("--log", postgres_url, "--table", "cycles", "--config", plant_config) == \
         _renamed(twin_json)
