@@ -10,7 +10,7 @@ from twin.cli import build_parser
 from twin.config import config_to_dict, load_config
 
 CONFIG_KEYS = {"--safety": "safety.mode", "--cell": "cell", "--start-weekday": "line.start_weekday",
-               "--target-per-hour": "line.target_per_hour", "--episodes": "dqn.episodes"}
+               "--target-per-hour": "line.target_per_hour", "--episodes": "dqn.episodes", "--shift-by": "log.shift_by"}
 """Options whose default is the config's, and the key they override."""
 
 
@@ -29,6 +29,8 @@ def _described_defaults():
         "5 x median": lambda: True,  # twin.validate.logs.stoppage_threshold, tested there
         "1280x720 stills, 640x480 videos": lambda: True,  # twin.cli.render picks by --still
         "$RAY_ADDRESS, else a local Ray on this machine's cores": lambda: True,
+        "every CPU Ray has": lambda: __import__("inspect").signature(
+            __import__("twin.parallel", fromlist=["map_jobs"]).map_jobs).parameters["workers"].default is None,
     }
 
 

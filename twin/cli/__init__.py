@@ -7,6 +7,7 @@ Sub-commands, one module per group:
   render                             (:mod:`twin.cli.render`)
   validate, calibrate                (:mod:`twin.cli.validation`)
   bench                              (:mod:`twin.cli.bench`)
+  whatif                             (:mod:`twin.cli.whatif`)
 The argument types and shared flags are :mod:`twin.cli.args`.
 
 A user's mistake (a bad speed factor, a missing MJCF) prints one line on stderr
@@ -26,19 +27,20 @@ __all__ = ["main", "build_parser"]
 
 DESCRIPTION = "A physical digital twin of a human-robot manufacturing cell."
 _GL_COMMANDS = {"render"}
-"""Sub-commands that open an OpenGL context; the others import MuJoCo without GL."""
+"""Sub-commands that open an OpenGL context; the others import MuJoCo without GL (unless
+``--report-still`` asks for a rendered still)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The whole ``twin`` parser, every sub-command added by its group's module."""
     from twin import __version__
-    from twin.cli import bench, cell, learning, line, render, validation
+    from twin.cli import bench, cell, learning, line, render, validation, whatif
 
     parser = Parser(prog="twin", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"twin {__version__}")
     parser.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for group in (cell, line, learning, render, validation, bench):
+    for group in (cell, line, learning, render, validation, bench, whatif):
         group.add(sub)
     return parser
 
@@ -90,10 +92,11 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     install_sigterm_handler()
     try:
-        if not _import_mujoco(_command_of(argv) in _GL_COMMANDS):
+        if not _import_mujoco(_command_of(argv) in _GL_COMMANDS or "--report-still" in argv):
             return 2
         parser = build_parser()
         args = parser.parse_args(argv)
+        args.command_line = list(argv)  # for reports that name the command that made them
         _refuse_empty_values(parser, args)
         progress.set_enabled(not args.quiet)
         use_cluster(args)

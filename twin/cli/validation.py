@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from twin.cli.args import args_config, config_arg, json_arg, number, seed_arg
+from twin.cli.args import args_config, check_report, config_arg, json_arg, number, report_args, seed_arg, write_html_report
 
 __all__ = ["add"]
 
@@ -17,15 +17,58 @@ def _load_validation(args: argparse.Namespace):
 
     cfg = args_config(args)
     station_map = parse_station_map(args.station_map)
-    log = read_log(args.log, break_threshold_s=args.break_threshold, day_start_hour=cfg.line.day_start_hour)
+    log = read_log(args.log, break_threshold_s=args.break_threshold, day_start_hour=cfg.line.day_start_hour,
+                   options=_log_options(args, cfg),
+                   profiles={op.name.lower(): op.id for op in cfg.operators if op.name})
     model, base_scale = robot_time_model(cfg)
     return cfg, station_map, log, model, base_scale, CalibratedBackend(cfg, table=model.table)
+
+
+def _log_options(args: argparse.Namespace, cfg):
+    from twin.validate.sources import log_options
+
+    return log_options(cfg.log, args.config, **{k: getattr(args, k) for k in _LOG_FLAGS})
+
+
+_LOG_FLAGS = ("columns", "ignore_columns", "separator", "decimal", "encoding", "sheet", "table", "query",
+              "time_format", "timezone", "shift_by")
+"""The flags of :func:`_add_log_flags`, as ``args`` attributes (:func:`twin.validate.sources.log_options`)."""
+
+
+def _add_log_flags(p: argparse.ArgumentParser) -> None:
+    """How a plant's log reads; each flag overrides the config's ``[log]`` key of its name."""
+    from twin.config import SHIFT_BY
+
+    g = p.add_argument_group("the log's form (each overrides the config's [log] key of its name; "
+                             "docs/validation.md)")
+    g.add_argument("--columns", default=None, help="the plant's column names: station=Station,start=StartTime,"
+                   "end=EndTime,operator=Operator,... (headers match case-insensitively)")
+    g.add_argument("--ignore-columns", default=None, help="the plant's columns not to read, e.g. id,Comment")
+    g.add_argument("--separator", default=None, help="a CSV's separator: , ; | or \\t (sniffed when left out)")
+    g.add_argument("--decimal", default=None,
+                   help="a CSV's decimal mark, . or , (sniffed when left out: a comma only if the separator is none)")
+    g.add_argument("--encoding", default=None,
+                   help="a CSV's text encoding, e.g. cp1252 or utf-16 (UTF-8 or what a byte order mark says when "
+                        "left out)")
+    g.add_argument("--sheet", default=None, help="an Excel workbook's sheet (its first when left out)")
+    g.add_argument("--table", default=None, help="with a database URL as --log: the table to read")
+    g.add_argument("--query", default=None, help="with a database URL as --log: a SELECT giving the rows")
+    g.add_argument("--time-format", default=None,
+                   help="a strptime format of the timestamps, e.g. '%%d/%%m/%%Y %%H:%%M:%%S' (ISO 8601, "
+                        "02.03.2026 06:00:53 and seconds are read without one)")
+    g.add_argument("--timezone", default=None,
+                   help="the plant's IANA time zone, e.g. Europe/Berlin: timestamps are put on its wall clock "
+                        "(needed for a database's timestamps with a time zone)")
+    g.add_argument("--shift-by", default=None, choices=SHIFT_BY,
+                   help="which time of a cycle its shift label names: start, end, majority (most of it) or either "
+                        "end (default: the config's, either)")
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from twin.io import output_folder
     from twin.validate.plots import PLOT_FILES
 
+    check_report(args)
     with output_folder(args.plots, "--plots", PLOT_FILES, args.force, "the figures of an earlier validation",
                        "another twin validate") as plots:
         return _validate(args, plots)
@@ -45,7 +88,26 @@ def _validate(args: argparse.Namespace, plots) -> int:
         print(json.dumps(result))
     else:
         print_validation(result)
+
+    def build(still):
+        from twin.report.pages import validate_report
+
+        return validate_report(result, samples, cfg, _twin_totals(log, cfg, backend, args.seed), args.command_line,
+                               still, str(log.path))
+
+    write_html_report(args, build)
     return 0 if result["pass"] else 1
+
+
+def _twin_totals(log, cfg, backend, seed: int) -> dict:
+    """The twin's line over the log's span, as ``line_report``'s totals (for the report's KPIs)."""
+    from twin.config import WEEKDAYS
+    from twin.line import line_report
+    from twin.validate.replay import simulate_span, working_span
+
+    span, first_weekday = working_span(log, cfg)
+    start = WEEKDAYS.index(cfg.line.start_weekday) if first_weekday is None else first_weekday
+    return line_report(simulate_span(cfg, backend, span, start, seed, trace=False))["totals"]
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
@@ -72,18 +134,22 @@ def add(sub) -> None:
     for name, helptext, func in (("validate", "compare the twin with a real line's log", _cmd_validate),
                                  ("calibrate", "fit the twin to a real line's log", _cmd_calibrate)):
         p = sub.add_parser(name, help=helptext)
-        p.add_argument("--log", required=True, help="CSV log (cycles or completions; docs/validation.md)")
+        p.add_argument("--log", required=True,
+                       help="the real line's log (cycles or completions; docs/validation.md): a CSV, .xlsx or "
+                            ".parquet file, or a database URL such as sqlite:///plant.db with --table or --query")
         config_arg(p)
         p.add_argument("--station-map", default=None, help="robot=NAME,human=NAME (default robot, human)")
         p.add_argument("--break-threshold", type=number(0.0, 1e6, lo_open=True), default=None,
                        help="completions logs: a gap longer than this [s] is a stoppage (default 5 x median)")
         seed_arg(p, "the twin's draws")
+        _add_log_flags(p)
         if name == "validate":
             p.add_argument("--tolerance", type=number(0.0, 1.0, lo_open=True), default=0.05,
                            help="allowed |bias| of a station's mean cycle time, a fraction (default 0.05)")
             p.add_argument("--plots", default=None, help="folder for histogram and CDF overlays")
             p.add_argument("--force", action="store_true", help="replace the figures of an earlier validation")
             json_arg(p)
+            report_args(p)
         else:
             p.add_argument("--out", required=True, help="the fitted config, a .toml file to write")
         p.set_defaults(func=func)

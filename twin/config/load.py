@@ -228,6 +228,8 @@ def config_to_dict(cfg: Any) -> Any:
     if dataclasses.is_dataclass(cfg):
         return {f.name: config_to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)
                 if getattr(cfg, f.name) is not None}
+    if isinstance(cfg, dict):
+        return {k: config_to_dict(v) for k, v in cfg.items()}
     if isinstance(cfg, tuple):
         return [config_to_dict(v) for v in cfg]
     return cfg
