@@ -46,10 +46,9 @@ def test_values_are_checked_by_the_config_loader_and_name_the_flag_or_the_point(
     one_line_error(run_twin("whatif", "--set", "line.buffer_capacity=8.5"), "--set line.buffer_capacity must be an integer")
     one_line_error(run_twin("whatif", "--set", "robot.speed_max=2,3.5"),
                    "the what-if's point robot.speed_max=3.5 is no valid config: robot.speed_min/speed_max must lie "
-                   "within the cell's physical range 0.5 .. 3")
+                   "within the cell glue-join's physical range 0.5 .. 3")
     one_line_error(run_twin("whatif", "--set", "line.buffer_capacity=8,12"),
-                   "--set line.buffer_capacity=12: the cell's tray has 10 buffer slots; a larger buffer needs a cell "
-                   "with more slots, which is the cell-file work")
+                   "line.buffer_capacity (12) is more than the cell's 10 buffer slots; use at most 10")
     one_line_error(run_twin("whatif", "--set", "robot.speed_max=1,2", "--set", "robot.speed_max=3"),
                    "--set robot.speed_max is given twice")
     one_line_error(run_twin("whatif", "--set", "robot.speed_max=1.0,1.2", "--policy", "static:1.1", "--config",
@@ -61,7 +60,7 @@ def test_a_key_that_needs_new_tables_says_so_with_its_time_before_running(tmp_pa
     monkeypatch.setenv("TWIN_CACHE_DIR", str(tmp_path))  # an empty cache: nothing swept before
     line = one_line_error(run_twin("whatif", "--set", "robot.time_scale=1.6,1.7"),
                           "--set robot.time_scale needs new physics sweeps: 2 calibrated cycle tables (about 30 s "
-                          "each) and 2 safety slowdown tables (about 60 min each), about 2 h 01 min on two cores",
+                          "each) and 2 safety slowdown tables (about 15 min each), about 31 min on two cores",
                           "pass --allow-sweeps")
     assert "what-if:" not in line
     one_line_error(run_twin("whatif", "--set", "process.bead_width_mm=2.2", "--config", "tests/configs/robot_alone.toml"),

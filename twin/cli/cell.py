@@ -148,6 +148,30 @@ def _cmd_cell_arm(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_cell_tables(args: argparse.Namespace) -> int:
+    import time
+
+    from twin.robot.backends import cycle_table
+    from twin.robot.slowdown import SlowdownTable
+
+    cfg = args_config(args)
+    t0 = time.perf_counter()
+    table = cycle_table(cfg, progress=progress_message, workers=args.workers)
+    t1 = time.perf_counter()
+    out = {"cell": cfg.cell, "cycle_table": table.key,
+           "cycle_table_s": t1 - t0, "workers": args.workers}
+    if cfg.safety.mode != "off":
+        slow = SlowdownTable.load_or_build(cfg, progress=progress_message, method=args.method, workers=args.workers)
+        out.update(slowdown=slow.key, slowdown_s=time.perf_counter() - t1, method=args.method or "physics or replay")
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"cycle table {table.key}: {out['cycle_table_s']:.0f} s" + (
+            f"; safety slowdown {out['slowdown']} ({out['method']}): {out['slowdown_s']:.0f} s" if "slowdown" in out
+            else ""))
+    return 0
+
+
 def _cmd_export_urscript(args: argparse.Namespace) -> int:
     from twin.config import config_cell
     from twin.experiments.urscript import export_urscript
@@ -201,7 +225,7 @@ def add(sub) -> None:
     p.set_defaults(func=_cmd_build_cell)
 
     p = sub.add_parser("cell", help="check a cell file, start a new one, or generate a catalogue arm's MJCF")
-    cell_sub = p.add_subparsers(dest="cell_command", required=True, metavar="{check,new,arm}")
+    cell_sub = p.add_subparsers(dest="cell_command", required=True, metavar="{check,new,tables,arm}")
     q = cell_sub.add_parser("check", help="check a cell file before running it: reach, joint limits, collisions "
                                           "with fixtures, payload, the buffer's slots; one line per problem")
     q.add_argument("file", help="a cell.toml, its folder, or a shipped cell's name")
@@ -210,6 +234,16 @@ def add(sub) -> None:
     q.add_argument("name", help="the cell's name (its folder's)")
     q.add_argument("--dir", default="cells", help="where its folder goes (default cells)")
     q.set_defaults(func=_cmd_cell_new)
+    q = cell_sub.add_parser("tables", help="build every calibrated table the line needs for a cell (the cycle "
+                                           "table, the safety slowdown) into the user cache, each announced with its ETA")
+    config_arg(q, " (its cell, safety and operator)")
+    q.add_argument("--workers", type=integer(1, 1024), default=None,
+                   help="Ray workers at once (default: every CPU Ray has)")
+    q.add_argument("--method", default=None, choices=("physics", "replay"),
+                   help="how the safety slowdown is swept (default: the physics' table where one is on disk, "
+                        "else kinematic replay)")
+    json_arg(q)
+    q.set_defaults(func=_cmd_cell_tables)
     q = cell_sub.add_parser("arm", help="generate a catalogue arm's MJCF from its robot.toml (DH table, masses, limits)")
     q.add_argument("name", help="the catalogue arm, e.g. ur10e")
     q.add_argument("--out", required=True, help="the .xml file to write")

@@ -19,8 +19,8 @@ safety mode on any of those or ``[safety]`` or ``human.motion`` a new slowdown t
 physics sweep each, minutes to an hour. :func:`plan` finds the tables that are on disk for
 no point's config and :func:`run_whatif` refuses to start unless ``allow_sweeps``, naming
 the keys and the estimated time (:data:`SWEEP_ESTIMATE_S`). A ``line.buffer_capacity``
-above the tray's :data:`twin.cell.names.BUFFER_SLOTS` slots needs a cell with more slots
-(the cell-file work, docs/design.md), and says so.
+above the cell's buffer slots is refused by the config's loader (a larger buffer is another
+cell file, ``[buffer] slots``).
 """
 
 from __future__ import annotations
@@ -57,9 +57,10 @@ METRICS = {
 robot and operator idle per shift [min], energy per good product [Wh], scrapped products per
 shift, first-pass yield, OEE and its three factors (fractions), cost per good product [EUR]
 (:func:`twin.line.report.cost_per_good_product`, the config's ``[cost]``)."""
-SWEEP_ESTIMATE_S = {"cycle": 30.0, "slowdown": 3600.0}
-"""Estimated wall time of one physics sweep on two cores [s]: the calibrated cycle table
-(25.6-29.6 s measured, docs/benchmarks.md, Ray) and the safety slowdown table (about an hour)."""
+SWEEP_ESTIMATE_S = {"cycle": 30.0, "slowdown": 900.0}
+"""Estimated wall time of one sweep on two cores [s]: the calibrated cycle table (25.6-29.6 s
+measured, docs/benchmarks.md, Ray) and the safety slowdown table by kinematic replay (a new
+table; the physics' own takes about an hour; docs/cells.md)."""
 PHYSICS_KEYS = ("robot.time_scale", "robot.cure_s", "energy", "process", "safety", "human.motion")
 """Keys (and tables) whose change may key new calibrated tables: the robot's motion, its drive model,
 the process window, the safety function, the operator's motion (what :func:`plan` checks)."""
@@ -82,8 +83,15 @@ class SweepKey:
 
 
 def _numeric_fields(cls) -> dict[str, type]:
+    """Field name -> type of the dataclass ``cls``; an optional ``X | None`` (a key whose default
+    is the cell's, filled in on loading) counts as its ``X``."""
     hints = typing.get_type_hints(cls)
-    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+    out = {}
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        out[f.name] = args[0] if len(args) == 1 and type(None) in typing.get_args(tp) else tp
+    return out
 
 
 def _resolve(key: str, cfg: TwinConfig) -> tuple:
@@ -173,16 +181,6 @@ def point_label(values: dict) -> str:
 
 def _point_configs(config: str | None, keys: list[SweepKey], base: TwinConfig) -> list[tuple[dict, TwinConfig]]:
     """(values by key, config) of every grid point, each config checked by the loader."""
-    from twin.cell.names import BUFFER_SLOTS
-
-    for k in keys:
-        if k.path == ("line", "buffer_capacity"):
-            big = [v for v in k.values if isinstance(v, (int, float)) and v > BUFFER_SLOTS]
-            if big:
-                raise TwinError(f"--set line.buffer_capacity={big[0]:g}: the cell's tray has {BUFFER_SLOTS} buffer "
-                                "slots; a larger buffer needs a cell with more slots, which is the cell-file work "
-                                "still to come (docs/design.md, \"a cell is data\"); sweep values up to "
-                                f"{BUFFER_SLOTS}")
     out = []
     for combo in itertools.product(*(k.values for k in keys)):
         point = dict(zip(keys, combo))
@@ -204,20 +202,21 @@ def _point_configs(config: str | None, keys: list[SweepKey], base: TwinConfig) -
 def plan(configs: list[TwinConfig], backend_name: str) -> dict:
     """The physics sweeps the points need: ``{"cycle": n, "slowdown": n, "seconds": estimate,
     "configs": [the first config needing each new table]}`` (tables on disk are not counted)."""
-    from twin.cell.compose import CELL_XML
+    from twin.config import config_cell
     from twin.robot.backends import motion_params
     from twin.robot.slowdown import SlowdownTable
-    from twin.robot.table import CycleTable, calibration_path
+    from twin.robot.table import CycleTable
 
     cycle, slowdown = {}, {}
     for cfg in configs:
-        key = CycleTable.key_for(CELL_XML, motion_params(cfg), cfg.energy, cfg.process)
+        cell = config_cell(cfg)
+        key = CycleTable.key_for(cell, motion_params(cfg, cell), cfg.energy, cfg.process)
         if key not in cycle and not CycleTable.path_for(key).is_file():
             cycle[key] = cfg
         if backend_name == "calibrated" and cfg.safety.mode != "off":
-            skey = SlowdownTable.key_for(cfg, CELL_XML)
-            if skey not in slowdown and not calibration_path(f"safety_slowdown-{skey}.npz").is_file():
-                slowdown[skey] = cfg
+            keys = [SlowdownTable.key_for(cfg, cell=cell, method=m) for m in ("physics", "replay")]
+            if keys[1] not in slowdown and not any(SlowdownTable.path_for(k).is_file() for k in keys):
+                slowdown[keys[1]] = cfg
     seconds = len(cycle) * SWEEP_ESTIMATE_S["cycle"] + len(slowdown) * SWEEP_ESTIMATE_S["slowdown"]
     return {"cycle": len(cycle), "slowdown": len(slowdown), "seconds": seconds,
             "configs": list(cycle.values()) + [c for c in slowdown.values() if c not in cycle.values()]}

@@ -58,14 +58,14 @@ def motion_params(cfg: TwinConfig, cell: CellSpec | None = None) -> MotionParams
     return MotionParams.of(cell or config_cell(cfg), cfg.robot.time_scale, cfg.robot.cure_s)
 
 
-def cycle_table(cfg: TwinConfig, mjcf: Path | None = None, progress=None) -> CycleTable:
+def cycle_table(cfg: TwinConfig, mjcf: Path | None = None, progress=None, workers: int | None = None) -> CycleTable:
     """The robot's measured cycle table for this config's cell, motion parameters, drive model
     and process window (committed, cached, or swept; see :mod:`twin.robot.table`); ``mjcf``:
     the cell's model from that file instead of composed. The calibrated backend samples it;
     controllers that invert CT(SF) are given it explicitly."""
     cell = config_cell(cfg)
     return CycleTable.load_or_build(cell, motion_params(cfg, cell), progress=progress, energy=cfg.energy,
-                                    process=cfg.process, mjcf=mjcf)
+                                    process=cfg.process, mjcf=mjcf, workers=workers)
 
 
 class Phase(NamedTuple):

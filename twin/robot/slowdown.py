@@ -390,7 +390,8 @@ class SlowdownTable:
 
     @classmethod
     def load_or_build(cls, cfg: TwinConfig, mjcf: Path | None = None, directory: Path | None = None,
-                      progress=None, cell: CellSpec | None = None, method: str | None = None) -> "SlowdownTable":
+                      progress=None, cell: CellSpec | None = None, method: str | None = None,
+                      workers: int | None = None) -> "SlowdownTable":
         """The table for this config, from disk (committed, or the user's cache) or swept anew;
         ``progress`` is a callable given a one-line message (its size and ETA) before a sweep.
 
@@ -421,7 +422,7 @@ class SlowdownTable:
             progress(f"sweeping the cell {cell.name}'s safety slowdown by {METHOD_WORDS[method]} ({len(SPEEDS)} "
                      f"speeds x {len(CYCLE_TIMES)} operator cycle times x {rows} offsets and slots, "
                      f"{slowdown_sweep_eta(cfg, cell, method)}; written to {path})")
-        table = cls.build(cfg, mjcf, progress=progress is not None, cell=cell, method=method)
+        table = cls.build(cfg, mjcf, workers=workers, progress=progress is not None, cell=cell, method=method)
         from twin.io import write_bytes_atomic
 
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -441,7 +442,11 @@ class SlowdownTable:
             raise TwinError("the safety slowdown is swept for a safety mode; [safety] mode is off")
         if method not in METHODS:
             raise TwinError(f"unknown sweep method {method!r}; use one of {', '.join(METHODS)}")
+        from twin.robot.backends import motion_params
+        from twin.robot.cellcheck import require_clean
+
         cell = cell or config_cell(cfg)
+        require_clean(cell, motion_params(cfg, cell))
         columns = cell.buffer.columns
         n_pre, n_pairs = len(pre_slots_for(columns)), len(pairs_for(columns))
         jobs = [(cell, None if mjcf is None else str(mjcf), config_to_dict(cfg), i, j, method)

@@ -330,7 +330,7 @@ class CycleTable:
     @classmethod
     def load_or_build(cls, cell: CellSpec, params: MotionParams | None = None, directory: Path | None = None,
                       progress=None, energy: EnergyConfig | None = None, process: ProcessConfig | None = None,
-                      mjcf: Path | None = None) -> "CycleTable":
+                      mjcf: Path | None = None, workers: int | None = None) -> "CycleTable":
         """The table for this cell and these parameters, from disk or swept anew.
 
         A new sweep is written (atomically) to ``directory``, by default the
@@ -356,7 +356,8 @@ class CycleTable:
             progress(f"sweeping the physics over {len(grid)} speed factors x {SEEDS} seeds for the cell "
                      f"{cell.name}'s calibrated table, {cycle_sweep_eta(cell, params, len(grid) * SEEDS)} "
                      f"(written to {path})")
-        table = cls.build(cell, params, progress=progress is not None, energy=energy, process=process, mjcf=mjcf)
+        table = cls.build(cell, params, progress=progress is not None, energy=energy, process=process, mjcf=mjcf,
+                          workers=workers)
         from twin.io import write_bytes_atomic
 
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -379,8 +380,10 @@ class CycleTable:
         GPU step) would fill."""
         from twin.parallel import map_jobs
         from twin.progress import bar
+        from twin.robot.cellcheck import require_clean
 
         params = params or MotionParams.of(cell)
+        require_clean(cell, params)
         energy, process = energy or EnergyConfig(), process or ProcessConfig()
         speeds = speed_grid(params) if speeds is None else tuple(float(sf) for sf in speeds)
         jobs = [(cell, None if mjcf is None else str(mjcf), params, energy, process, [sf], seeds) for sf in speeds]
