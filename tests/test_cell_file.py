@@ -59,7 +59,7 @@ def test_the_default_cells_file_gives_the_committed_tables_rows_cycle_for_cycle(
 
 def test_every_shipped_cell_passes_its_check_and_is_composed_the_same_as_the_committed_scene():
     for name in ("glue-join", "machine-tending"):
-        found = check_cell(load_cell(name), estimate=False)
+        found = check_cell(load_cell(name))
         assert found.ok, found.problems
         assert 45.0 < found.nominal_ct_s < 52.0  # both are paced to the operator's 50 s
 

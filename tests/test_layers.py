@@ -69,7 +69,7 @@ def test_no_module_imports_from_a_layer_above_its_own():
     assert upward == []
 
 
-def test_no_import_cycles_outside_the_cell_the_motion_and_the_robot():
+def test_no_import_cycles():
     graph = _graph()
     index, low, stack, on_stack, cycles = {}, {}, [], set(), []
 
@@ -97,5 +97,4 @@ def test_no_import_cycles_outside_the_cell_the_motion_and_the_robot():
     for v in graph:
         if v not in index:
             visit(v)
-    redesigned = ("twin.robot", "twin.motion", "twin.cell")  # the cell-file redesign's packages
-    assert [c for c in cycles if not all(m.startswith(redesigned) for m in c)] == []
+    assert cycles == []  # the robot's physics and its listeners meet through listeners.CellView

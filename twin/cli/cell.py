@@ -98,6 +98,10 @@ def _cmd_cell_check(args: argparse.Namespace) -> int:
     from twin.cell.spec import load_cell
     from twin.robot.cellcheck import check_cell
 
+    from twin.config import load_config, motion_params
+    from twin.robot.slowdown import SlowdownTable
+    from twin.robot.table import CycleTable
+
     cell = load_cell(args.file, flag="twin cell check")
     found = check_cell(cell)
     for problem in found.problems:
@@ -106,8 +110,11 @@ def _cmd_cell_check(args: argparse.Namespace) -> int:
         print(f"{cell.name}: nominal cycle time at SF 1: {found.nominal_ct_s:.2f} s (timed paths and waits; the "
               "physics adds the settling)")
     if found.ok:
-        print(f"{cell.name}: ok; sweeps for its calibrated tables: {found.sweep_eta}, the safety slowdown by "
-              "kinematic replay a few minutes more")
+        cfg = load_config(overrides={"cell": str(cell.folder)})
+        params = motion_params(cfg, cell)
+        print(f"{cell.name}: ok; its calibrated tables (`twin cell tables --cell {args.file}`): the cycle table "
+              f"{CycleTable.sweep_eta(cell, params)}, the safety slowdown by kinematic replay "
+              f"{SlowdownTable.sweep_eta(cfg, cell, 'replay')}")
         return 0
     print(f"{cell.name}: {len(found.problems)} problem{'s' if len(found.problems) > 1 else ''}", file=sys.stderr)
     return 1

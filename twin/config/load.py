@@ -21,7 +21,7 @@ from twin.errors import TwinError
 from twin.schema import MAX_TOML_BYTES, Source, build, fail, merge, read_toml
 
 __all__ = ["Source", "load_config", "config_from_dict", "config_to_dict", "config_to_toml", "check_fits_cell",
-           "config_cell", "RETIRED_KEYS", "MAX_EXTENDS", "MAX_CONFIG_BYTES"]
+           "config_cell", "motion_params", "RETIRED_KEYS", "MAX_EXTENDS", "MAX_CONFIG_BYTES"]
 
 
 RETIRED_KEYS = {
@@ -90,6 +90,14 @@ def config_cell(cfg: TwinConfig):
     from twin.cell.spec import load_cell
 
     return load_cell(cfg.cell, flag="cell")
+
+
+def motion_params(cfg: TwinConfig, cell=None):
+    """The routine's parameters (:class:`twin.motion.params.MotionParams`) of the config's cell (or
+    ``cell``) with the config's robot settings (``robot.time_scale``, ``robot.cure_s``)."""
+    from twin.motion.params import MotionParams
+
+    return MotionParams.of(cell or config_cell(cfg), cfg.robot.time_scale, cfg.robot.cure_s)
 
 
 def _validate(cfg: TwinConfig, source: "Source | str") -> TwinConfig:

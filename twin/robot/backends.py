@@ -39,7 +39,7 @@ from typing import NamedTuple
 import numpy as np
 
 from twin.cell.spec import CellSpec
-from twin.config import TwinConfig, config_cell
+from twin.config import TwinConfig, config_cell, motion_params
 from twin.errors import TwinError
 from twin.motion.params import MotionParams
 from twin.robot.energy import EnergyParts, electrical_j
@@ -51,11 +51,6 @@ __all__ = ["RobotBackend", "PhysicsBackend", "CalibratedBackend", "make_backend"
            "BACKENDS", "Phase", "forwarded"]
 
 BACKENDS = ("physics", "calibrated")
-
-
-def motion_params(cfg: TwinConfig, cell: CellSpec | None = None) -> MotionParams:
-    """The routine's parameters of the config's cell (or ``cell``) with the config's robot settings."""
-    return MotionParams.of(cell or config_cell(cfg), cfg.robot.time_scale, cfg.robot.cure_s)
 
 
 def cycle_table(cfg: TwinConfig, mjcf: Path | None = None, progress=None, workers: int | None = None) -> CycleTable:

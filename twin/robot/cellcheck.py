@@ -13,8 +13,8 @@ reports every problem it finds, the operation and the frame named:
 * a buffer slot whose marker leaves its tray, or slots that overlap.
 
 It also gives the nominal cycle time at SF 1 (the timed paths and the waits; the physics adds
-the settling) and the estimated time of the sweeps a new cell's tables need
-(:mod:`twin.robot.sweeps`). Every command runs the cheap checks when it builds the physics
+the settling); ``twin cell check`` adds the estimated time of the sweeps a new cell's tables
+need (:meth:`CycleTable.sweep_eta <twin.robot.table.CycleTable.sweep_eta>`). Every command runs the cheap checks when it builds the physics
 cell (:func:`quick_problems`); the sweeps run the whole check first, so that a bad cell never
 fails an hour into a sweep.
 """
@@ -54,8 +54,6 @@ class CellCheck:
     """One line each: the operation, the frame or move, and what is wrong."""
     nominal_ct_s: float | None = None
     """The routine's timed paths and waits at SF 1 [s] (None when a target is out of reach)."""
-    sweep_eta: str = ""
-    """The estimated wall time of the tables' sweeps."""
 
     @property
     def ok(self) -> bool:
@@ -148,9 +146,8 @@ def _poses(path, step_rad: float) -> np.ndarray:
     return np.array(out)
 
 
-def check_cell(cell: CellSpec, params: MotionParams | None = None, estimate: bool = True) -> CellCheck:
-    """Check ``cell`` as the physics would run it (module docstring); ``estimate``: also time one
-    physics cycle for the sweeps' ETA."""
+def check_cell(cell: CellSpec, params: MotionParams | None = None) -> CellCheck:
+    """Check ``cell`` as the physics would run it (module docstring)."""
     from twin.cell.compose import cell_model
     from twin.motion.profile import duration
     from twin.motion.routine import Routine
@@ -192,10 +189,6 @@ def check_cell(cell: CellSpec, params: MotionParams | None = None, estimate: boo
         plans = all_plans[0]
         moves = sum(duration(p, 1.0, params.v_max, params.a_max) for plan in plans for p in plan.paths)
         result.nominal_ct_s = float(moves + sum(plan.wait_s for plan in plans))
-        if estimate and not result.problems:
-            from twin.robot.sweeps import cycle_sweep_eta
-
-            result.sweep_eta = f"cycle table {cycle_sweep_eta(cell, params)}"
     return result
 
 
@@ -254,7 +247,7 @@ def _path_problems(cell, model, names, robot, all_plans) -> list[str]:
 
 def require_clean(cell: CellSpec, params: MotionParams | None = None) -> None:
     """Raise a one-line TwinError naming the first problem :func:`check_cell` finds (before a sweep)."""
-    found = check_cell(cell, params, estimate=False)
+    found = check_cell(cell, params)
     if found.problems:
         more = f" (and {len(found.problems) - 1} more: `twin cell check {cell.folder}`)" if len(found.problems) > 1 else ""
         raise TwinError(f"cell {cell.path}: {found.problems[0]}{more}")

@@ -14,7 +14,7 @@ is held for ``substeps`` physics steps (one ``mj_step(nstep=substeps)``). The
 hooks, all optional:
 
 * ``before_move(cell, ctrl_rows, suction, substeps)``: a move is about to be
-  stepped; ``ctrl_rows`` (N, 6) are its arm servo setpoints [rad] (read-only),
+  stepped; ``ctrl_rows`` (N, n_joints) are its arm servo setpoints [rad] (read-only),
   ``suction`` the suction command held through it (0..1). A settle (holding
   the goal until the arm is at rest) passes the goal repeated for its whole
   timeout and may stop earlier; ``after_move`` says how many rows ran.
@@ -26,30 +26,58 @@ hooks, all optional:
   [s] without stepping (the cure, a blocked wait); nothing moves, and
   ``cell.data.time`` is still ``t_from`` during the call.
 * ``after_operation(cell, name, duration_s, fault)``: an operation of the cycle
-  report ended (``name`` one of :data:`twin.motion.routine.OPERATIONS` or
-  :data:`~twin.motion.routine.OP_RECOVER`), taking ``duration_s`` [s];
-  ``fault`` is the reason the cycle is scrapped, or None.
+  report ended (``name`` one of the cell file's operations, or
+  :data:`~twin.motion.routine.RECOVER` / :data:`~twin.motion.routine.REJECT`), taking
+  ``duration_s`` [s]; ``fault`` is the reason the cycle is scrapped, or None.
 
-While a cycle runs, ``cell.operation`` and ``cell.move`` name the operation and
-the move being stepped. Listeners read the cell; they must not change its data
-(a cycle must come out the same with or without them). A listener added or
-removed from inside a hook takes effect at the next move.
+While a cycle runs, ``cell.operation``, ``cell.move`` and ``cell.move_role`` name the
+operation, the move being stepped and what the meters watch it for. Listeners read the
+cell through :class:`CellView`, the part of a physics cell a hook may use (as dm_control's
+hooks receive ``physics``); they must not change its data (a cycle must come out the same
+with or without them). A listener added or removed from inside a hook takes effect at the
+next move.
 
 When no listener is present the cell steps exactly as it would without this
-module: the per-row loop is the bare ``ctrl[:6] = row; mj_step(...)``.
+module: the per-row loop is the bare ``ctrl[arm] = row; mj_step(...)``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from twin.robot.physics import PhysicsCell
+__all__ = ["StepListener", "CellView", "HOOKS", "bound_hooks"]
 
-__all__ = ["StepListener", "HOOKS", "bound_hooks"]
+
+class CellView(Protocol):
+    """What a listener's hook may read of the cell that calls it
+    (:class:`twin.robot.physics.PhysicsCell` is one)."""
+
+    model: Any
+    """The cell's ``mujoco.MjModel``."""
+    data: Any
+    """The cell's ``mujoco.MjData``."""
+    params: Any
+    """The routine's :class:`~twin.motion.params.MotionParams`."""
+    pool: Any
+    """The product pool (:class:`~twin.robot.pool.ProductPool`)."""
+
+    @property
+    def operation(self) -> str | None: ...
+
+    @property
+    def move(self) -> str | None: ...
+
+    @property
+    def move_role(self) -> str: ...
+
+    @property
+    def current(self) -> int | None: ...
+
+    @property
+    def time_s(self) -> float: ...
 
 HOOKS = ("before_move", "after_step", "after_move", "on_wait", "after_operation")
 """The hooks a listener may have, in the order of :class:`StepListener`'s methods."""
@@ -64,19 +92,19 @@ class StepListener:
     to the per-step loop.
     """
 
-    def before_move(self, cell: PhysicsCell, ctrl_rows: np.ndarray, suction: float, substeps: int) -> None:
-        """A move of ``ctrl_rows`` (N, 6) [rad] at ``suction`` is about to be stepped."""
+    def before_move(self, cell: CellView, ctrl_rows: np.ndarray, suction: float, substeps: int) -> None:
+        """A move of ``ctrl_rows`` (N, n_joints) [rad] at ``suction`` is about to be stepped."""
 
-    def after_step(self, cell: PhysicsCell) -> None:
+    def after_step(self, cell: CellView) -> None:
         """One row's ``substeps`` physics steps are done; ``cell.data`` is the new state."""
 
-    def after_move(self, cell: PhysicsCell, rows_stepped: int) -> None:
+    def after_move(self, cell: CellView, rows_stepped: int) -> None:
         """The move is over after ``rows_stepped`` rows."""
 
-    def on_wait(self, cell: PhysicsCell, t_from: float, t_to: float) -> None:
+    def on_wait(self, cell: CellView, t_from: float, t_to: float) -> None:
         """The clock jumps from ``t_from`` to ``t_to`` [s] with nothing moving."""
 
-    def after_operation(self, cell: PhysicsCell, name: str, duration_s: float, fault: str | None) -> None:
+    def after_operation(self, cell: CellView, name: str, duration_s: float, fault: str | None) -> None:
         """Operation ``name`` ended after ``duration_s`` [s]; ``fault`` if it scraps the cycle."""
 
 

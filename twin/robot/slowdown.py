@@ -67,7 +67,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.cell.spec import CellSpec
-from twin.config import HumanMotion, TwinConfig, config_cell
+from twin.config import HumanMotion, TwinConfig, config_cell, motion_params
 from twin.errors import TwinError
 
 __all__ = ["SlowdownTable", "COLUMNS", "NO_EFFECT", "SPEEDS", "CYCLE_TIMES", "PAIRS", "PRE_SLOTS", "PRE_OFFSETS",
@@ -142,7 +142,6 @@ def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
     import copy
 
     from twin.config import config_from_dict
-    from twin.robot.backends import motion_params
     from twin.robot.physics import PhysicsCell
 
     spec, mjcf, cfg_dict, i_sf, i_ct, method = args
@@ -366,7 +365,6 @@ class SlowdownTable:
                 method: str = "physics") -> str:
         """Hash of the cycle table's key (physics, cell, motion, drive, process), the safety
         parameters, the operator's phase shares, the sweep and its method (:data:`METHODS`)."""
-        from twin.robot.backends import motion_params
         from twin.robot.table import CycleTable
 
         if method not in METHODS:
@@ -380,6 +378,22 @@ class SlowdownTable:
         if method != "physics":
             h.update(f"{method}:{_REPLAY_FORMAT}".encode())
         return h.hexdigest()[:16]
+
+    @staticmethod
+    def sweep_eta(cfg: TwinConfig, cell: CellSpec, method: str = "physics", workers: int | None = None) -> str:
+        """The estimated wall time of the sweep by ``method`` (:mod:`twin.robot.sweeps`)."""
+        from twin.robot.sweeps import REPLAY_COST, SAFETY_COST, routine_seconds, routine_seconds_of_place, sweep_eta
+
+        params = motion_params(cfg, cell)
+        columns = cell.buffer.columns
+        stepped = 0.0
+        for sf in SPEEDS:
+            moves, _ = routine_seconds(cell, params, sf)
+            place = routine_seconds_of_place(cell, params, sf)
+            stepped += len(CYCLE_TIMES) * (len(pre_slots_for(columns)) * len(PRE_OFFSETS) * (moves - place)
+                                           + len(pairs_for(columns)) * len(PLACE_OFFSETS) * place)
+        cost = SAFETY_COST if method == "physics" else REPLAY_COST
+        return sweep_eta(stepped, cell, params, len(SPEEDS) * len(CYCLE_TIMES), cost, workers)
 
     @classmethod
     def path_for(cls, key: str, directory: Path | None = None) -> Path:
@@ -416,12 +430,10 @@ class SlowdownTable:
                     raise TwinError(f"the committed slowdown table {path} is damaged; restore it with "
                                     f"`git checkout -- {path}`") from None
         if progress:
-            from twin.robot.sweeps import slowdown_sweep_eta
-
             rows = len(pre_slots_for(columns)) * len(PRE_OFFSETS) + len(pairs_for(columns)) * len(PLACE_OFFSETS)
             progress(f"sweeping the cell {cell.name}'s safety slowdown by {METHOD_WORDS[method]} ({len(SPEEDS)} "
                      f"speeds x {len(CYCLE_TIMES)} operator cycle times x {rows} offsets and slots, "
-                     f"{slowdown_sweep_eta(cfg, cell, method)}; written to {path})")
+                     f"{cls.sweep_eta(cfg, cell, method, workers)}; written to {path})")
         table = cls.build(cfg, mjcf, workers=workers, progress=progress is not None, cell=cell, method=method)
         from twin.io import write_bytes_atomic
 
@@ -442,7 +454,6 @@ class SlowdownTable:
             raise TwinError("the safety slowdown is swept for a safety mode; [safety] mode is off")
         if method not in METHODS:
             raise TwinError(f"unknown sweep method {method!r}; use one of {', '.join(METHODS)}")
-        from twin.robot.backends import motion_params
         from twin.robot.cellcheck import require_clean
 
         cell = cell or config_cell(cfg)

@@ -18,7 +18,7 @@ from twin.cell.spec import CellSpec
 from twin.motion.params import MotionParams
 from twin.motion.profile import duration
 
-__all__ = ["routine_seconds", "step_rate", "cycle_sweep_eta", "slowdown_sweep_eta", "format_eta",
+__all__ = ["routine_seconds", "routine_seconds_of_place", "step_rate", "sweep_eta", "format_eta",
            "SAFETY_COST", "REPLAY_COST"]
 
 SAFETY_COST = 1.0
@@ -86,37 +86,13 @@ def _workers() -> int:
     return max(1, worker_count())
 
 
-def cycle_sweep_eta(cell: CellSpec, params: MotionParams, cycles_per_sf: int | None = None,
-                    workers: int | None = None) -> str:
-    """The estimated wall time of the cycle table's sweep of ``cell``, as ``about N min on K
-    workers``: every SF of :func:`twin.robot.table.speed_grid`, ``cycles_per_sf`` cycles each
-    (default :data:`twin.robot.table.SEEDS`)."""
-    from twin.robot.table import SEEDS, speed_grid
-
-    per_sf = SEEDS if cycles_per_sf is None else cycles_per_sf
-    stepped = sum(routine_seconds(cell, params, sf)[0] for sf in speed_grid(params)) * per_sf
+def sweep_eta(seconds_stepped: float, cell: CellSpec, params: MotionParams, jobs: int, cost: float = 1.0,
+              workers: int | None = None) -> str:
+    """``about N min on K workers``: ``seconds_stepped`` [s] of the cell's moves, each costing
+    ``cost`` times a physics step of the robot alone (:func:`step_rate`), spread over ``jobs`` jobs
+    on ``workers`` (default: the cores Ray has)."""
     k = workers or _workers()
-    seconds = stepped / step_rate(cell, params) / min(k, len(speed_grid(params)))
-    return f"{format_eta(seconds)} on {k} worker{'s' if k > 1 else ''}"
-
-
-def slowdown_sweep_eta(cfg, cell: CellSpec, method: str = "physics", workers: int | None = None) -> str:
-    """The estimated wall time of the safety slowdown's sweep of ``cell`` by ``method``
-    (``physics``; ``replay`` costs :data:`REPLAY_COST` of it)."""
-    from twin.robot.backends import motion_params
-    from twin.robot.slowdown import CYCLE_TIMES, PLACE_OFFSETS, PRE_OFFSETS, SPEEDS, pairs_for, pre_slots_for
-
-    params = motion_params(cfg, cell)
-    columns = cell.buffer.columns
-    stepped = 0.0
-    for sf in SPEEDS:
-        moves, _ = routine_seconds(cell, params, sf)
-        place = routine_seconds_of_place(cell, params, sf)
-        stepped += len(CYCLE_TIMES) * (len(pre_slots_for(columns)) * len(PRE_OFFSETS) * (moves - place)
-                                       + len(pairs_for(columns)) * len(PLACE_OFFSETS) * place)
-    k = workers or _workers()
-    cost = SAFETY_COST if method == "physics" else REPLAY_COST
-    seconds = stepped * cost / step_rate(cell, params) / min(k, len(SPEEDS) * len(CYCLE_TIMES))
+    seconds = seconds_stepped * cost / step_rate(cell, params) / min(k, max(jobs, 1))
     return f"{format_eta(seconds)} on {k} worker{'s' if k > 1 else ''}"
 
 

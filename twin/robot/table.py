@@ -320,6 +320,15 @@ class CycleTable:
         h.update(repr((speed_grid(params), SEEDS, _FORMAT, drive, dataclasses.astuple(process))).encode())
         return h.hexdigest()[:16]
 
+    @staticmethod
+    def sweep_eta(cell: CellSpec, params: MotionParams, workers: int | None = None) -> str:
+        """The estimated wall time of the sweep (:mod:`twin.robot.sweeps`)."""
+        from twin.robot.sweeps import routine_seconds, sweep_eta
+
+        grid = speed_grid(params)
+        stepped = sum(routine_seconds(cell, params, sf)[0] for sf in grid) * SEEDS
+        return sweep_eta(stepped, cell, params, len(grid), workers=workers)
+
     @classmethod
     def path_for(cls, key: str, directory: Path | None = None) -> Path:
         """Where the table ``key`` lies: in ``directory`` when given; else the
@@ -350,12 +359,9 @@ class CycleTable:
                                     f"`git checkout -- {path}`") from None
                 # a damaged cache file is swept again below
         if progress:
-            from twin.robot.sweeps import cycle_sweep_eta
-
             grid = speed_grid(params)
             progress(f"sweeping the physics over {len(grid)} speed factors x {SEEDS} seeds for the cell "
-                     f"{cell.name}'s calibrated table, {cycle_sweep_eta(cell, params, len(grid) * SEEDS)} "
-                     f"(written to {path})")
+                     f"{cell.name}'s calibrated table, {cls.sweep_eta(cell, params, workers)} (written to {path})")
         table = cls.build(cell, params, progress=progress is not None, energy=energy, process=process, mjcf=mjcf,
                           workers=workers)
         from twin.io import write_bytes_atomic
