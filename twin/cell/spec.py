@@ -421,14 +421,14 @@ class CellSpec:
     def digest(self, waits: bool = True) -> str:
         """A short hash of everything the physics depends on in the cell file: what it gives, every
         key left at its default left out (so that a new optional key changes no table's key), the
-        description and the folder aside; ``waits=False`` leaves the wait operations' seconds out
+        description, the folder, the cameras and the moves' labels aside; ``waits=False`` leaves the wait operations' seconds out
         (the tables add them when sampling). The scene's contents count in the model's fingerprint.
         A default that changes what the physics does must bump :data:`DIGEST_VERSION`."""
         cache = self.__dict__.setdefault("_digests", {})
         if waits not in cache:
             data = _given(self)
-            data.pop("description", None)
-            data.pop("folder", None)
+            for visual in ("description", "folder", "cameras", "labels"):  # no physics: renders and move names
+                data.pop(visual, None)
             scene = self.scene_path()
             if scene is not None:
                 data["scene"] = {"mjcf": scene.name}

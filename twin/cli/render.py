@@ -34,7 +34,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         from twin.render.still import render_still
 
         out = check_output_file(args.out, "--out", (".png",))
-        render_still(out, width, height, args.camera, args.seed)
+        render_still(out, width, height, args.camera, args.seed, args_config(args))
         print(f"wrote {out} ({width}x{height}, camera {args.camera})")
         return 0
     out = check_output_file(args.out, "--out", (".mp4",))

@@ -18,7 +18,7 @@ SHIPPED = Path(__file__).resolve().parents[2] / "policies" / "feedback-tuned"
 """The shipped tuned feedback controller, named ``feedback-tuned``."""
 
 
-TUNED_ON_KEYS = ("config", "backend", "seeds", "weeks", "cost_per_good_product", "good_products", "idle_s")
+TUNED_ON_KEYS = ("config", "cell", "backend", "seeds", "weeks", "cost_per_good_product", "good_products", "idle_s")
 """The keys of ``[tuned_on]``: what the controller was tuned on, and its score there."""
 MAX_CONTROLLER_BYTES = 64 * 1024
 """Largest ``controller.toml`` read [bytes]; a tuned one is a few hundred bytes."""

@@ -107,7 +107,7 @@ def _tune_into(cfg, out: Path, seeds: int, weeks: int, backend_name: str, config
     w.writerows(rows)
     write_text_atomic(out / "tuning.csv", buf.getvalue())
     doc = {"kind": "feedback", "feedback": {k: best[k] for k in grid},
-           "tuned_on": {"config": config_name or "<defaults>", "backend": backend_name,
+           "tuned_on": {"config": config_name or "<defaults>", "cell": Path(cfg.cell).name, "backend": backend_name,
                         "seeds": [TRAIN_SEED_BASE + k for k in range(seeds)], "weeks": weeks,
                         "cost_per_good_product": best["cost_per_good_product"],
                         "good_products": best["good_products"], "idle_s": best["idle_s"]}}
