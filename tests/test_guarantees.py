@@ -32,6 +32,20 @@ def test_an_address_nobody_serves_is_one_line_within_seconds():
     assert time.monotonic() - t0 < 10.0
 
 
+@pytest.mark.ray
+def test_an_address_is_checked_even_when_a_local_ray_already_runs_in_the_process():
+    """The session's tests share one Ray: a local one started earlier must not swallow the flag
+    (CI, 2026-12-17: evaluate ran on the local Ray and exited 0)."""
+    from twin.parallel import map_jobs
+
+    assert list(map_jobs(os.path.basename, ["/a/b", "/c/d"])) == ["b", "d"]  # starts (or reuses) the local Ray
+    port = _closed_port()
+    proc = run_twin("evaluate", "--policy", "static", "--seeds", "2", "--weeks", "1", "--ray-address",
+                    f"127.0.0.1:{port}")
+    one_line_error(proc, f"--ray-address 127.0.0.1:{port}: nobody answers at 127.0.0.1:{port}")
+    assert list(map_jobs(os.path.basename, ["/e/f", "/g"])) == ["f", "g"]  # and the next fan-out gets a local Ray again
+
+
 def test_ray_address_in_the_environment_is_checked_as_the_flag_and_named_as_such():
     port = _closed_port()
     proc = run_twin("evaluate", "--policy", "static", "--seeds", "2", "--weeks", "1",

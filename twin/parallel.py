@@ -61,6 +61,8 @@ _address: str | None = None
 _address_source = "--ray-address"
 """Where :data:`_address` came from: the flag, or ``RAY_ADDRESS``."""
 _started_s: float | None = None
+_joined: str | None = None
+"""The address the running Ray was started for (None: a local Ray)."""
 
 CONNECT_TIMEOUT_S = 5.0
 """How long a cluster's address may take to answer a TCP connection [s] before the command gives up."""
@@ -179,15 +181,17 @@ def _session_root() -> str:
 
 def _ray():
     """The ``ray`` module, started or joined once per process."""
-    global _started_s
+    global _started_s, _joined
     # A job that raises stops the map; the jobs still in flight may fail too, and are not news.
     os.environ.setdefault("RAY_IGNORE_UNHANDLED_ERRORS", "1")
     import ray
 
-    if ray.is_initialized():
-        return ray
-    runtime_env = {"env_vars": {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}}
     address = ray_address()
+    if ray.is_initialized():
+        if address == _joined:
+            return ray
+        ray.shutdown()  # started for another address (a local Ray, say): this call's address is the one to use
+    runtime_env = {"env_vars": {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}}
     if address:
         _probe(address)
     t0 = time.perf_counter()
@@ -215,6 +219,7 @@ def _ray():
         if main_thread and sigterm is not None:
             signal.signal(signal.SIGTERM, sigterm)
     _started_s = time.perf_counter() - t0
+    _joined = address
     return ray
 
 
