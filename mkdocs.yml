@@ -73,6 +73,7 @@ plugins:
 nav:
   - Home: index.md
   - The physical cell: cell.md
+  - Your own cell: cells.md
   - The line: line.md
   - The operator and safety: safety.md
   - Consequences: consequences.md
