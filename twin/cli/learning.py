@@ -60,8 +60,9 @@ def _evaluate(args: argparse.Namespace, plots: Path | None) -> int:
     if args.seeds is not None:
         from twin.experiments.evaluate import evaluate_seeds, plot_day, plot_seeds, print_evaluation_seeds
 
+        reference = None if args.reference == "none" else args.reference
         result = evaluate_seeds(cfg, args.backend, args.policy, seeds=args.seeds, weeks=args.weeks,
-                                first_seed=args.seed)
+                                first_seed=args.seed, reference=reference)
         if plots:
             plot_seeds(result, plots)
             plot_day(cfg, args.backend, args.policy, plots, seed=args.seed)
@@ -144,12 +145,16 @@ def add(sub) -> None:
 
     p = sub.add_parser("evaluate", help="a policy against static and feedback (paper Fig. 7, 9, 10)")
     p.add_argument("--policy", required=True, type=policy_list,
-                   help="static, feedback, or a policy directory; several separated by commas")
+                   help="static, feedback, feedback-tuned, a policy directory or module:Class (your own controller); several separated by commas")
     p.add_argument("--weeks", type=integer(1, 52), default=3, help="weeks of five working days, 1 to 52 (default 3)")
     p.add_argument("--seeds", type=integer(1, 100), default=None,
                    help="evaluate every --policy (and only those) over this many held-out seeds, from --seed on, "
                         "in parallel on Ray; reports the mean and 95%% interval of cost per good product, good "
                         "products, idle, energy per good product, defects and OEE")
+    p.add_argument("--reference", default="feedback-tuned",
+                   help="with --seeds: the policy every other is paired with on the same seeds (common random "
+                        "numbers), its difference reported with a 95%% interval; none for no pairing (default "
+                        "feedback-tuned)")
     p.add_argument("--target-per-hour", type=number(0.0, 3600.0, lo_open=True), default=None,
                    help="demand [products/h] (above 0, at most 3600; default the config's, 72)")
     p.add_argument("--backend", default="calibrated", choices=BACKENDS, help="robot backend (default calibrated)")

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.config import TwinConfig
-from twin.control.registry import make_controller
+from twin.control.registry import add_import_paths, import_paths, make_controller
 from twin.errors import TwinError
 from twin.line.report import breakdown, line_report
 from twin.line.sim import Line
@@ -29,7 +29,7 @@ PLOT_FILES = ("fig7_idle_products.png", "fig9_weekday_shift_order.png", "fig10_r
 """The figures ``twin evaluate --plots`` writes; a folder holding any is refused unless --force."""
 
 __all__ = ["PLOT_FILES", "evaluate", "print_evaluation", "RAISED_DEMAND", "evaluate_seeds", "print_evaluation_seeds", "mean_ci95",
-           "SEED_METRICS", "seed_job"]
+           "SEED_METRICS", "seed_job", "paired", "REFERENCE"]
 
 RAISED_DEMAND = 80.0
 """The paper's raised demand [products/h] (45 s)."""
@@ -207,7 +207,8 @@ def seed_job(job: tuple) -> dict:
     from twin.progress import bar as _bar
     from twin.robot.backends import cycle_table, make_backend
 
-    data, backend_name, name, seed, days = job
+    data, backend_name, name, seed, days, paths = job
+    add_import_paths(paths)
     cfg = config_from_dict(data, "<evaluate --seeds>")
     table = cycle_table(cfg)
     backend = make_backend(backend_name, cfg, table=table)
@@ -220,14 +221,33 @@ def seed_job(job: tuple) -> dict:
             "defects": t["scrapped"], "oee": t["oee"]["oee"], "score": report["score"]}
 
 
+REFERENCE = "feedback-tuned"
+"""The policy that :func:`evaluate_seeds` pairs every other with by default: the tuned rival."""
+
+
+def paired(values: list[float | None], reference: list[float | None]) -> dict:
+    """``{"mean", "ci95", "values"}`` of the per-seed differences ``values - reference``
+    (the same seeds, so the same draws: common random numbers); None where either is None."""
+    diffs = [None if a is None or b is None else a - b for a, b in zip(values, reference)]
+    if any(d is None for d in diffs):
+        return {"mean": None, "ci95": None, "values": diffs}
+    return mean_ci95(diffs)
+
+
 def evaluate_seeds(cfg: TwinConfig, backend_name: str, policies: list[str], seeds: int = 5, weeks: int = 3,
                    first_seed: int = 0, progress: bool = True,
-                   serial: bool = False) -> dict:
+                   serial: bool = False, reference: str | None = REFERENCE) -> dict:
     """Every policy over ``seeds`` held-out seeds of ``weeks`` weeks each, one Ray job per
     (policy, seed) (:func:`twin.parallel.map_jobs`; ``serial``: in this process).
 
     Returns ``{"policies": {NAME: {METRIC: {"mean", "ci95", "values"}}}, "seeds",
-    "weeks", "backend", "target_per_hour"}`` over :data:`SEED_METRICS`. The seeds are
+    "weeks", "backend", "target_per_hour", "reference", "paired"}`` over :data:`SEED_METRICS`.
+    ``paired`` is ``{NAME: {METRIC: {"mean", "ci95", "values"}}}``: each policy's per-seed
+    difference to ``reference`` (evaluated on the same seeds, run but not listed under
+    ``policies`` if not named there; None: no pairing, ``paired`` is then empty). A seed
+    gives every policy the same stoppages and the same operator variability
+    (:func:`twin.line.sim.source_stream`), so the paired interval is much narrower than
+    the difference of two unpaired ones. The seeds are
     ``first_seed`` .. ``first_seed + seeds - 1``, given to the line's generator as
     ``default_rng(seed)``; training draws its episodes from ``default_rng([seed,
     episode])``, a different seed sequence, so no evaluation day is a training day.
@@ -250,21 +270,32 @@ def evaluate_seeds(cfg: TwinConfig, backend_name: str, policies: list[str], seed
     make_backend(backend_name, cfg, table=table)  # sweeps what the workers will load, once, here
     for name in policies:
         make_controller(name, cfg, table)  # refuse a bad policy before any run
+    runs_of = list(policies)
+    if reference is not None:
+        if reference not in policies:
+            make_controller(reference, cfg, table)
+            runs_of.append(reference)
     data, days = config_to_dict(cfg), weeks * 5
-    jobs = [(data, backend_name, name, first_seed + k, days) for name in policies for k in range(seeds)]
+    paths = import_paths(runs_of)
+    jobs = [(data, backend_name, name, first_seed + k, days, paths) for name in runs_of for k in range(seeds)]
     runs = []
     with bar(len(jobs), "evaluate", unit="run", progress=progress) as b:
         for r in map_jobs(seed_job, jobs, serial=serial):
             runs.append(r)
             b.update(1)
     out: dict = {"backend": backend_name, "weeks": weeks, "target_per_hour": cfg.line.target_per_hour,
-                 "seeds": list(range(first_seed, first_seed + seeds)), "policies": {}}
-    for i, name in enumerate(policies):
-        mine = runs[i * seeds:(i + 1) * seeds]
+                 "seeds": list(range(first_seed, first_seed + seeds)), "policies": {}, "reference": reference,
+                 "paired": {}}
+    per_seed = {name: runs[i * seeds:(i + 1) * seeds] for i, name in enumerate(runs_of)}
+    for name in policies:
+        mine = per_seed[name]
         out["policies"][name] = {
             m: (mean_ci95([r[m] for r in mine]) if all(r[m] is not None for r in mine)
                 else {"mean": None, "ci95": None, "values": [r[m] for r in mine]})
             for m in SEED_METRICS}
+        if reference is not None:
+            ref = per_seed[reference]
+            out["paired"][name] = {m: paired([r[m] for r in mine], [r[m] for r in ref]) for m in SEED_METRICS}
     return out
 
 
@@ -273,19 +304,31 @@ def print_evaluation_seeds(result: dict) -> None:
     n = len(result["seeds"])
     print(f"{result['weeks']} weeks x {n} held-out seeds at {result['target_per_hour']:.0f}/h, backend "
           f"{result['backend']} (mean +- 95% interval)")
+    ref = result.get("reference")
+    pairs = result.get("paired") or {}
     print(f"{'policy':24s} {'EUR/good product':>18s} {'good products':>18s} {'idle [h]':>14s} "
-          f"{'Wh/good':>13s} {'defects':>13s} {'OEE':>12s}")
+          f"{'Wh/good':>13s} {'defects':>13s} {'OEE':>12s}" + (f"  {'EUR/good vs ref':>20s} {'good vs ref':>14s}"
+                                                                if pairs else ""))
 
     def cell(v: dict, scale: float = 1.0, digits: int = 1) -> str:
         if v["mean"] is None:
             return "-"
         return f"{v['mean'] * scale:.{digits}f} +- {v['ci95'] * scale:.{digits}f}"
 
+    def signed(v: dict, digits: int) -> str:
+        if v["mean"] is None:
+            return "-"
+        return f"{v['mean']:+.{digits}f} +- {v['ci95']:.{digits}f}"
+
     for name, p in result["policies"].items():
         label = Path(name).name if "/" in name else name
         print(f"{label:24s} {cell(p['cost_per_good_product'], digits=4):>18s} {cell(p['good_products'], digits=0):>18s} "
               f"{cell(p['idle_s'], 1 / 3600):>14s} {cell(p['energy_per_good_product_wh'], digits=3):>13s} "
-              f"{cell(p['defects'], digits=0):>13s} {cell(p['oee'], 100, 1):>12s}")
+              f"{cell(p['defects'], digits=0):>13s} {cell(p['oee'], 100, 1):>12s}" + (
+                  f"  {signed(pairs[name]['cost_per_good_product'], 4):>20s} {signed(pairs[name]['good_products'], 0):>14s}"
+                  if name in pairs else ""))
+    if pairs:
+        print(f"(vs ref: the paired difference to {ref} on the same seeds, mean +- 95% interval)")
 
 
 def plot_seeds(result: dict, directory: Path) -> list[Path]:

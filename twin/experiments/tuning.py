@@ -56,7 +56,7 @@ def _job(job: tuple) -> dict:
 
     data, backend_name, seed, days, point = job
     data = {**data, "feedback": {**data["feedback"], **point}}
-    return seed_job((data, backend_name, "feedback", seed, days))
+    return seed_job((data, backend_name, "feedback", seed, days, ()))
 
 
 def tune_feedback(cfg, out: Path, seeds: int = 3, weeks: int = 1, backend_name: str = "calibrated",

@@ -45,7 +45,27 @@ from twin.human.station import HumanStation
 from twin.io import write_text_atomic
 from twin.robot.backends import RobotBackend
 
-__all__ = ["Line", "Observation", "CycleOutcome", "TraceRow", "TRACE_HEADER", "write_trace", "SLOWED_S"]
+__all__ = ["Line", "Observation", "CycleOutcome", "TraceRow", "TRACE_HEADER", "write_trace", "SLOWED_S",
+           "STREAMS", "source_stream"]
+
+STREAMS = {"human": 0, "stoppages": 1}
+"""The sources of randomness that draw from a stream of their own: name -> child index of the
+run's seed sequence. The robot (the backend's draws) keeps the run's generator itself."""
+
+
+def source_stream(rng: np.random.Generator, source: str) -> np.random.Generator:
+    """The generator of ``source`` (:data:`STREAMS`) in a run whose generator is ``rng``:
+    child ``STREAMS[source]`` of ``rng``'s seed sequence, as ``SeedSequence.spawn`` numbers
+    its children, made without advancing ``rng`` or its seed sequence. So the operator's
+    variability and the stoppages are the same draws, in the same order, whatever the
+    robot does (common random numbers), and the robot's draws stay on ``rng``, where they
+    have always been. A generator not made from a seed sequence is shared by every source."""
+    seq = getattr(rng.bit_generator, "seed_seq", None)
+    if not isinstance(seq, np.random.SeedSequence):
+        return rng
+    child = np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, STREAMS[source]), pool_size=seq.pool_size)
+    return np.random.Generator(type(rng.bit_generator)(child))
+
 
 class TraceRow(NamedTuple):
     """One completed station cycle (a row of ``twin simulate --trace``; docs/line.md, "Booking")."""
@@ -155,7 +175,9 @@ class Line:
     Args:
         cfg: the configuration.
         backend: the robot backend (physics or calibrated).
-        rng: the run's random generator (the backend's and the human's draws).
+        rng: the run's random generator: the backend's (the robot's) draws; the human's
+            variability and the upstream stoppages draw from streams of their own, children
+            of its seed sequence (:func:`source_stream`).
         days: working days to simulate.
         trace: keep one row per completed station cycle.
         events: keep the event list ``[(t, station, event), ...]`` (for tests).
@@ -209,6 +231,8 @@ class Line:
         self._breaks = self._break_windows()
         self._break_starts = [start for start, _ in self._breaks]
         self._break_i = 0
+        self.human_rng = source_stream(self.rng, "human")
+        """The operator's variability's own stream (:func:`source_stream`), anew at every reset."""
         self._stoppages = self._draw_stoppages()
         self._stoppage_i = 0
         # last-cycle figures for the observation
@@ -239,17 +263,19 @@ class Line:
 
     def _draw_stoppages(self) -> list[tuple[float, float]]:
         """(start, end) [s] of the upstream stoppages over the run: exponential times
-        between them (MTBF) and lengths (MTTR), drawn from the run's generator (nothing
-        is drawn when the config has none, so such runs draw as before)."""
+        between them (MTBF) and lengths (MTTR), drawn from the stoppages' own stream
+        (:func:`source_stream`; anew from its start at every :meth:`reset`, so a reset
+        run has the same stoppages)."""
         line = self.cfg.line
         if line.upstream_mtbf_min <= 0:
             return []
+        rng = source_stream(self.rng, "stoppages")
         out, t = [], 0.0
         while True:
-            t += self.rng.exponential(line.upstream_mtbf_min * 60.0)
+            t += rng.exponential(line.upstream_mtbf_min * 60.0)
             if t >= self.horizon:
                 return out
-            end = t + self.rng.exponential(line.upstream_mttr_min * 60.0)
+            end = t + rng.exponential(line.upstream_mttr_min * 60.0)
             out.append((t, end))
             t = end
 
@@ -343,7 +369,7 @@ class Line:
         pid, slot, _ = self.buffer.popleft()
         heapq.heappush(self.free_slots, slot)
         shift = self.calendar.at(t)
-        operator, ct = self.human.start_cycle(shift, t, self.rng)
+        operator, ct = self.human.start_cycle(shift, t, self.human_rng)
         if self._reach_share:
             self._slot_clear_at[slot] = t + self._reach_share * ct
         self.backend.take(t, slot, ct)
