@@ -1,8 +1,15 @@
 """Standard interfaces to the MDP: a ``dm_env.Environment`` and a ``gymnasium.Env``.
 
-``import twin`` registers the Gymnasium one as ``twin/WorkCell-v0``::
+``import twin.env`` registers the Gymnasium one as ``twin/WorkCell-v0`` and once per shipped
+scenario (``twin/Paper-v0``, ``twin/Default-v0``, ``twin/Realistic-v0``, ...;
+:mod:`twin.env.registration`), and :func:`twin.env.registration.make_dm` gives the dm_env
+twin of each id::
 
-    env = gymnasium.make("twin/WorkCell-v0", backend="calibrated")
+    env = gymnasium.make("twin/Realistic-v0", backend="calibrated", episode="shift",
+                         render_mode="rgb_array")
+
+``step``'s ``info`` is the step's outcome (:data:`twin.env.mdp.INFO_KEYS`), and
+``render()`` with ``render_mode="rgb_array"`` a frame of the cell (:meth:`GymWorkCell.render`).
 
 Both wrap :class:`~twin.env.mdp.WorkCellMDP` (see it for the observation, the
 actions, the rewards and the episodes) and stay picklable.
@@ -28,9 +35,9 @@ from dm_env import specs
 from twin.config import TwinConfig, load_config
 from twin.robot.backends import make_backend
 from twin.env.mdp import WorkCellMDP, n_actions, reward_range
-from twin.errors import check_seed
+from twin.errors import TwinError, check_seed
 
-__all__ = ["GymWorkCell", "DmWorkCell", "OBS_HIGH"]
+__all__ = ["GymWorkCell", "DmWorkCell", "OBS_HIGH", "CellFrames", "RENDER_SIZE"]
 
 OBS_HIGH = np.array([1e4, 1e5, 1e4, 1e5, 1e5, 3.0, 100.0, 1.0, 4.0, 2.0])
 """Upper bounds (10,) of the observation: times [s], SF, products, fractions, indices."""
@@ -44,25 +51,103 @@ def obs_high(mdp: WorkCellMDP) -> np.ndarray:
     return OBS_HIGH if len(mdp.names) == len(OBS_HIGH) else np.append(OBS_HIGH, NEXT_BREAK_HIGH)
 
 
-def _make_mdp(config: TwinConfig | str | Path | None, backend: str, seed: int) -> WorkCellMDP:
+RENDER_SIZE = (480, 360)
+"""Width and height [px] of :meth:`GymWorkCell.render`'s frames."""
+RENDER_CAMERA = "overview"
+
+
+def _make_mdp(config: TwinConfig | str | Path | None, backend: str, seed: int,
+              episode: str | None = None) -> WorkCellMDP:
+    from twin.robot.backends import BACKENDS
+
+    if backend not in BACKENDS:
+        raise TwinError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
     cfg = config if isinstance(config, TwinConfig) else load_config(config)
-    return WorkCellMDP(cfg, make_backend(backend, cfg), check_seed(seed, "seed"))
+    return WorkCellMDP(cfg, make_backend(backend, cfg), check_seed(seed, "seed"), episode)
+
+
+class CellFrames:
+    """Frames of the cell for an MDP (``render_mode="rgb_array"``), through
+    :class:`twin.render.renderer.OffscreenRenderer` from the ``overview`` camera.
+
+    On the physics backend the frame is the MuJoCo cell as the line left it (the arm
+    where its last cycle ended, the products where they lie). On the calibrated backend,
+    which has no MuJoCo state, it is a physics cell of the config's built once and posed
+    at home, with one product on each buffer slot the line has filled (their housings on
+    the slots' sites, caps seated), and the operator at rest: the buffer's fill, not
+    the arm's motion."""
+
+    def __init__(self, mdp: WorkCellMDP) -> None:
+        self.mdp = mdp
+        self._renderer = None
+        self._cell = None
+
+    def frame(self) -> np.ndarray:
+        import mujoco
+
+        from twin.render.renderer import VIDEO, OffscreenRenderer
+
+        backend = self.mdp.backend
+        own = getattr(backend, "cell", None)
+        if own is not None:
+            cell, data = own, own.data
+        else:
+            if self._cell is None:
+                from twin.robot.backends import PhysicsBackend
+
+                self._cell = PhysicsBackend(self.mdp.cfg, table=backend.table).cell
+            cell = self._cell
+            cell.reset()
+            data = cell.data
+            line = self.mdp.line
+            slots = [slot for _, slot, _ in line.buffer] if line is not None else []
+            station = cell.human_qpos()
+            for index, slot in enumerate(slots):
+                from twin.cell import names
+
+                site = data.site(names.buffer_slot_site(slot)).xpos
+                qpos = station.copy()
+                qpos[0:3] = site
+                qpos[7:10] = site + (station[7:10] - station[0:3])
+                cell.set_product_qpos(index, qpos)
+            mujoco.mj_forward(cell.model, data)
+        if self._renderer is None:
+            width, height = RENDER_SIZE
+            self._renderer = OffscreenRenderer(cell.model, width, height, VIDEO,
+                                               safety_mode=None if self.mdp.cfg.safety.mode == "off"
+                                               else self.mdp.cfg.safety.mode)
+        return self._renderer.render(data, RENDER_CAMERA)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict:  # the GL context and the cell are rebuilt where needed
+        return {"mdp": self.mdp, "_renderer": None, "_cell": None}
 
 
 class GymWorkCell(gymnasium.Env):
-    """The robot cell's speed-factor MDP as a Gymnasium environment.
+    """The robot cell's MDP as a Gymnasium environment.
 
     Args:
         config: a TwinConfig, the path of a TOML config, or None for the defaults.
         backend: "calibrated" (fast) or "physics" (MuJoCo every cycle).
         seed: default seed of the episodes' randomness.
+        episode: "shift", "day" or "week" (:data:`twin.env.mdp.EPISODE_LENGTHS`); None:
+            the config's ``rl.episode_days`` working days.
+        render_mode: None or "rgb_array" (:meth:`render`).
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(self, config: TwinConfig | str | Path | None = None, backend: str = "calibrated",
-                 seed: int = 0) -> None:
-        self.mdp = _make_mdp(config, backend, seed)
+                 seed: int = 0, episode: str | None = None, render_mode: str | None = None) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise TwinError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.mdp = _make_mdp(config, backend, seed, episode)
+        self._frames = CellFrames(self.mdp) if render_mode == "rgb_array" else None
         self._high = obs_high(self.mdp)
         self.observation_space = gymnasium.spaces.Box(
             low=np.zeros(len(self._high), dtype=np.float32), high=self._high.astype(np.float32), dtype=np.float32
@@ -81,21 +166,36 @@ class GymWorkCell(gymnasium.Env):
             self.mdp.seed = seed
             self.mdp.episode = -1
         episode = None if options is None else options.get("episode")
-        return self._obs(self.mdp.reset(episode)), {"episode": self.mdp.episode}
+        obs = self._obs(self.mdp.reset(episode))
+        return obs, {"episode": self.mdp.episode, **self.mdp.step_info()}
 
     def step(self, action):
         if not self.action_space.contains(action):
-            raise ValueError(f"action must be 0 (slower), 1 (hold) or 2 (faster), got {action!r}")
+            raise ValueError(f"action must be {self.mdp.actions.describe()}, got {action!r}")
         raw, reward, done = self.mdp.step(int(action))  # raises EpisodeOver after the end
-        return self._obs(raw), float(reward), False, bool(done), {"speed_factor": self.mdp.speed}
+        return self._obs(raw), float(reward), False, bool(done), {"episode": self.mdp.episode,
+                                                                   **self.mdp.step_info()}
+
+    def render(self):
+        """With ``render_mode="rgb_array"``: an (H, W, 3) uint8 frame of the cell
+        (:class:`CellFrames` says what it shows on each backend); else None."""
+        if self._frames is None:
+            return None
+        return self._frames.frame()
+
+    def close(self) -> None:
+        if self._frames is not None:
+            self._frames.close()
+        super().close()
 
 
 class DmWorkCell(dm_env.Environment):
-    """The same MDP as a ``dm_env.Environment`` (discount 1 throughout, the last step included)."""
+    """The same MDP as a ``dm_env.Environment`` (discount 1 throughout, the last step included);
+    :attr:`info` is the last step's outcome, as Gymnasium's ``info``."""
 
     def __init__(self, config: TwinConfig | str | Path | None = None, backend: str = "calibrated",
-                 seed: int = 0) -> None:
-        self.mdp = _make_mdp(config, backend, seed)
+                 seed: int = 0, episode: str | None = None) -> None:
+        self.mdp = _make_mdp(config, backend, seed, episode)
         self._high = obs_high(self.mdp)
         self._reset_next = True
 
@@ -106,12 +206,19 @@ class DmWorkCell(dm_env.Environment):
     def step(self, action) -> dm_env.TimeStep:
         if self._reset_next:
             return self.reset()
+        if isinstance(action, (bool, np.bool_)) or not 0 <= int(action) < self.mdp.actions.n:
+            raise ValueError(f"action must be {self.mdp.actions.describe()}, got {action!r}")
         raw, reward, done = self.mdp.step(int(action))
         obs = np.minimum(raw, self._high)
         if done:
             self._reset_next = True
             return dm_env.truncation(reward, obs)
         return dm_env.transition(reward, obs)
+
+    @property
+    def info(self) -> dict:
+        """The last step's outcome (:data:`twin.env.mdp.INFO_KEYS`)."""
+        return self.mdp.step_info()
 
     def observation_spec(self) -> specs.BoundedArray:
         return specs.BoundedArray((len(self._high),), np.float64, np.zeros(len(self._high)), self._high,

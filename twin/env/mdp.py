@@ -23,12 +23,20 @@
   agent saw them at the decision, IT the system idle of the cycle (robot blocked
   + human starved), every time divided by ``rl.time_unit_s`` (the nominal 50 s):
 
-  - penalty (eq. 1):  r = R - (|TCT - CT| + |CCT - CT|) - IT - X        range (-inf, R]
-  - weighted (eq. 2): r = R - (w1 |TCT - CT| + w2 |CCT - CT|) - IT - X  range (-inf, R]
-  - scaled (eq. 3):   r = R / (1 + |TCT - CT| + |CCT - CT| + IT + X)  range (0, R]
+  - penalty (eq. 1):  r = R G - (|TCT - CT| + |CCT - CT|) - IT - X        range (-inf, R]
+  - weighted (eq. 2): r = R G - (w1 |TCT - CT| + w2 |CCT - CT|) - IT - X  range (-inf, R]
+  - scaled (eq. 3):   r = R / (1 + |TCT - CT| + |CCT - CT| + IT + X) - R (1 - G)  range (-R, R]
   - cost:             r = G - C / rl.good_product_eur                   range (-inf, 1]
 
-  where X = w_errors * errors + w_energy * E: errors the cycle's defect
+  where G is 0 for a scrapped cycle and 1 otherwise: **R is paid only for a cycle
+  that did not scrap its product** (the paper's robot never scrapped, so there the
+  rewards are the paper's). Without it a scrapped cycle, short because it skips the
+  place, earned nearly R, and a day of scrap out-scored a good one (penalty: SF 1.5 on
+  the default cell, 3,868 scrapped and no good product, 26,108 against SF 1.0's 16,640
+  with 1,694 good products). With it every reward ranks a day with more good products,
+  less idle and less scrap higher (tests/test_rewards.py).
+
+  X = w_errors * errors + w_energy * E: errors the cycle's defect
   classes (eq. 3's errors term; 0 for a good product), E the cycle's electrical
   energy [kJ] (the outcome's ``energy_j`` / 1000). With the defaults
   (``rl.w_errors`` 1, ``rl.w_energy_per_kj`` 0) a cycle without a defect is
@@ -69,7 +77,7 @@ from twin.robot.backends import RobotBackend
 if TYPE_CHECKING:
     from twin.control.controllers import FeedbackController
 
-__all__ = ["WorkCellMDP", "OBS_NAMES", "NEXT_BREAK", "LAYOUTS", "obs_names", "N_ACTIONS", "n_actions", "ActionMap",
+__all__ = ["WorkCellMDP", "EPISODE_LENGTHS", "INFO_KEYS", "check_episode_length", "OBS_NAMES", "NEXT_BREAK", "LAYOUTS", "obs_names", "N_ACTIONS", "n_actions", "ActionMap",
            "observation_vector", "reward_of", "reward_range", "EpisodeOver"]
 
 OBS_NAMES = ("ct", "tct", "cct", "it", "cit", "sf", "bc", "shift_progress", "weekday", "shift")
@@ -120,6 +128,18 @@ class ActionMap:
         return cls("buffer_target", cfg.rl.speed_step, cfg.robot.speed_min, cfg.robot.speed_max,
                    cfg.rl.buffer_targets, FeedbackController(cfg, table))
 
+    @property
+    def names(self) -> tuple[str, ...]:
+        """What each action does, in words, by index (for messages and docs)."""
+        if self.feedback is not None:
+            return tuple(f"buffer target {t:g}" for t in self.targets)
+        return ("slower", "hold", "faster")
+
+    def describe(self) -> str:
+        """``"0 (slower), 1 (hold) or 2 (faster)"``: the actions with their meanings."""
+        parts = [f"{k} ({name})" for k, name in enumerate(self.names)]
+        return ", ".join(parts[:-1]) + f" or {parts[-1]}"
+
     def reset(self) -> None:
         if self.feedback is not None:
             self.feedback.reset()
@@ -162,20 +182,41 @@ def reward_of(cfg: TwinConfig, seen: Observation, outcome: CycleOutcome) -> floa
     d_collab = abs(seen.cct - outcome.ct) / u
     idle = (outcome.it + outcome.cit) / u
     costs = rl.w_errors * len(outcome.defects) + rl.w_energy_per_kj * outcome.energy_j / 1000.0
+    lost = rl.reward_base if outcome.scrapped else 0.0  # R is paid for a product, not for a scrapped cycle
     if rl.reward == "penalty":
-        return rl.reward_base - (d_target + d_collab) - idle - costs
+        return rl.reward_base - lost - (d_target + d_collab) - idle - costs
     if rl.reward == "weighted":
-        return rl.reward_base - (rl.w_target * d_target + rl.w_collaborator * d_collab) - idle - costs
-    return rl.reward_base / (1.0 + d_target + d_collab + idle + costs)
+        return rl.reward_base - lost - (rl.w_target * d_target + rl.w_collaborator * d_collab) - idle - costs
+    return rl.reward_base / (1.0 + d_target + d_collab + idle + costs) - lost
 
 
 def reward_range(cfg: TwinConfig) -> tuple[float, float]:
     """Documented bounds of the configured reward."""
     if cfg.rl.reward == "scaled":
-        return 0.0, cfg.rl.reward_base
+        return -cfg.rl.reward_base, cfg.rl.reward_base
     if cfg.rl.reward == "cost":
         return -np.inf, 1.0
     return -np.inf, cfg.rl.reward_base
+
+
+EPISODE_LENGTHS = ("shift", "day", "week")
+"""The episode lengths an environment may ask for (``episode=``): the first (AM) shift of
+calendar day k, working day k, or working week k (five days from day 5k)."""
+INFO_KEYS = ("products", "good_products", "defects", "robot_idle_s", "robot_blocked_s", "robot_starved_s",
+             "human_idle_s", "energy_j", "safety_slowdown_s", "protective_stops", "speed_factor", "cycles")
+"""What :meth:`WorkCellMDP.step_info` says of the last step (summed over its cycles): products the
+operator finished, good products the robot placed, defects (products scrapped), the robot's idle
+[s] (blocked on a full buffer + starved by an upstream stoppage) and each part, the operator's
+idle [s] (starved, since the decision), the electrical energy [J], the seconds the safety
+function added, protective stops, the SF of the last cycle and the cycles run."""
+
+
+def check_episode_length(episode: str | None) -> str | None:
+    """``episode`` if it is None (the config's ``rl.episode_days``) or one of :data:`EPISODE_LENGTHS`."""
+    if episode is not None and episode not in EPISODE_LENGTHS:
+        raise TwinError(f"episode must be one of {', '.join(EPISODE_LENGTHS)} (or None: the config's "
+                        f"rl.episode_days), got {episode!r}")
+    return episode
 
 
 class WorkCellMDP:
@@ -185,9 +226,17 @@ class WorkCellMDP:
         cfg: the configuration (its ``rl`` section defines the MDP).
         backend: robot backend.
         seed: seed of every episode's randomness.
+        episode: ``"shift"``, ``"day"`` or ``"week"`` (:data:`EPISODE_LENGTHS`); None: the
+            config's ``rl.episode_days`` working days.
     """
 
-    def __init__(self, cfg: TwinConfig, backend: RobotBackend, seed: int = 0) -> None:
+    def __init__(self, cfg: TwinConfig, backend: RobotBackend, seed: int = 0, episode: str | None = None) -> None:
+        episode = check_episode_length(episode)
+        if episode is not None:
+            days = 5 if episode == "week" else 1
+            cfg = dataclasses.replace(cfg, rl=dataclasses.replace(cfg.rl, episode_days=days))
+        self.episode_length = episode
+        self._horizon_s = cfg.line.shift_hours * 3600.0 if episode == "shift" else None
         self.cfg = cfg
         self.backend = backend
         self.seed = seed
@@ -213,8 +262,10 @@ class WorkCellMDP:
         day = self.episode * self.cfg.rl.episode_days
         rng = np.random.default_rng([self.seed, self.episode])
         self.line = Line(self._config_for_day(day), self.backend, rng,
-                         days=self.cfg.rl.episode_days, trace=False)
+                         days=self.cfg.rl.episode_days, trace=False, horizon_s=self._horizon_s)
         self._seen = self.line.observe()
+        self._outcomes: list[CycleOutcome] = []
+        self._before = self._tally()
         self.speed = self.cfg.robot.initial_speed
         self.actions.reset()
         return observation_vector(self._seen, self.names)
@@ -230,6 +281,8 @@ class WorkCellMDP:
         """Apply ``action`` for ``rl.action_repeat`` robot cycles (fewer if the episode
         ends first); returns (next observation, the cycles' summed reward, episode over)."""
         self._check_running()  # before speed_after, which reads the running line's speed
+        self._outcomes = []
+        self._before = self._tally()
         total = 0.0
         for _ in range(self.cfg.rl.action_repeat):
             obs, reward, done = self.step_speed(self.speed_after(action))
@@ -248,6 +301,26 @@ class WorkCellMDP:
         self._check_running()
         self.speed = sf
         outcome = self.line.step(sf)
+        self._outcomes.append(outcome)
         reward = reward_of(self.cfg, self._seen, outcome)
         self._seen = self.line.observe()
         return observation_vector(self._seen, self.names), reward, self.line.done
+
+    def _tally(self) -> tuple[int, float]:
+        """(products finished, robot starved [s]) so far in the episode."""
+        line = self.line
+        return line.counters.finished, sum(s.robot_starved_s for s in line.shifts.values())
+
+    def step_info(self) -> dict:
+        """What the last :meth:`step` (or the cycles since :meth:`reset`) did, by
+        :data:`INFO_KEYS`: the step's outcome, summed over its cycles."""
+        outs = self._outcomes
+        finished, starved = self._tally()
+        blocked = sum(o.it for o in outs)
+        starved -= self._before[1]
+        return {"products": finished - self._before[0], "good_products": sum(o.delivered for o in outs),
+                "defects": sum(o.scrapped for o in outs), "robot_idle_s": blocked + starved,
+                "robot_blocked_s": blocked, "robot_starved_s": starved, "human_idle_s": sum(o.cit for o in outs),
+                "energy_j": sum(o.energy_j for o in outs), "safety_slowdown_s": sum(o.safety_slowdown_s for o in outs),
+                "protective_stops": sum(o.protective_stops for o in outs), "speed_factor": self.speed,
+                "cycles": len(outs)}

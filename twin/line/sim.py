@@ -228,6 +228,7 @@ class Line:
         self._h_idle_booked = 0.0
         self._h_back_at = 0.0  # when the operator is back from the breaks taken so far
         self._h_away_s = 0.0  # break time since the operator became free
+        self._h_away_spans: list[tuple[float, float]] = []  # (leave, back) [s] of those breaks
         self._breaks = self._break_windows()
         self._break_starts = [start for start, _ in self._breaks]
         self._break_i = 0
@@ -288,6 +289,7 @@ class Line:
             leave = max(start, self._h_free_since, self._h_back_at)
             self._h_back_at = leave + length
             self._h_away_s += length
+            self._h_away_spans.append((leave, leave + length))
             self._totals(self.calendar.at(min(leave, self.horizon - 1e-9)).index).human_break_s += length
             self._break_i += 1
             t = max(t, self._h_back_at)
@@ -319,11 +321,25 @@ class Line:
         return len(self.buffer)
 
     def human_idle_until(self, t: float) -> float:
-        """Starved time of the human from 0 to ``t`` [s], open interval included (less
-        the breaks taken in it so far; a break in progress counts as starved until the
-        operator's next take books it)."""
-        open_idle = 0.0 if self._h_busy else max(0.0, t - self._h_free_since - self._h_away_s)
-        return self._h_idle_booked + open_idle
+        """Starved time of the human from 0 to ``t`` [s], open interval included, less the
+        breaks in it (those booked so far and, up to ``t``, those due but not yet booked, so
+        that the running figure never has to go back down when the next take books them)."""
+        if self._h_busy:
+            return self._h_idle_booked
+        booked = sum(max(0.0, min(t, back) - leave) for leave, back in self._h_away_spans)
+        return self._h_idle_booked + max(0.0, t - self._h_free_since - booked - self._breaks_due_s(t))
+
+    def _breaks_due_s(self, t: float) -> float:
+        """Seconds up to ``t`` of the breaks that begin by ``t`` and are not booked yet (as
+        :meth:`_breaks_before` would take them; nothing changes)."""
+        away, back, i = 0.0, self._h_back_at, self._break_i
+        while i < len(self._breaks) and self._breaks[i][0] <= t:
+            start, length = self._breaks[i]
+            leave = max(start, self._h_free_since, back)
+            back = leave + length
+            away += max(0.0, min(t, back) - leave)
+            i += 1
+        return away
 
     # -- the human ----------------------------------------------------------------
     def _human_until(self, t_limit: float) -> None:
@@ -375,6 +391,7 @@ class Line:
         self.backend.take(t, slot, ct)
         idle = max(0.0, t - self._h_free_since - self._h_away_s)
         self._h_away_s = 0.0
+        self._h_away_spans.clear()
         self._h_idle_booked += idle
         self._h_job = (pid, t, operator, shift.index, ct, idle, len(self.buffer))
         self._h_busy = True
