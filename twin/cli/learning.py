@@ -20,6 +20,19 @@ def _cmd_train(args: argparse.Namespace) -> int:
     overrides = {"dqn": {"episodes": args.episodes}} if args.episodes is not None else None
     cfg = load_config(args.config, overrides, flags={"dqn.episodes": "--episodes"})
     out = Path(args.out)
+    if args.algo != "dqn":
+        from twin.experiments.sb3 import train_sb3
+
+        if args.seeds is not None or args.envs != 1:
+            raise TwinError(f"--seeds and --envs are for --algo dqn; train --algo {args.algo} one seed at a time "
+                            "(--seed S)")
+        result = train_sb3(cfg, out, args.algo, backend_name=args.backend, seed=args.seed, resume=args.resume,
+                           force=args.force, episodes=args.episodes)
+        last = result.rows[-1]
+        print(f"trained {len(result.rows)} episodes of {args.algo} into {out} ({result.steps} steps this run, "
+              f"{result.wall_s:.1f} s wall); last episode: score {last['score']:.1f}, {last['products']} products, "
+              f"idle {last['robot_idle_s'] + last['human_idle_s']:.0f} s")
+        return 0
     if args.seeds is not None:
         from twin.experiments.multiseed import train_seeds
 
@@ -122,8 +135,11 @@ def add(sub) -> None:
     """Add ``train``, ``evaluate``, ``tune`` and ``study`` to the sub-command parsers ``sub``."""
     from twin.robot.backends import BACKENDS
 
-    p = sub.add_parser("train", help="train the DQN that adapts the speed factor")
+    p = sub.add_parser("train", help="train the DQN that adapts the speed factor (or a library learner)")
     config_arg(p)
+    p.add_argument("--algo", default="dqn", choices=("dqn", "sb3-ppo", "sb3-qrdqn", "sb3-dqn", "sb3-a2c"),
+                   help="the learner: the twin's DQN (paper), or Stable-Baselines3's PPO, DQN, A2C or sb3-contrib's "
+                        "QR-DQN, exported to the twin's policy format (needs the learners extra; default dqn)")
     p.add_argument("--episodes", type=integer(1, 1_000_000), default=None,
                    help="training episodes of one simulated day each (default: the config's, 500)")
     p.add_argument("--backend", default="calibrated", choices=BACKENDS, help="robot backend (default calibrated)")

@@ -46,7 +46,7 @@ from twin.errors import TwinError
 from twin.io import write_bytes_atomic
 
 __all__ = [
-    "save_policy", "load_policy_files", "save_checkpoint", "load_checkpoint", "Fields", "canonical_json",
+    "save_policy", "manifest_algo", "load_policy_files", "save_checkpoint", "load_checkpoint", "Fields", "canonical_json",
     "POLICY_MANIFEST", "POLICY_WEIGHTS", "CHECKPOINT_FILE", "POLICY_FORMAT", "CHECKPOINT_FORMAT",
     "LEGACY_POLICY_FILE", "LEGACY_CHECKPOINT_FILE", "MAX_MANIFEST_BYTES", "MAX_WEIGHTS_BYTES",
 ]
@@ -146,6 +146,22 @@ def save_policy(folder: Path, manifest: dict, tensors: Mapping[str, object]) -> 
     body["sha256"] = hashlib.sha256(canonical_json(body)).hexdigest()
     text = canonical_json(body)
     write_bytes_atomic(folder / POLICY_MANIFEST, lambda f: f.write(text))
+
+
+def manifest_algo(path: Path) -> str | None:
+    """The ``algo`` a policy folder's (or file's) manifest names, read without any check
+    (to choose the loader that then checks everything); None if there is none to read."""
+    path = Path(path)
+    file = path / POLICY_MANIFEST if path.is_dir() else path
+    if file.name != POLICY_MANIFEST:
+        return None
+    try:
+        if file.stat().st_size > MAX_MANIFEST_BYTES:
+            return None
+        value = json.loads(file.read_bytes().decode("utf-8")).get("algo")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return value if isinstance(value, str) else None
 
 
 def load_policy_files(path: Path) -> tuple[dict, dict[str, torch.Tensor], Path]:

@@ -20,12 +20,13 @@ from twin.config import MAX_ACTIONS, DQNConfig, FeedbackConfig, RLConfig, TwinCo
 from twin.errors import TwinError
 from twin.control.base import Observation
 from twin.control.registry import ControllerKind, is_path
-from twin.dqn.checkpoint import Fields, load_policy_files
+from twin.dqn.checkpoint import Fields, load_policy_files, manifest_algo
 from twin.env.mdp import LAYOUTS, N_ACTIONS, OBS_NAMES, ActionMap, observation_vector
 from twin.dqn.network import QNetwork
 from twin.dqn.normalize import MinMaxNormalizer
 
 __all__ = ["PolicyController", "load_policy_controller", "policy_controller", "network_shapes", "check_hidden",
+           "check_layout", "action_map_of", "is_dqn_policy",
            "check_norm_bounds", "policy_files", "ALGO", "CONTROLLER_KIND"]
 
 ALGO = "dqn"
@@ -136,27 +137,8 @@ def load_policy_controller(path: Path, cfg: TwinConfig, cycle_times=None) -> Pol
     f.check(obj.get("normalization") == "minmax", "normalization", f"must be 'minmax', got {obj.get('normalization')!r}")
     extra = sorted(set(tensors) - set(obj["state_dict"]) - {"norm_low", "norm_high"})
     f.check(not extra, "tensors", f"must hold only the network and norm_low, norm_high; {', '.join(extra[:3])} unexpected")
-    names, n_actions = f.get(obj, "obs_names"), f.get(obj, "n_actions")
-    if not isinstance(names, (list, tuple)) or tuple(names) not in LAYOUTS:
-        raise TwinError(f"policy {file} was trained on another observation layout "
-                        f"(expected {len(OBS_NAMES)} observations {', '.join(OBS_NAMES)}, or those and "
-                        f"{LAYOUTS[1][-1]})")
-    names = tuple(names)
-    action = obj.get("action", "speed_step")  # policies from before rl.action are speed_step ones
-    f.check(action in ("speed_step", "buffer_target"), "action", f"must be speed_step or buffer_target, got "
-            f"{action!r}")
-    if action == "speed_step":
-        if isinstance(n_actions, bool) or n_actions != N_ACTIONS:
-            raise TwinError(f"policy {file} was trained on another action layout (expected {N_ACTIONS} actions)")
-        targets: tuple[float, ...] = ()
-    else:
-        meta = _bounds(RLConfig, "buffer_targets")
-        targets = tuple(f.number(t, f"buffer_targets[{i}]", meta["min"], meta["max"])
-                        for i, t in enumerate(f.list(f.get(obj, "buffer_targets"), "buffer_targets")))
-        f.check(2 <= len(targets) <= MAX_ACTIONS, "buffer_targets", f"must hold 2 to {MAX_ACTIONS} targets, "
-                f"got {len(targets)}")
-        f.check(n_actions == len(targets) and not isinstance(n_actions, bool), "n_actions",
-                f"must equal the {len(targets)} buffer_targets, got {n_actions!r}")
+    names = check_layout(f, file, f.get(obj, "obs_names"))
+    actions, repeat, n_actions = action_map_of(f, obj, cfg, cycle_times)
     hidden = check_hidden(f, f.get(obj, "hidden"))
     shapes = network_shapes(hidden, int(n_actions), len(names))
     sd = f.dict(f.get(obj, "state_dict"), "state_dict")
@@ -172,21 +154,55 @@ def load_policy_controller(path: Path, cfg: TwinConfig, cycle_times=None) -> Pol
             and bool(torch.isinf(low).all()) and bool(torch.isinf(high).all()):
         raise TwinError(f"policy {file} has no normaliser bounds; it was saved before any training step")
     check_norm_bounds(f, low, high, "norm_low", "norm_high", names)
-    step_meta = _bounds(RLConfig, "speed_step")
-    speed_step = f.number(f.get(obj, "speed_step"), "speed_step", step_meta["gt"], step_meta["max"], lo_open=True)
     f.string(f.get(obj, "config_toml"), "config_toml")
     net = QNetwork(len(names), hidden, int(n_actions)).double()
     net.load_state_dict(sd)  # keys, dtypes and shapes checked above
     net.eval()
     norm = MinMaxNormalizer(len(names))
     norm.load({"low": low.numpy(), "high": high.numpy()})
+    return PolicyController(net, norm, actions, name=str(path), repeat=repeat, names=names)
+
+
+def check_layout(f: Fields, file: Path, names: object) -> tuple[str, ...]:
+    """A policy's observation layout: one the twin knows (:data:`twin.env.mdp.LAYOUTS`)."""
+    if not isinstance(names, (list, tuple)) or tuple(names) not in LAYOUTS:
+        raise TwinError(f"policy {file} was trained on another observation layout "
+                        f"(expected {len(OBS_NAMES)} observations {', '.join(OBS_NAMES)}, or those and "
+                        f"{LAYOUTS[1][-1]})")
+    return tuple(names)
+
+
+def action_map_of(f: Fields, obj: dict, cfg: TwinConfig, cycle_times=None) -> tuple[ActionMap, int, int]:
+    """(the action map, the cycles a decision holds, the number of actions) of a policy's
+    manifest ``obj``: ``speed_step`` with its step (the config's bounds of ``rl.speed_step``), or
+    ``buffer_target`` with its targets and the feedback gain and filter it was trained with (its
+    feedback inverts ``cycle_times``, default the config's table); ``action_repeat``."""
+    file = f.path
+    n_actions = f.get(obj, "n_actions")
+    action = obj.get("action", "speed_step")  # policies from before rl.action are speed_step ones
+    f.check(action in ("speed_step", "buffer_target"), "action", f"must be speed_step or buffer_target, got "
+            f"{action!r}")
+    if action == "speed_step":
+        if isinstance(n_actions, bool) or n_actions != N_ACTIONS:
+            raise TwinError(f"policy {file} was trained on another action layout (expected {N_ACTIONS} actions)")
+        targets: tuple[float, ...] = ()
+    else:
+        meta = _bounds(RLConfig, "buffer_targets")
+        targets = tuple(f.number(t, f"buffer_targets[{i}]", meta["min"], meta["max"])
+                        for i, t in enumerate(f.list(f.get(obj, "buffer_targets"), "buffer_targets")))
+        f.check(2 <= len(targets) <= MAX_ACTIONS, "buffer_targets", f"must hold 2 to {MAX_ACTIONS} targets, "
+                f"got {len(targets)}")
+        f.check(n_actions == len(targets) and not isinstance(n_actions, bool), "n_actions",
+                f"must equal the {len(targets)} buffer_targets, got {n_actions!r}")
+    step_meta = _bounds(RLConfig, "speed_step")
+    speed_step = f.number(f.get(obj, "speed_step"), "speed_step", step_meta["gt"], step_meta["max"], lo_open=True)
     if action == "speed_step":
         actions = ActionMap("speed_step", speed_step, cfg.robot.speed_min, cfg.robot.speed_max)
     else:
         actions = ActionMap.of(_trained_feedback(f, obj, cfg, targets), cycle_times)
     repeat_meta = _bounds(RLConfig, "action_repeat")
     repeat = f.integer(obj.get("action_repeat", 1), "action_repeat", repeat_meta["min"], repeat_meta["max"])
-    return PolicyController(net, norm, actions, name=str(path), repeat=repeat, names=names)
+    return actions, repeat, int(n_actions)
 
 
 def _trained_feedback(f: Fields, obj: dict, cfg: TwinConfig, targets: tuple[float, ...]) -> TwinConfig:
@@ -209,6 +225,13 @@ def policy_controller(spec: str, cfg: TwinConfig, cycle_times=None) -> PolicyCon
     return load_policy_controller(Path(spec), cfg, cycle_times)
 
 
-CONTROLLER_KIND = ControllerKind("policy", policy_controller, matches=is_path)
-"""The ``policy`` controller kind: any existing path is a trained policy folder. Declared to the
-registry as the ``twin.controllers`` entry point ``policy`` (``pyproject.toml``)."""
+def is_dqn_policy(spec: str) -> bool:
+    """Any existing path, except a library learner's policy (``algo`` ``sb3-...``, the
+    ``mlp-policy`` kind's): this kind's loader names what is wrong with anything else."""
+    return is_path(spec) and not str(manifest_algo(Path(spec)) or "").startswith("sb3-")
+
+
+CONTROLLER_KIND = ControllerKind("policy", policy_controller, matches=is_dqn_policy)
+"""The ``policy`` controller kind: an existing path is a trained policy folder (the library
+learners' aside, :mod:`twin.dqn.mlp`). Declared to the registry as the ``twin.controllers``
+entry point ``policy`` (``pyproject.toml``)."""

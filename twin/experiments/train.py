@@ -154,6 +154,9 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
     episodes = cfg.dqn.episodes if asked is None else asked
     if resume:
         ck = checkpoint_state(*load_checkpoint(ckpt_path))
+        if ck.get("algo", "dqn") != "dqn":
+            raise TwinError(f"checkpoint {ckpt_path} was trained with --algo {ck['algo']}; resume it with --algo "
+                            f"{ck['algo']} or start a new --out")
         planned = check_checkpoint(ck, ckpt_path).dqn.episodes
         check_resume(ck, cfg, seed, backend_name, ckpt_path)
         if int(ck.get("envs", 1)) != envs:
