@@ -200,6 +200,13 @@ class RLConfig:
     observe_next_break: bool = False
     """Append ``next_break_s`` (seconds to the next scheduled break) to the paper's
     ten observations (:data:`twin.env.mdp.OBS_NAMES`); off, the paper's layout."""
+    observe_operator_phase: bool = False
+    """Append ``operator_phase`` (0 reach, 1 take, 2 work, 3 put, 4 return, 5 not working:
+    starved or away) and ``operator_phase_left_s`` (seconds left in it, by the eq. 4 time)."""
+    observe_upstream: bool = False
+    """Append ``upstream_stopped`` (1 while an upstream stoppage holds the infeed empty, else 0)
+    and ``upstream_state_s`` (seconds since the infeed last changed state; the stoppage's end
+    is not shown)."""
     action_repeat: int = field(default=1, metadata={"min": 1, "max": 1000})
     """Robot cycles one decision holds its action for (the paper: 1). Above 1 an
     MDP step runs that many cycles and sums their rewards (frame skip, as DQN on

@@ -56,6 +56,15 @@ class Observation:
     next_break_s: float = float("inf")
     """Seconds until the next scheduled break begins (``line.break_starts_h``), or
     until the run ends when no break is left; the line always fills it."""
+    operator_phase: int = 5
+    """The operator's phase: 0 reach, 1 take, 2 work, 3 put, 4 return; 5 not working (starved
+    or away on a break)."""
+    operator_phase_left_s: float = 0.0
+    """Seconds left in that phase (0 when not working)."""
+    upstream_stopped: int = 0
+    """1 while an upstream stoppage holds the infeed empty, else 0."""
+    upstream_state_s: float = 0.0
+    """Seconds since the infeed last changed state (a stoppage began or ended; the run's start)."""
 
 
 @runtime_checkable

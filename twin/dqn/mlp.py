@@ -55,7 +55,8 @@ def obs_scale(cfg: TwinConfig, names: tuple[str, ...]) -> np.ndarray:
     shift by 2, the seconds to the next break by an hour; SF and shift progress as they are."""
     u = cfg.rl.time_unit_s
     table = {"ct": u, "tct": u, "cct": u, "it": u, "cit": u, "sf": 1.0, "bc": float(cfg.line.buffer_capacity),
-             "shift_progress": 1.0, "weekday": 4.0, "shift": 2.0, "next_break_s": 3600.0}
+             "shift_progress": 1.0, "weekday": 4.0, "shift": 2.0, "next_break_s": 3600.0, "operator_phase": 5.0,
+             "operator_phase_left_s": u, "upstream_stopped": 1.0, "upstream_state_s": 3600.0}
     return np.array([table.get(n, 3600.0 if n.endswith("_s") else 1.0) for n in names], dtype=np.float64)
 
 

@@ -168,7 +168,7 @@ def check_layout(f: Fields, file: Path, names: object) -> tuple[str, ...]:
     if not isinstance(names, (list, tuple)) or tuple(names) not in LAYOUTS:
         raise TwinError(f"policy {file} was trained on another observation layout "
                         f"(expected {len(OBS_NAMES)} observations {', '.join(OBS_NAMES)}, or those and "
-                        f"{LAYOUTS[1][-1]})")
+                        f"{LAYOUTS[1][-1]} or other optional ones, in their order)")
     return tuple(names)
 
 

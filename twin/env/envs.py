@@ -34,21 +34,22 @@ from dm_env import specs
 
 from twin.config import TwinConfig, load_config
 from twin.robot.backends import make_backend
-from twin.env.mdp import WorkCellMDP, n_actions, reward_range
+from twin.env.mdp import OBS_HIGH as OBS_BOUNDS
+from twin.env.mdp import OBS_NAMES, WorkCellMDP, n_actions, reward_range
 from twin.errors import TwinError, check_seed
 
 __all__ = ["GymWorkCell", "DmWorkCell", "OBS_HIGH", "CellFrames", "RENDER_SIZE"]
 
-OBS_HIGH = np.array([1e4, 1e5, 1e4, 1e5, 1e5, 3.0, 100.0, 1.0, 4.0, 2.0])
-"""Upper bounds (10,) of the observation: times [s], SF, products, fractions, indices."""
-NEXT_BREAK_HIGH = 1e7
+OBS_HIGH = np.array([OBS_BOUNDS[n] for n in OBS_NAMES])
+"""Upper bounds (10,) of the paper's observation: times [s], SF, products, fractions, indices."""
+NEXT_BREAK_HIGH = OBS_BOUNDS["next_break_s"]
 """Upper bound of ``next_break_s`` [s] (a run of 260 working days is 2.2e7 s; beyond a
 break-free run's first 116 days the value is clipped)."""
 
 
 def obs_high(mdp: WorkCellMDP) -> np.ndarray:
-    """The observation space's upper bounds for the MDP's layout."""
-    return OBS_HIGH if len(mdp.names) == len(OBS_HIGH) else np.append(OBS_HIGH, NEXT_BREAK_HIGH)
+    """The observation space's upper bounds for the MDP's layout (:data:`twin.env.mdp.OBS_HIGH`)."""
+    return np.array([OBS_BOUNDS[n] for n in mdp.names])
 
 
 RENDER_SIZE = (480, 360)

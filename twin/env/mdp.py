@@ -4,8 +4,10 @@
 * **Observation** (10,), raw units (seconds, products):
   ``[CT, TCT, CCT, IT, CIT, SF, BC, shift_progress, weekday, shift]``, the
   paper's seven plus time features (docs/paper.md: "the ability to conceptualize time");
-  (11,) with ``rl.observe_next_break``, which appends ``next_break_s``, the seconds
-  to the next scheduled break (:func:`obs_names`).
+  optional groups follow, each off by default (:data:`OPTIONAL_OBS`, :func:`obs_names`):
+  ``rl.observe_next_break`` appends ``next_break_s``, the seconds to the next scheduled
+  break; ``rl.observe_operator_phase`` the operator's phase and the seconds left in it;
+  ``rl.observe_upstream`` whether the infeed is stopped and since when.
 * **Actions** (``rl.action``):
 
   - ``speed_step`` (the paper's): 0 = decrease SF, 1 = no change, 2 = increase
@@ -77,14 +79,36 @@ from twin.robot.backends import RobotBackend
 if TYPE_CHECKING:
     from twin.control.controllers import FeedbackController
 
-__all__ = ["WorkCellMDP", "EPISODE_LENGTHS", "INFO_KEYS", "check_episode_length", "OBS_NAMES", "NEXT_BREAK", "LAYOUTS", "obs_names", "N_ACTIONS", "n_actions", "ActionMap",
+__all__ = ["WorkCellMDP", "EPISODE_LENGTHS", "INFO_KEYS", "check_episode_length", "OBS_NAMES", "OPTIONAL_OBS",
+           "OBS_HIGH", "NEXT_BREAK", "LAYOUTS", "obs_names", "N_ACTIONS", "n_actions", "ActionMap",
            "observation_vector", "reward_of", "reward_range", "EpisodeOver"]
 
 OBS_NAMES = ("ct", "tct", "cct", "it", "cit", "sf", "bc", "shift_progress", "weekday", "shift")
 NEXT_BREAK = "next_break_s"
 """The observation ``rl.observe_next_break`` appends: seconds to the next scheduled break."""
-LAYOUTS = (OBS_NAMES, OBS_NAMES + (NEXT_BREAK,))
-"""The observation layouts a policy may have."""
+OPTIONAL_OBS = (("observe_next_break", (NEXT_BREAK,)),
+                ("observe_operator_phase", ("operator_phase", "operator_phase_left_s")),
+                ("observe_upstream", ("upstream_stopped", "upstream_state_s")))
+"""The optional observations, in the order they follow the paper's ten: the ``[rl]`` key that
+switches each group on, and the names it appends (:class:`twin.control.base.Observation`'s fields)."""
+OBS_HIGH = {"ct": 1e4, "tct": 1e5, "cct": 1e4, "it": 1e5, "cit": 1e5, "sf": 3.0, "bc": 100.0, "shift_progress": 1.0,
+            "weekday": 4.0, "shift": 2.0, NEXT_BREAK: 1e7, "operator_phase": 5.0, "operator_phase_left_s": 1e4,
+            "upstream_stopped": 1.0, "upstream_state_s": 1e7}
+"""Upper bound of each observation (the lower bound is 0): times [s], SF, products, fractions, indices."""
+
+
+def _layouts() -> tuple[tuple[str, ...], ...]:
+    import itertools
+
+    out = []
+    for on in itertools.product((False, True), repeat=len(OPTIONAL_OBS)):
+        out.append(OBS_NAMES + tuple(n for flag, (_, names) in zip(on, OPTIONAL_OBS) if flag for n in names))
+    return tuple(sorted(out, key=len))
+
+
+LAYOUTS = _layouts()
+"""The observation layouts a policy may have: the paper's ten, then any of the optional groups
+(:data:`OPTIONAL_OBS`) in their order."""
 N_ACTIONS = 3
 """Actions of the paper's ``speed_step`` MDP."""
 DECREASE, HOLD, INCREASE = 0, 1, 2
@@ -157,9 +181,9 @@ class EpisodeOver(TwinError, RuntimeError):
 
 
 def obs_names(cfg: TwinConfig) -> tuple[str, ...]:
-    """The config's observation layout: :data:`OBS_NAMES`, plus ``next_break_s`` with
-    ``rl.observe_next_break``."""
-    return OBS_NAMES + (NEXT_BREAK,) if cfg.rl.observe_next_break else OBS_NAMES
+    """The config's observation layout: :data:`OBS_NAMES`, plus each optional group whose
+    ``[rl]`` key is on (:data:`OPTIONAL_OBS`; ``next_break_s`` with ``rl.observe_next_break``)."""
+    return OBS_NAMES + tuple(n for key, names in OPTIONAL_OBS if getattr(cfg.rl, key) for n in names)
 
 
 def observation_vector(obs: Observation, names: tuple[str, ...] = OBS_NAMES) -> np.ndarray:

@@ -235,6 +235,8 @@ class Line:
         self.human_rng = source_stream(self.rng, "human")
         """The operator's variability's own stream (:func:`source_stream`), anew at every reset."""
         self._stoppages = self._draw_stoppages()
+        self._stoppage_starts = [start for start, _ in self._stoppages]
+        self._phase_ends = self.cfg.human.motion.phase_ends
         self._stoppage_i = 0
         # last-cycle figures for the observation
         self._sf = self.cfg.robot.initial_speed
@@ -433,10 +435,21 @@ class Line:
         tct = left / needed if needed >= 1.0 else self._ct
         k = bisect.bisect_right(self._break_starts, t)
         next_break = self._break_starts[k] if k < len(self._break_starts) else self.horizon
+        phase, left = 5, 0.0
+        if self._h_busy:
+            ct = self._h_job[4]
+            x = min(max((t - self._h_job[1]) / ct, 0.0), 1.0) if ct > 0 else 1.0
+            phase = min(bisect.bisect_right(self._phase_ends, x), len(self._phase_ends) - 1)
+            left = max(self._phase_ends[phase] - x, 0.0) * ct
+        j = bisect.bisect_right(self._stoppage_starts, t) - 1
+        stopped = j >= 0 and t < self._stoppages[j][1]
+        since = self._stoppages[j][0] if stopped else (self._stoppages[j][1] if j >= 0 else 0.0)
         return Observation(
             ct=self._ct, tct=tct, cct=self._cct, it=self._it, cit=self._cit, sf=self._sf,
             bc=len(self.buffer), shift_progress=(t - shift.start_s) / self.calendar.shift_s,
             weekday=shift.weekday, shift=shift.shift, t=t, next_break_s=max(next_break - t, 0.0),
+            operator_phase=phase, operator_phase_left_s=left, upstream_stopped=int(stopped),
+            upstream_state_s=max(t - since, 0.0),
         )
 
     def step(self, sf: float) -> CycleOutcome:
