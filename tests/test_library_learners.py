@@ -94,3 +94,23 @@ def test_a_missing_extra_is_one_line_naming_the_pip_command(tmp_path, monkeypatc
     assert not (tmp_path / "r").exists()
     one_line_error(run_twin("train", "--algo", "sb3-ppo", "--seeds", "0,1", "--out", tmp_path / "s"),
                    "--seeds and --envs are for --algo dqn")
+
+
+def test_ppo_completes_its_rollouts_and_gymnasiums_episode_statistics_fit_the_info() -> None:
+    import gymnasium
+
+    from twin.env.envs import GymWorkCell
+
+    cfg = load_config(PAPER_CONFIG, {"line": {"shift_hours": 0.25}, "dqn": {"episodes": 45, "hidden": [8]}})
+    env = gymnasium.wrappers.RecordEpisodeStatistics(GymWorkCell(cfg))
+    env.reset(seed=0)
+    done = False
+    while not done:
+        _, _, _, done, info = env.step(1)
+    assert info["episode"]["l"] > 50 and "episode_index" in info  # the wrapper's key is free
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        result = train_sb3(cfg, tmp + "/ppo", "sb3-ppo", progress=False)  # more than one 2048-step rollout
+        assert len(result.rows) == 45 and result.steps > 2048
+        assert any(np.isfinite(r["loss"]) for r in result.rows)

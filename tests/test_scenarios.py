@@ -56,7 +56,7 @@ del _cls, _env_id
 def test_info_is_the_steps_outcome_and_adds_up_to_the_lines_totals(env_id) -> None:
     env = gymnasium.make(env_id, episode="shift")
     obs, info = env.reset(seed=4)
-    assert set(INFO_KEYS) <= set(info) and info["episode"] == 0
+    assert set(INFO_KEYS) <= set(info) and info["episode_index"] == 0 and "episode" not in info
     totals = dict.fromkeys(INFO_KEYS, 0.0)
     done, steps = False, 0
     rng = np.random.default_rng(0)

@@ -1,4 +1,4 @@
-"""``twin train``, ``twin evaluate``, ``twin tune`` and ``twin study``: learning and its rivals."""
+"""``twin train``, ``twin evaluate``, ``twin tune``, ``twin leaderboard`` and ``twin study``: learning and its rivals."""
 
 from __future__ import annotations
 
@@ -113,6 +113,26 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_leaderboard(args: argparse.Namespace) -> int:
+    import datetime
+    import shlex
+
+    from twin.experiments.leaderboard import leaderboard, markdown
+    from twin.io import check_output_file, write_text_atomic
+
+    out = check_output_file(args.out, "--out", (".md",)) if args.out else None  # refused before any work
+    board = leaderboard(args.scenario, seeds=args.seeds, weeks=args.weeks)
+    command = "twin leaderboard " + " ".join(shlex.quote(a) for a in (
+        "--scenario", args.scenario, "--seeds", str(args.seeds), "--weeks", str(args.weeks)))
+    text = markdown(board, datetime.date.today().isoformat(), command)
+    if out is None:
+        print(text, end="")
+    else:
+        write_text_atomic(out, text)
+        print(f"wrote {out} ({len(board['rows'])} rows)")
+    return 0
+
+
 def _cmd_study(args: argparse.Namespace) -> int:
     from twin.config import load_config
     from twin.experiments import studies
@@ -194,6 +214,16 @@ def add(sub) -> None:
     p.add_argument("--force", action="store_true", help="replace a tuned controller in --out")
     ray_arg(p)
     p.set_defaults(func=_cmd_tune)
+
+    p = sub.add_parser("leaderboard", help="every controller and learner on one scenario, paired with the rival "
+                                           "(evaluation only, on Ray)")
+    p.add_argument("--scenario", required=True, choices=("paper", "default", "realistic"),
+                   help="the shipped scenario (twin/configs/<name>.toml)")
+    p.add_argument("--seeds", type=integer(1, 100), default=5, help="held-out seeds, from 0 on (default 5)")
+    p.add_argument("--weeks", type=integer(1, 52), default=3, help="weeks per seed (default 3)")
+    p.add_argument("--out", default=None, help="write the Markdown table to this .md file (default: print it)")
+    ray_arg(p)
+    p.set_defaults(func=_cmd_leaderboard)
 
     p = sub.add_parser("study", help="the paper's studies: gamma-reward (Fig. 8), grid (Fig. 5)")
     p.add_argument("study", choices=("gamma-reward", "grid"), help="which study")

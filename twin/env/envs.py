@@ -8,7 +8,8 @@ twin of each id::
     env = gymnasium.make("twin/Realistic-v0", backend="calibrated", episode="shift",
                          render_mode="rgb_array")
 
-``step``'s ``info`` is the step's outcome (:data:`twin.env.mdp.INFO_KEYS`), and
+``step``'s ``info`` is the step's outcome (:data:`twin.env.mdp.INFO_KEYS`) with ``episode_index``
+(not ``episode``, which Gymnasium's and SB3's episode statistics own), and
 ``render()`` with ``render_mode="rgb_array"`` a frame of the cell (:meth:`GymWorkCell.render`).
 
 Both wrap :class:`~twin.env.mdp.WorkCellMDP` (see it for the observation, the
@@ -168,13 +169,13 @@ class GymWorkCell(gymnasium.Env):
             self.mdp.episode = -1
         episode = None if options is None else options.get("episode")
         obs = self._obs(self.mdp.reset(episode))
-        return obs, {"episode": self.mdp.episode, **self.mdp.step_info()}
+        return obs, {"episode_index": self.mdp.episode, **self.mdp.step_info()}
 
     def step(self, action):
         if not self.action_space.contains(action):
             raise ValueError(f"action must be {self.mdp.actions.describe()}, got {action!r}")
         raw, reward, done = self.mdp.step(int(action))  # raises EpisodeOver after the end
-        return self._obs(raw), float(reward), False, bool(done), {"episode": self.mdp.episode,
+        return self._obs(raw), float(reward), False, bool(done), {"episode_index": self.mdp.episode,
                                                                    **self.mdp.step_info()}
 
     def render(self):
