@@ -264,6 +264,10 @@ class DQNConfig:
     """Huber instead of squared TD loss (option)."""
     grad_clip: float = field(default=0.0, metadata={"min": 0.0, "max": 1e6})
     """Max gradient norm; 0 = no clipping (option)."""
+    n_step: int = field(default=1, metadata={"min": 1, "max": 100})
+    """Steps of the return each target sums before it bootstraps (n-step returns; 1 = the
+    paper's one-step targets): r_t + gamma r_t+1 + ... + gamma^(n-1) r_t+n-1 + gamma^n max Q.
+    The last n - 1 decisions of an episode start no transition (option)."""
     checkpoint_every: int = field(default=10, metadata={"min": 1, "max": 1_000_000})
     """Episodes between checkpoints."""
 

@@ -52,7 +52,8 @@ class DQNAgent:
 
     # -- learning -------------------------------------------------------------
     def _targets(self, next_obs: torch.Tensor, rewards: torch.Tensor) -> torch.Tensor:
-        """y = r + gamma Q_target(s', a*). Episodes end on a time limit (the end of
+        """y = r + gamma^n Q_target(s', a*) (n = ``dqn.n_step``; r is then the discounted sum
+        of n rewards and s' the state n steps on). Episodes end on a time limit (the end of
         the day), not in a terminal state, so every target bootstraps."""
         if self.cfg.double_dqn:
             best = self.online(next_obs).argmax(1, keepdim=True)
@@ -62,7 +63,7 @@ class DQNAgent:
             for w, b in zip(self._tw[:-1], self._tb[:-1]):
                 x = torch.addmm(b, x, w.t()).clamp_min_(0.0)
             q_next = torch.addmm(self._tb[-1], x, self._tw[-1].t()).amax(1)
-        return rewards + self.cfg.gamma * q_next
+        return rewards + self.cfg.gamma ** self.cfg.n_step * q_next  # n-step returns bootstrap after n steps
 
     @torch.no_grad()
     def train_step(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,

@@ -240,6 +240,7 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
 
     # -- the loop -----------------------------------------------------------------
     batch = cfg.dqn.batch_size
+    n_step = cfg.dqn.n_step
     t_run, steps = time.perf_counter(), 0
 
     def learn(obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray) -> float | None:
@@ -261,10 +262,12 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
                 t_round = time.perf_counter()
                 live = list(range(min(len(collector), episodes - first)))
                 obs, score, loss_sum, n_loss, wall = {}, {}, {}, {}, {}
+                pending: dict[int, list] = {}  # n-step returns: the copy's last n - 1 (obs, action, reward)
                 for k in live:
                     obs[k] = collector.reset(k, first + k)
                     norm.update(obs[k])
                     score[k], loss_sum[k], n_loss[k] = 0.0, 0.0, 0
+                    pending[k] = []
                 while live:
                     actions = {}
                     for k in live:
@@ -275,7 +278,20 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
                     stepped = collector.step(actions)
                     for k in list(live):
                         next_obs, reward, done = stepped[k]
-                        loss = learn(obs[k], actions[k], reward, next_obs)
+                        if n_step == 1:
+                            loss = learn(obs[k], actions[k], reward, next_obs)
+                        else:
+                            window = pending[k]
+                            window.append((obs[k], actions[k], reward))
+                            loss = None
+                            if len(window) == n_step:
+                                ret = sum(cfg.dqn.gamma ** i * r for i, (_, _, r) in enumerate(window))
+                                loss = learn(window[0][0], window[0][1], ret, next_obs)
+                                window.pop(0)
+                            else:
+                                norm.update(next_obs)
+                            if done:
+                                window.clear()  # the episode's last n - 1 decisions start no transition
                         if loss is not None:
                             loss_sum[k] += loss
                             n_loss[k] += 1
