@@ -212,6 +212,13 @@ class RLConfig:
     MDP step runs that many cycles and sums their rewards (frame skip, as DQN on
     Atari holds each action for 4 frames); a trained policy holds its action as
     long, so that it acts as it learnt."""
+    reward_reference: str = ""
+    """Training only: a controller spec (``feedback-tuned``, a tuned folder, ...) whose own run
+    of each training day, on the same draws (common random numbers), is subtracted from the
+    reward: each step less what the reference earned (the configured reward) over the same
+    span of line time. Over a day that sums to the reference's day score, a constant no
+    action changes, so the best policy is the same, with the day's shared shocks (stoppages,
+    a slow operator) taken out. "" (default): off."""
     reward_base: float = field(default=10.0, metadata=_positive(max=1e6))
     """R of the rewards (paper: 10)."""
     w_target: float = field(default=1.0, metadata={"min": 0.0, "max": 1e6})

@@ -52,6 +52,13 @@
   run's cost over ``good_product_eur``; at a fixed output, maximising it is
   minimising the cost per good product that ``twin evaluate`` reports.
 
+* **A reward relative to a reference** (``rl.reward_reference``, training's variance
+  reduction; off by default): each step's reward less what the reference controller
+  earned over the same span of line time in its own run of the same day on the same
+  draws. Over a day the subtracted terms sum to the reference's day score, which no
+  action changes, so the best policy stays the same while the day's shared shocks
+  (stoppages, a slow operator) cancel.
+
 * **Decisions**: one per ``rl.action_repeat`` robot cycles (default 1: every
   cycle); a step holds its action for that many cycles and sums their rewards.
 
@@ -267,6 +274,8 @@ class WorkCellMDP:
         self.episode = -1
         self.line: Line | None = None
         self.actions = ActionMap.of(cfg, getattr(backend, "table", None))
+        self._reference = None
+        self._reference_track: tuple[list[float], list[float]] | None = None
         self.names = obs_names(cfg)
         self._first_weekday = WEEKDAYS.index(cfg.line.start_weekday)
         self._day_cfgs: dict[tuple[int, str], TwinConfig] = {}
@@ -285,6 +294,7 @@ class WorkCellMDP:
         self.episode = self.episode + 1 if episode is None else episode
         day = self.episode * self.cfg.rl.episode_days
         rng = np.random.default_rng([self.seed, self.episode])
+        self._reference_track = self._reference_run(day) if self.cfg.rl.reward_reference else None
         self.line = Line(self._config_for_day(day), self.backend, rng,
                          days=self.cfg.rl.episode_days, trace=False, horizon_s=self._horizon_s)
         self._seen = self.line.observe()
@@ -293,6 +303,35 @@ class WorkCellMDP:
         self.speed = self.cfg.robot.initial_speed
         self.actions.reset()
         return observation_vector(self._seen, self.names)
+
+    def _reference_run(self, day: int) -> tuple[list[float], list[float]]:
+        """The reference controller's run of this episode's day on the same draws: (the end
+        times of its cycles [s], its cumulative reward after each) (``rl.reward_reference``)."""
+        if self._reference is None:
+            from twin.control.registry import make_controller
+            from twin.robot.backends import cycle_table
+
+            table = getattr(self.backend, "table", None) or cycle_table(self.cfg)
+            self._reference = make_controller(self.cfg.rl.reward_reference, self.cfg, table)
+        cfg = self._config_for_day(day)
+        line = Line(cfg, self.backend, np.random.default_rng([self.seed, self.episode]),
+                    days=self.cfg.rl.episode_days, trace=False, horizon_s=self._horizon_s)
+        self._reference.reset()
+        times, totals, total = [0.0], [0.0], 0.0
+        while not line.done:
+            seen = line.observe()
+            outcome = line.step(self._reference(seen))
+            total += reward_of(self.cfg, seen, outcome)
+            times.append(line.t_robot)
+            totals.append(total)
+        return times, totals
+
+    def _reference_earned(self, t: float) -> float:
+        """What the reference had earned by line time ``t`` [s] (its cycles ended by then)."""
+        import bisect
+
+        times, totals = self._reference_track
+        return totals[bisect.bisect_right(times, t) - 1]
 
     def speed_after(self, action: int) -> float:
         """The SF that ``action`` leads to now (``buffer_target``: it advances the
@@ -307,12 +346,14 @@ class WorkCellMDP:
         self._check_running()  # before speed_after, which reads the running line's speed
         self._outcomes = []
         self._before = self._tally()
-        total = 0.0
+        total, t0 = 0.0, self.line.t_robot
         for _ in range(self.cfg.rl.action_repeat):
             obs, reward, done = self.step_speed(self.speed_after(action))
             total += reward
             if done:
                 break
+        if self._reference_track is not None:  # less what the reference earned over the same span
+            total -= self._reference_earned(self.line.t_robot) - self._reference_earned(t0)
         return obs, total, done
 
     def _check_running(self) -> None:
