@@ -114,3 +114,19 @@ def test_ppo_completes_its_rollouts_and_gymnasiums_episode_statistics_fit_the_in
         result = train_sb3(cfg, tmp + "/ppo", "sb3-ppo", progress=False)  # more than one 2048-step rollout
         assert len(result.rows) == 45 and result.steps > 2048
         assert any(np.isfinite(r["loss"]) for r in result.rows)
+
+
+def test_a_run_stopped_at_its_last_checkpoint_resumes_to_its_policy_alone(tmp_path) -> None:
+    from twin.dqn.checkpoint import load_checkpoint
+
+    cfg = load_config(PAPER_CONFIG, {**SHORT, "dqn": {**SHORT["dqn"], "episodes": 4}})
+    out = tmp_path / "run"
+    train_sb3(cfg, out, "sb3-ppo", stop_after=2, progress=False)
+    weights = load_checkpoint(out / "checkpoint.safetensors")[1]
+    done = train_sb3(cfg, out, "sb3-ppo", resume=True, episodes=2, progress=False)  # no further step
+    assert len(done.rows) == 2 and done.steps == 0 and (out / "policy.json").is_file()
+    from twin.dqn.checkpoint import load_policy_files
+
+    exported = load_policy_files(out)[1]
+    assert np.array_equal(exported["layer0.weight"].numpy(),
+                          weights["policy.mlp_extractor.policy_net.0.weight"].numpy())

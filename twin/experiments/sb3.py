@@ -316,7 +316,8 @@ def _train(cfg, out, algo, learner, backend_name, seed, resume, asked, progress,
             return True
 
     with bar(episodes, "train", unit="ep", progress=progress, initial=start) as pbar:
-        model.learn(total_timesteps=max(total, 1), callback=Episodes(), reset_num_timesteps=meta is None)
+        if len(rows) < episodes:  # a run stopped at its last episode's checkpoint only writes its policy
+            model.learn(total_timesteps=max(total, 1), callback=Episodes(), reset_num_timesteps=meta is None)
         while len(rows) < episodes and (stop_after is None or len(rows) - start < stop_after):
             # the library's horizon was an estimate: go on until the episodes are done
             model.learn(total_timesteps=_decisions_per_episode(cfg), callback=Episodes(), reset_num_timesteps=False)
