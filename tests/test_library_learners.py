@@ -125,6 +125,9 @@ def test_a_run_stopped_at_its_last_checkpoint_resumes_to_its_policy_alone(tmp_pa
     weights = load_checkpoint(out / "checkpoint.safetensors")[1]
     done = train_sb3(cfg, out, "sb3-ppo", resume=True, episodes=2, progress=False)  # no further step
     assert len(done.rows) == 2 and done.steps == 0 and (out / "policy.json").is_file()
+    import tomllib
+
+    assert tomllib.loads((out / "config.toml").read_text())["dqn"]["episodes"] == 2  # the folder says what it holds
     from twin.dqn.checkpoint import load_policy_files
 
     exported = load_policy_files(out)[1]

@@ -233,6 +233,8 @@ def _train(cfg, out, algo, learner, backend_name, seed, resume, asked, progress,
             raise TwinError(f"the run in {out} has {done} episodes done; resume with --episodes N, N > {done}, "
                             "to extend it")
     cfg = dataclasses.replace(cfg, dqn=dataclasses.replace(cfg.dqn, episodes=episodes))
+    if meta is not None and int(meta["episodes"]) != episodes:  # extended or shortened: the folder says so
+        write_text_atomic(out / "config.toml", config_to_toml(cfg))
     torch.set_num_threads(1)
     env = _env_class()(cfg, backend_name, seed, done)
     kwargs = {"gamma": cfg.dqn.gamma, "policy_kwargs": {"net_arch": list(cfg.dqn.hidden)},
