@@ -221,7 +221,7 @@ def add(sub) -> None:
                    help="the shipped scenario (twin/configs/<name>.toml)")
     p.add_argument("--seeds", type=integer(1, 100), default=5, help="held-out seeds, from 0 on (default 5)")
     p.add_argument("--weeks", type=integer(1, 52), default=3, help="weeks per seed (default 3)")
-    p.add_argument("--out", default=None, help="write the Markdown table to this .md file (default: print it)")
+    p.add_argument("--out", default=None, help="write the Markdown table to this .md file (without it, it is printed)")
     ray_arg(p)
     p.set_defaults(func=_cmd_leaderboard)
 
