@@ -77,6 +77,7 @@ nav:
   - The operator and safety: safety.md
   - Consequences: consequences.md
   - Learning: learning.md
+  - Leaderboard: leaderboard.md
   - Parallel work (Ray): parallel.md
   - Rendering: rendering.md
   - Validation and calibration: validation.md

@@ -47,15 +47,15 @@ ENTRIES = (
           "89 s (2026-12-13)"),
     Entry("paper DQN (policies/dqn)", "policies/dqn", "twin train --config policies/dqn/config.toml --out runs/dqn"),
     Entry("target-dqn (DQN on the feedback)", "policies/target-dqn",
-          "twin train --config twin/configs/realistic_learner.toml --out policies/target-dqn --seed 100"),
+          "twin train --config twin/configs/realistic_learner.toml --out runs/target-dqn --seed 100"),
     Entry("observer-dqn (target-dqn seeing the cell)", "policies/observer-dqn",
-          "twin train --config policies/observer-dqn/config.toml --out policies/observer-dqn --seed 100"),
-    Entry("SB3 PPO, 500 days", "policies/sb3-ppo",
-          "twin train --config twin/configs/realistic_learner.toml --algo sb3-ppo --episodes 500 --out "
-          "policies/sb3-ppo --seed 100"),
-    Entry("SB3 QR-DQN, 500 days", "policies/sb3-qrdqn",
-          "twin train --config twin/configs/realistic_learner.toml --algo sb3-qrdqn --episodes 500 --out "
-          "policies/sb3-qrdqn --seed 100"),
+          "twin train --config policies/observer-dqn/config.toml --out runs/observer-dqn --seed 100"),
+    Entry("SB3 PPO, 300 days", "policies/sb3-ppo",
+          "twin train --config twin/configs/realistic_learner.toml --algo sb3-ppo --episodes 300 --out "
+          "runs/sb3-ppo --seed 100"),
+    Entry("SB3 QR-DQN, 300 days", "policies/sb3-qrdqn",
+          "twin train --config twin/configs/realistic_learner.toml --algo sb3-qrdqn --episodes 300 --out "
+          "runs/sb3-qrdqn --seed 100"),
 )
 """The rows, in order; a policy folder that is not there is left out (and said so)."""
 REFERENCE = "feedback-tuned"
