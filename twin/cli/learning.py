@@ -1,4 +1,4 @@
-"""``twin train``, ``twin evaluate``, ``twin tune`` and ``twin study``: learning and its rivals."""
+"""``twin train``, ``twin evaluate``, ``twin tune``, ``twin leaderboard`` and ``twin study``: learning and its rivals."""
 
 from __future__ import annotations
 
@@ -19,6 +19,19 @@ def _cmd_train(args: argparse.Namespace) -> int:
     overrides = {"dqn": {"episodes": args.episodes}} if args.episodes is not None else None
     cfg = args_config(args, overrides, {"dqn.episodes": "--episodes"})
     out = Path(args.out)
+    if args.algo != "dqn":
+        from twin.experiments.sb3 import train_sb3
+
+        if args.seeds is not None or args.envs != 1:
+            raise TwinError(f"--seeds and --envs are for --algo dqn; train --algo {args.algo} one seed at a time "
+                            "(--seed S)")
+        result = train_sb3(cfg, out, args.algo, backend_name=args.backend, seed=args.seed, resume=args.resume,
+                           force=args.force, episodes=args.episodes)
+        last = result.rows[-1]
+        print(f"trained {len(result.rows)} episodes of {args.algo} into {out} ({result.steps} steps this run, "
+              f"{result.wall_s:.1f} s wall); last episode: score {last['score']:.1f}, {last['products']} products, "
+              f"idle {last['robot_idle_s'] + last['human_idle_s']:.0f} s")
+        return 0
     if args.seeds is not None:
         from twin.experiments.multiseed import train_seeds
 
@@ -59,8 +72,9 @@ def _evaluate(args: argparse.Namespace, plots: Path | None) -> int:
     if args.seeds is not None:
         from twin.experiments.evaluate import evaluate_seeds, plot_day, plot_seeds, print_evaluation_seeds
 
+        reference = None if args.reference == "none" else args.reference
         result = evaluate_seeds(cfg, args.backend, args.policy, seeds=args.seeds, weeks=args.weeks,
-                                first_seed=args.seed)
+                                first_seed=args.seed, reference=reference)
         if plots:
             plot_seeds(result, plots)
             plot_day(cfg, args.backend, args.policy, plots, seed=args.seed)
@@ -108,6 +122,26 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_leaderboard(args: argparse.Namespace) -> int:
+    import datetime
+    import shlex
+
+    from twin.experiments.leaderboard import leaderboard, markdown
+    from twin.io import check_output_file, write_text_atomic
+
+    out = check_output_file(args.out, "--out", (".md",)) if args.out else None  # refused before any work
+    board = leaderboard(args.scenario, seeds=args.seeds, weeks=args.weeks)
+    command = "twin leaderboard " + " ".join(shlex.quote(a) for a in (
+        "--scenario", args.scenario, "--seeds", str(args.seeds), "--weeks", str(args.weeks)))
+    text = markdown(board, datetime.date.today().isoformat(), command)
+    if out is None:
+        print(text, end="")
+    else:
+        write_text_atomic(out, text)
+        print(f"wrote {out} ({len(board['rows'])} rows)")
+    return 0
+
+
 def _cmd_study(args: argparse.Namespace) -> int:
     from twin.experiments import studies
 
@@ -129,8 +163,11 @@ def add(sub) -> None:
     """Add ``train``, ``evaluate``, ``tune`` and ``study`` to the sub-command parsers ``sub``."""
     from twin.robot.backends import BACKENDS
 
-    p = sub.add_parser("train", help="train the DQN that adapts the speed factor")
+    p = sub.add_parser("train", help="train the DQN that adapts the speed factor (or a library learner)")
     config_arg(p)
+    p.add_argument("--algo", default="dqn", choices=("dqn", "sb3-ppo", "sb3-qrdqn", "sb3-dqn", "sb3-a2c"),
+                   help="the learner: the twin's DQN (paper), or Stable-Baselines3's PPO, DQN, A2C or sb3-contrib's "
+                        "QR-DQN, exported to the twin's policy format (needs the learners extra; default dqn)")
     p.add_argument("--episodes", type=integer(1, 1_000_000), default=None,
                    help="training episodes of one simulated day each (default: the config's, 500)")
     p.add_argument("--backend", default="calibrated", choices=BACKENDS, help="robot backend (default calibrated)")
@@ -152,12 +189,16 @@ def add(sub) -> None:
 
     p = sub.add_parser("evaluate", help="a policy against static and feedback (paper Fig. 7, 9, 10)")
     p.add_argument("--policy", required=True, type=policy_list,
-                   help="static, feedback, or a policy directory; several separated by commas")
+                   help="static, feedback, feedback-tuned, a policy directory or module:Class (your own controller); several separated by commas")
     p.add_argument("--weeks", type=integer(1, 52), default=3, help="weeks of five working days, 1 to 52 (default 3)")
     p.add_argument("--seeds", type=integer(1, 100), default=None,
                    help="evaluate every --policy (and only those) over this many held-out seeds, from --seed on, "
                         "in parallel on Ray; reports the mean and 95%% interval of cost per good product, good "
                         "products, idle, energy per good product, defects and OEE")
+    p.add_argument("--reference", default="feedback-tuned",
+                   help="with --seeds: the policy every other is paired with on the same seeds (common random "
+                        "numbers), its difference reported with a 95%% interval; none for no pairing (default "
+                        "feedback-tuned)")
     p.add_argument("--target-per-hour", type=number(0.0, 3600.0, lo_open=True), default=None,
                    help="demand [products/h] (above 0, at most 3600; default the config's, 72)")
     p.add_argument("--backend", default="calibrated", choices=BACKENDS, help="robot backend (default calibrated)")
@@ -182,6 +223,16 @@ def add(sub) -> None:
     p.add_argument("--force", action="store_true", help="replace a tuned controller in --out")
     ray_arg(p)
     p.set_defaults(func=_cmd_tune)
+
+    p = sub.add_parser("leaderboard", help="every controller and learner on one scenario, paired with the rival "
+                                           "(evaluation only, on Ray)")
+    p.add_argument("--scenario", required=True, choices=("paper", "default", "realistic"),
+                   help="the shipped scenario (twin/configs/<name>.toml)")
+    p.add_argument("--seeds", type=integer(1, 100), default=5, help="held-out seeds, from 0 on (default 5)")
+    p.add_argument("--weeks", type=integer(1, 52), default=3, help="weeks per seed (default 3)")
+    p.add_argument("--out", default=None, help="write the Markdown table to this .md file (without it, it is printed)")
+    ray_arg(p)
+    p.set_defaults(func=_cmd_leaderboard)
 
     p = sub.add_parser("study", help="the paper's studies: gamma-reward (Fig. 8), grid (Fig. 5)")
     p.add_argument("study", choices=("gamma-reward", "grid"), help="which study")

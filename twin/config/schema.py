@@ -199,11 +199,25 @@ class RLConfig:
     observe_next_break: bool = False
     """Append ``next_break_s`` (seconds to the next scheduled break) to the paper's
     ten observations (:data:`twin.env.mdp.OBS_NAMES`); off, the paper's layout."""
+    observe_operator_phase: bool = False
+    """Append ``operator_phase`` (0 reach, 1 take, 2 work, 3 put, 4 return, 5 not working:
+    starved or away) and ``operator_phase_left_s`` (seconds left in it, by the eq. 4 time)."""
+    observe_upstream: bool = False
+    """Append ``upstream_stopped`` (1 while an upstream stoppage holds the infeed empty, else 0)
+    and ``upstream_state_s`` (seconds since the infeed last changed state; the stoppage's end
+    is not shown)."""
     action_repeat: int = field(default=1, metadata={"min": 1, "max": 1000})
     """Robot cycles one decision holds its action for (the paper: 1). Above 1 an
     MDP step runs that many cycles and sums their rewards (frame skip, as DQN on
     Atari holds each action for 4 frames); a trained policy holds its action as
     long, so that it acts as it learnt."""
+    reward_reference: str = ""
+    """Training only: a controller spec (``feedback-tuned``, a tuned folder, ...) whose own run
+    of each training day, on the same draws (common random numbers), is subtracted from the
+    reward: each step less what the reference earned (the configured reward) over the same
+    span of line time. Over a day that sums to the reference's day score, a constant no
+    action changes, so the best policy is the same, with the day's shared shocks (stoppages,
+    a slow operator) taken out. "" (default): off."""
     reward_base: float = field(default=10.0, metadata=_positive(max=1e6))
     """R of the rewards (paper: 10)."""
     w_target: float = field(default=1.0, metadata={"min": 0.0, "max": 1e6})
@@ -256,6 +270,10 @@ class DQNConfig:
     """Huber instead of squared TD loss (option)."""
     grad_clip: float = field(default=0.0, metadata={"min": 0.0, "max": 1e6})
     """Max gradient norm; 0 = no clipping (option)."""
+    n_step: int = field(default=1, metadata={"min": 1, "max": 100})
+    """Steps of the return each target sums before it bootstraps (n-step returns; 1 = the
+    paper's one-step targets): r_t + gamma r_t+1 + ... + gamma^(n-1) r_t+n-1 + gamma^n max Q.
+    The last n - 1 decisions of an episode start no transition (option)."""
     checkpoint_every: int = field(default=10, metadata={"min": 1, "max": 1_000_000})
     """Episodes between checkpoints."""
 

@@ -4,8 +4,10 @@
 * **Observation** (10,), raw units (seconds, products):
   ``[CT, TCT, CCT, IT, CIT, SF, BC, shift_progress, weekday, shift]``, the
   paper's seven plus time features (docs/paper.md: "the ability to conceptualize time");
-  (11,) with ``rl.observe_next_break``, which appends ``next_break_s``, the seconds
-  to the next scheduled break (:func:`obs_names`).
+  optional groups follow, each off by default (:data:`OPTIONAL_OBS`, :func:`obs_names`):
+  ``rl.observe_next_break`` appends ``next_break_s``, the seconds to the next scheduled
+  break; ``rl.observe_operator_phase`` the operator's phase and the seconds left in it;
+  ``rl.observe_upstream`` whether the infeed is stopped and since when.
 * **Actions** (``rl.action``):
 
   - ``speed_step`` (the paper's): 0 = decrease SF, 1 = no change, 2 = increase
@@ -23,12 +25,20 @@
   agent saw them at the decision, IT the system idle of the cycle (robot blocked
   + human starved), every time divided by ``rl.time_unit_s`` (the nominal 50 s):
 
-  - penalty (eq. 1):  r = R - (|TCT - CT| + |CCT - CT|) - IT - X        range (-inf, R]
-  - weighted (eq. 2): r = R - (w1 |TCT - CT| + w2 |CCT - CT|) - IT - X  range (-inf, R]
-  - scaled (eq. 3):   r = R / (1 + |TCT - CT| + |CCT - CT| + IT + X)  range (0, R]
+  - penalty (eq. 1):  r = R G - (|TCT - CT| + |CCT - CT|) - IT - X        range (-inf, R]
+  - weighted (eq. 2): r = R G - (w1 |TCT - CT| + w2 |CCT - CT|) - IT - X  range (-inf, R]
+  - scaled (eq. 3):   r = R / (1 + |TCT - CT| + |CCT - CT| + IT + X) - R (1 - G)  range (-R, R]
   - cost:             r = G - C / rl.good_product_eur                   range (-inf, 1]
 
-  where X = w_errors * errors + w_energy * E: errors the cycle's defect
+  where G is 0 for a scrapped cycle and 1 otherwise: **R is paid only for a cycle
+  that did not scrap its product** (the paper's robot never scrapped, so there the
+  rewards are the paper's). Without it a scrapped cycle, short because it skips the
+  place, earned nearly R, and a day of scrap out-scored a good one (penalty: SF 1.5 on
+  the default cell, 3,868 scrapped and no good product, 26,108 against SF 1.0's 16,640
+  with 1,694 good products). With it every reward ranks a day with more good products,
+  less idle and less scrap higher (tests/test_rewards.py).
+
+  X = w_errors * errors + w_energy * E: errors the cycle's defect
   classes (eq. 3's errors term; 0 for a good product), E the cycle's electrical
   energy [kJ] (the outcome's ``energy_j`` / 1000). With the defaults
   (``rl.w_errors`` 1, ``rl.w_energy_per_kj`` 0) a cycle without a defect is
@@ -41,6 +51,13 @@
   is in no cycle's C. Summed over a run, sum(r) is the good products less the
   run's cost over ``good_product_eur``; at a fixed output, maximising it is
   minimising the cost per good product that ``twin evaluate`` reports.
+
+* **A reward relative to a reference** (``rl.reward_reference``, training's variance
+  reduction; off by default): each step's reward less what the reference controller
+  earned over the same span of line time in its own run of the same day on the same
+  draws. Over a day the subtracted terms sum to the reference's day score, which no
+  action changes, so the best policy stays the same while the day's shared shocks
+  (stoppages, a slow operator) cancel.
 
 * **Decisions**: one per ``rl.action_repeat`` robot cycles (default 1: every
   cycle); a step holds its action for that many cycles and sums their rewards.
@@ -69,14 +86,36 @@ from twin.robot.backends import RobotBackend
 if TYPE_CHECKING:
     from twin.control.controllers import FeedbackController
 
-__all__ = ["WorkCellMDP", "OBS_NAMES", "NEXT_BREAK", "LAYOUTS", "obs_names", "N_ACTIONS", "n_actions", "ActionMap",
+__all__ = ["WorkCellMDP", "EPISODE_LENGTHS", "INFO_KEYS", "check_episode_length", "OBS_NAMES", "OPTIONAL_OBS",
+           "OBS_HIGH", "NEXT_BREAK", "LAYOUTS", "obs_names", "N_ACTIONS", "n_actions", "ActionMap",
            "observation_vector", "reward_of", "reward_range", "EpisodeOver"]
 
 OBS_NAMES = ("ct", "tct", "cct", "it", "cit", "sf", "bc", "shift_progress", "weekday", "shift")
 NEXT_BREAK = "next_break_s"
 """The observation ``rl.observe_next_break`` appends: seconds to the next scheduled break."""
-LAYOUTS = (OBS_NAMES, OBS_NAMES + (NEXT_BREAK,))
-"""The observation layouts a policy may have."""
+OPTIONAL_OBS = (("observe_next_break", (NEXT_BREAK,)),
+                ("observe_operator_phase", ("operator_phase", "operator_phase_left_s")),
+                ("observe_upstream", ("upstream_stopped", "upstream_state_s")))
+"""The optional observations, in the order they follow the paper's ten: the ``[rl]`` key that
+switches each group on, and the names it appends (:class:`twin.control.base.Observation`'s fields)."""
+OBS_HIGH = {"ct": 1e4, "tct": 1e5, "cct": 1e4, "it": 1e5, "cit": 1e5, "sf": 3.0, "bc": 100.0, "shift_progress": 1.0,
+            "weekday": 4.0, "shift": 2.0, NEXT_BREAK: 1e7, "operator_phase": 5.0, "operator_phase_left_s": 1e4,
+            "upstream_stopped": 1.0, "upstream_state_s": 1e7}
+"""Upper bound of each observation (the lower bound is 0): times [s], SF, products, fractions, indices."""
+
+
+def _layouts() -> tuple[tuple[str, ...], ...]:
+    import itertools
+
+    out = []
+    for on in itertools.product((False, True), repeat=len(OPTIONAL_OBS)):
+        out.append(OBS_NAMES + tuple(n for flag, (_, names) in zip(on, OPTIONAL_OBS) if flag for n in names))
+    return tuple(sorted(out, key=len))
+
+
+LAYOUTS = _layouts()
+"""The observation layouts a policy may have: the paper's ten, then any of the optional groups
+(:data:`OPTIONAL_OBS`) in their order."""
 N_ACTIONS = 3
 """Actions of the paper's ``speed_step`` MDP."""
 DECREASE, HOLD, INCREASE = 0, 1, 2
@@ -120,6 +159,18 @@ class ActionMap:
         return cls("buffer_target", cfg.rl.speed_step, cfg.robot.speed_min, cfg.robot.speed_max,
                    cfg.rl.buffer_targets, FeedbackController(cfg, table))
 
+    @property
+    def names(self) -> tuple[str, ...]:
+        """What each action does, in words, by index (for messages and docs)."""
+        if self.feedback is not None:
+            return tuple(f"buffer target {t:g}" for t in self.targets)
+        return ("slower", "hold", "faster")
+
+    def describe(self) -> str:
+        """``"0 (slower), 1 (hold) or 2 (faster)"``: the actions with their meanings."""
+        parts = [f"{k} ({name})" for k, name in enumerate(self.names)]
+        return ", ".join(parts[:-1]) + f" or {parts[-1]}"
+
     def reset(self) -> None:
         if self.feedback is not None:
             self.feedback.reset()
@@ -137,9 +188,9 @@ class EpisodeOver(TwinError, RuntimeError):
 
 
 def obs_names(cfg: TwinConfig) -> tuple[str, ...]:
-    """The config's observation layout: :data:`OBS_NAMES`, plus ``next_break_s`` with
-    ``rl.observe_next_break``."""
-    return OBS_NAMES + (NEXT_BREAK,) if cfg.rl.observe_next_break else OBS_NAMES
+    """The config's observation layout: :data:`OBS_NAMES`, plus each optional group whose
+    ``[rl]`` key is on (:data:`OPTIONAL_OBS`; ``next_break_s`` with ``rl.observe_next_break``)."""
+    return OBS_NAMES + tuple(n for key, names in OPTIONAL_OBS if getattr(cfg.rl, key) for n in names)
 
 
 def observation_vector(obs: Observation, names: tuple[str, ...] = OBS_NAMES) -> np.ndarray:
@@ -162,20 +213,41 @@ def reward_of(cfg: TwinConfig, seen: Observation, outcome: CycleOutcome) -> floa
     d_collab = abs(seen.cct - outcome.ct) / u
     idle = (outcome.it + outcome.cit) / u
     costs = rl.w_errors * len(outcome.defects) + rl.w_energy_per_kj * outcome.energy_j / 1000.0
+    lost = rl.reward_base if outcome.scrapped else 0.0  # R is paid for a product, not for a scrapped cycle
     if rl.reward == "penalty":
-        return rl.reward_base - (d_target + d_collab) - idle - costs
+        return rl.reward_base - lost - (d_target + d_collab) - idle - costs
     if rl.reward == "weighted":
-        return rl.reward_base - (rl.w_target * d_target + rl.w_collaborator * d_collab) - idle - costs
-    return rl.reward_base / (1.0 + d_target + d_collab + idle + costs)
+        return rl.reward_base - lost - (rl.w_target * d_target + rl.w_collaborator * d_collab) - idle - costs
+    return rl.reward_base / (1.0 + d_target + d_collab + idle + costs) - lost
 
 
 def reward_range(cfg: TwinConfig) -> tuple[float, float]:
     """Documented bounds of the configured reward."""
     if cfg.rl.reward == "scaled":
-        return 0.0, cfg.rl.reward_base
+        return -cfg.rl.reward_base, cfg.rl.reward_base
     if cfg.rl.reward == "cost":
         return -np.inf, 1.0
     return -np.inf, cfg.rl.reward_base
+
+
+EPISODE_LENGTHS = ("shift", "day", "week")
+"""The episode lengths an environment may ask for (``episode=``): the first (AM) shift of
+calendar day k, working day k, or working week k (five days from day 5k)."""
+INFO_KEYS = ("products", "good_products", "defects", "robot_idle_s", "robot_blocked_s", "robot_starved_s",
+             "human_idle_s", "energy_j", "safety_slowdown_s", "protective_stops", "speed_factor", "cycles")
+"""What :meth:`WorkCellMDP.step_info` says of the last step (summed over its cycles): products the
+operator finished, good products the robot placed, defects (products scrapped), the robot's idle
+[s] (blocked on a full buffer + starved by an upstream stoppage) and each part, the operator's
+idle [s] (starved, since the decision), the electrical energy [J], the seconds the safety
+function added, protective stops, the SF of the last cycle and the cycles run."""
+
+
+def check_episode_length(episode: str | None) -> str | None:
+    """``episode`` if it is None (the config's ``rl.episode_days``) or one of :data:`EPISODE_LENGTHS`."""
+    if episode is not None and episode not in EPISODE_LENGTHS:
+        raise TwinError(f"episode must be one of {', '.join(EPISODE_LENGTHS)} (or None: the config's "
+                        f"rl.episode_days), got {episode!r}")
+    return episode
 
 
 class WorkCellMDP:
@@ -185,15 +257,25 @@ class WorkCellMDP:
         cfg: the configuration (its ``rl`` section defines the MDP).
         backend: robot backend.
         seed: seed of every episode's randomness.
+        episode: ``"shift"``, ``"day"`` or ``"week"`` (:data:`EPISODE_LENGTHS`); None: the
+            config's ``rl.episode_days`` working days.
     """
 
-    def __init__(self, cfg: TwinConfig, backend: RobotBackend, seed: int = 0) -> None:
+    def __init__(self, cfg: TwinConfig, backend: RobotBackend, seed: int = 0, episode: str | None = None) -> None:
+        episode = check_episode_length(episode)
+        if episode is not None:
+            days = 5 if episode == "week" else 1
+            cfg = dataclasses.replace(cfg, rl=dataclasses.replace(cfg.rl, episode_days=days))
+        self.episode_length = episode
+        self._horizon_s = cfg.line.shift_hours * 3600.0 if episode == "shift" else None
         self.cfg = cfg
         self.backend = backend
         self.seed = seed
         self.episode = -1
         self.line: Line | None = None
         self.actions = ActionMap.of(cfg, getattr(backend, "table", None))
+        self._reference = None
+        self._reference_track: tuple[list[float], list[float]] | None = None
         self.names = obs_names(cfg)
         self._first_weekday = WEEKDAYS.index(cfg.line.start_weekday)
         self._day_cfgs: dict[tuple[int, str], TwinConfig] = {}
@@ -212,12 +294,44 @@ class WorkCellMDP:
         self.episode = self.episode + 1 if episode is None else episode
         day = self.episode * self.cfg.rl.episode_days
         rng = np.random.default_rng([self.seed, self.episode])
+        self._reference_track = self._reference_run(day) if self.cfg.rl.reward_reference else None
         self.line = Line(self._config_for_day(day), self.backend, rng,
-                         days=self.cfg.rl.episode_days, trace=False)
+                         days=self.cfg.rl.episode_days, trace=False, horizon_s=self._horizon_s)
         self._seen = self.line.observe()
+        self._outcomes: list[CycleOutcome] = []
+        self._before = self._tally()
         self.speed = self.cfg.robot.initial_speed
         self.actions.reset()
         return observation_vector(self._seen, self.names)
+
+    def _reference_run(self, day: int) -> tuple[list[float], list[float]]:
+        """The reference controller's run of this episode's day on the same draws: (the end
+        times of its cycles [s], its cumulative reward after each) (``rl.reward_reference``)."""
+        if self._reference is None:
+            from twin.control.registry import make_controller
+            from twin.robot.backends import cycle_table
+
+            table = getattr(self.backend, "table", None) or cycle_table(self.cfg)
+            self._reference = make_controller(self.cfg.rl.reward_reference, self.cfg, table)
+        cfg = self._config_for_day(day)
+        line = Line(cfg, self.backend, np.random.default_rng([self.seed, self.episode]),
+                    days=self.cfg.rl.episode_days, trace=False, horizon_s=self._horizon_s)
+        self._reference.reset()
+        times, totals, total = [0.0], [0.0], 0.0
+        while not line.done:
+            seen = line.observe()
+            outcome = line.step(self._reference(seen))
+            total += reward_of(self.cfg, seen, outcome)
+            times.append(line.t_robot)
+            totals.append(total)
+        return times, totals
+
+    def _reference_earned(self, t: float) -> float:
+        """What the reference had earned by line time ``t`` [s] (its cycles ended by then)."""
+        import bisect
+
+        times, totals = self._reference_track
+        return totals[bisect.bisect_right(times, t) - 1]
 
     def speed_after(self, action: int) -> float:
         """The SF that ``action`` leads to now (``buffer_target``: it advances the
@@ -230,12 +344,16 @@ class WorkCellMDP:
         """Apply ``action`` for ``rl.action_repeat`` robot cycles (fewer if the episode
         ends first); returns (next observation, the cycles' summed reward, episode over)."""
         self._check_running()  # before speed_after, which reads the running line's speed
-        total = 0.0
+        self._outcomes = []
+        self._before = self._tally()
+        total, t0 = 0.0, self.line.t_robot
         for _ in range(self.cfg.rl.action_repeat):
             obs, reward, done = self.step_speed(self.speed_after(action))
             total += reward
             if done:
                 break
+        if self._reference_track is not None:  # less what the reference earned over the same span
+            total -= self._reference_earned(self.line.t_robot) - self._reference_earned(t0)
         return obs, total, done
 
     def _check_running(self) -> None:
@@ -248,6 +366,26 @@ class WorkCellMDP:
         self._check_running()
         self.speed = sf
         outcome = self.line.step(sf)
+        self._outcomes.append(outcome)
         reward = reward_of(self.cfg, self._seen, outcome)
         self._seen = self.line.observe()
         return observation_vector(self._seen, self.names), reward, self.line.done
+
+    def _tally(self) -> tuple[int, float]:
+        """(products finished, robot starved [s]) so far in the episode."""
+        line = self.line
+        return line.counters.finished, sum(s.robot_starved_s for s in line.shifts.values())
+
+    def step_info(self) -> dict:
+        """What the last :meth:`step` (or the cycles since :meth:`reset`) did, by
+        :data:`INFO_KEYS`: the step's outcome, summed over its cycles."""
+        outs = self._outcomes
+        finished, starved = self._tally()
+        blocked = sum(o.it for o in outs)
+        starved -= self._before[1]
+        return {"products": finished - self._before[0], "good_products": sum(o.delivered for o in outs),
+                "defects": sum(o.scrapped for o in outs), "robot_idle_s": blocked + starved,
+                "robot_blocked_s": blocked, "robot_starved_s": starved, "human_idle_s": sum(o.cit for o in outs),
+                "energy_j": sum(o.energy_j for o in outs), "safety_slowdown_s": sum(o.safety_slowdown_s for o in outs),
+                "protective_stops": sum(o.protective_stops for o in outs), "speed_factor": self.speed,
+                "cycles": len(outs)}

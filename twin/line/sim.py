@@ -45,7 +45,27 @@ from twin.human.station import HumanStation
 from twin.io import write_text_atomic
 from twin.robot.backends import RobotBackend
 
-__all__ = ["Line", "Observation", "CycleOutcome", "TraceRow", "TRACE_HEADER", "write_trace", "SLOWED_S"]
+__all__ = ["Line", "Observation", "CycleOutcome", "TraceRow", "TRACE_HEADER", "write_trace", "SLOWED_S",
+           "STREAMS", "source_stream"]
+
+STREAMS = {"human": 0, "stoppages": 1}
+"""The sources of randomness that draw from a stream of their own: name -> child index of the
+run's seed sequence. The robot (the backend's draws) keeps the run's generator itself."""
+
+
+def source_stream(rng: np.random.Generator, source: str) -> np.random.Generator:
+    """The generator of ``source`` (:data:`STREAMS`) in a run whose generator is ``rng``:
+    child ``STREAMS[source]`` of ``rng``'s seed sequence, as ``SeedSequence.spawn`` numbers
+    its children, made without advancing ``rng`` or its seed sequence. So the operator's
+    variability and the stoppages are the same draws, in the same order, whatever the
+    robot does (common random numbers), and the robot's draws stay on ``rng``, where they
+    have always been. A generator not made from a seed sequence is shared by every source."""
+    seq = getattr(rng.bit_generator, "seed_seq", None)
+    if not isinstance(seq, np.random.SeedSequence):
+        return rng
+    child = np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, STREAMS[source]), pool_size=seq.pool_size)
+    return np.random.Generator(type(rng.bit_generator)(child))
+
 
 class TraceRow(NamedTuple):
     """One completed station cycle (a row of ``twin simulate --trace``; docs/line.md, "Booking")."""
@@ -155,7 +175,9 @@ class Line:
     Args:
         cfg: the configuration.
         backend: the robot backend (physics or calibrated).
-        rng: the run's random generator (the backend's and the human's draws).
+        rng: the run's random generator: the backend's (the robot's) draws; the human's
+            variability and the upstream stoppages draw from streams of their own, children
+            of its seed sequence (:func:`source_stream`).
         days: working days to simulate.
         trace: keep one row per completed station cycle.
         events: keep the event list ``[(t, station, event), ...]`` (for tests).
@@ -206,10 +228,15 @@ class Line:
         self._h_idle_booked = 0.0
         self._h_back_at = 0.0  # when the operator is back from the breaks taken so far
         self._h_away_s = 0.0  # break time since the operator became free
+        self._h_away_spans: list[tuple[float, float]] = []  # (leave, back) [s] of those breaks
         self._breaks = self._break_windows()
         self._break_starts = [start for start, _ in self._breaks]
         self._break_i = 0
+        self.human_rng = source_stream(self.rng, "human")
+        """The operator's variability's own stream (:func:`source_stream`), anew at every reset."""
         self._stoppages = self._draw_stoppages()
+        self._stoppage_starts = [start for start, _ in self._stoppages]
+        self._phase_ends = self.cfg.human.motion.phase_ends
         self._stoppage_i = 0
         # last-cycle figures for the observation
         self._sf = self.cfg.robot.initial_speed
@@ -239,17 +266,19 @@ class Line:
 
     def _draw_stoppages(self) -> list[tuple[float, float]]:
         """(start, end) [s] of the upstream stoppages over the run: exponential times
-        between them (MTBF) and lengths (MTTR), drawn from the run's generator (nothing
-        is drawn when the config has none, so such runs draw as before)."""
+        between them (MTBF) and lengths (MTTR), drawn from the stoppages' own stream
+        (:func:`source_stream`; anew from its start at every :meth:`reset`, so a reset
+        run has the same stoppages)."""
         line = self.cfg.line
         if line.upstream_mtbf_min <= 0:
             return []
+        rng = source_stream(self.rng, "stoppages")
         out, t = [], 0.0
         while True:
-            t += self.rng.exponential(line.upstream_mtbf_min * 60.0)
+            t += rng.exponential(line.upstream_mtbf_min * 60.0)
             if t >= self.horizon:
                 return out
-            end = t + self.rng.exponential(line.upstream_mttr_min * 60.0)
+            end = t + rng.exponential(line.upstream_mttr_min * 60.0)
             out.append((t, end))
             t = end
 
@@ -262,6 +291,7 @@ class Line:
             leave = max(start, self._h_free_since, self._h_back_at)
             self._h_back_at = leave + length
             self._h_away_s += length
+            self._h_away_spans.append((leave, leave + length))
             self._totals(self.calendar.at(min(leave, self.horizon - 1e-9)).index).human_break_s += length
             self._break_i += 1
             t = max(t, self._h_back_at)
@@ -293,11 +323,25 @@ class Line:
         return len(self.buffer)
 
     def human_idle_until(self, t: float) -> float:
-        """Starved time of the human from 0 to ``t`` [s], open interval included (less
-        the breaks taken in it so far; a break in progress counts as starved until the
-        operator's next take books it)."""
-        open_idle = 0.0 if self._h_busy else max(0.0, t - self._h_free_since - self._h_away_s)
-        return self._h_idle_booked + open_idle
+        """Starved time of the human from 0 to ``t`` [s], open interval included, less the
+        breaks in it (those booked so far and, up to ``t``, those due but not yet booked, so
+        that the running figure never has to go back down when the next take books them)."""
+        if self._h_busy:
+            return self._h_idle_booked
+        booked = sum(max(0.0, min(t, back) - leave) for leave, back in self._h_away_spans)
+        return self._h_idle_booked + max(0.0, t - self._h_free_since - booked - self._breaks_due_s(t))
+
+    def _breaks_due_s(self, t: float) -> float:
+        """Seconds up to ``t`` of the breaks that begin by ``t`` and are not booked yet (as
+        :meth:`_breaks_before` would take them; nothing changes)."""
+        away, back, i = 0.0, self._h_back_at, self._break_i
+        while i < len(self._breaks) and self._breaks[i][0] <= t:
+            start, length = self._breaks[i]
+            leave = max(start, self._h_free_since, back)
+            back = leave + length
+            away += max(0.0, min(t, back) - leave)
+            i += 1
+        return away
 
     # -- the human ----------------------------------------------------------------
     def _human_until(self, t_limit: float) -> None:
@@ -343,12 +387,13 @@ class Line:
         pid, slot, _ = self.buffer.popleft()
         heapq.heappush(self.free_slots, slot)
         shift = self.calendar.at(t)
-        operator, ct = self.human.start_cycle(shift, t, self.rng)
+        operator, ct = self.human.start_cycle(shift, t, self.human_rng)
         if self._reach_share:
             self._slot_clear_at[slot] = t + self._reach_share * ct
         self.backend.take(t, slot, ct)
         idle = max(0.0, t - self._h_free_since - self._h_away_s)
         self._h_away_s = 0.0
+        self._h_away_spans.clear()
         self._h_idle_booked += idle
         self._h_job = (pid, t, operator, shift.index, ct, idle, len(self.buffer))
         self._h_busy = True
@@ -390,10 +435,21 @@ class Line:
         tct = left / needed if needed >= 1.0 else self._ct
         k = bisect.bisect_right(self._break_starts, t)
         next_break = self._break_starts[k] if k < len(self._break_starts) else self.horizon
+        phase, left = 5, 0.0
+        if self._h_busy:
+            ct = self._h_job[4]
+            x = min(max((t - self._h_job[1]) / ct, 0.0), 1.0) if ct > 0 else 1.0
+            phase = min(bisect.bisect_right(self._phase_ends, x), len(self._phase_ends) - 1)
+            left = max(self._phase_ends[phase] - x, 0.0) * ct
+        j = bisect.bisect_right(self._stoppage_starts, t) - 1
+        stopped = j >= 0 and t < self._stoppages[j][1]
+        since = self._stoppages[j][0] if stopped else (self._stoppages[j][1] if j >= 0 else 0.0)
         return Observation(
             ct=self._ct, tct=tct, cct=self._cct, it=self._it, cit=self._cit, sf=self._sf,
             bc=len(self.buffer), shift_progress=(t - shift.start_s) / self.calendar.shift_s,
             weekday=shift.weekday, shift=shift.shift, t=t, next_break_s=max(next_break - t, 0.0),
+            operator_phase=phase, operator_phase_left_s=left, upstream_stopped=int(stopped),
+            upstream_state_s=max(t - since, 0.0),
         )
 
     def step(self, sf: float) -> CycleOutcome:

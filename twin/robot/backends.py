@@ -38,10 +38,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from twin.cell.spec import CellSpec
 from twin.config import TwinConfig, config_cell, motion_params
 from twin.errors import TwinError
-from twin.motion.params import MotionParams
 from twin.robot.energy import EnergyParts, electrical_j
 from twin.robot.physics import PhysicsCell
 from twin.robot.slowdown import PLACE_OFFSETS, PRE_OFFSETS
