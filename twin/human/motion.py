@@ -297,6 +297,11 @@ class OperatorMotion:
         """From ``t`` [s] the operator's motion goes on forwards."""
         self._set_rate(t, 1)
 
+    def withdrawn(self, t: float) -> bool:
+        """Whether the operator, giving way at ``t`` [s], has retraced its cycle back to rest."""
+        k = self._index_at(t)
+        return k is not None and self._clocks[k][-1][2] != 1 and self._motion_s(k, t) <= 0.0
+
     def giving_way(self, t: float) -> bool:
         """Whether the operator is withdrawing or waiting for the arm at ``t`` [s]."""
         k = self._index_at(t)

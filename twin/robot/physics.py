@@ -321,6 +321,9 @@ class PhysicsCell:
         self._scale = 1.0
         self._v_nominal = 0.5
         self._operator_still_until = -1.0
+        self._back_to_rest = False
+        self.clear_withdrawals = 0
+        """Withdrawals from an arm whose tool was outside the shared zone (see :meth:`_give_way`)."""
         self._box: tuple[np.ndarray, np.ndarray] | None = None
         self._box_until = -1.0
         """Until when [s] :attr:`_box` holds the operator, as scheduled so far."""
@@ -765,11 +768,21 @@ class PhysicsCell:
         """The operator's side of the shared zone at ``t`` [s], the separation being ``dist``
         [m]: a reach that comes within ``safety.operator_clearance_m`` of the arm is withdrawn
         (the arm, stopped by then, cannot back away; the operator can), and begun again once
-        the tool has left the zone. The seconds lost go to :attr:`human_wait`."""
+        the tool has left the zone. The seconds lost go to :attr:`human_wait`.
+
+        An arm in the operator's way with its tool still outside the zone (a long arm's elbow
+        over the reach: the machine-tending cell's UR10e) is clear by the tool at once, and
+        resuming then would meet it again at the next check, the arm stopped all the while (a
+        livelock seen in that cell's sweep). So after such a withdrawal the operator goes all
+        the way back to rest before it reaches again, which lets the arm move on; a tool that
+        enters the zone meanwhile is waited out as before."""
         op = self.operator
         if op.giving_way(t):
-            if self._arm_clear():
+            if not self._arm_clear():
+                self._back_to_rest = False
+            elif not self._back_to_rest or op.withdrawn(t):
                 op.resume(t)
+                self._back_to_rest = False
                 self._operator_still_until = self._box_until = -1.0
             if self.human_wait is not None:  # the wait grows only while giving way
                 self.human_wait(*op.wait_s(t))
@@ -777,6 +790,8 @@ class PhysicsCell:
             phase = op.phase_at(t)
             if phase is not None and phase[0] == "reach":
                 op.withdraw(t)
+                self._back_to_rest = self._arm_clear()
+                self.clear_withdrawals += self._back_to_rest
                 self._operator_still_until = self._box_until = -1.0
 
     def _release_operator(self) -> None:
