@@ -374,21 +374,12 @@ def plot_day(cfg: TwinConfig, backend_name: str, policies: list[str], directory:
     """The speed factor and the buffer level through one working day (three shifts) under
     each policy, from ``seed``, as ``day_sf_buffer.png`` in ``directory``."""
     from twin.io import check_output_dir
-    from twin.plotting import plt, save_figure
+    from twin.plotting import draw_sf_buffer, plt, save_figure
 
     directory = check_output_dir(directory, "--plots")
     traces, breaks = day_traces(cfg, backend_name, policies, seed)
     fig, axes = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
-    for label, trace in traces.items():
-        robot = [r for r in trace if r.station == "robot"]
-        rows = sorted(trace, key=lambda r: r.t_end_s)
-        axes[0].step([r.t_start_s / 3600 for r in robot], [r.speed_factor for r in robot], where="post", label=label)
-        axes[1].step([r.t_end_s / 3600 for r in rows], [r.buffer_after for r in rows], where="post", label=label)
-    for start, length in breaks:  # the same schedule under every policy
-        for ax in axes:
-            ax.axvspan(start / 3600, (start + length) / 3600, color="0.85", lw=0)
-    axes[0].set_ylabel("speed factor")
-    axes[1].set_ylabel("buffer [products]")
+    draw_sf_buffer(axes, traces, breaks)  # the breaks: the same schedule under every policy
     axes[1].set_xlabel("time in the day [h] (grey: scheduled breaks)")
     axes[0].legend(ncol=len(policies))
     axes[0].set_title(f"one working day, seed {seed}, backend {backend_name}")

@@ -58,9 +58,8 @@ def train_seeds(cfg: TwinConfig, out: Path, seeds: list[int], backend_name: str 
     the other seeds trained.
     """
     from twin.errors import check_count, check_seed
-    from twin.experiments.runs import check_run_dir
+    from twin.experiments.runs import check_run_dir, check_run_options
     from twin.experiments.train import check_learner
-    from twin.robot.backends import BACKENDS
 
     if not seeds:
         raise TwinError("--seeds is empty; give seeds such as 0,1,2,3,4")
@@ -69,10 +68,7 @@ def train_seeds(cfg: TwinConfig, out: Path, seeds: list[int], backend_name: str 
         raise TwinError(f"--seeds repeats a seed ({','.join(map(str, seeds))}); give each seed once")
     if episodes is not None:
         episodes = check_count(episodes, "--episodes")
-    if backend_name not in BACKENDS:
-        raise TwinError(f"unknown backend {backend_name!r}; use one of {', '.join(BACKENDS)}")
-    if resume and force:
-        raise TwinError("--resume continues a run and --force replaces it; give one of them")
+    check_run_options(backend_name, resume, force)
     check_learner(cfg)
     out = Path(out)
     if (out / SUMMARY_FILE).exists() and not (resume or force):

@@ -14,6 +14,7 @@ unless the call resumes it or ``force`` replaces it. A checkpoint is checked fie
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -31,11 +32,11 @@ from twin.dqn.checkpoint import (CHECKPOINT_FILE, LEGACY_CHECKPOINT_FILE, LEGACY
 from twin.dqn.policy import check_norm_bounds, network_shapes
 from twin.env.mdp import n_actions, obs_names
 from twin.errors import SEED_MAX, TwinError
-from twin.io import write_text_atomic
+from twin.io import FolderLock, check_output_dir, write_text_atomic
 from twin.tensorboard import EVENT_FILE, ScalarLog
 
-__all__ = ["METRICS_HEADER", "RUN_FILES", "RUN_MARKERS", "MAX_ENVS", "check_run_dir", "check_checkpoint",
-           "check_resume", "checkpoint_files", "checkpoint_state", "write_metrics", "RunEvents", "run_json",
+__all__ = ["check_run_options", "locked_run_dir", "start_fresh", "METRICS_HEADER", "RUN_FILES", "RUN_MARKERS", "MAX_ENVS",
+           "check_run_dir", "check_checkpoint", "check_resume", "checkpoint_files", "checkpoint_state", "write_metrics", "RunEvents", "run_json",
            "started_unix", "NEW_METRICS"]
 
 
@@ -137,6 +138,45 @@ def started_unix(out: Path) -> float:
         return path.stat().st_mtime
     except (OSError, ValueError, TypeError, AttributeError):
         return time.time()
+
+
+def check_run_options(backend_name: str, resume: bool, force: bool) -> None:
+    """Refuse an unknown backend, and ``--resume`` with ``--force``, before a training run starts."""
+    from twin.robot.backends import BACKENDS
+
+    if backend_name not in BACKENDS:
+        raise TwinError(f"unknown backend {backend_name!r}; use one of {', '.join(BACKENDS)}")
+    if resume and force:
+        raise TwinError("--resume continues a run and --force replaces it; give one of them")
+
+
+@contextlib.contextmanager
+def locked_run_dir(out: Path | str, resume: bool):
+    """The run folder ``out``, checked as ``--out``, made if missing and locked for one
+    training run; a folder made here is removed again if nothing was written into it."""
+    out = Path(out)
+    if resume and not out.is_dir():
+        check_run_dir(out, resume=True)
+    created = not out.exists()
+    out = check_output_dir(out, "--out")
+    try:
+        with FolderLock(out, "--out", "another training run"):
+            yield out
+    finally:
+        if created:
+            with contextlib.suppress(OSError):  # only succeeds if nothing was written
+                out.rmdir()
+
+
+def start_fresh(out: Path, cfg: TwinConfig, force: bool) -> None:
+    """A new run in ``out``: with ``force`` the earlier run's files go first; then its ``config.toml``."""
+    from twin.config import config_to_toml
+
+    if force:
+        for name in RUN_FILES:
+            with contextlib.suppress(FileNotFoundError):
+                (out / name).unlink()
+    write_text_atomic(out / "config.toml", config_to_toml(cfg))
 
 
 def check_run_dir(out: Path, resume: bool = False, force: bool = False, resumable: bool = True) -> None:

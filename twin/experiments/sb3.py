@@ -29,7 +29,6 @@ is).
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import time
@@ -42,9 +41,9 @@ from twin.config import TwinConfig, config_to_toml
 from twin.dqn.checkpoint import CHECKPOINT_FILE, POLICY_MANIFEST, load_checkpoint, save_checkpoint, save_policy
 from twin.errors import TwinError, check_count, check_seed
 from twin.experiments.plots import training_curves
-from twin.experiments.runs import RUN_FILES, RunEvents, check_resume, check_run_dir, run_json, \
-    started_unix, write_metrics
-from twin.io import FolderLock, check_output_dir, write_text_atomic
+from twin.experiments.runs import RunEvents, check_resume, check_run_dir, check_run_options, \
+    locked_run_dir, start_fresh, run_json, started_unix, write_metrics
+from twin.io import write_text_atomic
 from twin.progress import bar
 from twin.tensorboard import EVENT_FILE
 
@@ -185,30 +184,16 @@ def train_sb3(cfg: TwinConfig, out: Path, algo: str, backend_name: str = "calibr
     ``cfg.dqn.episodes``) into the run folder ``out`` (the module docstring); returns a
     :class:`twin.experiments.train.TrainResult`. ``stop_after`` ends this call after that many
     episodes (to test resuming)."""
-    from twin.robot.backends import BACKENDS
 
     if algo not in LIBRARY_ALGOS:
         raise TwinError(f"--algo must be one of {', '.join(ALGOS)}, got {algo!r}")
     seed = check_seed(seed)
     if episodes is not None:
         episodes = check_count(episodes, "--episodes")
-    if backend_name not in BACKENDS:
-        raise TwinError(f"unknown backend {backend_name!r}; use one of {', '.join(BACKENDS)}")
-    if resume and force:
-        raise TwinError("--resume continues a run and --force replaces it; give one of them")
+    check_run_options(backend_name, resume, force)
     learner = require(algo)
-    out = Path(out)
-    if resume and not out.is_dir():
-        check_run_dir(out, resume=True)
-    created = not out.exists()
-    out = check_output_dir(out, "--out")
-    try:
-        with FolderLock(out, "--out", "another training run"):
-            return _train(cfg, out, algo, learner, backend_name, seed, resume, episodes, progress, force, stop_after)
-    finally:
-        if created:
-            with contextlib.suppress(OSError):
-                out.rmdir()
+    with locked_run_dir(out, resume) as folder:
+        return _train(cfg, folder, algo, learner, backend_name, seed, resume, episodes, progress, force, stop_after)
 
 
 def _train(cfg, out, algo, learner, backend_name, seed, resume, asked, progress, force, stop_after):
@@ -262,11 +247,7 @@ def _train(cfg, out, algo, learner, backend_name, seed, resume, asked, progress,
                 getattr(buffer, key)[:n] = tensors[f"replay.{key}"].numpy()
             buffer.pos, buffer.full = int(meta["replay"]["pos"]), bool(meta["replay"]["full"])
     else:
-        if force:
-            for name in RUN_FILES:
-                with contextlib.suppress(FileNotFoundError):
-                    (out / name).unlink()
-        write_text_atomic(out / "config.toml", config_to_toml(cfg))
+        start_fresh(out, cfg, force)
     meta_run = json.loads(run_json(seed, backend_name, episodes, started_unix(out) if resume else None))
     meta_run["algo"] = algo
     write_text_atomic(out / "run.json", json.dumps(meta_run, indent=2))

@@ -22,7 +22,6 @@ day), so every TD target bootstraps.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import time
@@ -41,12 +40,12 @@ from twin.dqn.replay import ReplayBuffer
 from twin.env.mdp import ActionMap, n_actions, obs_names
 from twin.errors import TwinError, check_count, check_seed
 from twin.experiments.plots import training_curves
-from twin.experiments.runs import (MAX_ENVS, METRICS_HEADER, NEW_METRICS, RUN_FILES, RunEvents, check_checkpoint,
-                                   check_resume, check_run_dir, checkpoint_files, checkpoint_state, run_json,
+from twin.experiments.runs import (MAX_ENVS, METRICS_HEADER, NEW_METRICS, RunEvents, check_checkpoint,
+                                   check_resume, check_run_dir, check_run_options, locked_run_dir, start_fresh, checkpoint_files, checkpoint_state, run_json,
                                    started_unix, write_metrics)
-from twin.io import FolderLock, check_output_dir, write_text_atomic
+from twin.io import write_text_atomic
 from twin.progress import bar
-from twin.robot.backends import BACKENDS, make_backend
+from twin.robot.backends import make_backend
 from twin.tensorboard import EVENT_FILE
 
 __all__ = ["train", "TrainResult", "episode_epsilon", "check_learner", "METRICS_HEADER"]
@@ -128,22 +127,9 @@ def train(cfg: TwinConfig, out: Path, backend_name: str = "calibrated", seed: in
     if isinstance(envs, bool) or not isinstance(envs, int) or not 1 <= envs <= MAX_ENVS:
         raise TwinError(f"--envs must be a whole number from 1 to {MAX_ENVS}, got {envs!r}")
     check_learner(cfg)
-    if backend_name not in BACKENDS:
-        raise TwinError(f"unknown backend {backend_name!r}; use one of {', '.join(BACKENDS)}")
-    if resume and force:
-        raise TwinError("--resume continues a run and --force replaces it; give one of them")
-    out = Path(out)
-    if resume and not out.is_dir():
-        check_run_dir(out, resume=True)
-    created = not out.exists()
-    out = check_output_dir(out, "--out")
-    try:
-        with FolderLock(out, "--out", "another training run"):
-            return _train_locked(cfg, out, backend_name, seed, resume, episodes, progress, stop_after, force, envs)
-    finally:
-        if created:
-            with contextlib.suppress(OSError):  # only succeeds if nothing was written
-                out.rmdir()
+    check_run_options(backend_name, resume, force)
+    with locked_run_dir(out, resume) as folder:
+        return _train_locked(cfg, folder, backend_name, seed, resume, episodes, progress, stop_after, force, envs)
 
 
 def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resume: bool, asked: int | None,
@@ -214,11 +200,7 @@ def _train_locked(cfg: TwinConfig, out: Path, backend_name: str, seed: int, resu
             except (OSError, ValueError, TypeError):
                 write_text_atomic(out / "run.json", run_json(seed, backend_name, episodes, started_unix(out)))
     else:
-        if force:
-            for name in RUN_FILES:
-                with contextlib.suppress(FileNotFoundError):
-                    (out / name).unlink()
-        write_text_atomic(out / "config.toml", config_to_toml(cfg))
+        start_fresh(out, cfg, force)
         write_text_atomic(out / "run.json", run_json(seed, backend_name, episodes))
     events = RunEvents(out / EVENT_FILE, started_unix(out))
 

@@ -82,19 +82,10 @@ def kpi_table(rows: dict[str, dict], cfg: TwinConfig, title: str = "Key performa
 def sf_buffer_figure(traces: dict[str, list], breaks=(), title: str = "") -> Figure:
     """The speed factor and the buffer level through the run, one line per trace
     (name -> ``Line.trace``), scheduled breaks shaded."""
-    from twin.plotting import plt
+    from twin.plotting import draw_sf_buffer, plt
 
     fig, axes = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
-    for name, trace in traces.items():
-        robot = [r for r in trace if r.station == "robot"]
-        rows = sorted(trace, key=lambda r: r.t_end_s)
-        axes[0].step([r.t_start_s / 3600 for r in robot], [r.speed_factor for r in robot], where="post", label=name)
-        axes[1].step([r.t_end_s / 3600 for r in rows], [r.buffer_after for r in rows], where="post", label=name)
-    for start, length in breaks:
-        for ax in axes:
-            ax.axvspan(start / 3600, (start + length) / 3600, color="0.85", lw=0)
-    axes[0].set_ylabel("speed factor")
-    axes[1].set_ylabel("buffer [products]")
+    draw_sf_buffer(axes, traces, breaks)
     axes[1].set_xlabel("time [h]" + (" (grey: scheduled breaks)" if breaks else ""))
     axes[0].legend(ncol=max(len(traces), 1), fontsize=8)
     if title:

@@ -892,14 +892,11 @@ class PhysicsCell:
         """Run ``plan``'s moves (or its wait), settle, and apply its check (a lost product) and
         judge (a defective one) from :mod:`twin.robot.operations`."""
         op = plan.spec
-        t0 = self.data.time
-        self._operation_name = op.name
-        if op.is_wait:
-            self.wait(plan.wait_s)
+        t0, settled = self._run_plan(plan, sf)
+        if settled is None:
             return self._ended(op.name, t0), None
-        self._execute(list(plan.paths), sf)
         fault = None
-        if not self._settle(plan.paths[-1].knots[-1], op.presses):
+        if not settled:
             fault = _Fault((op.check.defect if op.check.kind == "seated" else DROP,),
                            f"{op.name}: the arm did not settle within {self.params.settle_timeout_s} s", False)
         elif op.check.kind != "none" and (why := CHECKS[op.check.kind](self, index, op.check, slot)) is not None:
@@ -907,6 +904,18 @@ class PhysicsCell:
         elif op.judge.kind != "none" and (found := JUDGES[op.judge.kind](self)) is not None:
             fault = _Fault(found[0], f"{op.name}: {found[1]}", True)
         return self._ended(op.name, t0, fault.text if fault else None), fault
+
+    def _run_plan(self, plan: OperationPlan, sf: float) -> tuple[float, bool | None]:
+        """Run ``plan``'s moves at ``sf`` and settle at their end, or its wait: (the start [s],
+        whether the arm settled; None for a wait)."""
+        op = plan.spec
+        t0 = self.data.time
+        self._operation_name = op.name
+        if op.is_wait:
+            self.wait(plan.wait_s)
+            return t0, None
+        self._execute(list(plan.paths), sf)
+        return t0, self._settle(plan.paths[-1].knots[-1], op.presses)
 
     # -- cycles --------------------------------------------------------------
     def _scrap(self, index: int, ops: list[Operation], sf: float, fault: "_Fault", state: tuple) -> CycleReport:

@@ -172,15 +172,8 @@ class ReplayCell(PhysicsCell):
 
     def _operation(self, plan, sf: float, index: int, slot: int | None = None):
         self._settle_key = (plan.name, slot)
-        op = plan.spec
-        t0 = self.data.time
-        self._operation_name = op.name
-        if op.is_wait:
-            self.wait(plan.wait_s)
-            return self._ended(op.name, t0), None
-        self._execute(list(plan.paths), sf)
-        self._settle(plan.paths[-1].knots[-1], op.presses)
-        return self._ended(op.name, t0), None  # no part moves in a replay: nothing to check or judge
+        t0, _ = self._run_plan(plan, sf)
+        return self._ended(plan.spec.name, t0), None  # no part moves in a replay: nothing to check or judge
 
     def _check_stable(self, t_start: float) -> None:
         pass  # nothing is integrated
