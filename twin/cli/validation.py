@@ -21,7 +21,8 @@ def _load_validation(args: argparse.Namespace):
                    options=_log_options(args, cfg),
                    profiles={op.name.lower(): op.id for op in cfg.operators if op.name})
     model, base_scale = robot_time_model(cfg)
-    return cfg, station_map, log, model, base_scale, CalibratedBackend(cfg, table=model.table)
+    return cfg, station_map, log, model, base_scale, CalibratedBackend(cfg, table=model.table,
+                                                                       slowdown=model.slowdown)
 
 
 def _log_options(args: argparse.Namespace, cfg):

@@ -128,7 +128,7 @@ class CalibratedBackend:
     name = "calibrated"
 
     def __init__(self, cfg: TwinConfig, mjcf: Path | None = None, table: CycleTable | None = None,
-                 progress=None) -> None:
+                 progress=None, slowdown=None) -> None:
         from twin.robot.energy import resolved_energy
 
         cell = config_cell(cfg)
@@ -142,7 +142,8 @@ class CalibratedBackend:
         if cfg.safety.mode != "off":
             from twin.robot.slowdown import SlowdownTable
 
-            self.slowdown = SlowdownTable.load_or_build(cfg, mjcf, progress=progress)
+            # A given one (a validation's, read for a calibrated time scale), else this config's, swept if need be.
+            self.slowdown = slowdown or SlowdownTable.load_or_build(cfg, mjcf, progress=progress)
         self.human_feed = None
         """Set by the line: runs the human station's events up to a time [s]."""
         self.human_wait = None

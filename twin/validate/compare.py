@@ -78,15 +78,20 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
     start_wd = WEEKDAYS.index(cfg.line.start_weekday) if first_weekday is None else first_weekday
     line = None
     energy = None
+    safety = None
     line_check = None
     if log.format == "cycles":
         cond = conditions(log, cfg)
         fallbacks = cond.fallbacks
         line_check = cond.shift_check
+        details: dict = {}
         if log.energy_j is not None:
-            twin, parts = replay_cycles(log, cond, cfg, robot, kind, rng, progress, energy=True)
+            twin, parts = replay_cycles(log, cond, cfg, robot, kind, rng, progress, energy=True, details=details)
         else:
-            twin = replay_cycles(log, cond, cfg, robot, kind, rng, progress)
+            twin = replay_cycles(log, cond, cfg, robot, kind, rng, progress, details=details)
+        safety = details["safety"]
+        if safety["note"]:
+            fallbacks = [*fallbacks, safety["note"]]
         real = log.duration
         for k, st in enumerate(STATIONS):
             m = kind == k
@@ -137,6 +142,8 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
     }
     if energy is not None:
         result["energy"] = energy
+    if safety is not None:
+        result["safety"] = safety
     if line_check is not None:
         result["shift_labels"] = line_check
     result["takt"]["real_meets_takt"] = result["takt"]["real_throughput_per_h"] >= cfg.line.target_per_hour

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 from datetime import date, timedelta
 from typing import NamedTuple
 
@@ -32,12 +33,14 @@ from twin.human.station import HumanStation
 from twin.line.sim import Line
 from twin.progress import bar
 from twin.robot.energy import EnergyParts
+from twin.robot.slowdown import PLACE_OFFSETS, PRE_OFFSETS
 from twin.robot.table import CycleTable
 from twin.validate.logs import LARGE_LOG_ROWS, RealLog
 from twin.validate.shifts import check_calendar_labels
 
 __all__ = ["Conditions", "conditions", "RobotTimeModel", "twin_cycle_times", "replay_human", "working_span",
-           "station_kinds", "simulate_span", "replay_cycles", "EnergyDraws", "STATIONS", "Ticker"]
+           "station_kinds", "simulate_span", "replay_cycles", "EnergyDraws", "STATIONS", "Ticker", "ScaledSlowdown",
+           "SafetyReplay", "replay_safety", "safety_summary"]
 
 STATIONS = ("robot", "human")
 _TICK = 10_000
@@ -229,12 +232,25 @@ class RobotTimeModel:
     exact table of s has it exactly).
     """
 
-    def __init__(self, table: CycleTable, table_time_scale: float, cfg: TwinConfig) -> None:
+    def __init__(self, table: CycleTable, table_time_scale: float, cfg: TwinConfig, slowdown=None,
+                 slowdown_time_scale: float | None = None, safety_note: str | None = None) -> None:
         from twin.robot.backends import motion_params
 
         p = motion_params(cfg)
         self.table = table
-        self.ratio = cfg.robot.time_scale / table_time_scale
+        self.table_time_scale = table_time_scale
+        self.ratio = p.time_scale / table_time_scale
+        self.safety_note = safety_note
+        """What the replay leaves out of the safety function, or None (:func:`twin.validate.safety_slowdown`)."""
+        self._slowdown, self._slowdown_scale = slowdown, slowdown_time_scale
+        self.slowdown = None
+        """The swept safety slowdown for the config's time scale (a :class:`ScaledSlowdown` of a
+        table swept at another), or None with safety off or no table on disk."""
+        if slowdown is not None:
+            r = p.time_scale / slowdown_time_scale
+            self.slowdown = slowdown if abs(r - 1.0) < 1e-12 else ScaledSlowdown(slowdown, r)
+        self.reach_share = cfg.human.motion.reach_share
+        self.capacity = cfg.line.buffer_capacity
         self.cure = p.cure_s
         """The routine's waits [s] (the default cell: its cure)."""
         self._waits = p.waits_s
@@ -249,6 +265,20 @@ class RobotTimeModel:
         if s.scrapped:
             return motion * self.ratio + self._waited(s)
         return self.cure + self.dwell + self.ratio * (motion - self.dwell)
+
+    def with_config(self, cfg: TwinConfig) -> RobotTimeModel:
+        """The same tables for another config (another time scale: no new sweep)."""
+        return RobotTimeModel(self.table, self.table_time_scale, cfg, self._slowdown, self._slowdown_scale,
+                              self.safety_note)
+
+    def _phases(self, s) -> tuple[float, float, float, bool, bool]:
+        """(the work before the place [s], the waits after it [s], the place [s], whether it places,
+        whether it delivers a good product)
+        of a table sample ``s`` at this time scale, as the calibrated backend runs them; they add
+        up to :meth:`_time` (a good cycle's dwells, which do not scale, are taken off the first)."""
+        r = self.ratio
+        pre = r * s.pre_s if s.scrapped else r * s.pre_s - (r - 1.0) * self.dwell
+        return pre, self._waited(s), r * s.place_s, bool(s.reached_place and s.place_s > 0.0), not s.scrapped
 
     def _terms(self, s) -> tuple[float, float]:
         """(c0, c1) of a table sample ``s``: its cycle time is c0 + ratio x c1 [s] (:meth:`time_terms`)."""
@@ -275,18 +305,24 @@ class RobotTimeModel:
         cure's holding in ``drive_j``; the drives' holding power [W])."""
         return self._outcome(self.table.sample(sf, rng))
 
-    def draws(self, sf: np.ndarray, rng: np.random.Generator, ticker=None) -> tuple[np.ndarray, EnergyDraws]:
+    def draws(self, sf: np.ndarray, rng: np.random.Generator, ticker=None,
+              phases: bool = False) -> tuple[np.ndarray, EnergyDraws] | tuple[np.ndarray, EnergyDraws, np.ndarray]:
         """:meth:`draw` for every speed factor of ``sf`` (k,) in order: (cycle times (k,) [s],
-        their :class:`EnergyDraws`); ``ticker``: ticked once per cycle."""
+        their :class:`EnergyDraws`); ``ticker``: ticked once per cycle. With ``phases``, also
+        each draw's phases (k, 5): :meth:`_phases` (1.0 for true)."""
         sf = np.asarray(sf, float)
-        out = np.empty((len(sf), 6))
+        out = np.empty((len(sf), 11 if phases else 6))
         for chunk in np.array_split(np.arange(len(sf)), max(1, len(sf) // _CHUNK)):  # bounded Python lists
             for i, v in zip(chunk.tolist(), sf[chunk].tolist()):
-                ct, p, hold = self.draw(v, rng)
-                out[i] = ct, p.duration_s, p.drive_j, p.vacuum_s, p.dispense_s, hold
+                s = self.table.sample(v, rng)
+                ct, p, hold = self._outcome(s)
+                out[i, :6] = ct, p.duration_s, p.drive_j, p.vacuum_s, p.dispense_s, hold
+                if phases:
+                    out[i, 6:] = self._phases(s)
                 if ticker is not None:
                     ticker.tick()
-        return out[:, 0].copy(), EnergyDraws(*(out[:, k].copy() for k in range(1, 6)))
+        result = out[:, 0].copy(), EnergyDraws(*(out[:, k].copy() for k in range(1, 6)))
+        return (*result, out[:, 6:].copy()) if phases else result
 
     def _expect(self, sf: np.ndarray, fn, width: int) -> np.ndarray:
         """The expectation (k, width) of ``fn(sample)`` (``width`` floats) over a table draw at
@@ -343,6 +379,129 @@ class RobotTimeModel:
         return self.table.mean_cycle_time(sf, 0.0) - self.dwell
 
 
+class ScaledSlowdown:
+    """A :class:`~twin.robot.slowdown.SlowdownTable` swept at time scale s0, read for a robot
+    at time scale s = ``ratio`` x s0: below the joint limits that robot's moves at SF are the
+    swept robot's at SF / ``ratio`` (the same paths at the same speeds), so every lookup is
+    made there and the seconds are taken as they are (a calibrated config needs no new sweep)."""
+
+    def __init__(self, table, ratio: float) -> None:
+        self.table, self.ratio = table, float(ratio)
+
+    def __getattr__(self, name):
+        return getattr(self.table, name)
+
+    def pre_effect(self, sf: float, ct: float, delta: float, slot: int = 0) -> tuple:
+        return self.table.pre_effect(sf / self.ratio, ct, delta, slot)
+
+    def place_effect(self, sf: float, ct: float, delta: float, pair: int = 0, middle_s: float | None = None) -> tuple:
+        return self.table.place_effect(sf / self.ratio, ct, delta, pair, middle_s)
+
+    def place_baseline(self, sf: float, ct: float, pair: int = 0, at_work: bool = False) -> tuple:
+        return self.table.place_baseline(sf / self.ratio, ct, pair, at_work)
+
+
+class SafetyReplay(NamedTuple):
+    """The safety function replayed over a cycles log (:func:`replay_safety`)."""
+
+    robot_lost_s: np.ndarray
+    """Seconds each robot row (in the order of the rows given) lost to the safety function."""
+    human_wait_s: np.ndarray
+    """Seconds each human row (in the order of the rows given) lost giving way to the arm."""
+    stops: int
+    """Protective stops booked over the log."""
+
+
+def replay_safety(log: RealLog, robot: RobotTimeModel, robot_rows: np.ndarray, sf: np.ndarray, phases: np.ndarray,
+                  human_rows: np.ndarray, work_s: np.ndarray | None = None) -> SafetyReplay:
+    """The calibrated backend's safety slowdown (:class:`twin.robot.backends.CalibratedBackend`)
+    replayed under the log's own conditions: each robot row ``robot_rows`` (k,), at speed factor
+    ``sf`` (k,) with the twin's phases ``phases`` (k, 5) (:meth:`RobotTimeModel.draws`), starts at
+    its logged start and places after the work, the waits and its logged blocked wait; the
+    operator takes at the logged starts of the human rows ``human_rows`` (m,), each working
+    ``work_s`` (m,) [s] (default: its logged duration). The products go through the buffer as on
+    the line (the arm fills the lowest free slot whose product is out, at the end of the reach;
+    the operator takes the oldest), which gives each take's slot and each place's. The backend
+    itself looks each phase's takes up in the swept table (its ``_safety``), so the replay's
+    losses are the line's for the same timelines."""
+    from twin.robot.backends import CalibratedBackend
+
+    table = robot.slowdown
+    robot_rows, human_rows = np.asarray(robot_rows, np.int64), np.asarray(human_rows, np.int64)
+    lost = np.zeros(len(robot_rows))
+    waits = np.zeros(len(human_rows))
+    if table is None:
+        return SafetyReplay(lost, waits, 0)
+    bk = object.__new__(CalibratedBackend)  # its safety bookkeeping, without a cycle table
+    bk.slowdown, bk.human_feed, bk.human_wait = table, None, None
+    CalibratedBackend.reset(bk)
+    h_order = np.argsort(log.start[human_rows], kind="stable")
+    take_t = log.start[human_rows][h_order].tolist()
+    work = (log.duration[human_rows] if work_s is None else np.asarray(work_s, float))[h_order]
+    take_ct = np.maximum(work, 1e-3).tolist()
+    index_of = {t: k for k, t in enumerate(take_t)}
+    reach = robot.reach_share
+    buffer: deque[int] = deque()  # the placed products' slots, oldest first
+    free = set(range(robot.capacity))
+    clear_at: dict[int, float] = {}
+    state = {"next": 0, "fed_to": -math.inf}
+    got = np.zeros(len(take_t))
+
+    def feed(t: float) -> None:
+        state["fed_to"] = max(state["fed_to"], t)
+        k = state["next"]
+        while k < len(take_t) and take_t[k] <= t and buffer:
+            slot = buffer.popleft()
+            free.add(slot)
+            clear_at[slot] = take_t[k] + reach * take_ct[k]
+            CalibratedBackend.take(bk, take_t[k], slot, take_ct[k])
+            k += 1
+        state["next"] = k
+
+    def waited(t: float, wait_s: float) -> None:  # as the line applies it: to the cycle still in hand
+        k = index_of.get(t)
+        if k is not None and k == state["next"] - 1 and wait_s > got[k] and t + take_ct[k] + got[k] > state["fed_to"]:
+            got[k] = wait_s
+
+    bk.human_feed, bk.human_wait = feed, waited
+    order = np.argsort(log.start[robot_rows], kind="stable")
+    start = log.start[robot_rows].tolist()
+    blocked = (log.wait_s[robot_rows] if log.wait_s is not None else np.zeros(len(robot_rows))).tolist()
+    sfs, ph = np.asarray(sf, float).tolist(), np.asarray(phases, float).tolist()
+    before_pre, before_place = -PRE_OFFSETS[0], -PLACE_OFFSETS[0]
+    stops = 0
+    for i in order.tolist():
+        t0, v = start[i], sfs[i]
+        pre, wait, place, places, good = ph[i]
+        bk._sf = v
+        lost_pre, booked, _ = bk._safety(t0, pre, lambda d, ct, hand: table.pre_effect(v, ct, d, hand), bk._sum_effects,
+                                    before_pre)
+        total, stops = lost_pre, stops + booked
+        if places:
+            t_place = t0 + pre + lost_pre + wait + blocked[i]
+            feed(t_place)
+            if free:
+                clear = [k for k in free if clear_at.get(k, 0.0) <= t_place]
+                slot = min(clear) if clear else min(free, key=lambda k: (clear_at.get(k, 0.0), k))
+            else:  # the log's line placed where the replay's buffer is full: the oldest product's slot
+                slot = buffer.popleft()
+            free.discard(slot)
+            middle = 0.5 * place
+            lost_place, booked, _ = bk._safety(
+                t_place, place,
+                lambda d, ct, hand, slot=slot: table.place_effect(v, ct, d, table.pair_of(slot, hand), middle),
+                bk._place_effects(t_place, slot), before_place)
+            total, stops = total + lost_place, stops + booked
+            feed(t_place + place + lost_place)
+            if good:
+                buffer.append(slot)
+            else:  # scrapped at the place: the slot stays free
+                free.add(slot)
+        lost[i] = total
+    waits[h_order] = got
+    return SafetyReplay(lost, waits, stops)
+
+
 class Ticker:
     """Counts rows done onto a progress bar, for :data:`LARGE_LOG_ROWS` rows or more."""
 
@@ -360,12 +519,15 @@ class Ticker:
 
 
 def replay_human(log: RealLog, cond: Conditions, cfg: TwinConfig, rows: np.ndarray, rng: np.random.Generator,
-                 ticker: Ticker | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 ticker: Ticker | None = None, worked_s: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The human station's eq. 4 for the log's rows ``rows`` (k,) (indices, human cycles),
     replayed through :meth:`HumanStation.work_cycle` in time order per operator shift,
-    each cycle working for its real duration: (twin cycle time (k,) [s], fatigue fraction x (k,))."""
+    each cycle working for its real duration (or ``worked_s`` (k,) [s]: the duration less the
+    seconds the operator gave way to the arm, which the line counts as rest):
+    (twin cycle time (k,) [s], fatigue fraction x (k,))."""
     station = HumanStation(cfg)
     rows = np.asarray(rows, np.int64)
+    work = log.end[rows] - log.start[rows] if worked_s is None else np.asarray(worked_s, float)
     order = np.lexsort((log.start[rows], cond.operator[rows], cond.shift_index[rows]))  # positions in rows
     ct, x = np.empty(len(rows)), np.empty(len(rows))
     group, last = -1, None
@@ -373,40 +535,76 @@ def replay_human(log: RealLog, cond: Conditions, cfg: TwinConfig, rows: np.ndarr
         at = rows[chunk]
         si, op = cond.shift_index[at].tolist(), cond.operator[at].tolist()
         wd, sh = cond.weekday[at].tolist(), cond.shift[at].tolist()
-        start, end = log.start[at].tolist(), log.end[at].tolist()
+        start, done = log.start[at].tolist(), work[chunk].tolist()
         in_shift = cond.in_shift_s[at].tolist()
         for i, j in enumerate(chunk.tolist()):
             key = (si[i], op[i])
             if key != last:
                 group, last = group + 1, key
             ct[j], x[j] = station.work_cycle(op[i], wd[i], sh[i], group, start[i] - in_shift[i], start[i], rng,
-                                             end[i] - start[i])
+                                             done[i])
             if ticker is not None:
                 ticker.tick()
     return ct, x
 
 
 def replay_cycles(log: RealLog, cond: Conditions, cfg: TwinConfig, robot: RobotTimeModel, kind: np.ndarray,
-                rng: np.random.Generator, progress: bool, energy: bool = False):
+                  rng: np.random.Generator, progress: bool, energy: bool = False, details: dict | None = None):
     """Twin cycle times (n,) [s] (NaN on unmapped rows); with ``energy``, also the
-    :class:`EnergyDraws` of the robot rows (``kind == 0``, in row order) from the same draws."""
+    :class:`EnergyDraws` of the robot rows (``kind == 0``, in row order) from the same draws.
+
+    With the safety slowdown (``robot.slowdown``), each robot cycle adds the seconds the
+    calibrated backend's arm loses beside the log's own operator, and each human cycle the
+    seconds its operator gives way to the arm (:func:`replay_safety`: the operator's takes at
+    the logged starts, each working its logged duration less its replayed wait, found in a
+    second round). ``details``, a dict: given the safety replay's summary (:func:`safety_summary`)."""
     out = np.full(len(kind), np.nan)
     robot_rows = np.flatnonzero(kind == 0)
     human_rows = np.flatnonzero(kind == 1)
     ticker = Ticker(len(robot_rows) + len(human_rows), "validating", progress)
     parts = None
+    safety = robot.slowdown is not None
+    wait = np.zeros(len(human_rows))
     try:
-        if energy:
-            out[robot_rows], parts = robot.draws(cond.speed_factor[robot_rows], rng, ticker)
+        sf = cond.speed_factor[robot_rows]
+        if safety:
+            out[robot_rows], parts, phases = robot.draws(sf, rng, ticker, phases=True)
+            replay = replay_safety(log, robot, robot_rows, sf, phases, human_rows)
+            work = log.duration[human_rows] - replay.human_wait_s  # the second round: the operator's own work
+            replay = replay_safety(log, robot, robot_rows, sf, phases, human_rows, work)
+            del phases
+            out[robot_rows] += replay.robot_lost_s
+            parts = parts.with_waits(replay.robot_lost_s)
+            wait = replay.human_wait_s
+        elif energy:
+            out[robot_rows], parts = robot.draws(sf, rng, ticker)
         else:
             for chunk in np.array_split(robot_rows, max(1, len(robot_rows) // _CHUNK)):
-                for i, sf in zip(chunk.tolist(), cond.speed_factor[chunk].tolist()):
-                    out[i] = robot.sample(sf, rng)
+                for i, v in zip(chunk.tolist(), cond.speed_factor[chunk].tolist()):
+                    out[i] = robot.sample(v, rng)
                     ticker.tick()
-        out[human_rows] = replay_human(log, cond, cfg, human_rows, rng, ticker)[0]
+        out[human_rows] = replay_human(log, cond, cfg, human_rows, rng, ticker,
+                                       log.duration[human_rows] - wait if safety else None)[0] + wait
     finally:
         ticker.close()
+    if details is not None:
+        details["safety"] = safety_summary(robot, replay if safety else None, len(robot_rows), len(human_rows))
     return (out, parts) if energy else out
+
+
+def safety_summary(robot: RobotTimeModel, replay: SafetyReplay | None, n_robot: int, n_human: int) -> dict:
+    """The ``safety`` object of ``twin validate --json``: whether the replay includes the
+    safety function, the mean seconds it added to the twin's robot and human cycles, the
+    protective stops, and what it leaves out (``note``)."""
+    if replay is None:
+        return {"replayed": False, "note": robot.safety_note}
+    ratio = getattr(robot.slowdown, "ratio", 1.0)
+    return {"replayed": True,
+            "robot_lost_s_mean": float(replay.robot_lost_s.mean()) if n_robot else 0.0,
+            "human_wait_s_mean": float(replay.human_wait_s.mean()) if n_human else 0.0,
+            "protective_stops": int(replay.stops),
+            "table_time_scale_ratio": float(ratio),
+            "note": None}
 
 
 def twin_cycle_times(log: RealLog, cond: Conditions, cfg: TwinConfig, robot: RobotTimeModel,
