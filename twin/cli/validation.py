@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 
 from twin.cli.args import args_config, check_report, config_arg, json_arg, number, report_args, seed_arg, write_html_report
@@ -21,7 +22,12 @@ def _load_validation(args: argparse.Namespace):
                    options=_log_options(args, cfg),
                    profiles={op.name.lower(): op.id for op in cfg.operators if op.name})
     model, base_scale = robot_time_model(cfg)
-    return cfg, station_map, log, model, base_scale, CalibratedBackend(cfg, table=model.table,
+    # The twin's line over the log's span (the takt, the report) with the replay's slowdown, never a new
+    # sweep: without a table on disk it runs without the safety function, as the replay does (and says).
+    line_cfg = cfg
+    if model.slowdown is None and cfg.safety.mode != "off":
+        line_cfg = dataclasses.replace(cfg, safety=dataclasses.replace(cfg.safety, mode="off"))
+    return cfg, station_map, log, model, base_scale, CalibratedBackend(line_cfg, table=model.table,
                                                                        slowdown=model.slowdown)
 
 

@@ -63,7 +63,7 @@ import numpy as np
 
 from twin.config import SHIFTS, WEEKDAYS, EnergyConfig, Operator, TwinConfig
 from twin.errors import TwinError
-from twin.validate.replay import Conditions, RobotTimeModel, Ticker, replay_human
+from twin.validate.replay import Conditions, RobotTimeModel, Ticker, replay_human, replay_safety
 from twin.validate.logs import J_PER_WH, RealLog
 
 __all__ = ["calibrate", "Fit", "FITTED_FATIGUE_MODELS", "MIN_DOF"]
@@ -114,6 +114,22 @@ def _fit_robot(real: np.ndarray, sf: np.ndarray, model: RobotTimeModel, base_sca
     return Fit("robot.time_scale", k * base_scale, se * base_scale, len(y))
 
 
+_SAFETY_ROUNDS = 2
+"""Rounds of the time-scale fit with the safety function: its losses replayed under the
+config's scale, then under the fitted one (their change with the scale is small)."""
+
+
+def _safety_seconds(log: RealLog, robot: RobotTimeModel, robot_idx: np.ndarray, sf: np.ndarray,
+                    human: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the seconds each robot row ``robot_idx`` loses to the safety function, the seconds each
+    human row ``human`` gives way to the arm), replayed as ``twin validate`` does
+    (:func:`twin.validate.replay.replay_safety`, one draw of the phases; two rounds)."""
+    _, _, phases = robot.draws(sf, np.random.default_rng(0), phases=True)
+    first = replay_safety(log, robot, robot_idx, sf, phases, human)
+    second = replay_safety(log, robot, robot_idx, sf, phases, human, log.duration[human] - first.human_wait_s)
+    return second.robot_lost_s, second.human_wait_s
+
+
 def _bounds(name: str) -> tuple[str, float, float, bool]:
     """(text, low, high, low open) of ``[energy]`` key ``name`` from the config's metadata."""
     meta = next(f.metadata for f in dataclasses.fields(EnergyConfig) if f.name == name)
@@ -134,7 +150,7 @@ def _lstsq(a: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _fit_energy(log: RealLog, cfg: TwinConfig, cond: Conditions, model: RobotTimeModel,
-                robot_rows: np.ndarray) -> tuple[EnergyConfig, list[Fit], list[str]]:
+                robot_rows: np.ndarray, lost_s: np.ndarray | None = None) -> tuple[EnergyConfig, list[Fit], list[str]]:
     """``energy.standby_w`` and ``energy.drive_efficiency`` fitted to the energy readings of
     the robot rows ``robot_rows`` (indices), ``model`` being the robot under the fitted time
     scale (module docstring): (the new ``[energy]``, the fits, notes on the rows used and
@@ -155,6 +171,8 @@ def _fit_energy(log: RealLog, cfg: TwinConfig, cond: Conditions, model: RobotTim
     rows = robot_rows[have]
     n = len(rows)
     wait = log.wait_s[rows] if log.wait_s is not None else np.zeros(n)
+    if lost_s is not None:  # the safety function's seconds, slowed or stopped at holding power, as the backend books them
+        wait = wait + lost_s[have]
     parts = model.mean_parts(cond.speed_factor[rows]).with_waits(wait)
     y = real[have] - parts.aux_j(cfg.energy)
     a = np.column_stack([parts.duration_s, parts.drive_j])
@@ -294,31 +312,42 @@ def calibrate(log: RealLog, cfg: TwinConfig, cond: Conditions, robot: RobotTimeM
                 raise log.no_cycles_error(station_map[twin_name], twin_name)
         raise TwinError(f"log {log.path} has no rows of the mapped stations; fix --station-map")
     new_robot = cfg.robot
+    robot_idx, human = np.flatnonzero(robot_rows), np.flatnonzero(human_rows)
+    sf = cond.speed_factor[robot_idx]
+    lost, waits = np.zeros(len(robot_idx)), np.zeros(len(human))
     if robot_rows.any():
-        f = _fit_robot(real[robot_rows], cond.speed_factor[robot_rows], robot, base_scale)
+        f = _fit_robot(real[robot_rows], sf, robot, base_scale)
+        if robot.slowdown is not None:  # the safety function's seconds are the twin's, not the time scale's
+            for _ in range(_SAFETY_ROUNDS):
+                lost, waits = _safety_seconds(log, robot, robot_idx, sf, human)
+                f = _fit_robot(real[robot_rows] - lost, sf, robot, base_scale)
+                robot = robot.with_config(dataclasses.replace(
+                    cfg, robot=dataclasses.replace(cfg.robot, time_scale=f.value)))
         fits.append(f)
         new_robot = dataclasses.replace(cfg.robot, time_scale=round(f.value, 6))
     new_energy = cfg.energy
     if log.energy_j is not None:
         if robot_rows.any():
-            fitted_robot = RobotTimeModel(robot.table, base_scale, dataclasses.replace(cfg, robot=new_robot))
-            new_energy, energy_fits, notes = _fit_energy(log, cfg, cond, fitted_robot, np.flatnonzero(robot_rows))
+            fitted_robot = robot.with_config(dataclasses.replace(cfg, robot=new_robot))
+            new_energy, energy_fits, notes = _fit_energy(log, cfg, cond, fitted_robot, robot_idx, lost)
             fits += energy_fits
             cond.fallbacks.extend(notes)
         else:
             cond.fallbacks.append("energy: the log has no robot rows; standby_w and drive_efficiency keep the "
                                   "config's values")
-    human = np.flatnonzero(human_rows)
+    work = real[human] - waits  # the operator's own work, its waits for the arm taken off
     # The fatigue fraction of every human cycle under the config's model (no variability: x does not depend on it).
     quiet = dataclasses.replace(cfg, human=dataclasses.replace(cfg.human, variability_cv=0.0))
     ticker = Ticker(len(human), "calibrating", progress)
     try:
         x = np.empty(len(real))
-        x[human] = replay_human(log, cond, quiet, human, np.random.default_rng(0), ticker)[1]
+        x[human] = replay_human(log, cond, quiet, human, np.random.default_rng(0), ticker, work)[1]
     finally:
         ticker.close()
     cv = cfg.human.variability_cv
     sigma = math.sqrt(math.log1p(cv * cv)) if cv > 0 else 0.0
+    real = real.copy()
+    real[human] = work
     ops = []
     for op in cfg.operators:
         rows = np.flatnonzero(human_rows & (cond.operator == op.id))
