@@ -55,7 +55,26 @@ def _energy_result(log: RealLog, cfg: TwinConfig, kind: np.ndarray, parts: Energ
     if have.any():
         out["stations"][robot_name] = station_stats(real[have], twin[have], True, tolerance, unit="wh")
         samples[f"{robot_name}_energy"] = (real[have], twin[have], "energy per cycle [Wh]")
+    out["idle_left_out"] = _idle_left_out(log, robot_rows, parts, cfg)
     return out
+
+
+def _idle_left_out(log: RealLog, robot_rows: np.ndarray, parts: EnergyDraws, cfg: TwinConfig) -> dict:
+    """What the twin's energies leave out: the robot's idle between one logged cycle's end and the
+    next one's start (an upstream stoppage, a break's starved buffer), which a meter that reads
+    from one cycle's start to the next (as the twin's own trace books it) puts into the next
+    cycle's reading: its seconds and what they cost at standby and holding power [Wh a cycle]."""
+    if len(robot_rows) < 2:
+        return {"seconds": 0.0, "cycles_after_idle": 0, "wh_per_cycle": 0.0}
+    order = np.argsort(log.start[robot_rows], kind="stable")
+    wait = log.wait_s[robot_rows] if log.wait_s is not None else np.zeros(len(robot_rows))
+    start, end = log.start[robot_rows][order], (log.end[robot_rows] + wait)[order]
+    gap = np.zeros(len(order))
+    gap[1:] = np.maximum(start[1:] - end[:-1], 0.0)
+    gap[gap < 1e-3] = 0.0
+    e = cfg.energy
+    wh = (e.standby_w * gap + parts.hold_w[order] * gap / e.drive_efficiency) / J_PER_WH
+    return {"seconds": float(gap.sum()), "cycles_after_idle": int((gap > 0).sum()), "wh_per_cycle": float(wh.mean())}
 
 
 def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, station_map: dict[str, str],

@@ -30,6 +30,18 @@ def print_validation(result: dict) -> None:
                   "meters the robot cell only)" if e["readings_of_other_stations"] else "")
         print(f"  energy ({e['column']}): {e['compared']} of {e['robot_rows']} robot rows compared, "
               f"{e['robot_rows_without_energy']} without a reading{others}")
+        idle = e.get("idle_left_out")
+        if idle and idle["cycles_after_idle"]:
+            print(f"  energy leaves out the robot's idle between cycles: {idle['seconds']:.0f} s before "
+                  f"{idle['cycles_after_idle']} cycles (stoppages, breaks), {idle['wh_per_cycle']:.3f} Wh a cycle "
+                  "at standby and holding power if the readings include it")
+    sf = result.get("safety")
+    if sf and sf["replayed"]:
+        scaled = (f", its table read for {sf['table_time_scale_ratio']:.4g} x the swept time scale"
+                  if abs(sf["table_time_scale_ratio"] - 1.0) > 1e-9 else "")
+        print(f"  safety replayed from the log's timelines{scaled}: the twin's arm loses "
+              f"{sf['robot_lost_s_mean']:.2f} s a cycle ({sf['protective_stops']} protective stops), its operator "
+              f"gives way {sf['human_wait_s_mean']:.2f} s a cycle")
     t = result["takt"]
     print(f"  takt {t['takt_s']:.1f} s ({t['demand_per_h']:.0f}/h): real {t['real_throughput_per_h']:.1f}/h, "
           f"twin {t['twin_throughput_per_h']:.1f}/h over {t['available_h']:.1f} h")
