@@ -465,20 +465,21 @@ def replay_safety(log: RealLog, robot: RobotTimeModel, robot_rows: np.ndarray, s
 
     bk.human_feed, bk.human_wait = feed, waited
     order = np.argsort(log.start[robot_rows], kind="stable")
-    start = log.start[robot_rows].tolist()
-    blocked = (log.wait_s[robot_rows] if log.wait_s is not None else np.zeros(len(robot_rows))).tolist()
-    sfs, ph = np.asarray(sf, float).tolist(), np.asarray(phases, float).tolist()
+    starts = log.start[robot_rows]
+    waits_blocked = log.wait_s[robot_rows] if log.wait_s is not None else np.zeros(len(robot_rows))
+    sf, phases = np.asarray(sf, float), np.asarray(phases, float)
     before_pre, before_place = -PRE_OFFSETS[0], -PLACE_OFFSETS[0]
     stops = 0
-    for i in order.tolist():
-        t0, v = start[i], sfs[i]
-        pre, wait, place, places, good = ph[i]
+    rows = ((i, t0, v, b, *ph) for chunk in np.array_split(order, max(1, len(order) // _CHUNK))  # bounded lists
+            for i, t0, v, b, ph in zip(chunk.tolist(), starts[chunk].tolist(), sf[chunk].tolist(),
+                                        waits_blocked[chunk].tolist(), phases[chunk].tolist()))
+    for i, t0, v, blocked_s, pre, wait, place, places, good in rows:
         bk._sf = v
         lost_pre, booked, _ = bk._safety(t0, pre, lambda d, ct, hand: table.pre_effect(v, ct, d, hand), bk._sum_effects,
                                     before_pre)
         total, stops = lost_pre, stops + booked
         if places:
-            t_place = t0 + pre + lost_pre + wait + blocked[i]
+            t_place = t0 + pre + lost_pre + wait + blocked_s
             feed(t_place)
             if free:
                 clear = [k for k in free if clear_at.get(k, 0.0) <= t_place]
