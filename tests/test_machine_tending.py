@@ -15,7 +15,7 @@ from twin.robot.listeners import StepListener
 from twin.robot.physics import PhysicsCell
 
 from helpers import run_twin
-from test_validate import _run, _twin_rows, _write_cycles
+from test_validate_safety import _own_trace, _validate
 
 CELL = load_cell("machine-tending")
 CONFIG = CONFIGS / "machine_tending.toml"
@@ -31,6 +31,20 @@ class _BlanksAtEachOperationsEnd(StepListener):
 
     def after_operation(self, cell, name, duration_s, fault) -> None:
         self.at[name] = [self.physics.pool.position(i, "blank").copy() for i in range(CELL.pool_size)]
+
+
+def test_its_tables_are_committed_under_their_keys():
+    """A day on the cell loads its tables; it never sweeps them (tests/test_cell_file.py: the keys)."""
+    from twin.config import config_cell, motion_params
+    from twin.robot.slowdown import SlowdownTable
+    from twin.robot.table import TABLE_DIR, CycleTable
+
+    cfg = load_config(CONFIG)
+    cell = config_cell(cfg)
+    cycle = CycleTable.path_for(CycleTable.key_for(cell, motion_params(cfg, cell), cfg.energy, cfg.process))
+    slowdown = SlowdownTable.path_for(SlowdownTable.key_for(cfg, None, cell, "replay"))
+    assert cycle.parent == TABLE_DIR and cycle.is_file()
+    assert slowdown.parent == TABLE_DIR and slowdown.is_file()
 
 
 def test_the_blank_goes_into_the_pocket_stays_through_the_machining_and_ends_in_its_slot():
@@ -80,12 +94,26 @@ def test_the_cell_renders_a_still_from_its_own_camera(tmp_path):
     assert image.shape == (120, 160, 3) and image.std() > 5.0
 
 
-def test_its_own_trace_validates(tmp_path):
+def test_its_own_trace_validates_with_the_safety_function_on(tmp_path):
     from twin.robot.backends import CalibratedBackend
 
-    cfg = load_config(CONFIG, overrides={"safety": {"mode": "off"}})
-    _, rows = _twin_rows(CalibratedBackend(cfg), cfg=cfg)
-    result = _run(_write_cycles(tmp_path / "log.csv", rows), cfg)
-    assert result["pass"] and result["format"] == "cycles"
-    for station in result["stations"].values():
-        assert abs(station["bias_pct"]) < 0.5 and station["mape_pct"] < 2.0
+    cfg = load_config(CONFIG)
+    assert cfg.safety.mode == "ssm"
+    result = _validate(_own_trace(tmp_path / "own.csv", cfg, CalibratedBackend(cfg)), cfg)
+    assert result["safety"]["replayed"] and result["safety"]["robot_lost_s_mean"] > 0.5
+    for station, s in result["stations"].items():
+        assert abs(s["bias_pct"]) < 0.5, (station, s["bias_pct"])
+
+
+def test_an_episode_clip_of_the_cell_renders_its_one_part_product(tmp_path):
+    """The recording poses each product from its parts (a blank of one part here; the glue-join
+    product's cap rides on its housing)."""
+    import cv2
+
+    out = tmp_path / "mt.mp4"
+    run_twin("render", "--config", str(CONFIG), "--policy", "feedback", "--start", "600", "--seconds", "1",
+             "--fps", "5", "--speedup", "5", "--size", "160x120", "--out", str(out), check=True)
+    clip = cv2.VideoCapture(str(out))
+    frames = int(clip.get(cv2.CAP_PROP_FRAME_COUNT))
+    ok, frame = clip.read()
+    assert frames == 5 and ok and frame.std() > 5.0

@@ -238,9 +238,15 @@ def test_the_cli_reports_a_damaged_policy_in_one_line(tmp_path, finished_run):
 @pytest.mark.parametrize("path", SHIPPED)
 def test_every_shipped_policy_is_sealed_and_loads(path):
     manifest, tensors, _ = load_policy_files(ROOT / path)
-    assert manifest["sha256"] and manifest["weights_sha256"] and manifest["algo"] == "dqn"
+    assert manifest["sha256"] and manifest["weights_sha256"]
     assert not (ROOT / path / "policy.pt").exists()
-    load_policy_controller(ROOT / path, load_config())
+    if manifest["algo"] == "dqn":
+        load_policy_controller(ROOT / path, load_config())
+    else:  # a library learner's policy, rebuilt as a torch MLP (twin/dqn/mlp.py)
+        from twin.dqn.mlp import load_mlp_policy
+
+        assert manifest["algo"] in ("sb3-ppo", "sb3-qrdqn", "sb3-dqn", "sb3-a2c")
+        load_mlp_policy(ROOT / path, load_config(ROOT / path / "config.toml"))
 
 
 # -- 1b. sealed files that lie: every field is checked ----------------------------------------------

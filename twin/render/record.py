@@ -280,7 +280,9 @@ class Recording:
         """The operator's motion over the clip: one cycle per take (:meth:`human_cycles`)."""
         cell = self.backend.cell
         station = cell.human_qpos()
-        self._seat = station[7:10] - station[0:3]  # the cap seated on the housing, in the housing's frame
+        # Each further part of the assembled product (the cap on the housing) from the base part,
+        # in the base's frame; none for a product of one part (the machine-tending blank).
+        self._seats = [station[k:k + 3] - station[0:3] for k in range(7, len(station), 7)]
         self._speed_t = [t for t, _ in self.backend.speeds]
         robot = sorted((r for r in self.line.trace if r.station == "robot"), key=lambda r: r.t_end_s)
         human = sorted((r for r in self.line.trace if r.station == "human"), key=lambda r: r.t_end_s)
@@ -307,7 +309,7 @@ class Recording:
         :class:`~twin.human.motion.HumanCycle` (from the take t_take for the work's eq. 4
         time the line gave the take, else up to the line's done t_done: the same
         t_done - t_take; the slot site's position; the pool index) and the product's
-        coordinates (14,) in its slot (None if its placing was not logged)."""
+        coordinates (7 n_parts,) in its slot (None if its placing was not logged)."""
         model = self.backend.cell.model
         data = mujoco.MjData(model)
         mujoco.mj_kinematics(model, data)
@@ -344,12 +346,15 @@ class Recording:
             self._in_slot[(cycle.product, cycle.t0)] = in_slot
         return operator
 
-    def _held_qpos(self, housing: np.ndarray, quat: np.ndarray) -> np.ndarray:
-        """Free-joint coordinates (14,) of a product whose housing's centre is at ``housing``
-        (3,) [m], turned ``quat`` (4,), with the cap seated on it."""
+    def _held_qpos(self, base: np.ndarray, quat: np.ndarray) -> np.ndarray:
+        """Free-joint coordinates (7 n_parts,) of a product whose base part's centre is at
+        ``base`` (3,) [m], turned ``quat`` (4,), with its other parts assembled on it."""
         rot = np.empty(9)
         mujoco.mju_quat2Mat(rot, quat)
-        return np.concatenate([housing, quat, housing + rot.reshape(3, 3) @ self._seat, quat])
+        parts = [base, quat]
+        for seat in self._seats:
+            parts += [base + rot.reshape(3, 3) @ seat, quat]
+        return np.concatenate(parts)
 
     def apply(self, k: int, data: mujoco.MjData) -> tuple[int, float | None]:
         """Load frame ``k``'s state into ``data``: products placed as the line has them, the

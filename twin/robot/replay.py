@@ -54,13 +54,13 @@ def settle_times(cell: PhysicsCell, sf: float, slots: tuple[int, ...]) -> dict[t
 
 
 class ReplayCell(PhysicsCell):
-    """A physics cell whose arm follows its paths kinematically (module docstring).
+    """A physics cell whose arm follows its paths kinematically (module docstring). Every
+    argument but ``settle_s`` is :class:`~twin.robot.physics.PhysicsCell`'s (``measure`` is
+    off: replay measures no energy, bead or press; a safety mode must be on).
 
     Args:
         settle_s: (operation, slot of the place or None) -> seconds its settling took in the
             physics (:func:`settle_times`); an operation not in it settles at once.
-        Every other argument is :class:`~twin.robot.physics.PhysicsCell`'s (``measure`` is off:
-        replay measures no energy, bead or press; a safety mode must be on).
     """
 
     def __init__(self, *args, settle_s: dict | None = None, **kwargs) -> None:

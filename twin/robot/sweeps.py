@@ -28,8 +28,10 @@ without [ratio]. Its checks are mostly settled by the operator's envelope (idle 
 it costs the robot alone; docs/cell.md gives the estimate against the measured sweep."""
 
 
-REPLAY_COST = 0.1
-"""Wall time of a replayed second over a stepped one [ratio] (to be measured: docs/cell.md)."""
+REPLAY_COST = 0.18
+"""Wall time of a replayed second over a stepped one [ratio]. Measured on the machine-tending
+cell's whole replay sweep (2026-12-17): its two Ray workers' CPU time was about 32 min, where
+0.1 had estimated 18 (docs/cells.md)."""
 
 _ROUTINES: dict = {}
 _RATES: dict = {}
