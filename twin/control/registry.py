@@ -114,7 +114,10 @@ def _load_entry_points() -> None:
 def _find(spec: str) -> ControllerKind | None:
     kind = _KINDS.get(spec)
     if kind is None:
-        kind = next((k for k in _KINDS.values() if k.matches is not None and k.matches(spec)), None)
+        matching = [k for k in _KINDS.values() if k.matches is not None and k.matches(spec)]
+        # module:Class is the catch-all: a kind whose own form the spec has (static:fast is a
+        # static:SF gone wrong, not a module named static) comes first.
+        kind = next((k for k in matching if k.name != "class"), matching[0] if matching else None)
     return kind
 
 
@@ -218,8 +221,9 @@ def import_paths(specs: Sequence[str]) -> tuple[str, ...]:
     """The ``sys.path`` folders that the ``module:Class`` specs' top-level modules are
     imported from here (after importing them), for workers to add (:func:`add_import_paths`)."""
     found: list[str] = []
+    _load_entry_points()
     for spec in specs:
-        if not is_class_spec(spec):
+        if not is_class_spec(spec) or _find(spec) is not _KINDS.get("class"):
             continue
         top = spec.partition(":")[0].split(".")[0]
         module = sys.modules.get(top) or _import(top, spec)
