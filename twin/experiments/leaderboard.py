@@ -50,6 +50,8 @@ ENTRIES = (
           "twin train --config twin/configs/realistic_learner.toml --out runs/target-dqn --seed 100"),
     Entry("observer-dqn (target-dqn seeing the cell)", "policies/observer-dqn",
           "twin train --config policies/observer-dqn/config.toml --out runs/observer-dqn --seed 100"),
+    Entry("reference-dqn (observer-dqn, reward relative to the rival)", "policies/reference-dqn",
+          "twin train --config policies/reference-dqn/config.toml --out runs/reference-dqn --seed 100"),
     Entry("SB3 PPO, 300 days", "policies/sb3-ppo",
           "twin train --config twin/configs/realistic_learner.toml --algo sb3-ppo --episodes 300 --out "
           "runs/sb3-ppo --seed 100"),
