@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import re
 from pathlib import Path
 from datetime import datetime, timedelta
 
@@ -78,17 +79,26 @@ def _write_completions(path, rows, iso=False):
 
 def _slow_robot(rows, factor):
     """The robot's cycles ``factor`` x longer, re-timed one after another as a slower robot
-    runs them (a log's cycles of one station never overlap); the other rows as they were."""
+    runs them (a log's cycles of one station never overlap); the other rows as they were.
+    ``factor``: a number, or a callable giving each robot cycle's own."""
     out, delay = [], 0.0
     for r in rows:
         if r["station"] != "robot":
             out.append(r)
             continue
+        f = factor() if callable(factor) else factor
         duration = r["end"] - r["start"]
         start = r["start"] + delay
-        delay += (factor - 1.0) * duration
-        out.append(dict(r, start=start, end=start + factor * duration))
+        delay += (f - 1.0) * duration
+        out.append(dict(r, start=start, end=start + f * duration))
     return out
+
+
+def _spread_robot(rows, cv, seed=5):
+    """The robot's cycles each times a factor of mean 1 and relative SD ``cv`` (a robot whose
+    cycles spread about the twin's), re-timed as :func:`_slow_robot` does."""
+    rng = np.random.default_rng(seed)
+    return _slow_robot(rows, lambda: 1.0 + cv * rng.standard_normal())
 
 
 def _run(path, cfg, tolerance=0.05):
@@ -230,6 +240,52 @@ def test_validate_json_schema_and_plots(tmp_path, calibrated):
     out = json.loads(proc.stdout)
     assert {"stations", "takt", "pass"} <= set(out)
     for s in out["stations"].values():
-        assert {"n", "real_mean_s", "twin_mean_s", "bias_pct", "mape_pct", "ks", "pass"} <= set(s)
+        assert {"n", "real_mean_s", "twin_mean_s", "bias_pct", "mape_pct", "ks", "pass", "finding", "real_cv_pct",
+                "twin_cv_pct"} <= set(s)
+        assert "matches the twin" in s["finding"]
     assert {"takt_s", "real_throughput_per_h", "twin_throughput_per_h"} <= set(out["takt"])
     assert (tmp_path / "plots" / "validate_robot.png").is_file()
+
+
+def _percent_before(word, text):
+    """The percentage just before ``word`` in ``text`` ("6.0% slower" -> 6.0)."""
+    m = re.search(r"([0-9.]+)% " + word, text)
+    assert m, text
+    return float(m.group(1))
+
+
+@pytest.mark.parametrize("fmt", ["cycles", "completions"])
+def test_the_finding_says_a_robot_6_percent_slower_and_names_its_time_scale(tmp_path, calibrated, fmt):
+    cfg, rows = _twin_rows(calibrated)
+    slow = _slow_robot(rows, 1.06)
+    path = (_write_cycles(tmp_path / "slow.csv", slow) if fmt == "cycles"
+            else _write_completions(tmp_path / "slow.csv", slow))
+    result = _run(path, cfg)
+    robot, human = result["stations"]["robot"], result["stations"]["human"]
+    assert _percent_before("slower", robot["finding"]) == pytest.approx(6.0, abs=0.6)
+    assert robot["mean_diff_pct"] == pytest.approx(6.0, abs=0.6)
+    assert "`robot.time_scale`" in robot["finding"]
+    assert "matches the twin" in human["finding"] and "time_scale" not in human["finding"]
+    if fmt == "cycles":  # the slower robot's cycles are the twin's, stretched: the same spread
+        assert "its spread is the twin's" in robot["finding"]
+
+
+def test_the_finding_of_a_slow_operator_names_its_fitted_base_time(tmp_path, calibrated):
+    cfg = _cfg()
+    ops = tuple(dataclasses.replace(op, base_ct_s=op.base_ct_s * 1.3) if op.id == 2 else op for op in cfg.operators)
+    _, rows = _twin_rows(calibrated, days=3, cfg=dataclasses.replace(cfg, operators=ops))
+    result = _run(_write_cycles(tmp_path / "real.csv", rows), cfg)
+    human = result["stations"]["human"]
+    assert not human["pass"] and "slower than the twin" in human["finding"]
+    assert "operator 2's base_ct_s" in human["finding"]
+    assert float(re.search(r"fitted against the config's 45.00 s \(\+([0-9.]+)%\)", human["finding"]).group(1)) \
+        == pytest.approx(30.0, abs=1.0)
+    assert "matches the twin" in result["stations"]["robot"]["finding"]
+
+
+def test_the_finding_says_when_the_spreads_differ(tmp_path, calibrated):
+    cfg, rows = _twin_rows(calibrated)
+    robot = _run(_write_cycles(tmp_path / "spread.csv", _spread_robot(rows, 0.03)), cfg)["stations"]["robot"]
+    assert robot["pass"] and "matches the twin" in robot["finding"]
+    assert robot["real_cv_pct"] == pytest.approx(3.0, abs=0.5) and robot["twin_cv_pct"] < 0.5
+    assert "its cycles vary +-" in robot["finding"] and "`robot.ct_variability`" in robot["finding"]

@@ -66,7 +66,7 @@ from twin.errors import TwinError
 from twin.validate.replay import Conditions, RobotTimeModel, Ticker, replay_human, replay_safety
 from twin.validate.logs import J_PER_WH, RealLog
 
-__all__ = ["calibrate", "Fit", "FITTED_FATIGUE_MODELS", "MIN_DOF"]
+__all__ = ["calibrate", "fit_operators", "Fit", "FITTED_FATIGUE_MODELS", "MIN_DOF"]
 
 FITTED_FATIGUE_MODELS = ("linear", "recovery")
 """The ``human.fatigue_model`` values calibrate can fit."""
@@ -335,6 +335,19 @@ def calibrate(log: RealLog, cfg: TwinConfig, cond: Conditions, robot: RobotTimeM
         else:
             cond.fallbacks.append("energy: the log has no robot rows; standby_w and drive_efficiency keep the "
                                   "config's values")
+    ops, op_fits = fit_operators(log, cfg, cond, human_rows, waits, progress)
+    fits += op_fits
+    return dataclasses.replace(cfg, robot=new_robot, energy=new_energy, operators=ops), fits
+
+
+def fit_operators(log: RealLog, cfg: TwinConfig, cond: Conditions, human_rows: np.ndarray, waits: np.ndarray,
+                  progress: bool = True) -> tuple[tuple[Operator, ...], list[Fit]]:
+    """Eq. 4 fitted per operator to the human rows (``human_rows``, a boolean mask (n,)), each
+    row's work being its logged duration less ``waits`` (one per human row, in row order: the
+    seconds it gave way to the arm): (the config's operators with the fitted values, the fits).
+    An operator with fewer than 3 rows keeps the config's values."""
+    real = log.duration
+    human = np.flatnonzero(human_rows)
     work = real[human] - waits  # the operator's own work, its waits for the arm taken off
     # The fatigue fraction of every human cycle under the config's model (no variability: x does not depend on it).
     quiet = dataclasses.replace(cfg, human=dataclasses.replace(cfg.human, variability_cv=0.0))
@@ -348,7 +361,7 @@ def calibrate(log: RealLog, cfg: TwinConfig, cond: Conditions, robot: RobotTimeM
     sigma = math.sqrt(math.log1p(cv * cv)) if cv > 0 else 0.0
     real = real.copy()
     real[human] = work
-    ops = []
+    ops, fits = [], []
     for op in cfg.operators:
         rows = np.flatnonzero(human_rows & (cond.operator == op.id))
         if len(rows) >= 3:
@@ -357,4 +370,4 @@ def calibrate(log: RealLog, cfg: TwinConfig, cond: Conditions, robot: RobotTimeM
             fits += op_fits
         else:
             ops.append(op)
-    return dataclasses.replace(cfg, robot=new_robot, energy=new_energy, operators=tuple(ops)), fits
+    return tuple(ops), fits

@@ -6,7 +6,10 @@ or over the same span) and the comparison from :mod:`twin.validate.stats`.
 Per station: n, real and twin mean / median / p5 / p95, bias % = (twin - real) /
 real x 100 of the means, MAPE (paired per row for cycles logs; between matched
 quantiles for completions logs) and the Kolmogorov-Smirnov distance. A station
-passes when |bias| <= tolerance. The takt check compares the real and the
+passes when |bias| <= tolerance. Each station also gets a ``finding`` in plain words (the
+mean difference, the spreads, the config term that explains a failing mean or a spread
+that differs; :mod:`twin.validate.findings`) with its ``mean_diff_pct``, ``real_cv_pct`` and
+``twin_cv_pct``. The takt check compares the real and the
 twin's throughput of the last station with takt = available time / demand.
 
 **Energy** (a cycles log with an energy column): each robot row with a reading
@@ -29,6 +32,8 @@ from twin.errors import TwinError
 from twin.validate.logs import J_PER_WH, MAX_LOG_SPAN_S, RealLog, stoppage_threshold
 from twin.validate.replay import (STATIONS, EnergyDraws, RobotTimeModel, conditions, replay_cycles, simulate_span,
                                   station_kinds, working_span)
+from twin.validate.calibrate import FITTED_FATIGUE_MODELS, fit_operators
+from twin.validate.findings import largest_deviation, station_finding
 from twin.validate.stats import station_stats
 
 __all__ = ["validate"]
@@ -77,6 +82,23 @@ def _idle_left_out(log: RealLog, robot_rows: np.ndarray, parts: EnergyDraws, cfg
     return {"seconds": float(gap.sum()), "cycles_after_idle": int((gap > 0).sum()), "wh_per_cycle": float(wh.mean())}
 
 
+def _add_findings(stations: dict, samples: dict, station_map: dict[str, str], log: RealLog, cfg: TwinConfig,
+                  cond, kind: np.ndarray, human_wait_s, progress: bool) -> None:
+    """Each station's plain-words finding (:func:`twin.validate.findings.station_finding`) into its
+    result. A failing human station of a cycles log (``cond`` given) is fitted as ``twin calibrate``
+    fits eq. 4 (its rows' work less their replayed waits ``human_wait_s``), and the finding names
+    the term the fit moves furthest."""
+    for st in STATIONS:
+        name = station_map[st]
+        s = stations[name]
+        human_fit = None
+        if st == "human" and not s["pass"] and cond is not None and cfg.human.fatigue_model in FITTED_FATIGUE_MODELS:
+            ops, _ = fit_operators(log, cfg, cond, kind == 1, human_wait_s, progress)
+            human_fit = largest_deviation(cfg.operators, ops)
+        real, twin = samples[name][:2]
+        s.update(station_finding(st, s, real, twin, human_fit))
+
+
 def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, station_map: dict[str, str],
              tolerance: float, seed: int = 0, progress: bool = True) -> tuple[dict, dict]:
     """The comparison as the ``twin validate --json`` object (module docstring),
@@ -99,11 +121,11 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
     energy = None
     safety = None
     line_check = None
+    cond, details = None, {}
     if log.format == "cycles":
         cond = conditions(log, cfg)
         fallbacks = cond.fallbacks
         line_check = cond.shift_check
-        details: dict = {}
         if log.energy_j is not None:
             twin, parts = replay_cycles(log, cond, cfg, robot, kind, rng, progress, energy=True, details=details)
         else:
@@ -136,6 +158,8 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
             real = log.duration[kind == k]
             stations[station_map[st]] = station_stats(real, g, False, tolerance)
             samples[station_map[st]] = (real, g)
+    _add_findings(stations, samples, station_map, log, cfg, cond if log.format == "cycles" else None, kind,
+                  details.get("human_wait_s") if log.format == "cycles" else None, progress)
     takt = 3600.0 / cfg.line.target_per_hour
     if line is None:  # a completions log already ran the twin's line over this span
         line = simulate_span(cfg, backend, span, start_wd, seed, trace=False)

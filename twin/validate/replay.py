@@ -558,7 +558,8 @@ def replay_cycles(log: RealLog, cond: Conditions, cfg: TwinConfig, robot: RobotT
     calibrated backend's arm loses beside the log's own operator, and each human cycle the
     seconds its operator gives way to the arm (:func:`replay_safety`: the operator's takes at
     the logged starts, each working its logged duration less its replayed wait, found in a
-    second round). ``details``, a dict: given the safety replay's summary (:func:`safety_summary`)."""
+    second round). ``details``, a dict: given the safety replay's summary (:func:`safety_summary`, key
+    ``safety``) and each human row's replayed wait for the arm (``human_wait_s``)."""
     out = np.full(len(kind), np.nan)
     robot_rows = np.flatnonzero(kind == 0)
     human_rows = np.flatnonzero(kind == 1)
@@ -589,6 +590,7 @@ def replay_cycles(log: RealLog, cond: Conditions, cfg: TwinConfig, robot: RobotT
     finally:
         ticker.close()
     if details is not None:
+        details["human_wait_s"] = wait  # per human row, in row order: the seconds it gave way to the arm
         details["safety"] = safety_summary(robot, replay if safety else None, len(robot_rows), len(human_rows))
     return (out, parts) if energy else out
 

@@ -22,6 +22,8 @@ def print_validation(result: dict) -> None:
     print(f"{result['format']} log, {result['rows']} rows; tolerance {result['tolerance_pct']:.1f}%")
     for name, s in result["stations"].items():
         print(_row(name, s, "s", "_s", 2))
+        if s.get("finding"):
+            print(f"  {'':>10}  {s['finding']}")
     e = result.get("energy")
     if e is not None:
         for name, s in e["stations"].items():
