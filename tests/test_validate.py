@@ -14,6 +14,7 @@ from twin.control import StaticController
 from twin.errors import TwinError
 from twin.line import Line
 from twin.motion.routine import MotionParams
+from twin.robot.backends import CalibratedBackend
 from twin.robot.physics import PhysicsCell
 from twin.validate import parse_station_map, robot_time_model
 from twin.validate.calibrate import calibrate
@@ -289,3 +290,48 @@ def test_the_finding_says_when_the_spreads_differ(tmp_path, calibrated):
     assert robot["pass"] and "matches the twin" in robot["finding"]
     assert robot["real_cv_pct"] == pytest.approx(3.0, abs=0.5) and robot["twin_cv_pct"] < 0.5
     assert "its cycles vary +-" in robot["finding"] and "`robot.ct_variability`" in robot["finding"]
+
+
+def _robot_cycles(line):
+    """The robot's working time of each cycle of ``line``'s trace [s] (its blocked wait taken off)."""
+    return np.array([r[1] - r[0] - r[8] for r in line.trace if r[2] == "robot"])
+
+
+def test_the_robots_cycle_to_cycle_spread_is_drawn_per_cycle_and_moves_no_other_draw():
+    cfg = _cfg(PAPER_CONFIG)
+    runs = {}
+    for cv in (0.0, 0.02):
+        c = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, ct_variability=cv))
+        line = Line(c, CalibratedBackend(c), np.random.default_rng(7), days=1)
+        line.run(StaticController())
+        runs[cv] = _robot_cycles(line)
+    base, spread = runs[0.0], runs[0.02]
+    n = min(len(base), len(spread))
+    ratio = spread[:n] / base[:n]  # the same table draw each cycle, times its own factor
+    assert np.std(base) / np.mean(base) < 0.005
+    assert np.std(ratio) == pytest.approx(0.02, rel=0.15) and np.mean(ratio) == pytest.approx(1.0, abs=0.003)
+    assert np.mean(spread) == pytest.approx(np.mean(base), rel=0.003)
+
+
+def test_a_robot_spreading_2_percent_is_fitted_and_then_validates(tmp_path, calibrated):
+    cfg, rows = _twin_rows(calibrated)
+    path = _write_cycles(tmp_path / "spread.csv", _spread_robot(rows, 0.02))
+    before = _run(path, cfg)["stations"]["robot"]
+    assert before["ks"] > 0.3 and "`robot.ct_variability`" in before["finding"]
+    out = tmp_path / "fitted.toml"
+    proc = run_twin("calibrate", "--config", str(ROBOT_ALONE), "--log", str(path), "--out", str(out), check=True)
+    assert "robot.ct_variability" in proc.stdout
+    fitted = load_config(out)
+    assert fitted.robot.ct_variability == pytest.approx(0.02, rel=0.1)
+    after = _run(path, fitted)["stations"]["robot"]
+    assert after["pass"] and after["ks"] < 0.05 and after["ks"] < before["ks"] / 10
+    assert "its spread is the twin's" in after["finding"]
+
+
+def test_the_twins_own_trace_fits_no_robot_spread(tmp_path, calibrated):
+    cfg, rows = _twin_rows(calibrated, days=1)
+    log = read_log(_write_cycles(tmp_path / "own.csv", rows))
+    model, base = robot_time_model(cfg)
+    fitted, fits = calibrate(log, cfg, conditions(log, cfg), model, parse_station_map(None), base, progress=False)
+    fit = next(f for f in fits if f.name == "robot.ct_variability")
+    assert fitted.robot.ct_variability < 0.002 and 0 <= fit.stderr < 0.002

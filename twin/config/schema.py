@@ -106,6 +106,11 @@ class RobotConfig:
     cure_s: float | None = field(default=None, metadata={"min": 0.0, "max": 3600.0})
     """Seconds of the cell's wait operation named ``cure``, not scaled by speed; default (and
     filled in on loading) the cell file's. None for a cell without a cure."""
+    ct_variability: float = field(default=0.0, metadata={"min": 0.0, "max": 0.5})
+    """Relative standard deviation of a per-cycle lognormal factor (mean 1) on the calibrated
+    backend's robot cycle, its waits included: the cycle-to-cycle spread of a real robot
+    beyond the swept table's; 0 = none (the table's own spread). `twin calibrate` fits it.
+    Not a key of the swept tables; the physics backend's cycles are MuJoCo's own."""
 
 
 @dataclass(frozen=True)

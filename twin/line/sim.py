@@ -48,9 +48,11 @@ from twin.robot.backends import RobotBackend
 __all__ = ["Line", "Observation", "CycleOutcome", "TraceRow", "TRACE_HEADER", "write_trace", "SLOWED_S",
            "STREAMS", "source_stream"]
 
-STREAMS = {"human": 0, "stoppages": 1}
+STREAMS = {"human": 0, "stoppages": 1, "robot_spread": 2}
 """The sources of randomness that draw from a stream of their own: name -> child index of the
-run's seed sequence. The robot (the backend's draws) keeps the run's generator itself."""
+run's seed sequence. The robot (the backend's draws) keeps the run's generator itself; its
+cycle-to-cycle spread (``robot.ct_variability``, the calibrated backend's) draws from
+``robot_spread``, so that with the spread at 0 nothing else moves."""
 
 
 def source_stream(rng: np.random.Generator, source: str) -> np.random.Generator:

@@ -148,10 +148,16 @@ class CalibratedBackend:
         """Set by the line: runs the human station's events up to a time [s]."""
         self.human_wait = None
         """Set by the line: told (a take's time [s], the seconds its operator has lost giving way)."""
+        cv = cfg.robot.ct_variability
+        self._spread_sigma = math.sqrt(math.log1p(cv * cv)) if cv > 0 else 0.0
+        """Log-scale SD of the cycle-to-cycle spread (``robot.ct_variability``); 0: none."""
         self.reset()
 
     def reset(self) -> None:
         self._sample = None
+        self._spread = 1.0  # the cycle in hand's spread factor
+        self._spread_of: np.random.Generator | None = None  # the run's generator the spread's stream is of
+        self._spread_rng: np.random.Generator | None = None
         self._clock = 0.0
         self._takes: list[tuple[float, float, int]] = []  # (take time [s], operator's cycle time [s], slot)
         self._take_times: list[float] = []  # the takes' times, for bisect
@@ -243,19 +249,42 @@ class CalibratedBackend:
         """A wait, as the physics books it: standby and holding power, arm at rest."""
         return electrical_j(self._energy, EnergyParts(seconds, hold_w * seconds)) if seconds > 0.0 else 0.0
 
+    def _spread_factor(self, rng: np.random.Generator) -> float:
+        """The next cycle's spread factor (lognormal, mean 1; ``robot.ct_variability``) from the
+        stream of its own of the run's generator ``rng`` (:func:`twin.line.sim.source_stream`,
+        anew at every reset); 1.0, drawing nothing, with no spread."""
+        if self._spread_sigma <= 0.0:
+            return 1.0
+        if self._spread_of is not rng:
+            from twin.line.sim import source_stream
+
+            self._spread_of, self._spread_rng = rng, source_stream(rng, "robot_spread")
+        sigma = self._spread_sigma
+        return math.exp(self._spread_rng.normal(-0.5 * sigma * sigma, sigma))
+
+    def _stretch_j(self, seconds: float, hold_w: float) -> float:
+        """The energy of a phase's spread ``seconds`` [s] (negative: shorter), at standby and holding power."""
+        return electrical_j(self._energy, EnergyParts(seconds, hold_w * seconds)) if seconds != 0.0 else 0.0
+
     def begin(self, t: float, sf: float, rng: np.random.Generator) -> Phase:
         s = self.table.sample(sf, rng)
         self._sample, self._sf = s, sf
+        f = self._spread = self._spread_factor(rng)
+        pre_s = s.pre_s * f
         idle = self._wait_j(t - self._clock, s.hold_w)
         energy = idle + electrical_j(self._energy, s.pre_energy)
         lost, stops, sep = 0.0, 0, None
         if self.slowdown is not None:
-            lost, stops, sep = self._safety(t, s.pre_s, lambda d, ct, hand: self.slowdown.pre_effect(sf, ct, d, hand),
+            lost, stops, sep = self._safety(t, pre_s, lambda d, ct, hand: self.slowdown.pre_effect(sf, ct, d, hand),
                                             self._sum_effects, -PRE_OFFSETS[0])
             energy += self._wait_j(lost, s.hold_w)  # slowed or stopped, the arm draws about its holding power
-        pre = s.pre_s + lost
+        pre = pre_s + lost
         waited = sum(self._waits[:s.waits_run])
         energy += self._wait_j(waited, s.hold_w)
+        if f != 1.0:
+            stretch = (f - 1.0) * waited
+            waited += stretch
+            energy += self._stretch_j(pre_s - s.pre_s + stretch, s.hold_w)
         self._clock = t + pre + waited
         if s.scrapped and not s.reached_place:
             return Phase(pre + waited, True, energy, s.defects, lost, stops, sep)
@@ -263,16 +292,19 @@ class CalibratedBackend:
 
     def place(self, t: float, slot: int) -> Phase:
         s = self._sample
+        place_s = s.place_s * self._spread
         energy = self._wait_j(t - self._clock, s.hold_w) + electrical_j(self._energy, s.place_energy)
+        if self._spread != 1.0:
+            energy += self._stretch_j(place_s - s.place_s, s.hold_w)
         lost, stops, sep = 0.0, 0, None
         if self.slowdown is not None and s.place_s > 0.0:
-            pair_of, middle = self.slowdown.pair_of, 0.5 * s.place_s
+            pair_of, middle = self.slowdown.pair_of, 0.5 * place_s
             lost, stops, sep = self._safety(
-                t, s.place_s, lambda d, ct, hand: self.slowdown.place_effect(self._sf, ct, d, pair_of(slot, hand), middle),
+                t, place_s, lambda d, ct, hand: self.slowdown.place_effect(self._sf, ct, d, pair_of(slot, hand), middle),
                 self._place_effects(t, slot), -PLACE_OFFSETS[0])
             energy += self._wait_j(lost, s.hold_w)
-        self._clock = t + s.place_s + lost
-        return Phase(s.place_s + lost, s.scrapped, energy, s.defects, lost, stops, sep)
+        self._clock = t + place_s + lost
+        return Phase(place_s + lost, s.scrapped, energy, s.defects, lost, stops, sep)
 
     def take(self, t: float, slot: int, work_s: float | None = None) -> None:
         if self.slowdown is not None and work_s is not None:

@@ -8,6 +8,10 @@
   motion less the dwell for a good cycle, so that CT - cure - dwell = k x m(SF)
   where nothing is scrapped; a scrapped cycle (beyond the process window) skips
   the dwells and, scrapped before it, the cure, which the expectation weighs in.
+* **Robot spread** (``robot.ct_variability``): the robot rows' cycle-to-cycle spread about
+  the twin's mean at their own speed factor (under the fitted time scale), beyond the swept
+  table's own spread there (:func:`_fit_spread`); the safety function's replayed seconds
+  are taken off first, as for the time scale.
 * **Human**, per operator: eq. 4 on a log scale, with the fatigue model the
   config names (``human.fatigue_model``),
   log CT = log base + log SM(shift) + log WM(weekday) + log(1 + (FM_end - 1) x),
@@ -112,6 +116,38 @@ def _fit_robot(real: np.ndarray, sf: np.ndarray, model: RobotTimeModel, base_sca
     dof = len(y) - 1
     se = float(np.sqrt(np.dot(resid, resid) / dof / np.dot(motion, motion))) if dof >= MIN_DOF else math.nan
     return Fit("robot.time_scale", k * base_scale, se * base_scale, len(y))
+
+
+MAX_CT_VARIABILITY = 0.5
+"""``robot.ct_variability``'s bound in the config: a fitted spread above it is refused."""
+
+
+def _fit_spread(y: np.ndarray, sf: np.ndarray, model: RobotTimeModel, where: str) -> Fit:
+    """``robot.ct_variability`` fitted to the robot rows' cycle times ``y`` (k,) [s] (the safety
+    function's seconds taken off) at speed factors ``sf`` (k,), ``model`` being the robot under
+    the fitted time scale: the rows' spread about the twin's mean at their own speed factor,
+    beyond the table's own spread there (scrap, the swept rows). With r = y / mean(SF) and a
+    factor of mean 1 and relative SD c on each cycle, 1 + CV(r)^2 = (1 + c^2) (1 + v), v being
+    the table's mean relative variance; c is solved from that (0 where the rows spread no more
+    than the table). Its standard error is the sample variance's (normal theory,
+    CV(r)^2 sqrt(2 / (k - 1))) carried to c: about c / sqrt(2 (k - 1)), at most its square root."""
+    mean, var = model.time_moments(sf)
+    r = y / mean
+    n = len(r)
+    if n < 2:
+        return Fit("robot.ct_variability", 0.0, math.nan, n)
+    total = float(np.var(r, ddof=1) / np.mean(r) ** 2)
+    own = float(np.mean(var / mean**2))
+    c = math.sqrt(max((1.0 + total) / (1.0 + own) - 1.0, 0.0))
+    if not c <= MAX_CT_VARIABILITY:
+        raise TwinError(f"{where}: the robot's cycles spread +-{c * 100:.3g}% about the twin's at their speed "
+                        f"factors, beyond robot.ct_variability's bound {MAX_CT_VARIABILITY:g}; are they one "
+                        "robot's cycles (a stoppage logged as a cycle)?")
+    if n - 1 < MIN_DOF:
+        return Fit("robot.ct_variability", c, math.nan, n)
+    se_c2 = total * math.sqrt(2.0 / (n - 1)) / (1.0 + own)  # the sample variance's, normal theory
+    se = min(se_c2 / (2.0 * c), math.sqrt(se_c2)) if c > 0 else math.sqrt(se_c2)
+    return Fit("robot.ct_variability", c, se, n)
 
 
 _SAFETY_ROUNDS = 2
@@ -325,6 +361,10 @@ def calibrate(log: RealLog, cfg: TwinConfig, cond: Conditions, robot: RobotTimeM
                     cfg, robot=dataclasses.replace(cfg.robot, time_scale=f.value)))
         fits.append(f)
         new_robot = dataclasses.replace(cfg.robot, time_scale=round(f.value, 6))
+        scaled = robot.with_config(dataclasses.replace(cfg, robot=new_robot))
+        spread = _fit_spread(real[robot_rows] - lost, sf, scaled, f"log {log.path}")
+        fits.append(spread)
+        new_robot = dataclasses.replace(new_robot, ct_variability=round(spread.value, 6))
     new_energy = cfg.energy
     if log.energy_j is not None:
         if robot_rows.any():

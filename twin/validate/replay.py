@@ -249,6 +249,9 @@ class RobotTimeModel:
         if slowdown is not None:
             r = p.time_scale / slowdown_time_scale
             self.slowdown = slowdown if abs(r - 1.0) < 1e-12 else ScaledSlowdown(slowdown, r)
+        cv = cfg.robot.ct_variability
+        self.spread_sigma = math.sqrt(math.log1p(cv * cv)) if cv > 0 else 0.0
+        """Log-scale SD of the cycle-to-cycle spread (``robot.ct_variability``; :meth:`spread_factors`)."""
         self.reach_share = cfg.human.motion.reach_share
         self.capacity = cfg.line.buffer_capacity
         self.cure = p.cure_s
@@ -323,6 +326,24 @@ class RobotTimeModel:
                     ticker.tick()
         result = out[:, 0].copy(), EnergyDraws(*(out[:, k].copy() for k in range(1, 6)))
         return (*result, out[:, 6:].copy()) if phases else result
+
+    def spread_factors(self, n: int, rng: np.random.Generator) -> np.ndarray | None:
+        """The spread factors (n,) of ``n`` robot cycles (lognormal, mean 1, ``robot.ct_variability``),
+        drawn as the calibrated backend draws them, from the stream of their own of the run's
+        generator ``rng`` (:func:`twin.line.sim.source_stream`: ``rng`` itself does not move);
+        None, drawing nothing, with no spread."""
+        if self.spread_sigma <= 0.0:
+            return None
+        from twin.line.sim import source_stream
+
+        sigma = self.spread_sigma
+        return np.exp(source_stream(rng, "robot_spread").normal(-0.5 * sigma * sigma, sigma, n))
+
+    def time_moments(self, sf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, variance), each (k,) [s, s^2], of a table draw's cycle time at each speed factor
+        of ``sf`` (k,) at this time scale, without the spread (exact, see :meth:`_expect`)."""
+        m = self._expect(sf, lambda s: (self._time(s), self._time(s) ** 2), 2)
+        return m[:, 0], np.maximum(m[:, 1] - m[:, 0] ** 2, 0.0)
 
     def _expect(self, sf: np.ndarray, fn, width: int) -> np.ndarray:
         """The expectation (k, width) of ``fn(sample)`` (``width`` floats) over a table draw at
@@ -569,8 +590,14 @@ def replay_cycles(log: RealLog, cond: Conditions, cfg: TwinConfig, robot: RobotT
     wait = np.zeros(len(human_rows))
     try:
         sf = cond.speed_factor[robot_rows]
+        spread = robot.spread_factors(len(robot_rows), rng)  # None with no spread: nothing drawn
         if safety:
-            out[robot_rows], parts, phases = robot.draws(sf, rng, ticker, phases=True)
+            ct, parts, phases = robot.draws(sf, rng, ticker, phases=True)
+            if spread is not None:  # as the backend stretches them: each phase, waits included
+                parts = parts.with_waits((spread - 1.0) * ct)
+                ct = ct * spread
+                phases[:, :3] *= spread[:, None]
+            out[robot_rows] = ct
             replay = replay_safety(log, robot, robot_rows, sf, phases, human_rows)
             work = log.duration[human_rows] - replay.human_wait_s  # the second round: the operator's own work
             replay = replay_safety(log, robot, robot_rows, sf, phases, human_rows, work)
@@ -579,12 +606,18 @@ def replay_cycles(log: RealLog, cond: Conditions, cfg: TwinConfig, robot: RobotT
             parts = parts.with_waits(replay.robot_lost_s)
             wait = replay.human_wait_s
         elif energy:
-            out[robot_rows], parts = robot.draws(sf, rng, ticker)
+            ct, parts = robot.draws(sf, rng, ticker)
+            if spread is not None:
+                parts = parts.with_waits((spread - 1.0) * ct)
+                ct = ct * spread
+            out[robot_rows] = ct
         else:
             for chunk in np.array_split(robot_rows, max(1, len(robot_rows) // _CHUNK)):
                 for i, v in zip(chunk.tolist(), cond.speed_factor[chunk].tolist()):
                     out[i] = robot.sample(v, rng)
                     ticker.tick()
+            if spread is not None:
+                out[robot_rows] *= spread
         out[human_rows] = replay_human(log, cond, cfg, human_rows, rng, ticker,
                                        log.duration[human_rows] - wait if safety else None)[0] + wait
     finally:
