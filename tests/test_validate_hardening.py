@@ -365,8 +365,9 @@ def test_standard_errors_from_too_few_rows_are_undefined(tmp_path, calibrated):
                    progress=False)
     model, base = robot_time_model(cfg)
     _, fits = calibrate(log, cfg, conditions(log, cfg), model, parse_station_map(None), base, progress=False)
-    (fit,) = fits
-    assert fit.n == 2 and math.isnan(fit.stderr)
+    fit, spread = fits  # the time scale and the robot's cycle-to-cycle spread, both on 2 rows
+    assert fit.name == "robot.time_scale" and spread.name == "robot.ct_variability"
+    assert fit.n == 2 and math.isnan(fit.stderr) and spread.n == 2 and math.isnan(spread.stderr)
     assert "+- undefined" in fit.describe() and fit.to_dict()["stderr"] is None
     assert "+- 0.0100" in Fit("x", 1.0, 0.01, 5).describe()
 

@@ -122,20 +122,20 @@ MAX_CT_VARIABILITY = 0.5
 """``robot.ct_variability``'s bound in the config: a fitted spread above it is refused."""
 
 
-def _fit_spread(y: np.ndarray, sf: np.ndarray, model: RobotTimeModel, where: str) -> Fit:
+def _fit_spread(y: np.ndarray, sf: np.ndarray, model: RobotTimeModel, where: str) -> tuple[Fit, np.ndarray]:
     """``robot.ct_variability`` fitted to the robot rows' cycle times ``y`` (k,) [s] (the safety
     function's seconds taken off) at speed factors ``sf`` (k,), ``model`` being the robot under
     the fitted time scale: the rows' spread about the twin's mean at their own speed factor,
     beyond the table's own spread there (scrap, the swept rows). With r = y / mean(SF) and a
     factor of mean 1 and relative SD c on each cycle, 1 + CV(r)^2 = (1 + c^2) (1 + v), v being
     the table's mean relative variance; c is solved from that (0 where the rows spread no more
-    than the table). Its standard error is the sample variance's (normal theory,
+    than the table). Also each row's seconds beyond that mean, y - mean(SF) (k,) [s]. Its standard error is the sample variance's (normal theory,
     CV(r)^2 sqrt(2 / (k - 1))) carried to c: about c / sqrt(2 (k - 1)), at most its square root."""
     mean, var = model.time_moments(sf)
     r = y / mean
     n = len(r)
     if n < 2:
-        return Fit("robot.ct_variability", 0.0, math.nan, n)
+        return Fit("robot.ct_variability", 0.0, math.nan, n), y - mean
     total = float(np.var(r, ddof=1) / np.mean(r) ** 2)
     own = float(np.mean(var / mean**2))
     c = math.sqrt(max((1.0 + total) / (1.0 + own) - 1.0, 0.0))
@@ -144,10 +144,10 @@ def _fit_spread(y: np.ndarray, sf: np.ndarray, model: RobotTimeModel, where: str
                         f"factors, beyond robot.ct_variability's bound {MAX_CT_VARIABILITY:g}; are they one "
                         "robot's cycles (a stoppage logged as a cycle)?")
     if n - 1 < MIN_DOF:
-        return Fit("robot.ct_variability", c, math.nan, n)
+        return Fit("robot.ct_variability", c, math.nan, n), y - mean
     se_c2 = total * math.sqrt(2.0 / (n - 1)) / (1.0 + own)  # the sample variance's, normal theory
     se = min(se_c2 / (2.0 * c), math.sqrt(se_c2)) if c > 0 else math.sqrt(se_c2)
-    return Fit("robot.ct_variability", c, se, n)
+    return Fit("robot.ct_variability", c, se, n), y - mean
 
 
 _SAFETY_ROUNDS = 2
@@ -351,6 +351,7 @@ def calibrate(log: RealLog, cfg: TwinConfig, cond: Conditions, robot: RobotTimeM
     robot_idx, human = np.flatnonzero(robot_rows), np.flatnonzero(human_rows)
     sf = cond.speed_factor[robot_idx]
     lost, waits = np.zeros(len(robot_idx)), np.zeros(len(human))
+    stretched = None  # the energy fit's extra seconds a cycle: the safety function's, and a spread's
     if robot_rows.any():
         f = _fit_robot(real[robot_rows], sf, robot, base_scale)
         if robot.slowdown is not None:  # the safety function's seconds are the twin's, not the time scale's
@@ -362,14 +363,17 @@ def calibrate(log: RealLog, cfg: TwinConfig, cond: Conditions, robot: RobotTimeM
         fits.append(f)
         new_robot = dataclasses.replace(cfg.robot, time_scale=round(f.value, 6))
         scaled = robot.with_config(dataclasses.replace(cfg, robot=new_robot))
-        spread = _fit_spread(real[robot_rows] - lost, sf, scaled, f"log {log.path}")
+        spread, beyond = _fit_spread(real[robot_rows] - lost, sf, scaled, f"log {log.path}")
         fits.append(spread)
         new_robot = dataclasses.replace(new_robot, ct_variability=round(spread.value, 6))
+        if spread.value > 2.0 * spread.stderr:  # a spread that is there: its seconds are metered as the backend
+            stretched = lost + beyond           # books them (standby and holding power), like a wait
     new_energy = cfg.energy
     if log.energy_j is not None:
         if robot_rows.any():
             fitted_robot = robot.with_config(dataclasses.replace(cfg, robot=new_robot))
-            new_energy, energy_fits, notes = _fit_energy(log, cfg, cond, fitted_robot, robot_idx, lost)
+            new_energy, energy_fits, notes = _fit_energy(log, cfg, cond, fitted_robot, robot_idx,
+                                                         lost if stretched is None else stretched)
             fits += energy_fits
             cond.fallbacks.extend(notes)
         else:
