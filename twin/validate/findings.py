@@ -88,8 +88,11 @@ def station_finding(twin_station: str, stats: dict, real: np.ndarray, twin: np.n
             why.append("the mean is the operators' eq. 4 base time (`[[operators]] base_ct_s`; `twin calibrate` "
                        "fits it on a cycles log)")
     if not same:
-        why.append(f"the spread is {_SPREAD_TERM[twin_station]} (`twin calibrate` fits it)"
-                   if twin_station == "robot" else
-                   f"the spread is {_SPREAD_TERM[twin_station]} (the operators' per-cycle variability)")
+        if twin_station == "robot":
+            why.append(f"the spread is {_SPREAD_TERM['robot']} (`twin calibrate` fits it)")
+        elif human_fit is not None:  # one operator off the config widens the station's spread too
+            why.append(f"the spread is that term's, else {_SPREAD_TERM['human']} (the operators' per-cycle variability)")
+        else:
+            why.append(f"the spread is {_SPREAD_TERM['human']} (the operators' per-cycle variability)")
     text = f"{mean}; {spread}" + (f"; {'; '.join(why)}" if why else "")
     return {"finding": text, "mean_diff_pct": diff, "real_cv_pct": r_cv, "twin_cv_pct": t_cv}
