@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import re
 from pathlib import Path
 from datetime import datetime, timedelta
 
@@ -13,6 +14,7 @@ from twin.control import StaticController
 from twin.errors import TwinError
 from twin.line import Line
 from twin.motion.routine import MotionParams
+from twin.robot.backends import CalibratedBackend
 from twin.robot.physics import PhysicsCell
 from twin.validate import parse_station_map, robot_time_model
 from twin.validate.calibrate import calibrate
@@ -78,17 +80,26 @@ def _write_completions(path, rows, iso=False):
 
 def _slow_robot(rows, factor):
     """The robot's cycles ``factor`` x longer, re-timed one after another as a slower robot
-    runs them (a log's cycles of one station never overlap); the other rows as they were."""
+    runs them (a log's cycles of one station never overlap); the other rows as they were.
+    ``factor``: a number, or a callable giving each robot cycle's own."""
     out, delay = [], 0.0
     for r in rows:
         if r["station"] != "robot":
             out.append(r)
             continue
+        f = factor() if callable(factor) else factor
         duration = r["end"] - r["start"]
         start = r["start"] + delay
-        delay += (factor - 1.0) * duration
-        out.append(dict(r, start=start, end=start + factor * duration))
+        delay += (f - 1.0) * duration
+        out.append(dict(r, start=start, end=start + f * duration))
     return out
+
+
+def _spread_robot(rows, cv, seed=5):
+    """The robot's cycles each times a factor of mean 1 and relative SD ``cv`` (a robot whose
+    cycles spread about the twin's), re-timed as :func:`_slow_robot` does."""
+    rng = np.random.default_rng(seed)
+    return _slow_robot(rows, lambda: 1.0 + cv * rng.standard_normal())
 
 
 def _run(path, cfg, tolerance=0.05):
@@ -230,6 +241,97 @@ def test_validate_json_schema_and_plots(tmp_path, calibrated):
     out = json.loads(proc.stdout)
     assert {"stations", "takt", "pass"} <= set(out)
     for s in out["stations"].values():
-        assert {"n", "real_mean_s", "twin_mean_s", "bias_pct", "mape_pct", "ks", "pass"} <= set(s)
+        assert {"n", "real_mean_s", "twin_mean_s", "bias_pct", "mape_pct", "ks", "pass", "finding", "real_cv_pct",
+                "twin_cv_pct"} <= set(s)
+        assert "matches the twin" in s["finding"]
     assert {"takt_s", "real_throughput_per_h", "twin_throughput_per_h"} <= set(out["takt"])
     assert (tmp_path / "plots" / "validate_robot.png").is_file()
+
+
+def _percent_before(word, text):
+    """The percentage just before ``word`` in ``text`` ("6.0% slower" -> 6.0)."""
+    m = re.search(r"([0-9.]+)% " + word, text)
+    assert m, text
+    return float(m.group(1))
+
+
+@pytest.mark.parametrize("fmt", ["cycles", "completions"])
+def test_the_finding_says_a_robot_6_percent_slower_and_names_its_time_scale(tmp_path, calibrated, fmt):
+    cfg, rows = _twin_rows(calibrated)
+    slow = _slow_robot(rows, 1.06)
+    path = (_write_cycles(tmp_path / "slow.csv", slow) if fmt == "cycles"
+            else _write_completions(tmp_path / "slow.csv", slow))
+    result = _run(path, cfg)
+    robot, human = result["stations"]["robot"], result["stations"]["human"]
+    assert _percent_before("slower", robot["finding"]) == pytest.approx(6.0, abs=0.6)
+    assert robot["mean_diff_pct"] == pytest.approx(6.0, abs=0.6)
+    assert "`robot.time_scale`" in robot["finding"]
+    assert "matches the twin" in human["finding"] and "time_scale" not in human["finding"]
+    if fmt == "cycles":  # the slower robot's cycles are the twin's, stretched: the same spread
+        assert "its spread is the twin's" in robot["finding"]
+
+
+def test_the_finding_of_a_slow_operator_names_its_fitted_base_time(tmp_path, calibrated):
+    cfg = _cfg()
+    ops = tuple(dataclasses.replace(op, base_ct_s=op.base_ct_s * 1.3) if op.id == 2 else op for op in cfg.operators)
+    _, rows = _twin_rows(calibrated, days=3, cfg=dataclasses.replace(cfg, operators=ops))
+    result = _run(_write_cycles(tmp_path / "real.csv", rows), cfg)
+    human = result["stations"]["human"]
+    assert not human["pass"] and "slower than the twin" in human["finding"]
+    assert "operator 2's base_ct_s" in human["finding"]
+    assert float(re.search(r"fitted against the config's 45.00 s \(\+([0-9.]+)%\)", human["finding"]).group(1)) \
+        == pytest.approx(30.0, abs=1.0)
+    assert "matches the twin" in result["stations"]["robot"]["finding"]
+
+
+def test_the_finding_says_when_the_spreads_differ(tmp_path, calibrated):
+    cfg, rows = _twin_rows(calibrated)
+    robot = _run(_write_cycles(tmp_path / "spread.csv", _spread_robot(rows, 0.03)), cfg)["stations"]["robot"]
+    assert robot["pass"] and "matches the twin" in robot["finding"]
+    assert robot["real_cv_pct"] == pytest.approx(3.0, abs=0.5) and robot["twin_cv_pct"] < 0.5
+    assert "its cycles vary +-" in robot["finding"] and "`robot.ct_variability`" in robot["finding"]
+
+
+def _robot_cycles(line):
+    """The robot's working time of each cycle of ``line``'s trace [s] (its blocked wait taken off)."""
+    return np.array([r[1] - r[0] - r[8] for r in line.trace if r[2] == "robot"])
+
+
+def test_the_robots_cycle_to_cycle_spread_is_drawn_per_cycle_and_moves_no_other_draw():
+    cfg = _cfg(PAPER_CONFIG)
+    runs = {}
+    for cv in (0.0, 0.02):
+        c = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, ct_variability=cv))
+        line = Line(c, CalibratedBackend(c), np.random.default_rng(7), days=1)
+        line.run(StaticController())
+        runs[cv] = _robot_cycles(line)
+    base, spread = runs[0.0], runs[0.02]
+    n = min(len(base), len(spread))
+    ratio = spread[:n] / base[:n]  # the same table draw each cycle, times its own factor
+    assert np.std(base) / np.mean(base) < 0.005
+    assert np.std(ratio) == pytest.approx(0.02, rel=0.15) and np.mean(ratio) == pytest.approx(1.0, abs=0.003)
+    assert np.mean(spread) == pytest.approx(np.mean(base), rel=0.003)
+
+
+def test_a_robot_spreading_2_percent_is_fitted_and_then_validates(tmp_path, calibrated):
+    cfg, rows = _twin_rows(calibrated)
+    path = _write_cycles(tmp_path / "spread.csv", _spread_robot(rows, 0.02))
+    before = _run(path, cfg)["stations"]["robot"]
+    assert before["ks"] > 0.3 and "`robot.ct_variability`" in before["finding"]
+    out = tmp_path / "fitted.toml"
+    proc = run_twin("calibrate", "--config", str(ROBOT_ALONE), "--log", str(path), "--out", str(out), check=True)
+    assert "robot.ct_variability" in proc.stdout
+    fitted = load_config(out)
+    assert fitted.robot.ct_variability == pytest.approx(0.02, rel=0.1)
+    after = _run(path, fitted)["stations"]["robot"]
+    assert after["pass"] and after["ks"] < 0.05 and after["ks"] < before["ks"] / 10
+    assert "its spread is the twin's" in after["finding"]
+
+
+def test_the_twins_own_trace_fits_no_robot_spread(tmp_path, calibrated):
+    cfg, rows = _twin_rows(calibrated, days=1)
+    log = read_log(_write_cycles(tmp_path / "own.csv", rows))
+    model, base = robot_time_model(cfg)
+    fitted, fits = calibrate(log, cfg, conditions(log, cfg), model, parse_station_map(None), base, progress=False)
+    fit = next(f for f in fits if f.name == "robot.ct_variability")
+    assert fitted.robot.ct_variability < 0.002 and 0 <= fit.stderr < 0.002
