@@ -242,11 +242,21 @@ def test_sigterm_during_a_ray_sweep_stops_it_at_once_and_leaves_no_table(tmp_pat
     proc = subprocess.Popen([sys.executable, "-m", "twin", "simulate", "--days", "1", "--config", str(config)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=dict(os.environ, TWIN_CACHE_DIR=str(cache)))
-    assert "sweeping the physics for the safety slowdown" in proc.stderr.readline()
-    time.sleep(15.0)  # Ray up, the first jobs running
-    sent = time.monotonic()
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
+    try:
+        first = proc.stderr.readline()
+        assert "sweeping the cell glue-join's safety slowdown" in first, first
+        time.sleep(15.0)  # Ray up, the first jobs running
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:  # a failed check must not leave an hour's sweep running
+            proc.terminate()
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
     assert time.monotonic() - sent < 20.0
     assert proc.returncode == 143, (proc.returncode, err)
     assert "Traceback" not in err and err.strip().splitlines()[-1] == "twin: terminated", err

@@ -4,14 +4,14 @@ difference to a reference policy."""
 
 import numpy as np
 import pytest
+from helpers import run_twin
 
 from twin.config import PAPER_CONFIG, REALISTIC_CONFIG, load_config
 from twin.control.registry import make_controller
 from twin.experiments.evaluate import SEED_METRICS, evaluate_seeds, paired
-from twin.line.sim import STREAMS, Line, source_stream
+from twin.line.sim import Line
 from twin.robot.backends import CalibratedBackend, cycle_table
-
-from helpers import run_twin
+from twin.streams import STREAMS, source_stream
 
 
 class _Recorder:

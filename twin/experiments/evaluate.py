@@ -246,7 +246,7 @@ def evaluate_seeds(cfg: TwinConfig, backend_name: str, policies: list[str], seed
     difference to ``reference`` (evaluated on the same seeds, run but not listed under
     ``policies`` if not named there; None: no pairing, ``paired`` is then empty). A seed
     gives every policy the same stoppages and the same operator variability
-    (:func:`twin.line.sim.source_stream`), so the paired interval is much narrower than
+    (:func:`twin.streams.source_stream`), so the paired interval is much narrower than
     the difference of two unpaired ones. The seeds are
     ``first_seed`` .. ``first_seed + seeds - 1``, given to the line's generator as
     ``default_rng(seed)``; training draws its episodes from ``default_rng([seed,

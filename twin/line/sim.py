@@ -33,8 +33,8 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import NamedTuple
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -44,29 +44,11 @@ from twin.human.calendar import Calendar
 from twin.human.station import HumanStation
 from twin.io import write_text_atomic
 from twin.robot.backends import RobotBackend
+from twin.streams import STREAMS, source_stream
 
 __all__ = ["Line", "Observation", "CycleOutcome", "TraceRow", "TRACE_HEADER", "write_trace", "SLOWED_S",
            "STREAMS", "source_stream"]
 
-STREAMS = {"human": 0, "stoppages": 1, "robot_spread": 2}
-"""The sources of randomness that draw from a stream of their own: name -> child index of the
-run's seed sequence. The robot (the backend's draws) keeps the run's generator itself; its
-cycle-to-cycle spread (``robot.ct_variability``, the calibrated backend's) draws from
-``robot_spread``, so that with the spread at 0 nothing else moves."""
-
-
-def source_stream(rng: np.random.Generator, source: str) -> np.random.Generator:
-    """The generator of ``source`` (:data:`STREAMS`) in a run whose generator is ``rng``:
-    child ``STREAMS[source]`` of ``rng``'s seed sequence, as ``SeedSequence.spawn`` numbers
-    its children, made without advancing ``rng`` or its seed sequence. So the operator's
-    variability and the stoppages are the same draws, in the same order, whatever the
-    robot does (common random numbers), and the robot's draws stay on ``rng``, where they
-    have always been. A generator not made from a seed sequence is shared by every source."""
-    seq = getattr(rng.bit_generator, "seed_seq", None)
-    if not isinstance(seq, np.random.SeedSequence):
-        return rng
-    child = np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, STREAMS[source]), pool_size=seq.pool_size)
-    return np.random.Generator(type(rng.bit_generator)(child))
 
 
 class TraceRow(NamedTuple):

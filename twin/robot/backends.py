@@ -251,12 +251,12 @@ class CalibratedBackend:
 
     def _spread_factor(self, rng: np.random.Generator) -> float:
         """The next cycle's spread factor (lognormal, mean 1; ``robot.ct_variability``) from the
-        stream of its own of the run's generator ``rng`` (:func:`twin.line.sim.source_stream`,
+        stream of its own of the run's generator ``rng`` (:func:`twin.streams.source_stream`,
         anew at every reset); 1.0, drawing nothing, with no spread."""
         if self._spread_sigma <= 0.0:
             return 1.0
         if self._spread_of is not rng:
-            from twin.line.sim import source_stream
+            from twin.streams import source_stream
 
             self._spread_of, self._spread_rng = rng, source_stream(rng, "robot_spread")
         sigma = self._spread_sigma

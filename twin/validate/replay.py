@@ -330,11 +330,11 @@ class RobotTimeModel:
     def spread_factors(self, n: int, rng: np.random.Generator) -> np.ndarray | None:
         """The spread factors (n,) of ``n`` robot cycles (lognormal, mean 1, ``robot.ct_variability``),
         drawn as the calibrated backend draws them, from the stream of their own of the run's
-        generator ``rng`` (:func:`twin.line.sim.source_stream`: ``rng`` itself does not move);
+        generator ``rng`` (:func:`twin.streams.source_stream`: ``rng`` itself does not move);
         None, drawing nothing, with no spread."""
         if self.spread_sigma <= 0.0:
             return None
-        from twin.line.sim import source_stream
+        from twin.streams import source_stream
 
         sigma = self.spread_sigma
         return np.exp(source_stream(rng, "robot_spread").normal(-0.5 * sigma * sigma, sigma, n))
