@@ -90,3 +90,11 @@ def test_bad_user_classes_are_one_line_errors(user_module, monkeypatch) -> None:
                    "no module named 'no_such_module_xyz'", "PYTHONPATH")
     one_line_error(run_twin("evaluate", "--config", PAPER_CONFIG, "--policy", "twin_user_ctl:Missing"),
                    "has no class 'Missing'")
+
+
+def test_a_user_class_runs_in_twin_simulate(user_module, monkeypatch) -> None:
+    monkeypatch.syspath_prepend(str(user_module))
+    out = json.loads(run_twin("simulate", "--config", PAPER_CONFIG, "--policy", "twin_user_ctl:HalfwayController",
+                              "--days", "1", "--json", check=True).stdout)
+    static = json.loads(run_twin("simulate", "--config", PAPER_CONFIG, "--days", "1", "--json", check=True).stdout)
+    assert out["totals"]["products"] > static["totals"]["products"]  # its SF 1.25 beats the static SF 1
