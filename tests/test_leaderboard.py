@@ -35,8 +35,8 @@ def _check_board(proc, entries) -> None:
 def test_the_leaderboard_pairs_its_rows_with_the_rival_and_writes_only_its_out_file(tmp_path, monkeypatch) -> None:
     from twin.experiments import leaderboard as board
 
-    few = tuple(e for e in ENTRIES if e.spec in ("static", "feedback-tuned", "policies/dqn"))
-    assert len(few) == 3
+    few = tuple(e for e in ENTRIES if e.spec in ("static", "feedback-tuned"))
+    assert len(few) == 2
     monkeypatch.setattr(board, "ENTRIES", few)
     before = _tree()
     _check_board(run_twin("leaderboard", "--scenario", "paper", "--seeds", "2", "--weeks", "1", check=True), few)

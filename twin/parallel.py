@@ -187,13 +187,13 @@ def _ray():
     import ray
 
     address = ray_address()
+    if ray.is_initialized() and address == _joined:
+        return ray
+    if address:
+        _probe(address)  # before stopping a running Ray: an address nobody serves leaves it as it was
     if ray.is_initialized():
-        if address == _joined:
-            return ray
         ray.shutdown()  # started for another address (a local Ray, say): this call's address is the one to use
     runtime_env = {"env_vars": {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}}
-    if address:
-        _probe(address)
     t0 = time.perf_counter()
     # ray.init installs its own SIGTERM handler in the driver (sys.exit); the twin's
     # (Terminated, exit 143, temporary files removed) must stay.
