@@ -205,6 +205,14 @@ def report_args(p: argparse.ArgumentParser) -> None:
                         "checkout's renders/cell.png")
 
 
+def fan_out_result_args(p: argparse.ArgumentParser) -> None:
+    """``--json``, ``--report`` and ``--ray-address``: what a command that fans out on Ray prints,
+    writes and runs on (``evaluate``, ``whatif``)."""
+    json_arg(p)
+    report_args(p)
+    ray_arg(p)
+
+
 def write_html_report(args: argparse.Namespace, build) -> None:
     """If ``--report`` was given: ``build(still)`` -> a :class:`twin.report.html.Report`, written
     to it (the still as ``--report-still`` asks), and a line naming the file on stderr."""

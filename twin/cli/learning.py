@@ -6,8 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
-from twin.cli.args import (LINE_FLAGS, args_config, check_report, config_arg, integer, json_arg, number, policy_list,
-                           progress_message, ray_arg, report_args, seed_arg, seed_list, write_html_report)
+from twin.cli.args import (LINE_FLAGS, args_config, check_report, config_arg, fan_out_result_args, integer, number,
+                           policy_list, progress_message, ray_arg, seed_arg, seed_list, write_html_report)
 from twin.errors import TwinError
 
 __all__ = ["add"]
@@ -206,9 +206,7 @@ def add(sub) -> None:
     seed_arg(p, "the evaluation")
     p.add_argument("--plots", default=None, help="folder for the figures (created if missing)")
     p.add_argument("--force", action="store_true", help="replace the figures of an earlier evaluation in --plots")
-    json_arg(p)
-    report_args(p)
-    ray_arg(p)
+    fan_out_result_args(p)
     p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("tune", help="tune a classical controller on training seeds (feedback)")

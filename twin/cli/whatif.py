@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
-from twin.cli.args import (check_report, config_arg, integer, json_arg, progress_message, ray_arg, report_args,
-                           seed_arg, write_html_report)
+from twin.cli.args import (check_report, config_arg, fan_out_result_args, integer, progress_message, seed_arg,
+                           write_html_report)
 
 __all__ = ["add"]
 
@@ -70,7 +70,5 @@ def add(sub) -> None:
     p.add_argument("--plot", default=None, help="the trade-off figure, good products against cost, as this .png")
     p.add_argument("--out", default=None, help="folder for whatif.json, whatif.csv and tradeoff.png")
     p.add_argument("--force", action="store_true", help="replace an earlier what-if's files in --out")
-    json_arg(p)
-    report_args(p)
-    ray_arg(p)
+    fan_out_result_args(p)
     p.set_defaults(func=_cmd_whatif)

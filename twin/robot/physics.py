@@ -322,8 +322,6 @@ class PhysicsCell:
         self._v_nominal = 0.5
         self._operator_still_until = -1.0
         self._back_to_rest = False
-        self.clear_withdrawals = 0
-        """Withdrawals from an arm whose tool was outside the shared zone (see :meth:`_give_way`)."""
         self._box: tuple[np.ndarray, np.ndarray] | None = None
         self._box_until = -1.0
         """Until when [s] :attr:`_box` holds the operator, as scheduled so far."""
@@ -791,7 +789,6 @@ class PhysicsCell:
             if phase is not None and phase[0] == "reach":
                 op.withdraw(t)
                 self._back_to_rest = self._arm_clear()
-                self.clear_withdrawals += self._back_to_rest
                 self._operator_still_until = self._box_until = -1.0
 
     def _release_operator(self) -> None:
