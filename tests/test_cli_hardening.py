@@ -202,9 +202,13 @@ def test_a_deeply_nested_config_is_one_line(tmp_path):
     _one_line_error(_twin("simulate", "--config", path), "nested too deeply")
 
 
-def test_a_write_that_fails_after_the_checks_is_one_line_and_leaves_nothing(tmp_path):
-    proc = _twin("simulate", "--trace", "/proc/t.csv")
-    _one_line_error(proc, "cannot write /proc/t.csv")
+def test_a_write_that_fails_after_the_checks_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
+    # The checks refuse /proc before the run; with them passed, the write itself fails there.
+    _one_line_error(_twin("simulate", "--trace", "/proc/t.csv"), "--trace /proc/t.csv: no file can be written")
+    import twin.io
+
+    monkeypatch.setattr(twin.io, "_file_can_be_made", lambda folder, flag, target: None)
+    _one_line_error(_twin("simulate", "--trace", "/proc/t.csv"), "cannot write /proc/t.csv")
 
 
 def test_plots_folders_are_not_created_when_the_run_fails(tmp_path):

@@ -170,3 +170,9 @@ def test_a_safety_check_period_below_one_control_step_is_refused(tmp_path):
     path.write_text("[safety]\ncheck_period_s = 1e-6\n")
     with pytest.raises(TwinError, match="safety.check_period_s must be at least 0.01"):
         load_config(path)
+
+
+def test_an_output_in_a_folder_that_takes_no_file_is_refused_before_the_work():
+    """The permission bits pass /proc (and anything, for root); a file tried there does not."""
+    proc = run_twin("leaderboard", "--scenario", "paper", "--out", "/proc/board.md")
+    one_line_error(proc, "--out /proc/board.md: no file can be written into /proc")

@@ -131,6 +131,19 @@ def _writable_dir(folder: Path, flag: str, target: Path) -> None:
         raise TwinError(f"{flag} {target}: folder {folder} is not writable; choose a writable path")
 
 
+def _file_can_be_made(folder: Path, flag: str, target: Path) -> None:
+    """Refuse ``folder`` if no file can be made in it: the permission bits do not say all (root,
+    /proc, a read-only mount), a file tried there does (and is gone at once)."""
+    import tempfile
+
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise TwinError(f"{flag} {target}: no file can be written into {folder} "
+                        f"({exc.strerror or type(exc).__name__}); choose a writable path") from None
+
+
 def check_output_file(path: str | Path, flag: str, suffixes: tuple[str, ...] = ()) -> Path:
     """``path`` as a Path, once it is known that a file can be written there.
 
@@ -142,7 +155,9 @@ def check_output_file(path: str | Path, flag: str, suffixes: tuple[str, ...] = (
         raise TwinError(f"{flag} {path} is an existing folder; give a file name")
     if suffixes and path.suffix.lower() not in suffixes:
         raise TwinError(f"{flag} {path}: the file name must end in {' or '.join(suffixes)}")
-    _writable_dir(path.parent if str(path.parent) else Path("."), flag, path)
+    folder = path.parent if str(path.parent) else Path(".")
+    _writable_dir(folder, flag, path)
+    _file_can_be_made(folder, flag, path)
     if path.exists() and not os.access(path, os.W_OK):
         raise TwinError(f"{flag} {path} exists and is read-only; choose another path")
     return path
