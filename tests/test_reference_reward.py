@@ -60,3 +60,13 @@ def test_a_bad_reference_is_one_line() -> None:
     mdp = WorkCellMDP(cfg, CalibratedBackend(cfg), seed=0)
     with pytest.raises(TwinError, match="no-such-controller"):
         mdp.reset(0)
+
+
+def test_a_reference_that_names_no_controller_is_refused_before_the_run_folder_is_made(tmp_path):
+    from helpers import one_line_error, run_twin
+
+    config = tmp_path / "c.toml"
+    config.write_text('[rl]\nreward_reference = "bogus"\n')
+    out = tmp_path / "run"
+    one_line_error(run_twin("train", "--config", config, "--episodes", "1", "--out", out), "rl.reward_reference: policy 'bogus'")
+    assert not out.exists()

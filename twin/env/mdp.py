@@ -77,18 +77,18 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from twin.config import WEEKDAYS, TwinConfig
+from twin.control.base import Observation
 from twin.errors import TwinError
 from twin.human.calendar import rotate_order, working_day
-from twin.control.base import Observation
 from twin.line.sim import CycleOutcome, Line
 from twin.robot.backends import RobotBackend
 
 if TYPE_CHECKING:
     from twin.control.controllers import FeedbackController
 
-__all__ = ["WorkCellMDP", "EPISODE_LENGTHS", "INFO_KEYS", "check_episode_length", "OBS_NAMES", "OPTIONAL_OBS",
-           "OBS_HIGH", "NEXT_BREAK", "LAYOUTS", "obs_names", "N_ACTIONS", "n_actions", "ActionMap",
-           "observation_vector", "reward_of", "reward_range", "EpisodeOver"]
+__all__ = ["WorkCellMDP", "reference_controller", "EPISODE_LENGTHS", "INFO_KEYS", "check_episode_length",
+           "OBS_NAMES", "OPTIONAL_OBS", "OBS_HIGH", "NEXT_BREAK", "LAYOUTS", "obs_names", "N_ACTIONS", "n_actions",
+           "ActionMap", "observation_vector", "reward_of", "reward_range", "EpisodeOver"]
 
 OBS_NAMES = ("ct", "tct", "cct", "it", "cit", "sf", "bc", "shift_progress", "weekday", "shift")
 NEXT_BREAK = "next_break_s"
@@ -124,6 +124,17 @@ DECREASE, HOLD, INCREASE = 0, 1, 2
 def n_actions(cfg: TwinConfig) -> int:
     """How many actions the config's MDP has (``rl.action``)."""
     return N_ACTIONS if cfg.rl.action == "speed_step" else len(cfg.rl.buffer_targets)
+
+
+def reference_controller(cfg: TwinConfig, cycle_times):
+    """The controller ``rl.reward_reference`` names (the reward's reference), or a one-line
+    error naming the key."""
+    from twin.control.registry import make_controller
+
+    try:
+        return make_controller(cfg.rl.reward_reference, cfg, cycle_times)
+    except TwinError as exc:
+        raise TwinError(f"rl.reward_reference: {exc}") from None
 
 
 class ActionMap:
@@ -308,11 +319,10 @@ class WorkCellMDP:
         """The reference controller's run of this episode's day on the same draws: (the end
         times of its cycles [s], its cumulative reward after each) (``rl.reward_reference``)."""
         if self._reference is None:
-            from twin.control.registry import make_controller
             from twin.robot.backends import cycle_table
 
             table = getattr(self.backend, "table", None) or cycle_table(self.cfg)
-            self._reference = make_controller(self.cfg.rl.reward_reference, self.cfg, table)
+            self._reference = reference_controller(self.cfg, table)
         cfg = self._config_for_day(day)
         line = Line(cfg, self.backend, np.random.default_rng([self.seed, self.episode]),
                     days=self.cfg.rl.episode_days, trace=False, horizon_s=self._horizon_s)

@@ -42,7 +42,8 @@ from twin.dqn.checkpoint import CHECKPOINT_FILE, POLICY_MANIFEST, load_checkpoin
 from twin.errors import TwinError, check_count, check_seed
 from twin.experiments.plots import training_curves
 from twin.experiments.runs import RunEvents, check_resume, check_run_dir, check_run_options, \
-    locked_run_dir, start_fresh, run_json, started_unix, write_metrics
+    locked_run_dir, run_json, start_fresh, started_unix, write_metrics
+from twin.experiments.train import check_learner
 from twin.io import write_text_atomic
 from twin.progress import bar
 from twin.tensorboard import EVENT_FILE
@@ -191,6 +192,7 @@ def train_sb3(cfg: TwinConfig, out: Path, algo: str, backend_name: str = "calibr
     if episodes is not None:
         episodes = check_count(episodes, "--episodes")
     check_run_options(backend_name, resume, force)
+    check_learner(cfg)
     learner = require(algo)
     with locked_run_dir(out, resume) as folder:
         return _train(cfg, folder, algo, learner, backend_name, seed, resume, episodes, progress, force, stop_after)

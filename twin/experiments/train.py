@@ -41,8 +41,8 @@ from twin.env.mdp import ActionMap, n_actions, obs_names
 from twin.errors import TwinError, check_count, check_seed
 from twin.experiments.plots import training_curves
 from twin.experiments.runs import (MAX_ENVS, METRICS_HEADER, NEW_METRICS, RunEvents, check_checkpoint,
-                                   check_resume, check_run_dir, check_run_options, locked_run_dir, start_fresh, checkpoint_files, checkpoint_state, run_json,
-                                   started_unix, write_metrics)
+                                   check_resume, check_run_dir, check_run_options, checkpoint_files, checkpoint_state,
+                                   locked_run_dir, run_json, start_fresh, started_unix, write_metrics)
 from twin.io import write_text_atomic
 from twin.progress import bar
 from twin.robot.backends import make_backend
@@ -97,8 +97,13 @@ class _Auditor:
 def check_learner(cfg: TwinConfig) -> None:
     """Refuse a config that the loader would refuse (e.g. a minibatch larger than the replay
     memory), also when it was built in code with ``dataclasses.replace``: the config's own
-    validation, run again."""
+    validation, run again; and a ``rl.reward_reference`` that names no controller."""
     config_from_dict(config_to_dict(cfg), "given to train")
+    if cfg.rl.reward_reference:
+        from twin.env.mdp import reference_controller
+        from twin.robot.backends import cycle_table
+
+        reference_controller(cfg, cycle_table(cfg))
 
 
 def train(cfg: TwinConfig, out: Path, backend_name: str = "calibrated", seed: int = 0,
