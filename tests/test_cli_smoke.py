@@ -34,11 +34,16 @@ def test_train_then_resume_refusal_and_evaluate(tmp_path, short_config):
 
 
 @pytest.mark.ray
-def test_studies_write_their_csv_and_figure(tmp_path, short_config):
+def test_the_grid_study_writes_its_csv_and_figure(tmp_path):
     _twin("study", "grid", "--sizes", "600", "--steps", "50", "--out", tmp_path / "grid")
     assert (tmp_path / "grid" / "grid.csv").is_file() and (tmp_path / "grid" / "fig5_grid.png").is_file()
     rows = list(csv.DictReader(open(tmp_path / "grid" / "grid.csv")))
     assert len(rows) == 2 * 3 * 3 and all(float(r["test_rmse"]) > 0 for r in rows)
+
+
+@pytest.mark.slow
+def test_the_gamma_reward_study_writes_its_csv_and_figure(tmp_path, short_config):
+    """Six short trainings (the fast suite trains in test_train_then_resume_refusal_and_evaluate)."""
     _twin("study", "gamma-reward", "--config", short_config, "--episodes", "1", "--out", tmp_path / "gr")
     rows = list(csv.DictReader(open(tmp_path / "gr" / "gamma_reward.csv")))
     assert {(r["reward"], r["gamma"]) for r in rows} == {(w, g) for w in ("penalty", "scaled")
