@@ -1,7 +1,11 @@
 """A 3-million-row log is read in bounded memory from every place a plant keeps it: a CSV file, a
 SQLite table and a PostgreSQL table (a server-side cursor, fetched in chunks). Each is read in a
-fresh interpreter whose peak resident memory (``ru_maxrss``) must stay under 0.5 GB; the figures
-are in docs/benchmarks.md ("Reading a plant's log")."""
+fresh interpreter whose peak resident memory must stay under 0.5 GB; the figures are in
+docs/benchmarks.md ("Reading a plant's log").
+
+The peak is the interpreter's own ``VmHWM`` (``/proc/self/status``), not ``ru_maxrss``: Linux carries
+``ru_maxrss`` across ``execve`` and ``subprocess`` starts the child with ``vfork``, so ``ru_maxrss`` there
+reports the pytest process's own peak (0.53 GB late in the slow suite) before a row is read."""
 
 from __future__ import annotations
 
@@ -16,14 +20,17 @@ import pytest
 ROWS = 3_000_000
 LIMIT_GB = 0.5
 _READ = """
-import json, resource, sys, time
+import json, sys, time
+def peak_kib():
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("VmHWM:"))
 from twin.validate.logs import read_log
 from twin.validate.sources import LogOptions
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+base = peak_kib()
 t0 = time.perf_counter()
 log = read_log(sys.argv[1], options=LogOptions(**json.loads(sys.argv[2])), progress=False)
 wall = time.perf_counter() - t0
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+peak = peak_kib()
 print(json.dumps({"rows": log.rows_read, "peak_gb": peak / 1024**2, "imports_gb": base / 1024**2, "wall_s": wall,
                   "robot": int(log.rows_of("robot").sum())}))
 """
