@@ -98,7 +98,7 @@ def test_flag_values_are_named_as_flags_not_as_the_default_config():
     ("[dqn]\nbatch_size = 64\nreplay_size = 32\n", "dqn.batch_size (64) is larger than dqn.replay_size (32)"),
     ("[line]\ntarget_per_hour = 1e300\n", "line.target_per_hour must be at most 3600"),
     ("[line]\ntarget_per_hour = nan\n", "must be finite"),
-    ("[line]\nshift_order = \"1\u0661" + "3\"\n", "line.shift_order must be three operator digits"),
+    ("[line]\nshift_order = \"1\u0661" + "3\"\n", "line.shift_order must be operator digits, one per shift of the day"),
     ("[robot]\nspeed_max = 3.5\n", "within the cell glue-join's physical range 0.5 .. 3"),
     ("[line]\nday_start_hour = 24.0\n", "line.day_start_hour must be less than 24"),
 ])

@@ -28,11 +28,11 @@ def _write(tmp_path, text):
         ("[line]\nshift_hours = -8\n", "line.shift_hours must be greater than 0"),
         ("operators = []\n", "operators is empty"),
         ("[[operators]]\nid = 1\nbase_ct_s = 40\n", "line.shift_order names operator 2"),
-        ("[[operators]]\nid = 1\nshift_modifiers = [1.0, 1.0]\n", "shift_modifiers must have 3 entries"),
+        ("[[operators]]\nid = 1\nshift_modifiers = [1.0, 1.0]\n", "shift_modifiers has 2 entries for the day's 3 shifts (am, midday, pm)"),
         ("[line\n", "not valid TOML"),
         ('[human]\nfatigue_model = "tired"\n', "human.fatigue_model must be one of linear, recovery"),
         ("[robot]\nspeed_min = 2.0\nspeed_max = 1.0\n", "robot.speed_min (2.0) is above robot.speed_max"),
-        ("[line]\nshift_order = \"12\"\n", "line.shift_order must be three operator digits"),
+        ("[line]\nshift_order = \"12\"\n", "line.shift_order ('12') names 2 operators for the day's 3 shifts (am, midday, pm)"),
     ],
 )
 def test_bad_configs_give_one_line_errors_naming_the_key(tmp_path, text, message):

@@ -101,8 +101,9 @@ CYCLES = "station,start,end\nrobot,0,50\n"
         ("station,start,end,operator\nrobot,0,50,١\n", "line 2, column operator: '١' names no operator of the config"),
         ("station,start,end,operator\nrobot,0,50,+1\n", "line 2, column operator: '\\+1' names no operator"),
         ("station,start,end,operator\nrobot,0,50,1.0\n", "line 2, column operator: '1.0' names no operator"),
-        ("station,start,end,weekday\nrobot,0,50,monkey\n", "line 2, column weekday: 'monkey' is not mon..fri"),
-        ("station,start,end,weekday\nrobot,0,50,sat\n", "line 2, column weekday: 'sat' is not mon..fri; the twin's"),
+        ("station,start,end,weekday\nrobot,0,50,monkey\n", re.escape("line 2, column weekday: 'monkey' is not a weekday (mon .. sun)")),
+        ("station,start,end,weekday\nrobot,0,50,sat\n", re.escape("line 2, column weekday: 'sat' is not a working day of the config (line.working_days: mon, tue, "
+                   "wed, thu, fri)")),
         ("station,start,end\n,0,50\n", "line 2, column station: the station name is empty"),
         ("station,start,end,start\nrobot,0,50,0\n", "line 1: column 'start' appears twice"),
         ("station,start,end\nrobot,0,50\n\nrobot,50,100\n", "line 3: a blank line before more rows"),
@@ -588,7 +589,7 @@ robot,2026-03-02T06:00:00+01:00,2026-03-02T06:00:50+01:00,fri,pm
                    "from 06:00); fix the column or the time")),
         (COLUMNS_ISO.format(row="robot,2026-03-02T14:03:00.250,2026-03-02T14:03:50,2,mon,am"),
          re.escape("line 5, column shift: 'am' but the timestamp 2026-03-02T14:03:00.250 is in the midday shift "
-                   "(am from 06:00, midday from 14:00, pm from 22:00); fix the column or the time")),
+                   "(am 06:00-14:00, midday 14:00-22:00, pm 22:00-06:00); fix the column or the time")),
         (COLUMNS_ISO.format(row="robot,2026-03-03T03:00:00,2026-03-03T03:00:50,3,tue,pm"),
          re.escape("line 5, column weekday: 'tue' but the timestamp 2026-03-03T03:00:00 is in Monday's working day "
                    "(from 06:00 on 2026-03-02)")),

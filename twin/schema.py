@@ -108,8 +108,8 @@ def convert(tp: Any, value: Any, meta: dict, source: "Source | str", key: str,
             fail(source, key, f"must be a string, got {value!r}")
         if "choices" in meta and value not in meta["choices"]:
             fail(source, key, f"must be one of {', '.join(meta['choices'])}, got {value!r}")
-        if meta.get("shift_order") and not (len(value) == 3 and value.isascii() and value.isdigit()):
-            fail(source, key, f"must be three operator digits such as \"123\", got {value!r}")
+        if meta.get("shift_order") and not (1 <= len(value) <= 9 and value.isascii() and value.isdigit()):
+            fail(source, key, f"must be operator digits, one per shift of the day, such as \"123\", got {value!r}")
         return value
     raise TypeError(f"unsupported schema type {tp!r}")  # a bug in the schema, not the user's
 

@@ -82,8 +82,9 @@ def speed_list(text: str) -> list[float]:
 
 
 def shift_order(text: str) -> str:
-    if not (len(text) == 3 and text.isascii() and text.isdigit()):
-        raise argparse.ArgumentTypeError(f"must be three operator digits 0-9 such as 123, got {text!r}")
+    if not (1 <= len(text) <= 9 and text.isascii() and text.isdigit()):
+        raise argparse.ArgumentTypeError(f"must be operator digits 0-9, one per shift of the day, such as 123, "
+                                         f"got {text!r}")
     return text
 
 
@@ -185,12 +186,12 @@ def line_overrides(args: argparse.Namespace) -> dict:
 
 
 def add_line_flags(p: argparse.ArgumentParser, target_default: str = "the config's, 72") -> None:
-    from twin.config import WEEKDAYS
+    from twin.config import DAYS
 
-    p.add_argument("--start-weekday", default=None, choices=WEEKDAYS,
+    p.add_argument("--start-weekday", default=None, choices=DAYS,
                    help="weekday of the first simulated day (default from the config: mon)")
     p.add_argument("--shift-order", type=shift_order, default=None,
-                   help="operators of the AM, midday and PM shifts in the first week, e.g. 123")
+                   help="operators of the day's shifts in the first week, one digit per shift, e.g. 123")
     p.add_argument("--target-per-hour", type=number(0.0, 3600.0, lo_open=True), default=None,
                    help=f"demand [products/h] (above 0, at most 3600; default {target_default})")
 

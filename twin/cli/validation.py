@@ -18,9 +18,13 @@ def _load_validation(args: argparse.Namespace):
 
     cfg = args_config(args)
     station_map = parse_station_map(args.station_map)
-    log = read_log(args.log, break_threshold_s=args.break_threshold, day_start_hour=cfg.line.day_start_hour,
+    from twin.human.calendar import Calendar
+
+    cal = Calendar(cfg.line)
+    log = read_log(args.log, break_threshold_s=args.break_threshold, day_start_hour=cal.day_start_hour,
                    options=_log_options(args, cfg),
-                   profiles={op.name.lower(): op.id for op in cfg.operators if op.name})
+                   profiles={op.name.lower(): op.id for op in cfg.operators if op.name}, shift_names=cal.names,
+                   working_days=cal.working_days)
     model, base_scale = robot_time_model(cfg)
     # The twin's line over the log's span (the takt, the report) with the replay's slowdown, never a new
     # sweep: without a table on disk it runs without the safety function, as the replay does (and says).
@@ -108,12 +112,12 @@ def _validate(args: argparse.Namespace, plots) -> int:
 
 def _twin_totals(log, cfg, backend, seed: int) -> dict:
     """The twin's line over the log's span, as ``line_report``'s totals (for the report's KPIs)."""
-    from twin.config import WEEKDAYS
+    from twin.config import DAYS
     from twin.line import line_report
     from twin.validate.replay import simulate_span, working_span
 
     span, first_weekday = working_span(log, cfg)
-    start = WEEKDAYS.index(cfg.line.start_weekday) if first_weekday is None else first_weekday
+    start = DAYS.index(cfg.line.start_weekday) if first_weekday is None else first_weekday
     return line_report(simulate_span(cfg, backend, span, start, seed, trace=False))["totals"]
 
 

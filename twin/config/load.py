@@ -16,7 +16,7 @@ from typing import Any
 
 import tomli_w
 
-from twin.config.schema import DEFAULT_CONFIG, MAX_ACTIONS, LineConfig, TwinConfig
+from twin.config.schema import DAYS, DEFAULT_CONFIG, MAX_ACTIONS, ShiftConfig, TwinConfig
 from twin.errors import TwinError
 from twin.schema import MAX_TOML_BYTES, Source, build, fail, merge, read_toml
 
@@ -106,10 +106,7 @@ def _validate(cfg: TwinConfig, source: "Source | str") -> TwinConfig:
     ids = [op.id for op in cfg.operators]
     if len(set(ids)) != len(ids):
         _fail(source, "operators", f"has duplicate ids {ids}")
-    for digit in cfg.line.shift_order:
-        if int(digit) not in ids:
-            _fail(source, "line.shift_order", f"names operator {digit}, which has no [[operators]] entry")
-    _check_breaks(cfg.line, source)
+    cfg = _check_calendar(cfg, source)
     if (cfg.line.upstream_mtbf_min > 0) != (cfg.line.upstream_mttr_min > 0):
         _fail(source, "line.upstream_mtbf_min", "and line.upstream_mttr_min must both be above 0 (upstream "
               "stoppages) or both 0 (none)")
@@ -131,20 +128,85 @@ def _validate(cfg: TwinConfig, source: "Source | str") -> TwinConfig:
     return check_fits_cell(cfg, source)
 
 
-def _check_breaks(line: LineConfig, source: "Source | str") -> None:
-    starts, minutes = line.break_starts_h, line.break_minutes
+def _check_calendar(cfg: TwinConfig, source: "Source | str") -> TwinConfig:
+    """Refuse a calendar that cannot be (shifts that overlap, a break outside its shift, a shift
+    order of the wrong length, a working weekend without its modifiers); return ``cfg`` with
+    each operator's ``shift_modifiers`` left out filled in (1.0 per shift)."""
+    line = cfg.line
+    shifts = line.day_shifts()
+    if line.shifts:
+        for key, value, default in (("shift_hours", line.shift_hours, 8.0), ("day_start_hour", line.day_start_hour, 6.0),
+                                    ("break_starts_h", line.break_starts_h, ()),
+                                    ("break_minutes", line.break_minutes, ())):
+            if value != default:
+                _fail(source, f"line.{key}", "belongs to the default three-shift calendar; with [[line.shifts]] give "
+                      "each shift its own start_hour, hours and break_starts_h")
+    names = [s.name.strip().lower() for s in shifts]
+    for k, name in enumerate(names):
+        if not name or "," in name:
+            _fail(source, f"line.shifts[{k}].name", f"must be a name without commas, got {shifts[k].name!r}")
+        if name in names[:k]:
+            _fail(source, f"line.shifts[{k}].name", f"{shifts[k].name!r} names two shifts; give each its own name")
+    key = "line.shifts" if line.shifts else "line.shift_hours"
+    end = 0.0
+    for k, shift in enumerate(shifts):
+        at = (shift.start_hour - shifts[0].start_hour) % 24.0
+        if k and at < end - 1e-9:
+            _fail(source, f"line.shifts[{k}].start_hour", f"({shift.start_hour:g} h) starts before the shift before "
+                  "it ends; give the day's shifts in order, apart")
+        end = at + shift.hours
+        prefix = f"line.shifts[{k}]." if line.shifts else "line."
+        _check_breaks(shift, prefix, source)
+    if end > 24.0 + 1e-9:
+        _fail(source, key, f"add up to a day of {end:g} h from {shifts[0].start_hour:g} h; the day's shifts must fit "
+              "in 24 h")
+    order = line.shift_order
+    if len(order) != len(shifts):
+        _fail(source, "line.shift_order", f"({order!r}) names {len(order)} operators for the day's {len(shifts)} "
+              f"shifts ({', '.join(s.name for s in shifts)}); give one operator digit per shift")
+    ids = {op.id for op in cfg.operators}
+    for digit in order:
+        if int(digit) not in ids:
+            _fail(source, "line.shift_order", f"names operator {digit}, which has no [[operators]] entry")
+    days = line.working_days
+    if not days or len(set(days)) != len(days) or list(days) != sorted(days, key=DAYS.index):
+        _fail(source, "line.working_days", f"must name each working day once, in week order (mon .. sun), got "
+              f"{list(days)}")
+    if line.start_weekday not in days:
+        _fail(source, "line.start_weekday", f"({line.start_weekday}) is not one of line.working_days "
+              f"({', '.join(days)}); start on a working day")
+    weekend = [d for d in days if DAYS.index(d) >= 5]
+    operators = []
+    for k, op in enumerate(cfg.operators):
+        if op.shift_modifiers is None:
+            op = dataclasses.replace(op, shift_modifiers=(1.0,) * len(shifts))
+        elif len(op.shift_modifiers) != len(shifts):
+            _fail(source, f"operators[{k}].shift_modifiers", f"has {len(op.shift_modifiers)} entries for the day's "
+                  f"{len(shifts)} shifts ({', '.join(s.name for s in shifts)}); give one per shift")
+        if len(op.weekday_modifiers) not in (5, 7):
+            _fail(source, f"operators[{k}].weekday_modifiers", f"has {len(op.weekday_modifiers)} entries; give 5 "
+                  "(mon .. fri) or 7 (mon .. sun)")
+        if weekend and len(op.weekday_modifiers) != 7:
+            _fail(source, f"operators[{k}].weekday_modifiers", f"has 5 entries (mon .. fri) but the plant works "
+                  f"{', '.join(weekend)}; give 7 (mon .. sun)")
+        operators.append(op)
+    return dataclasses.replace(cfg, operators=tuple(operators))
+
+
+def _check_breaks(shift: ShiftConfig, prefix: str, source: "Source | str") -> None:
+    starts, minutes = shift.break_starts_h, shift.break_minutes
     if len(starts) != len(minutes):
-        _fail(source, "line.break_minutes", f"has {len(minutes)} entries for {len(starts)} line.break_starts_h; "
-              "give one length per break")
+        _fail(source, f"{prefix}break_minutes", f"has {len(minutes)} entries for {len(starts)} "
+              f"{prefix}break_starts_h; give one length per break")
     end_prev = 0.0
     for k, (start, length) in enumerate(zip(starts, minutes)):
         if start < end_prev:
-            _fail(source, f"line.break_starts_h[{k}]", f"({start:g} h) starts before the break before it ends "
+            _fail(source, f"{prefix}break_starts_h[{k}]", f"({start:g} h) starts before the break before it ends "
                   f"({end_prev:g} h); give the breaks in order, apart")
         end_prev = start + length / 60.0
-        if end_prev > line.shift_hours:
-            _fail(source, f"line.break_starts_h[{k}]", f"({start:g} h + {length:g} min) ends after the "
-                  f"{line.shift_hours:g} h shift; every break lies within its shift")
+        if end_prev > shift.hours:
+            _fail(source, f"{prefix}break_starts_h[{k}]", f"({start:g} h + {length:g} min) ends after the "
+                  f"{shift.hours:g} h shift; every break lies within its shift")
 
 
 def check_fits_cell(cfg: TwinConfig, source: "Source | str" = "", buffer_slots: int | None = None) -> TwinConfig:

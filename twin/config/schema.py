@@ -15,13 +15,17 @@ from typing import Any
 from twin.errors import TwinError
 
 __all__ = [
-    "WEEKDAYS", "SHIFTS", "Operator", "LineConfig", "RobotConfig", "RecoveryFatigue", "HumanConfig", "HumanMotion",
+    "WEEKDAYS", "DAYS", "SHIFTS", "Operator", "ShiftConfig", "LineConfig", "RobotConfig", "RecoveryFatigue", "HumanConfig", "HumanMotion",
     "FeedbackConfig", "RLConfig", "DQNConfig", "EnergyConfig", "ProcessConfig", "SafetyConfig", "CostConfig",
     "LogConfig", "SHIFT_BY", "TwinConfig", "MAX_ACTIONS", "DEFAULT_CONFIG", "PAPER_CONFIG", "REALISTIC_CONFIG", "CONFIGS",
 ]
 
 WEEKDAYS = ("mon", "tue", "wed", "thu", "fri")
+"""The default working week (``line.working_days``); a weekday's number is its place in :data:`DAYS`."""
+DAYS = ("mon", "tue", "wed", "thu", "fri", "sat", "sun")
+"""The civil week, 0 = Monday .. 6 = Sunday."""
 SHIFTS = ("am", "midday", "pm")
+"""The default calendar's three shifts (no ``[[line.shifts]]``)."""
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 """The shipped configs, ``twin/configs/``."""
 DEFAULT_CONFIG = CONFIGS / "default.toml"
@@ -47,12 +51,29 @@ class Operator:
     """Base cycle time CT_n [s]."""
     fatigue_end: float = field(default=1.0, metadata=_positive(max=10.0))
     """Fatigue modifier at the end of a shift (1.0 = no fatigue)."""
-    shift_modifiers: tuple[float, ...] = field(default=(1.0, 1.0, 1.0), metadata={"len": 3, "gt": 0.0, "max": 10.0})
-    """SM_n for the AM, midday and PM shifts."""
-    weekday_modifiers: tuple[float, ...] = field(
-        default=(1.0,) * 5, metadata={"len": 5, "gt": 0.0, "max": 10.0}
-    )
-    """WM_n for Monday..Friday."""
+    shift_modifiers: tuple[float, ...] | None = field(default=None, metadata={"gt": 0.0, "max": 10.0})
+    """SM_n, one per shift of the day in the calendar's order (AM, midday, PM by default);
+    left out: 1.0 for every shift (filled in on loading)."""
+    weekday_modifiers: tuple[float, ...] = field(default=(1.0,) * 5, metadata={"gt": 0.0, "max": 10.0})
+    """WM_n for Monday..Friday (5 entries) or Monday..Sunday (7: needed when the plant works
+    Saturday or Sunday, ``line.working_days``)."""
+
+
+@dataclass(frozen=True)
+class ShiftConfig:
+    """One shift of the plant's day (``[[line.shifts]]``), in the day's order."""
+
+    name: str
+    """Its name, as a log's shift column writes it (any case), e.g. "early"."""
+    start_hour: float = field(metadata={"min": 0.0, "lt": 24.0})
+    """Wall-clock hour it starts [h], e.g. 6.0 or 22.0 (a night shift may run past midnight)."""
+    hours: float = field(metadata=_positive(max=24.0))
+    """Its length [h], breaks included."""
+    break_starts_h: tuple[float, ...] = field(default=(), metadata={"min": 0.0, "max": 24.0})
+    """Scheduled breaks: hours into this shift at which the operator leaves; the robot works on.
+    Sorted, each within the shift."""
+    break_minutes: tuple[float, ...] = field(default=(), metadata={"gt": 0.0, "max": 480.0})
+    """Length of each break [min], one per ``break_starts_h``."""
 
 
 @dataclass(frozen=True)
@@ -62,23 +83,44 @@ class LineConfig:
     target_per_hour: float = field(default=72.0, metadata=_positive(max=3600.0))
     """Demand [products/h]; TCT = time left in the shift / products still needed."""
     shift_hours: float = field(default=8.0, metadata=_positive(max=8.0))
-    """Length of each of the day's three shifts [h]; at most 8, so that a day's three fit in 24 h."""
-    start_weekday: str = field(default="mon", metadata={"choices": WEEKDAYS})
-    """Weekday of the first simulated day."""
+    """Length of each of the default calendar's three shifts [h]; at most 8, so that a day's
+    three fit in 24 h. A calendar of ``shifts`` gives each its own ``hours``."""
+    start_weekday: str = field(default="mon", metadata={"choices": DAYS})
+    """Weekday of the first simulated day; one of ``working_days``."""
     shift_order: str = field(default="123", metadata={"shift_order": True})
-    """Operators of the AM, midday and PM shifts in the first week."""
+    """Operators of the day's shifts in the first week, one digit per shift in the day's order
+    (AM, midday, PM by default; ``"12"`` for a calendar of two ``shifts``). It rotates weekly
+    ("123" -> "231" -> "312") unless ``rotate_weekly`` is false."""
+    rotate_weekly: bool = True
+    """Whether the operators move one shift on every week (the paper's rotation)."""
     day_start_hour: float = field(default=6.0, metadata={"min": 0.0, "lt": 24.0})
-    """Wall-clock hour at which the AM shift starts; maps ISO timestamps of real logs to shifts."""
+    """Wall-clock hour at which the default calendar's AM shift starts; maps ISO timestamps of
+    real logs to shifts. A calendar of ``shifts`` gives each its own ``start_hour``."""
     break_starts_h: tuple[float, ...] = field(default=(), metadata={"min": 0.0, "max": 8.0})
-    """Scheduled breaks: hours into every shift at which the operator leaves (none by
-    default); the robot works on. Sorted, each within the shift."""
+    """Scheduled breaks of the default calendar: hours into every shift at which the operator
+    leaves (none by default); the robot works on. Sorted, each within the shift."""
     break_minutes: tuple[float, ...] = field(default=(), metadata={"gt": 0.0, "max": 480.0})
     """Length of each break [min], one per ``break_starts_h``."""
+    shifts: tuple[ShiftConfig, ...] = ()
+    """The plant's own calendar: its day's shifts in order (``[[line.shifts]]``), each with its
+    start, length and breaks; their operators are ``shift_order``. Empty: the default
+    calendar, three shifts (AM, midday, PM) of ``shift_hours`` back to back from
+    ``day_start_hour``, each with the breaks ``break_starts_h``."""
+    working_days: tuple[str, ...] = field(default=WEEKDAYS, metadata={"choices": DAYS})
+    """The days the plant works, in week order (Monday to Friday by default); the others
+    are a pause: the twin's line time runs through planned shifts only."""
     upstream_mtbf_min: float = field(default=0.0, metadata={"min": 0.0, "max": 1e6})
     """Mean time between upstream stoppages [min] (the infeed runs empty; exponential);
     0: the infeed never stops."""
     upstream_mttr_min: float = field(default=0.0, metadata={"min": 0.0, "max": 1e6})
     """Mean length of an upstream stoppage [min] (exponential)."""
+
+    def day_shifts(self) -> tuple[ShiftConfig, ...]:
+        """The day's shifts in order: ``shifts``, or the default calendar's three."""
+        if self.shifts:
+            return self.shifts
+        return tuple(ShiftConfig(name, (self.day_start_hour + k * self.shift_hours) % 24.0, self.shift_hours,
+                                 self.break_starts_h, self.break_minutes) for k, name in enumerate(SHIFTS))
 
 
 @dataclass(frozen=True)

@@ -48,13 +48,13 @@ class Observation:
     shift_progress: float
     """Fraction of the current shift elapsed, 0..1."""
     weekday: int
-    """0 = Monday .. 4 = Friday."""
+    """0 = Monday .. 6 = Sunday."""
     shift: int
-    """0 = AM, 1 = midday, 2 = PM."""
+    """The shift's place in the day, 0-based (0 = AM, 1 = midday, 2 = PM by default)."""
     t: float
     """Line time [s]."""
     next_break_s: float = float("inf")
-    """Seconds until the next scheduled break begins (``line.break_starts_h``), or
+    """Seconds until the next scheduled break begins (the calendar's), or
     until the run ends when no break is left; the line always fills it."""
     operator_phase: int = 5
     """The operator's phase: 0 reach, 1 take, 2 work, 3 put, 4 return; 5 not working (starved

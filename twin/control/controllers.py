@@ -54,8 +54,10 @@ class FeedbackController:
     def __init__(self, cfg: TwinConfig, table: CycleTable) -> None:
         self._fb = cfg.feedback
         lead_h = cfg.feedback.break_lead_min / 60.0
-        self._shift_h = cfg.line.shift_hours
-        self._before_breaks = [(max(h - lead_h, 0.0), h) for h in cfg.line.break_starts_h] if lead_h > 0 else []
+        shifts = cfg.line.day_shifts()
+        self._shift_h = [s.hours for s in shifts]
+        self._before_breaks = [[(max(h - lead_h, 0.0), h) for h in s.break_starts_h] if lead_h > 0 else []
+                               for s in shifts]
         self._lo = cfg.robot.speed_min
         self._hi = max(self._lo, min(cfg.robot.speed_max, table.window_edge_sf))
         self._cure = motion_params(cfg).cure_s
@@ -68,9 +70,10 @@ class FeedbackController:
 
     def __call__(self, obs: Observation) -> float:
         target = self._fb.buffer_target
-        if self._before_breaks:
-            h = obs.shift_progress * self._shift_h
-            if any(lo <= h < hi for lo, hi in self._before_breaks):
+        before = self._before_breaks[obs.shift]
+        if before:
+            h = obs.shift_progress * self._shift_h[obs.shift]
+            if any(lo <= h < hi for lo, hi in before):
                 target = self._fb.break_target
         return self.speed_for(obs, target)
 

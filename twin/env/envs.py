@@ -49,8 +49,13 @@ break-free run's first 116 days the value is clipped)."""
 
 
 def obs_high(mdp: WorkCellMDP) -> np.ndarray:
-    """The observation space's upper bounds for the MDP's layout (:data:`twin.env.mdp.OBS_HIGH`)."""
-    return np.array([OBS_BOUNDS[n] for n in mdp.names])
+    """The observation space's upper bounds for the MDP's layout (:data:`twin.env.mdp.OBS_HIGH`); the
+    weekday's and the shift's are the calendar's own (the last working weekday, the last shift)."""
+    from twin.human.calendar import Calendar
+
+    cal = Calendar(mdp.cfg.line)
+    own = {"weekday": float(max(cal.working_days)), "shift": float(cal.shifts_per_day - 1)}
+    return np.array([own.get(n, OBS_BOUNDS[n]) for n in mdp.names])
 
 
 RENDER_SIZE = (480, 360)

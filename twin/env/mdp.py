@@ -76,10 +76,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from twin.config import WEEKDAYS, TwinConfig
+from twin.config import DAYS, TwinConfig
 from twin.control.base import Observation
 from twin.errors import TwinError
-from twin.human.calendar import rotate_order, working_day
+from twin.human.calendar import Calendar
 from twin.line.sim import CycleOutcome, Line
 from twin.robot.backends import RobotBackend
 
@@ -243,7 +243,7 @@ def reward_range(cfg: TwinConfig) -> tuple[float, float]:
 
 EPISODE_LENGTHS = ("shift", "day", "week")
 """The episode lengths an environment may ask for (``episode=``): the first (AM) shift of
-calendar day k, working day k, or working week k (five days from day 5k)."""
+calendar day k, working day k, or working week k (``line.working_days``: five days from day 5k by default)."""
 INFO_KEYS = ("products", "good_products", "defects", "robot_idle_s", "robot_blocked_s", "robot_starved_s",
              "human_idle_s", "energy_j", "safety_slowdown_s", "protective_stops", "speed_factor", "cycles")
 """What :meth:`WorkCellMDP.step_info` says of the last step (summed over its cycles): products the
@@ -275,10 +275,11 @@ class WorkCellMDP:
     def __init__(self, cfg: TwinConfig, backend: RobotBackend, seed: int = 0, episode: str | None = None) -> None:
         episode = check_episode_length(episode)
         if episode is not None:
-            days = 5 if episode == "week" else 1
+            days = len(cfg.line.working_days) if episode == "week" else 1
             cfg = dataclasses.replace(cfg, rl=dataclasses.replace(cfg.rl, episode_days=days))
         self.episode_length = episode
-        self._horizon_s = cfg.line.shift_hours * 3600.0 if episode == "shift" else None
+        self._calendar = Calendar(cfg.line)
+        self._horizon_s = float(self._calendar.lengths_s[0]) if episode == "shift" else None
         self.cfg = cfg
         self.backend = backend
         self.seed = seed
@@ -288,15 +289,14 @@ class WorkCellMDP:
         self._reference = None
         self._reference_track: tuple[list[float], list[float]] | None = None
         self.names = obs_names(cfg)
-        self._first_weekday = WEEKDAYS.index(cfg.line.start_weekday)
         self._day_cfgs: dict[tuple[int, str], TwinConfig] = {}
 
     def _config_for_day(self, day: int) -> TwinConfig:
-        weekday, week = working_day(self._first_weekday, day)
-        key = (weekday, rotate_order(self.cfg.line.shift_order, week))
+        weekday, week = self._calendar.day_of(day)
+        key = (weekday, self._calendar.order_of_week(week))
         cfg = self._day_cfgs.get(key)
         if cfg is None:
-            line = dataclasses.replace(self.cfg.line, start_weekday=WEEKDAYS[key[0]], shift_order=key[1])
+            line = dataclasses.replace(self.cfg.line, start_weekday=DAYS[key[0]], shift_order=key[1])
             cfg = self._day_cfgs[key] = dataclasses.replace(self.cfg, line=line)
         return cfg
 

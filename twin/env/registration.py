@@ -24,6 +24,7 @@ SCENARIOS = {
     "twin/Realistic-v0": "realistic.toml",
     "twin/RealisticTargets-v0": "realistic_learner.toml",
     "twin/MachineTending-v0": "machine_tending.toml",
+    "twin/TwoShift-v0": "two_shift.toml",
 }
 """Gymnasium id -> the scenario's config file in ``twin/configs/``."""
 

@@ -28,10 +28,11 @@ AUDIT_COLUMNS = ("audit_ct_drift", "audit_energy_drift", "audit_defect_drift", "
 
 
 def _shift_stats(cfg, backend, controller, seed: int, episode: int) -> dict:
+    from twin.human.calendar import Calendar
     from twin.line import Line
 
     line = Line(cfg, backend, np.random.default_rng([seed, episode, 1]), trace=False,
-                horizon_s=cfg.line.shift_hours * 3600.0)
+                horizon_s=float(Calendar(cfg.line).lengths_s[0]))
     controller.reset()
     line.run(controller)
     shifts = list(line.shifts.values())

@@ -82,7 +82,7 @@ def evaluate(cfg: TwinConfig, backend, policies: list[str], weeks: int = 3, seed
     controllers = {name: make_controller(name, cfg, cycle_times) for name in policies}  # refuse a bad one first
     raised = dataclasses.replace(cfg, line=dataclasses.replace(cfg.line, target_per_hour=RAISED_DEMAND))
     out: dict = {"weeks": weeks, "target_per_hour": cfg.line.target_per_hour, "policies": {}}
-    days = weeks * 5
+    days = weeks * len(cfg.line.working_days)
     with bar(2 * days * len(controllers), "evaluate", unit="day", progress=progress) as pbar:
         for name, controller in controllers.items():
             main = _run(cfg, backend, controller, days, seed, pbar)
@@ -275,7 +275,7 @@ def evaluate_seeds(cfg: TwinConfig, backend_name: str, policies: list[str], seed
         if reference not in policies:
             make_controller(reference, cfg, table)
             runs_of.append(reference)
-    data, days = config_to_dict(cfg), weeks * 5
+    data, days = config_to_dict(cfg), weeks * len(cfg.line.working_days)
     paths = import_paths(runs_of)
     jobs = [(data, backend_name, name, first_seed + k, days, paths) for name in runs_of for k in range(seeds)]
     runs = []
@@ -283,7 +283,8 @@ def evaluate_seeds(cfg: TwinConfig, backend_name: str, policies: list[str], seed
         for r in map_jobs(seed_job, jobs, serial=serial):
             runs.append(r)
             b.update(1)
-    out: dict = {"backend": backend_name, "weeks": weeks, "target_per_hour": cfg.line.target_per_hour,
+    out: dict = {"backend": backend_name, "weeks": weeks, "shifts": days * len(cfg.line.day_shifts()),
+                 "target_per_hour": cfg.line.target_per_hour,
                  "seeds": list(range(first_seed, first_seed + seeds)), "policies": {}, "reference": reference,
                  "paired": {}}
     per_seed = {name: runs[i * seeds:(i + 1) * seeds] for i, name in enumerate(runs_of)}
@@ -338,7 +339,7 @@ def plot_seeds(result: dict, directory: Path) -> list[Path]:
     from twin.plotting import plt, save_figure
 
     directory = check_output_dir(directory, "--plots")
-    shifts = result["weeks"] * 5 * 3
+    shifts = result["shifts"]
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for name, p in result["policies"].items():
         idle = [v / shifts / 60.0 for v in p["idle_s"]["values"]]

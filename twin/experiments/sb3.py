@@ -122,7 +122,9 @@ def _env_class():
 
 def _decisions_per_episode(cfg: TwinConfig) -> int:
     """About how many decisions an episode has (for the library's schedules' horizon)."""
-    day_s = 3 * cfg.line.shift_hours * 3600.0
+    from twin.human.calendar import Calendar
+
+    day_s = Calendar(cfg.line).day_s
     return max(1, round(cfg.rl.episode_days * day_s / (cfg.rl.time_unit_s * cfg.rl.action_repeat)))
 
 

@@ -85,7 +85,7 @@ def _tune_into(cfg, out: Path, seeds: int, weeks: int, backend_name: str, config
 
     make_backend(backend_name, cfg, table=cycle_table(cfg))  # any sweep the workers need, once, here
     points = [dict(zip(grid, values)) for values in itertools.product(*grid.values())]
-    data, days = config_to_dict(cfg), weeks * 5
+    data, days = config_to_dict(cfg), weeks * len(cfg.line.working_days)
     jobs = [(data, backend_name, TRAIN_SEED_BASE + k, days, p) for p in points for k in range(seeds)]
     runs = []
     with bar(len(jobs), "tune feedback", unit="run", progress=progress) as b:

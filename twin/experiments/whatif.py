@@ -262,7 +262,7 @@ def whatif_job(job: tuple) -> dict:
     line = Line(cfg, backend, np.random.default_rng(seed), days=days, trace=False)
     line.run(make_controller(policy, cfg, table))
     t = line_report(line)["totals"]
-    shifts = days * 3
+    shifts = days * line.calendar.shifts_per_day
     oee = t["oee"]
     return {"good_per_shift": t["good_products"] / shifts, "robot_idle_min_per_shift": t["robot_idle_s"] / 60 / shifts,
             "human_idle_min_per_shift": t["human_idle_s"] / 60 / shifts,

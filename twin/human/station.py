@@ -13,6 +13,9 @@
   ends the shift at the table's value, as in the linear model, while one who
   is often starved ends it fresher.
 
+T_shift is the length of the operator's own shift (:class:`twin.human.calendar.Calendar`):
+in a calendar of shifts of different lengths, each ends at the table's value.
+
 A new operator (a new shift) starts with no fatigue. Per-cycle variability is
 a seeded lognormal factor of mean 1 and the configured coefficient of
 variation; off by default.
@@ -29,14 +32,16 @@ import math
 import numpy as np
 
 from twin.config import HumanConfig, Operator, TwinConfig
-from twin.human.calendar import ShiftSlot
+from twin.human.calendar import Calendar, ShiftSlot
 
 __all__ = ["HumanStation", "eq4_cycle_time"]
 
 
 def eq4_cycle_time(op: Operator, weekday: int, shift: int, fatigue_modifier: float) -> float:
-    """Paper eq. 4 [s] for operator ``op`` on ``weekday`` (0 = Mon) in ``shift`` (0 = AM)."""
-    return op.base_ct_s * op.weekday_modifiers[weekday] * op.shift_modifiers[shift] * fatigue_modifier
+    """Paper eq. 4 [s] for operator ``op`` on ``weekday`` (0 = Mon) in ``shift`` (its place in
+    the day, 0 = AM); an operator built without ``shift_modifiers`` has 1.0 for every shift."""
+    sm = op.shift_modifiers[shift] if op.shift_modifiers is not None else 1.0
+    return op.base_ct_s * op.weekday_modifiers[weekday] * sm * fatigue_modifier
 
 
 class HumanStation:
@@ -45,12 +50,12 @@ class HumanStation:
     def __init__(self, cfg: TwinConfig) -> None:
         self._cfg: HumanConfig = cfg.human
         self._operators = {op.id: op for op in cfg.operators}
-        self._shift_s = cfg.line.shift_hours * 3600.0
+        self._shift_s = Calendar(cfg.line).lengths_s.tolist()
         self._recovery = cfg.human.fatigue_model == "recovery"
         rec = cfg.human.recovery
         self._lam = rec.fatigue_rate_per_h / 3600.0
         self._mu = rec.recovery_rate_per_h / 3600.0
-        self._f_shift = 1.0 - math.exp(-self._lam * self._shift_s)
+        self._f_shift = [1.0 - math.exp(-self._lam * length) for length in self._shift_s]
         cv = cfg.human.variability_cv
         self._sigma = math.sqrt(math.log1p(cv * cv)) if cv > 0 else 0.0
         self.reset()
@@ -60,16 +65,17 @@ class HumanStation:
         self._fatigue = 0.0
         self._last_t = 0.0
 
-    def _modifier(self, op: Operator, shift_start_s: float, t: float) -> tuple[float, float]:
-        """(FM, fatigue fraction x) at ``t`` [s] of a shift started at ``shift_start_s`` [s]."""
+    def _modifier(self, op: Operator, shift: int, shift_start_s: float, t: float) -> tuple[float, float]:
+        """(FM, fatigue fraction x) at ``t`` [s] of the day's shift ``shift`` started at ``shift_start_s`` [s]."""
         if not self._recovery:
-            progress = min(max((t - shift_start_s) / self._shift_s, 0.0), 1.0)
+            progress = min(max((t - shift_start_s) / self._shift_s[shift], 0.0), 1.0)
             return 1.0 + (op.fatigue_end - 1.0) * progress, progress
-        return 1.0 + (op.fatigue_end - 1.0) * self._fatigue / self._f_shift, self._fatigue / self._f_shift
+        f_shift = self._f_shift[shift]
+        return 1.0 + (op.fatigue_end - 1.0) * self._fatigue / f_shift, self._fatigue / f_shift
 
     def fatigue_modifier(self, op: Operator, slot: ShiftSlot, t: float) -> float:
         """FM at line time ``t`` [s] for ``op`` on ``slot`` (call in time order)."""
-        return self._modifier(op, slot.start_s, t)[0]
+        return self._modifier(op, slot.shift, slot.start_s, t)[0]
 
     def work_cycle(self, operator_id: int, weekday: int, shift: int, shift_index: int, shift_start_s: float,
                    t: float, rng: np.random.Generator, worked_s: float | None = None) -> tuple[float, float]:
@@ -91,7 +97,7 @@ class HumanStation:
             self._fatigue = 0.0
         elif self._recovery:
             self._fatigue *= math.exp(-self._mu * (t - self._last_t))
-        fm, x = self._modifier(op, shift_start_s, t)
+        fm, x = self._modifier(op, shift, shift_start_s, t)
         ct = eq4_cycle_time(op, weekday, shift, fm)
         if self._sigma > 0.0:
             ct *= math.exp(rng.normal(-0.5 * self._sigma**2, self._sigma))

@@ -116,7 +116,7 @@ def line_report(line: Line) -> dict:
     run = {"cycles": 0, "energy_j": 0.0, "defects": {}, "planned_s": 0.0, "lost": 0.0, "stops": 0, "slowed": 0,
            "sep": None, "wait": 0.0, "working": 0.0}
     ideal_ct = ideal_cycle_times(line.backend, motion_params(line.cfg).waits_s)
-    n_shifts = line.days * 3
+    n_shifts = line.days * line.calendar.shifts_per_day
     for index in range(n_shifts):
         slot = line.calendar.shift(index)
         if slot.shift == 0:

@@ -183,7 +183,7 @@ class Line:
         self._keep_events = events or on_event is not None
         self.on_event = on_event
         """Called with the line after every event (with ``events`` on), e.g. to check invariants."""
-        self._target_per_shift = cfg.line.target_per_hour * cfg.line.shift_hours
+        self._target_per_hour = cfg.line.target_per_hour
         self.reset()
 
     # -- state ------------------------------------------------------------------
@@ -241,12 +241,7 @@ class Line:
 
     def _break_windows(self) -> list[tuple[float, float]]:
         """(start [s], length [s]) of every scheduled break in the run, in order."""
-        line = self.cfg.line
-        if not line.break_starts_h:
-            return []
-        shifts = math.ceil(self.horizon / self.calendar.shift_s)
-        return [(k * self.calendar.shift_s + h * 3600.0, m * 60.0) for k in range(shifts)
-                for h, m in zip(line.break_starts_h, line.break_minutes)]
+        return self.calendar.breaks(self.horizon)
 
     def _draw_stoppages(self) -> list[tuple[float, float]]:
         """(start, end) [s] of the upstream stoppages over the run: exponential times
@@ -415,7 +410,7 @@ class Line:
         shift = self.calendar.at(min(t, self.horizon - 1e-9))
         left = shift.end_s - t
         delivered = self._totals(shift.index).delivered
-        needed = self._target_per_shift - delivered
+        needed = self._target_per_hour * shift.length_s / 3600.0 - delivered
         tct = left / needed if needed >= 1.0 else self._ct
         k = bisect.bisect_right(self._break_starts, t)
         next_break = self._break_starts[k] if k < len(self._break_starts) else self.horizon
@@ -430,7 +425,7 @@ class Line:
         since = self._stoppages[j][0] if stopped else (self._stoppages[j][1] if j >= 0 else 0.0)
         return Observation(
             ct=self._ct, tct=tct, cct=self._cct, it=self._it, cit=self._cit, sf=self._sf,
-            bc=len(self.buffer), shift_progress=(t - shift.start_s) / self.calendar.shift_s,
+            bc=len(self.buffer), shift_progress=(t - shift.start_s) / shift.length_s,
             weekday=shift.weekday, shift=shift.shift, t=t, next_break_s=max(next_break - t, 0.0),
             operator_phase=phase, operator_phase_left_s=left, upstream_stopped=int(stopped),
             upstream_state_s=max(t - since, 0.0),

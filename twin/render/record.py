@@ -55,7 +55,7 @@ MAX_FPS = 120
 MAX_FRAMES = 108_000
 """Most frames in one clip (an hour at 30 fps; each frame's physics state, ~1.4 kB, is kept in memory)."""
 MAX_LINE_DAYS = 1
-"""The clip must end within this many working days of line time (3 x ``line.shift_hours``, 86400 s
+"""The clip must end within this many working days of line time (``Calendar.day_s``, 86400 s
 by default): the physics backend simulates from line time 0 to the clip's end, at about
 :data:`PREROLL_RATE` line seconds per wall second, i.e. 10-15 min of wall time per working day."""
 PREROLL_RATE = 100.0
@@ -85,7 +85,7 @@ def check_clip(seconds: float, fps: int, speedup: float, start_s: float, day_s: 
     frames per second (a whole number 1..:data:`MAX_FPS`; at most :data:`MAX_FRAMES`
     frames in all), ``speedup`` sim seconds per video second (finite, > 0, at most
     :data:`MAX_SPEEDUP`), starting at line time ``start_s`` [s] (finite, >= 0) and
-    ending within :data:`MAX_LINE_DAYS` working day of ``day_s`` [s] (3 x ``line.shift_hours``:
+    ending within :data:`MAX_LINE_DAYS` working day of ``day_s`` [s] (``Calendar.day_s``:
     the physics simulates from line time 0 to the clip's end, 10-15 min of wall time per day).
 
     Raises:
@@ -437,7 +437,7 @@ def record(cfg: TwinConfig, policy: str, seconds: float, fps: int, speedup: floa
     ``seconds`` [s of video] at ``fps`` [1/s], ``speedup`` [sim s per video s],
     from line time ``start_s`` [s]; the bounds are :func:`check_clip`'s (at most an
     hour of video, 120 fps, speedup 3600, ending within one working day of line time,
-    3 x ``line.shift_hours``, because the physics runs from line time 0 to the clip's end).
+    ``Calendar.day_s``, because the physics runs from line time 0 to the clip's end).
     A start later than :data:`PREROLL_NOTICE_S` prints one line on stderr with the
     estimated pre-roll (at :data:`PREROLL_RATE`) and shows its progress through
     :func:`twin.progress.bar` on a terminal.

@@ -20,6 +20,8 @@ physics, row by row and over a day on the line.
 
 from __future__ import annotations
 
+import copy
+
 import mujoco
 import numpy as np
 
@@ -76,6 +78,22 @@ class ReplayCell(PhysicsCell):
         first, n = int(self._arm_q[0]), len(self._arm_q)
         self._q_cols = slice(first, first + n) if np.array_equal(self._arm_q, np.arange(first, first + n)) \
             else self._arm_q
+
+    def fork(self) -> "ReplayCell":
+        """A copy of the cell as it stands, to run on independently of it (a row of the safety
+        slowdown's sweep, :mod:`twin.robot.slowdown`): its data, clock, products, operator's
+        schedule and counts are its own, as a deep copy's. What no cycle changes is shared
+        rather than copied: the model, the cell's specs and parameters, the routine (its
+        memo of solved paths grows, each entry a function of its key), the scratch data (each
+        use writes what it reads) and the caches of what depends on the model and a path alone
+        (the arm's geoms along a path, the operator's boxes); the copies then fill them for
+        each other. About a fifth of a deep copy's time (6.4 ms on the machine-tending cell)."""
+        pool, sep = self.pool, self.separation
+        shared = (self.model, self.cell, self.robot, self.params, self.tolerances, self.energy, self.process,
+                  self.safety, self.names, self.mjcf, self.routine, self.settle_s, self._seats, self._scratch,
+                  self._pose_data, self._along, self._envelopes, self._path_geoms, pool._products,
+                  sep.people, sep.robot, sep._rb, sep._ri, sep._rb_robot, sep._pairs)
+        return copy.deepcopy(self, {id(x): x for x in shared})
 
     # -- what replaces the physics ------------------------------------------------------------
     def _pose_arm(self, q, qd) -> None:

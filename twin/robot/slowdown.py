@@ -183,7 +183,7 @@ def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
         return i_sf, i_ct, pre, [[NO_EFFECT] * len(PLACE_OFFSETS) for _ in pairs_for(columns)]
 
     def place_row(arm: int, hand: int, delta: float) -> tuple[float, float, float, float]:
-        row = copy.deepcopy(cell, {id(cell.model): cell.model})
+        row = cell.fork() if method == "replay" else copy.deepcopy(cell, {id(cell.model): cell.model})
         row.schedule_human(row.time_s + delta, ct, hand, index)
         return measured(row, row.finish_cycle(arm).operations[-1:])
 

@@ -65,8 +65,9 @@ import math
 
 import numpy as np
 
-from twin.config import SHIFTS, WEEKDAYS, EnergyConfig, Operator, TwinConfig
+from twin.config import DAYS, SHIFTS, EnergyConfig, Operator, TwinConfig
 from twin.errors import TwinError
+from twin.human.calendar import Calendar
 from twin.validate.replay import Conditions, RobotTimeModel, Ticker, replay_human, replay_safety
 from twin.validate.logs import J_PER_WH, RealLog
 
@@ -257,9 +258,10 @@ def _fit_energy(log: RealLog, cfg: TwinConfig, cond: Conditions, model: RobotTim
 
 
 def _fit_operator(op: Operator, ct: np.ndarray, cond: Conditions, rows: np.ndarray, x: np.ndarray,
-                  sigma: float) -> tuple[Operator, list[Fit]]:
+                  sigma: float, shift_names: tuple[str, ...] = SHIFTS) -> tuple[Operator, list[Fit]]:
     """Eq. 4 for ``op`` on its rows ``rows`` (k,) with cycle times ``ct`` (k,) [s] and
-    fatigue fractions ``x`` (k,); ``sigma``: the log-scale SD of the variability."""
+    fatigue fractions ``x`` (k,); ``sigma``: the log-scale SD of the variability;
+    ``shift_names``: the calendar's shifts (``Calendar.names``)."""
     p = cond.progress[rows]
     y = np.log(ct)
     fit_fatigue = float(p.max() - p.min()) >= 0.5
@@ -267,8 +269,8 @@ def _fit_operator(op: Operator, ct: np.ndarray, cond: Conditions, rows: np.ndarr
     # configured modifiers, reference category: midday / Wednesday when present).
     factors = []
     for label, labels, column, mods, preferred in (
-        ("shift_modifier", SHIFTS, cond.shift[rows], op.shift_modifiers, 1),
-        ("weekday_modifier", WEEKDAYS, cond.weekday[rows], op.weekday_modifiers, 2),
+        ("shift_modifier", shift_names, cond.shift[rows], op.shift_modifiers, 1),
+        ("weekday_modifier", DAYS, cond.weekday[rows], op.weekday_modifiers, 2),
     ):
         present = sorted(set(column.tolist()))
         ref = preferred if preferred in present else present[0]
@@ -409,7 +411,7 @@ def fit_operators(log: RealLog, cfg: TwinConfig, cond: Conditions, human_rows: n
     for op in cfg.operators:
         rows = np.flatnonzero(human_rows & (cond.operator == op.id))
         if len(rows) >= 3:
-            new, op_fits = _fit_operator(op, real[rows], cond, rows, x[rows], sigma)
+            new, op_fits = _fit_operator(op, real[rows], cond, rows, x[rows], sigma, Calendar(cfg.line).names)
             ops.append(new)
             fits += op_fits
         else:

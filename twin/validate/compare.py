@@ -27,8 +27,9 @@ import math
 
 import numpy as np
 
-from twin.config import WEEKDAYS, TwinConfig
+from twin.config import DAYS, TwinConfig
 from twin.errors import TwinError
+from twin.human.calendar import Calendar
 from twin.validate.logs import J_PER_WH, MAX_LOG_SPAN_S, RealLog, stoppage_threshold
 from twin.validate.replay import (STATIONS, EnergyDraws, RobotTimeModel, conditions, replay_cycles, simulate_span,
                                   station_kinds, working_span)
@@ -94,7 +95,7 @@ def _add_findings(stations: dict, samples: dict, station_map: dict[str, str], lo
         human_fit = None
         if st == "human" and not s["pass"] and cond is not None and cfg.human.fatigue_model in FITTED_FATIGUE_MODELS:
             ops, _ = fit_operators(log, cfg, cond, kind == 1, human_wait_s, progress)
-            human_fit = largest_deviation(cfg.operators, ops)
+            human_fit = largest_deviation(cfg.operators, ops, Calendar(cfg.line).names)
         real, twin = samples[name][:2]
         s.update(station_finding(st, s, real, twin, human_fit))
 
@@ -116,7 +117,7 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
     if not (math.isfinite(span) and 0 < span <= MAX_LOG_SPAN_S):
         raise TwinError(f"log {log.path} spans {span:g} s; a log must span a finite time of at most 10 years")
     stations, fallbacks, samples = {}, [], {}
-    start_wd = WEEKDAYS.index(cfg.line.start_weekday) if first_weekday is None else first_weekday
+    start_wd = DAYS.index(cfg.line.start_weekday) if first_weekday is None else first_weekday
     line = None
     energy = None
     safety = None

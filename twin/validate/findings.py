@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from twin.config import SHIFTS, WEEKDAYS, Operator
+from twin.config import DAYS, SHIFTS, Operator
 
 __all__ = ["spread_cv_pct", "spreads_match", "station_finding", "largest_deviation"]
 
@@ -39,16 +39,17 @@ def spreads_match(real_cv_pct: float, twin_cv_pct: float) -> bool:
     return abs(real_cv_pct - twin_cv_pct) <= SPREAD_REL * max(real_cv_pct, twin_cv_pct) + SPREAD_ABS_PCT
 
 
-def largest_deviation(old: tuple[Operator, ...], new: tuple[Operator, ...]) -> str | None:
+def largest_deviation(old: tuple[Operator, ...], new: tuple[Operator, ...],
+                      shift_names: tuple[str, ...] = SHIFTS) -> str | None:
     """The eq. 4 term a fit moved furthest from the config (relative change of its value), in
     words: "operator 2's base_ct_s: 50.00 s fitted against the config's 45.00 s (+11.1%)";
-    None when nothing moved."""
+    None when nothing moved. ``shift_names``: the calendar's shifts (``Calendar.names``)."""
     best, text = 0.0, None
     for a, b in zip(old, new):
         terms = [("base_ct_s", a.base_ct_s, b.base_ct_s, " s"), ("fatigue_end", a.fatigue_end, b.fatigue_end, "")]
-        terms += [(f"shift_modifier {SHIFTS[k]}", x, y, "") for k, (x, y) in
+        terms += [(f"shift_modifier {shift_names[k]}", x, y, "") for k, (x, y) in
                   enumerate(zip(a.shift_modifiers, b.shift_modifiers))]
-        terms += [(f"weekday_modifier {WEEKDAYS[k]}", x, y, "") for k, (x, y) in
+        terms += [(f"weekday_modifier {DAYS[k]}", x, y, "") for k, (x, y) in
                   enumerate(zip(a.weekday_modifiers, b.weekday_modifiers))]
         for name, x, y, unit in terms:
             d = y / x - 1.0

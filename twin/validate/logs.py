@@ -56,7 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.config import SHIFTS, WEEKDAYS
+from twin.config import DAYS, SHIFTS
 from twin.errors import TwinError
 from twin.human.calendar import SECONDS_PER_DAY
 from twin.motion.params import CELL_SF_MAX, CELL_SF_MIN
@@ -102,8 +102,9 @@ _DOTTED = re.compile(r"([0-9]{1,2})\.([0-9]{1,2})\.([0-9]{4})[ T]([0-9]{1,2}):([
 _SLASHED_YMD = re.compile(r"([0-9]{4})/([0-9]{1,2})/([0-9]{1,2})[ T]([0-9]{1,2}):([0-9]{2})"
                           r"(?::([0-9]{2})(?:[.,]([0-9]{1,6}))?)?")
 _SLASHED_AMBIGUOUS = re.compile(r"[0-9]{1,2}/[0-9]{1,2}/[0-9]{4}\b.*")
-_DAY_NAMES = {**{d: i for i, d in enumerate(WEEKDAYS)},
-              **{d: i for i, d in enumerate(("monday", "tuesday", "wednesday", "thursday", "friday"))}}
+_DAY_NAMES = {**{d: i for i, d in enumerate(DAYS)},
+              **{d: i for i, d in enumerate(("monday", "tuesday", "wednesday", "thursday", "friday", "saturday",
+                                             "sunday"))}}
 _EPOCH_ORDINAL = datetime(1970, 1, 1).toordinal()
 _TOUCHING_S = 1e-6
 """Cycles of one station overlap when one starts more than this before the previous ends [s]."""
@@ -129,11 +130,12 @@ def stoppage_threshold(gaps: np.ndarray) -> float:
     return STOPPAGE_FACTOR * float(np.median(gaps)) if len(gaps) else math.inf
 
 
-def shift_code(label: str) -> int | None:
-    """The shift a log's label names, 0 = AM, 1 = midday, 2 = PM (any case); None for
-    anything else. The one place a shift label is read (a shift calendar plugs in here)."""
+def shift_code(label: str, names: tuple[str, ...] = SHIFTS) -> int | None:
+    """The shift a log's label names, its place in the calendar's day ``names`` (lower case; by
+    default 0 = AM, 1 = midday, 2 = PM), in any case; None for anything else. The one place a
+    shift label is read."""
     t = label.strip().lower()
-    return SHIFTS.index(t) if t in SHIFTS else None
+    return names.index(t) if t in names else None
 
 
 def operator_ids(labels: tuple[str, ...], mapping: dict[str, int] | None = None,
@@ -297,8 +299,11 @@ class _Reader:
     """Parses the cells of one log; every error names the source, its line (or row) and
     the column (the plant's name for it, when ``--columns`` mapped it)."""
 
-    def __init__(self, source: Source, options: LogOptions) -> None:
+    def __init__(self, source: Source, options: LogOptions, shift_names: tuple[str, ...] = SHIFTS,
+                 working_days: tuple[int, ...] = (0, 1, 2, 3, 4)) -> None:
         self.path = source.name
+        self.shift_names = shift_names
+        self.working_days = working_days
         self.source = source
         self.word = source.word
         self.typed = source.typed
@@ -476,18 +481,19 @@ class _Reader:
             return -1
         day = _DAY_NAMES.get(t)
         if day is None:
-            weekend = t in ("sat", "sun", "saturday", "sunday")
-            raise self.fail(line, "weekday", f"{_plain(text).strip()!r} is not mon..fri"
-                            + ("; the twin's calendar runs Monday to Friday" if weekend else ""))
+            raise self.fail(line, "weekday", f"{_plain(text).strip()!r} is not a weekday (mon .. sun)")
+        if day not in self.working_days:
+            raise self.fail(line, "weekday", f"{_plain(text).strip()!r} is not a working day of the config "
+                            f"(line.working_days: {', '.join(DAYS[d] for d in self.working_days)})")
         return day
 
     def shift(self, text, line: int) -> int:
         t = _plain(text).strip()
         if not t:
             return -1
-        code = shift_code(t)
+        code = shift_code(t, self.shift_names)
         if code is None:
-            raise self.fail(line, "shift", f"{t!r} is not am, midday or pm")
+            raise self.fail(line, "shift", f"{t!r} is not a shift of the config ({', '.join(self.shift_names)})")
         return code
 
     def energy(self, text, line: int, column: str) -> float:
@@ -554,7 +560,8 @@ def _header_at(source: Source, number: int) -> str:
 
 def read_log(path: str | Path, break_threshold_s: float | None = None, day_start_hour: float = 6.0,
              progress: bool = True, options: LogOptions | None = None,
-             profiles: dict[str, int] | None = None) -> RealLog:
+             profiles: dict[str, int] | None = None, shift_names: tuple[str, ...] = SHIFTS,
+             working_days: tuple[int, ...] = (0, 1, 2, 3, 4)) -> RealLog:
     """Read and check a log; see the module docstring for the formats.
 
     Args:
@@ -562,18 +569,23 @@ def read_log(path: str | Path, break_threshold_s: float | None = None, day_start
             names its table or query).
         break_threshold_s: completions logs: a gap longer than this [s] is a
             stoppage (the CLI's ``--break-threshold``); None: :func:`stoppage_threshold`.
-        day_start_hour: wall-clock hour of the AM shift start, for ISO timestamps.
+        day_start_hour: wall-clock hour of the day's first shift's start, for ISO timestamps
+            (``Calendar.day_start_hour``).
         progress: a bar on a terminal for logs of :data:`LARGE_LOG_ROWS` rows or more.
         options: how the log reads (:class:`twin.validate.sources.LogOptions`); None: a
             CSV as the twin writes it, every option sniffed.
         profiles: the config's operator profiles, lower-case name -> number, for
             operator labels that name them (:func:`operator_ids`).
+        shift_names: the calendar's shift names in the day's order, lower case
+            (``Calendar.names``), which a shift column's labels name.
+        working_days: the calendar's worked weekdays (0 = Monday .. 6 = Sunday), which a
+            weekday column's labels name.
     """
     options = options or LogOptions()
     if break_threshold_s is not None and not (math.isfinite(break_threshold_s) and break_threshold_s > 0):
         raise TwinError(f"--break-threshold must be a finite number of seconds > 0, got {break_threshold_s}")
     source = open_source(path, options)
-    reader = _Reader(source, options)
+    reader = _Reader(source, options, shift_names, working_days)
     rows = source.rows(progress)
     first = next(rows, None)
     name = source.name

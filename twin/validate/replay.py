@@ -20,22 +20,22 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import deque
-from datetime import date, timedelta
+from datetime import date, datetime, timedelta
 from typing import NamedTuple
 
 import numpy as np
 
-from twin.config import WEEKDAYS, TwinConfig
+from twin.config import DAYS, TwinConfig
 from twin.control.controllers import StaticController
 from twin.errors import TwinError
-from twin.human.calendar import DAYS_PER_WEEK, SECONDS_PER_DAY, Calendar, civil_weekday, rotate_order
+from twin.human.calendar import DAYS_PER_WEEK, SECONDS_PER_DAY, Calendar, civil_weekday
 from twin.human.station import HumanStation
 from twin.line.sim import Line
 from twin.progress import bar
 from twin.robot.energy import EnergyParts
 from twin.robot.slowdown import PLACE_OFFSETS, PRE_OFFSETS
 from twin.robot.table import CycleTable
-from twin.validate.logs import LARGE_LOG_ROWS, RealLog
+from twin.validate.logs import LARGE_LOG_ROWS, RealLog, iso_text
 from twin.validate.shifts import check_calendar_labels
 
 __all__ = ["Conditions", "conditions", "RobotTimeModel", "twin_cycle_times", "replay_human", "working_span",
@@ -84,38 +84,44 @@ def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
     There the weekday and shift cells must agree with the timestamps by the log's
     ``--shift-by`` rule (:func:`twin.validate.shifts.check_calendar_labels`); a seconds log's cells are taken as they are (its
     calendar depends on the config's first weekday, which the log may not share)."""
-    shift_s = cfg.line.shift_hours * 3600.0
+    cal = Calendar(cfg.line)
     t = log.clock
     fallbacks = []
     shift_check = None
     if log.iso:
         epoch_day = math.floor(log.epoch / SECONDS_PER_DAY)  # days since 1970-01-01
-        days, wd_cal, time_of_day, sh_cal = _iso_calendar(t, epoch_day, shift_s)
-        weekend = np.flatnonzero(wd_cal > 4)
-        if weekend.size:
-            k = int(weekend[0])
+        days, wd_cal, time_of_day, sh_cal = _iso_calendar(t, epoch_day, cal)
+        off = np.flatnonzero(~np.isin(wd_cal, cal.working_days))
+        if off.size:
+            k = int(off[0])
             day = date(1970, 1, 1) + timedelta(days=int(epoch_day + days[k]))
             raise TwinError(f"log {log.path} {log.at(log.line[k])}: a cycle on {day:%A} {day.isoformat()} (its "
-                            f"working day from {cfg.line.day_start_hour:g} h); the twin's calendar runs Monday to "
-                            "Friday")
+                            f"working day from {_hhmm(cal.day_start_hour)}), which the config's line.working_days "
+                            f"({', '.join(DAYS[d] for d in cal.working_days)}) leave out; add the day to "
+                            "line.working_days or leave its rows out")
+        outside = np.flatnonzero(sh_cal < 0)
+        if outside.size:
+            k = int(outside[0])
+            stamp = iso_text(datetime(1970, 1, 1) + timedelta(seconds=log.epoch + float(t[k])))
+            raise TwinError(f"log {log.path} {log.at(log.line[k])}: a cycle at {stamp} lies outside "
+                            f"the config's shifts ({cal.describe()}); add its shift to [[line.shifts]] or leave "
+                            "its rows out")
         first_monday = days - wd_cal
         week = ((first_monday - first_monday.min()) // DAYS_PER_WEEK).astype(np.int32)
         del first_monday
-        shift_index = days * 3 + sh_cal
-        in_shift = time_of_day - sh_cal * shift_s
+        shift_index = days * cal.shifts_per_day + sh_cal
+        in_shift = time_of_day - cal.wall_starts_s[sh_cal]
         del days, time_of_day
-        shift_check = check_calendar_labels(log, epoch_day, shift_s, _iso_calendar)
+        shift_check = check_calendar_labels(log, epoch_day, cal, _iso_calendar)
     else:
-        cal = Calendar(cfg.line)
-        shift_index = (t // shift_s).astype(np.int64)
+        shift_index, in_shift = cal.index_at(t)
         unique, inverse = np.unique(shift_index, return_inverse=True)
         slots = [cal.shift(int(i)) for i in unique]
         wd_cal = np.array([s.weekday for s in slots], np.int64)[inverse]
         sh_cal = np.array([s.shift for s in slots], np.int64)[inverse]
         week = np.array([s.week for s in slots], np.int32)[inverse]
-        in_shift = t - shift_index * shift_s
     wd_cal, sh_cal = wd_cal.astype(np.int8), sh_cal.astype(np.int8)
-    orders = np.array([[int(c) for c in rotate_order(cfg.line.shift_order, w)]
+    orders = np.array([[int(c) for c in cal.order_of_week(w)]
                        for w in range(int(week.max()) + 1 if len(week) else 1)], np.int32)
     op_cal = orders[week, sh_cal]
     del week
@@ -145,7 +151,7 @@ def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
         raise TwinError(f"log {log.path} {log.at(log.line[k])} names operator {label}, which the config "
                         "lacks; add an [[operators]] entry for it (twin calibrate can fit its base time), or map "
                         "the log's label onto one in the config's [log] operators")
-    return Conditions(weekday, shift, operator, np.clip(in_shift / shift_s, 0.0, 1.0), sf, fallbacks,
+    return Conditions(weekday, shift, operator, np.clip(in_shift / cal.lengths_s[sh_cal], 0.0, 1.0), sf, fallbacks,
                       shift_index, in_shift, shift_check)
 
 
@@ -155,12 +161,18 @@ def _label_of(log: RealLog, operator: int) -> str:
     return f"{operator} ({labels[0]!r})" if labels and labels[0] != str(operator) else str(operator)
 
 
-def _iso_calendar(t: np.ndarray, epoch_day: int, shift_s: float):
-    """(working day from the epoch, its civil weekday 0..6, time in the working day [s], shift 0..2)
-    of ISO wall clocks ``t`` (n,) [s] from the epoch."""
+def _iso_calendar(t: np.ndarray, epoch_day: int, cal: Calendar):
+    """(working day from the epoch, its civil weekday 0..6, time in the working day [s], the shift's
+    place in the day, -1 outside every shift) of ISO wall clocks ``t`` (n,) [s] from the epoch (the
+    first shift's start on the log's first day)."""
     days = np.floor(t / SECONDS_PER_DAY).astype(np.int64)
     time_of_day = t - days * SECONDS_PER_DAY
-    return days, civil_weekday(epoch_day + days), time_of_day, np.minimum((time_of_day // shift_s).astype(np.int64), 2)
+    return days, civil_weekday(epoch_day + days), time_of_day, cal.wall_shift(time_of_day)[0]
+
+
+def _hhmm(hours: float) -> str:
+    m = round(hours * 60.0)
+    return f"{m // 60:02d}:{m % 60:02d}"
 
 
 class _Scripted:
@@ -653,7 +665,7 @@ def twin_cycle_times(log: RealLog, cond: Conditions, cfg: TwinConfig, robot: Rob
 
 
 def simulate_span(cfg: TwinConfig, backend, span_s: float, start_weekday: int, seed: int, trace: bool) -> Line:
-    line_cfg = dataclasses.replace(cfg.line, start_weekday=WEEKDAYS[start_weekday])
+    line_cfg = dataclasses.replace(cfg.line, start_weekday=DAYS[start_weekday])
     c = dataclasses.replace(cfg, line=line_cfg)
     line = Line(c, backend, np.random.default_rng(seed), trace=trace, horizon_s=span_s)
     line.run(StaticController(cfg.robot.initial_speed))
@@ -663,21 +675,23 @@ def simulate_span(cfg: TwinConfig, backend, span_s: float, start_weekday: int, s
 def working_span(log: RealLog, cfg: TwinConfig) -> tuple[float, int | None]:
     """(The line time [s] the log covers, the weekday of its first day or None).
 
-    The twin's calendar has no weekends, so an ISO log's Saturdays and Sundays
-    are left out: its span is its working days before the last end, each of
-    3 x ``shift_hours``, plus the time of day of the last end. A seconds log is
-    on the twin's clock already (first weekday: None, the config's)."""
+    The twin's line time runs through planned shifts only (:mod:`twin.human.calendar`), so an
+    ISO log's days that are not ``line.working_days`` and the time between shifts are left out:
+    its span is its working days before the last end, each of ``Calendar.day_s``, plus the
+    planned time of the last day up to the last end. A seconds log is on the twin's clock
+    already (first weekday: None, the config's)."""
     span = float(log.end.max() - min(0.0, float(log.start.min())))
     if not log.iso:
         return span, None
+    cal = Calendar(cfg.line)
     first = int(civil_weekday(math.floor(log.epoch / SECONDS_PER_DAY)))
     end = float(np.max(log.clock + (log.end - log.start)))
     days = math.floor(end / SECONDS_PER_DAY)
     weeks, rest = divmod(days, DAYS_PER_WEEK)
-    n_week = len(WEEKDAYS)
-    working = n_week * weeks + sum(1 for d in range(rest) if (first + d) % DAYS_PER_WEEK < n_week)
-    day_s = Calendar(cfg.line).day_s
-    return working * day_s + min(end - days * SECONDS_PER_DAY, day_s), (first if first < n_week else None)
+    working = len(cal.working_days) * weeks + sum(1 for d in range(rest)
+                                                  if (first + d) % DAYS_PER_WEEK in cal.working_days)
+    last = cal.planned_before(end - days * SECONDS_PER_DAY)
+    return working * cal.day_s + last, (first if first in cal.working_days else None)
 
 
 def station_kinds(log: RealLog, station_map: dict[str, str]) -> np.ndarray:

@@ -24,9 +24,9 @@ from datetime import date, datetime, timedelta
 
 import numpy as np
 
-from twin.config import SHIFT_BY, SHIFTS, WEEKDAYS
+from twin.config import DAYS, SHIFT_BY
 from twin.errors import TwinError
-from twin.human.calendar import SECONDS_PER_DAY
+from twin.human.calendar import SECONDS_PER_DAY, Calendar
 from twin.validate.logs import RealLog, iso_text
 
 __all__ = ["check_calendar_labels", "COLUMN_SLACK_S", "reference_times"]
@@ -47,19 +47,19 @@ def reference_times(rule: str, start: np.ndarray, end: np.ndarray) -> list[np.nd
     return [t + d for t in times for d in (0.0, -COLUMN_SLACK_S, COLUMN_SLACK_S)]
 
 
-def check_calendar_labels(log: RealLog, epoch_day: int, shift_s: float,
-                          calendar: Callable[[np.ndarray, int, float], tuple]) -> dict:
+def check_calendar_labels(log: RealLog, epoch_day: int, cal: Calendar,
+                          calendar: Callable[[np.ndarray, int, Calendar], tuple]) -> dict:
     """Refuse an ISO log's weekday or shift cell that fits none of its row's reference times
     (:func:`reference_times` of ``log.shift_by``); return ``{"rule", "straddling",
     "labelled_by_end"}`` (cycles whose start and end lie in different shifts, and those of
-    them whose shift cell names the end's). ``calendar(t, epoch_day, shift_s)`` gives (working
-    day, civil weekday, time in the day, shift) of wall clocks ``t``."""
+    them whose shift cell names the end's). ``calendar(t, epoch_day, cal)`` gives (working
+    day, civil weekday, time in the day, shift or -1) of wall clocks ``t`` on the shift calendar ``cal``."""
     rule = log.shift_by
     start = log.clock
     end = start + log.duration
-    _, _, _, sh_start = calendar(start, epoch_day, shift_s)
-    day_start, _, _, _ = calendar(start, epoch_day, shift_s)
-    day_end, _, _, sh_end = calendar(end - _END_EPS_S, epoch_day, shift_s)
+    _, _, _, sh_start = calendar(start, epoch_day, cal)
+    day_start, _, _, _ = calendar(start, epoch_day, cal)
+    day_end, _, _, sh_end = calendar(end - _END_EPS_S, epoch_day, cal)
     straddle = (sh_start != sh_end) | (day_start != day_end)
     labelled_by_end = 0
     if log.shift is not None:
@@ -73,18 +73,18 @@ def check_calendar_labels(log: RealLog, epoch_day: int, shift_s: float,
         rows = np.flatnonzero(column >= 0)
         ok = np.zeros(len(rows), bool)
         for t in refs:
-            ok |= column[rows] == calendar(t[rows], epoch_day, shift_s)[part]
+            ok |= column[rows] == calendar(t[rows], epoch_day, cal)[part]
         bad = rows[~ok]
         if bad.size:
             k = int(bad[np.argmin(log.line[bad])])
             found.append((int(log.line[k]), rank, name, k))
     if found:
         line, _, name, k = min(found)
-        raise _mismatch(log, name, k, rule, epoch_day, shift_s, calendar, bool(straddle[k]))
+        raise _mismatch(log, name, k, rule, epoch_day, cal, calendar, bool(straddle[k]))
     return {"rule": rule, "straddling": int(straddle.sum()), "labelled_by_end": labelled_by_end}
 
 
-def _mismatch(log: RealLog, name: str, k: int, rule: str, epoch_day: int, shift_s: float, calendar,
+def _mismatch(log: RealLog, name: str, k: int, rule: str, epoch_day: int, cal: Calendar, calendar,
               straddles: bool) -> TwinError:
     origin = datetime(1970, 1, 1) + timedelta(seconds=log.epoch)
     start = float(log.clock[k])
@@ -100,11 +100,11 @@ def _mismatch(log: RealLog, name: str, k: int, rule: str, epoch_day: int, shift_
         ref, what = start, None
     else:
         ref, what = start, f"the timestamp {stamp_of(start)}"
-    days, _, _, sh = calendar(np.array([ref]), epoch_day, shift_s)
+    days, _, _, sh = calendar(np.array([ref]), epoch_day, cal)
     tail = "; fix the column or the time" + (
         "" if rule == "either" else ", or choose another --shift-by (either, start, end, majority)")
     if name == "weekday":
-        cell = WEEKDAYS[int(log.weekday[k])]
+        cell = DAYS[int(log.weekday[k])]
         working = date(1970, 1, 1) + timedelta(days=epoch_day + int(days[0]))
         wall = origin + timedelta(seconds=ref)
         if what is None:
@@ -117,12 +117,14 @@ def _mismatch(log: RealLog, name: str, k: int, rule: str, epoch_day: int, shift_
         else:
             is_ = f"is in {working:%A}'s working day (from {start_text} on {working.isoformat()})"
         return TwinError(f"log {log.path} {log.at(log.line[k])}, column weekday: {cell!r} but {what} {is_}{tail}")
-    cell = SHIFTS[int(log.shift[k])]
-    starts = ", ".join(f"{s} from {day_start + timedelta(seconds=i * shift_s):%H:%M}" for i, s in enumerate(SHIFTS))
+    names = cal.names
+    cell = names[int(log.shift[k])]
+    starts = cal.describe()
+    in_ = lambda code: f"the {names[code]} shift" if code >= 0 else "no shift"  # noqa: E731
     if what is None:
-        _, _, _, sh_end = calendar(np.array([end - _END_EPS_S]), epoch_day, shift_s)
+        _, _, _, sh_end = calendar(np.array([end - _END_EPS_S]), epoch_day, cal)
         return TwinError(f"log {log.path} {log.at(log.line[k])}, column shift: {cell!r} but the cycle from "
-                         f"{stamp_of(start)} (the {SHIFTS[int(sh[0])]} shift) to {stamp_of(end)} (the "
-                         f"{SHIFTS[int(sh_end[0])]} shift) is in neither ({starts}); fix the column or the time")
-    return TwinError(f"log {log.path} {log.at(log.line[k])}, column shift: {cell!r} but {what} is in the "
-                     f"{SHIFTS[int(sh[0])]} shift ({starts}){tail}")
+                         f"{stamp_of(start)} ({in_(int(sh[0]))}) to {stamp_of(end)} ({in_(int(sh_end[0]))}) is in "
+                         f"neither ({starts}); fix the column or the time")
+    return TwinError(f"log {log.path} {log.at(log.line[k])}, column shift: {cell!r} but {what} is in "
+                     f"{in_(int(sh[0]))} ({starts}){tail}")
