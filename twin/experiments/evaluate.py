@@ -1,7 +1,7 @@
 """``twin evaluate``: the paper's evaluations of a policy against the baselines.
 
-For every policy: the line over ``weeks`` weeks (Monday to Friday, the shift
-order rotating weekly, the buffer carried over), at the configured demand
+For every policy: the line over ``weeks`` weeks (the calendar's working days, Monday
+to Friday by default, the shift order rotating weekly, the buffer carried over), at the configured demand
 (Fig. 7: idle and products; Fig. 9: per weekday and per shift order), and again
 at the raised demand of 80 products/h (Fig. 10). The score is the sum of the
 configured reward over every robot cycle, so baselines are scored like the DQN.
@@ -372,7 +372,7 @@ def day_traces(cfg: TwinConfig, backend_name: str, policies: list[str], seed: in
 
 
 def plot_day(cfg: TwinConfig, backend_name: str, policies: list[str], directory: Path, seed: int = 0) -> Path:
-    """The speed factor and the buffer level through one working day (three shifts) under
+    """The speed factor and the buffer level through one working day (the calendar's shifts) under
     each policy, from ``seed``, as ``day_sf_buffer.png`` in ``directory``."""
     from twin.io import check_output_dir
     from twin.plotting import draw_sf_buffer, plt, save_figure

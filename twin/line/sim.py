@@ -61,9 +61,9 @@ class TraceRow(NamedTuple):
     station: str
     """"robot" or "human"."""
     weekday: str
-    """mon..fri of the shift the cycle is booked to (the one on duty at its start)."""
+    """mon..sun of the shift the cycle is booked to (the one on duty at its start)."""
     shift: str
-    """am, midday or pm."""
+    """The shift's name in the calendar (am, midday or pm by default)."""
     operator: int
     """Operator on duty."""
     speed_factor: float | str
