@@ -34,6 +34,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
@@ -144,15 +145,6 @@ class _ShiftTotals:
     operator_wait_s: float = 0.0
 
 
-@dataclass
-class _Counters:
-    made: int = 0
-    delivered: int = 0
-    scrapped: int = 0
-    taken: int = 0
-    finished: int = 0
-
-
 class Line:
     """The line over ``days`` working days, stepped one robot cycle at a time.
 
@@ -199,7 +191,8 @@ class Line:
         self.buffer: deque[tuple[int, int, float]] = deque()  # (product id, slot, arrival [s]), oldest first
         self.t_robot = 0.0
         self.done = False
-        self.counters = _Counters()
+        self.counters = SimpleNamespace(made=0, delivered=0, scrapped=0, taken=0, finished=0)
+        """Robot cycles made, products delivered to the buffer and scrapped, taken and finished by the operator."""
         self.shifts: dict[int, _ShiftTotals] = {}
         self.trace: list[TraceRow] = []
         self.events: list[tuple[float, str, str]] = []
