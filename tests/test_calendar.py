@@ -156,14 +156,12 @@ def test_a_calendar_that_cannot_be_is_one_line_naming_the_key(tmp_path, text, me
 def _iso_log(trace_csv, out, cfg) -> None:
     """The twin's seconds trace as a plant's log on the wall clock: working day d is a date
     (Monday 2 March 2026 on), each shift at its own start hour (the night between is no line
-    time); the shift column in upper case, the other columns as the trace has them but the
-    energy (the trace books a cycle's idle before it into its reading, which the energy fit does
-    not model: on 2 days with stoppages it leaves the bounds)."""
+    time); the shift column in upper case, the other columns as the trace has them."""
     cal = Calendar(cfg.line)
     monday = datetime(2026, 3, 2)
     with open(trace_csv, newline="") as f, open(out, "w", newline="") as g:
         reader = csv.DictReader(f)
-        kept = [c for c in reader.fieldnames if c not in ("t_start_s", "t_end_s", "weekday", "shift", "energy_j")]
+        kept = [c for c in reader.fieldnames if c not in ("t_start_s", "t_end_s", "weekday", "shift")]
         w = csv.writer(g)
         w.writerow(["start", "end", "shift", *kept])
         for row in reader:
@@ -191,13 +189,18 @@ def test_a_two_shift_plant_runs_every_command_and_its_own_log_validates(tmp_path
         result[name] = json.loads(out.stdout)
         for station in ("robot", "human"):
             assert abs(result[name]["stations"][station]["bias_pct"]) < 0.5, (name, station)
+        # The trace books the robot's idle before a cycle (a stoppage) into its reading; so does the replay.
+        energy = result[name]["energy"]
+        assert energy["idle_before"]["cycles_after_idle"] > 0 and abs(energy["stations"]["robot"]["bias_pct"]) < 0.5
     # The plant's wall clock (a night between the shifts) replays the same conditions as the twin's clock.
     for station in ("robot", "human"):
         assert result["iso"]["stations"][station]["bias_pct"] == pytest.approx(
             result["seconds"]["stations"][station]["bias_pct"], abs=0.02)
     fitted = tmp_path / "fitted.toml"
     run_twin("--quiet", "calibrate", "--config", str(TWO_SHIFT), "--log", str(iso), "--out", str(fitted), check=True)
-    assert [s.name for s in load_config(fitted).line.shifts] == ["early", "late"]
+    got = load_config(fitted)
+    assert [s.name for s in got.line.shifts] == ["early", "late"]
+    assert got.energy.standby_w == pytest.approx(60.0, rel=0.01) and got.energy.drive_efficiency == pytest.approx(0.9, rel=0.01)
 
 
 @pytest.mark.slow

@@ -42,13 +42,13 @@ def _log_options(args: argparse.Namespace, cfg):
 
 
 _LOG_FLAGS = ("columns", "ignore_columns", "separator", "decimal", "encoding", "sheet", "table", "query",
-              "time_format", "timezone", "shift_by")
+              "time_format", "timezone", "shift_by", "energy_booking")
 """The flags of :func:`_add_log_flags`, as ``args`` attributes (:func:`twin.validate.sources.log_options`)."""
 
 
 def _add_log_flags(p: argparse.ArgumentParser) -> None:
     """How a plant's log reads; each flag overrides the config's ``[log]`` key of its name."""
-    from twin.config import SHIFT_BY
+    from twin.config import ENERGY_BOOKING, SHIFT_BY
 
     g = p.add_argument_group("the log's form (each overrides the config's [log] key of its name; "
                              "docs/validation.md)")
@@ -73,6 +73,10 @@ def _add_log_flags(p: argparse.ArgumentParser) -> None:
     g.add_argument("--shift-by", default=None, choices=SHIFT_BY,
                    help="which time of a cycle its shift label names: start, end, majority (most of it) or either "
                         "end (default: the config's, either)")
+    g.add_argument("--energy-booking", default=None, choices=ENERGY_BOOKING,
+                   help="what a robot row's energy covers: since_previous (from the previous cycle's end, its idle "
+                        "included, as a counter read at each cycle's end and the twin's trace book it) or cycle "
+                        "(its own start to end); default: the config's, since_previous")
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:

@@ -17,7 +17,7 @@ from twin.errors import TwinError
 __all__ = [
     "WEEKDAYS", "DAYS", "SHIFTS", "Operator", "ShiftConfig", "LineConfig", "RobotConfig", "RecoveryFatigue", "HumanConfig", "HumanMotion",
     "FeedbackConfig", "RLConfig", "DQNConfig", "EnergyConfig", "ProcessConfig", "SafetyConfig", "CostConfig",
-    "LogConfig", "SHIFT_BY", "TwinConfig", "MAX_ACTIONS", "DEFAULT_CONFIG", "PAPER_CONFIG", "REALISTIC_CONFIG", "CONFIGS",
+    "LogConfig", "SHIFT_BY", "ENERGY_BOOKING", "TwinConfig", "MAX_ACTIONS", "DEFAULT_CONFIG", "PAPER_CONFIG", "REALISTIC_CONFIG", "CONFIGS",
 ]
 
 WEEKDAYS = ("mon", "tue", "wed", "thu", "fri")
@@ -459,10 +459,17 @@ class LogConfig:
     """The plant's operator ids for the config's operators, e.g. ``{"OP-1117" = 1}``."""
     sheet: str = ""
     """An Excel workbook's sheet; "" = its first."""
+    energy_booking: str = field(default="since_previous", metadata={"choices": ("since_previous", "cycle")})
+    """What a robot row's energy reading covers: ``since_previous``, from the robot's previous
+    cycle's end to this one's (a meter's counter read at every cycle's end, as the twin's own
+    trace books it: the idle before a cycle, a stoppage, is in its reading), or ``cycle``, the
+    cycle's own start to end."""
 
 
 SHIFT_BY = ("either", "start", "end", "majority")
 """The rules ``log.shift_by`` (``--shift-by``) names."""
+ENERGY_BOOKING = ("since_previous", "cycle")
+"""What a log's energy reading covers (``log.energy_booking``, ``--energy-booking``)."""
 
 
 @dataclass(frozen=True)

@@ -678,7 +678,7 @@ class PhysicsCell:
         if t >= self._box_until and self._idle_checks:
             self._next_box(t)
         box = self._box if t < self._box_until else None
-        bound = self.separation.box_bound(*box) if box is not None else None
+        bound = self._box_bound(box) if box is not None else None
         settled = False
         if v_bound is not None and bound is not None and acc.min_sep <= self._cutoff_m:
             # What the bound needs is at least what the speed would: settled by it, the check
@@ -717,6 +717,12 @@ class PhysicsCell:
         if not idle and in_box(d.geom_xpos[self._hands], centre, half):
             return min(1.0, cfg.reduced_speed_m_s / v_nom)
         return 1.0
+
+    def _box_bound(self, box: tuple[np.ndarray, np.ndarray]) -> float:
+        """A lower bound [m] on the arm's distance, where it is now, to all of the operator
+        while the operator stays in ``box`` (low, high (3,) [m]):
+        :meth:`SeparationMonitor.box_bound`."""
+        return self.separation.box_bound(*box)
 
     def _settling_box(self, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """The box around per-geom envelopes ``low``, ``high`` (G, 3) [m] of the operator, or

@@ -75,6 +75,10 @@ class ReplayCell(PhysicsCell):
         self._scratch = mujoco.MjData(self.model)
         self._along: dict = {}
         self._path_geoms = np.zeros((0, 0, 3))
+        self._path_key: tuple = ()
+        self._at_row: int | None = None
+        """The row of the path under way whose pose the arm has, exactly; None off its rows."""
+        self._bounds: dict = {}
         first, n = int(self._arm_q[0]), len(self._arm_q)
         self._q_cols = slice(first, first + n) if np.array_equal(self._arm_q, np.arange(first, first + n)) \
             else self._arm_q
@@ -91,8 +95,8 @@ class ReplayCell(PhysicsCell):
         pool, sep = self.pool, self.separation
         shared = (self.model, self.cell, self.robot, self.params, self.tolerances, self.energy, self.process,
                   self.safety, self.names, self.mjcf, self.routine, self.settle_s, self._seats, self._scratch,
-                  self._pose_data, self._along, self._envelopes, self._path_geoms, pool._products,
-                  sep.people, sep.robot, sep._rb, sep._ri, sep._rb_robot, sep._pairs)
+                  self._pose_data, self._along, self._bounds, self._envelopes, self._path_geoms, pool._products,
+                  sep.people, sep.robot, sep._rb, sep._ri, sep._rb_robot, sep._pairs, *self._envelopes.values())
         return copy.deepcopy(self, {id(x): x for x in shared})
 
     # -- what replaces the physics ------------------------------------------------------------
@@ -104,21 +108,28 @@ class ReplayCell(PhysicsCell):
 
     def _advance(self, rows: np.ndarray, i: int) -> None:
         self._pose_arm(self._rows_q[i], self._rows_qd[i])
+        self._at_row = i
 
     def _advance_rows(self, rows: np.ndarray, i: int, k: int) -> None:
         """No step in between needs the arm's pose: jump to the last of the ``k`` rows."""
         self._pose_arm(self._rows_q[i + k - 1], self._rows_qd[i + k - 1])
         self.data.time += (k - 1) * self.params.control_dt
+        self._at_row = i + k - 1
 
     def _advance_between(self, between: tuple, i: int, j: int, w: float, s: float) -> None:
         u, (q, qd, _ff) = 1.0 - w, between
         self._pose_arm([u * a + w * b for a, b in zip(q[i], q[j])],
                        [s * (u * c + w * e) for c, e in zip(qd[i], qd[j])])
+        self._at_row = None
 
     def _step_safe(self, q_ref: np.ndarray, qd_ref: np.ndarray, rows: np.ndarray) -> None:
         self._rows_q, self._rows_qd = q_ref, qd_ref
         self._path_geoms = self._geoms_along(q_ref)
-        super()._step_safe(q_ref, qd_ref, rows)
+        self._at_row = None  # where the last path or settling left it
+        try:
+            super()._step_safe(q_ref, qd_ref, rows)
+        finally:
+            self._at_row = None
         self._kinematics()
 
     def _geoms_along(self, q_ref: np.ndarray) -> np.ndarray:
@@ -135,22 +146,45 @@ class ReplayCell(PhysicsCell):
                 found[r] = data.geom_xpos[robot]
             if len(self._along) > 256:
                 self._along.clear()
+                self._bounds.clear()
             self._along[key] = found
+        self._path_key = key
         return found
+
+    def _row_bounds(self, box: tuple[np.ndarray, np.ndarray]) -> list[float]:
+        """Per row of the path under way, :meth:`SeparationMonitor.box_bound
+        <twin.robot.safety.SeparationMonitor.box_bound>` [m] of the arm at that row to the
+        operator's ``box`` (from :meth:`_geoms_along`; the same operations on the same numbers,
+        so the same bounds to the bit), kept while the path's geoms are."""
+        key = (self._path_key, id(box))
+        found = self._bounds.get(key)
+        if found is None or found[0] is not box:  # the box is kept with its bounds: its id stays its own
+            if len(self._bounds) > 4096:
+                self._bounds.clear()
+            low, high = box
+            x = self._path_geoms
+            gap = np.maximum(np.maximum(low - x, x - high), 0.0)
+            found = self._bounds[key] = (box, (np.sqrt((gap * gap).sum(axis=2)) - self.separation._rb_robot)
+                                         .min(axis=1).tolist())
+        return found[1]
+
+    def _box_bound(self, box: tuple[np.ndarray, np.ndarray]) -> float:
+        if self._at_row is None:
+            return super()._box_bound(box)
+        return self._row_bounds(box)[self._at_row]
 
     def _idle_rows(self, i: int, n: int, check: int, fast: list | None) -> int:
         """The checks from row ``i`` on that are idle, found without the operator's pose or the
         arm's kinematics: while the operator stays in the box of its motion's stretch, each
         check's bound is the arm's bounding spheres' distance to that box at the check's row
-        (from :meth:`_geoms_along`), and the check is idle when it covers what the path's speed
+        (:meth:`_row_bounds`), and the check is idle when it covers what the path's speed
         bound needs, exactly as :meth:`PhysicsCell._safety_target` settles it. Their effects
         (counts, the smallest separation reported) are booked as those checks book them."""
         acc, box = self._safety_acc, self._box
         if (self.human_feed is not None or fast is None or box is None or not self._idle_checks
                 or acc.min_sep > self._cutoff_m or i >= n):
             return 0
-        low, high = box
-        geoms, rb, dt = self._path_geoms, self.separation._rb_robot, self.params.control_dt
+        bounds, dt = self._row_bounds(box), self.params.control_dt
         t0, until, still = float(self.data.time), self._box_until, self._operator_still_until
         done = 0
         while i + done < n:
@@ -158,11 +192,8 @@ class ReplayCell(PhysicsCell):
             t = t0 + done * dt
             if t >= until:
                 break
-            x = geoms[r - 1]
-            gap = np.maximum(np.maximum(low - x, x - high), 0.0)
-            bound = float((np.sqrt((gap * gap).sum(axis=1)) - rb).min())
             _, needed = self._needed(fast[r] * (1.0 + 1e-6), acc)
-            if bound < needed:
+            if bounds[r - 1] < needed:
                 break
             self.safety_checks += 1
             self.idle_checks += 1

@@ -68,7 +68,7 @@ import numpy as np
 from twin.config import DAYS, SHIFTS, EnergyConfig, Operator, TwinConfig
 from twin.errors import TwinError
 from twin.human.calendar import Calendar
-from twin.validate.replay import Conditions, RobotTimeModel, Ticker, replay_human, replay_safety
+from twin.validate.replay import Conditions, RobotTimeModel, Ticker, idle_before, replay_human, replay_safety
 from twin.validate.logs import J_PER_WH, RealLog
 
 __all__ = ["calibrate", "fit_operators", "Fit", "FITTED_FATIGUE_MODELS", "MIN_DOF"]
@@ -208,6 +208,8 @@ def _fit_energy(log: RealLog, cfg: TwinConfig, cond: Conditions, model: RobotTim
     rows = robot_rows[have]
     n = len(rows)
     wait = log.wait_s[rows] if log.wait_s is not None else np.zeros(n)
+    if log.energy_booking == "since_previous":  # the idle before each cycle, as the twin's backend books it
+        wait = wait + idle_before(log, robot_rows, cond)[have]
     if lost_s is not None:  # the safety function's seconds, slowed or stopped at holding power, as the backend books them
         wait = wait + lost_s[have]
     parts = model.mean_parts(cond.speed_factor[rows]).with_waits(wait)

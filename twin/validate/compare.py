@@ -31,8 +31,8 @@ from twin.config import DAYS, TwinConfig
 from twin.errors import TwinError
 from twin.human.calendar import Calendar
 from twin.validate.logs import J_PER_WH, MAX_LOG_SPAN_S, RealLog, stoppage_threshold
-from twin.validate.replay import (STATIONS, EnergyDraws, RobotTimeModel, conditions, replay_cycles, simulate_span,
-                                  station_kinds, working_span)
+from twin.validate.replay import (STATIONS, EnergyDraws, RobotTimeModel, conditions, idle_before, replay_cycles,
+                                  simulate_span, station_kinds, working_span)
 from twin.validate.calibrate import FITTED_FATIGUE_MODELS, fit_operators
 from twin.validate.findings import largest_deviation, station_finding
 from twin.validate.stats import station_stats
@@ -44,11 +44,16 @@ _ENERGY_RATIO_NOTE = 1e-3
 
 
 def _energy_result(log: RealLog, cfg: TwinConfig, kind: np.ndarray, parts: EnergyDraws, robot_name: str,
-                   tolerance: float, samples: dict) -> dict:
+                   tolerance: float, samples: dict, cond=None) -> dict:
     """The ``energy`` object of :func:`validate`: the robot rows' readings [Wh] against the
-    twin's energies of the same draws ``parts`` (robot rows in row order), and the counts."""
+    twin's energies of the same draws ``parts`` (robot rows in row order), and the counts.
+    A reading booked ``since_previous`` (``log.energy_booking``) is compared with the twin's
+    cycle and the robot's idle before it (:func:`idle_before`, ``cond`` placing the rows)."""
     robot_rows = np.flatnonzero(kind == 0)
-    wait = log.wait_s[robot_rows] if log.wait_s is not None else None
+    wait = log.wait_s[robot_rows] if log.wait_s is not None else np.zeros(len(robot_rows))
+    idle = idle_before(log, robot_rows, cond)
+    if log.energy_booking == "since_previous":
+        wait = wait + idle
     twin = parts.with_waits(wait).priced_j(cfg.energy) / J_PER_WH
     real = log.energy_j[robot_rows] / J_PER_WH
     have = np.isfinite(real)
@@ -61,26 +66,13 @@ def _energy_result(log: RealLog, cfg: TwinConfig, kind: np.ndarray, parts: Energ
     if have.any():
         out["stations"][robot_name] = station_stats(real[have], twin[have], True, tolerance, unit="wh")
         samples[f"{robot_name}_energy"] = (real[have], twin[have], "energy per cycle [Wh]")
-    out["idle_left_out"] = _idle_left_out(log, robot_rows, parts, cfg)
-    return out
-
-
-def _idle_left_out(log: RealLog, robot_rows: np.ndarray, parts: EnergyDraws, cfg: TwinConfig) -> dict:
-    """What the twin's energies leave out: the robot's idle between one logged cycle's end and the
-    next one's start (an upstream stoppage, a break's starved buffer), which a meter that reads
-    from one cycle's start to the next (as the twin's own trace books it) puts into the next
-    cycle's reading: its seconds and what they cost at standby and holding power [Wh a cycle]."""
-    if len(robot_rows) < 2:
-        return {"seconds": 0.0, "cycles_after_idle": 0, "wh_per_cycle": 0.0}
-    order = np.argsort(log.start[robot_rows], kind="stable")
-    wait = log.wait_s[robot_rows] if log.wait_s is not None else np.zeros(len(robot_rows))
-    start, end = log.start[robot_rows][order], (log.end[robot_rows] + wait)[order]
-    gap = np.zeros(len(order))
-    gap[1:] = np.maximum(start[1:] - end[:-1], 0.0)
-    gap[gap < 1e-3] = 0.0
     e = cfg.energy
-    wh = (e.standby_w * gap + parts.hold_w[order] * gap / e.drive_efficiency) / J_PER_WH
-    return {"seconds": float(gap.sum()), "cycles_after_idle": int((gap > 0).sum()), "wh_per_cycle": float(wh.mean())}
+    wh = (e.standby_w * idle + parts.hold_w * idle / e.drive_efficiency) / J_PER_WH
+    out["booking"] = log.energy_booking
+    out["idle_before"] = {"seconds": float(idle.sum()), "cycles_after_idle": int((idle > 0).sum()),
+                          "wh_per_cycle": float(wh.mean()) if len(wh) else 0.0,
+                          "included": log.energy_booking == "since_previous"}
+    return out
 
 
 def _add_findings(stations: dict, samples: dict, station_map: dict[str, str], log: RealLog, cfg: TwinConfig,
@@ -140,7 +132,7 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
             stations[station_map[st]] = station_stats(real[m], twin[m], True, tolerance)
             samples[station_map[st]] = (real[m], twin[m])
         if log.energy_j is not None:
-            energy = _energy_result(log, cfg, kind, parts, station_map["robot"], tolerance, samples)
+            energy = _energy_result(log, cfg, kind, parts, station_map["robot"], tolerance, samples, cond)
             if abs(robot.ratio - 1.0) > _ENERGY_RATIO_NOTE:
                 fallbacks = [*fallbacks, (f"energy: the robot's table was swept at {1.0 / robot.ratio:.4g} x the "
                                           "config's time scale; its drive energy of the moves is used as it is "

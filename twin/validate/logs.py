@@ -223,6 +223,9 @@ class RealLog:
     operator_label_ids: tuple[int, ...] = ()
     shift_by: str = "either"
     """Which time of a cycle its shift label names (``--shift-by``; :mod:`twin.validate.replay`)."""
+    energy_booking: str = "since_previous"
+    """What a robot row's energy reading covers: ``since_previous`` (the idle since the robot's
+    previous cycle included) or ``cycle`` (``log.energy_booking``)."""
 
     @property
     def duration(self) -> np.ndarray:
@@ -634,6 +637,7 @@ def read_log(path: str | Path, break_threshold_s: float | None = None, day_start
     if log.rows_read == 0:
         raise TwinError(f"log {name} has a header but no rows")
     log.word, log.source, log.shift_by = source.word, source.kind, options.shift_by
+    log.energy_booking = options.energy_booking
     return log
 
 

@@ -694,6 +694,28 @@ def working_span(log: RealLog, cfg: TwinConfig) -> tuple[float, int | None]:
     return working * cal.day_s + last, (first if first in cal.working_days else None)
 
 
+def idle_before(log: RealLog, robot_rows: np.ndarray, cond: Conditions | None) -> np.ndarray:
+    """The robot's idle before each of ``robot_rows`` (k,) [s]: from the robot's previous cycle's
+    end (its blocked wait included) to this one's start, 0 for the first; what a reading booked
+    ``since_previous`` (``log.energy_booking``) holds at standby and holding power, as the twin's
+    backend books it. On a wall clock (an ISO log) only within a shift: the time between shifts,
+    a night, a weekend, is no planned time."""
+    rows = np.asarray(robot_rows, np.int64)
+    gap = np.zeros(len(rows))
+    if len(rows) < 2:
+        return gap
+    order = np.argsort(log.start[rows], kind="stable")
+    wait = log.wait_s[rows] if log.wait_s is not None else np.zeros(len(rows))
+    start, end = log.start[rows][order], (log.end[rows] + wait)[order]
+    between = np.maximum(start[1:] - end[:-1], 0.0)
+    if log.iso and cond is not None and cond.shift_index is not None:
+        si = cond.shift_index[rows][order]
+        between = np.where(si[1:] == si[:-1], between, 0.0)
+    between[between < 1e-3] = 0.0
+    gap[order[1:]] = between
+    return gap
+
+
 def station_kinds(log: RealLog, station_map: dict[str, str]) -> np.ndarray:
     """Each row's twin station (n,) int8: 0 robot, 1 human, -1 a station the map leaves out."""
     lut = np.full(max(len(log.names), 1), -1, np.int8)

@@ -32,11 +32,13 @@ def print_validation(result: dict) -> None:
                   "meters the robot cell only)" if e["readings_of_other_stations"] else "")
         print(f"  energy ({e['column']}): {e['compared']} of {e['robot_rows']} robot rows compared, "
               f"{e['robot_rows_without_energy']} without a reading{others}")
-        idle = e.get("idle_left_out")
+        idle = e.get("idle_before")
         if idle and idle["cycles_after_idle"]:
-            print(f"  energy leaves out the robot's idle between cycles: {idle['seconds']:.0f} s before "
+            how = ("included in the twin's readings (--energy-booking since_previous)" if idle["included"] else
+                   "left out (--energy-booking cycle: each reading its own cycle only)")
+            print(f"  energy: the robot's idle between cycles, {idle['seconds']:.0f} s before "
                   f"{idle['cycles_after_idle']} cycles (stoppages, breaks), {idle['wh_per_cycle']:.3f} Wh a cycle "
-                  "at standby and holding power if the readings include it")
+                  f"at standby and holding power, is {how}")
     sf = result.get("safety")
     if sf and sf["replayed"]:
         scaled = (f", its table read for {sf['table_time_scale_ratio']:.4g} x the swept time scale"

@@ -75,6 +75,8 @@ class LogOptions:
     operators: dict[str, int] = field(default_factory=dict)
     """The plant's operator id -> the config's operator number."""
     sheet: str | None = None
+    energy_booking: str = "since_previous"
+    """What a robot row's energy reading covers (:class:`twin.config.LogConfig`)."""
     table: str | None = None
     query: str | None = None
     origin: dict[str, str] = field(default_factory=dict)
@@ -163,6 +165,7 @@ def log_options(cfg, config_file: str | None, **flags) -> LogOptions:
     if opts.timezone is not None:
         _check_zone(opts.timezone, opts.named("timezone"))
     opts.shift_by = flags.get("shift_by") or cfg.shift_by
+    opts.energy_booking = flags.get("energy_booking") or cfg.energy_booking
     opts.operators = dict(cfg.operators)
     opts.table, opts.query = flags.get("table"), flags.get("query")
     return opts
