@@ -82,6 +82,8 @@ def test_a_calendar_of_shifts_with_a_gap_and_a_night_maps_line_and_wall_time(tmp
     assert into[5] == pytest.approx(7.9 * 3600)
     assert cal.planned_before(7.75 * 3600) == 7.5 * 3600  # the gap: all of the early shift
     assert cal.describe() == "early 06:00-13:30, late 14:00-20:00, night 22:00-06:00"
+    # The plant's wall clock of a line time: the late shift's first second is 14:00, the night's last past midnight.
+    assert cal.wall_clock_s(7.5 * 3600) == 14 * 3600 and cal.wall_clock_s(cal.day_s - 1) == 30 * 3600 - 1
     # Each shift's own breaks, at hours into that shift.
     assert cal.breaks(cal.day_s) == [(3 * 3600, 1800.0), (13.5 * 3600 + 3600, 900.0), (13.5 * 3600 + 5 * 3600, 900.0)]
 

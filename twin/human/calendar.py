@@ -192,6 +192,12 @@ class Calendar:
             return float(self.offsets_s[k] + into[0])
         return float(self.offsets_s[k] + self.lengths_s[k])
 
+    def wall_clock_s(self, t: float) -> float:
+        """The plant's wall clock at line time ``t`` [s]: seconds after midnight of the working
+        day's date (past 86,400 in a night shift after midnight)."""
+        slot = self.at(t)
+        return self.day_start_hour * 3600.0 + float(self.wall_starts_s[slot.shift]) + (t - slot.start_s)
+
     def describe(self) -> str:
         """The day's shifts on the wall clock, e.g. ``am 06:00-14:00, midday 14:00-22:00, pm 22:00-06:00``."""
         def hhmm(hours: float) -> str:

@@ -47,6 +47,11 @@ class HudState:
     """Scrapped robot cycles so far (products rejected or lost)."""
     safety: str = "off"
     """The safety mode of the arm near the operator (``safety.mode``: ``ssm``, ``reduced_zone`` or ``off``)."""
+    wall_s: float | None = None
+    """The plant's wall clock [s after midnight of the working day's date]
+    (:meth:`twin.human.calendar.Calendar.wall_clock_s`); None: the line time's own hours."""
+    day: int | None = None
+    """The working day, 0-based (with ``wall_s``)."""
 
 
 _SHORT = {"glue_width": "width", "glue_offset": "offset", "join_force": "force"}
@@ -65,8 +70,10 @@ def defects_text(scrapped: int, defects: tuple[tuple[str, int], ...]) -> str:
     return f"defects {scrapped}: {found}" if found else f"defects {scrapped}"
 
 
-def _clock(t: float) -> str:
+def _clock(t: float, wall_s: float | None = None, working_day: int | None = None) -> str:
     day, rest = divmod(int(t), 86400)
+    if wall_s is not None and working_day is not None:
+        day, rest = working_day, int(wall_s) % 86400
     h, rest = divmod(rest, 3600)
     m, s = divmod(rest, 60)
     return f"day {day + 1} {h:02d}:{m:02d}:{s:02d}"
@@ -76,7 +83,7 @@ def hud_lines(s: HudState) -> list[str]:
     """The HUD's lines of text, top to bottom."""
     return [
         s.title or "twin",
-        f"{_clock(s.t)}  {s.weekday} {s.shift}  operator {s.operator}",
+        f"{_clock(s.t, s.wall_s, s.day)}  {s.weekday} {s.shift}  operator {s.operator}",
         f"SF {s.speed_factor:.2f}   robot CT {s.robot_ct:.1f} s" if s.robot_ct is not None
         else f"SF {s.speed_factor:.2f}   robot CT -",
         f"human CT {s.human_ct:.1f} s" if s.human_ct is not None else "human CT -",

@@ -412,7 +412,8 @@ class Recording:
             capacity=self.cfg.line.buffer_capacity, robot_idle=float(self._robot_idle[r]),
             human_idle=float(self._human_idle[h]), title=self.title, energy_j=float(self._energy[r]),
             defects=tuple((c, int(n)) for c, n in zip(DEFECT_CLASSES, self._defects[r]) if n),
-            scrapped=int(self._scrapped[r]), safety=self.safety_mode,
+            scrapped=int(self._scrapped[r]), safety=self.safety_mode, wall_s=calendar.wall_clock_s(t),
+            day=shift.day,
         )
 
     @property
