@@ -10,7 +10,8 @@ from twin.cli import build_parser
 from twin.config import config_to_dict, load_config
 
 CONFIG_KEYS = {"--safety": "safety.mode", "--cell": "cell", "--start-weekday": "line.start_weekday",
-               "--target-per-hour": "line.target_per_hour", "--episodes": "dqn.episodes", "--shift-by": "log.shift_by"}
+               "--target-per-hour": "line.target_per_hour", "--episodes": "dqn.episodes", "--shift-by": "log.shift_by",
+               "--energy-booking": "log.energy_booking"}
 """Options whose default is the config's, and the key they override."""
 
 
