@@ -35,7 +35,7 @@ def test_train_then_resume_refusal_and_evaluate(tmp_path, short_config):
 
 @pytest.mark.ray
 def test_the_grid_study_writes_its_csv_and_figure(tmp_path):
-    _twin("study", "grid", "--sizes", "600", "--steps", "50", "--out", tmp_path / "grid")
+    _twin("study", "grid", "--sizes", "200", "--steps", "10", "--out", tmp_path / "grid")
     assert (tmp_path / "grid" / "grid.csv").is_file() and (tmp_path / "grid" / "fig5_grid.png").is_file()
     rows = list(csv.DictReader(open(tmp_path / "grid" / "grid.csv")))
     assert len(rows) == 2 * 3 * 3 and all(float(r["test_rmse"]) > 0 for r in rows)

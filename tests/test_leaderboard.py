@@ -22,13 +22,13 @@ def _tree() -> dict:
     return out
 
 
-def _check_board(proc, entries) -> None:
-    table = [line for line in proc.stdout.splitlines() if line.startswith("| ")]
+def _check_board(text: str, entries) -> None:
+    table = [line for line in text.splitlines() if line.startswith("| ")]
     shipped = [e for e in entries if not e.spec.startswith("policies/") or (REPO / e.spec).is_dir()]
     assert len(table) == 1 + len(shipped)  # the header and one row per entry
     rival = next(line for line in table if line.startswith("| feedback-tuned"))
     assert "+0.0000 ± 0.0000" in rival and "+0 ± 0" in rival  # paired with itself
-    assert "twin leaderboard --scenario paper --seeds 2 --weeks 1" in proc.stdout
+    assert "twin leaderboard --scenario paper --seeds 2 --weeks 1" in text
 
 
 @pytest.mark.ray
@@ -39,17 +39,19 @@ def test_the_leaderboard_pairs_its_rows_with_the_rival_and_writes_only_its_out_f
     assert len(few) == 2
     monkeypatch.setattr(board, "ENTRIES", few)
     before = _tree()
-    _check_board(run_twin("leaderboard", "--scenario", "paper", "--seeds", "2", "--weeks", "1", check=True), few)
     out = tmp_path / "board.md"
-    run_twin("leaderboard", "--scenario", "paper", "--seeds", "2", "--weeks", "1", "--out", out, check=True)
+    proc = run_twin("leaderboard", "--scenario", "paper", "--seeds", "2", "--weeks", "1", "--out", out, check=True)
     assert _tree() == before  # nothing written into the source tree
+    assert proc.stdout == f"wrote {out} (2 rows)\n"  # the table goes to --out only (printed without it)
+    _check_board(out.read_text(), few)
     assert out.read_text().splitlines()[0] == "## paper (`twin/configs/paper.toml`)"
 
 
 @pytest.mark.slow
 @pytest.mark.ray
 def test_the_leaderboard_ranks_every_shipped_entry() -> None:
-    _check_board(run_twin("leaderboard", "--scenario", "paper", "--seeds", "2", "--weeks", "1", check=True), ENTRIES)
+    proc = run_twin("leaderboard", "--scenario", "paper", "--seeds", "2", "--weeks", "1", check=True)
+    _check_board(proc.stdout, ENTRIES)
 
 
 def test_bad_leaderboard_calls_are_one_line(tmp_path) -> None:
