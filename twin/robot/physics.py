@@ -703,7 +703,7 @@ class PhysicsCell:
             if t >= self._operator_still_until:
                 self.operator.apply(d, t)  # the mocap bodies follow at the next step
                 self._operator_still_until = self.operator.still_until(t)
-            dist, _ = self.separation.min_distance(cutoff=needed)
+            dist = self._min_distance(needed)
             self._give_way(t, dist)
         self._last_check_t = t
         acc.min_sep = min(acc.min_sep, dist)
@@ -723,6 +723,11 @@ class PhysicsCell:
         while the operator stays in ``box`` (low, high (3,) [m]):
         :meth:`SeparationMonitor.box_bound`."""
         return self.separation.box_bound(*box)
+
+    def _min_distance(self, cutoff: float) -> float:
+        """The separation [m] between the operator and the arm as the data has them, or
+        ``cutoff`` [m] if it is no less: :meth:`SeparationMonitor.min_distance`."""
+        return self.separation.min_distance(cutoff=cutoff)[0]
 
     def _settling_box(self, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """The box around per-geom envelopes ``low``, ``high`` (G, 3) [m] of the operator, or

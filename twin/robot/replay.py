@@ -15,12 +15,18 @@ the two can only differ by the servos' tracking error and by what contact does t
 
 The safety slowdown's sweep (:mod:`twin.robot.slowdown`) runs on replay cells for a new or
 edited cell (``method = "replay"``): tests/test_replay.py and docs/cell.md hold it against the
-physics, row by row and over a day on the line.
+physics, row by row and over a day on the line. Its place rows are forks of one cell waiting to
+place (:meth:`ReplayCell.fork`), and its rows replay the same paths, often beside an operator
+still at rest or at work, so what a check finds for given poses (the separation, the tool's
+path speed, the arm's bound to the operator's box at each row of a path) is kept and found once
+for all of them: the same rows to the bit in half the time (2.1x over six of the 24 jobs of the
+default and machine-tending cells; tests/test_replay_speed_identity.py).
 """
 
 from __future__ import annotations
 
 import copy
+from array import array
 
 import mujoco
 import numpy as np
@@ -76,9 +82,17 @@ class ReplayCell(PhysicsCell):
         self._along: dict = {}
         self._path_geoms = np.zeros((0, 0, 3))
         self._path_key: tuple = ()
+        """The key in :attr:`_along` of the path under way."""
         self._at_row: int | None = None
         """The row of the path under way whose pose the arm has, exactly; None off its rows."""
+        # What the checks find, kept for what it depends on: the sweep's rows replay the same
+        # paths, often beside an operator still at rest or at work (:meth:`fork` shares them).
         self._bounds: dict = {}
+        """(path, box) -> (the box, per row the arm's bound to it [m]) (:meth:`_row_bounds`)."""
+        self._distances: dict = {}
+        """(cutoff [m], the geoms' poses) -> separation [m] (:meth:`_min_distance`)."""
+        self._speeds: dict = {}
+        """The arm's joints and velocities -> the tool's path speed [m/s] (:meth:`_path_speed`)."""
         first, n = int(self._arm_q[0]), len(self._arm_q)
         self._q_cols = slice(first, first + n) if np.array_equal(self._arm_q, np.arange(first, first + n)) \
             else self._arm_q
@@ -89,13 +103,15 @@ class ReplayCell(PhysicsCell):
         schedule and counts are its own, as a deep copy's. What no cycle changes is shared
         rather than copied: the model, the cell's specs and parameters, the routine (its
         memo of solved paths grows, each entry a function of its key), the scratch data (each
-        use writes what it reads) and the caches of what depends on the model and a path alone
-        (the arm's geoms along a path, the operator's boxes); the copies then fill them for
-        each other. About a fifth of a deep copy's time (6.4 ms on the machine-tending cell)."""
+        use writes what it reads) and the caches, each entry a function of its key (the arm's
+        geoms along a path, the operator's boxes, what the checks found); the copies then fill
+        them for each other. A fifth of a deep copy's time (1.3 against 6.4 ms on the
+        machine-tending cell), and the caches' entries are found once for all the rows."""
         pool, sep = self.pool, self.separation
         shared = (self.model, self.cell, self.robot, self.params, self.tolerances, self.energy, self.process,
                   self.safety, self.names, self.mjcf, self.routine, self.settle_s, self._seats, self._scratch,
-                  self._pose_data, self._along, self._bounds, self._envelopes, self._path_geoms, pool._products,
+                  self._pose_data, self._along, self._bounds, self._distances, self._speeds,
+                  self._envelopes, self._path_geoms, pool._products,
                   sep.people, sep.robot, sep._rb, sep._ri, sep._rb_robot, sep._pairs, *self._envelopes.values())
         return copy.deepcopy(self, {id(x): x for x in shared})
 
@@ -126,10 +142,7 @@ class ReplayCell(PhysicsCell):
         self._rows_q, self._rows_qd = q_ref, qd_ref
         self._path_geoms = self._geoms_along(q_ref)
         self._at_row = None  # where the last path or settling left it
-        try:
-            super()._step_safe(q_ref, qd_ref, rows)
-        finally:
-            self._at_row = None
+        super()._step_safe(q_ref, qd_ref, rows)
         self._kinematics()
 
     def _geoms_along(self, q_ref: np.ndarray) -> np.ndarray:
@@ -151,7 +164,7 @@ class ReplayCell(PhysicsCell):
         self._path_key = key
         return found
 
-    def _row_bounds(self, box: tuple[np.ndarray, np.ndarray]) -> list[float]:
+    def _row_bounds(self, box: tuple[np.ndarray, np.ndarray]) -> array:
         """Per row of the path under way, :meth:`SeparationMonitor.box_bound
         <twin.robot.safety.SeparationMonitor.box_bound>` [m] of the arm at that row to the
         operator's ``box`` (from :meth:`_geoms_along`; the same operations on the same numbers,
@@ -159,19 +172,45 @@ class ReplayCell(PhysicsCell):
         key = (self._path_key, id(box))
         found = self._bounds.get(key)
         if found is None or found[0] is not box:  # the box is kept with its bounds: its id stays its own
-            if len(self._bounds) > 4096:
+            if len(self._bounds) > 2048:
                 self._bounds.clear()
             low, high = box
             x = self._path_geoms
             gap = np.maximum(np.maximum(low - x, x - high), 0.0)
-            found = self._bounds[key] = (box, (np.sqrt((gap * gap).sum(axis=2)) - self.separation._rb_robot)
-                                         .min(axis=1).tolist())
+            bounds = (np.sqrt((gap * gap).sum(axis=2)) - self.separation._rb_robot).min(axis=1)
+            found = self._bounds[key] = (box, array("d", bounds.tobytes()))
         return found[1]
 
     def _box_bound(self, box: tuple[np.ndarray, np.ndarray]) -> float:
         if self._at_row is None:
             return super()._box_bound(box)
         return self._row_bounds(box)[self._at_row]
+
+    def _path_speed(self, qd: np.ndarray) -> float:
+        """:meth:`PhysicsCell._path_speed`, kept for the arm's pose and ``qd`` (the tool's
+        Jacobian depends on the arm's joints alone)."""
+        key = self.data.qpos[self._q_cols].tobytes() + qd.tobytes()
+        found = self._speeds.get(key)
+        if found is None:
+            if len(self._speeds) > 65536:
+                self._speeds.clear()
+            found = self._speeds[key] = super()._path_speed(qd)
+        return found
+
+    def _min_distance(self, cutoff: float) -> float:
+        """:meth:`PhysicsCell._min_distance`, kept for the geoms' poses and the cutoff it was
+        found for (all it depends on): the sweep's rows put the arm and a still operator where
+        other rows had them."""
+        d, sep = self.data, self.separation
+        people, robot = sep._people_rows, sep._robot_rows
+        key = (cutoff, b"".join((d.geom_xpos[people].tobytes(), d.geom_xmat[people].tobytes(),
+                                 d.geom_xpos[robot].tobytes(), d.geom_xmat[robot].tobytes())))
+        found = self._distances.get(key)
+        if found is None:
+            if len(self._distances) > 4096:
+                self._distances.clear()
+            found = self._distances[key] = super()._min_distance(cutoff)
+        return found
 
     def _idle_rows(self, i: int, n: int, check: int, fast: list | None) -> int:
         """The checks from row ``i`` on that are idle, found without the operator's pose or the

@@ -28,10 +28,12 @@ without [ratio]. Its checks are mostly settled by the operator's envelope (idle 
 it costs the robot alone; docs/cell.md gives the estimate against the measured sweep."""
 
 
-REPLAY_COST = 0.18
+REPLAY_COST = 0.09
 """Wall time of a replayed second over a stepped one [ratio]. Measured on the machine-tending
-cell's whole replay sweep (2026-12-17): its two Ray workers' CPU time was about 32 min, where
-0.1 had estimated 18 (docs/cells.md)."""
+cell's whole replay sweep (2026-12-17) at 0.18: its two Ray workers' CPU time was about 32 min,
+where 0.1 had estimated 18 (docs/cells.md). The replay's rows then came to share what their
+checks find (:meth:`twin.robot.replay.ReplayCell.fork`), the same rows in 1/2.03 of the time
+(six of the 24 jobs of both cells, timed against the code before, back to back): 0.18 / 2.03."""
 
 _ROUTINES: dict = {}
 _RATES: dict = {}
