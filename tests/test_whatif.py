@@ -60,7 +60,7 @@ def test_a_key_that_needs_new_tables_says_so_with_its_time_before_running(tmp_pa
     monkeypatch.setenv("TWIN_CACHE_DIR", str(tmp_path))  # an empty cache: nothing swept before
     line = one_line_error(run_twin("whatif", "--set", "robot.time_scale=1.6,1.7"),
                           "--set robot.time_scale needs new physics sweeps: 2 calibrated cycle tables (about 30 s "
-                          "each) and 2 safety slowdown tables (about 15 min each), about 31 min on two cores",
+                          "each) and 2 safety slowdown tables (about 7 min each), about 15 min on two cores",
                           "pass --allow-sweeps")
     assert "what-if:" not in line
     one_line_error(run_twin("whatif", "--set", "process.bead_width_mm=2.2", "--config", "tests/configs/robot_alone.toml"),

@@ -57,10 +57,11 @@ METRICS = {
 robot and operator idle per shift [min], energy per good product [Wh], scrapped products per
 shift, first-pass yield, OEE and its three factors (fractions), cost per good product [EUR]
 (:func:`twin.line.report.cost_per_good_product`, the config's ``[cost]``)."""
-SWEEP_ESTIMATE_S = {"cycle": 30.0, "slowdown": 900.0}
+SWEEP_ESTIMATE_S = {"cycle": 30.0, "slowdown": 420.0}
 """Estimated wall time of one sweep on two cores [s]: the calibrated cycle table (25.6-29.6 s
-measured, docs/benchmarks.md, Ray) and the safety slowdown table by kinematic replay (a new
-table; the physics' own takes about an hour; docs/cells.md)."""
+measured, docs/benchmarks.md, Ray) and the safety slowdown table by kinematic replay (401 s
+measured for a new machine-tending table on 2 workers, 2026-12-17; the physics' own takes
+about an hour; docs/cells.md)."""
 PHYSICS_KEYS = ("robot.time_scale", "robot.cure_s", "energy", "process", "safety", "human.motion")
 """Keys (and tables) whose change may key new calibrated tables: the robot's motion, its drive model,
 the process window, the safety function, the operator's motion (what :func:`plan` checks)."""
