@@ -34,11 +34,16 @@ def test_train_then_resume_refusal_and_evaluate(tmp_path, short_config):
 
 
 @pytest.mark.ray
-def test_the_grid_study_writes_its_csv_and_figure(tmp_path):
+def test_the_grid_study_writes_its_csv_and_figure(tmp_path, monkeypatch):
+    from twin.experiments import studies
+
+    # Two of the grid's 18 networks: the command end to end (the whole grid: test_rl_hardening's).
+    monkeypatch.setattr(studies, "GRID_NODES", studies.GRID_NODES[:1])
+    monkeypatch.setattr(studies, "GRID_LRS", studies.GRID_LRS[:1])
     _twin("study", "grid", "--sizes", "200", "--steps", "10", "--out", tmp_path / "grid")
     assert (tmp_path / "grid" / "grid.csv").is_file() and (tmp_path / "grid" / "fig5_grid.png").is_file()
     rows = list(csv.DictReader(open(tmp_path / "grid" / "grid.csv")))
-    assert len(rows) == 2 * 3 * 3 and all(float(r["test_rmse"]) > 0 for r in rows)
+    assert len(rows) == 2 * 1 * 1 and all(float(r["test_rmse"]) > 0 for r in rows)
 
 
 @pytest.mark.slow

@@ -70,8 +70,10 @@ def test_bad_seed_evaluations_are_refused() -> None:
 
 @pytest.mark.ray
 def test_the_cli_prints_the_seed_evaluation_as_json(tmp_path) -> None:
-
-    proc = run_twin("evaluate", "--config", str(PAPER_CONFIG), "--policy", "static,feedback", "--seeds", "2", "--weeks", "1", "--json", "--plots", str(tmp_path / "plots"), check=True)
+    short = tmp_path / "short.toml"  # the paper's case with 1 h shifts: the output's form is the point
+    short.write_text(f"extends = {str(PAPER_CONFIG)!r}\n[line]\nshift_hours = 1.0\n", encoding="utf-8")
+    proc = run_twin("evaluate", "--config", str(short), "--policy", "static,feedback", "--seeds", "2", "--weeks", "1",
+                    "--json", "--plots", str(tmp_path / "plots"), check=True)
     result = json.loads(proc.stdout)
     assert set(result["policies"]) == {"static", "feedback"}
     assert set(result["policies"]["static"]["cost_per_good_product"]) == {"mean", "ci95", "values"}

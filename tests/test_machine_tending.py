@@ -105,6 +105,7 @@ def test_its_own_trace_validates_with_the_safety_function_on(tmp_path):
         assert abs(s["bias_pct"]) < 0.5, (station, s["bias_pct"])
 
 
+@pytest.mark.slow
 def test_an_episode_clip_of_the_cell_renders_its_one_part_product(tmp_path):
     """The recording poses each product from its parts (a blank of one part here; the glue-join
     product's cap rides on its housing)."""

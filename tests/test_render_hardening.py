@@ -130,7 +130,9 @@ def long_rec(cfg):
 # --- 1. interrupting a video render ---------------------------------------------------------------
 
 
-@pytest.mark.parametrize("sig, stall", [(signal.SIGTERM, False), (signal.SIGTERM, True), (signal.SIGINT, True)],
+@pytest.mark.parametrize("sig, stall", [(signal.SIGTERM, False),
+                                        pytest.param(signal.SIGTERM, True, marks=pytest.mark.slow),
+                                        (signal.SIGINT, True)],
                          ids=["sigterm", "sigterm-stalled-encoder", "sigint-stalled-encoder"])
 def test_a_signal_during_render_leaves_no_file_no_ffmpeg_and_no_thread(tmp_path, sig, stall):
     """``stall``: the encoder is stopped (SIGSTOP) first, as a hung ffmpeg or a full

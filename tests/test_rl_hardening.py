@@ -736,7 +736,8 @@ def test_gamma_reward_refuses_a_folder_of_an_earlier_study(tmp_path, name):
 
 
 @pytest.mark.ray
-def test_a_second_grid_into_one_folder_is_refused_unless_forced(tmp_path, calibrated):
+def test_a_second_grid_into_one_folder_is_refused_unless_forced(tmp_path, calibrated, monkeypatch):
+    monkeypatch.setattr(studies, "GRID_NODES", studies.GRID_NODES[:1])  # 2 x 1 x 3 networks: the refusal is the point
     out = tmp_path / "grid"
     studies.grid(load_config(), calibrated, out, steps=1, sizes=(40,), progress=False)
     before = _snapshot(out)
@@ -748,7 +749,7 @@ def test_a_second_grid_into_one_folder_is_refused_unless_forced(tmp_path, calibr
     with pytest.raises(TwinError, match=r"already holds a grid study \(fig5_grid.png\)"):
         studies.grid(load_config(), calibrated, out, steps=2, sizes=(40,), progress=False)
     studies.grid(load_config(), calibrated, out, steps=2, sizes=(40,), progress=False, force=True)
-    assert len((out / "grid.csv").read_text().splitlines()) == 19
+    assert len((out / "grid.csv").read_text().splitlines()) == 1 + 2 * 1 * 3
 
 
 @pytest.mark.parametrize("kwargs, match", [

@@ -62,7 +62,7 @@ def test_a_user_class_evaluates_on_ray_workers_as_in_this_process(user_module, m
     from twin.experiments.evaluate import evaluate_seeds
 
     monkeypatch.syspath_prepend(str(user_module))  # here only: Ray's workers started without it
-    cfg = load_config(PAPER_CONFIG, {"human": {"variability_cv": 0.1}})
+    cfg = load_config(PAPER_CONFIG, {"human": {"variability_cv": 0.1}, "line": {"shift_hours": 2.0}})  # short days
     spec = "twin_user_ctl:HalfwayController"
     fanned = evaluate_seeds(cfg, "calibrated", [spec], seeds=2, weeks=1, progress=False, reference="static")
     serial = evaluate_seeds(cfg, "calibrated", [spec], seeds=2, weeks=1, progress=False, reference="static",

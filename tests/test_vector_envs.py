@@ -51,6 +51,7 @@ def test_the_physics_env_runs_under_async_vector_env_with_the_numbers_of_single_
     assert not np.array_equal(got[-1][0], got[-1][1])  # two seeds, two operators' days
 
 
+@pytest.mark.slow
 def test_the_physics_env_runs_under_sb3_subproc_vec_env() -> None:
     vec_env = pytest.importorskip("stable_baselines3.common.vec_env")
     envs = vec_env.SubprocVecEnv([_physics_env(0), _physics_env(1)], start_method="spawn")
