@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import copy
 from array import array
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -59,6 +60,17 @@ def settle_times(cell: PhysicsCell, sf: float, slots: tuple[int, ...]) -> dict[t
             out[(plan.name, slot if k == last else None)] = max(0.0, op.duration_s - moves)
     cell.reset()
     return out
+
+
+def _kept(cache: dict, key, cap: int, compute: Callable[[], float]) -> float:
+    """``cache[key]``, from ``compute()`` when it is missing; the cache is emptied once it holds
+    more than ``cap`` entries (a bound on its memory)."""
+    found = cache.get(key)
+    if found is None:
+        if len(cache) > cap:
+            cache.clear()
+        found = cache[key] = compute()
+    return found
 
 
 class ReplayCell(PhysicsCell):
@@ -190,12 +202,7 @@ class ReplayCell(PhysicsCell):
         """:meth:`PhysicsCell._path_speed`, kept for the arm's pose and ``qd`` (the tool's
         Jacobian depends on the arm's joints alone)."""
         key = self.data.qpos[self._q_cols].tobytes() + qd.tobytes()
-        found = self._speeds.get(key)
-        if found is None:
-            if len(self._speeds) > 65536:
-                self._speeds.clear()
-            found = self._speeds[key] = super()._path_speed(qd)
-        return found
+        return _kept(self._speeds, key, 65536, lambda: super(ReplayCell, self)._path_speed(qd))
 
     def _min_distance(self, cutoff: float) -> float:
         """:meth:`PhysicsCell._min_distance`, kept for the geoms' poses and the cutoff it was
@@ -205,12 +212,7 @@ class ReplayCell(PhysicsCell):
         people, robot = sep._people_rows, sep._robot_rows
         key = (cutoff, b"".join((d.geom_xpos[people].tobytes(), d.geom_xmat[people].tobytes(),
                                  d.geom_xpos[robot].tobytes(), d.geom_xmat[robot].tobytes())))
-        found = self._distances.get(key)
-        if found is None:
-            if len(self._distances) > 4096:
-                self._distances.clear()
-            found = self._distances[key] = super()._min_distance(cutoff)
-        return found
+        return _kept(self._distances, key, 4096, lambda: super(ReplayCell, self)._min_distance(cutoff))
 
     def _idle_rows(self, i: int, n: int, check: int, fast: list | None) -> int:
         """The checks from row ``i`` on that are idle, found without the operator's pose or the
