@@ -16,7 +16,7 @@ from typing import Any
 
 import tomli_w
 
-from twin.config.schema import DAYS, DEFAULT_CONFIG, MAX_ACTIONS, ShiftConfig, TwinConfig
+from twin.config.schema import DAYS, DEFAULT_CONFIG, MAX_ACTIONS, LineConfig, ShiftConfig, TwinConfig
 from twin.errors import TwinError
 from twin.schema import MAX_TOML_BYTES, Source, build, fail, merge, read_toml
 
@@ -135,10 +135,9 @@ def _check_calendar(cfg: TwinConfig, source: "Source | str") -> TwinConfig:
     line = cfg.line
     shifts = line.day_shifts()
     if line.shifts:
-        for key, value, default in (("shift_hours", line.shift_hours, 8.0), ("day_start_hour", line.day_start_hour, 6.0),
-                                    ("break_starts_h", line.break_starts_h, ()),
-                                    ("break_minutes", line.break_minutes, ())):
-            if value != default:
+        defaults = {f.name: f.default for f in dataclasses.fields(LineConfig)}
+        for key in ("shift_hours", "day_start_hour", "break_starts_h", "break_minutes"):
+            if getattr(line, key) != defaults[key]:
                 _fail(source, f"line.{key}", "belongs to the default three-shift calendar; with [[line.shifts]] give "
                       "each shift its own start_hour, hours and break_starts_h")
     names = [s.name.strip().lower() for s in shifts]

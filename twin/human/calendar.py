@@ -25,7 +25,7 @@ import numpy as np
 
 from twin.config import DAYS, LineConfig
 
-__all__ = ["Calendar", "ShiftSlot", "rotate_order", "working_day", "civil_weekday", "SECONDS_PER_DAY",
+__all__ = ["Calendar", "ShiftSlot", "rotate_order", "working_day", "civil_weekday", "hhmm", "SECONDS_PER_DAY",
            "DAYS_PER_WEEK"]
 
 SECONDS_PER_DAY = 86400.0
@@ -48,6 +48,12 @@ def civil_weekday(epoch_day):
     """Weekday (0 = Monday .. 6 = Sunday) of the date ``epoch_day`` days after
     1970-01-01; an int or an integer array."""
     return (epoch_day + _EPOCH_WEEKDAY) % DAYS_PER_WEEK
+
+
+def hhmm(hours: float) -> str:
+    """A wall-clock hour [h] as ``HH:MM`` (past midnight: the next day's, ``26.5`` -> ``02:30``)."""
+    m = round(hours * 60.0) % (24 * 60)
+    return f"{m // 60:02d}:{m % 60:02d}"
 
 
 def rotate_order(order: str, weeks: int) -> str:
@@ -186,11 +192,8 @@ class Calendar:
     def planned_before(self, time_of_day_s: float) -> float:
         """The line time [s] of the working day that has passed by ``time_of_day_s`` [s] after
         the first shift's wall-clock start (a time between shifts: all of the shifts before it)."""
-        shift, into = self.wall_shift(np.array([time_of_day_s]))
-        k = int(np.searchsorted(self.wall_starts_s, time_of_day_s, side="right") - 1)
-        if shift[0] >= 0:
-            return float(self.offsets_s[k] + into[0])
-        return float(self.offsets_s[k] + self.lengths_s[k])
+        k = max(int(np.searchsorted(self.wall_starts_s, time_of_day_s, side="right")) - 1, 0)
+        return float(self.offsets_s[k] + min(time_of_day_s - self.wall_starts_s[k], self.lengths_s[k]))
 
     def wall_clock_s(self, t: float) -> float:
         """The plant's wall clock at line time ``t`` [s]: seconds after midnight of the working
@@ -200,10 +203,6 @@ class Calendar:
 
     def describe(self) -> str:
         """The day's shifts on the wall clock, e.g. ``am 06:00-14:00, midday 14:00-22:00, pm 22:00-06:00``."""
-        def hhmm(hours: float) -> str:
-            m = round(hours * 60.0) % (24 * 60)
-            return f"{m // 60:02d}:{m % 60:02d}"
-
         return ", ".join(f"{name} {hhmm(self.day_start_hour + w / 3600.0)}-"
                          f"{hhmm(self.day_start_hour + (w + n) / 3600.0)}"
                          for name, w, n in zip(self.names, self.wall_starts_s, self.lengths_s))

@@ -29,6 +29,7 @@ clock, the bench's step trace, and whatever a user adds.
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 from collections.abc import Mapping
@@ -717,6 +718,11 @@ class PhysicsCell:
         if not idle and in_box(d.geom_xpos[self._hands], centre, half):
             return min(1.0, cfg.reduced_speed_m_s / v_nom)
         return 1.0
+
+    def fork(self) -> "PhysicsCell":
+        """A copy of the cell as it stands, to run on independently of it (a row of the safety
+        slowdown's sweep, :mod:`twin.robot.slowdown`): a deep copy sharing the compiled model."""
+        return copy.deepcopy(self, {id(self.model): self.model})
 
     def _box_bound(self, box: tuple[np.ndarray, np.ndarray]) -> float:
         """A lower bound [m] on the arm's distance, where it is now, to all of the operator

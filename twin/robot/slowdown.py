@@ -139,7 +139,6 @@ NO_EFFECT = (0.0, 0.0, math.inf, 0.0)
 
 
 def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
-    import copy
 
     from twin.config import config_from_dict
     from twin.robot.physics import PhysicsCell
@@ -183,7 +182,7 @@ def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
         return i_sf, i_ct, pre, [[NO_EFFECT] * len(PLACE_OFFSETS) for _ in pairs_for(columns)]
 
     def place_row(arm: int, hand: int, delta: float) -> tuple[float, float, float, float]:
-        row = cell.fork() if method == "replay" else copy.deepcopy(cell, {id(cell.model): cell.model})
+        row = cell.fork()
         row.schedule_human(row.time_s + delta, ct, hand, index)
         return measured(row, row.finish_cycle(arm).operations[-1:])
 

@@ -28,7 +28,7 @@ import numpy as np
 from twin.config import DAYS, TwinConfig
 from twin.control.controllers import StaticController
 from twin.errors import TwinError
-from twin.human.calendar import DAYS_PER_WEEK, SECONDS_PER_DAY, Calendar, civil_weekday
+from twin.human.calendar import DAYS_PER_WEEK, SECONDS_PER_DAY, Calendar, civil_weekday, hhmm
 from twin.human.station import HumanStation
 from twin.line.sim import Line
 from twin.progress import bar
@@ -96,7 +96,7 @@ def conditions(log: RealLog, cfg: TwinConfig) -> Conditions:
             k = int(off[0])
             day = date(1970, 1, 1) + timedelta(days=int(epoch_day + days[k]))
             raise TwinError(f"log {log.path} {log.at(log.line[k])}: a cycle on {day:%A} {day.isoformat()} (its "
-                            f"working day from {_hhmm(cal.day_start_hour)}), which the config's line.working_days "
+                            f"working day from {hhmm(cal.day_start_hour)}), which the config's line.working_days "
                             f"({', '.join(DAYS[d] for d in cal.working_days)}) leave out; add the day to "
                             "line.working_days or leave its rows out")
         outside = np.flatnonzero(sh_cal < 0)
@@ -168,11 +168,6 @@ def _iso_calendar(t: np.ndarray, epoch_day: int, cal: Calendar):
     days = np.floor(t / SECONDS_PER_DAY).astype(np.int64)
     time_of_day = t - days * SECONDS_PER_DAY
     return days, civil_weekday(epoch_day + days), time_of_day, cal.wall_shift(time_of_day)[0]
-
-
-def _hhmm(hours: float) -> str:
-    m = round(hours * 60.0)
-    return f"{m // 60:02d}:{m % 60:02d}"
 
 
 class _Scripted:
