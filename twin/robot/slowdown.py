@@ -139,7 +139,6 @@ NO_EFFECT = (0.0, 0.0, math.inf, 0.0)
 
 
 def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
-
     from twin.config import config_from_dict
     from twin.robot.physics import PhysicsCell
 
