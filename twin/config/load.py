@@ -143,7 +143,8 @@ def _check_calendar(cfg: TwinConfig, source: "Source | str") -> TwinConfig:
     names = [s.name.strip().lower() for s in shifts]
     for k, name in enumerate(names):
         if not name or "," in name:
-            _fail(source, f"line.shifts[{k}].name", f"must be a name without commas, got {shifts[k].name!r}")
+            _fail(source, f"line.shifts[{k}].name",
+                  f"must be a non-empty name without commas, got {shifts[k].name!r}")
         if name in names[:k]:
             _fail(source, f"line.shifts[{k}].name", f"{shifts[k].name!r} names two shifts; give each its own name")
     key = "line.shifts" if line.shifts else "line.shift_hours"
