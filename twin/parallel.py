@@ -57,6 +57,12 @@ _OBJECT_STORE_BYTES = 256 * 1024**2
 """Ray's shared-memory object store for a local instance [bytes]; the jobs pass
 configs and small arrays, so 256 MiB is plenty and leaves the machine's memory alone."""
 
+WORKER_NICENESS = 0
+"""Niceness of a local Ray's worker processes. Ray's own default, 15, lets any other busy process
+on the machine starve the workers: on this 2-core machine, with two other processes busy, a
+worker's first ``import torch`` took 45 s at niceness 15 and about 3 s at 0 (the same as the
+driver). The workers are the command's work, so they run at the driver's priority."""
+
 _address: str | None = None
 _address_source = "--ray-address"
 """Where :data:`_address` came from: the flag, or ``RAY_ADDRESS``."""
@@ -209,7 +215,7 @@ def _ray():
         else:
             ray.init(address="local", num_cpus=os.cpu_count() or 1, object_store_memory=_OBJECT_STORE_BYTES,
                      include_dashboard=False, runtime_env=runtime_env, logging_level=logging.WARNING,
-                     _temp_dir=_session_root())
+                     _temp_dir=_session_root(), _system_config={"worker_niceness": WORKER_NICENESS})
     except (ConnectionError, RuntimeError, ValueError) as exc:
         where = f"the Ray cluster at {_where(address)}" if address else "a local Ray"
         raise TwinError(f"could not start {where}: {' '.join(str(exc).split())[:300]}; "
