@@ -196,6 +196,7 @@ class ProductSpec:
     condim: int = field(default=4, metadata={"min": 1, "max": 6})
     """Contact dimensionality of the parts (MuJoCo: 1, 3, 4 or 6); 4 adds torsional friction."""
     solref: tuple[float, ...] = field(default=(0.0044, 1.0), metadata={"len": 2, "gt": 0.0, "max": 10.0})
+    """The parts' contact softness (MuJoCo solref: time constant [s], damping ratio)."""
     park_m: tuple[float, ...] = field(default=(-0.6, 0.95), metadata={"len": 2, "min": -10.0, "max": 10.0})
     """Pool product 0's base part parks here (x, y) [m] on the floor, behind the cell."""
     park_step_m: tuple[float, ...] = field(default=(0.1, 0.0), metadata={"len": 2, "min": -2.0, "max": 2.0})
@@ -220,15 +221,23 @@ class MotionSpec:
     linear_speed_m_s: float = field(default=0.1, metadata={"gt": 0.0, "max": 10.0})
     """Nominal TCP speed of approaches and lifts at SF = 1 [m/s]."""
     min_move_s: float = field(default=0.6, metadata={"gt": 0.0, "max": 60.0})
+    """Shortest nominal move at SF = 1 [s]."""
     control_dt_s: float = field(default=0.01, metadata={"gt": 0.0, "max": 0.1})
+    """Period of the trajectory setpoints [s]; whole physics steps of the scene's timestep."""
     settle_q_tol_rad: float = field(default=2e-3, metadata={"gt": 0.0, "max": 1.0})
+    """An operation has settled when every joint is within this of its goal [rad]..."""
     settle_qd_tol_rad_s: float = field(default=0.05, metadata={"gt": 0.0, "max": 10.0})
+    """...and slower than this [rad/s]."""
     settle_timeout_s: float = field(default=3.0, metadata={"gt": 0.0, "max": 600.0})
+    """Longest wait for settling before the operation counts as a fault [s]."""
     jitter_m: float = field(default=0.003, metadata={"min": 0.0, "max": 0.1})
+    """Half-range of a spawned part's position on its spawn frame [m] (the feeder's spread)."""
     jitter_deg: float = field(default=3.0, metadata={"min": 0.0, "max": 45.0})
+    """Half-range of its yaw [deg]."""
     speed_factor_min: float = field(default=0.5, metadata={"gt": 0.0, "max": 100.0})
     """The cell's physical SF range, lower end: what the physics accepts and the tables sweep."""
     speed_factor_max: float = field(default=3.0, metadata={"gt": 0.0, "max": 100.0})
+    """...and upper end."""
 
 
 @dataclass(frozen=True)

@@ -106,11 +106,17 @@ class CycleOutcome:
     """What one robot cycle did (the reward is computed from this)."""
 
     ct: float
+    """CT: the cycle's time, blocked wait excluded [s]."""
     it: float
+    """IT: the robot's idle in the cycle, blocked on a full buffer [s]."""
     cit: float
+    """CIT: the operator's idle from the decision to the cycle's end, starved on an empty buffer [s]."""
     delivered: bool
+    """A product reached the buffer."""
     scrapped: bool
+    """The product was scrapped for a defect."""
     t_end: float
+    """Line time at the cycle's end [s]."""
     energy_j: float = 0.0
     """Electrical energy of the cycle, blocked wait included [J]."""
     defects: tuple[str, ...] = ()
@@ -125,24 +131,41 @@ class CycleOutcome:
 
 @dataclass
 class _ShiftTotals:
+    """What one shift (of one day) added up, for ``twin simulate``'s rows (twin/line/report.py)."""
+
     products: int = 0
+    """Products the operator finished."""
     scrapped: int = 0
+    """Products the robot scrapped for a defect."""
     delivered: int = 0
+    """Products the robot put into the buffer."""
     robot_idle_s: float = 0.0
+    """The robot's idle [s]: blocked on a full buffer, plus starved by upstream stoppages."""
     robot_starved_s: float = 0.0
+    """Of that, starved by upstream stoppages [s]."""
     human_idle_s: float = 0.0
+    """The operator's idle on an empty buffer [s]."""
     human_break_s: float = 0.0
+    """The operator's breaks [s]."""
     robot_ct_sum: float = 0.0
+    """Sum of the robot's cycle times [s], over ``robot_cycles``."""
     robot_cycles: int = 0
     human_ct_sum: float = 0.0
+    """Sum of the operator's cycle times [s], over ``human_cycles``."""
     human_cycles: int = 0
     energy_j: float = 0.0
+    """The robot cell's electrical energy [J]."""
     defects: dict = field(default_factory=dict)
+    """Scrapped products per defect class."""
     safety_slowdown_s: float = 0.0
+    """Seconds the safety function added to robot cycles."""
     protective_stops: int = 0
     slowed_cycles: int = 0
+    """Robot cycles that lost at least :data:`SLOWED_S` to the safety function."""
     min_separation_m: float | None = None
+    """Smallest operator-arm separation [m]; None with safety off."""
     operator_wait_s: float = 0.0
+    """Time the operator's cycles lost giving way to the arm in the shared zone [s]."""
 
 
 class Line:
