@@ -1,5 +1,5 @@
 """Ray, the one engine for parallel work: a small physics sweep on a local 2-worker Ray gives
-the serial numbers in the serial order; a worker that dies is retried; a job's error stops the
+the serial numbers in the serial order, from workers at the driver's priority; a worker that dies is retried; a job's error stops the
 map with that error; multi-seed training writes one ordinary run per seed and a summary."""
 
 import csv
@@ -34,8 +34,8 @@ def _fails_on_two(x: int) -> int:
     return x
 
 
-def _where(x: int) -> tuple[int, str, int]:
-    return x, os.environ.get("MUJOCO_GL", ""), os.getpid()
+def _where(x: int) -> tuple[int, str, int, int]:
+    return x, os.environ.get("MUJOCO_GL", ""), os.getpid(), os.nice(0)
 
 
 @pytest.mark.ray
@@ -60,6 +60,8 @@ def test_results_come_back_in_the_jobs_order_from_workers_with_mujoco_gl_set() -
     assert [r[0] for r in results] == list(range(12))
     assert {r[1] for r in results} == {"egl"}
     assert os.getpid() not in {r[2] for r in results}
+    # at the driver's priority, not Ray's niceness 15 (which other busy processes starve)
+    assert {r[3] for r in results} == {os.nice(0)}
 
 
 @pytest.mark.ray
