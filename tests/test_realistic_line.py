@@ -1,4 +1,4 @@
-"""A realistic day (issue 11): scheduled breaks take the operator away while the robot works
+"""A realistic day: scheduled breaks take the operator away while the robot works
 on, upstream stoppages starve the robot; twin/configs/realistic.toml holds both, with a
 varying operator and SSM. Without them a run draws and behaves exactly as before."""
 

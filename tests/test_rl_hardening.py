@@ -828,7 +828,7 @@ def test_our_training_loop_still_bootstraps_at_the_end_of_a_day(tmp_path):
         shipped = list(csv.DictReader(f))[:2]
     # the shipped run predates the energy_kwh and defects columns; every column it has agrees:
     # episode and products exactly; score, idle, epsilon and loss to 1e-9 (the cycle
-    # table's durations are sums of 2.5 ms steps since issue 12, the shipped run's of 2 ms steps,
+    # table's durations are sums of 2.5 ms steps, the shipped run's of 2 ms steps,
     # which rounds differently: idle moved by 8 ns in a day)
     assert list(ours[0]) == list(METRICS_HEADER) and set(shipped[0]) == set(METRICS_HEADER) - {"energy_kwh", "defects"}
     for a, b in zip(ours, shipped):

@@ -157,9 +157,9 @@ def test_the_swept_pre_place_loss_follows_the_physics_between_its_grid_points(ha
     """The work before the place beside a 45 s operator at SF 1.15 (both off their grids) whose
     take, from slot 0 or 2, falls halfway between the sweep's 0.25 s offsets. The loss swings
     with the offset as the reach meets one or another of the arm's moves; the table follows
-    the swing, not only its mean (the 2 s grid of stop 20 did not: its rows spread less than
-    the physics'), and each slot's own (stop 21 swept slot 0 alone, which a take from slot 2
-    cost 0.17 s less than the physics on average)."""
+    the swing, not only its mean (an earlier 2 s grid did not: its rows spread less than
+    the physics'), and each slot's own (a sweep of slot 0 alone cost a take from slot 2
+    0.17 s less than the physics on average; CHANGELOG)."""
     from twin.robot.slowdown import SlowdownTable
 
     cfg = load_config()
@@ -281,39 +281,42 @@ def _day(cfg, backend, controller):
             len(robot), line_report(line)["totals"])
 
 
-def _assert_backends_agree_on_the_slowdown(shift_hours, lost_tol, slowed_tol):
+def _assert_backends_agree_on_the_slowdown(shift_hours, policy, lost_tol, slowed_tol):
     """Both backends over a day, each on its own timeline. Row by row the swept table is within
     10% of the physics (the test above); over a line's day the two timelines drift apart (a loss
     or a wait moves every later overlap), so they meet different overlaps. Over full 8 h
     shifts (the slow test) both are held to the issue's 10%: the calibrated lost 6.7% more
     (feedback) and 4.8% fewer (static) seconds than the physics and slowed 6.0% and 6.2% fewer
-    cycles (stop 23's table; stop 22's slowed 23.5% fewer under feedback). Half-hour shifts
-    slow 5 to 26 cycles, so their tolerances guard the measured level (README; with -s the rows
-    are printed): 10.7% fewer and 1.1% more seconds, 26 against 26 and 5 against 5 slowed."""
+    cycles (the table before it slowed 23.5% fewer under feedback; CHANGELOG). Half-hour shifts
+    slow 5 to 26 cycles, so their tolerances guard the measured level (docs/safety.md; with -s
+    the rows are printed): 10.7% fewer and 1.1% more seconds, 26 against 26 and 5 against 5 slowed."""
     cfg = load_config(overrides={"safety": {"mode": "ssm"}, "line": {"shift_hours": shift_hours}})
     calibrated = CalibratedBackend(cfg)
-    for name, controller in (("feedback", lambda: FeedbackController(cfg, calibrated.table)),
-                             ("static SF 1", lambda: StaticController(1.0))):
-        lost_p, slowed_p, n_p, physics = _day(cfg, PhysicsBackend(cfg, table=calibrated.table), controller())
-        lost_c, slowed_c, n_c, totals = _day(cfg, calibrated, controller())
-        print(f"\n{name}, {shift_hours:g} h shifts, physics / calibrated: lost {lost_p:.1f} / {lost_c:.1f} s, "
-              f"slowed {slowed_p} / {slowed_c}, stops {physics['protective_stops']} / {totals['protective_stops']}, "
-              f"operator waited {physics['operator_wait_s']:.1f} / {totals['operator_wait_s']:.1f} s")
-        assert lost_p > 10.0 and slowed_p >= 5
-        assert abs(lost_c - lost_p) <= lost_tol * lost_p, (lost_c, lost_p)
-        assert abs(slowed_c - slowed_p) <= slowed_tol * slowed_p, (slowed_c, slowed_p)
-        assert abs(n_c - n_p) <= max(1, 0.01 * n_p)
-        assert totals["safety_slowdown_s"] == pytest.approx(lost_c)
+    controller = ((lambda: FeedbackController(cfg, calibrated.table)) if policy == "feedback"
+                  else (lambda: StaticController(1.0)))
+    lost_p, slowed_p, n_p, physics = _day(cfg, PhysicsBackend(cfg, table=calibrated.table), controller())
+    lost_c, slowed_c, n_c, totals = _day(cfg, calibrated, controller())
+    print(f"\n{policy}, {shift_hours:g} h shifts, physics / calibrated: lost {lost_p:.1f} / {lost_c:.1f} s, "
+          f"slowed {slowed_p} / {slowed_c}, stops {physics['protective_stops']} / {totals['protective_stops']}, "
+          f"operator waited {physics['operator_wait_s']:.1f} / {totals['operator_wait_s']:.1f} s")
+    assert lost_p > 10.0 and slowed_p >= 5
+    assert abs(lost_c - lost_p) <= lost_tol * lost_p, (lost_c, lost_p)
+    assert abs(slowed_c - slowed_p) <= slowed_tol * slowed_p, (slowed_c, slowed_p)
+    assert abs(n_c - n_p) <= max(1, 0.01 * n_p)
+    assert totals["safety_slowdown_s"] == pytest.approx(lost_c)
+
+
+# One test per controller, so that pytest-xdist runs the two physics days side by side.
+@pytest.mark.slow
+@pytest.mark.parametrize("policy", ["feedback", "static SF 1"])
+def test_the_calibrated_backend_reproduces_the_physics_slowdown_over_a_day_of_half_hour_shifts(policy):
+    _assert_backends_agree_on_the_slowdown(0.5, policy, lost_tol=0.2, slowed_tol=0.3)
 
 
 @pytest.mark.slow
-def test_the_calibrated_backend_reproduces_the_physics_slowdown_over_a_day_of_half_hour_shifts():
-    _assert_backends_agree_on_the_slowdown(0.5, lost_tol=0.2, slowed_tol=0.3)
-
-
-@pytest.mark.slow
-def test_the_calibrated_backend_reproduces_the_physics_slowdown_over_full_shifts():
-    _assert_backends_agree_on_the_slowdown(8.0, lost_tol=0.1, slowed_tol=0.1)
+@pytest.mark.parametrize("policy", ["feedback", "static SF 1"])
+def test_the_calibrated_backend_reproduces_the_physics_slowdown_over_full_shifts(policy):
+    _assert_backends_agree_on_the_slowdown(8.0, policy, lost_tol=0.1, slowed_tol=0.1)
 
 
 @pytest.mark.slow

@@ -1,5 +1,5 @@
 """Validation with the safety function on: the replay includes the arm's SSM slowdowns and the
-operator's waits for the arm, looked up from the log's own timelines (issue 27)."""
+operator's waits for the arm, looked up from the log's own timelines."""
 
 import dataclasses
 import time
