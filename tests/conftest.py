@@ -75,7 +75,7 @@ def postgres_url():
 
 
 def pytest_collection_modifyitems(config, items):
-    """Tests marked ``ray`` fan out on Ray: under pytest-xdist (``-n 3 --dist loadgroup``, the
+    """Tests marked ``ray`` fan out on Ray: under pytest-xdist (``-n 2 --dist loadgroup``, the
     default run) they all go to one worker, so that one Ray starts for the session, not one
     per worker on a two-core machine."""
     for item in items:
