@@ -61,7 +61,8 @@ WORKER_NICENESS = 0
 """Niceness of a local Ray's worker processes. Ray's own default, 15, lets any other busy process
 on the machine starve the workers: on this 2-core machine, with two other processes busy, a
 worker's first ``import torch`` took 45 s at niceness 15 and about 3 s at 0 (the same as the
-driver). The workers are the command's work, so they run at the driver's priority."""
+driver). The workers are the command's work, so they run at the driver's priority
+(``RAY_worker_niceness`` in the environment overrides it)."""
 
 _address: str | None = None
 _address_source = "--ray-address"
@@ -213,9 +214,11 @@ def _ray():
             with _stderr_kept_back():
                 ray.init(address=address, runtime_env=runtime_env, logging_level=logging.WARNING)
         else:
+            # Ray's raylet reads its settings from RAY_<name> in its environment; a user's own wins.
+            os.environ.setdefault("RAY_worker_niceness", str(WORKER_NICENESS))
             ray.init(address="local", num_cpus=os.cpu_count() or 1, object_store_memory=_OBJECT_STORE_BYTES,
                      include_dashboard=False, runtime_env=runtime_env, logging_level=logging.WARNING,
-                     _temp_dir=_session_root(), _system_config={"worker_niceness": WORKER_NICENESS})
+                     _temp_dir=_session_root())
     except (ConnectionError, RuntimeError, ValueError) as exc:
         where = f"the Ray cluster at {_where(address)}" if address else "a local Ray"
         raise TwinError(f"could not start {where}: {' '.join(str(exc).split())[:300]}; "
