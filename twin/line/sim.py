@@ -106,11 +106,12 @@ class CycleOutcome:
     """What one robot cycle did (the reward is computed from this)."""
 
     ct: float
-    """CT: the cycle's time, blocked wait excluded [s]."""
+    """CT, cycle time: the robot cycle's time, its blocked wait excluded [s]."""
     it: float
-    """IT: the robot's idle in the cycle, blocked on a full buffer [s]."""
+    """IT, idle time: the robot's idle in the cycle, blocked on a full buffer [s]."""
     cit: float
-    """CIT: the operator's idle from the decision to the cycle's end, starved on an empty buffer [s]."""
+    """CIT, collaborator idle time: the operator's idle (starved on an empty buffer) during the cycle,
+    counted from its decision [s]."""
     delivered: bool
     """A product reached the buffer."""
     scrapped: bool
