@@ -25,7 +25,7 @@ for the robot cell as the work unit (ISO 22400-2):
 
 from __future__ import annotations
 
-from twin.line.sim import Line
+from twin.line.sim import Line, ShiftTotals
 from twin.robot.backends import motion_params
 from twin.robot.quality import DEFECT_CLASSES
 
@@ -101,6 +101,20 @@ def safety(slowdown_s: float, stops: int, slowed: int, min_sep: float | None, op
             "min_separation_m": min_sep, "operator_wait_s": operator_wait_s}
 
 
+def _counts(t: ShiftTotals) -> dict:
+    return {"products": t.products, "scrapped": t.scrapped, "robot_idle_s": t.robot_idle_s,
+            "human_idle_s": t.human_idle_s, "robot_starved_s": t.robot_starved_s, "human_break_s": t.human_break_s}
+
+
+def _consequences_of(t: ShiftTotals, planned_s: float, ideal_ct) -> dict:
+    return consequences(t.robot_cycles, t.scrapped, t.energy_j, t.defects, planned_s, t.robot_idle_s, ideal_ct,
+                        t.robot_ct_sum)
+
+
+def _safety_of(t: ShiftTotals) -> dict:
+    return safety(t.safety_slowdown_s, t.protective_stops, t.slowed_cycles, t.min_separation_m, t.operator_wait_s)
+
+
 def line_report(line: Line) -> dict:
     """``{"days": [...], "totals": {...}}`` for a finished (or partial) run.
 
@@ -111,64 +125,28 @@ def line_report(line: Line) -> dict:
     the robot cell's consequences (:func:`consequences`).
     """
     days = []
-    totals = {"products": 0, "scrapped": 0, "robot_idle_s": 0.0, "human_idle_s": 0.0, "robot_starved_s": 0.0,
-              "human_break_s": 0.0}
-    run = {"cycles": 0, "energy_j": 0.0, "defects": {}, "planned_s": 0.0, "lost": 0.0, "stops": 0, "slowed": 0,
-           "sep": None, "wait": 0.0, "working": 0.0}
+    run, planned_s = ShiftTotals(), 0.0
     ideal_ct = ideal_cycle_times(line.backend, motion_params(line.cfg).waits_s)
     n_shifts = line.days * line.calendar.shifts_per_day
     for index in range(n_shifts):
         slot = line.calendar.shift(index)
         if slot.shift == 0:
             days.append({"weekday": slot.weekday_name, "shift_order": slot.shift_order, "shifts": []})
-        t = line.shifts.get(index)
-        products = t.products if t else 0
-        scrapped = t.scrapped if t else 0
-        robot_idle = t.robot_idle_s if t else 0.0
-        human_idle = t.human_idle_s if t else 0.0
+        t = line.shifts.get(index) or ShiftTotals()
         planned = max(0.0, min(slot.end_s, line.horizon) - slot.start_s)
-        cycles = t.robot_cycles if t else 0
-        energy = t.energy_j if t else 0.0
-        defects = t.defects if t else {}
-        run["cycles"] += cycles
-        run["energy_j"] += energy
-        run["planned_s"] += planned
-        if t:
-            run["working"] += t.robot_ct_sum
-            run["lost"] += t.safety_slowdown_s
-            run["stops"] += t.protective_stops
-            run["slowed"] += t.slowed_cycles
-            run["wait"] += t.operator_wait_s
-            if t.min_separation_m is not None:
-                run["sep"] = t.min_separation_m if run["sep"] is None else min(run["sep"], t.min_separation_m)
-        for c, n in defects.items():
-            run["defects"][c] = run["defects"].get(c, 0) + n
+        planned_s += planned
+        run.add(t)
         days[-1]["shifts"].append({
             "shift": slot.shift_name,
             "operator": slot.operator_id,
-            "products": products,
-            "scrapped": scrapped,
-            "robot_idle_s": robot_idle,
-            "human_idle_s": human_idle,
-            "robot_starved_s": t.robot_starved_s if t else 0.0,
-            "human_break_s": t.human_break_s if t else 0.0,
-            "mean_robot_ct_s": t.robot_ct_sum / t.robot_cycles if t and t.robot_cycles else None,
-            "mean_human_ct_s": t.human_ct_sum / t.human_cycles if t and t.human_cycles else None,
-            **consequences(cycles, scrapped, energy, defects, planned, robot_idle, ideal_ct,
-                           t.robot_ct_sum if t else 0.0),
-            **safety(t.safety_slowdown_s if t else 0.0, t.protective_stops if t else 0, t.slowed_cycles if t else 0,
-                     t.min_separation_m if t else None, t.operator_wait_s if t else 0.0),
+            **_counts(t),
+            "mean_robot_ct_s": t.robot_ct_sum / t.robot_cycles if t.robot_cycles else None,
+            "mean_human_ct_s": t.human_ct_sum / t.human_cycles if t.human_cycles else None,
+            **_consequences_of(t, planned, ideal_ct),
+            **_safety_of(t),
         })
-        totals["products"] += products
-        totals["scrapped"] += scrapped
-        totals["robot_idle_s"] += robot_idle
-        totals["human_idle_s"] += human_idle
-        totals["robot_starved_s"] += t.robot_starved_s if t else 0.0
-        totals["human_break_s"] += t.human_break_s if t else 0.0
-    totals["idle_s"] = totals["robot_idle_s"] + totals["human_idle_s"]
-    totals.update(consequences(run["cycles"], totals["scrapped"], run["energy_j"], run["defects"],
-                               run["planned_s"], totals["robot_idle_s"], ideal_ct, run["working"]))
-    totals.update(safety(run["lost"], run["stops"], run["slowed"], run["sep"], run["wait"]))
+    totals = {**_counts(run), "idle_s": run.robot_idle_s + run.human_idle_s,
+              **_consequences_of(run, planned_s, ideal_ct), **_safety_of(run)}
     return {"days": days, "totals": totals}
 
 

@@ -32,7 +32,7 @@ import io
 import math
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from types import SimpleNamespace
 from typing import NamedTuple
@@ -47,7 +47,7 @@ from twin.io import write_text_atomic
 from twin.robot.backends import RobotBackend
 from twin.streams import STREAMS, source_stream
 
-__all__ = ["Line", "Observation", "CycleOutcome", "TraceRow", "TRACE_HEADER", "write_trace", "SLOWED_S",
+__all__ = ["Line", "Observation", "CycleOutcome", "ShiftTotals", "TraceRow", "TRACE_HEADER", "write_trace", "SLOWED_S",
            "STREAMS", "source_stream"]
 
 
@@ -131,7 +131,7 @@ class CycleOutcome:
 
 
 @dataclass
-class _ShiftTotals:
+class ShiftTotals:
     """What one shift (of one day) added up, for ``twin simulate``'s rows (twin/line/report.py)."""
 
     products: int = 0
@@ -167,6 +167,20 @@ class _ShiftTotals:
     """Smallest operator-arm separation [m]; None with safety off."""
     operator_wait_s: float = 0.0
     """Time the operator's cycles lost giving way to the arm in the shared zone [s]."""
+
+    def add(self, other: "ShiftTotals") -> None:
+        """Add ``other``'s counts and sums to these (a run's totals are its shifts' sums); the
+        smaller separation stays, the defect counts add per class."""
+        for f in fields(self):
+            mine, theirs = getattr(self, f.name), getattr(other, f.name)
+            if f.name == "defects":
+                for c, n in theirs.items():
+                    mine[c] = mine.get(c, 0) + n
+            elif f.name == "min_separation_m":
+                if theirs is not None:
+                    self.min_separation_m = theirs if mine is None else min(mine, theirs)
+            else:
+                setattr(self, f.name, mine + theirs)
 
 
 class Line:
@@ -217,7 +231,7 @@ class Line:
         self.done = False
         self.counters = SimpleNamespace(made=0, delivered=0, scrapped=0, taken=0, finished=0)
         """Robot cycles made, products delivered to the buffer and scrapped, taken and finished by the operator."""
-        self.shifts: dict[int, _ShiftTotals] = {}
+        self.shifts: dict[int, ShiftTotals] = {}
         self.trace: list[TraceRow] = []
         self.events: list[tuple[float, str, str]] = []
         # human state
@@ -302,10 +316,10 @@ class Line:
             return stops[self._stoppage_i][1]
         return t
 
-    def _totals(self, index: int) -> _ShiftTotals:
+    def _totals(self, index: int) -> ShiftTotals:
         t = self.shifts.get(index)
         if t is None:
-            t = self.shifts[index] = _ShiftTotals()
+            t = self.shifts[index] = ShiftTotals()
         return t
 
     def _event(self, t: float, station: str, what: str) -> None:
