@@ -55,6 +55,14 @@ def test_ray_address_in_the_environment_is_checked_as_the_flag_and_named_as_such
     one_line_error(proc, "RAY_ADDRESS (from the environment) must be a Ray address", "'not an address'")
 
 
+@pytest.mark.parametrize("value", ["abc", "-3", "20", "1.5", ""])
+def test_a_bad_worker_niceness_in_the_environment_is_one_line_before_ray_starts(value):
+    # Ray's raylet dies with a segmentation fault on such a value
+    proc = run_twin("evaluate", "--policy", "static", "--seeds", "2", "--weeks", "1",
+                    env={"RAY_worker_niceness": value})
+    one_line_error(proc, f"RAY_worker_niceness={value!r} (from the environment) must be a whole number from 0")
+
+
 def test_ray_sessions_go_to_the_cache_and_the_oldest_are_pruned(tmp_path, monkeypatch):
     import shutil
     import tempfile

@@ -85,11 +85,28 @@ def _checked(address: str, source: str) -> str:
     return address
 
 
+def _check_niceness() -> None:
+    """``RAY_worker_niceness`` from the environment must be a whole number from 0 to 19 (Ray's raylet
+    crashes with a segmentation fault on one that is not)."""
+    value = os.environ.get("RAY_worker_niceness")
+    if value is None:
+        return
+    try:
+        ok = 0 <= int(value.strip()) <= 19
+    except ValueError:
+        ok = False
+    if not ok:
+        raise TwinError(f"RAY_worker_niceness={value!r} (from the environment) must be a whole number from 0 "
+                        f"(the command's own priority, twin's default) to 19; unset it for the default")
+
+
 def use_cluster(address: str | None) -> None:
     """Run later fan-outs on the Ray cluster at ``address`` (``host:port``,
     ``ray://host:port`` or ``auto``); None: ``RAY_ADDRESS`` if set, else local. Either
-    is checked here, and the messages name where the value came from."""
+    is checked here, and the messages name where the value came from; so is a local Ray's
+    ``RAY_worker_niceness``."""
     global _address, _address_source
+    _check_niceness()
     if address is not None:
         _address, _address_source = _checked(address, "--ray-address"), "--ray-address"
         return
@@ -215,6 +232,7 @@ def _ray():
                 ray.init(address=address, runtime_env=runtime_env, logging_level=logging.WARNING)
         else:
             # Ray's raylet reads its settings from RAY_<name> in its environment; a user's own wins.
+            _check_niceness()
             os.environ.setdefault("RAY_worker_niceness", str(WORKER_NICENESS))
             ray.init(address="local", num_cpus=os.cpu_count() or 1, object_store_memory=_OBJECT_STORE_BYTES,
                      include_dashboard=False, runtime_env=runtime_env, logging_level=logging.WARNING,
