@@ -55,7 +55,7 @@ def test_ray_address_in_the_environment_is_checked_as_the_flag_and_named_as_such
     one_line_error(proc, "RAY_ADDRESS (from the environment) must be a Ray address", "'not an address'")
 
 
-@pytest.mark.parametrize("value", ["abc", "-3", "20", "1.5", ""])
+@pytest.mark.parametrize("value", ["abc", "-3", "20", "1.5", "", " 5", "nan", "1e99"])
 def test_a_bad_worker_niceness_in_the_environment_is_one_line_before_ray_starts(value):
     # Ray's raylet dies with a segmentation fault on such a value
     proc = run_twin("evaluate", "--policy", "static", "--seeds", "2", "--weeks", "1",

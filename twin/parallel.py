@@ -91,11 +91,8 @@ def _check_niceness() -> None:
     value = os.environ.get("RAY_worker_niceness")
     if value is None:
         return
-    try:
-        ok = 0 <= int(value.strip()) <= 19
-    except ValueError:
-        ok = False
-    if not ok:
+    # digits only: Ray's raylet also crashes on spaces around a number
+    if not (value.isascii() and value.isdigit() and int(value) <= 19):
         raise TwinError(f"RAY_worker_niceness={value!r} (from the environment) must be a whole number from 0 "
                         f"(the command's own priority, twin's default) to 19; unset it for the default")
 
