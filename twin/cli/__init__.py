@@ -37,7 +37,7 @@ _GL_COMMANDS = {"render"}
 def build_parser() -> argparse.ArgumentParser:
     """The whole ``twin`` parser, every sub-command added by its group's module."""
     from twin import __version__
-    from twin.cli import bench, cell, learning, line, render, validation, whatif
+    from twin.cli import bench, cell, learning, line, live, render, validation, whatif
 
     parser = Parser(prog="twin", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"twin {__version__}")
@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true",
                         help="print the traceback of an unexpected error (after its one line)")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for group in (cell, line, learning, render, validation, bench, whatif):
+    for group in (cell, line, learning, render, validation, bench, whatif, live):
         group.add(sub)
     return parser
 
