@@ -168,7 +168,8 @@ def _cmd_plant_serve(args: argparse.Namespace) -> int:
             users = {creds.user: creds.password.reveal()} if creds else None
             server = lopcua.PlantServer(mapping, args.endpoint, args.certificate, args.private_key, users,
                                         args.insecure)
-            await server.start()
+            first = source.next_time()
+            await server.start(None if first is None else first - 1e-3)
             pubs.append(server)
             _notice(f"twin: plant: OPC UA server on {server.endpoint}")
         if "mqtt" in transports:
@@ -178,24 +179,11 @@ def _cmd_plant_serve(args: argparse.Namespace) -> int:
             pubs.append(mq)
             _notice(f"twin: plant: publishing to the MQTT broker at {host}:{port}")
 
-        class Write:
-            async def poll(self):
-                if server is not None:
-                    return await server.read_write_nodes()
-                return mq.setpoint, mq.heartbeat
+        from twin.live.session import PlantWrite
 
-            async def ack(self, sf):
-                if server is not None:
-                    await server.ack(sf)
-                if mq is not None:
-                    mq.ack(sf)
-
-            def apply(self, sf):
-                state["sf"] = cfg.robot.initial_speed if sf is None else min(max(float(sf), lo), hi)
-                return state["sf"]
-
+        write = PlantWrite(state, lo, hi, cfg.robot.initial_speed, server, mq)
         try:
-            sent = await serve_plant(source, args.speed, args.duration, pubs, Write(),
+            sent = await serve_plant(source, args.speed, args.duration, pubs, write,
                                      watchdog_s=3.0 * mapping.write.heartbeat_s)
         finally:
             if server is not None:

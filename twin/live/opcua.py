@@ -86,7 +86,9 @@ class PlantServer:
         self._history: dict[str, list[float]] = {s: [] for s in TIME_SIGNALS}
         self.write_nodes: dict[str, object] = {}
 
-    async def start(self) -> None:
+    async def start(self, t0: float | None = None) -> None:
+        """Start serving; ``t0`` is the plant's clock now [s since the epoch], the source timestamp of
+        the nodes' first values (default: the machine's clock)."""
         from asyncua import Server, ua
         from asyncua.crypto.permission_rules import User, UserRole
         from asyncua.server.user_managers import UserManager
@@ -139,6 +141,14 @@ class PlantServer:
                 self.write_nodes[key] = node
         await server.start()
         self.server = server
+        if t0 is not None:
+            for s, node in self.nodes.items():
+                if s.startswith("history:") or KIND[s] == "time":
+                    continue
+                init = {"int": 0, "bool": False, "float": self.mapping.write.fallback_sf}[KIND[s]]
+                dv = ua.DataValue(ua.Variant(init, _variant_type(KIND[s])), SourceTimestamp=_dt(t0),
+                                  ServerTimestamp=_dt(t0))
+                await server.write_attribute_value(node.nodeid, dv)
 
     async def publish(self, t: float, signal: str, value) -> None:
         """Write ``value`` to the signal's node with source timestamp ``t`` (the plant's clock) [s]."""
@@ -156,6 +166,18 @@ class PlantServer:
             del h[:-HISTORY]
             await self.server.write_attribute_value(self.nodes[f"history:{signal}"].nodeid, ua.DataValue(
                 ua.Variant(list(h), ua.VariantType.Double), SourceTimestamp=_dt(t)))
+
+    async def reset(self) -> None:
+        """Empty the history nodes and zero the time nodes (the plant starts afresh)."""
+        ua = _ua()
+        for s in self._history:
+            self._history[s] = []
+        for s, node in self.nodes.items():
+            if s.startswith("history:"):
+                await self.server.write_attribute_value(node.nodeid, ua.DataValue(ua.Variant([], ua.VariantType.Double)))
+            elif KIND[s] == "time":
+                await self.server.write_attribute_value(node.nodeid, ua.DataValue(ua.Variant(0.0, ua.VariantType.Double),
+                                                                                  SourceTimestamp=_dt(0.5)))
 
     async def read_write_nodes(self) -> tuple[float | None, int | None]:
         """(setpoint SF, heartbeat count) as the twin last wrote them; None where not mapped."""
@@ -202,7 +224,8 @@ class OpcuaClient:
         self.connections = 0
         self.lost = 0
         self._by_node: dict[str, str] = {}
-        self.problems: list[str] = []
+        self.on_ack = None
+        """Called with (SF, perf counter) when the plant's acknowledgement node changes."""
 
     def _make_client(self):
         from asyncua import Client
@@ -285,8 +308,9 @@ class OpcuaClient:
         if signal is None:
             return
         now, perf = time.time(), time.perf_counter()
-        if signal.startswith("history:"):
-            name = signal.split(":", 1)[1]
+        if signal == "ack":
+            if self.on_ack is not None and isinstance(val, (int, float)) and not isinstance(val, bool):
+                self.on_ack(float(val), perf)
             return
         kind = KIND[signal]
         ok = (isinstance(val, (int, float)) and not isinstance(val, bool)) if kind in ("time", "float", "int") \
@@ -306,13 +330,16 @@ class OpcuaClient:
     async def _recover(self, client) -> None:
         """Read the history nodes: every recent event timestamp, the missed ones among them."""
         now = time.time()
+        got = []
         for s, nid in self.mapping.opcua.history.items():
             try:
                 values = await client.get_node(nid).read_value()
             except Exception:
                 continue
-            for v in values or []:
-                self.queue.put_nowait(Event(s, float(v), float(v), now, 0.0))
+            got += [(s.endswith("_end"), float(v), s) for v in values or [] if v]
+        # every start before any end: each end then finds its own start, whatever went missing
+        for _, v, s in sorted(got):
+            self.queue.put_nowait(Event(s, v, v, now, 0.0))
 
     async def run(self, stop: asyncio.Event) -> None:
         """Follow the plant until ``stop`` is set, reconnecting as needed."""
@@ -337,14 +364,18 @@ class OpcuaClient:
             if self.connections > 1:
                 self.notice(f"twin: reconnected to {self.endpoint} (connection {self.connections})")
             try:
+                await self._recover(client)  # before the live values, so that they pair with what was missed
                 sub = await client.create_subscription(20, self._Handler(self))
                 nodes = []
                 for s, sig in self.mapping.opcua.nodes.items():
                     node = client.get_node(sig.node)
                     self._by_node[node.nodeid.to_string()] = s
                     nodes.append(node)
+                if self.mapping.write.enabled and self.mapping.write.ack_node:
+                    node = client.get_node(self.mapping.write.ack_node)
+                    self._by_node[node.nodeid.to_string()] = "ack"
+                    nodes.append(node)
                 await sub.subscribe_data_change(nodes, queuesize=1000)
-                await self._recover(client)
                 self.connected.set()
                 while not stop.is_set():
                     try:
@@ -382,8 +413,3 @@ class OpcuaClient:
         nid = w.node if key == "setpoint" else w.heartbeat_node
         vt = ua.VariantType.Double if key == "setpoint" else ua.VariantType.UInt32
         await self.client.get_node(nid).write_value(ua.DataValue(ua.Variant(value, vt)))
-
-    async def read_ack(self) -> float | None:
-        if not self.mapping.write.ack_node or self.client is None:
-            return None
-        return float(await self.client.get_node(self.mapping.write.ack_node).read_value())

@@ -14,7 +14,7 @@ from twin.live.predict import forecast
 from twin.live.shadow import Shadow
 from twin.live.writeback import Governor, Write
 
-__all__ = ["run_live", "serve_plant", "Status"]
+__all__ = ["run_live", "serve_plant", "Status", "PlantWrite"]
 
 
 def _say(line: str) -> None:
@@ -97,7 +97,7 @@ async def run_live(link, shadow: Shadow, duration_s: float | None, status_every_
         if rtt is not None and write_log is not None:
             write_log.ack(time.time(), sf, rtt)
 
-    if governor is not None and hasattr(link, "on_ack"):
+    if governor is not None:
         link.on_ack = on_ack
 
     async def beat() -> None:
@@ -106,10 +106,6 @@ async def run_live(link, shadow: Shadow, duration_s: float | None, status_every_
             heartbeat[0] = (heartbeat[0] + 1) % 2**32
             try:
                 await link.write("heartbeat", heartbeat[0])
-                if hasattr(link, "read_ack"):
-                    sf = await link.read_ack()
-                    if sf is not None:
-                        on_ack(sf)
             except Exception:
                 continue
             w = governor.check(time.monotonic())
@@ -217,5 +213,31 @@ async def serve_plant(source, speed: float, duration_s: float | None, publishers
         if nxt is None:
             break
         wait = max(0.0, (nxt - first) / speed - (time.monotonic() - wall0))
-        await asyncio.sleep(min(wait, 0.05))
+        await asyncio.sleep(min(wait, 0.05 if write is None else 0.005))
     return sent
+
+
+class PlantWrite:
+    """The virtual plant's side of the write-back for :func:`serve_plant`: reads the twin's setpoint
+    and heartbeat from an OPC UA :class:`~twin.live.opcua.PlantServer` or an MQTT
+    :class:`~twin.live.mqtt.MqttPublisher`, applies the setpoint clipped to ``[lo, hi]`` and echoes
+    it; ``state["sf"]`` is the SF the plant runs at (``own_sf`` without the twin)."""
+
+    def __init__(self, state: dict, lo: float, hi: float, own_sf: float, server=None, mqtt=None) -> None:
+        self.state, self.lo, self.hi, self.own_sf = state, lo, hi, own_sf
+        self.server, self.mqtt = server, mqtt
+
+    async def poll(self):
+        if self.server is not None:
+            return await self.server.read_write_nodes()
+        return self.mqtt.setpoint, self.mqtt.heartbeat
+
+    async def ack(self, sf: float) -> None:
+        if self.server is not None:
+            await self.server.ack(sf)
+        if self.mqtt is not None:
+            self.mqtt.ack(sf)
+
+    def apply(self, sf):
+        self.state["sf"] = self.own_sf if sf is None else min(max(float(sf), self.lo), self.hi)
+        return self.state["sf"]
