@@ -14,19 +14,27 @@ __all__ = ["add"]
 
 
 def _setup(args):
-    """(config, mapping, calibrated backend) of the command's cell."""
+    """(config, mapping) of the command's cell."""
     from twin.cli.args import args_config
     from twin.config import motion_params
     from twin.live.mapping import load_mapping, mapping_path
-    from twin.robot.backends import cycle_table, make_backend
 
     overrides = {"safety": {"mode": args.safety}} if getattr(args, "safety", None) else None
     cfg = args_config(args, overrides, {"safety.mode": "--safety"})
     mp = motion_params(cfg)
     path = Path(args.mapping) if args.mapping else mapping_path(cfg.cell)
-    mapping = load_mapping(path, (mp.cell_sf_min, mp.cell_sf_max))
-    backend = make_backend(getattr(args, "backend", "calibrated"), cfg, None, table=cycle_table(cfg, None))
-    return cfg, mapping, backend
+    return cfg, load_mapping(path, (mp.cell_sf_min, mp.cell_sf_max))
+
+
+def _backend(args, cfg):
+    """The robot backend of the twin's line model (the calibrated one unless ``--backend`` says)."""
+    from twin.cli.args import progress_message
+    from twin.robot.backends import cycle_table, make_backend
+
+    table = cycle_table(cfg, None, progress=progress_message)
+    backend = make_backend(getattr(args, "backend", "calibrated"), cfg, None, table=table, progress=progress_message)
+    backend.twin_cycle_table = table
+    return backend
 
 
 def _transport(args, mapping) -> str:
@@ -60,7 +68,7 @@ def _cmd_live(args: argparse.Namespace) -> int:
     from twin.live.writeback import Governor
     from twin.io import output_file
 
-    cfg, mapping, backend = _setup(args)
+    cfg, mapping = _setup(args)
     transport = _transport(args, mapping)
     creds = load_credentials(args.credentials)
     security = (lopcua if transport == "opcua" else lmqtt).check_security(mapping, creds, args.insecure)
@@ -69,6 +77,8 @@ def _cmd_live(args: argparse.Namespace) -> int:
                         "mapping enables it")
     log_path = output_file(args.log, "--log", args.force, (".csv",)) if args.log else None
     writes_path = output_file(args.write_log, "--write-log", args.force, (".csv",)) if args.write_log else None
+
+    backend = None if args.check else _backend(args, cfg)
 
     async def main() -> int:
         queue: asyncio.Queue = asyncio.Queue()
@@ -123,7 +133,7 @@ def _controller(args, cfg, backend, shadow):
     from twin.control.base import Observation
     from twin.control.registry import make_controller
 
-    ctl = make_controller(args.policy, cfg, backend.cycle_times if hasattr(backend, "cycle_times") else None)
+    ctl = make_controller(args.policy, cfg, backend.twin_cycle_table)
 
     def ask(sh) -> float:
         ct = sh.mean_ct("robot") or backend.expected_cycle_time(cfg.robot.initial_speed)
@@ -144,15 +154,19 @@ def _cmd_plant_serve(args: argparse.Namespace) -> int:
     from twin.live.plant import LineEvents, ReplayEvents
     from twin.live.session import serve_plant
 
-    cfg, mapping, backend = _setup(args)
+    cfg, mapping = _setup(args)
     creds = load_credentials(args.credentials)
+    if args.certificate is not None and args.private_key is None:
+        from twin.errors import TwinError
+
+        raise TwinError("--certificate needs --private-key (the server's key)")
     transports = ("opcua", "mqtt") if args.transport == "both" else (_transport(args, mapping),)
     state = {"sf": cfg.robot.initial_speed}
     lo, hi = mapping.write.sf_min, mapping.write.sf_max
     if args.replay:
         source = ReplayEvents(args.replay, skew_s=args.skew)
     else:
-        source = LineEvents(cfg, backend, np.random.default_rng(args.seed), args.hours * 3600.0,
+        source = LineEvents(cfg, _backend(args, cfg), np.random.default_rng(args.seed), args.hours * 3600.0,
                             lambda: state["sf"], skew_s=args.skew)
 
     async def main() -> int:

@@ -62,6 +62,26 @@ def check_security(mapping: LiveMapping, creds: Credentials | None, insecure: bo
     return link.security if encrypted else "none"
 
 
+def _certificate_uri(path) -> str | None:
+    """The application URI in a certificate's subject alternative names (DER or PEM); None without one."""
+    from cryptography import x509
+
+    try:
+        data = open(path, "rb").read()
+    except OSError as exc:
+        raise TwinError(f"opcua.certificate {path}: cannot be read ({exc.strerror})") from None
+    try:
+        cert = x509.load_pem_x509_certificate(data) if data.startswith(b"-----") else x509.load_der_x509_certificate(data)
+    except ValueError:
+        raise TwinError(f"opcua.certificate {path}: is not a DER or PEM certificate") from None
+    try:
+        san = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    except x509.ExtensionNotFound:
+        return None
+    uris = san.get_values_for_type(x509.UniformResourceIdentifier)
+    return uris[0] if uris else None
+
+
 class PlantServer:
     """The virtual plant's OPC UA server: the mapping's nodes, written as the plant's events come.
 
@@ -240,6 +260,9 @@ class OpcuaClient:
         link = self.mapping.opcua
         if self.security == "none":
             return
+        uri = _certificate_uri(link.certificate)
+        if uri:  # the session's application URI must be the one the certificate names
+            client.application_uri = uri
         from asyncua.crypto import security_policies
         from asyncua import ua
 
