@@ -43,7 +43,7 @@ class Broker:
         self.folder = Path(tempfile.mkdtemp(prefix="twin-mqtt-"))
         self.port = free_port()
         self.tls_port = free_port() if tls else None
-        lines = [f"listener {self.port} 127.0.0.1", "persistence false", "log_dest none"]
+        lines = [f"listener {self.port} 127.0.0.1", "persistence false", "log_dest none", "set_tcp_nodelay true"]
         if os.geteuid() == 0:  # under root mosquitto drops to its own user, which cannot read our files
             import pwd
 

@@ -115,6 +115,18 @@ def _setup(client, mapping: LiveMapping, creds: Credentials | None) -> None:
                        tls_version=ssl.PROTOCOL_TLS_CLIENT)
 
 
+def _nodelay(client) -> None:
+    """Send small packets at once (no Nagle delay: an SF write is a few dozen bytes)."""
+    import socket
+
+    sock = client.socket()
+    try:
+        sock = getattr(sock, "_sock", sock)  # paho's TLS wrapper
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    except (AttributeError, OSError):
+        pass
+
+
 def _connect(client, host: str, port: int, timeout_s: float, what: str) -> None:
     """Connect and wait for the broker's CONNACK; a one-line TwinError when it never answers."""
     done = threading.Event()
@@ -122,6 +134,7 @@ def _connect(client, host: str, port: int, timeout_s: float, what: str) -> None:
 
     def on_connect(c, userdata, flags, reason, props=None):
         result["rc"] = reason
+        _nodelay(c)
         done.set()
 
     client.on_connect = on_connect
@@ -233,6 +246,7 @@ class MqttClient:
         def on_connect(c, userdata, flags, reason, props=None):
             if getattr(reason, "is_failure", False):
                 return
+            _nodelay(c)
             self.connections += 1
             c.subscribe(topics)
             if self.connections > 1:

@@ -20,7 +20,12 @@ from twin.live.mapping import KIND, OPCUA_TYPES, TIME_SIGNALS, LiveMapping
 from twin.live.plant import HISTORY
 from twin.live.shadow import Event
 
-__all__ = ["PlantServer", "OpcuaClient", "check_security"]
+__all__ = ["PlantServer", "OpcuaClient", "check_security", "QUEUE_SIZE"]
+
+QUEUE_SIZE = 10_000
+"""Values the server queues per monitored node between two publishes (every 20 ms)."""
+_OVERFLOW = 0x0480
+"""A DataValue's status bits: info type "data value" with the overflow bit (OPC UA Part 4, 7.39.1)."""
 
 for _name in ("asyncua", "asyncua.client", "asyncua.server", "asyncua.common", "asyncua.uaprotocol"):
     logging.getLogger(_name).setLevel(logging.CRITICAL)  # its warnings print credentials' user names
@@ -246,6 +251,8 @@ class OpcuaClient:
         self._by_node: dict[str, str] = {}
         self.on_ack = None
         """Called with (SF, perf counter) when the plant's acknowledgement node changes."""
+        self.overflows = 0
+        self._recover_due = False
 
     def _make_client(self):
         from asyncua import Client
@@ -324,7 +331,17 @@ class OpcuaClient:
             self.outer = outer
 
         def datachange_notification(self, node, val, data) -> None:
-            self.outer._on_value(node.nodeid.to_string(), val, data.monitored_item.Value.SourceTimestamp)
+            dv = data.monitored_item.Value
+            if dv.StatusCode is not None and dv.StatusCode.value & _OVERFLOW:
+                self.outer._overflowed(node.nodeid.to_string())
+            self.outer._on_value(node.nodeid.to_string(), val, dv.SourceTimestamp)
+
+    def _overflowed(self, nid: str) -> None:
+        """The server's queue of a node overflowed: values were lost there; recover from the history."""
+        self.overflows += 1
+        self._recover_due = True
+        self.notice(f"twin: warning: the server's queue for {self._by_node.get(nid, nid)} overflowed (more than "
+                    f"{QUEUE_SIZE} values between publishes); reading the history nodes")
 
     def _on_value(self, nid: str, val, source_ts) -> None:
         signal = self._by_node.get(nid)
@@ -398,7 +415,7 @@ class OpcuaClient:
                     node = client.get_node(self.mapping.write.ack_node)
                     self._by_node[node.nodeid.to_string()] = "ack"
                     nodes.append(node)
-                await sub.subscribe_data_change(nodes, queuesize=1000)
+                await sub.subscribe_data_change(nodes, queuesize=QUEUE_SIZE)
                 self.connected.set()
                 while not stop.is_set():
                     try:
@@ -406,6 +423,9 @@ class OpcuaClient:
                     except asyncio.TimeoutError:
                         pass
                     await client.check_connection()
+                    if self._recover_due:
+                        self._recover_due = False
+                        await self._recover(client)
             except Exception as exc:  # the link dropped: ConnectionError, asyncua's errors
                 if stop.is_set():
                     break

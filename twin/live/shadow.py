@@ -78,7 +78,8 @@ class Shadow:
         on_cycle: called with each :class:`Cycle` as it is paired (the plant log's writer).
     """
 
-    def __init__(self, capacity: int, robot_ref=None, operator_ref_s: float | None = None, on_cycle=None) -> None:
+    def __init__(self, capacity: int, robot_ref=None, operator_ref_s: float | None = None, on_cycle=None,
+                 drift: bool = True) -> None:
         self.capacity = capacity
         self.robot_ref = robot_ref
         self.operator_ref_s = operator_ref_s
@@ -96,7 +97,7 @@ class Shadow:
         self.counts = {"events": 0, "duplicates": 0, "out_of_order": 0, "rejected": 0}
         self.last_plant_t = -math.inf
         self._offsets: deque = deque(maxlen=200)
-        self.drift = {"robot": Cusum("robot"), "operator": Cusum("operator")}
+        self.drift = {"robot": Cusum("robot"), "operator": Cusum("operator")} if drift else {}
         self.alerts: list[DriftAlert] = []
         self.latencies: list[float] = []
         """Seconds from an event's arrival to the shadow holding it (perf counter), per event."""
@@ -175,7 +176,7 @@ class Shadow:
         if self.on_cycle is not None:
             self.on_cycle(cyc)
         ref = self._reference(name, sf)
-        if ref is None:
+        if ref is None or name not in self.drift:
             return []
         alert = self.drift[name].update(cyc.ct, ref, end)
         if alert is None:
