@@ -1,12 +1,15 @@
-"""`twin leaderboard`: every controller and learner on one scenario, paired with feedback-tuned,
-on Ray; it writes nothing but the --out file it is given."""
+"""`twin leaderboard`: every controller and learner on one scenario, paired with that scenario's
+tuned rival, on Ray; it writes nothing but the --out file it is given. Every Gymnasium id has a
+board and a rival tuned on its own config; replicated rows report rliable's statistics across
+training runs."""
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
 
-from twin.experiments.leaderboard import ENTRIES, SCENARIOS, leaderboard, markdown
+from twin.experiments.leaderboard import ENTRIES, RIVALS, SCENARIOS, leaderboard, markdown
 
 from helpers import REPO, one_line_error, run_twin
 
@@ -25,8 +28,8 @@ def _tree() -> dict:
 def _check_board(text: str, entries) -> None:
     table = [line for line in text.splitlines() if line.startswith("| ")]
     shipped = [e for e in entries if not e.spec.startswith("policies/") or (REPO / e.spec).is_dir()]
-    assert len(table) == 1 + len(shipped)  # the header and one row per entry
-    rival = next(line for line in table if line.startswith("| feedback-tuned"))
+    assert len(table) == 2 + len(shipped)  # the header, the rival and one row per entry
+    rival = next(line for line in table if line.startswith("| feedback tuned on paper (the rival)"))
     assert "+0.0000 ± 0.0000" in rival and "+0 ± 0" in rival  # paired with itself
     assert "twin leaderboard --scenario paper --seeds 2 --weeks 1" in text
 
@@ -42,7 +45,7 @@ def test_the_leaderboard_pairs_its_rows_with_the_rival_and_writes_only_its_out_f
     out = tmp_path / "board.md"
     proc = run_twin("leaderboard", "--scenario", "paper", "--seeds", "2", "--weeks", "1", "--out", out, check=True)
     assert _tree() == before  # nothing written into the source tree
-    assert proc.stdout == f"wrote {out} (2 rows)\n"  # the table goes to --out only (printed without it)
+    assert proc.stdout == f"wrote {out} (3 rows)\n"  # the table goes to --out only (printed without it)
     _check_board(out.read_text(), few)
     assert out.read_text().splitlines()[0] == "## paper (`twin/configs/paper.toml`)"
 
@@ -55,7 +58,6 @@ def test_the_leaderboard_ranks_every_shipped_entry() -> None:
 
 
 def test_bad_leaderboard_calls_are_one_line(tmp_path) -> None:
-    assert set(SCENARIOS) == {"paper", "default", "realistic"}
     bad = run_twin("leaderboard", "--scenario", "moon")
     assert bad.returncode == 2 and "invalid choice: 'moon'" in bad.stderr
     one_line_error(run_twin("leaderboard", "--scenario", "paper", "--out", tmp_path / "x.txt"), "must end in .md")
@@ -133,3 +135,68 @@ def test_the_markdown_table_shows_the_score_and_the_flag() -> None:
     assert line.startswith("| SB3 PPO | 86.2 ± 5.7 |")
     assert ("**identical to feedback-tuned; constant action 1 (buffer target 5)**; buffer target 2 0%, "
             "buffer target 5 100%, buffer target 9 0%") in line
+
+
+# -- issue 35, part 4: an open leaderboard over every id, each with its own rival ---------------
+def test_every_gymnasium_id_has_a_board_and_a_rival_tuned_on_its_own_config() -> None:
+    import tomllib
+
+    from twin.env.registration import SCENARIOS as IDS
+
+    assert sorted(SCENARIOS.values()) == sorted(IDS)  # one board per id, none left out
+    seen = set()
+    for key, env_id in SCENARIOS.items():
+        rival = RIVALS[key]
+        folder = REPO / rival.spec
+        doc = tomllib.loads((folder / "controller.toml").read_text())
+        assert doc["kind"] == "feedback"
+        assert doc["tuned_on"]["config"] == f"twin/configs/{IDS[env_id]}"  # tuned here, not borrowed
+        assert doc["tuned_on"]["seeds"] == [1000, 1001, 1002] and doc["tuned_on"]["weeks"] == 1
+        assert f"--config twin/configs/{IDS[env_id]} " in rival.made_by and rival.made_by.endswith(rival.spec)
+        assert rival.spec == f"policies/rivals/{key}" or key in ("realistic", "machine-tending")  # shipped, tuned there
+        assert len((folder / "tuning.csv").read_text().splitlines()) == 1 + 84  # every grid point
+        seen.add(str(folder))
+    assert len(seen) == len(SCENARIOS)
+
+
+def test_a_scenario_is_named_by_its_key_or_its_id_or_all() -> None:
+    from twin.experiments.leaderboard import scenario_keys
+
+    assert scenario_keys("twin/TwoShift-v0") == ["two-shift"] and scenario_keys("paper") == ["paper"]
+    assert scenario_keys("all") == list(SCENARIOS)
+    with pytest.raises(Exception, match="--scenario must be one of"):
+        scenario_keys("moon")
+
+
+@pytest.mark.slow
+def test_a_replicated_row_reports_iqm_and_probability_of_improvement_from_its_runs(tmp_path) -> None:
+    import csv
+
+    import numpy as np
+    from scipy import stats
+
+    from twin.experiments.replication import scores_csv
+
+    runs = tmp_path / "runs"
+    studies = sorted((REPO / "policies" / "studies" / "gamma_reward").glob("*/policy.json"))[:2]
+    for seed, src in zip((3, 7, 11), [REPO / "policies" / "dqn", *[p.parent for p in studies]]):
+        shutil.copytree(src, runs / f"seed_{seed}")
+    (runs / "seed_12").mkdir()  # not finished: no policy.json, not a run
+    board = leaderboard("paper", seeds=2, weeks=1, progress=False, entries="baselines", replicate=(str(runs),),
+                        serial=True, reps=2000)
+    (rep,) = board["replicated"]
+    assert rep["seeds"] == [3, 7, 11] and rep["summary"]["runs"] == 3 and rep["summary"]["tasks"] == 2
+    lines = list(csv.DictReader(scores_csv(board["scores"]).splitlines()))
+    assert len(lines) == 3 * 2 and {r["training_seed"] for r in lines} == {"3", "7", "11"}
+    score = np.array([float(r["score"]) for r in lines]).reshape(3, 2)  # runs x held-out seeds
+    assert rep["summary"]["iqm"]["estimate"] == pytest.approx(stats.trim_mean(score.ravel(), 0.25))
+    rival = next(r for r in board["rows"] if r["spec"].endswith("rivals/paper"))["score"]["values"]
+    by_hand = np.mean([(s > rival[k]) + 0.5 * (s == rival[k]) for row in score for k, s in enumerate(row)])
+    assert rep["summary"]["poi"]["estimate"] == pytest.approx(by_hand)
+    for r in lines:  # the paired difference is the run's less the rival's, on the same seed
+        assert float(r["paired_cost"]) == pytest.approx(float(r["cost_per_good_product"])
+                                                        - float(r["rival_cost_per_good_product"]))
+    s = rep["summary"]
+    assert s["iqm"]["low"] <= s["iqm"]["estimate"] <= s["iqm"]["high"]
+    text = markdown(board, "2026-12-25", "twin leaderboard")
+    assert "| runs (seeds 3, 7, 11) | 3 |" in text

@@ -126,19 +126,42 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
     import datetime
     import shlex
 
-    from twin.experiments.leaderboard import leaderboard, markdown
+    from twin.experiments.leaderboard import leaderboard, markdown, scenario_keys, scores_lines
+    from twin.experiments.replication import scores_csv
     from twin.io import output_file, write_text_atomic
 
+    keys = scenario_keys(args.scenario)
     out = output_file(args.out, "--out", args.force, (".md",)) if args.out else None  # refused before any work
-    board = leaderboard(args.scenario, seeds=args.seeds, weeks=args.weeks)
-    command = "twin leaderboard " + " ".join(shlex.quote(a) for a in (
-        "--scenario", args.scenario, "--seeds", str(args.seeds), "--weeks", str(args.weeks)))
-    text = markdown(board, datetime.date.today().isoformat(), command)
+    csv_out = output_file(args.scores_csv, "--scores-csv", args.force, (".csv",)) if args.scores_csv else None
+    if csv_out is not None and not args.replicate:
+        raise TwinError("--scores-csv writes the per-run scores of --replicate rows; name a --replicate DIR")
+    policies = [p for group in (args.policy or []) for p in group]
+    flags = ["--scenario", args.scenario, "--seeds", str(args.seeds), "--weeks", str(args.weeks)]
+    if args.entries != "all":
+        flags += ["--entries", args.entries]
+    for spec in policies:
+        flags += ["--policy", spec]
+    if any(p.endswith(".zip") for p in policies):
+        flags += ["--wrapper", args.wrapper]
+    for folder in args.replicate or []:
+        flags += ["--replicate", folder]
+    command = "twin leaderboard " + " ".join(shlex.quote(a) for a in flags)
+    date = datetime.date.today().isoformat()
+    sections, lines, rows = [], [], 0
+    for key in keys:
+        board = leaderboard(key, seeds=args.seeds, weeks=args.weeks, policies=tuple(policies), wrapper=args.wrapper,
+                            entries=args.entries, replicate=tuple(args.replicate or ()), boot_seed=args.boot_seed)
+        sections.append(markdown(board, date, command))
+        lines += [{**line, "row": f"{key}/{line['row']}"} if len(keys) > 1 else line for line in scores_lines(board)]
+        rows += len(board["rows"]) + len(board["replicated"])
+    text = "\n".join(sections)
+    if csv_out is not None:
+        write_text_atomic(csv_out, scores_csv(lines))
     if out is None:
         print(text, end="")
     else:
         write_text_atomic(out, text)
-        print(f"wrote {out} ({len(board['rows'])} rows)")
+        print(f"wrote {out} ({rows} rows)" + (f" and {csv_out} ({len(lines)} runs x seeds)" if csv_out else ""))
     return 0
 
 
@@ -223,14 +246,32 @@ def add(sub) -> None:
     ray_arg(p)
     p.set_defaults(func=_cmd_tune)
 
-    p = sub.add_parser("leaderboard", help="every controller and learner on one scenario, paired with the rival "
-                                           "(evaluation only, on Ray)")
-    p.add_argument("--scenario", required=True, choices=("paper", "default", "realistic"),
-                   help="the shipped scenario (twin/configs/<name>.toml)")
+    p = sub.add_parser("leaderboard", help="every controller and learner, and your submission, on a scenario, "
+                                           "paired with the scenario's tuned rival (evaluation only, on Ray)")
+    from twin.experiments.leaderboard import ENTRY_SETS, SCENARIOS
+    from twin.experiments.submission import WRAPPERS
+
+    p.add_argument("--scenario", required=True, choices=(*SCENARIOS, *SCENARIOS.values(), "all"), metavar="SCENARIO",
+                   help=f"the scenario, {', '.join(SCENARIOS)} or its Gymnasium id (twin/Paper-v0, ...), or all for "
+                        "one table each")
+    p.add_argument("--policy", action="append", type=policy_list, default=None,
+                   help="a submission, a row of its own: a policy folder, module:Class (a controller class) or a "
+                        "Stable-Baselines3 .zip (with --wrapper); several separated by commas or --policy again")
+    p.add_argument("--wrapper", default="scaled", choices=WRAPPERS,
+                   help="a .zip's observation: scaled (twin.env.ScaledObservation, as twin train --algo sb3-* "
+                        "trains) or raw (default scaled)")
+    p.add_argument("--entries", default="all", choices=ENTRY_SETS,
+                   help="the shipped rows: all, or baselines (static, feedback, the rival, the planner; default all)")
+    p.add_argument("--replicate", action="append", default=None, metavar="DIR",
+                   help="a twin train --seeds folder (DIR/seed_<n>/): one row across its training runs, IQM and "
+                        "probability of improvement with stratified-bootstrap 95%% intervals; again for more")
+    p.add_argument("--scores-csv", default=None, help="write the --replicate rows' per-run scores to this .csv file")
+    p.add_argument("--boot-seed", type=integer(0, 2**32 - 1), default=0,
+                   help="the seed of the bootstrap's random generator (default 0)")
     p.add_argument("--seeds", type=integer(1, 100), default=5, help="held-out seeds, from 0 on (default 5)")
     p.add_argument("--weeks", type=integer(1, 52), default=3, help="weeks per seed (default 3)")
     p.add_argument("--out", default=None, help="write the Markdown table to this .md file (without it, it is printed)")
-    p.add_argument("--force", action="store_true", help="replace an existing --out file")
+    p.add_argument("--force", action="store_true", help="replace an existing --out or --scores-csv file")
     ray_arg(p)
     p.set_defaults(func=_cmd_leaderboard)
 

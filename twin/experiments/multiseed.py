@@ -23,7 +23,7 @@ from twin.errors import TwinError
 from twin.io import check_output_dir, output_folder, write_text_atomic
 from twin.progress import bar
 
-__all__ = ["train_seeds", "SUMMARY_FILE", "SUMMARY_HEADER", "seed_dir"]
+__all__ = ["train_seeds", "SUMMARY_FILE", "SUMMARY_HEADER", "seed_dir", "seed_runs"]
 
 SUMMARY_FILE = "summary.csv"
 SUMMARY_HEADER = ("seed", "episodes", "score", "products", "robot_idle_s", "human_idle_s",
@@ -38,6 +38,20 @@ def seed_dir(out: Path, seed: int) -> Path:
     return Path(out) / f"seed_{seed}"
 
 
+def seed_runs(out: Path) -> list[tuple[int, Path]]:
+    """The finished runs of a multi-seed ``out``: ``[(seed, DIR/seed_<n>)]`` of the subfolders
+    named ``seed_<n>`` that hold a policy (``policy.json``), by seed (the rows that
+    ``twin leaderboard --replicate`` reports across training runs)."""
+    from twin.dqn.checkpoint import POLICY_MANIFEST
+
+    found = []
+    for path in Path(out).glob("seed_*"):
+        tail = path.name.removeprefix("seed_")
+        if tail.isdigit() and str(int(tail)) == tail and (path / POLICY_MANIFEST).is_file():
+            found.append((int(tail), path))
+    return sorted(found)
+
+
 def _train_one(job: tuple) -> tuple[list[dict], int, float]:
     from twin.experiments.train import train
 
@@ -49,13 +63,14 @@ def _train_one(job: tuple) -> tuple[list[dict], int, float]:
 
 def train_seeds(cfg: TwinConfig, out: Path, seeds: list[int], backend_name: str = "calibrated",
                 episodes: int | None = None, resume: bool = False, force: bool = False,
-                progress: bool = True, message=None) -> Path:
+                progress: bool = True, message=None, serial: bool = False) -> Path:
     """Train one run per seed into ``out/seed_<n>`` on Ray; returns the summary's path.
 
     ``message(text)`` announces a physics sweep for a table that is not yet
     built. Every run directory is checked (as :func:`twin.experiments.train.train` checks
     it) before any training starts, so a clash is reported at once, not after
-    the other seeds trained.
+    the other seeds trained. ``serial`` trains the seeds one after another in this process
+    (one core), not on Ray.
     """
     from twin.errors import check_count, check_seed
     from twin.experiments.runs import check_run_dir, check_run_options
@@ -81,11 +96,11 @@ def train_seeds(cfg: TwinConfig, out: Path, seeds: list[int], backend_name: str 
         if run.exists() or resume:
             check_run_dir(run, resume=resume, force=force)
     with output_folder(out, "--out", (), what="a multi-seed run", holder="another twin train --seeds") as out:
-        return _train_seeds_into(cfg, out, seeds, backend_name, episodes, resume, force, progress, message)
+        return _train_seeds_into(cfg, out, seeds, backend_name, episodes, resume, force, progress, message, serial)
 
 
 def _train_seeds_into(cfg: TwinConfig, out: Path, seeds: list[int], backend_name: str, episodes: int | None,
-                      resume: bool, force: bool, progress: bool, message) -> Path:
+                      resume: bool, force: bool, progress: bool, message, serial: bool = False) -> Path:
     from twin.parallel import map_jobs
     from twin.robot.backends import make_backend
 
@@ -94,7 +109,7 @@ def _train_seeds_into(cfg: TwinConfig, out: Path, seeds: list[int], backend_name
     jobs = [(data, str(seed_dir(out, s)), backend_name, s, episodes, resume, force) for s in seeds]
     rows = []
     with bar(len(jobs), "seeds", "run", progress) as b:
-        for k, (metrics, steps, wall_s) in enumerate(map_jobs(_train_one, jobs)):
+        for k, (metrics, steps, wall_s) in enumerate(map_jobs(_train_one, jobs, serial=serial)):
             rows.append(_summary_row(seeds[k], metrics, steps, wall_s))
             b.update(1)
     path = out / SUMMARY_FILE
