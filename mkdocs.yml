@@ -82,6 +82,7 @@ nav:
   - Parallel work (Ray): parallel.md
   - Rendering: rendering.md
   - Validation and calibration: validation.md
+  - The live link: live.md
   - What-if: whatif.md
   - Benchmarks: benchmarks.md
   - Findings: findings.md

@@ -49,11 +49,13 @@ class _Timed(Shadow):
         super().__init__(10, drift=False)
         self.lat: list[float] = []
         self.first = self.last = None
+        self.since = time.time()
+        """Events stamped before this [s] (the nodes' values from an earlier run) are not booked."""
 
     def ingest(self, ev, now_perf=None):
         now = time.time()
         out = super().ingest(ev, now_perf)
-        if ev.signal.endswith(("_start", "_end")) and ev.received_perf:
+        if ev.signal.endswith(("_start", "_end")) and ev.received_perf and ev.plant_t >= self.since:
             self.lat.append(now - ev.plant_t)
             self.first = now if self.first is None else self.first
             self.last = now
@@ -64,6 +66,14 @@ def _stats(lat: list[float]) -> dict:
     a = np.asarray(lat) * 1000.0
     return {"n": int(a.size), "p50_ms": float(np.percentile(a, 50)), "p99_ms": float(np.percentile(a, 99)),
             "max_ms": float(a.max())}
+
+
+RATES = (1000.0, 2000.0, 5000.0)
+"""Event rates [1/s] the throughput runs publish at, 3 s each."""
+
+
+def _runs(n_latency: int, rate: float, rates) -> list[tuple[str, int, float]]:
+    return [("latency", n_latency, rate)] + [(f"{r:.0f}/s", int(3 * r), r) for r in rates]
 
 
 def _events(n: int):
@@ -78,10 +88,8 @@ async def _follow(link, shadow, until, limit_s):
     return stop, task
 
 
-def measure_opcua(tmp: Path, n_latency: int = 2000, rate: float = 500.0, n_flood: int = 10000,
-                  n_writes: int = 50, flood_rate: float = 0.0) -> dict:
-    """The three figures over OPC UA on loopback (see the module); ``flood_rate`` the flood's rate
-    [events/s], 0: as fast as the server writes."""
+def measure_opcua(tmp: Path, n_latency: int = 2000, rate: float = 500.0, rates=RATES, n_writes: int = 50) -> dict:
+    """The three figures over OPC UA on loopback (see the module)."""
     import socket
 
     from twin.live.opcua import OpcuaClient, PlantServer
@@ -121,7 +129,7 @@ def measure_opcua(tmp: Path, n_latency: int = 2000, rate: float = 500.0, n_flood
 
     async def twin():
         out = {}
-        for name, n, r in (("latency", n_latency, rate), ("flood", n_flood, flood_rate)):
+        for name, n, r in _runs(n_latency, rate, rates):
             shadow = _Timed()
             client = OpcuaClient(m, asyncio.Queue(), None, True, notice=print, security="none",
                                  endpoint=f"opc.tcp://127.0.0.1:{port}/bench")
@@ -138,7 +146,8 @@ def measure_opcua(tmp: Path, n_latency: int = 2000, rate: float = 500.0, n_flood
             st = _stats(shadow.lat)
             st["received"] = len(shadow.lat)
             st["publish_s"] = pub_s
-            if name == "flood":
+            st["sent"] = n
+            if name != "latency":
                 st["events_per_s"] = len(shadow.lat) / (shadow.last - wall0)  # from the first publish to the last taken
             out[name] = st
         # SF write round trip: write, wait for the plant's echo on the subscribed ack node
@@ -174,8 +183,8 @@ def measure_opcua(tmp: Path, n_latency: int = 2000, rate: float = 500.0, n_flood
         loop.call_soon_threadsafe(loop.stop)
 
 
-def measure_mqtt(tmp: Path, host: str, port: int, n_latency: int = 2000, rate: float = 500.0,
-                 n_flood: int = 20000, n_writes: int = 50) -> dict:
+def measure_mqtt(tmp: Path, host: str, port: int, n_latency: int = 2000, rate: float = 500.0, rates=RATES,
+                 n_writes: int = 50) -> dict:
     """The three figures through the MQTT broker at ``host``:``port`` (anonymous, no TLS)."""
     from twin.live.mqtt import MqttClient, MqttPublisher
 
@@ -184,7 +193,7 @@ def measure_mqtt(tmp: Path, host: str, port: int, n_latency: int = 2000, rate: f
     async def twin():
         out = {}
         pub = MqttPublisher(m, host, port)
-        for name, n, r in (("latency", n_latency, rate), ("flood", n_flood, 0.0)):
+        for name, n, r in _runs(n_latency, rate, rates):
             shadow = _Timed()
             client = MqttClient(m, asyncio.Queue(), asyncio.get_running_loop(), None, notice=lambda s: None,
                                 host=host, port=port)
@@ -214,7 +223,8 @@ def measure_mqtt(tmp: Path, host: str, port: int, n_latency: int = 2000, rate: f
             st = _stats(shadow.lat)
             st["received"] = len(shadow.lat)
             st["publish_s"] = pub_s
-            if name == "flood":
+            st["sent"] = n
+            if name != "latency":
                 st["events_per_s"] = len(shadow.lat) / (shadow.last - wall0)  # from the first publish to the last taken
             out[name] = st
         # SF write round trip: the plant's publisher echoes every setpoint at once
