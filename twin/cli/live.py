@@ -8,7 +8,7 @@ import asyncio
 import sys
 from pathlib import Path
 
-from twin.cli.args import config_arg, number, seed_arg
+from twin.cli.args import config_arg, integer, number, seed_arg
 
 __all__ = ["add"]
 
@@ -109,9 +109,18 @@ def _cmd_live(args: argparse.Namespace) -> int:
         governor = Governor(mapping.write) if args.write else None
         write_log = WriteLog(writes_path) if (writes_path and governor) else None
         controller = _controller(args, cfg, backend, shadow) if governor else None
+        page = None
+        if args.page is not None:
+            from twin.live.page import LivePage
+
+            page = LivePage(mapping.cell, args.page)
+            _notice(f"twin: live page on {page.url}")
         try:
-            await run_live(link, shadow, args.duration, args.every, args.json, governor, controller, write_log)
+            await run_live(link, shadow, args.duration, args.every, args.json, governor, controller, write_log,
+                           on_state=page.publish if page else None)
         finally:
+            if page is not None:
+                page.close()
             if transport == "mqtt":
                 link.stop()
             for f in (plant_log, write_log):
@@ -243,6 +252,8 @@ def add(sub) -> None:
     p.add_argument("--connect-timeout", type=number(0.1, 600.0), default=5.0,
                    help="seconds a connection attempt may take (default 5)")
     p.add_argument("--json", action="store_true", help="print the shadow as one JSON object a line")
+    p.add_argument("--page", type=integer(0, 65535), default=None,
+                   help="serve the live page on http://127.0.0.1:PORT/ (0: a free port), updated as the shadow is")
     p.add_argument("--force", action="store_true", help="replace an existing --log or --write-log file")
     p.set_defaults(func=_cmd_live)
 
