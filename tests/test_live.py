@@ -272,3 +272,96 @@ def test_an_iso_timestamp_with_offset_is_read():
 
     ev = decode("robot_cycle_end", "t", b'{"t": "2026-03-02T07:00:00+01:00"}', T0)
     assert ev.plant_t == T0
+
+
+def test_replay_gives_back_the_logged_cycles(tmp_path):
+    from twin.live.plant import ReplayEvents
+    from twin.live.plantlog import PlantLog
+    from twin.live.shadow import Cycle
+
+    want = {"robot": [], "operator": []}
+    with PlantLog(tmp_path / "rec.csv") as log:
+        t = T0
+        for i in range(8):
+            r = Cycle("robot", t, t + 50.0 + i, 1.0 + 0.05 * i)
+            h = Cycle("operator", t + 50.0 + i, t + 95.0 + i)
+            log.cycle(r)
+            log.cycle(h)
+            want["robot"].append((r.start, r.end))
+            want["operator"].append((h.start, h.end))
+            t = r.end
+    src = ReplayEvents(tmp_path / "rec.csv")
+    got = []
+    sh = Shadow(10, on_cycle=got.append)
+    for t, signal, value in src.until(math.inf):
+        sh.ingest(Event(signal, value, t, t))
+    for station in ("robot", "operator"):
+        cyc = sorted((c.start, c.end) for c in got if c.station == station)
+        np.testing.assert_allclose(cyc, want[station], atol=1e-5)
+    assert [round(c.speed_factor, 6) for c in got if c.station == "robot"] == [round(1.0 + 0.05 * i, 6) for i in range(8)]
+
+
+class _FakeSource:
+    """One event every plant second for ``n`` seconds."""
+
+    def __init__(self, n):
+        self.events = [(T0 + i, "buffer_level", i % 3) for i in range(n)]
+
+    def next_time(self):
+        return self.events[0][0] if self.events else None
+
+    def until(self, t):
+        out = [e for e in self.events if e[0] <= t]
+        self.events = self.events[len(out):]
+        return out
+
+
+class _FakeWrite:
+    def __init__(self):
+        self.hb, self.sp, self.applied, self.acked = 0, None, [], []
+
+    async def poll(self):
+        return self.sp, self.hb
+
+    async def ack(self, sf):
+        self.acked.append(sf)
+
+    def apply(self, sf):
+        self.applied.append(sf)
+        return 1.0 if sf is None else sf
+
+
+def test_the_plant_falls_back_when_the_heartbeat_stops():
+    import asyncio
+
+    from twin.live.session import serve_plant
+
+    w = _FakeWrite()
+
+    async def twin_side():
+        for _ in range(4):  # a heartbeat every 0.05 s with a setpoint, then silence (the link dropped)
+            w.hb += 1
+            w.sp = 1.3
+            await asyncio.sleep(0.05)
+
+    async def go():
+        beat = asyncio.create_task(twin_side())
+        await serve_plant(_FakeSource(100), 100.0, None, [], w, watchdog_s=0.25)
+        await beat
+
+    asyncio.run(go())
+    assert w.applied == [1.3, None]  # applied once while the heartbeat ran, then the plant's own SF
+    assert w.acked == [1.3]
+
+
+def test_a_long_session_keeps_bounded_memory_and_pairs_on(monkeypatch):
+    import twin.live.shadow as shadow_mod
+
+    monkeypatch.setattr(shadow_mod, "MAX_EDGES", 100)
+    monkeypatch.setattr(shadow_mod, "MAX_SEEN", 300)
+    cycles = []
+    sh = Shadow(10, on_cycle=cycles.append)
+    _feed_cycles(sh, [10.0] * 1000)
+    assert len(cycles) == 1000 and all(c.ct == 10.0 for c in cycles)
+    st = sh.stations["robot"]
+    assert len(st.starts) <= 101 and len(sh.seen) <= 300

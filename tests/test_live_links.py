@@ -345,3 +345,65 @@ def test_opcua_write_back_bounded_stepped_acknowledged_and_back_to_fallback(tmp_
     assert len(acks) >= 5 and all(float(a[5]) < 1000.0 for a in acks)  # round trips in ms
     assert applied[:5] == pytest.approx([1.1, 1.2, 1.3, 1.4, 1.5]) and applied[-1] == 1.0
     assert max(applied) <= 1.5
+
+
+def test_mqtt_check_names_silent_topics_and_wrong_payloads(tmp_path, broker):
+    from twin.live.mqtt import MqttClient, MqttPublisher
+
+    m = load_mapping(mapping_file(tmp_path, mqtt_port=broker.port, extra={
+        'client_id = "twin-live-glue-join"': 'client_id = "t-check"'}))
+
+    async def go():
+        client = MqttClient(m, asyncio.Queue(), asyncio.get_running_loop(), None, notice=lambda s: None,
+                            host="127.0.0.1", port=broker.port)
+        client.start()
+        await asyncio.sleep(0.2)
+        pub = MqttPublisher(m, "127.0.0.1", broker.port)
+        for s in ("robot_cycle_start", "robot_cycle_end", "operator_start", "operator_end", "speed_factor"):
+            pub.publish(T0, s, T0 if "cycle" in s or "operator" in s else 1.0)
+        _raw(pub, "plant/glue-join/buffer", {"level": "three", "t": T0})
+        lines = await client.check(0.8)
+        pub.close()
+        client.stop()
+        return lines
+
+    lines = asyncio.run(go())
+    assert lines == ["buffer_level: field 'level' is str 'three', not a count; dropped",
+                     "operator_present: no message on plant/glue-join/zone within 0.8 s"]
+
+
+def test_mqtt_write_back_acknowledged_and_back_to_fallback(tmp_path, line, broker):
+    from twin.live.mqtt import MqttClient, MqttPublisher
+    from twin.live.session import PlantWrite
+    from twin.live.writeback import Governor
+
+    m = load_mapping(mapping_file(tmp_path, mqtt_port=broker.port, extra={
+        "enabled = false": "enabled = true", "heartbeat_s = 1.0": "heartbeat_s = 0.2",
+        'client_id = "twin-live-glue-join"': 'client_id = "t-write"'}))
+    cfg, backend = line
+    state = {"sf": 1.0}
+    applied = []
+
+    async def go():
+        client = MqttClient(m, asyncio.Queue(), asyncio.get_running_loop(), None, notice=lambda s: None,
+                            host="127.0.0.1", port=broker.port)
+        client.start()
+        pub = MqttPublisher(m, "127.0.0.1", broker.port)
+        pw = PlantWrite(state, 0.5, 1.5, 1.0, mqtt=pub)
+        apply = pw.apply
+        pw.apply = lambda sf: applied.append(apply(sf)) or applied[-1]
+        source = LineEvents(cfg, backend, np.random.default_rng(3), 3600.0, lambda: state["sf"])
+        gov = Governor(m.write)
+        plant_stop = asyncio.Event()
+        plant = asyncio.create_task(serve_plant(source, 200.0, None, [pub], pw, stop=plant_stop, watchdog_s=0.6))
+        await run_live(client, Shadow(10), 2.0, 0, governor=gov, controller=lambda sh: 0.2)
+        await asyncio.sleep(0.4)
+        plant_stop.set()
+        await plant
+        client.stop()
+        pub.close()
+        return gov
+
+    gov = asyncio.run(go())
+    assert applied[:3] == pytest.approx([0.9, 0.8, 0.7])  # towards 0.2, 0.1 a step
+    assert min(applied) >= 0.5 and applied[-1] == 1.0  # never below min_sf; the fallback at the end

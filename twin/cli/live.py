@@ -99,10 +99,16 @@ def _cmd_live(args: argparse.Namespace) -> int:
                                     timeout_s=args.connect_timeout, host=host, port=port)
             link.start()
             if args.check:
-                print(f"the broker at {host}:{port} answered; MQTT topics are checked as messages arrive "
-                      "(a wrong payload is one warning line each)")
+                wait = args.duration or 10.0
+                link.notice = lambda line: None  # the lines below say it once
+                lines = await link.check(wait)
                 link.stop()
-                return 0
+                for line in lines:
+                    print(line)
+                n = len(mapping.mqtt.signals)
+                print(f"{len(lines)} problem(s) in {mapping.path} on the broker at {host}:{port} (listened {wait:g} s)"
+                      if lines else f"all {n} topics of {mapping.path} sent well-formed payloads within {wait:g} s")
+                return 1 if lines else 0
         plant_log = PlantLog(log_path) if log_path else None
         shadow = Shadow(cfg.line.buffer_capacity, robot_ref=backend.expected_cycle_time,
                         on_cycle=plant_log.cycle if plant_log else None)
@@ -239,7 +245,8 @@ def add(sub) -> None:
     p = sub.add_parser("live", help="follow the running cell over OPC UA or MQTT: shadow, forecast, drift")
     _link_flags(p)
     p.add_argument("--check", action="store_true",
-                   help="read the mapping against the server and list what is missing or of the wrong type")
+                   help="read the mapping against the server and list what is missing or of the wrong type (over "
+                        "MQTT: listen --duration seconds, default 10, for each topic's payload)")
     p.add_argument("--duration", type=number(0.0, 1e7, lo_open=True), default=None,
                    help="stop after this many seconds (default: until interrupted)")
     p.add_argument("--every", type=number(0.0, 3600.0), default=5.0, help="print the shadow every so many seconds")

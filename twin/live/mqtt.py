@@ -215,8 +215,11 @@ class MqttClient:
         _setup(self.client, mapping, creds)
         self.connections = 0
         self.lost = 0
-        self.acks: list[tuple[float, float]] = []
         self.on_ack = None
+        self.good: dict[str, int] = {}
+        """Messages decoded per signal."""
+        self.bad: dict[str, str] = {}
+        """The first wrong payload's one-line reason per signal."""
 
     def start(self) -> None:
         link = self.mapping.mqtt
@@ -239,8 +242,10 @@ class MqttClient:
             try:
                 ev = decode(sig.name, sig.field, msg.payload, now, perf)
             except ValueError as exc:
+                self.bad.setdefault(sig.name, str(exc))
                 self.loop.call_soon_threadsafe(self.notice, f"twin: warning: {exc}")
                 return
+            self.good[sig.name] = self.good.get(sig.name, 0) + 1
             self.loop.call_soon_threadsafe(self.queue.put_nowait, ev)
 
         def on_connect(c, userdata, flags, reason, props=None):
@@ -263,6 +268,18 @@ class MqttClient:
         on_connect(self.client, None, None, None)
         self.client.on_connect = on_connect
         self.client.on_disconnect = on_disconnect
+
+    async def check(self, wait_s: float) -> list[str]:
+        """Listen ``wait_s`` seconds; one line per mapped topic that sent nothing or a wrong payload
+        (MQTT has no address space to read: a topic exists once something is published on it)."""
+        await asyncio.sleep(wait_s)
+        lines = []
+        for sig in self.mapping.mqtt.signals.values():
+            if sig.name in self.bad:
+                lines.append(self.bad[sig.name])
+            elif not self.good.get(sig.name):
+                lines.append(f"{sig.name}: no message on {sig.topic} within {wait_s:g} s")
+        return lines
 
     async def run(self, stop: asyncio.Event) -> None:
         """Wait for ``stop`` (paho's own thread receives and reconnects)."""

@@ -10,6 +10,7 @@ start still pairs with its end (:meth:`Shadow.ingest`).
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -19,6 +20,10 @@ from twin.live.mapping import KIND, SIGNALS
 
 __all__ = ["Event", "Cycle", "Shadow", "PACE_WINDOW"]
 
+MAX_SEEN = 200_000
+"""Events remembered for dropping duplicates; past it the oldest half is forgotten."""
+MAX_EDGES = 20_000
+"""Starts (and ends) kept per station; past it the oldest half of the paired ones is forgotten."""
 PACE_WINDOW = 10
 """Cycles the operator's pace and the robot's mean cycle time are taken over."""
 _STATIONS = {"robot_cycle_start": ("robot", 0), "robot_cycle_end": ("robot", 1),
@@ -93,7 +98,8 @@ class Shadow:
         self._sf_t = -math.inf
         self._sf_times: list[float] = []
         self._sf_values: list[float] = []
-        self.seen: set[tuple[str, float, object]] = set()
+        self.seen: dict[tuple[str, float, object], None] = {}
+        """The events taken (signal, plant time, value), oldest first, to drop duplicates."""
         self.counts = {"events": 0, "duplicates": 0, "out_of_order": 0, "rejected": 0}
         self.last_plant_t = -math.inf
         self._offsets: deque = deque(maxlen=200)
@@ -112,7 +118,10 @@ class Shadow:
         if key in self.seen:
             self.counts["duplicates"] += 1
             return []
-        self.seen.add(key)
+        self.seen[key] = None
+        if len(self.seen) > MAX_SEEN:  # forget the oldest half: a duplicate that late is not expected
+            for k in list(itertools.islice(self.seen, MAX_SEEN // 2)):
+                del self.seen[k]
         self.counts["events"] += 1
         if ev.plant_t < self.last_plant_t:
             self.counts["out_of_order"] += 1
@@ -164,9 +173,23 @@ class Shadow:
             return self._pair(name, st, st.starts[k], t)
         return []
 
+    def _prune(self, st: _Station) -> None:
+        """Forget the oldest half of a long session's edges (a late event older than that is not paired)."""
+        cutoff = st.starts[len(st.starts) // 2]
+        st.starts = st.starts[len(st.starts) // 2:]
+        st.ends = [e for e in st.ends if e >= cutoff]
+        st.paired = {a: b for a, b in st.paired.items() if a >= cutoff}
+        st.ends_paired = {e for e in st.ends_paired if e >= cutoff}
+        st.sf_at = {a: v for a, v in st.sf_at.items() if a >= cutoff}
+        if len(self._sf_times) > MAX_EDGES:
+            half = len(self._sf_times) // 2
+            self._sf_times, self._sf_values = self._sf_times[half:], self._sf_values[half:]
+
     def _pair(self, name: str, st: _Station, start: float, end: float) -> list[DriftAlert]:
         st.paired[start] = end
         st.ends_paired.add(end)
+        if len(st.starts) > MAX_EDGES:
+            self._prune(st)
         sf = st.sf_at.get(start)
         if name == "robot" and sf is None:
             sf = self.sf_at(start)
