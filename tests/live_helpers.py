@@ -183,6 +183,15 @@ class ServerThread:
         return _Pub()
 
     def stop(self) -> None:
+        import asyncio
+
+        async def cancel_rest():  # the sessions' timers asyncua leaves behind
+            rest = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+            for t in rest:
+                t.cancel()
+            await asyncio.gather(*rest, return_exceptions=True)
+
         self.call(self.server.stop())
+        self.call(cancel_rest())
         self.loop.call_soon_threadsafe(self.loop.stop)
         self._thread.join(5)

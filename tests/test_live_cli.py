@@ -94,3 +94,42 @@ def test_a_session_against_the_virtual_plant_is_validation_data(tmp_path):
                        timeout=300, cwd=tmp_path)
     # the virtual plant is the twin's own line: the session's log validates against it
     assert v.returncode == 0 and v.stdout.rstrip().endswith("PASS"), v.stderr
+
+
+@pytest.mark.slow
+def test_interrupting_a_writing_session_writes_the_fallback(tmp_path):
+    import csv
+    import signal
+
+    port = free_port()
+    m = mapping_file(tmp_path, opcua_port=port, extra={"enabled = false": "enabled = true"})
+    env = {**os.environ, "MUJOCO_GL": "disable"}
+    twin = [sys.executable, "-m", "twin"]
+    plant = subprocess.Popen(twin + ["plant", "serve", "--mapping", str(m), "--safety", "off", "--insecure",
+                                     "--speed", "100", "--hours", "2"], env=env, stderr=subprocess.DEVNULL)
+    writes = tmp_path / "writes.csv"
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if subprocess.run(twin + ["live", "--mapping", str(m), "--safety", "off", "--insecure", "--check",
+                                      "--connect-timeout", "1"], env=env, capture_output=True).returncode == 0:
+                break
+            time.sleep(0.5)
+        live = subprocess.Popen(twin + ["live", "--mapping", str(m), "--safety", "off", "--insecure", "--write",
+                                        "--policy", "feedback", "--write-log", str(writes), "--every", "1"],
+                                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not any(p.name.startswith(".writes") for p in tmp_path.iterdir()):
+            time.sleep(0.2)
+        time.sleep(6)
+        live.send_signal(signal.SIGINT)
+        err = live.communicate(timeout=30)[1]
+    finally:
+        plant.terminate()
+        plant.wait(20)
+    assert live.returncode == 130 and "twin: interrupted" in err, err
+    rows = list(csv.reader(writes.open()))
+    assert rows[0][:4] == ["wall_time", "requested_sf", "written_sf", "reason"]
+    writes_only = [r for r in rows[1:] if r[3] != "ack"]
+    assert writes_only[-1][3] == "fallback: the twin stops" and float(writes_only[-1][2]) == 1.0, err
+    assert len(writes_only) >= 2, err  # the controller wrote before the interrupt

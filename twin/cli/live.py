@@ -121,10 +121,18 @@ def _cmd_live(args: argparse.Namespace) -> int:
 
             page = LivePage(mapping.cell, args.page)
             _notice(f"twin: live page on {page.url}")
+        import signal
+
+        stop, stopped_by = asyncio.Event(), []
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):  # stop in order: the fallback written, the logs closed
+            loop.add_signal_handler(sig, lambda sig=sig: (stopped_by.append(sig), stop.set()))
         try:
             await run_live(link, shadow, args.duration, args.every, args.json, governor, controller, write_log,
-                           on_state=page.publish if page else None)
+                           stop=stop, on_state=page.publish if page else None)
         finally:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                loop.remove_signal_handler(sig)
             if page is not None:
                 page.close()
             if transport == "mqtt":
@@ -134,6 +142,9 @@ def _cmd_live(args: argparse.Namespace) -> int:
                     f.close()
         if log_path:
             _notice(f"twin: {plant_log.rows} cycles written to {log_path} (`twin validate --log {log_path}`)")
+        if stopped_by:
+            _notice("twin: interrupted" if stopped_by[0] == signal.SIGINT else "twin: terminated")
+            return 130 if stopped_by[0] == signal.SIGINT else 143
         return 0
 
     return asyncio.run(main())

@@ -77,7 +77,8 @@ async def run_live(link, shadow: Shadow, duration_s: float | None, status_every_
     stop = stop or asyncio.Event()
     status = Status(shadow, as_json)
     queue: asyncio.Queue = link.queue
-    runner = asyncio.create_task(link.run(stop))
+    link_stop = asyncio.Event()  # the link stays up after ``stop`` until the fallback is written
+    runner = asyncio.create_task(link.run(link_stop))
     heartbeat = [0]
     t_start = time.monotonic()
 
@@ -156,6 +157,7 @@ async def run_live(link, shadow: Shadow, duration_s: float | None, status_every_
             except Exception:
                 _say("twin: warning: the fallback SF could not be written; the plant's heartbeat watchdog falls back")
         stop.set()
+        link_stop.set()
         if beater is not None:
             beater.cancel()
         try:
