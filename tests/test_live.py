@@ -365,3 +365,9 @@ def test_a_long_session_keeps_bounded_memory_and_pairs_on(monkeypatch):
     assert len(cycles) == 1000 and all(c.ct == 10.0 for c in cycles)
     st = sh.stations["robot"]
     assert len(st.starts) <= 101 and len(sh.seen) <= 300
+
+
+def test_the_first_write_steps_from_the_plants_sf():
+    g = Governor(WriteBack(enabled=True, sf_min=0.5, sf_max=1.5, fallback_sf=1.0, max_step=0.1))
+    assert g.propose(0.5, 0.0, plant_sf=0.8).sf == pytest.approx(0.7)
+    assert g.propose(0.5, 0.0, plant_sf=2.5).sf == pytest.approx(0.9)  # outside the bounds: from the fallback

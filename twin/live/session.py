@@ -137,7 +137,7 @@ async def run_live(link, shadow: Shadow, duration_s: float | None, status_every_
                 for alert in shadow.ingest(ev, time.perf_counter()):
                     _say(f"twin: {alert.line()}")
                 if governor is not None and controller is not None and len(robot_starts.starts) > n_starts:
-                    w = governor.propose(controller(shadow), time.monotonic())
+                    w = governor.propose(controller(shadow), time.monotonic(), shadow.speed_factor)
                     if w is not None:
                         await write(w)
                 if max_events is not None and shadow.counts["events"] >= max_events:

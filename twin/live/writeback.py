@@ -42,16 +42,19 @@ class Governor:
         self.fallback = False
         self.reason = ""
 
-    def propose(self, sf: float, now: float) -> Write | None:
+    def propose(self, sf: float, now: float, plant_sf: float | None = None) -> Write | None:
         """The write that a controller's ``sf`` leads to at ``now`` [s], or None (no change, rate limit,
-        fallback). A non-finite ``sf`` is an error: a controller's bug is never written."""
+        fallback). The first write steps from ``plant_sf`` (the SF the plant reports, when it is inside the
+        bounds), else from the fallback. A non-finite ``sf`` is an error: a controller's bug is never written."""
         if isinstance(sf, bool) or not isinstance(sf, (int, float)) or not math.isfinite(sf):
             raise TwinError(f"the controller proposed SF {sf!r}, not a finite number; nothing written")
         if self.fallback:
             return None
         c = self.cfg
         target = min(max(float(sf), c.sf_min), c.sf_max)
-        base = self.current if self.current is not None else c.fallback_sf
+        start = plant_sf if (isinstance(plant_sf, float) and math.isfinite(plant_sf)
+                             and c.sf_min <= plant_sf <= c.sf_max) else c.fallback_sf
+        base = self.current if self.current is not None else start
         step = min(max(target - base, -c.max_step), c.max_step)
         value = round(base + step, 6)
         if self.current is not None and abs(value - self.current) < 1e-9:
