@@ -20,8 +20,13 @@ that differs; :mod:`twin.validate.findings`) with its ``mean_diff_pct``, ``real_
 twin's throughput of the last station with takt = available time / demand: the real rate
 over the planned time the log observed (its first start to its last end, days off and the
 time between shifts left out), the twin's over the same window of its own run
-(``twin_throughput_over``: ``window``; a log of
-more than :data:`twin.validate.sources.LARGE_LOG_ROWS` rows: over its whole run, ``run``).
+(``twin_throughput_over``: ``window``; ``run``, its whole run, only where the twin completed nothing
+or the log observed no time).
+
+**Scale.** The twin's line over the log's span keeps only its completion times, 8 bytes a
+cycle (:func:`twin.validate.replay.simulate_ends`), and the statistics run in bounded pieces
+(:mod:`twin.validate.stats`), so a log of 10 million rows (8 years of 50 s cycles) is compared
+in well under 1 GB (docs/benchmarks.md, "Reading a plant's log").
 
 The blocked wait of a trace's robot rows (``idle_before_s``) is taken off the rows of the
 station the map names the robot (:func:`twin.validate.logs.for_station_map`), and the
@@ -48,9 +53,8 @@ from twin.human.calendar import Calendar
 from twin.validate.gaps import set_aside
 from twin.validate.logs import J_PER_WH, MAX_LOG_SPAN_S, RealLog, for_station_map, stoppage_threshold
 from twin.validate.replay import (STATIONS, EnergyDraws, RobotTimeModel, conditions, idle_before, observed_span,
-                                  observed_window, planned_at, replay_cycles, simulate_span, station_kinds,
+                                  observed_window, planned_at, replay_cycles, simulate_ends, station_kinds,
                                   working_span)
-from twin.validate.sources import LARGE_LOG_ROWS
 from twin.validate.calibrate import FITTED_FATIGUE_MODELS, fit_operators
 from twin.validate.findings import largest_deviation, station_finding
 from twin.validate.stats import CONFIDENCE, overall_verdict, station_stats
@@ -141,7 +145,7 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
         raise TwinError(f"log {log.path} spans {span:g} s; a log must span a finite time of at most 10 years")
     stations, fallbacks, samples = {}, [], {}
     start_wd = DAYS.index(cfg.line.start_weekday) if first_weekday is None else first_weekday
-    line = None
+    line = twin_ends = None
     energy = None
     safety = None
     line_check = None
@@ -173,9 +177,9 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
     else:
         fallbacks = [f"conditions: a completions log has none; the twin's line runs with the config's calendar "
                      f"and SF = {cfg.robot.initial_speed}"]
-        line = simulate_span(cfg, backend, span, start_wd, seed, trace=True)
+        line, twin_ends = simulate_ends(cfg, backend, span, start_wd, seed)
         for k, st in enumerate(STATIONS):
-            ends = np.array(sorted(r.t_end_s for r in line.trace if r.station == st))
+            ends = twin_ends[st]
             g = np.diff(ends)
             keep = g <= stoppage_threshold(g)
             g, g_end = g[keep], ends[1:][keep]
@@ -184,7 +188,7 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
                                 f"than two products at its {st} station; give a longer log")
             m = np.flatnonzero(kind == k)
             m = m[np.argsort(log.start[m], kind="stable")]
-            real = log.duration[m]
+            real = log.end[m] - log.start[m]  # (log.duration would make all rows' first: 80 MB at 10 million)
             # Each gap's end on the twin's clock (planned line time), to pair the two by the time of the shift.
             real_end = planned_at(log, cfg, log.clock[m] + real)
             stations[station_map[st]] = station_stats(real, g, False, tolerance, **stat, times=(real_end, g_end))
@@ -193,9 +197,8 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
                   details.get("human_wait_s") if log.format == "cycles" else None, progress)
     takt = 3600.0 / cfg.line.target_per_hour
     if line is None:  # a completions log already ran the twin's line over this span
-        # Its trace gives the twin's completions over the log's observed window (a large log's run: its rate
-        # over the whole run).
-        line = simulate_span(cfg, backend, span, start_wd, seed, trace=log.rows_read <= LARGE_LOG_ROWS)
+        # Its completion times give the twin's completions over the log's observed window.
+        line, twin_ends = simulate_ends(cfg, backend, span, start_wd, seed)
     last = station_map["human"]
     hours = span / 3600.0
     # Products the last station finished over the planned time the log observed it: its cycles,
@@ -204,9 +207,9 @@ def validate(log: RealLog, cfg: TwinConfig, backend, robot: RobotTimeModel, stat
     finished = counts[last] if log.format == "cycles" else counts[last] + log.stoppages.get(last, 0)
     observed_h = observed_span(log, cfg, last_rows) / 3600.0
     twin_rate, twin_over = line.counters.finished / hours, "run"
-    if line.trace and observed_h > 0:
+    if (twin_ends["robot"].size or twin_ends["human"].size) and observed_h > 0:
         a, b = observed_window(log, cfg, last_rows)
-        ends = np.array([r.t_end_s for r in line.trace if r.station == "human"])
+        ends = twin_ends["human"]
         twin_rate, twin_over = float(np.sum((ends > a + 1e-9) & (ends <= b + 1e-9))) / observed_h, "window"
     aside = set_aside(log, cfg, cond, station_map)
     stoppages = (dict(log.stoppages) if log.format == "completions"

@@ -872,15 +872,20 @@ def _check_overlaps(path, word: str, names, codes: np.ndarray, start: np.ndarray
 
 def _check_completion_order(path, names, codes: np.ndarray, instant: np.ndarray, wall: np.ndarray,
                              line: np.ndarray, reader: _Reader) -> None:
-    """Refuse a completion earlier than the previous completion (in the file) of its station."""
-    order = np.lexsort((np.arange(len(codes)), codes))  # by station, each in file order
-    c = codes[order]
-    back = np.flatnonzero((c[1:] == c[:-1]) & (np.diff(instant[order]) < 0))
-    if not back.size:
+    """Refuse a completion earlier than the previous completion (in the file) of its station
+    (one station at a time: a few bytes a row beside the log, not a sort of all of it)."""
+    first = None  # (the later row's line, the earlier row, the later row) of the first backward step in the file
+    for code in range(len(names)):
+        rows = np.flatnonzero(codes == code)  # the station's rows in file order
+        back = np.flatnonzero(np.diff(instant[rows]) < 0)
+        if back.size:
+            j = int(back[np.argmin(line[rows[back + 1]])])
+            step = (int(line[rows[j + 1]]), int(rows[j]), int(rows[j + 1]))
+            first = step if first is None or step[0] < first[0] else first
+        del rows, back
+    if first is None:
         return
-    # The first backward step in the file (the earliest second line of a pair).
-    j = back[np.argmin(line[order[back + 1]])]
-    a, b = int(order[j]), int(order[j + 1])
+    _, a, b = first
     word = reader.word
     hint = ("; if the clock was set back (daylight saving), give the timestamps UTC offsets or the plant's zone "
             "with --timezone" if reader.kind == "naive" else "")
@@ -914,11 +919,15 @@ def _read_completions(path, rows, index, width, reader: _Reader, break_threshold
     _check_completion_order(path, names, code_arr, t, w, line_arr, reader)
     iso = reader.kind != "seconds"
     epoch = 0.0
-    if iso:
+    if iso:  # in place, on the arrays' own buffers
         k = int(np.argmin(w))
         epoch, wall0, instant0 = _epochs(reader, float(w[k]), float(t[k]), day_start_hour)
-        t, w = t - instant0, w - wall0
+        t -= instant0
+        w -= wall0
     aware = reader.kind == "aware"
+    if not aware:  # the wall clock is the instants' (a seconds or a naive log): not kept twice
+        del w, wall_s
+        w = None
     out = {"codes": [], "start": [], "end": [], "clock": [], "line": []}
     stoppages = {}
     stoppage_list: list[tuple[str, float, float, int]] = []
@@ -941,9 +950,18 @@ def _read_completions(path, rows, index, width, reader: _Reader, break_threshold
         out["codes"].append(np.full(int(keep.sum()), code, np.int16))
         out["start"].append(tk[:-1][keep])
         out["end"].append(tk[1:][keep])
-        out["clock"].append((w[order] if aware else tk)[:-1][keep])
+        if aware:
+            out["clock"].append(w[order][:-1][keep])
         out["line"].append(line_arr[order][1:][keep])
-    cat = {k: np.concatenate(v) for k, v in out.items()}
+        del rows_k, order, tk, gaps, keep, clock_k
+    # The rows as read are let go before the per-station pieces are joined, one column at a time,
+    # so that the peak is the log's columns and one more (10 million rows: issue 34 part 5).
+    del t, w, code_arr, line_arr, st, lines, ts
+    if aware:
+        del wall_s
+    cat = {}
+    for key in list(out):
+        cat[key] = np.concatenate(out.pop(key)) if key != "clock" or aware else None
     return RealLog(path, "completions", names, cat["codes"], cat["start"], cat["end"],
                    cat["clock"] if aware else cat["start"], cat["line"], None, None, None, None, iso, epoch,
                    stoppages, stoppage_list, rows_read=n)

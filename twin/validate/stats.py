@@ -39,6 +39,9 @@ import numpy as np
 __all__ = ["ks_distance", "ks_pvalue", "summary", "station_stats", "effective_n", "t_quantile", "wasserstein1",
            "mean_interval", "cycles_to_settle", "CONFIDENCE", "SHAPE_ALPHA", "HAIR_REL", "MAX_SETTLE_CYCLES"]
 
+PIECE = 1 << 20
+"""Values :func:`ks_distance`, :func:`wasserstein1` and :func:`effective_n` work on at a time
+(their temporaries a few times 8 MB, at any number of cycles)."""
 _TIE_RTOL, _TIE_ATOL = 1e-6, 1e-5
 """Values this close (relative, absolute [s]) to their pooled neighbour tie in :func:`ks_distance`."""
 CONFIDENCE = 0.95
@@ -52,6 +55,8 @@ MAX_SETTLE_CYCLES = 10_000_000
 """Beyond this many cycles (years of a line) "more data" is no answer either."""
 _MIN_ACF_N = 4
 """Fewer values than this: no autocorrelation is estimated (n_eff = n)."""
+_ACF_BLOCK = 1 << 16
+"""The first block of lags :func:`effective_n` tries on a series of more than :data:`PIECE` values."""
 
 
 def ks_distance(a: np.ndarray, b: np.ndarray) -> float:
@@ -60,17 +65,29 @@ def ks_distance(a: np.ndarray, b: np.ndarray) -> float:
     Values within 1e-5 s + 1e-6 x |value| of their pooled neighbour tie (a log's
     resolution is a millisecond at best, its numbers' formatting noise far
     below), so the distance does not depend on which side of a rounding
-    boundary a value falls and ks(a, b) == ks(b, a)."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    pooled = np.concatenate([a, b])
-    order = np.argsort(pooled, kind="stable")
-    s = pooled[order]
-    from_a = (order < len(a)).astype(np.int64)
-    # Each run of tied values ends where the next value is clearly larger.
-    ends = np.append(np.flatnonzero(np.diff(s) > _TIE_ATOL + _TIE_RTOL * np.abs(s[1:])), len(s) - 1)
-    ca = np.cumsum(from_a)[ends]
-    cb = (ends + 1) - ca
-    return float(np.max(np.abs(ca / len(a) - cb / len(b))))
+    boundary a value falls and ks(a, b) == ks(b, a).
+
+    The pooled values are walked :data:`PIECE` at a time, each run of ties closed where the next
+    value is clearly larger and the two sides counted there by bisection, so that the temporaries
+    stay a few MB at any size (the same integers and divisions as a cumulative count: exact)."""
+    a, b = np.sort(np.asarray(a, float)), np.sort(np.asarray(b, float))
+    s = np.concatenate([a, b])
+    s.sort()
+    n = len(s)
+    best = 0.0
+    for lo in range(0, n, PIECE):
+        hi = min(lo + PIECE, n)  # the values s[lo:hi]; a run ends at i where s[i + 1] is clearly larger, or at n - 1
+        nxt = s[lo + 1:hi + 1]
+        here = s[lo:lo + len(nxt)]
+        ends = np.flatnonzero(nxt - here > _TIE_ATOL + _TIE_RTOL * np.abs(nxt)) + lo
+        if hi == n:
+            ends = np.append(ends, n - 1)
+        if not ends.size:
+            continue
+        ca = np.searchsorted(a, s[ends], side="right")  # the a values at or below the run's end
+        cb = (ends + 1) - ca
+        best = max(best, float(np.max(np.abs(ca / len(a) - cb / len(b)))))
+    return best
 
 
 def kolmogorov_q(lam: float) -> float:
@@ -100,13 +117,24 @@ def ks_pvalue(d: float, n: float, m: float) -> float:
 
 def wasserstein1(a: np.ndarray, b: np.ndarray) -> float:
     """Wasserstein-1 distance of two samples' empirical distributions: the integral of
-    |F_a(x) - F_b(x)| dx, in the values' unit (the mean distance a value moves)."""
+    |F_a(x) - F_b(x)| dx, in the values' unit (the mean distance a value moves).
+
+    Summed :data:`PIECE` pooled values at a time (bounded temporaries at any size): one piece,
+    so the plain sum, up to :data:`PIECE` values; beyond, the pieces' sums added, which rounds
+    differently in the last bits (1e-12 relative at most)."""
     a, b = np.sort(np.asarray(a, float)), np.sort(np.asarray(b, float))
-    pooled = np.sort(np.concatenate([a, b]))
-    widths = np.diff(pooled)
-    fa = np.searchsorted(a, pooled[:-1], side="right") / len(a)
-    fb = np.searchsorted(b, pooled[:-1], side="right") / len(b)
-    return float(np.sum(np.abs(fa - fb) * widths))
+    pooled = np.concatenate([a, b])
+    pooled.sort()
+    total = []
+    for lo in range(0, len(pooled) - 1, PIECE):
+        x = pooled[lo:lo + PIECE + 1]  # x[:-1] the piece's values, x[1:] the next ones
+        widths = np.diff(x)
+        fa = np.searchsorted(a, x[:-1], side="right") / len(a)
+        fb = np.searchsorted(b, x[:-1], side="right") / len(b)
+        total.append(np.sum(np.abs(fa - fb) * widths))
+    if not total:  # one value in all: nothing to move
+        return 0.0
+    return float(total[0]) if len(total) == 1 else float(sum(total))
 
 
 def _autocorr(x: np.ndarray) -> np.ndarray:
@@ -119,24 +147,57 @@ def _autocorr(x: np.ndarray) -> np.ndarray:
     return acov / acov[0]
 
 
+def _autocorr_lags(x: np.ndarray, lags: int) -> np.ndarray:
+    """rho_k for k = 0 .. ``lags`` - 1 (as :func:`_autocorr`, the same estimator) of a long series,
+    block by block: each block of ``lags`` values against itself and the next block, by FFTs of
+    2 x ``lags`` points, so that memory stays a few blocks at any n (the same sums, added in
+    another order: equal to :func:`_autocorr`'s to rounding, 1e-12)."""
+    x = np.asarray(x, float) - np.mean(x)
+    n, size = len(x), 2 * lags
+    acov = np.zeros(lags)
+    for lo in range(0, n, lags):
+        u = np.fft.rfft(x[lo:lo + lags], size)
+        v = np.fft.rfft(x[lo:lo + size], size)
+        acov += np.fft.irfft(np.conjugate(u) * v, size)[:lags]
+    return acov / acov[0]
+
+
+def _geyer_gamma(rho: np.ndarray) -> tuple[np.ndarray, bool]:
+    """(Gamma_m = rho_2m + rho_2m+1 while positive, made non-increasing; whether a non-positive
+    pair ended it within ``rho``)."""
+    pairs = len(rho) // 2
+    gamma = rho[0:2 * pairs:2] + rho[1:2 * pairs:2]
+    stop = np.flatnonzero(gamma <= 0)
+    gamma = gamma[:stop[0]] if stop.size else gamma
+    return np.minimum.accumulate(gamma) if gamma.size else gamma, bool(stop.size)
+
+
 def effective_n(x: np.ndarray) -> float:
     """The effective sample size of the mean of a series ``x`` (in time order): n / tau,
     tau = -1 + 2 sum_m Gamma_m, Gamma_m = rho_2m + rho_2m+1 summed while positive and made
     non-increasing (Geyer 1992, the initial monotone sequence estimator). Never above n (a
     negatively correlated series is not counted as more data than it has); n for fewer than
-    4 values or a constant series."""
+    4 values or a constant series.
+
+    Up to :data:`PIECE` values the autocorrelation comes from one FFT of the whole series; a
+    longer one's (a cycles log of millions of rows) from :func:`_autocorr_lags`, its lags in
+    blocks of 2^16 and up until a non-positive pair ends the sum (one FFT of 2^24 points for 5
+    million cycles would take 0.4 GB), which equals the one FFT's to rounding."""
     x = np.asarray(x, float)
     n = len(x)
     if n < _MIN_ACF_N or not np.ptp(x) > 0:
         return float(n)
-    rho = _autocorr(x)
-    pairs = len(rho) // 2
-    gamma = rho[0:2 * pairs:2] + rho[1:2 * pairs:2]
-    stop = np.flatnonzero(gamma <= 0)
-    gamma = gamma[:stop[0]] if stop.size else gamma
+    if n <= PIECE:
+        gamma, _ = _geyer_gamma(_autocorr(x))
+    else:
+        lags = _ACF_BLOCK
+        while True:
+            gamma, ended = _geyer_gamma(_autocorr_lags(x, lags)[:n])
+            if ended or lags >= n:
+                break
+            lags *= 4
     if not gamma.size:
         return float(n)
-    gamma = np.minimum.accumulate(gamma)
     tau = -1.0 + 2.0 * float(np.sum(gamma))
     return float(n / max(tau, 1.0))
 
