@@ -10,6 +10,7 @@ TWIN = Path(__file__).resolve().parents[1] / "twin"
 LAYERS = [
     {"cli", "__main__"},
     {"report"},
+    {"live"},
     {"bench", "experiments"},
     {"dqn", "env"},
     {"render", "validate", "line", "control"},
