@@ -1,4 +1,5 @@
-"""The safety model's pieces on their own (twin/robot/safety.py): S_p, its inverse, separation."""
+"""The separation's pieces on their own (twin/robot/safety.py): boxes, the pruned distance,
+envelopes; the SSM formula itself is tests/test_ssm.py's."""
 
 import mujoco
 import numpy as np
@@ -8,25 +9,7 @@ from twin.cell import names
 from twin.cell.compose import CELL_XML
 from twin.config import load_config
 from twin.human.motion import HumanCycle, OperatorMotion
-from twin.robot.safety import SafetyParams, SeparationMonitor, allowed_speed, in_box, protective_separation, rest_distance
-
-P = SafetyParams()
-
-
-def test_the_protective_separation_follows_iso_ts_15066():
-    # at rest: v_h T_r + C + Z_d + Z_r
-    assert protective_separation(0.0, P) == pytest.approx(1.6 * 0.1 + 0.0 + 0.05 + 0.02)
-    # at 1 m/s: T_s = 1/3.3 s, S_s = 1/6.6 m
-    expected = 1.6 * (0.1 + 1 / 3.3) + 1.0 * 0.1 + 1 / 6.6 + 0.07
-    assert protective_separation(1.0, P) == pytest.approx(expected)
-
-
-def test_the_allowed_speed_inverts_the_separation():
-    assert allowed_speed(rest_distance(P) - 1e-9, P) == 0.0
-    for d in (0.3, 0.5, 1.0, 2.0):
-        v = allowed_speed(d, P)
-        assert v > 0 and protective_separation(v, P) == pytest.approx(d)
-    assert allowed_speed(0.5, P) < allowed_speed(1.0, P)
+from twin.robot.safety import SeparationMonitor, in_box
 
 
 def test_in_box():

@@ -17,7 +17,7 @@ from pathlib import Path
 from twin.errors import TwinError
 from twin.schema import Source, build, read_toml
 
-__all__ = ["ASSETS", "RobotSpec", "ToolSpec", "DHTable", "Drives", "LinkTable", "robot", "tool", "robots", "tools"]
+__all__ = ["ASSETS", "RobotSpec", "ToolSpec", "DHTable", "Drives", "LinkTable", "Stopping", "robot", "tool", "robots", "tools"]
 
 ASSETS = Path(__file__).resolve().parents[2] / "assets" / "mjcf"
 """The component folders: one per robot, tool, part or scene."""
@@ -56,6 +56,42 @@ class Drives:
     def always_on_w(self) -> float:
         """The always-on power [W]: the controller plus each joint's electronics, brakes released."""
         return float(self.controller_w + sum(self.electronics_w))
+
+
+@dataclass(frozen=True)
+class Stopping:
+    """``[stopping]``: how the arm stops in a protective stop, as its maker publishes it: per joint,
+    the stopping time at a reference joint speed (fully extended, at full payload), and the
+    safety system's reaction before braking begins. Speed and separation monitoring
+    (:mod:`twin.robot.ssm`) brakes each joint at no more than ``reference_speed / stop_time``, so a
+    joint at the reference speed stops in its published time (and, braking at that constant
+    rate, travels half its speed times that time: at least the published distance wherever that
+    is below it, which the entries' tests check). Empty where the maker publishes none: the
+    config's ``[safety] stop_deceleration_m_s2`` must then be given."""
+
+    reaction_s: float = field(default=0.0, metadata={"min": 0.0, "max": 10.0})
+    """From the safety processor's detection of a stop event to the start of braking [s]."""
+    stop_time_s: tuple[float, ...] = field(default=(), metadata={"gt": 0.0, "max": 100.0})
+    """Per joint, base first: the stopping time from :attr:`reference_speed_deg_s` [s]."""
+    stop_distance_rad: tuple[float, ...] = field(default=(), metadata={"min": 0.0, "max": 100.0})
+    """Per joint: the published stopping distance from the reference speed [rad] (documentation
+    and the entries' tests; the monitor brakes by the time)."""
+    reference_speed_deg_s: tuple[float, ...] = field(default=(), metadata={"gt": 0.0, "max": 3600.0})
+    """Per joint: the joint speed the stop was measured from [deg/s]."""
+
+    @property
+    def deceleration_rad_s2(self) -> tuple[float, ...]:
+        """Per joint, the braking deceleration the monitor counts on [rad/s^2]: the lower of the
+        reference speed over the stop time and its square over twice the stop distance, so that
+        braking at it from the reference speed takes at least the published time and distance."""
+        out = []
+        for j, (v, t) in enumerate(zip(self.reference_speed_deg_s, self.stop_time_s)):
+            w = math.radians(v)
+            a = w / t
+            if j < len(self.stop_distance_rad) and self.stop_distance_rad[j] > 0.0:
+                a = min(a, w * w / (2.0 * self.stop_distance_rad[j]))
+            out.append(a)
+        return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -106,6 +142,8 @@ class RobotSpec:
     drives: Drives = field(default_factory=lambda: Drives((), (), ()))
     links: LinkTable = field(default_factory=LinkTable)
     """Present when the arm's MJCF is generated from this entry (:attr:`generated`)."""
+    stopping: Stopping = field(default_factory=Stopping)
+    """The arm's published stopping data (:class:`Stopping`), for speed and separation monitoring."""
     folder: str = ""
     """The entry's folder (filled in by :func:`robot`)."""
 
@@ -208,6 +246,12 @@ def _check_lengths(spec: RobotSpec, path: Path) -> None:
     for key in ("d_m", "a_m", "alpha_rad", "masses_kg"):
         if getattr(spec.dh, key) and len(getattr(spec.dh, key)) != n:
             raise TwinError(f"robot {path}: dh.{key} must have one entry per joint ({n})")
+    for key in ("stop_time_s", "stop_distance_rad", "reference_speed_deg_s"):
+        if getattr(spec.stopping, key) and len(getattr(spec.stopping, key)) != n:
+            raise TwinError(f"robot {path}: stopping.{key} must have one entry per joint ({n}), or none")
+    if bool(spec.stopping.stop_time_s) != bool(spec.stopping.reference_speed_deg_s):
+        raise TwinError(f"robot {path}: stopping.stop_time_s and stopping.reference_speed_deg_s come together; "
+                        "give both or neither")
 
 
 @lru_cache(maxsize=None)

@@ -38,6 +38,10 @@ def _cmd_cycle(args: argparse.Namespace) -> int:
         print(f"{len(out['cycles'])} cycles at SF {args.speed} beside the operator ({cfg.safety.mode}): mean cycle "
               f"time {out['mean_cycle_time_s']:.2f} s, {out['safety_slowdown_s']:.1f} s lost, "
               f"{out['protective_stops']} stops")
+        cost = out["safety_cost"]
+        if cost["products_per_shift"] is not None:
+            print(f"safety costs {cost['seconds_per_cycle']:.2f} s a cycle ({100 * cost['share_of_cycle']:.1f}%), "
+                  f"{cost['products_per_shift']:.1f} of the robot's products a {cost['shift_hours']:g} h shift")
         return 0
 
     def show(k: int, report) -> None:

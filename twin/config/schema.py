@@ -387,7 +387,8 @@ class ProcessConfig:
 class SafetyConfig:
     """Safety-rated speed of the arm near the operator (twin/robot/safety.py).
 
-    ``mode``: ``ssm`` (speed and separation monitoring, ISO/TS 15066), ``reduced_zone``
+    ``mode``: ``ssm`` (speed and separation monitoring, ISO 10218-2:2025, which took over
+    ISO/TS 15066:2016's clauses on it; :mod:`twin.robot.ssm`), ``reduced_zone``
     (UR-style reduced mode while a hand is in the shared zone) or ``off``. The other keys
     are the model's parameters; [A] marks an assumption (docs/safety.md lists each with its source).
     """
@@ -397,21 +398,36 @@ class SafetyConfig:
     cell. With a mode on, the calibrated backend needs a slowdown sweep (about an hour on
     two cores) for every new cell, motion, process or safety key (docs/safety.md)."""
     human_speed_m_s: float = field(default=1.6, metadata=_positive(max=10.0))
-    """v_h, ISO 13855 (8.1)."""
-    reaction_time_s: float = field(default=0.1, metadata={"min": 0.0, "max": 10.0})
-    """T_r: sensing plus the safety controller's reaction [A]."""
-    stop_deceleration_m_s2: float = field(default=3.3, metadata=_positive(max=1000.0))
-    """a_s: the tool's deceleration in a protective stop [A] (about 1 m/s in 0.3 s)."""
-    intrusion_m: float = field(default=0.0, metadata={"min": 0.0, "max": 10.0})
-    """C, ISO/TS 15066: 0 for sensing that tracks the body itself [A]."""
+    """K, the person's approach speed where the separation needed exceeds ``hand_speed_until_m``
+    [m/s]: ISO 13855, 1.6 m/s (the separation then at least ``hand_speed_until_m``)."""
+    hand_speed_m_s: float = field(default=2.0, metadata=_positive(max=10.0))
+    """K where the separation needed is at most ``hand_speed_until_m`` [m/s]: ISO 13855, 2.0 m/s."""
+    hand_speed_until_m: float = field(default=0.5, metadata={"min": 0.0, "max": 10.0})
+    """Where ISO 13855's approach speed changes from ``hand_speed_m_s`` to ``human_speed_m_s`` [m]: 0.5 m."""
+    sensor_response_s: float = field(default=0.055, metadata={"min": 0.0, "max": 10.0})
+    """The safety sensor's response time [s]: a 3D time-of-flight safety camera, SICK safeVisionary2,
+    "response time from approximately 55 ms" (at its fastest multiple-sampling setting; SICK's
+    operating instructions 8025919 give the time per setting). Part of T_r."""
+    reaction_time_s: float | None = field(default=None, metadata={"min": 0.0, "max": 10.0})
+    """T_r [s]: unset, the sensor's response plus the arm's safety reaction before braking
+    (``sensor_response_s`` + the catalogue's ``[stopping] reaction_s``: 55 + 24 ms); a number overrides both."""
+    stop_deceleration_m_s2: float | None = field(default=None, metadata=_positive(max=1000.0))
+    """Unset, the arm brakes each joint at the rate of its maker's published stopping data (the
+    catalogue's ``[stopping]``: T_s from the joints' speeds, S_s = v_r T_s / 2). A number is a
+    constant deceleration of the tool instead [m/s^2] (T_s = v_r / a_s, S_s = v_r^2 / (2 a_s)) [A]."""
+    intrusion_m: float = field(default=0.128, metadata={"min": 0.0, "max": 10.0})
+    """C [m]: ISO 13855's intrusion distance for a sensor of detection capability d <= 40 mm,
+    C = 8 (d - 14 mm); 0.128 m for a camera configured to detect a hand, d = 30 mm [A: the setting]."""
     human_uncertainty_m: float = field(default=0.05, metadata={"min": 0.0, "max": 10.0})
-    """Z_d: the person's position uncertainty [A]."""
+    """Z_d: the person's position uncertainty, the sensor's tolerance zone [A: safeVisionary2's not read]."""
     robot_uncertainty_m: float = field(default=0.02, metadata={"min": 0.0, "max": 10.0})
-    """Z_r: the robot's position uncertainty [A]."""
+    """Z_r: the robot's position uncertainty: UR's safety system's TCP position trueness, 20 mm
+    (UR5/CB3 user manual, "Limiting safety-related functions")."""
     reduced_speed_m_s: float = field(default=0.25, metadata=_positive(max=10.0))
     """The tool's speed limit in reduced mode, ISO 10218-1 (5.6): 250 mm/s."""
     check_period_s: float = field(default=0.05, metadata={"min": 0.01, "max": 1.0})
-    """How often the separation is measured and the speed decided [s]; within T_r. At least one
+    """How often the separation is measured and the speed decided [s]; SSM predicts across it
+    (:mod:`twin.robot.ssm`). At least one
     control step (10 ms: checks happen between control steps, a shorter period would check as
     often and only key a new slowdown sweep), rounded to whole control steps."""
     operator_clearance_m: float = field(default=0.1, metadata={"gt": 0.0, "max": 1.0})

@@ -70,7 +70,8 @@ def cycles_with_operator(cfg: TwinConfig, mjcf: Path | None, speed: float, cycle
     function's slowdown, stops and separation.
 
     Returns ``{"speed_factor", "safety_mode", "cycles", "mean_cycle_time_s", "safety_slowdown_s",
-    "protective_stops", "min_separation_m", "sim_time_s", "wall_s"}``."""
+    "protective_stops", "min_separation_m", "safety_cost", "sim_time_s", "wall_s"}``
+    (``safety_cost``: :func:`safety_cost`)."""
     from twin.line import Line
     from twin.robot.backends import PhysicsBackend, cycle_table
 
@@ -88,11 +89,27 @@ def cycles_with_operator(cfg: TwinConfig, mjcf: Path | None, speed: float, cycle
     wall = time.perf_counter() - t0
     rows = [r.to_json(backend.cell.energy) for r in reports]
     seps = [c["min_separation_m"] for c in rows if c["min_separation_m"] is not None]
+    mean_ct = float(np.mean([r.cycle_time_s for r in reports]))
+    lost = float(sum(c["safety_slowdown_s"] for c in rows))
     return {
         "speed_factor": speed, "safety_mode": cfg.safety.mode, "cycles": rows,
-        "mean_cycle_time_s": float(np.mean([r.cycle_time_s for r in reports])),
-        "safety_slowdown_s": float(sum(c["safety_slowdown_s"] for c in rows)),
+        "mean_cycle_time_s": mean_ct,
+        "safety_slowdown_s": lost,
         "protective_stops": int(sum(c["protective_stops"] for c in rows)),
         "min_separation_m": min(seps) if seps else None,
+        "safety_cost": safety_cost(mean_ct, lost / len(reports), cfg.line.shift_hours),
         "sim_time_s": backend.cell.time_s, "wall_s": wall,
     }
+
+
+def safety_cost(mean_cycle_time_s: float, lost_s_per_cycle: float, shift_hours: float) -> dict:
+    """What the safety function costs the robot [s a cycle, products a shift]: the seconds it adds
+    to a cycle beside the operator (slowed and stopped), and the robot's products a shift of
+    ``shift_hours`` [h] that it costs, the robot running back to back (its capacity, at
+    ``shift_hours * 3600 / CT`` a shift, with and without those seconds)."""
+    shift_s = shift_hours * 3600.0
+    alone = mean_cycle_time_s - lost_s_per_cycle
+    return {"seconds_per_cycle": lost_s_per_cycle,
+            "share_of_cycle": lost_s_per_cycle / mean_cycle_time_s if mean_cycle_time_s > 0 else None,
+            "products_per_shift": shift_s / alone - shift_s / mean_cycle_time_s if alone > 0 else None,
+            "shift_hours": shift_hours}

@@ -51,7 +51,8 @@ from twin.motion.profile import JointPath, duration, sample
 from twin.motion.routine import RECOVER, REJECT, OperationPlan, Routine
 from twin.robot.grip import GripMonitor, tool_friction
 from twin.robot.energy import EnergyMeter, EnergyParts, electrical_j, resolved_energy
-from twin.robot.safety import SeparationMonitor, allowed_speed, in_box, protective_separation, rest_distance
+from twin.robot.safety import SeparationMonitor, in_box
+from twin.robot.ssm import SSM
 from twin.robot.listeners import HOOKS, bound_hooks
 from twin.robot.operations import CHECKS, JUDGES
 from twin.robot.pool import ProductPool
@@ -101,6 +102,15 @@ class _SafetyAcc:
         self.lost_s = self.reduced_s = 0.0
         self.stops = 0
         self.min_sep = float("inf")
+
+
+def _ahead_max(x: np.ndarray, k: int) -> np.ndarray:
+    """``out[i] = max(x[i : i + k + 1])`` (n,): each row's value at its highest over the ``k`` rows after it."""
+    x = np.asarray(x, dtype=float)
+    out = x.copy()
+    for j in range(1, min(k, len(out) - 1) + 1):
+        np.maximum(out[:-j], x[j:], out=out[:-j])  # out[i] is max(x[i .. i + j]) after step j
+    return out
 
 
 class _Fault(NamedTuple):
@@ -245,6 +255,11 @@ class PhysicsCell:
             zone = m.geom(SHARED_ZONE)
             self._zone = (m.geom_pos[zone.id].copy(), m.geom_size[zone.id].copy())
             self._check_rows = max(1, int(round(self.safety.check_period_s / self.params.control_dt)))
+            stopping = self.robot.stopping
+            self.ssm = SSM(self.safety, stopping.deceleration_rad_s2, stopping.reaction_s,
+                           horizon_s=(self._check_rows + 1) * self.params.control_dt)
+            """The speed and separation model (:class:`twin.robot.ssm.SSM`): S_p, and the speed a
+            separation allows; also the rest distance of reduced mode's protective stop."""
             self._envelopes: dict = {}
             """Per stretch of the operator's motion (:meth:`twin.human.motion.OperatorMotion.stretch_at`),
             a box (low, high (3,) [m]) that holds all of the operator, or None where it cannot
@@ -259,7 +274,7 @@ class PhysicsCell:
             """The arm's columns of :attr:`_jac_tcp`, column-major: the order in which the product
             J qd is summed, and so its rounding and the physics, are those the tables were swept with."""
             self._pose_data = mujoco.MjData(m)
-            """Scratch data in which :meth:`_catch_up_operator` finds the operator's geoms."""
+            """Scratch data in which :meth:`_pose_operator` finds the operator's geoms."""
             mujoco.mj_kinematics(m, self._pose_data)
             self._tcp_reach = _tool_reach(m, self._pose_data, self._arm_q, self._tcp)
             """Per arm joint, base first, how far [m] along the arm's chain the tool lies from
@@ -337,6 +352,9 @@ class PhysicsCell:
             meter.reset()
         self._scale = 1.0
         self._v_nominal = 0.5
+        self._t_nominal = 0.15
+        self.braking = False
+        """Whether the safety function is slowing the arm at this step (its speed scale falling)."""
         self._operator_still_until = -1.0
         self._back_to_rest = False
         self._box: tuple[np.ndarray, np.ndarray] | None = None
@@ -555,17 +573,22 @@ class PhysicsCell:
         check = self._check_rows
         advance, advance_between, advance_rows = self._advance, self._advance_between, self._advance_rows
         # An upper bound on the tool's speed along the path, row by row (see _safety_target).
-        fast = (np.abs(qd_ref) @ self._tcp_reach).tolist() if self._tcp_reach is not None else None
+        fast = (np.abs(qd_ref) @ self._tcp_reach) if self._tcp_reach is not None else None
+        stop = self._stop_path = self._stop_rows(qd_ref, check)
+        if fast is not None:  # the bound at its highest over each check's horizon
+            fast = _ahead_max(fast, check).tolist()
         while True:
             if steps % check == 0:
                 row = min(int(tau), n - 1)
-                target = self._safety_target(qd_ref[row], fast[row] if fast is not None and s == 1.0 else None)
+                target = self._safety_target(qd_ref[row], fast[row] if fast is not None and s == 1.0 else None,
+                                             qd_ref[min(row + check, n - 1)], stop[row], s)
             if s == 1.0 and target >= 1.0 and tau == int(tau):
                 # Unrestricted: the path's own rows up to the next check, as the plain loop steps them.
                 i = int(tau)
                 k_end = min(check - steps % check, n - i)
                 if not after_step:
                     k_end += self._idle_rows(i + k_end, n, check, fast)
+                self.braking = False
                 if after_step:
                     for k in range(k_end):
                         advance(rows, i + k)
@@ -578,9 +601,11 @@ class PhysicsCell:
                     break
                 tau = float(i + k_end)
                 continue
-            ramp = dt * cfg.stop_deceleration_m_s2 / max(self._v_nominal, 0.05)
+            ramp = dt / max(self._t_nominal, 1e-3)  # the scale falls from 1 to 0 in the path's stop time
             was_moving = s > 1e-9
+            s_was = s
             s = min(1.0, max(0.0, s + min(max(target - s, -ramp), ramp)))
+            self.braking = s < s_was
             if was_moving and s <= 1e-9:
                 acc.stops += 1
             i = min(int(tau), n - 1)
@@ -607,6 +632,7 @@ class PhysicsCell:
                 break
             tau = min(tau + s, n - 1.0)
         self._scale = s
+        self.braking = False
         acc.lost_s += (steps - n) * dt
         self.physics_steps += steps * substeps
         for hook in hooks["after_move"]:
@@ -651,41 +677,57 @@ class PhysicsCell:
         v = arm @ qd
         return math.sqrt(float(v @ v))
 
-    def _needed(self, v: float, acc: _SafetyAcc) -> tuple[float, float]:
-        """For the tool at ``v`` [m/s]: (the separation below which the arm is slowed, and the
-        separation at or beyond which nothing a check yields changes: not the speed, not the
-        operator's giving way, not the operation's smallest separation so far) [m]. Both grow
-        with ``v``. Separations are reported up to a cutoff, S_p or :attr:`_cutoff_m` if larger."""
-        cfg = self.safety
-        s_p = protective_separation(v, cfg)
-        cutoff = max(s_p, self._cutoff_m)
+    def _stop_rows(self, qd_ref: np.ndarray, check: int) -> list | None:
+        """Per row of a path with joint velocities ``qd_ref`` (n, dof) [rad/s], the arm's stop
+        time at full scale [s] (:meth:`twin.robot.ssm.SSM.stop_time`) at its highest over the
+        check's horizon (this row and the ``check`` after it); None with a configured tool
+        deceleration (the stop time is then the speed's)."""
+        ssm = self.ssm
+        if ssm.cfg.stop_deceleration_m_s2 is not None:
+            return None
+        return _ahead_max((np.abs(qd_ref) / ssm.alpha).max(axis=1), check).tolist()
+
+    def _stop_time(self, v: float, t_s: float | None) -> float:
+        """The stop time [s] at tool speed ``v`` [m/s]: the path's ``t_s``, or from a configured deceleration."""
+        return t_s if t_s is not None else self.ssm.stop_time(v)
+
+    def _needed(self, v: float, acc: _SafetyAcc, t_s: float | None = None) -> tuple[float, float]:
+        """For the tool at ``v`` [m/s] stopping in ``t_s`` [s] (both their highest over the
+        check's horizon): (the separation below which the arm is slowed, and the separation at or
+        beyond which nothing a check yields changes: not the speed, not the operator's giving
+        way, not the operation's smallest separation so far) [m]. Both grow with ``v`` and
+        ``t_s``. Separations are reported up to a cutoff, S_p or :attr:`_cutoff_m` if larger."""
+        cfg, ssm = self.safety, self.ssm
+        t_s = self._stop_time(v, t_s)
         if cfg.mode == "ssm":
-            slows = s_p if v >= 0.05 else protective_separation(0.05, cfg)
+            slows = ssm.needed(v, t_s)
         else:
-            slows = rest_distance(cfg)
+            slows = ssm.rest()
+        cutoff = max(slows, self._cutoff_m)
         needed = max(slows, cfg.operator_clearance_m, min(cutoff, acc.min_sep)) if self._prune_to_outcome else cutoff
         return slows, needed
 
-    def _safety_target(self, qd: np.ndarray, v_bound: float | None = None) -> float:
-        """Bring the operator to the cell's clock, measure the separation, and return
-        the speed scale the safety mode allows, the path's joint velocities being ``qd``
-        (6,) [rad/s] at this row.
+    def _safety_target(self, qd: np.ndarray, v_bound: float | None = None, qd_ahead: np.ndarray | None = None,
+                       t_s: float | None = None, s: float = 1.0) -> float:
+        """Measure the separation to the operator where it is now and return the speed scale
+        the safety mode allows until the next check, the path's joint velocities being ``qd``
+        (dof,) [rad/s] at this row and ``qd_ahead`` at the row of the next check, its stop time
+        ``t_s`` [s] at its highest over that horizon (None: from a configured deceleration) and
+        the arm's scale now ``s``. SSM decides with the tool's speed at its highest of the two
+        rows (|J q̇| is convex in q̇, so over a short, nearly straight stretch of q̇ its highest is
+        at an end), and predicts across the horizon (:mod:`twin.robot.ssm`).
 
         ``v_bound`` [m/s], given only while the arm runs unslowed, is an upper bound on the
-        tool's speed (:meth:`_path_speed`). The check first tries to settle with it: S_p,
-        the cutoff and so what is needed only grow with the speed, so a check settled by
-        the bound would have been settled by the speed itself, and the speed is then not
-        computed (it steers nothing while the scale stays 1; the next check computes it).
-        That is not done while the operation's smallest separation is still beyond the
-        cutoff, for a settled check reports what is needed as its separation.
+        tool's speed over the horizon (:meth:`_path_speed`). The check first tries to settle
+        with it: what is needed only grows with the speed, so a check settled by the bound would
+        have been settled by the speed itself, and the speed is then not computed. That is not
+        done while the operation's smallest separation is still beyond the cutoff, for a settled
+        check reports what is needed as its separation.
 
-        Each check poses the operator for the steps that follow, so a check measures the
-        pose of the check before it. A check with the whole arm beyond the cutoff from the
-        box that holds the operator through the stretch of its motion under way
-        (:meth:`_next_box`) is settled without posing it (an idle check); the next full
-        check first catches the pose up
-        (:meth:`_catch_up_operator`), so every check measures what it would have (tested
-        against a cell checking in full every time, distance by distance)."""
+        A check with the whole arm beyond what is needed from the box that holds the operator
+        through the stretch of its motion under way (:meth:`_next_box`) is settled without
+        posing it (an idle check); a full check poses the operator at the cell's clock first
+        (:meth:`_pose_operator`), so it measures the separation as it is at this step."""
         d, cfg = self.data, self.safety
         t = float(d.time)
         self.safety_checks += 1
@@ -700,12 +742,15 @@ class PhysicsCell:
         if v_bound is not None and bound is not None and acc.min_sep <= self._cutoff_m:
             # What the bound needs is at least what the speed would: settled by it, the check
             # is idle below and returns 1 (what it needs is at least the separation that slows).
-            slows, needed = self._needed(v_bound * (1.0 + 1e-6), acc)
+            slows, needed = self._needed(v_bound * (1.0 + 1e-6), acc, t_s)
             settled = bound >= needed
         if not settled:
-            self._v_nominal = self._path_speed(qd)
-            slows, needed = self._needed(self._v_nominal, acc)
-        v_nom = max(self._v_nominal, 0.05)
+            v = self._path_speed(qd)
+            if qd_ahead is not None:
+                v = max(v, self._path_speed(qd_ahead))
+            self._v_nominal = v
+            self._t_nominal = self._stop_time(v, t_s)
+            slows, needed = self._needed(v, acc, t_s)
         idle = bound is not None and bound >= needed
         if idle:
             # The operator stays in the box until _box_until, and all of the arm is beyond
@@ -715,24 +760,21 @@ class PhysicsCell:
             self.idle_checks += 1
             self._pose_stale = self._pose_stale or t >= self._operator_still_until
         else:
-            if self._pose_stale:
-                self._catch_up_operator()
-            if t >= self._operator_still_until:
-                self.operator.apply(d, t)  # the mocap bodies follow at the next step
-                self._operator_still_until = self.operator.still_until(t)
+            if self._pose_stale or t >= self._operator_still_until:
+                self._pose_operator(t)
             dist = self._min_distance(needed)
             self._give_way(t, dist)
         self._last_check_t = t
         acc.min_sep = min(acc.min_sep, dist)
         if cfg.mode == "ssm":
-            if dist >= slows:  # at or beyond S_p at the path's own speed (exactly 1, not a rounding under it)
+            if dist >= slows:  # at or beyond what full speed needs (exactly 1, not a rounding under it)
                 return 1.0
-            return min(1.0, allowed_speed(dist, cfg) / v_nom)
+            return self.ssm.allowed_scale(dist, self._v_nominal, self._t_nominal, s)
         if dist < slows:
             return 0.0  # reduced mode still never lets the arm touch the operator: a protective stop
         centre, half = self._zone
         if not idle and in_box(d.geom_xpos[self._hands], centre, half):
-            return min(1.0, cfg.reduced_speed_m_s / v_nom)
+            return min(1.0, cfg.reduced_speed_m_s / max(self._v_nominal, 0.05))
         return 1.0
 
     def fork(self) -> "PhysicsCell":
@@ -775,14 +817,13 @@ class PhysicsCell:
             self._envelopes[key] = self._settling_box(*self.operator.envelope(self.model, self.separation.people, key))
         self._box, self._box_until = self._envelopes[key], until
 
-    def _catch_up_operator(self) -> None:
-        """After checks that left the operator's pose alone: give the data the pose of the
-        previous check, geoms included, as though every check had written its own (each
-        check's pose reaches the geoms at the next step), so that the check now measures
-        exactly what it would have."""
+    def _pose_operator(self, t: float) -> None:
+        """Pose the operator at ``t`` [s]: its mocap bodies in the data (the physics follows at
+        the next step) and, at once, its geoms, found in scratch data, so that a check measures
+        the separation at this step rather than at the previous check's pose."""
         d, pose, people = self.data, self._pose_data, self.separation.people
-        self.operator.apply(d, self._last_check_t)
-        self._operator_still_until = self.operator.still_until(self._last_check_t)
+        self.operator.apply(d, t)
+        self._operator_still_until = self.operator.still_until(t)
         pose.mocap_pos[:] = d.mocap_pos
         pose.mocap_quat[:] = d.mocap_quat
         mujoco.mj_kinematics(self.model, pose)

@@ -225,7 +225,7 @@ class ReplayCell(PhysicsCell):
         if (self.human_feed is not None or fast is None or box is None or not self._idle_checks
                 or acc.min_sep > self._cutoff_m or i >= n):
             return 0
-        bounds, dt = self._row_bounds(box), self.params.control_dt
+        bounds, dt, stop = self._row_bounds(box), self.params.control_dt, self._stop_path
         t0, until, still = float(self.data.time), self._box_until, self._operator_still_until
         done = 0
         while i + done < n:
@@ -233,7 +233,7 @@ class ReplayCell(PhysicsCell):
             t = t0 + done * dt
             if t >= until:
                 break
-            _, needed = self._needed(fast[r] * (1.0 + 1e-6), acc)
+            _, needed = self._needed(fast[r] * (1.0 + 1e-6), acc, stop[r] if stop is not None else None)
             if bounds[r - 1] < needed:
                 break
             self.safety_checks += 1
@@ -248,9 +248,9 @@ class ReplayCell(PhysicsCell):
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
 
-    def _safety_target(self, qd: np.ndarray, v_bound: float | None = None) -> float:
+    def _safety_target(self, qd: np.ndarray, *args) -> float:
         self._kinematics()  # the arm and the operator where the last step left them, as mj_step's forward pass
-        return super()._safety_target(qd, v_bound)
+        return super()._safety_target(qd, *args)
 
     def _settle(self, goal: np.ndarray, pressing: bool = False) -> bool:
         d = self.data

@@ -1,22 +1,8 @@
-"""Safety-rated speed near the operator: the model, and the separation it acts on.
+"""Safety-rated speed near the operator: the separation it acts on, and reduced mode.
 
 The physics cell couples these into its stepping when ``safety.mode`` is not
-``off`` (:class:`twin.robot.physics.PhysicsCell`).
-
-**Speed and separation monitoring (ISO/TS 15066, 5.5.4).** The protective
-separation distance for a robot moving at ``v_r`` towards a person is
-
-    S_p = v_h (T_r + T_s) + v_r T_r + S_s + C + Z_d + Z_r
-
-with v_h the person's speed (1.6 m/s, ISO 13855), T_r the safety system's
-reaction time, T_s the robot's stopping time and S_s its stopping distance,
-C the intrusion distance, Z_d and Z_r the position uncertainties of person and
-robot. Stopping at a constant deceleration ``a_s`` gives T_s = v_r / a_s and
-S_s = v_r^2 / (2 a_s), so a robot already at rest needs only
-v_h T_r + C + Z_d + Z_r and may resume as soon as the person is that far,
-while a fast one needs more. :func:`allowed_speed` inverts S_p(v_r) <= d for
-the fastest speed a separation ``d`` allows (0 below the rest distance: a
-protective stop).
+``off`` (:class:`twin.robot.physics.PhysicsCell`). Speed and separation monitoring's
+model (S_p, and the speed a separation allows) is :mod:`twin.robot.ssm`.
 
 **Reduced mode in a zone (UR's safety planes and reduced mode).** While a hand
 is inside the shared zone, the tool's speed is limited to ``reduced_speed_m_s``
@@ -24,11 +10,10 @@ is inside the shared zone, the tool's speed is limited to ``reduced_speed_m_s``
 arm run into a hand at that speed (UR relies on power and force limiting
 there), and in this cell it did (72 mm of penetration in a test day), so the
 twin's reduced mode also stops the arm when the separation falls below the
-rest distance v_h T_r + C + Z_d + Z_r. The operator's hand can still touch the
-stopped arm when both reach into neighbouring slots (29 mm in one test
-cycle): the operator does not wait for the arm, and reduced mode, like UR's,
-leaves such contact to power and force limiting. SSM kept them apart over a
-test day.
+rest distance K T_r + C + Z_d + Z_r (:meth:`twin.robot.ssm.SSM.rest`). The operator's
+hand can still touch the stopped arm when both reach into neighbouring slots: the
+operator does not wait for the arm, and reduced mode, like UR's, leaves such
+contact to power and force limiting.
 
 **Separation.** :class:`SeparationMonitor` finds the minimum distance between
 the operator's geoms and the arm's moving geoms (upper arm to tool, and the
@@ -59,37 +44,8 @@ import math
 import mujoco
 import numpy as np
 
-from twin.config import SafetyConfig
 
-__all__ = ["SafetyParams", "protective_separation", "allowed_speed", "rest_distance", "SeparationMonitor", "in_box"]
-
-
-SafetyParams = SafetyConfig
-"""The model's parameters are the config's ``[safety]`` section (:class:`twin.config.SafetyConfig`)."""
-
-
-def rest_distance(p: SafetyConfig) -> float:
-    """S_p of a robot at rest [m]: v_h T_r + C + Z_d + Z_r."""
-    return p.human_speed_m_s * p.reaction_time_s + p.intrusion_m + p.human_uncertainty_m + p.robot_uncertainty_m
-
-
-def protective_separation(v_r: float, p: SafetyParams) -> float:
-    """S_p [m] for a robot moving at ``v_r`` [m/s] (module docstring)."""
-    t_s = v_r / p.stop_deceleration_m_s2
-    s_s = v_r * v_r / (2.0 * p.stop_deceleration_m_s2)
-    return (p.human_speed_m_s * (p.reaction_time_s + t_s) + v_r * p.reaction_time_s + s_s + p.intrusion_m
-            + p.human_uncertainty_m + p.robot_uncertainty_m)
-
-
-def allowed_speed(d: float, p: SafetyParams) -> float:
-    """The fastest robot speed [m/s] whose S_p is at most the separation ``d`` [m];
-    0 when ``d`` is below the rest distance (a protective stop)."""
-    c = rest_distance(p) - d
-    if c >= 0.0:
-        return 0.0
-    a = 1.0 / (2.0 * p.stop_deceleration_m_s2)
-    b = p.human_speed_m_s / p.stop_deceleration_m_s2 + p.reaction_time_s
-    return (-b + math.sqrt(b * b - 4.0 * a * c)) / (2.0 * a)
+__all__ = ["SeparationMonitor", "in_box"]
 
 
 def in_box(points: np.ndarray, centre: np.ndarray, half: np.ndarray) -> bool:

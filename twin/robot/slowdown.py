@@ -370,7 +370,7 @@ class SlowdownTable:
         cell = cell or config_cell(cfg)
         h = hashlib.sha256()
         h.update(CycleTable.key_for(cell, motion_params(cfg, cell), cfg.energy, cfg.process, mjcf).encode())
-        h.update(repr((dataclasses.astuple(cfg.safety), dataclasses.astuple(cfg.human.motion), SPEEDS,
+        h.update(repr((dataclasses.astuple(cfg.safety), dataclasses.astuple(cell.arm().stopping), dataclasses.astuple(cfg.human.motion), SPEEDS,
                        CYCLE_TIMES, pairs_for(cell.buffer.columns), pre_slots_for(cell.buffer.columns),
                        PRE_OFFSETS, PLACE_OFFSETS, _FORMAT)).encode())
         if method != "physics":
