@@ -26,7 +26,7 @@ or the log observed no time).
 **Scale.** The twin's line over the log's span keeps only its completion times, 8 bytes a
 cycle (:func:`twin.validate.replay.simulate_ends`), and the statistics run in bounded pieces
 (:mod:`twin.validate.stats`), so a log of 10 million rows (8 years of 50 s cycles) is compared
-in well under 1 GB (docs/benchmarks.md, "Reading a plant's log").
+in under 1 GB, 0.92 GB (docs/benchmarks.md, "Reading a plant's log").
 
 The blocked wait of a trace's robot rows (``idle_before_s``) is taken off the rows of the
 station the map names the robot (:func:`twin.validate.logs.for_station_map`), and the
