@@ -115,14 +115,19 @@ def ks_pvalue(d: float, n: float, m: float) -> float:
     return kolmogorov_q((s + 0.12 + 0.11 / s) * d)
 
 
-def wasserstein1(a: np.ndarray, b: np.ndarray) -> float:
+def wasserstein1(a: np.ndarray, b: np.ndarray, shift: tuple[float, float] | None = None) -> float:
     """Wasserstein-1 distance of two samples' empirical distributions: the integral of
-    |F_a(x) - F_b(x)| dx, in the values' unit (the mean distance a value moves).
+    |F_a(x) - F_b(x)| dx, in the values' unit (the mean distance a value moves). ``shift``:
+    (da, db) taken off each side's values first (their means: the shapes alone), on the sorted
+    copies (the same values as sorting a - da, without a shifted copy of each side).
 
     Summed :data:`PIECE` pooled values at a time (bounded temporaries at any size): one piece,
     so the plain sum, up to :data:`PIECE` values; beyond, the pieces' sums added, which rounds
     differently in the last bits (1e-12 relative at most)."""
     a, b = np.sort(np.asarray(a, float)), np.sort(np.asarray(b, float))
+    if shift is not None:  # x - d keeps the order, so the shifted sorted values are the sorted shifted ones
+        a -= shift[0]
+        b -= shift[1]
     pooled = np.concatenate([a, b])
     pooled.sort()
     total = []
@@ -471,7 +476,8 @@ def station_stats(real: np.ndarray, twin: np.ndarray, paired: bool, tolerance: f
     p = ks_pvalue(ks, ne_r, ne_t)
     mr = r["mean" + u]
     w1 = wasserstein1(real, twin) / mr * 100.0 if mr > 0 else math.nan
-    w1_shape = (wasserstein1(real - np.mean(real), twin - np.mean(twin)) / mr * 100.0 if mr > 0 else math.nan)
+    w1_shape = (wasserstein1(real, twin, shift=(float(np.mean(real)), float(np.mean(twin)))) / mr * 100.0
+                if mr > 0 else math.nan)
     shape_tol = tolerance if shape_tolerance is None else shape_tolerance
     differs = bool(p < SHAPE_ALPHA and w1_shape > shape_tol * 100.0)
     if mean_v == "PASS":
