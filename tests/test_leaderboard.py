@@ -153,7 +153,7 @@ def test_every_gymnasium_id_has_a_board_and_a_rival_tuned_on_its_own_config() ->
         assert doc["tuned_on"]["config"] == f"twin/configs/{IDS[env_id]}"  # tuned here, not borrowed
         assert doc["tuned_on"]["seeds"] == [1000, 1001, 1002] and doc["tuned_on"]["weeks"] == 1
         assert f"--config twin/configs/{IDS[env_id]} " in rival.made_by and rival.made_by.endswith(rival.spec)
-        assert rival.spec == f"policies/rivals/{key}" or key in ("realistic", "machine-tending")  # shipped, tuned there
+        assert rival.spec == f"policies/rivals/{key}"
         assert len((folder / "tuning.csv").read_text().splitlines()) == 1 + 84  # every grid point
         seen.add(str(folder))
     assert len(seen) == len(SCENARIOS)

@@ -71,8 +71,8 @@ class Entry:
     """The making's time when no ``metrics.csv`` says it (tuning), with its date."""
 
 
-def _rival(key: str, seconds: str, folder: str = "") -> Entry:
-    folder = folder or f"policies/rivals/{key}"
+def _rival(key: str, seconds: str) -> Entry:
+    folder = f"policies/rivals/{key}"
     return Entry(f"feedback tuned on {key} (the rival)", folder,
                  f"twin tune feedback --config twin/configs/{_config_file(key)} --seeds 3 --weeks 1 --out {folder}",
                  seconds)
@@ -87,18 +87,15 @@ def _config_file(key: str) -> str:
 RIVALS = {
     "paper": _rival("paper", "1 min 41 s (2026-12-25)"),
     "default": _rival("default", "5 min 51 s (2026-12-25)"),
-    "realistic": _rival("realistic", "3 min 49 s (2026-12-13)", "policies/feedback-tuned"),
-    "realistic-targets": _rival("realistic-targets", "-"),
-    "machine-tending": _rival("machine-tending", "-", "policies/machine-tending-feedback"),
+    "realistic": _rival("realistic", "6 min 50 s (2026-12-25)"),
+    "realistic-targets": _rival("realistic-targets", "7 min 22 s (2026-12-25)"),
+    "machine-tending": _rival("machine-tending", "8 min 40 s (2026-12-25)"),
     "two-shift": _rival("two-shift", "4 min 32 s (2026-12-25)"),
 }
 """Each scenario's rival: the feedback controller tuned on that scenario's config (84 points x 3
-training seeds 1000-1002 x 1 week), committed as data with the command that made it. The
-realistic day's is the shipped ``policies/feedback-tuned`` (tuned 2026-12-13, the rival the
-learners were built on), the machine-tending cell's ``policies/machine-tending-feedback``; the
-other four were tuned for this board under ``policies/rivals/<scenario>/`` (at commit f3fe03e, in
-one process, serially, on the shared 2-core machine with other work on it, 2026-12-25: the times
-in the rows)."""
+training seeds 1000-1002 x 1 week), committed as data under ``policies/rivals/<scenario>/`` with
+the command that made it (at commit f3fe03e, in one process, serially, on the shared 2-core
+machine with other work on it, 2026-12-25: the times in the rows)."""
 
 ENTRIES = (
     Entry("static (SF 1)", "static", "none (the paper's baseline)", "-"),
