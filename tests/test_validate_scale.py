@@ -51,7 +51,7 @@ def _full_trace_ends(cfg, model, span_s: float, seed: int = 0) -> dict[str, np.n
     return {st: np.array(sorted(r.t_end_s for r in line.trace if r.station == st)) for st in ("robot", "human")}
 
 
-@pytest.mark.slow  # 200,000 rows (58 days of line time), the twin's line run twice: 39 s at a load of 9 (2026-12-25)
+@pytest.mark.slow  # 200,000 rows (58 days of line time), the twin's line run twice: 16 to 39 s (load 6 to 9)
 def test_a_long_completions_log_gives_the_statistics_of_the_whole_trace(tmp_path, monkeypatch):
     # Small pieces, so that the pieced sums of the KS distance, W1 and n_eff all run (the bins' n_eff
     # over 10,000 bins among them); the run is compared with the whole arrays, as before streaming.
