@@ -77,6 +77,12 @@ class StepTrace(StepListener):
             self.moves.append((state, np.array(rows[:rows_stepped]), suction, substeps, move, operation))
 
 
+def _hooks(meters: list | None, name: str) -> list:
+    """The meters' ``name`` hooks, as the cell binds them: a meter without that hook has none
+    (the grip monitor has no ``after_move``)."""
+    return [getattr(x, name) for x in meters or () if hasattr(x, name)]
+
+
 def _replay(cell: PhysicsCell, trace: list, meters: list | None = None) -> tuple[float, int]:
     """Wall time [s] and step count of replaying ``trace`` through raw mj_step;
     with ``meters``, their hooks are called around every move and row as the cell calls them."""
@@ -84,9 +90,7 @@ def _replay(cell: PhysicsCell, trace: list, meters: list | None = None) -> tuple
     ctrl = d.ctrl
     suction_id = cell.suction_actuator
     wall, steps = 0.0, 0
-    before = [x.before_move for x in meters or ()]
-    after_step = [x.after_step for x in meters or ()]
-    after_move = [x.after_move for x in meters or ()]
+    before, after_step, after_move = (_hooks(meters, name) for name in ("before_move", "after_step", "after_move"))
     for state, rows, suction, substeps, move, operation in trace:
         mujoco.mj_setState(m, d, state, _STATE)
         ctrl[suction_id] = suction
@@ -112,18 +116,19 @@ def _hooks_only(cell: PhysicsCell, trace: list, meters: list) -> float:
     recorded state (forwarded, so its contacts exist), with no stepping between rows."""
     m, d = cell.model, cell.data
     wall = 0.0
+    before, after_step, after_move = (_hooks(meters, name) for name in ("before_move", "after_step", "after_move"))
     for state, rows, suction, substeps, move, operation in trace:
         mujoco.mj_setState(m, d, state, _STATE)
         mujoco.mj_forward(m, d)
         cell._move_name, cell._operation_name = move, operation
         t0 = time.perf_counter()
-        for x in meters:
-            x.before_move(cell, rows, suction, substeps)
+        for hook in before:
+            hook(cell, rows, suction, substeps)
         for _ in range(len(rows)):
-            for x in meters:
-                x.after_step(cell)
-        for x in meters:
-            x.after_move(cell, len(rows))
+            for hook in after_step:
+                hook(cell)
+        for hook in after_move:
+            hook(cell, len(rows))
         wall += time.perf_counter() - t0
     cell._move_name = cell._operation_name = None
     return wall
