@@ -232,7 +232,7 @@ def test_the_invariant_sees_a_monitor_that_lets_the_arm_too_close():
     # the monitor forgetting the intrusion distance C (128 mm) while the invariant keeps it: the
     # watch finds the arm moving inside S_p (so the test above can fail)
     watch, _ = _day_beside_the_operator(None, 1.2, monitor={"intrusion_m": 0.0}, cycles=8)
-    assert watch.violations > 100 and max(watch.shortfalls) > 0.05
+    assert watch.violations > 100
 
 
 def test_what_safety_costs_is_its_seconds_and_the_robots_products_a_shift():

@@ -37,10 +37,13 @@ from twin.robot.physics import PhysicsCell
 __all__ = ["ReplayCell", "settle_times"]
 
 
-def settle_times(cell: PhysicsCell, sf: float, slots: tuple[int, ...]) -> dict[tuple[str, int | None], float]:
+def settle_times(cell: PhysicsCell, sf: float, slots: tuple[int, ...]) -> dict[tuple[str, int | None], float] | None:
     """Seconds each operation of a robot-alone physics cycle at ``sf`` (seed 0) settled, per
     (operation, buffer slot of the place; None before the place): its duration less its timed
-    paths. ``cell`` is a physics cell of the cell (safety off); it is reset."""
+    paths. ``cell`` is a physics cell of the cell (safety off); it is reset. None where that
+    cycle is scrapped (beyond the process window at this SF: a glue bead too thin at SF 1.5 in
+    the glue-join cell): a replay needs a cycle that completes, so the sweep runs that SF's rows
+    in the physics, where a scrapped cycle has no place to slow (:mod:`twin.robot.slowdown`)."""
     from twin.motion.profile import duration
 
     p = cell.params
@@ -49,8 +52,8 @@ def settle_times(cell: PhysicsCell, sf: float, slots: tuple[int, ...]) -> dict[t
         cell.reset()
         report = cell.run_cycle(sf, np.random.default_rng(0), slot)
         if report.scrapped:
-            raise RuntimeError(f"the robot-alone cycle at SF {sf} into slot {slot} was scrapped ({report.fault}); "
-                               "the safety slowdown is swept on a cycle that completes")
+            cell.reset()
+            return None
         plans, _ = cell.routine.plans(cell.last_spawn, slot)
         last = len(plans) - 1
         for k, (plan, op) in enumerate(zip(plans, report.operations)):

@@ -147,14 +147,16 @@ def _sweep_one(args: tuple) -> tuple[int, int, list, list]:
     params = motion_params(cfg, spec)
     columns = spec.buffer.columns
     sf, ct = SPEEDS[i_sf], CYCLE_TIMES[i_ct]
+    settle = None
     if method == "replay":
         from twin.robot.replay import ReplayCell, settle_times
 
         alone = PhysicsCell(mjcf, params, energy=cfg.energy, process=cfg.process, cell=spec)
         settle = settle_times(alone, sf, tuple(sorted({arm for arm, _ in pairs_for(columns)})))
+    if settle is not None:
         cell = ReplayCell(mjcf, params, energy=cfg.energy, process=cfg.process, safety=cfg.safety,
                           human_motion=cfg.human.motion, cell=spec, settle_s=settle)
-    else:
+    else:  # the physics, or an SF whose robot-alone cycle is scrapped: nothing to replay, its rows in the physics
         cell = PhysicsCell(mjcf, params, energy=cfg.energy, process=cfg.process, safety=cfg.safety,
                            human_motion=cfg.human.motion, cell=spec)
     index = cell.pool.size - 1
