@@ -82,6 +82,22 @@ def _events(n: int):
     return [sig[i % 4] for i in range(n)]
 
 
+
+async def _write_round_trips(client, got: "asyncio.Queue", n_writes: int) -> list[float]:
+    """Seconds from each of ``n_writes`` SF writes to the plant's echo of that value on ``got``
+    ((sf, perf_counter) pairs, filled by the client's acknowledgement callback)."""
+    rtts = []
+    for i in range(n_writes):
+        sf = round(0.8 + 0.01 * (i % 40), 3)
+        t0 = time.perf_counter()
+        await client.write("setpoint", sf)
+        while True:
+            v, perf = await asyncio.wait_for(got.get(), 10)
+            if abs(v - sf) < 1e-9:
+                rtts.append(perf - t0)
+                break
+    return rtts
+
 async def _follow(link, shadow, until, limit_s):
     stop = asyncio.Event()
     task = asyncio.create_task(run_live(link, shadow, None, 0, stop=stop))
@@ -158,16 +174,7 @@ def measure_opcua(tmp: Path, n_latency: int = 2000, rate: float = 500.0, rates=R
         await asyncio.wait_for(client.connected.wait(), 10)
         got = asyncio.Queue()
         client.on_ack = lambda sf, perf: got.put_nowait((sf, perf))
-        rtts = []
-        for i in range(n_writes):
-            sf = round(0.8 + 0.01 * (i % 40), 3)
-            t0 = time.perf_counter()
-            await client.write("setpoint", sf)
-            while True:
-                v, perf = await asyncio.wait_for(got.get(), 10)
-                if abs(v - sf) < 1e-9:
-                    rtts.append(perf - t0)
-                    break
+        rtts = await _write_round_trips(client, got, n_writes)
         stop.set()
         await task
         out["write"] = _stats(rtts)
@@ -244,16 +251,7 @@ def measure_mqtt(tmp: Path, host: str, port: int, n_latency: int = 2000, rate: f
         client.on_ack = lambda sf, perf: got.put_nowait((sf, perf))
         client.start()
         await asyncio.sleep(0.3)
-        rtts = []
-        for i in range(n_writes):
-            sf = round(0.8 + 0.01 * (i % 40), 3)
-            t0 = time.perf_counter()
-            await client.write("setpoint", sf)
-            while True:
-                v, perf = await asyncio.wait_for(got.get(), 10)
-                if abs(v - sf) < 1e-9:
-                    rtts.append(perf - t0)
-                    break
+        rtts = await _write_round_trips(client, got, n_writes)
         client.stop()
         pub.close()
         out["write"] = _stats(rtts)
