@@ -64,7 +64,7 @@ def test_registering_again_changes_nothing_and_warns_nothing() -> None:
 
 def test_an_unseeded_reset_draws_fresh_entropy_and_a_seeded_one_reproduces() -> None:
     actions = [0, 2, 1] * 8
-    make = lambda: gymnasium.make("twin/Realistic-v0", episode="shift")  # noqa: E731
+    make = lambda: gymnasium.make("twin/Realistic-v1", episode="shift")  # noqa: E731
     vec = gymnasium.vector.SyncVectorEnv([make, make])
     vec.reset()
     seeds = [e.unwrapped.mdp.seed for e in vec.envs]
@@ -76,7 +76,7 @@ def test_an_unseeded_reset_draws_fresh_entropy_and_a_seeded_one_reproduces() -> 
     vec.reset(seed=5)
     assert [e.unwrapped.mdp.seed for e in vec.envs] == [5, 6]
     # an env made with a seed keeps it: its first unseeded reset is that seed's episode 0
-    assert np.array_equal(_play(gymnasium.make("twin/Realistic-v0", episode="shift", seed=7), actions), c)
+    assert np.array_equal(_play(gymnasium.make("twin/Realistic-v1", episode="shift", seed=7), actions), c)
 
 
 def test_the_spec_bounds_the_longest_episode_and_no_episode_reaches_it() -> None:
@@ -89,20 +89,20 @@ def test_the_spec_bounds_the_longest_episode_and_no_episode_reaches_it() -> None
         assert decision_bound(mdp, len(mdp.cfg.line.working_days)) <= spec.max_episode_steps, env_id
     # the fastest policy (SF up by a step every decision) on the cell whose scrapped cycles are the
     # shortest, for a week: the line's clock ends the week, Gymnasium's TimeLimit does not
-    env = gymnasium.make("twin/Default-v0", episode="week")
+    env = gymnasium.make("twin/Default-v1", episode="week")
     env.reset(seed=0)
     steps, last, _ = _episode(env, 2)
     assert steps < env.spec.max_episode_steps and "kpi_good_products" in last  # the MDP's own end
     assert env.unwrapped.mdp.line.t_robot >= 5 * 24 * 3600.0
     # one decision holds for 10 cycles: a week at the fastest buffer target
-    targets = gymnasium.make("twin/RealisticTargets-v1", episode="week")
+    targets = gymnasium.make("twin/RealisticTargets-v2", episode="week")
     targets.reset(seed=0)
     assert _episode(targets, 0)[0] < targets.spec.max_episode_steps
 
 
 def test_a_config_faster_than_its_ids_bound_is_warned_of() -> None:
     cfg = load_config(CONFIGS / "realistic_learner.toml", {"rl": {"action_repeat": 1}})  # 10x the decisions
-    env = gymnasium.make("twin/RealisticTargets-v1", config=cfg, episode="week")
+    env = gymnasium.make("twin/RealisticTargets-v2", config=cfg, episode="week")
     with pytest.warns(UserWarning, match="max_episode_steps"):
         env.reset(seed=0)
 
@@ -111,19 +111,19 @@ def test_the_old_id_is_a_deprecated_alias_that_warns_once(monkeypatch) -> None:
     from twin.env import registration
 
     monkeypatch.setattr(registration, "_warned", set())
-    with pytest.warns(FutureWarning, match="twin/WorkCell-v0 is deprecated: it is twin/Default-v0"):
+    with pytest.warns(FutureWarning, match="twin/WorkCell-v0 is deprecated: it is twin/Default-v1"):
         old = gymnasium.make("twin/WorkCell-v0", episode="shift")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         gymnasium.make("twin/WorkCell-v0", episode="shift")  # once per process
-    new = gymnasium.make("twin/Default-v0", episode="shift")
+    new = gymnasium.make("twin/Default-v1", episode="shift")
     assert old.unwrapped.mdp.cfg == new.unwrapped.mdp.cfg
     assert np.array_equal(_play(old, [2, 1, 0] * 5, seed=3), _play(new, [2, 1, 0] * 5, seed=3))
 
 
 @pytest.mark.parametrize("env_id, action, baseline", [
-    ("twin/RealisticTargets-v1", 1, "feedback-tuned"),  # buffer target 5, gain 1.0, filter 0.5
-    ("twin/Realistic-v0", 1, "static"),  # hold at the initial SF 1.0
+    ("twin/RealisticTargets-v2", 1, "feedback-tuned"),  # buffer target 5, gain 1.0, filter 0.5
+    ("twin/Realistic-v1", 1, "static"),  # hold at the initial SF 1.0
 ])
 def test_the_heldout_stream_is_twin_evaluates_runs(env_id, action, baseline) -> None:
     from twin.experiments.evaluate import evaluate_seeds
@@ -154,7 +154,7 @@ def test_the_heldout_stream_takes_weeks_not_a_training_episode() -> None:
 
 
 def test_the_safety_cost_channel_counts_stops_and_slowdown() -> None:
-    env = gymnasium.make("twin/Realistic-v0", episode="shift")  # SSM on
+    env = gymnasium.make("twin/Realistic-v1", episode="shift")  # SSM on
     _, info = env.reset(seed=1)
     assert info["cost"] == 0.0
     _, last, infos = _episode(env, 2)
@@ -172,8 +172,8 @@ def test_the_safety_cost_channel_counts_stops_and_slowdown() -> None:
 def test_the_public_wrapper_is_the_learners_input() -> None:
     from twin.experiments.sb3 import _env_class
 
-    raw = gymnasium.make("twin/RealisticTargets-v1", episode="shift")
-    scaled = ScaledObservation(gymnasium.make("twin/RealisticTargets-v1", episode="shift"))
+    raw = gymnasium.make("twin/RealisticTargets-v2", episode="shift")
+    scaled = ScaledObservation(gymnasium.make("twin/RealisticTargets-v2", episode="shift"))
     obs_raw, _ = raw.reset(seed=2)
     obs, _ = scaled.reset(seed=2)
     cap = raw.unwrapped.mdp.cfg.line.buffer_capacity
@@ -193,12 +193,14 @@ def test_the_public_wrapper_is_the_learners_input() -> None:
 
 EPISODES = {  # (decisions, good products, defects, summed reward) of a shift at seed 0, actions 0, 1, 2, 0, ...
     "twin/Paper-v0": (562, 561, 0, 5496.222),
-    "twin/Default-v0": (557, 556, 0, 5423.759),
-    "twin/Realistic-v0": (489, 488, 0, 4677.378),
-    # twin/RealisticTargets-v0: (51, 505, 0, 37.595), before ff6aae4's energy model changed the cost reward
-    "twin/RealisticTargets-v1": (51, 505, 0, 36.234),
-    "twin/MachineTending-v0": (554, 553, 0, 5381.455),
-    "twin/TwoShift-v0": (486, 485, 0, 4598.245),
+    # the -v0 ids, before the SSM that holds at every step: Default (557, 556, 0, 5423.759), Realistic
+    # (489, 488, 0, 4677.378), MachineTending (554, 553, 0, 5381.455), TwoShift (486, 485, 0, 4598.245);
+    # RealisticTargets-v0 (51, 505, 0, 37.595) and -v1 (51, 505, 0, 36.234), before and after ff6aae4's energy model
+    "twin/Default-v1": (516, 515, 0, 4857.328),
+    "twin/Realistic-v1": (443, 442, 0, 4070.419),
+    "twin/RealisticTargets-v2": (48, 474, 0, -330.793),
+    "twin/MachineTending-v1": (424, 423, 0, 3634.716),
+    "twin/TwoShift-v1": (442, 441, 0, 4017.817),
 }
 """What each id did on 2026-12-25: a change of the dynamics or the reward moves it, and then the
 id's version goes up (twin/env/registration.py, VERSIONS; docs/learning.md, "Versions")."""
@@ -206,8 +208,8 @@ id's version goes up (twin/env/registration.py, VERSIONS; docs/learning.md, "Ver
 
 @pytest.mark.parametrize("env_id", SCENARIOS)
 def test_a_change_of_dynamics_or_reward_bumps_the_version(env_id) -> None:
-    if env_id == "twin/RealisticTargets-v1":  # its v0 is gone, and Gymnasium says so
-        with pytest.raises(gymnasium.error.DeprecatedEnv, match="Please use `twin/RealisticTargets-v1`"):
+    if env_id == "twin/RealisticTargets-v2":  # its v0 is gone, and Gymnasium says so
+        with pytest.raises(gymnasium.error.DeprecatedEnv, match="Please use `twin/RealisticTargets-v2`"):
             gymnasium.make("twin/RealisticTargets-v0")
     env = gymnasium.make(env_id, episode="shift")
     env.reset(seed=0)

@@ -162,7 +162,7 @@ def test_every_gymnasium_id_has_a_board_and_a_rival_tuned_on_its_own_config() ->
 def test_a_scenario_is_named_by_its_key_or_its_id_or_all() -> None:
     from twin.experiments.leaderboard import scenario_keys
 
-    assert scenario_keys("twin/TwoShift-v0") == ["two-shift"] and scenario_keys("paper") == ["paper"]
+    assert scenario_keys("twin/TwoShift-v1") == ["two-shift"] and scenario_keys("paper") == ["paper"]
     assert scenario_keys("all") == list(SCENARIOS)
     with pytest.raises(Exception, match="--scenario must be one of"):
         scenario_keys("moon")

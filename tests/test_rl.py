@@ -10,7 +10,7 @@ import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
 
-import twin.env  # noqa: F401  (registers twin/Default-v0)
+import twin.env  # noqa: F401  (registers twin/Default-v1)
 from twin.config import load_config
 from twin.errors import TwinError
 from twin.dqn.agent import DQNAgent
@@ -44,7 +44,7 @@ def test_environments_follow_their_specs_for_random_episodes(reward):
             assert np.isfinite(ts.reward) and lo <= ts.reward <= hi
             steps += 1
         assert ts.step_type == dm_env.StepType.LAST and steps > 50
-    genv = gymnasium.make("twin/Default-v0", config=cfg)
+    genv = gymnasium.make("twin/Default-v1", config=cfg)
     obs, _ = genv.reset(seed=3)
     for _ in range(100):
         assert genv.observation_space.contains(obs)

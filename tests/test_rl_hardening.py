@@ -781,7 +781,7 @@ def test_gymnasium_truncates_at_the_end_of_a_day_and_refuses_to_step_past_it(cfg
         env.step(1)
     env.reset()
     env.step(1)
-    genv = gymnasium.make("twin/Default-v0", config=cfg)
+    genv = gymnasium.make("twin/Default-v1", config=cfg)
     genv.reset(seed=0)
     while not genv.step(1)[3]:
         pass

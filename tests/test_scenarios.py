@@ -104,18 +104,18 @@ def test_episode_lengths_and_seeding() -> None:
             out.append(env.step(a)[0])
         return np.array(out)
 
-    a = GymWorkCell(scenario_config("twin/Realistic-v0"), episode="shift")
-    b = GymWorkCell(scenario_config("twin/Realistic-v0"), episode="shift")
+    a = GymWorkCell(scenario_config("twin/Realistic-v1"), episode="shift")
+    b = GymWorkCell(scenario_config("twin/Realistic-v1"), episode="shift")
     assert np.array_equal(play(a, 9), play(b, 9))  # same seed, same episode
     assert not np.array_equal(play(a, 9), play(a, 10))
-    dm = make_dm("twin/Realistic-v0", episode="shift", seed=9)
+    dm = make_dm("twin/Realistic-v1", episode="shift", seed=9)
     ts = dm.reset()
     assert np.allclose(ts.observation, play(a, 9)[0], rtol=1e-6)  # float64 there, float32 here
     assert isinstance(dm, DmWorkCell) and dm.step(0).step_type == dm_env.StepType.MID and set(INFO_KEYS) <= set(dm.info)
 
 
 def test_the_action_error_names_the_configs_own_actions() -> None:
-    env = gymnasium.make("twin/RealisticTargets-v1", episode="shift").unwrapped
+    env = gymnasium.make("twin/RealisticTargets-v2", episode="shift").unwrapped
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"0 \(buffer target 2\), 1 \(buffer target 5\) or 2 \(buffer target 9\)"):
         env.step(5)
@@ -123,7 +123,7 @@ def test_the_action_error_names_the_configs_own_actions() -> None:
     paper.reset(seed=0)
     with pytest.raises(ValueError, match=r"0 \(slower\), 1 \(hold\) or 2 \(faster\)"):
         paper.step(-1)
-    dm = make_dm("twin/RealisticTargets-v1", episode="shift")
+    dm = make_dm("twin/RealisticTargets-v2", episode="shift")
     dm.reset()
     with pytest.raises(ValueError, match="buffer target 9"):
         dm.step(3)
@@ -145,7 +145,7 @@ def test_frames_show_the_buffers_fill_on_the_calibrated_backend() -> None:
 
 @pytest.mark.slow
 def test_the_physics_backend_renders_its_own_cell() -> None:
-    env = gymnasium.make("twin/Default-v0", backend="physics", episode="shift", render_mode="rgb_array")
+    env = gymnasium.make("twin/Default-v1", backend="physics", episode="shift", render_mode="rgb_array")
     env.reset(seed=0)
     first = env.render()
     env.step(1)

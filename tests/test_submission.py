@@ -136,13 +136,13 @@ def test_bad_submissions_are_one_line(tmp_path) -> None:
 
 @pytest.mark.slow
 def test_action_1_of_the_targets_id_is_the_shipped_rival_cycle_for_cycle() -> None:
-    # twin/RealisticTargets-v1's action 1 is buffer target 5 with the learner config's gain 1.0 and
+    # twin/RealisticTargets-v2's action 1 is buffer target 5 with the learner config's gain 1.0 and
     # filter 0.5: policies/feedback-tuned's keys, so the two paths give one SF digest
     from twin.config import CONFIGS, config_to_dict, load_config
     from twin.experiments.evaluate import seed_job
     from twin.experiments.submission import play_heldout
 
-    (run,) = play_heldout("twin/RealisticTargets-v1", lambda obs: 1, seeds=1, weeks=1)
+    (run,) = play_heldout("twin/RealisticTargets-v2", lambda obs: 1, seeds=1, weeks=1)
     cfg = load_config(CONFIGS / "realistic_learner.toml")
     ref = seed_job((config_to_dict(cfg), "calibrated", str(REPO / "policies" / "feedback-tuned"), 0,
                     len(cfg.line.working_days), ()))

@@ -1,4 +1,4 @@
-"""Physics-backed environments in parallel: twin/Default-v0 with the physics backend under
+"""Physics-backed environments in parallel: twin/Default-v1 with the physics backend under
 Gymnasium's AsyncVectorEnv (and SB3's SubprocVecEnv where SB3 is installed), and `twin train
 --envs N`, N environment copies on Ray actors feeding one learner, resuming exactly."""
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-import twin.env  # noqa: F401  (registers twin/Default-v0)
+import twin.env  # noqa: F401  (registers twin/Default-v1)
 from twin.config import load_config
 from twin.errors import TwinError
 from twin.experiments.train import METRICS_HEADER, train
@@ -20,11 +20,11 @@ SHORT = {"line": {"shift_hours": 0.25}, "dqn": {"episodes": 4, "checkpoint_every
 
 def _physics_env(seed: int):
     # "twin.env:" makes gymnasium import twin.env (which registers the id) in a fresh worker process
-    return lambda: gymnasium.make("twin.env:twin/Default-v0", backend="physics", seed=seed)
+    return lambda: gymnasium.make("twin.env:twin/Default-v1", backend="physics", seed=seed)
 
 
 def _one_env_trace(seed: int, actions: list[int]) -> list[np.ndarray]:
-    env = gymnasium.make("twin/Default-v0", backend="physics", seed=seed)
+    env = gymnasium.make("twin/Default-v1", backend="physics", seed=seed)
     obs = [env.reset(options={"episode": 0})[0]]
     for a in actions:
         obs.append(env.step(a)[0])

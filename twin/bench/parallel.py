@@ -43,7 +43,7 @@ def _gym_decisions_per_s(n: int, decisions: int) -> float:
     import gymnasium
 
     def make(seed: int):
-        return lambda: gymnasium.make("twin.env:twin/Default-v0", backend="physics", seed=seed)
+        return lambda: gymnasium.make("twin.env:twin/Default-v1", backend="physics", seed=seed)
 
     envs = gymnasium.vector.AsyncVectorEnv([make(k) for k in range(n)], context="spawn")
     try:

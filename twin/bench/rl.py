@@ -6,7 +6,7 @@
 * ``ours_cartpole_steps_per_s`` / ``sb3_cartpole_steps_per_s``: the same agent and
   Stable-Baselines3's DQN on CartPole-v1 with one gradient step per env step, the
   same network (64, 64) and batch (32); ``sb3_on_twin_steps_per_s``: SB3's DQN
-  training on ``twin/Default-v0`` as it is. SB3 is an optional extra:
+  training on ``twin/Default-v1`` as it is. SB3 is an optional extra:
   ``pip install -e '.[bench]'``.
 """
 
@@ -79,7 +79,7 @@ def _sb3_cartpole(steps: int, env_id: str = "CartPole-v1") -> float | None:
     import gymnasium
     import torch
 
-    import twin.env  # noqa: F401  (registers twin/Default-v0)
+    import twin.env  # noqa: F401  (registers twin/Default-v1)
 
     torch.set_num_threads(1)
     model = DQN("MlpPolicy", gymnasium.make(env_id), learning_starts=32, batch_size=32, train_freq=1, gradient_steps=1,
@@ -98,7 +98,7 @@ def run_rl_bench(steps: int = 20000, train_episodes: int = 6) -> dict:
         result = train(load_config(), Path(tmp) / "run", episodes=train_episodes, progress=False)
     ours = _ours_cartpole(steps)
     sb3 = _sb3_cartpole(steps)
-    sb3_twin = _sb3_cartpole(steps, "twin/Default-v0")
+    sb3_twin = _sb3_cartpole(steps, "twin/Default-v1")
     return {
         "env_decisions_per_s": env_rate,
         "twin_train_steps_per_s": result.steps / result.wall_s,

@@ -1,10 +1,10 @@
 """Standard interfaces to the MDP: a ``dm_env.Environment`` and a ``gymnasium.Env``.
 
 ``import twin.env`` registers the Gymnasium one once per shipped scenario (``twin/Paper-v0``,
-``twin/Default-v0``, ``twin/Realistic-v0``, ...; :mod:`twin.env.registration`), and
+``twin/Default-v1``, ``twin/Realistic-v1``, ...; :mod:`twin.env.registration`), and
 :func:`twin.env.registration.make_dm` gives the dm_env twin of each id::
 
-    env = gymnasium.make("twin/Realistic-v0", backend="calibrated", episode="shift",
+    env = gymnasium.make("twin/Realistic-v1", backend="calibrated", episode="shift",
                          render_mode="rgb_array")
 
 ``step``'s ``info`` is the step's outcome (:data:`twin.env.mdp.INFO_KEYS`) with ``episode_index``

@@ -8,7 +8,7 @@ does (the same runs, so the same figures, to the bit, for a policy that decides 
 does)::
 
     from twin.env.heldout import evaluate_policy
-    result = evaluate_policy("twin/RealisticTargets-v1", lambda obs: 1, seeds=5, weeks=3)
+    result = evaluate_policy("twin/RealisticTargets-v2", lambda obs: 1, seeds=5, weeks=3)
     result["metrics"]["cost_per_good_product"]   # {"mean", "ci95", "values"}: feedback-tuned's
 """
 
@@ -27,7 +27,7 @@ def evaluate_policy(env_id: str, policy: Callable[[np.ndarray], int], seeds: int
     episode) on ``seeds`` held-out episodes of ``weeks`` weeks of ``env_id``.
 
     Args:
-        env_id: a twin Gymnasium id (``"twin/Realistic-v0"``, ...).
+        env_id: a twin Gymnasium id (``"twin/Realistic-v1"``, ...).
         policy: called with each observation (float32, raw, or scaled with ``scaled``), returns
             the action.
         seeds: how many held-out seeds, from ``first_seed`` on (``twin evaluate``'s ``--seeds`` and

@@ -7,9 +7,9 @@ keyword arguments of :class:`twin.env.envs.GymWorkCell` (``backend``, ``seed``,
 ``weeks``, ``render_mode`` = ``"rgb_array"``, and ``config`` to override the scenario's
 file), and :func:`make_dm` builds the same scenario as a :class:`twin.env.envs.DmWorkCell`::
 
-    gymnasium.make("twin.env:twin/Realistic-v0", episode="week")   # imports twin.env first
-    gymnasium.make("twin/Realistic-v0", stream="heldout")         # after import twin.env
-    twin.env.make_dm("twin/Realistic-v0", episode="week")
+    gymnasium.make("twin.env:twin/Realistic-v1", episode="week")   # imports twin.env first
+    gymnasium.make("twin/Realistic-v1", stream="heldout")         # after import twin.env
+    twin.env.make_dm("twin/Realistic-v1", episode="week")
 
 Gymnasium 1.x has no plugin entry points (its 0.x ``gymnasium.envs`` entry-point group,
 ``load_plugin_envs``, was removed in 1.0), so an id is found either after ``import twin.env``
@@ -36,28 +36,28 @@ __all__ = ["register_envs", "ENV_IDS", "SCENARIOS", "MAX_EPISODE_STEPS", "DEPREC
 
 SCENARIOS = {
     "twin/Paper-v0": "paper.toml",
-    "twin/Default-v0": "default.toml",
-    "twin/Realistic-v0": "realistic.toml",
-    "twin/RealisticTargets-v1": "realistic_learner.toml",
-    "twin/MachineTending-v0": "machine_tending.toml",
-    "twin/TwoShift-v0": "two_shift.toml",
+    "twin/Default-v1": "default.toml",
+    "twin/Realistic-v1": "realistic.toml",
+    "twin/RealisticTargets-v2": "realistic_learner.toml",
+    "twin/MachineTending-v1": "machine_tending.toml",
+    "twin/TwoShift-v1": "two_shift.toml",
 }
 """Gymnasium id -> the scenario's config file in ``twin/configs/``."""
 
 MAX_EPISODE_STEPS = {
     "twin/Paper-v0": 37_698,
-    "twin/Default-v0": 28_498,
-    "twin/Realistic-v0": 28_498,
-    "twin/RealisticTargets-v1": 2_851,
-    "twin/MachineTending-v0": 61_540,
-    "twin/TwoShift-v0": 18_999,
+    "twin/Default-v1": 28_498,
+    "twin/Realistic-v1": 28_498,
+    "twin/RealisticTargets-v2": 2_851,
+    "twin/MachineTending-v1": 61_540,
+    "twin/TwoShift-v1": 18_999,
 }
 """Gymnasium id -> ``spec.max_episode_steps``: the bound
 :func:`twin.env.envs.decision_bound` gives for the id's longest episode (``episode="week"``),
 ``ceil(week's line time / (fastest swept cycle x rl.action_repeat)) + 1``. A one-day episode
 has about a fifth of it or less (docs/learning.md gives each id's measured decisions)."""
 
-DEPRECATED = {"twin/WorkCell-v0": "twin/Default-v0"}
+DEPRECATED = {"twin/WorkCell-v0": "twin/Default-v1"}
 """Deprecated id -> the id that replaces it (the same environment: ``default.toml`` is the
 defaults); making it warns once per process."""
 
@@ -67,7 +67,12 @@ VERSIONS = {
     "twin/RealisticTargets-v1": "2026-12-25: the per-joint electro-mechanical energy model and the catalogue's "
                                 "always-on power (92 W for the UR5e, was a flat 60 W) change each cycle's energy and "
                                 "so the cost reward (a shift at seed 0, actions 0, 1, 2, ...: 37.595 under v0, "
-                                "36.234); the line's timing is unchanged",
+                                "36.234); the line's timing is unchanged; no longer registered",
+    "v1": "2026-12-25, every id with a safety mode on (twin/RealisticTargets-v2 for it): speed and separation "
+          "monitoring that holds at every step (twin/robot/ssm.py: ISO 13855's K, the arm's published stopping "
+          "data, a named sensor's T_r, C = 128 mm, a monitor that predicts across its check) slows the arm beside "
+          "the operator longer, so the line's timing, the products and the rewards change; twin/Paper-v0 (safety "
+          "off) keeps v0",
 }
 """Each version of the ids and what it is (docs/learning.md, "Versions")."""
 

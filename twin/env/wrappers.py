@@ -6,7 +6,7 @@ weekday by 4, the shift by 2, seconds to a break or since a stoppage by an hour)
 exported policies (``policies/sb3-*``) scale their input the same way. Wrapping an id in
 :class:`ScaledObservation` gives any ``obs -> action`` learner that input::
 
-    env = twin.env.ScaledObservation(gymnasium.make("twin/RealisticTargets-v1"))
+    env = twin.env.ScaledObservation(gymnasium.make("twin/RealisticTargets-v2"))
 """
 
 from __future__ import annotations

@@ -47,9 +47,9 @@ from twin.errors import TwinError
 __all__ = ["SCENARIOS", "ENTRIES", "RIVALS", "Entry", "leaderboard", "markdown", "POLICIES", "decisions_cell",
            "scenario_keys", "config_digest", "ENTRY_SETS", "scores_lines", "TABLE_METRICS"]
 
-SCENARIOS = {"paper": "twin/Paper-v0", "default": "twin/Default-v0", "realistic": "twin/Realistic-v0",
-             "realistic-targets": "twin/RealisticTargets-v1", "machine-tending": "twin/MachineTending-v0",
-             "two-shift": "twin/TwoShift-v0"}
+SCENARIOS = {"paper": "twin/Paper-v0", "default": "twin/Default-v1", "realistic": "twin/Realistic-v1",
+             "realistic-targets": "twin/RealisticTargets-v2", "machine-tending": "twin/MachineTending-v1",
+             "two-shift": "twin/TwoShift-v1"}
 """``--scenario`` -> the Gymnasium id, whose config (:data:`twin.env.registration.SCENARIOS`) the
 board runs; every id has one (tests/test_leaderboard.py)."""
 POLICIES = Path(__file__).resolve().parents[2] / "policies"
