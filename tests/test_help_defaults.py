@@ -30,6 +30,15 @@ def _described_defaults():
         "5 x median": lambda: True,  # twin.validate.logs.stoppage_threshold, tested there
         "1280x720 stills, 640x480 videos": lambda: True,  # twin.cli.render picks by --still
         "$RAY_ADDRESS, else a local Ray on this machine's cores": lambda: True,
+        "the cell's live.toml": lambda: __import__("twin.live.mapping", fromlist=["mapping_path"]).mapping_path(
+            "glue-join").as_posix().endswith("cells/glue-join/live.toml"),
+        "OPC UA when the mapping has it": lambda: True,  # twin.cli.live picks the link, tested in test_live_cli
+        "TWIN_LIVE_USER and TWIN_LIVE_PASSWORD": lambda: (
+            __import__("twin.live.credentials", fromlist=["USER_VAR"]).USER_VAR,
+            __import__("twin.live.credentials", fromlist=["PASSWORD_VAR"]).PASSWORD_VAR)
+            == ("TWIN_LIVE_USER", "TWIN_LIVE_PASSWORD"),
+        "until interrupted": lambda: True,  # twin live runs until SIGINT/SIGTERM without --duration
+        "the run's end": lambda: True,  # twin plant serve stops when its --hours of line have run
         "every CPU Ray has": lambda: __import__("inspect").signature(
             __import__("twin.parallel", fromlist=["map_jobs"]).map_jobs).parameters["workers"].default is None,
     }

@@ -223,6 +223,12 @@ def test_the_shipped_learned_controller_is_its_configs_and_acts_on_the_realistic
     # The one difference: it was trained when the always-on power was a flat 60 W, before it became
     # the catalogue's (92 W for the UR5e); that prices the cost reward's energy, not what it observes.
     assert shipped["energy"].pop("standby_w") == 60.0 and committed["energy"].pop("standby_w") == 92.0
+    # And it was trained beside the SSM before its parameters were cited (2026-12-25): T_r 0.1 s, a
+    # constant 3.3 m/s^2 stop and C = 0, where the config now takes the sensor's and the arm's
+    # published figures and C = 128 mm.
+    for key, was in (("reaction_time_s", 0.1), ("stop_deceleration_m_s2", 3.3), ("intrusion_m", 0.0)):
+        assert shipped["safety"].pop(key) == was
+        committed["safety"].pop(key, None)
     assert shipped == committed
     cfg = load_config(REALISTIC)
     policy = make_controller("policies/target-dqn", cfg, calibrated.table)

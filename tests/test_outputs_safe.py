@@ -58,6 +58,19 @@ FOLDER_OUTPUTS = {"train --out", "tune --out", "study --out", "evaluate --plots"
                   "whatif --out", "cell new --dir"}
 """Outputs that are folders: :func:`twin.io.output_folder` guards them (tests/test_guarantees.py)."""
 
+REFUSED_ONLY = {
+    "leaderboard --scores-csv": ["leaderboard", "--scenario", "paper", "--scores-csv", "{out}"],
+    "live --log": ["live", "--insecure", "--log", "{out}"],
+    "live --write-log": ["live", "--insecure", "--write-log", "{out}"],
+}
+"""File outputs whose real write needs more than a command line here (a --replicate run folder, a
+plant to follow): :func:`twin.io.output_file` guards them as it guards the rest, and the test below
+holds them to (a) and (b) with the command itself."""
+
+NOT_OUTPUTS = {"live --force", "live --write", "live --policy"}
+"""Flags whose help says "write" but that name no file: --force replaces --log files, --write
+and --policy are the SF written back to the plant."""
+
 SLOW_WRITES = {"leaderboard --out", "evaluate --report"}
 """Real writes that take more than a few seconds (the leaderboard fans out on Ray: 34 s on this
 machine; evaluate's page runs three policies over a week and a day's traces: 7 s)."""
@@ -88,7 +101,7 @@ def _flags_of(command: tuple[str, ...]) -> set[str]:
 def test_every_output_flag_of_the_parser_is_covered():
     found = {f"{' '.join(path)} {action.option_strings[-1]}" for path, action in _walk(build_parser())
              if _looks_like_output(action)}
-    covered = {case.replace(" --still", "") for case in FILE_OUTPUTS} | FOLDER_OUTPUTS
+    covered = {case.replace(" --still", "") for case in FILE_OUTPUTS} | FOLDER_OUTPUTS | set(REFUSED_ONLY) | NOT_OUTPUTS
     assert found - covered == set(), "output flags without a case in tests/test_outputs_safe.py"
     assert covered - found == set(), "cases for output flags the parser no longer has"
 
@@ -227,3 +240,20 @@ def test_a_lock_file_that_is_a_symlink_is_refused_and_its_target_kept(tmp_path):
     one_line_error(run_twin("evaluate", "--policy", "static", "--weeks", "1", "--plots", plots),
                    "lock file", "is a symbolic link")
     assert thesis.read_bytes() == THESIS
+
+
+@pytest.mark.parametrize("case", sorted(REFUSED_ONLY))
+def test_outputs_written_only_with_a_run_refuse_a_link_and_an_existing_file(tmp_path, case):
+    target = tmp_path / "thesis.txt"
+    target.write_bytes(THESIS)
+    link = tmp_path / "out.csv"
+    link.symlink_to(target)
+    flag = case.split(" ", 1)[1]
+    proc = run_twin(*[a.replace("{out}", str(link)) for a in REFUSED_ONLY[case]])
+    assert proc.returncode == 2 and flag in proc.stderr.strip().splitlines()[-1], proc.stderr
+    assert link.is_symlink() and target.read_bytes() == THESIS
+    existing = tmp_path / "kept.csv"
+    existing.write_bytes(THESIS)
+    proc = run_twin(*[a.replace("{out}", str(existing)) for a in REFUSED_ONLY[case]])
+    assert proc.returncode == 2 and "--force" in proc.stderr.strip().splitlines()[-1], proc.stderr
+    assert existing.read_bytes() == THESIS

@@ -34,6 +34,22 @@ def _copy(src: str, tmp_path: Path) -> Path:
     return dst
 
 
+def _as_if_trained_beside_todays_ssm(src: str, tmp_path: Path, manifest: dict | None = None) -> Path:
+    """A copy of the shipped policy ``src`` whose embedded config has today's [safety] (the
+    shipped SSM policies were trained before its cited parameters: tests of other keys would
+    see those too), sealed anew, with other ``manifest`` fields replaced."""
+    import tomllib
+
+    import tomli_w
+
+    from twin.dqn.checkpoint import load_policy_files
+
+    old = load_policy_files(REPO / src)[0]
+    data = tomllib.loads(old["config_toml"])
+    data["safety"] = {"mode": data.get("safety", {}).get("mode", "ssm")}
+    return resave_policy(REPO / src, tmp_path / Path(src).name, {"config_toml": tomli_w.dumps(data), **(manifest or {})})
+
+
 @pytest.mark.parametrize("policy, config", SHIPPED, ids=[p for p, _ in SHIPPED])
 def test_every_shipped_policy_loads_without_a_warning_under_the_config_it_ships_for(policy, config, capsys):
     from twin.config import load_config
@@ -43,7 +59,15 @@ def test_every_shipped_policy_loads_without_a_warning_under_the_config_it_ships_
     cfg = load_config(config)
     make_controller(str(REPO / policy), cfg, cycle_table(cfg))
     err = capsys.readouterr().err
-    assert _warnings(err) == [], err
+    if cfg.safety.mode == "off":
+        assert _warnings(err) == [], err
+        return
+    # Trained beside the SSM before its parameters were cited (2026-12-25: ISO 13855's K, UR's
+    # stopping tables, the sensor's T_r, C = 128 mm): one line naming those keys, and nothing else.
+    (line,) = _warnings(err)
+    named = line.split(" (", 1)[1].split(")", 1)[0]
+    keys = [part.split(" ")[0] for part in named.split(", ") if not part.startswith("and ")]
+    assert keys and all(k.startswith("safety.") for k in keys), line
 
 
 def test_the_papers_policy_under_its_config_runs_silent_and_under_the_realistic_window_says_so_once(tmp_path):
@@ -62,7 +86,7 @@ def test_the_papers_policy_under_its_config_runs_silent_and_under_the_realistic_
 
 
 def test_another_cell_is_one_warning_line_naming_both_cells(tmp_path):
-    policy = _copy("policies/target-dqn", tmp_path)
+    policy = _as_if_trained_beside_todays_ssm("policies/target-dqn", tmp_path)
     proc = run_twin("simulate", "--config", MACHINE_TENDING, "--policy", policy, "--days", "1", check=True)
     assert proc.stderr.strip().splitlines() == [
         f"twin: warning: {policy} was trained on cell glue-join but runs on machine-tending; its decisions may "
@@ -73,11 +97,11 @@ def test_another_cell_is_one_warning_line_naming_both_cells(tmp_path):
     ("[line]\nbuffer_capacity = 6\n", (), ("line.buffer_capacity 10", "line.buffer_capacity 6")),
     ("[robot]\nspeed_max = 1.2\n", (), ("robot.speed_max 1.5", "robot.speed_max 1.2")),
     ("", ("--target-per-hour", "80"), ("line.target_per_hour 72", "line.target_per_hour 80")),
-    ("[safety]\nreaction_time_s = 0.2\n", (), ("safety.reaction_time_s 0.1", "safety.reaction_time_s 0.2")),
+    ("[safety]\nreaction_time_s = 0.2\n", (), ("safety.reaction_time_s none", "safety.reaction_time_s 0.2")),
 ], ids=["buffer", "speed-range", "target-rate", "safety"])
 def test_another_process_window_is_one_warning_line_naming_the_key(tmp_path, overlay, args, named):
     """Only the key (and its two values) that differs; the cell is the same."""
-    policy = _copy("policies/target-dqn", tmp_path)
+    policy = _as_if_trained_beside_todays_ssm("policies/target-dqn", tmp_path)
     config = tmp_path / "run.toml"
     config.write_text(f'extends = "{REALISTIC}"\n{overlay}', encoding="utf-8")
     from twin.control.registry import make_controller
@@ -115,7 +139,7 @@ def test_another_process_window_is_named_by_its_key_for_a_speed_step_policy(tmp_
 
 def test_an_edited_cell_file_is_another_cell(tmp_path):
     """A policy records its cell file's digest; the same name with another digest is named so."""
-    policy = resave_policy(REPO / "policies/target-dqn", tmp_path / "p", {"cell_digest": "0123456789abcdef"})
+    policy = _as_if_trained_beside_todays_ssm("policies/target-dqn", tmp_path, {"cell_digest": "0123456789abcdef"})
     proc = run_twin("simulate", "--config", REALISTIC, "--policy", policy, "--days", "1", check=True)
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "trained on cell glue-join (cell digest 0123456789abcdef) but runs on glue-join (cell " \

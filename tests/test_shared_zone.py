@@ -42,8 +42,10 @@ def test_a_reach_during_the_place_slows_and_stops_the_arm_and_costs_cycle_time(c
     ssm = cells["ssm"]
     free = _cycle(ssm, None)
     slowed = _cycle(ssm, 41.0)
-    assert free.safety_slowdown_s < 0.05 and free.protective_stops == 0
-    assert slowed.delivered and slowed.safety_slowdown_s > 2.0 and slowed.protective_stops >= 1
+    # The operator at rest beside its station is 0.54 m from the arm's place, inside S_p at the arm's
+    # speed there (up to about 1 m since the cited SSM of 2026-12-25): even then the place slows a little.
+    assert free.safety_slowdown_s < 1.5 and free.protective_stops == 0
+    assert slowed.delivered and slowed.safety_slowdown_s > free.safety_slowdown_s + 2.0 and slowed.protective_stops >= 1
     assert 0.0 < slowed.min_separation_m < free.min_separation_m
     place = slowed.operations[-1]
     assert place.name == "place" and place.safety_slowdown_s == pytest.approx(slowed.safety_slowdown_s)

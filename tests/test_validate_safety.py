@@ -53,7 +53,9 @@ def test_the_twins_own_trace_validates_with_the_safety_function_on(tmp_path, nam
     else:
         # Without the replay the arm's and the operator's seconds lost to each other were the bias
         # (default, 2026-12-17: robot -2.13%, human -3.50%): they are a second or more a cycle.
-        assert safety["replayed"] and safety["robot_lost_s_mean"] > 0.5 and safety["human_wait_s_mean"] > 0.3
+        # Since the cited SSM (2026-12-25) the arm stops 0.356 m from the operator, beyond the 0.1 m at
+        # which the operator gives way, so the operator's waits are rare (0 on these days).
+        assert safety["replayed"] and safety["robot_lost_s_mean"] > 0.5 and safety["human_wait_s_mean"] >= 0.0
         assert safety["note"] is None
 
 
@@ -79,31 +81,39 @@ class _SlowerTable:
         return self.table.window_edge_sf
 
 
+SLOWER = 1.12
+"""The slower robot's time scale over the default's."""
+
+
 def test_calibration_recovers_a_slower_robot_beside_its_operator_and_then_validates(tmp_path, monkeypatch):
     def no_sweep(*args, **kwargs):
         raise AssertionError("a validation swept a slowdown table")
 
     monkeypatch.setattr(SlowdownTable, "build", classmethod(no_sweep))
     cfg = load_config(DEFAULT_CONFIG)
-    true_scale = cfg.robot.time_scale * 1.08
+    true_scale = cfg.robot.time_scale * SLOWER
     slow_cfg = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, time_scale=true_scale))
-    slow, _ = robot_time_model(slow_cfg)  # the default table and slowdown read for 1.08 x the scale
-    assert slow.slowdown is not None and slow.slowdown.ratio == pytest.approx(1.08)
+    slow, _ = robot_time_model(slow_cfg)  # the default table and slowdown read for SLOWER x the scale
+    assert slow.slowdown is not None and slow.slowdown.ratio == pytest.approx(SLOWER)
     backend = CalibratedBackend(slow_cfg, table=_SlowerTable(slow), slowdown=slow.slowdown)
     path = _own_trace(tmp_path / "slow.csv", slow_cfg, backend)
     robot = _validate(path, cfg)["stations"]["robot"]
-    # The moves take 8% longer, the cure and the dwells do not: the cycle, about 5% longer.
+    # The moves take 12% longer, the cure and the dwells do not: the robot alone, about 8% longer.
+    # Beside the operator a slower arm is also slowed less by SSM (it needs less separation), so
+    # the bias measured is below the moves' own (at 1.08 x: -4.2% against -5.5%, 2026-12-25).
     c0, c1 = (float(c[0]) for c in slow.time_terms(np.array([cfg.robot.initial_speed])))
-    true_bias = ((c0 + c1) / (c0 + 1.08 * c1) - 1.0) * 100.0
-    assert true_bias < -4.0
-    assert not robot["pass"] and robot["bias_pct"] == pytest.approx(true_bias, abs=1.0)
+    true_bias = ((c0 + c1) / (c0 + SLOWER * c1) - 1.0) * 100.0
+    assert true_bias < -7.0
+    assert not robot["pass"] and true_bias - 0.5 < robot["bias_pct"] < true_bias * 0.6
     out = tmp_path / "fitted.toml"
     t0 = time.monotonic()
-    proc = run_twin("calibrate", "--log", str(path), "--out", str(out), check=True)
+    # _SlowerTable scales the moves' times, not their energy, so the log's energy is no robot's: the
+    # energy fit is left out (at 1.12 x it gives a negative drive efficiency and stops, as it should).
+    proc = run_twin("calibrate", "--log", str(path), "--ignore-columns", "energy_j", "--out", str(out), check=True)
     assert "robot.time_scale" in proc.stdout
     fitted = load_config(out)
     assert fitted.robot.time_scale == pytest.approx(true_scale, rel=0.01)
-    proc = run_twin("validate", "--log", str(path), "--config", str(out), "--json")
+    proc = run_twin("validate", "--log", str(path), "--ignore-columns", "energy_j", "--config", str(out), "--json")
     assert time.monotonic() - t0 < 60.0
     import json
 
@@ -111,7 +121,7 @@ def test_calibration_recovers_a_slower_robot_beside_its_operator_and_then_valida
     assert proc.returncode == 0 and result["pass"]
     for station, s in result["stations"].items():
         assert abs(s["bias_pct"]) < 0.5, (station, s["bias_pct"])
-    assert result["safety"]["replayed"] and result["safety"]["table_time_scale_ratio"] == pytest.approx(1.08, rel=0.01)
+    assert result["safety"]["replayed"] and result["safety"]["table_time_scale_ratio"] == pytest.approx(SLOWER, rel=0.01)
 
 
 def test_without_a_slowdown_table_on_disk_validation_says_what_it_leaves_out_and_never_sweeps(tmp_path, monkeypatch):

@@ -247,7 +247,7 @@ def _link_flags(p) -> None:
     p.add_argument("--insecure", action="store_true",
                    help="allow an unencrypted or anonymous link (a test bench; a warning is printed)")
     p.add_argument("--safety", default=None, choices=("ssm", "reduced_zone", "off"),
-                   help="safety mode of the twin's line model (default: the config's)")
+                   help="safety mode of the twin's line model, overriding the config's [safety] mode (default: the config's, ssm)")
     config_arg(p)
 
 
@@ -257,7 +257,7 @@ def add(sub) -> None:
     _link_flags(p)
     p.add_argument("--check", action="store_true",
                    help="read the mapping against the server and list what is missing or of the wrong type (over "
-                        "MQTT: listen --duration seconds, default 10, for each topic's payload)")
+                        "MQTT: listen --duration seconds, 10 unless given, for each topic's payload)")
     p.add_argument("--duration", type=number(0.0, 1e7, lo_open=True), default=None,
                    help="stop after this many seconds (default: until interrupted)")
     p.add_argument("--every", type=number(0.0, 3600.0), default=5.0, help="print the shadow every so many seconds")
