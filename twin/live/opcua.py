@@ -93,12 +93,14 @@ class PlantServer:
     Args:
         mapping: the cell's mapping (its ``[opcua]`` table).
         endpoint: the URL to listen on (default: the mapping's).
-        certificate, private_key: the server's certificate and key, for Basic256Sha256.
+        certificate: the server's certificate, for Basic256Sha256.
+        private_key: the server's private key, for Basic256Sha256.
         users: {user: password} the server accepts; None: any (anonymous too, with ``insecure``).
         insecure: offer an unencrypted endpoint too.
     """
 
-    def __init__(self, mapping: LiveMapping, endpoint: str | None = None, certificate=None, private_key=None,
+    def __init__(self, mapping: LiveMapping, endpoint: str | None = None, certificate: "str | Path | None" = None,
+                 private_key: "str | Path | None" = None,
                  users: dict[str, str] | None = None, insecure: bool = False, trusted_client_certs=None) -> None:
         if mapping.opcua is None:
             raise TwinError(f"{mapping.path}: has no [opcua] table to serve")
@@ -238,7 +240,8 @@ class OpcuaClient:
     BACKOFF = (0.5, 10.0)
 
     def __init__(self, mapping: LiveMapping, queue: asyncio.Queue, creds: Credentials | None = None,
-                 insecure: bool = False, notice=print, timeout_s: float = 5.0, endpoint: str | None = None,
+                 insecure: bool = False, notice: "Callable[[str], None]" = print, timeout_s: float = 5.0,
+                 endpoint: str | None = None,
                  security: str | None = None) -> None:
         self.mapping, self.queue, self.creds, self.insecure = mapping, queue, creds, insecure
         self.security = security or mapping.opcua.security

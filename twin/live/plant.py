@@ -85,7 +85,8 @@ class LineEvents(_Source):
         skew_s: added to every timestamp (a plant clock that is off) [s].
     """
 
-    def __init__(self, cfg, backend, rng: np.random.Generator, horizon_s: float, sf, anchor: float = DEFAULT_ANCHOR,
+    def __init__(self, cfg: "TwinConfig", backend: "RobotBackend", rng: np.random.Generator, horizon_s: float,
+                 sf: "Callable[[], float]", anchor: float = DEFAULT_ANCHOR,
                  skew_s: float = 0.0) -> None:
         from twin.line import Line
 

@@ -57,7 +57,8 @@ def forecast(t0: float, level: int, capacity: int, robot_ct: float, operator_ct:
         t0: the plant's time now [s].
         level: products in the buffer now (0 .. ``capacity``).
         capacity: the buffer's slots (>= 1).
-        robot_ct, operator_ct: the mean cycle times [s] (> 0).
+        robot_ct: the robot's mean cycle time [s] (> 0).
+        operator_ct: the operator's mean cycle time [s] (> 0).
         robot_started: the start [s] of the robot's cycle in progress; None: it starts at ``t0``.
         operator_started: the start [s] of the operator's cycle in progress; None: free at ``t0``.
         horizon_s: how far ahead [s].

@@ -57,9 +57,11 @@ class Status:
             self.out(st["forecast"]["line"])
 
 
-async def run_live(link, shadow: Shadow, duration_s: float | None, status_every_s: float = 5.0,
-                   as_json: bool = False, governor: Governor | None = None, controller=None, write_log=None,
-                   stop: asyncio.Event | None = None, on_state=None, max_events: int | None = None) -> Status:
+async def run_live(link: "OpcuaClient | MqttClient", shadow: Shadow, duration_s: float | None,
+                   status_every_s: float = 5.0, as_json: bool = False, governor: Governor | None = None,
+                   controller: "Callable | None" = None, write_log: "WriteLog | None" = None,
+                   stop: asyncio.Event | None = None, on_state: "Callable[[dict], None] | None" = None,
+                   max_events: int | None = None) -> Status:
     """Follow the plant through ``link`` (an :class:`~twin.live.opcua.OpcuaClient` or a started
     :class:`~twin.live.mqtt.MqttClient` wrapper with ``queue``, ``run(stop)`` and ``write``).
 
@@ -168,7 +170,8 @@ async def run_live(link, shadow: Shadow, duration_s: float | None, status_every_
     return status
 
 
-async def serve_plant(source, speed: float, duration_s: float | None, publishers, write=None,
+async def serve_plant(source: "LineEvents | ReplayEvents", speed: float, duration_s: float | None, publishers,
+                      write: "object | None" = None,
                       stop: asyncio.Event | None = None, watchdog_s: float | None = None, notice=_say) -> int:
     """Run ``source``'s events onto ``publishers`` (each an async or plain ``publish(t, signal, value)``)
     at ``speed`` times real time; returns the number of events sent.

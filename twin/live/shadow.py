@@ -83,7 +83,8 @@ class Shadow:
         on_cycle: called with each :class:`Cycle` as it is paired (the plant log's writer).
     """
 
-    def __init__(self, capacity: int, robot_ref=None, operator_ref_s: float | None = None, on_cycle=None,
+    def __init__(self, capacity: int, robot_ref: "Callable[[float], float] | None" = None,
+                 operator_ref_s: float | None = None, on_cycle: "Callable[[Cycle], None] | None" = None,
                  drift: bool = True) -> None:
         self.capacity = capacity
         self.robot_ref = robot_ref
