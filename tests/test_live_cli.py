@@ -90,8 +90,12 @@ def test_a_session_against_the_virtual_plant_is_validation_data(tmp_path):
         plant.wait(20)
     rows = log.read_text().splitlines()
     assert rows[0] == "station,start,end,speed_factor" and len(rows) > 20
-    v = subprocess.run(twin + ["validate", "--log", str(log)], env=env, capture_output=True, text=True,
-                       timeout=300, cwd=tmp_path)
+    # The plant ran with safety off: the twin validates it under the same (since the SSM of
+    # 2026-12-25 slows the default cell's arm by about 4 s a cycle, a twin with it on is another robot).
+    alone = tmp_path / "robot_alone.toml"
+    alone.write_text('[safety]\nmode = "off"\n', encoding="utf-8")
+    v = subprocess.run(twin + ["validate", "--log", str(log), "--config", str(alone)], env=env, capture_output=True,
+                       text=True, timeout=300, cwd=tmp_path)
     # the virtual plant is the twin's own line: the session's log validates against it
     assert v.returncode == 0 and v.stdout.rstrip().endswith("PASS"), v.stderr
 
