@@ -83,6 +83,16 @@ def _events(n: int):
 
 
 
+
+def _rate_stats(shadow, n: int, publish_s: float, wall0: float, rated: bool) -> dict:
+    """One rate's figures: the latencies' statistics, what was sent and received, and (``rated``)
+    the events per second from the first publish to the last taken."""
+    st = _stats(shadow.lat)
+    st.update(received=len(shadow.lat), publish_s=publish_s, sent=n)
+    if rated:
+        st["events_per_s"] = len(shadow.lat) / (shadow.last - wall0)
+    return st
+
 async def _write_round_trips(client, got: "asyncio.Queue", n_writes: int) -> list[float]:
     """Seconds from each of ``n_writes`` SF writes to the plant's echo of that value on ``got``
     ((sf, perf_counter) pairs, filled by the client's acknowledgement callback)."""
@@ -159,13 +169,7 @@ def measure_opcua(tmp: Path, n_latency: int = 2000, rate: float = 500.0, rates=R
                 await asyncio.sleep(0.05)
             stop.set()
             await task
-            st = _stats(shadow.lat)
-            st["received"] = len(shadow.lat)
-            st["publish_s"] = pub_s
-            st["sent"] = n
-            if name != "latency":
-                st["events_per_s"] = len(shadow.lat) / (shadow.last - wall0)  # from the first publish to the last taken
-            out[name] = st
+            out[name] = _rate_stats(shadow, n, pub_s, wall0, rated=name != "latency")
         # SF write round trip: write, wait for the plant's echo on the subscribed ack node
         client = OpcuaClient(m, asyncio.Queue(), None, True, notice=lambda s: None, security="none",
                              endpoint=f"opc.tcp://127.0.0.1:{port}/bench")
@@ -227,13 +231,7 @@ def measure_mqtt(tmp: Path, host: str, port: int, n_latency: int = 2000, rate: f
             stop.set()
             await task
             client.stop()
-            st = _stats(shadow.lat)
-            st["received"] = len(shadow.lat)
-            st["publish_s"] = pub_s
-            st["sent"] = n
-            if name != "latency":
-                st["events_per_s"] = len(shadow.lat) / (shadow.last - wall0)  # from the first publish to the last taken
-            out[name] = st
+            out[name] = _rate_stats(shadow, n, pub_s, wall0, rated=name != "latency")
         # SF write round trip: the plant's publisher echoes every setpoint at once
         import json as _json
 
