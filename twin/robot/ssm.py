@@ -94,11 +94,6 @@ class SSM:
             return near
         return max(self.cfg.human_speed_m_s * (t_r + t_s) + robot, self.cfg.hand_speed_until_m)
 
-    def stopping_part(self, v_r: float, t_s: float) -> float:
-        """K T_s + S_s + C + Z_d + Z_r [m]: what S_p needs once braking has begun (its reaction
-        terms spent), with the higher K, 2.0 m/s."""
-        return self.cfg.hand_speed_m_s * t_s + 0.5 * v_r * t_s + self.cz
-
     def rest(self) -> float:
         """S_p of an arm at rest [m]: K T_r + C + Z_d + Z_r."""
         return self.separation(0.0, 0.0)
