@@ -51,10 +51,14 @@ def _as_if_trained_beside_todays_ssm(src: str, tmp_path: Path, manifest: dict | 
 
 
 @pytest.mark.parametrize("policy, config", SHIPPED, ids=[p for p, _ in SHIPPED])
-def test_every_shipped_policy_loads_without_a_warning_under_the_config_it_ships_for(policy, config, capsys):
+def test_every_shipped_policy_loads_without_a_warning_under_the_config_it_ships_for(policy, config, capsys,
+                                                                                    monkeypatch):
     from twin.config import load_config
     from twin.control.registry import make_controller
+    from twin.dqn import trained_config
     from twin.robot.backends import cycle_table
+
+    monkeypatch.setattr(trained_config, "_WARNED", set())  # warned once per process: as if this were the first load
 
     cfg = load_config(config)
     make_controller(str(REPO / policy), cfg, cycle_table(cfg))
