@@ -450,9 +450,12 @@ def test_the_reader_streams_the_file(monkeypatch, tmp_path):
     # The sources read the rows as a stream; only a CSV file's first SNIFF_BYTES are read whole (to sniff).
     src = inspect.getsource(sources)
     assert "read_text" not in src and "readlines" not in src and "fetchall" not in src
-    # Every read is bounded: a CSV's first SNIFF_BYTES, a SQLite file's 20-byte header (its journal mode).
+    # Every read is bounded: a CSV's first SNIFF_BYTES, a SQLite file's 20-byte header (its journal mode),
+    # a plain CSV's blocks of _PLAIN_BLOCK_BYTES (its fast path).
     reads = re.findall(r"\.read\(([^)]*)\)", src)
-    assert "f.read(SNIFF_BYTES)" in src and all(a == "SNIFF_BYTES" or a.isdigit() for a in reads), reads
+    assert "f.read(SNIFF_BYTES)" in src and all(a in ("SNIFF_BYTES", "_PLAIN_BLOCK_BYTES") or a.isdigit()
+                                                for a in reads), reads
+    assert sources._PLAIN_BLOCK_BYTES <= 16 << 20
 
 
 # -- 7. progress -------------------------------------------------------------------------------

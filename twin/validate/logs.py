@@ -60,6 +60,7 @@ from twin.config import DAYS, SHIFTS
 from twin.errors import TwinError
 from twin.human.calendar import SECONDS_PER_DAY
 from twin.motion.params import CELL_SF_MAX, CELL_SF_MIN
+from twin.progress import bar
 from twin.validate.sources import LARGE_LOG_ROWS, LogOptions, Source, open_source
 
 __all__ = ["RealLog", "read_log", "stoppage_threshold", "for_station_map", "product_number", "CYCLE_COLUMNS",
@@ -689,7 +690,13 @@ def read_log(path: str | Path, break_threshold_s: float | None = None, day_start
     if fmt == "cycles":
         log = _read_cycles(name, rows, index, width, reader, day_start_hour, options, profiles)
     else:
-        log = _read_completions(name, rows, index, width, reader, break_threshold_s, day_start_hour)
+        blocks = source.plain_blocks() if width == 2 and hasattr(source, "plain_blocks") else None
+        plain = _plain_completions(blocks, index, reader, progress)
+        if plain is not None:
+            rows.close()
+        else:  # the row loop reads the file from its first row, as though the fast path had not tried
+            reader.kind, reader.kind_at = None, (0, "")
+        log = _read_completions(name, rows, index, width, reader, break_threshold_s, day_start_hour, plain)
         log.break_threshold_s = break_threshold_s
     if log.rows_read == 0:
         raise TwinError(f"log {name} has a header but no rows")
@@ -899,7 +906,83 @@ def _check_completion_order(path, names, codes: np.ndarray, instant: np.ndarray,
                     f"counter's completions of one station come in time order: sort them or fix the time{hint}")
 
 
-def _read_completions(path, rows, index, width, reader: _Reader, break_threshold_s, day_start_hour) -> RealLog:
+def _plain_completions(blocks, index: dict, reader: _Reader, progress: bool) -> tuple | None:
+    """The fast path of :func:`_read_completions` for a CSV file of two columns, station and
+    seconds, that needs no CSV rules (:meth:`twin.validate.sources.CsvSource.plain_blocks`):
+    its (station codes by name, station codes, line numbers, wall clocks, instants) as
+    arrays, the same as the row loop would give; None as soon as a block holds anything the
+    row loop must judge (a quote, a carriage return, a byte beyond ASCII, a line without
+    exactly one separator, a blank line, a number with other than digits and one point, one
+    beyond :data:`MAX_LOG_SPAN_S`, an empty station name), so that the row loop reads the
+    file from its start and names the line. Ten million rows read in about a third of the
+    row loop's time (docs/benchmarks.md)."""
+    if blocks is None or len(index) != 2 or reader.kind is not None or reader.comma:
+        return None
+    sep = reader.source.separator.encode("ascii")
+    sep_code = sep[0]
+    i_st = index["station"]
+    codes: dict[str, int] = {}
+    by_bytes: dict[bytes, int] = {}
+    st, lines, wall_s, ts = array("h"), array("i"), array("d"), array("d")
+    pbar = None
+    for first_line, block in blocks:
+        if not block.isascii() or b'"' in block:
+            return None
+        raw = np.frombuffer(block, np.uint8)
+        ends, seps = np.flatnonzero(raw == 10), np.flatnonzero(raw == sep_code)
+        if len(ends) != len(seps) or not (seps < ends).all() or not (seps[1:] > ends[:-1]).all():
+            return None  # a line with other than one separator (a blank line among them)
+        if np.count_nonzero(raw < 32) != len(ends) + (len(seps) if sep_code < 32 else 0):
+            return None  # a control character: a carriage return, a NUL, ...
+        cells = block.replace(b"\n", sep).split(sep)
+        names, stamps = cells[i_st:-1:2], cells[1 - i_st:-1:2]
+        if b"".join(stamps).translate(None, b"0123456789."):
+            return None
+        try:
+            t = np.array(stamps, dtype=float)
+        except ValueError:  # empty, or more than one point
+            return None
+        if not (t <= MAX_LOG_SPAN_S).all():
+            return None
+        for k, name in enumerate(dict.fromkeys(names)):
+            if name in by_bytes:
+                continue
+            text = name.decode("ascii").strip()
+            if not text or len(codes) >= 32767:
+                return None
+            if text not in codes:
+                codes[text] = len(codes)
+            by_bytes[name] = codes[text]
+        if not len(st):  # the first row sets the log's kind of time, as the row loop's first does
+            reader.time(stamps[0].decode("ascii"), first_line, "timestamp")
+        code = by_bytes.get
+        st.extend([code(n) for n in names])
+        lines.frombytes(np.arange(first_line, first_line + len(names), dtype=np.int32).tobytes())
+        ts.frombytes(t.tobytes())
+        if len(ts) >= LARGE_LOG_ROWS and pbar is None:
+            pbar = bar(None, "reading", "rows", progress, initial=len(ts))
+        elif pbar is not None:
+            pbar.update(len(names))
+    if pbar is not None:
+        pbar.close()
+    wall_s.frombytes(ts.tobytes())
+    return codes, st, lines, wall_s, ts
+
+
+def _read_completions(path, rows, index, width, reader: _Reader, break_threshold_s, day_start_hour,
+                      plain: tuple | None = None) -> RealLog:
+    """A completions log from its ``rows`` (after the header), or the arrays that
+    :func:`_plain_completions` read instead (``plain``)."""
+    if plain is not None:
+        codes, st, lines, wall_s, ts = plain
+    else:
+        codes, st, lines, wall_s, ts = _completion_rows(rows, index, width, reader)
+    return _completions_log(path, codes, st, lines, wall_s, ts, reader, break_threshold_s, day_start_hour)
+
+
+def _completion_rows(rows, index: dict, width: int, reader: _Reader) -> tuple:
+    """(station codes by name, station codes, line numbers, wall clocks, instants) of a
+    completions log's ``rows``, one at a time."""
     i_st, i_ts = index["station"], index["timestamp"]
     codes: dict[str, int] = {}
     st, lines, wall_s, ts = array("h"), array("i"), array("d"), array("d")
@@ -919,6 +1002,12 @@ def _read_completions(path, rows, index, width, reader: _Reader, break_threshold
         add_wall(w)
         add_ts(t)
         add_line(line)
+    return codes, st, lines, wall_s, ts
+
+
+def _completions_log(path, codes: dict, st, lines, wall_s, ts, reader: _Reader, break_threshold_s,
+                     day_start_hour) -> RealLog:
+    """The :class:`RealLog` of a completions log's rows as read (:func:`_completion_rows`)."""
     n = len(st)
     names = tuple(codes)
     code_arr, line_arr = np.frombuffer(st, np.int16), np.frombuffer(lines, np.int32)

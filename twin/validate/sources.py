@@ -63,6 +63,8 @@ PLANT_EXTRA = "pip install 'twin[plant]' (in a checkout: .venv/bin/pip install -
 LARGE_LOG_ROWS = 200_000
 """From this many rows on, reading shows a progress bar (on a terminal)."""
 _PROGRESS_EVERY = 50_000
+_PLAIN_BLOCK_BYTES = 8 << 20
+"""Bytes a block of :meth:`CsvSource.plain_blocks` reads at most (then to the block's last whole line)."""
 _URL = re.compile(r"[A-Za-z][A-Za-z0-9+.-]*://")
 _BOMS = ((codecs.BOM_UTF32_LE, "utf-32"), (codecs.BOM_UTF32_BE, "utf-32"), (codecs.BOM_UTF8, "utf-8-sig"),
          (codecs.BOM_UTF16_LE, "utf-16"), (codecs.BOM_UTF16_BE, "utf-16"))
@@ -457,6 +459,50 @@ class CsvSource(Source):
                 if pbar is not None:
                     pbar.close()
 
+    def plain_blocks(self) -> Iterator[tuple[int, bytes]] | None:
+        """The lines after the header as (first line's number, block of whole lines), each block
+        ending in ``\\n`` and trailing newlines at the end of the file dropped (blank lines
+        there are no rows), for a reader's fast path over a file that needs no CSV rules:
+        UTF-8 (or ASCII) whose header is line 1, with no quote or carriage return. None where
+        the file is not such. A block may still hold what needs the rules (a quote, a carriage
+        return, a byte beyond ASCII, a blank line): the caller must look for it and then read
+        the file with :meth:`rows` instead. About 8 MB a block (:data:`_PLAIN_BLOCK_BYTES`),
+        so memory stays bounded."""
+        if self.encoding != "utf-8-sig":
+            return None
+        try:
+            with open(self.path, "rb") as f:
+                raw = f.readline(SNIFF_BYTES)
+        except OSError as exc:
+            raise TwinError(f"log {self.path} cannot be read ({exc.strerror})") from None
+        head = raw[len(codecs.BOM_UTF8):] if raw.startswith(codecs.BOM_UTF8) else raw
+        if not head.endswith(b"\n") or not head.isascii() or b'"' in head or b"\r" in head:
+            return None
+        return self._blocks(len(raw))
+
+    def _blocks(self, offset: int) -> Iterator[tuple[int, bytes]]:
+        """:meth:`plain_blocks`' blocks from byte ``offset``, the start of line 2."""
+        line, tail, pending = 2, b"", None
+        try:
+            with open(self.path, "rb") as f:
+                f.seek(offset)
+                while True:
+                    chunk = f.read(_PLAIN_BLOCK_BYTES)
+                    if not chunk:
+                        break
+                    chunk = tail + chunk
+                    cut = chunk.rfind(b"\n") + 1
+                    block, tail = chunk[:cut], chunk[cut:]
+                    if block:
+                        if pending is not None:  # a block is held back until the next: the last loses its blank end
+                            yield line, pending
+                            line += pending.count(b"\n")
+                        pending = block
+        except OSError as exc:
+            raise TwinError(f"log {self.path} cannot be read ({exc.strerror})") from None
+        last = ((pending or b"") + tail).rstrip(b"\n")
+        if last:
+            yield line, last + b"\n"
 
 _UTF16_BOMS = (b"\xff\xfe", b"\xfe\xff")
 

@@ -1,0 +1,129 @@
+"""A plain completions CSV is read by a fast path (issue 34 part 5): whole blocks of bytes split
+and parsed at once instead of one CSV row at a time. It must give what the row loop gives, to
+the bit, and hand every file it cannot judge, whole, to the row loop, so that errors name the
+same line.
+
+References the code does not compute: Python's ``csv`` module and ``float`` over the file, a
+few lines in the test, and the row loop itself (the fast path switched off)."""
+
+import csv
+import dataclasses
+import io
+
+import numpy as np
+import pytest
+
+from twin.errors import TwinError
+from twin.validate import logs, sources
+from twin.validate.logs import read_log
+
+
+def _read(path, monkeypatch, fast: bool):
+    with monkeypatch.context() as m:
+        if not fast:
+            m.setattr(sources.CsvSource, "plain_blocks", lambda self: None)
+        return read_log(path, progress=False)
+
+
+def _same(a, b):
+    """Every field of two RealLogs the same, arrays to the bit and of the same dtype."""
+    for key in (f.name for f in dataclasses.fields(a)):
+        x, y = getattr(a, key), getattr(b, key)
+        if isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype and np.array_equal(x, y), key
+        else:
+            assert x == y, key
+
+
+def _reference(text: str, sep: str = ","):
+    """(station, seconds, line) of every row, by Python's csv module and float."""
+    rows = list(csv.reader(io.StringIO(text, newline=""), delimiter=sep))
+    head = rows[0]
+    i_st, i_ts = head.index("station"), head.index("timestamp")
+    return [(r[i_st].strip(), float(r[i_ts]), k + 1) for k, r in enumerate(rows) if k and r]
+
+
+def _log(rng, rows: int, names=("robot", "human"), sep=",", station_first=True, end="\n"):
+    t = {n: 0.0 for n in names}
+    lines = [f"station{sep}timestamp" if station_first else f"timestamp{sep}station"]
+    for k in range(rows):
+        name = names[k % len(names)]
+        t[name] += float(rng.uniform(40.0, 60.0))
+        stamp = f"{t[name]:.{int(rng.integers(0, 7))}f}"
+        lines.append(f"{name}{sep}{stamp}" if station_first else f"{stamp}{sep}{name}")
+    return "\n".join(lines) + end
+
+
+@pytest.mark.parametrize("block", [64, 1 << 20])
+@pytest.mark.parametrize("shape", ["comma", "semicolon-timestamp-first", "three-stations-blank-end", "no-final-newline"])
+def test_a_plain_log_reads_to_the_bit_as_the_row_loop_and_csv_read_it(tmp_path, monkeypatch, shape, block):
+    rng = np.random.default_rng(7)
+    kwargs = {"comma": {}, "semicolon-timestamp-first": {"sep": ";", "station_first": False},
+              "three-stations-blank-end": {"names": ("robot", "human", " press 2"), "end": "\n\n\n"},
+              "no-final-newline": {"end": ""}}[shape]
+    text = _log(rng, 2_000, **kwargs)
+    path = tmp_path / "log.csv"
+    path.write_text(text)
+    monkeypatch.setattr(sources, "_PLAIN_BLOCK_BYTES", block)  # many blocks, lines cut at their edges
+    assert _plain_used(path, monkeypatch)
+    fast, slow = _read(path, monkeypatch, True), _read(path, monkeypatch, False)
+    _same(fast, slow)
+    ref = _reference(text, kwargs.get("sep", ","))
+    assert fast.rows_read == len(ref) == 2_000
+    # Each kept gap ends at a row of the file: its station, instant and line, as csv and float read them.
+    by_line = {line: (name, t) for name, t, line in ref}
+    for code, end, line in zip(fast.codes.tolist(), fast.end.tolist(), fast.line.tolist()):
+        name, t = by_line[line]
+        assert fast.names[code] == name and end == t
+
+
+def _plain_used(path, monkeypatch) -> bool:
+    """Whether read_log took the fast path for ``path``."""
+    seen = []
+    real = logs._plain_completions
+
+    def spy(*args, **kwargs):
+        out = real(*args, **kwargs)
+        seen.append(out is not None)
+        return out
+
+    with monkeypatch.context() as m:
+        m.setattr(logs, "_plain_completions", spy)
+        try:
+            read_log(path, progress=False)
+        except TwinError:
+            pass
+    return seen == [True]
+
+
+@pytest.mark.parametrize("bad, where", [
+    ("robot,-5.0", "line 4"),                       # negative: the row loop's message
+    ("robot,", "line 4"),                           # an empty timestamp
+    ("robot,1.2.3", "line 4"),                      # two points
+    ("robot,2.5e2", None),                          # an exponent: read by the row loop, fine
+    ("robot, 250", None),                           # a space: the row loop strips it
+    ('"robot",250', None),                          # a quote: CSV rules
+    ("robot,250\r", None),                          # a carriage return
+    ("robot,250,3", "line 4"),                      # three cells
+    ("", "line 4"),                                 # a blank line before more rows
+    ("ro\x0bbot,250", None),                        # a control character (a vertical tab): the row loop's
+    ("robot,400000000", "line 4"),                  # beyond ten years
+    ("röbot,250", None),                            # beyond ASCII
+    (",250", "line 4"),                             # an empty station name
+    ("robot,2026-03-02T06:00:00", "line 4"),        # a date among seconds
+])
+def test_what_the_fast_path_cannot_judge_goes_to_the_row_loop_whole(tmp_path, monkeypatch, bad, where):
+    text = "station,timestamp\nrobot,100\nhuman,120\n" + bad + "\nrobot,300\nhuman,320\n"
+    path = tmp_path / "log.csv"
+    path.write_text(text, encoding="utf-8")
+    assert not _plain_used(path, monkeypatch)
+    try:
+        fast = _read(path, monkeypatch, True)
+    except TwinError as exc:
+        assert where is not None and f"{where}" in str(exc), str(exc)
+        with pytest.raises(TwinError) as slow:
+            _read(path, monkeypatch, False)
+        assert str(slow.value) == str(exc)  # the same one line
+        return
+    assert where is None
+    _same(fast, _read(path, monkeypatch, False))
