@@ -224,6 +224,13 @@ def _pre_index(slots: tuple, column: int) -> int:
     return min(range(len(slots)), key=lambda k: (abs(slots[k] - column), slots[k]))
 
 
+def _axis(offsets) -> tuple[list, list]:
+    """An offset axis as :meth:`SlowdownTable._interp` reads it: (the offsets [s], the span
+    from each to the next [s]) as lists of floats."""
+    xs = [float(x) for x in offsets]
+    return xs, [b - a for a, b in zip(xs[:-1], xs[1:])]
+
+
 def _weights(axis: list, x: float) -> tuple[int, float]:
     """(i, w): ``x`` clipped to ``axis`` (ascending floats) lies at (1 - w) axis[i] + w axis[i + 1]."""
     x = min(max(x, axis[0]), axis[-1])
@@ -264,7 +271,7 @@ class SlowdownTable:
         has its hand in the slot, leaves it, ends its work, has put the product down, is at rest
         (``cfg.human.motion``, :class:`twin.config.HumanMotion`)."""
         self._speeds_l, self._cts_l = [float(x) for x in SPEEDS], [float(x) for x in CYCLE_TIMES]
-        self._pre_xl, self._place_xl = list(PRE_OFFSETS), list(PLACE_OFFSETS)
+        self._pre_xl, self._place_xl = _axis(PRE_OFFSETS), _axis(PLACE_OFFSETS)
         self._pre_l, self._place_l = self.pre.tolist(), self.place.tolist()
         self._pre_of_column = [self._pre_l[self.pre_slot_of(c)] for c in range(self.columns)]
         """A buffer column's pre-place rows (:meth:`pre_slot_of`), looked up once."""
@@ -273,7 +280,7 @@ class SlowdownTable:
         self._corners: tuple | None = None
 
     # -- lookup ----------------------------------------------------------------
-    def _interp(self, grid: list, offsets: list, sf: float, ct: float, delta: float,
+    def _interp(self, grid: list, axis: tuple, sf: float, ct: float, delta: float,
                 share: float | None = None) -> tuple:
         """The :data:`COLUMNS` at an offset, a tuple of 4 floats: bilinear in SF and ct
         (clipped to the grid), linear in the offset; the separation is the nearest offset's,
@@ -289,15 +296,20 @@ class SlowdownTable:
             self._ct_at = (ct, _weights(self._cts_l, ct))
             self._corners = None
         corners = self._corners
-        if corners is None:  # (SF index, ct index, weight) of the four corners, in the sum's order
+        if corners is None:  # (SF index, ct index, weight, the SF, the ct) of the four corners, in the sum's order
             (i, wi), (j, wj) = self._sf_at[1], self._ct_at[1]
-            corners = self._corners = tuple((a, b, wa * wb) for a, wa in ((i, 1.0 - wi), (i + 1, wi))
+            speeds, cts = self._speeds_l, self._cts_l
+            corners = self._corners = tuple((a, b, wa * wb, speeds[a], cts[b])
+                                            for a, wa in ((i, 1.0 - wi), (i + 1, wi))
                                             for b, wb in ((j, 1.0 - wj), (j + 1, wj)) if wa * wb)
+        offsets, spans = axis
         lo, hi, last = offsets[0], offsets[-1], len(offsets) - 2
         lost = stops = wait = 0.0
         sep = math.inf
         # (Comparisons, not min(): this runs a dozen times a robot cycle, and a builtin's call
-        # costs more than the arithmetic; ``x if x < y`` keeps min()'s choice, NaN included.)
+        # costs more than the arithmetic; ``x if x < y`` keeps min()'s choice, NaN included.
+        # ``u`` is ``1.0 - wk`` and ``spans[k]`` ``offsets[k + 1] - offsets[k]``, computed once:
+        # the same floats.)
         right = bisect.bisect_right
         if share is None:
             if not lo <= delta <= hi:
@@ -305,32 +317,38 @@ class SlowdownTable:
             k = right(offsets, delta) - 1
             if k > last:
                 k = last
-            wk = (delta - offsets[k]) / (offsets[k + 1] - offsets[k])
+            wk = (delta - offsets[k]) / spans[k]
+            u = 1.0 - wk
             near = k + 1 if wk > 0.5 else k
-            for a, b, w in corners:
+            for a, b, w, _, _ in corners:
                 row = grid[a][b]
                 r0, r1 = row[k], row[k + 1]
-                lost += w * ((1.0 - wk) * r0[0] + wk * r1[0])
-                stops += w * ((1.0 - wk) * r0[1] + wk * r1[1])
-                wait += w * ((1.0 - wk) * r0[3] + wk * r1[3])
+                lost += w * (u * r0[0] + wk * r1[0])
+                stops += w * (u * r0[1] + wk * r1[1])
+                wait += w * (u * r0[3] + wk * r1[3])
                 s = row[near][2]
                 if s < sep:
                     sep = s
             return lost, stops, sep, wait
-        speeds, cts, f = self._speeds_l, self._cts_l, share
-        hand = (delta + f * ct) * min(max(sf, speeds[0]), speeds[-1])
-        for a, b, w in corners:
-            d = hand / speeds[a] - f * cts[b]
+        f = share
+        first, last_speed = self._speeds_l[0], self._speeds_l[-1]
+        hand = first if first > sf else sf  # min(max(sf, first), last_speed), as the builtins choose
+        if last_speed < hand:
+            hand = last_speed
+        hand *= delta + f * ct
+        for a, b, w, speed, cycle in corners:
+            d = hand / speed - f * cycle
             if lo <= d <= hi:
                 k = right(offsets, d) - 1
                 if k > last:
                     k = last
-                wk = (d - offsets[k]) / (offsets[k + 1] - offsets[k])
+                wk = (d - offsets[k]) / spans[k]
+                u = 1.0 - wk
                 row = grid[a][b]
                 r0, r1 = row[k], row[k + 1]
-                lost += w * ((1.0 - wk) * r0[0] + wk * r1[0])
-                stops += w * ((1.0 - wk) * r0[1] + wk * r1[1])
-                wait += w * ((1.0 - wk) * r0[3] + wk * r1[3])
+                lost += w * (u * r0[0] + wk * r1[0])
+                stops += w * (u * r0[1] + wk * r1[1])
+                wait += w * (u * r0[3] + wk * r1[3])
                 s = row[k + 1 if wk > 0.5 else k][2]
                 if s < sep:
                     sep = s
@@ -387,7 +405,7 @@ class SlowdownTable:
         if found is None:  # a static line asks for a handful of these all day
             if len(self._baselines) > 4096:
                 self._baselines.clear()
-            offset = AT_WORK_OFFSET if at_work else self._place_xl[-1]
+            offset = AT_WORK_OFFSET if at_work else self._place_xl[0][-1]
             found = self._baselines[key] = self._interp(self._place_l[pair], self._place_xl, sf, ct, offset)
         return found
 
