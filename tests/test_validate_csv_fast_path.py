@@ -127,3 +127,22 @@ def test_what_the_fast_path_cannot_judge_goes_to_the_row_loop_whole(tmp_path, mo
         return
     assert where is None
     _same(fast, _read(path, monkeypatch, False))
+
+
+def test_a_line_longer_than_the_fast_path_carries_ends_it_and_the_row_loop_reads_the_file(tmp_path, monkeypatch):
+    """A block holds whole lines: a line longer than _PLAIN_LINE_BYTES (a file with no newline
+    at all, say) is not gathered in memory by the fast path, which hands the file to the row loop."""
+    name = "cell-" + "x" * 300  # a long but valid station name
+    text = "station,timestamp\n" + "".join(f"{name},{50 * k}\nhuman,{50 * k + 20}\n" for k in range(1, 40))
+    path = tmp_path / "log.csv"
+    path.write_text(text)
+    monkeypatch.setattr(sources, "_PLAIN_BLOCK_BYTES", 64)
+    monkeypatch.setattr(sources, "_PLAIN_LINE_BYTES", 100)
+    blocks = list(sources.CsvSource(path, sources.LogOptions()).plain_blocks())
+    assert blocks[-1][1] is None and all(len(b) <= 64 + 100 for _, b in blocks[:-1])
+    assert not _plain_used(path, monkeypatch)
+    log = _read(path, monkeypatch, True)
+    assert log.names == (name, "human") and log.rows_read == 78
+    monkeypatch.setattr(sources, "_PLAIN_LINE_BYTES", 1 << 16)  # carried: the fast path reads it, the same
+    assert _plain_used(path, monkeypatch)
+    _same(_read(path, monkeypatch, True), log)

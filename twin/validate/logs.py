@@ -926,7 +926,7 @@ def _plain_completions(blocks, index: dict, reader: _Reader, progress: bool) -> 
     st, lines, wall_s, ts = array("h"), array("i"), array("d"), array("d")
     pbar = None
     for first_line, block in blocks:
-        if not block.isascii() or b'"' in block:
+        if block is None or not block.isascii() or b'"' in block:
             return None
         raw = np.frombuffer(block, np.uint8)
         ends, seps = np.flatnonzero(raw == 10), np.flatnonzero(raw == sep_code)

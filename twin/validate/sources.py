@@ -65,6 +65,9 @@ LARGE_LOG_ROWS = 200_000
 _PROGRESS_EVERY = 50_000
 _PLAIN_BLOCK_BYTES = 8 << 20
 """Bytes a block of :meth:`CsvSource.plain_blocks` reads at most (then to the block's last whole line)."""
+_PLAIN_LINE_BYTES = 1 << 16
+"""The longest line [bytes] :meth:`CsvSource.plain_blocks` carries from one block to the next; a
+longer one ends the fast path (a block of None), so that a file without newlines is not held whole."""
 _URL = re.compile(r"[A-Za-z][A-Za-z0-9+.-]*://")
 _BOMS = ((codecs.BOM_UTF32_LE, "utf-32"), (codecs.BOM_UTF32_BE, "utf-32"), (codecs.BOM_UTF8, "utf-8-sig"),
          (codecs.BOM_UTF16_LE, "utf-16"), (codecs.BOM_UTF16_BE, "utf-16"))
@@ -459,15 +462,16 @@ class CsvSource(Source):
                 if pbar is not None:
                     pbar.close()
 
-    def plain_blocks(self) -> Iterator[tuple[int, bytes]] | None:
+    def plain_blocks(self) -> Iterator[tuple[int, bytes | None]] | None:
         """The lines after the header as (first line's number, block of whole lines), each block
         ending in ``\\n`` and trailing newlines at the end of the file dropped (blank lines
         there are no rows), for a reader's fast path over a file that needs no CSV rules:
         UTF-8 (or ASCII) whose header is line 1, with no quote or carriage return. None where
         the file is not such. A block may still hold what needs the rules (a quote, a carriage
         return, a byte beyond ASCII, a blank line): the caller must look for it and then read
-        the file with :meth:`rows` instead. About 8 MB a block (:data:`_PLAIN_BLOCK_BYTES`),
-        so memory stays bounded."""
+        the file with :meth:`rows` instead, as it must on a block of None (a line longer than
+        :data:`_PLAIN_LINE_BYTES`). About 8 MB a block (:data:`_PLAIN_BLOCK_BYTES`), so memory
+        stays bounded."""
         if self.encoding != "utf-8-sig":
             return None
         try:
@@ -480,7 +484,7 @@ class CsvSource(Source):
             return None
         return self._blocks(len(raw))
 
-    def _blocks(self, offset: int) -> Iterator[tuple[int, bytes]]:
+    def _blocks(self, offset: int) -> Iterator[tuple[int, bytes | None]]:
         """:meth:`plain_blocks`' blocks from byte ``offset``, the start of line 2."""
         line, tail, pending = 2, b"", None
         try:
@@ -493,6 +497,9 @@ class CsvSource(Source):
                     chunk = tail + chunk
                     cut = chunk.rfind(b"\n") + 1
                     block, tail = chunk[:cut], chunk[cut:]
+                    if len(tail) > _PLAIN_LINE_BYTES:  # no row is that long: the row loop says what it is
+                        yield line, None
+                        return
                     if block:
                         if pending is not None:  # a block is held back until the next: the last loses its blank end
                             yield line, pending
