@@ -146,3 +146,37 @@ def test_a_line_longer_than_the_fast_path_carries_ends_it_and_the_row_loop_reads
     monkeypatch.setattr(sources, "_PLAIN_LINE_BYTES", 1 << 16)  # carried: the fast path reads it, the same
     assert _plain_used(path, monkeypatch)
     _same(_read(path, monkeypatch, True), log)
+
+
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_CELL = st.text(alphabet="0123456789..,;- \"\r\téx\x00", max_size=6)
+_ROW = st.one_of(
+    st.tuples(st.sampled_from(["robot", "human", " robot", "", "7"]), st.floats(0, 4e8).map(lambda x: f"{x:.2f}"))
+    .map(lambda r: f"{r[0]},{r[1]}"),
+    _CELL, st.just(""))
+
+
+@given(rows=st.lists(_ROW, min_size=1, max_size=12), end=st.sampled_from(["", "\n", "\n\n", "\r\n"]))
+@settings(max_examples=120, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+def test_the_fast_path_and_the_row_loop_agree_on_generated_logs(tmp_path_factory, rows, end):
+    """Whatever the file holds, the fast path gives the row loop's log or the row loop's one-line error."""
+    path = tmp_path_factory.mktemp("fuzz") / "log.csv"
+    path.write_bytes(("station,timestamp\n" + "\n".join(rows) + end).encode("utf-8"))
+    outcomes = []
+    for fast in (True, False):
+        mp = pytest.MonkeyPatch()
+        try:
+            outcomes.append(_read(path, mp, fast))
+        except TwinError as exc:
+            outcomes.append(str(exc))
+        finally:
+            mp.undo()
+    a, b = outcomes
+    if isinstance(a, str) or isinstance(b, str):
+        assert a == b
+    else:
+        _same(a, b)
