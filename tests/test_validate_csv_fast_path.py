@@ -77,8 +77,8 @@ def test_a_plain_log_reads_to_the_bit_as_the_row_loop_and_csv_read_it(tmp_path, 
         assert fast.names[code] == name and end == t
 
 
-def _plain_used(path, monkeypatch) -> bool:
-    """Whether read_log took the fast path for ``path``."""
+def _plain_used(path, monkeypatch, options=None) -> bool:
+    """Whether read_log took the fast path for ``path`` (read with ``options``)."""
     seen = []
     real = logs._plain_completions
 
@@ -90,7 +90,7 @@ def _plain_used(path, monkeypatch) -> bool:
     with monkeypatch.context() as m:
         m.setattr(logs, "_plain_completions", spy)
         try:
-            read_log(path, progress=False)
+            read_log(path, progress=False, options=options)
         except TwinError:
             pass
     return seen == [True]
@@ -180,3 +180,25 @@ def test_the_fast_path_and_the_row_loop_agree_on_generated_logs(tmp_path_factory
         assert a == b
     else:
         _same(a, b)
+
+
+@pytest.mark.parametrize("case", ["bom", "mapped-columns", "latin-1-declared"])
+def test_a_bom_mapped_columns_and_a_declared_encoding_read_as_the_row_loop_reads_them(tmp_path, monkeypatch, case):
+    """A UTF-8 byte order mark is skipped by the fast path as by the row loop; a plant's own column
+    names mapped with --columns reach it mapped; a declared other encoding goes to the row loop."""
+    rng = np.random.default_rng(3)
+    text = _log(rng, 500)
+    options = sources.LogOptions()
+    if case == "mapped-columns":
+        text = text.replace("station,timestamp", "Cell,Time", 1)
+        options = sources.LogOptions(columns={"station": "Cell", "timestamp": "Time"})
+    path = tmp_path / "log.csv"
+    path.write_bytes((b"\xef\xbb\xbf" if case == "bom" else b"") + text.encode("ascii"))
+    if case == "latin-1-declared":
+        options = sources.LogOptions(encoding="latin-1")
+    assert _plain_used(path, monkeypatch, options) == (case != "latin-1-declared")
+    fast = read_log(path, progress=False, options=options)
+    with monkeypatch.context() as m:
+        m.setattr(sources.CsvSource, "plain_blocks", lambda self: None)
+        _same(fast, read_log(path, progress=False, options=options))
+    assert fast.rows_read == 500
