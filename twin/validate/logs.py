@@ -691,12 +691,13 @@ def read_log(path: str | Path, break_threshold_s: float | None = None, day_start
         log = _read_cycles(name, rows, index, width, reader, day_start_hour, options, profiles)
     else:
         blocks = source.plain_blocks() if width == 2 and hasattr(source, "plain_blocks") else None
-        plain = _plain_completions(blocks, index, reader, progress)
-        if plain is not None:
+        columns = _plain_completions(blocks, index, reader, progress)
+        if columns is not None:
             rows.close()
         else:  # the row loop reads the file from its first row, as though the fast path had not tried
             reader.kind, reader.kind_at = None, (0, "")
-        log = _read_completions(name, rows, index, width, reader, break_threshold_s, day_start_hour, plain)
+            columns = _completion_rows(rows, index, width, reader)
+        log = _completions_log(name, *columns, reader, break_threshold_s, day_start_hour)
         log.break_threshold_s = break_threshold_s
     if log.rows_read == 0:
         raise TwinError(f"log {name} has a header but no rows")
@@ -907,7 +908,7 @@ def _check_completion_order(path, names, codes: np.ndarray, instant: np.ndarray,
 
 
 def _plain_completions(blocks, index: dict, reader: _Reader, progress: bool) -> tuple | None:
-    """The fast path of :func:`_read_completions` for a CSV file of two columns, station and
+    """The fast path of :func:`_completion_rows` for a CSV file of two columns, station and
     seconds, that needs no CSV rules (:meth:`twin.validate.sources.CsvSource.plain_blocks`):
     its (station codes by name, station codes, line numbers, wall clocks, instants) as
     arrays, the same as the row loop would give; None as soon as a block holds anything the
@@ -944,15 +945,12 @@ def _plain_completions(blocks, index: dict, reader: _Reader, progress: bool) -> 
             return None
         if not (t <= MAX_LOG_SPAN_S).all():
             return None
-        for k, name in enumerate(dict.fromkeys(names)):
-            if name in by_bytes:
-                continue
-            text = name.decode("ascii").strip()
-            if not text or len(codes) >= 32767:
-                return None
-            if text not in codes:
-                codes[text] = len(codes)
-            by_bytes[name] = codes[text]
+        for name in dict.fromkeys(names):  # the block's station cells, new ones in the order they come
+            if name not in by_bytes:
+                text = name.decode("ascii").strip()
+                if not text or len(codes) >= 32767:
+                    return None
+                by_bytes[name] = codes.setdefault(text, len(codes))
         if not len(st):  # the first row sets the log's kind of time, as the row loop's first does
             reader.time(stamps[0].decode("ascii"), first_line, "timestamp")
         code = by_bytes.get
@@ -960,24 +958,13 @@ def _plain_completions(blocks, index: dict, reader: _Reader, progress: bool) -> 
         lines.frombytes(np.arange(first_line, first_line + len(names), dtype=np.int32).tobytes())
         ts.frombytes(t.tobytes())
         if len(ts) >= LARGE_LOG_ROWS and pbar is None:
-            pbar = bar(None, "reading", "rows", progress, initial=len(ts))
+            pbar = bar(None, f"reading {Path(reader.path).name}", "rows", progress, initial=len(ts))
         elif pbar is not None:
             pbar.update(len(names))
     if pbar is not None:
         pbar.close()
     wall_s.frombytes(ts.tobytes())
     return codes, st, lines, wall_s, ts
-
-
-def _read_completions(path, rows, index, width, reader: _Reader, break_threshold_s, day_start_hour,
-                      plain: tuple | None = None) -> RealLog:
-    """A completions log from its ``rows`` (after the header), or the arrays that
-    :func:`_plain_completions` read instead (``plain``)."""
-    if plain is not None:
-        codes, st, lines, wall_s, ts = plain
-    else:
-        codes, st, lines, wall_s, ts = _completion_rows(rows, index, width, reader)
-    return _completions_log(path, codes, st, lines, wall_s, ts, reader, break_threshold_s, day_start_hour)
 
 
 def _completion_rows(rows, index: dict, width: int, reader: _Reader) -> tuple:
